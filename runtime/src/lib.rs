@@ -1,0 +1,8 @@
+//! `sprig-runtime`: reads only what the sprig pipeline wrote into `build-out/` and simulates it.
+//!
+//! [`format`] is the one definition of every file the pipeline writes; the `sprig` CLI serialises
+//! these same types, so writer and reader cannot drift apart. Loading (the only fallible part) lives
+//! in [`load`]; everything else is pure.
+
+pub mod format;
+pub mod load;

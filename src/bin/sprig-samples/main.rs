@@ -1,0 +1,21 @@
+//! `sprig-samples DIR`: regenerates the committed sample sources in `assets-src/` (masks, plant
+//! paintings, traces). Deterministic: the same bytes on every run and machine.
+
+mod masks;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let Some(folder) = std::env::args_os().nth(1).map(PathBuf::from) else {
+        eprintln!("usage: sprig-samples ASSETS_SRC_DIR");
+        return ExitCode::from(2);
+    };
+    match masks::generate(&folder.join("masks")) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("sprig-samples: error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,91 @@
+//! The one place stage outputs are written: every file goes to a temporary file in its destination
+//! folder and is renamed into place, so a reader (or a later build) never sees a half-written file.
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+/// A set of outputs written to temporary files first and renamed into place together by
+/// [`StagedOutputs::commit`]. Dropping it without committing deletes the temporary files.
+#[derive(Debug, Default)]
+pub struct StagedOutputs {
+    staged: Vec<(tempfile::TempPath, PathBuf)>,
+}
+
+impl StagedOutputs {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Writes `bytes` to a temporary file beside `destination`.
+    pub fn stage(&mut self, destination: &Path, bytes: &[u8]) -> Result<()> {
+        let folder = destination.parent().filter(|parent| !parent.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        fs::create_dir_all(folder).with_context(|| format!("{}: cannot create the folder", folder.display()))?;
+        let file_name = destination.file_name().map(|name| name.to_string_lossy().into_owned()).unwrap_or_default();
+        let prefix = format!(".{file_name}.");
+        let mut builder = tempfile::Builder::new();
+        builder.prefix(&prefix).suffix(".tmp~");
+        #[cfg(unix)]
+        builder.permissions(output_permissions());
+        let mut file = builder
+            .tempfile_in(folder)
+            .with_context(|| format!("{}: cannot create a temporary file", folder.display()))?;
+        file.write_all(bytes).with_context(|| format!("{}: cannot write", destination.display()))?;
+        self.staged.push((file.into_temp_path(), destination.to_path_buf()));
+        Ok(())
+    }
+
+    /// Renames every staged file into place, in the order they were staged.
+    pub fn commit(self) -> Result<Vec<PathBuf>> {
+        let mut written = Vec::with_capacity(self.staged.len());
+        for (temporary, destination) in self.staged {
+            temporary
+                .persist(&destination)
+                .with_context(|| format!("{}: cannot move the finished file into place", destination.display()))?;
+            written.push(destination);
+        }
+        Ok(written)
+    }
+}
+
+/// Outputs are ordinary files (tempfile would make them owner-only).
+#[cfg(unix)]
+fn output_permissions() -> fs::Permissions {
+    use std::os::unix::fs::PermissionsExt;
+    fs::Permissions::from_mode(0o644)
+}
+
+/// Writes one file atomically.
+pub fn write_atomic(destination: &Path, bytes: &[u8]) -> Result<()> {
+    let mut staged = StagedOutputs::new();
+    staged.stage(destination, bytes)?;
+    staged.commit().map(drop)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uncommitted_outputs_leave_nothing_behind() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let destination = folder.path().join("field.tga");
+        {
+            let mut staged = StagedOutputs::new();
+            staged.stage(&destination, b"half").expect("stage");
+        }
+        assert_eq!(fs::read_dir(folder.path()).expect("list").count(), 0);
+    }
+
+    #[test]
+    fn committed_outputs_replace_old_files() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let destination = folder.path().join("a.bin");
+        fs::write(&destination, b"old").expect("write");
+        write_atomic(&destination, b"new").expect("atomic write");
+        assert_eq!(fs::read(&destination).expect("read"), b"new");
+        assert_eq!(fs::read_dir(folder.path()).expect("list").count(), 1);
+    }
+}

@@ -1,0 +1,16 @@
+//! The `sprig` command: parse, run, print any error once, pick the exit code.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let cli = sprig::cli::Cli::parse();
+    match sprig::commands::run(cli) {
+        Ok(code) => ExitCode::from(code),
+        Err(error) => {
+            eprintln!("sprig: error: {error:#}");
+            ExitCode::from(sprig::error::exit_code_for(&error))
+        }
+    }
+}
