@@ -24,19 +24,48 @@ pub enum Command {
 pub struct SdfArgs {
     /// Source mask, TGA or PNG.
     pub input: PathBuf,
-    /// Output file; the extension picks the format (.pfm, .tga, .dds). May be repeated.
+    /// Output file; the name picks the format: .pfm (float), .tga (8-bit), .dds (A8), .r32f.dds
+    /// (float DDS). Every output gets a sidecar beside it (NAME.json). May be repeated.
     #[arg(short = 'o', long = "output", required = true)]
     pub outputs: Vec<PathBuf>,
+    /// Distance transform.
+    #[arg(long, value_enum, default_value_t = crate::sdf::Method::DeadReckoning)]
+    pub method: crate::sdf::Method,
     /// Channel that holds the mask [default: alpha when the image has one, else luma].
     #[arg(long, value_enum)]
     pub channel: Option<Channel>,
     /// Pixels with coverage at least this are inside.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     pub threshold: f32,
     /// Distance in output pixels mapped to the ends of the 8-bit range.
-    #[arg(long, default_value_t = 8.0)]
+    #[arg(long, default_value_t = 8.0, allow_negative_numbers = true)]
     pub spread: f32,
+    /// Place the edge inside partially covered pixels from their coverage (antialiased masks).
+    #[arg(long)]
+    pub subpixel: bool,
+    /// Output size WxH: the field is computed at source resolution, then resampled.
+    #[arg(long, value_parser = parse_size, conflicts_with = "downsample")]
+    pub size: Option<[u32; 2]>,
+    /// Output size as the source size divided by N.
+    #[arg(long, value_name = "N")]
+    pub downsample: Option<u32>,
+    /// Write the full mip chain into DDS outputs.
+    #[arg(long)]
+    pub mips: bool,
+    /// Use the DX10 header (DXGI_FORMAT_A8_UNORM) for A8 DDS outputs.
+    #[arg(long)]
+    pub dx10: bool,
     /// Refuse images with more pixels than this.
     #[arg(long, default_value_t = crate::image_io::DEFAULT_MAX_PIXELS)]
     pub max_pixels: u64,
+    /// Print a JSON summary (sizes, fidelity, timing) on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Parses `WxH`.
+fn parse_size(text: &str) -> Result<[u32; 2], String> {
+    let (width, height) = text.split_once(['x', 'X']).ok_or_else(|| format!("{text:?} is not WxH, e.g. 64x64"))?;
+    let side = |side: &str| side.trim().parse::<u32>().map_err(|_| format!("{text:?} is not WxH, e.g. 64x64"));
+    Ok([side(width)?, side(height)?])
 }

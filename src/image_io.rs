@@ -139,3 +139,15 @@ fn channel_values<T: Copy + Into<f64>>(samples: &[T], stride: usize, channel: Ch
     };
     samples.chunks_exact(stride).map(|pixel| ((pick(pixel) / max).clamp(0.0, 1.0)) as f32).collect()
 }
+
+/// Encodes 8-bit grayscale pixels (top row first) as an uncompressed TGA with a top-left origin.
+pub fn encode_tga_gray(width: usize, height: usize, pixels: &[u8]) -> Result<Vec<u8>> {
+    let mut out = Vec::with_capacity(18 + pixels.len());
+    image::codecs::tga::TgaEncoder::new(&mut out).disable_rle().encode(
+        pixels,
+        width as u32,
+        height as u32,
+        image::ExtendedColorType::L8,
+    )?;
+    Ok(out)
+}

@@ -5,6 +5,7 @@
 
 pub mod cli;
 pub mod commands;
+pub mod dds;
 pub mod error;
 pub mod fsio;
 pub mod image_io;

@@ -1,103 +1,81 @@
-//! `sprig sdf`: one mask to one or more field files, each with its sidecar.
+//! `sprig sdf`: one mask to one or more field files, each with its sidecar, through
+//! [`crate::sdf::convert`]. Every output is staged and renamed into place only when all succeeded.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use sprig_runtime::format::ContentHash;
-use sprig_runtime::format::sdf::{self as format, SdfMethod, SdfPayload, SdfSidecar};
 
 use crate::cli::SdfArgs;
 use crate::error::input_error;
 use crate::fsio::StagedOutputs;
-use crate::sdf::{self, Field};
-use crate::{image_io, pfm};
+use crate::sdf::{OutputRequest, SdfSettings};
 
 pub fn run(args: &SdfArgs) -> Result<u8> {
-    if !(args.threshold >= 0.0 && args.threshold <= 1.0) {
-        return Err(input_error(format!("--threshold {} is outside [0, 1]", args.threshold)));
+    let settings = settings_from(args);
+    // Check everything that needs no file before reading one.
+    settings.validate().map_err(|error| input_error(flag_message(&error)))?;
+    let requests = args.outputs.iter().map(|path| OutputRequest::for_path(path)).collect::<Result<Vec<_>>>()?;
+    for (index, path) in args.outputs.iter().enumerate() {
+        if args.outputs[..index].contains(path) {
+            return Err(input_error(format!("{}: given twice as an output", path.display())));
+        }
     }
-    if !(args.spread > 0.0 && args.spread.is_finite()) {
-        return Err(input_error(format!("--spread {} must be a positive number of pixels", args.spread)));
-    }
-    let payloads =
-        args.outputs.iter().map(|path| payload_for(path).map(|payload| (path, payload))).collect::<Result<Vec<_>>>()?;
     let bytes = std::fs::read(&args.input)
-        .with_context(|| format!("{}: cannot read", args.input.display()))
-        .map_err(|error| input_error(format!("{error:#}")))?;
-    let image = image_io::decode(&bytes, &args.input, args.max_pixels)?;
-    let channel = args.channel.unwrap_or_else(|| image_io::default_channel(&image));
-    let mask = image_io::coverage(&image, channel, &args.input)?.threshold(args.threshold);
-    let field = sdf::exact::signed_field(&mask);
-    let source_hash = ContentHash::from_bytes(blake3::hash(&bytes).as_bytes());
+        .map_err(|error| input_error(format!("{}: cannot read: {error}", args.input.display())))?;
+    let conversion = crate::sdf::convert(&bytes, &args.input, &settings, &requests)?;
 
     let mut staged = StagedOutputs::new();
-    for (path, payload) in payloads {
-        let encoded = encode(&field, payload, args.spread);
-        staged.stage(path, &encoded)?;
-        let sidecar = SdfSidecar {
-            format: format::SDF_SIDECAR_FORMAT.into(),
-            format_version: format::SDF_SIDECAR_VERSION,
-            file: path.file_name().map(|name| name.to_string_lossy().into_owned()).unwrap_or_default(),
-            payload,
-            width: field.width as u32,
-            height: field.height as u32,
-            source_width: mask.width as u32,
-            source_height: mask.height as u32,
-            scale: [1.0, 1.0],
-            spread: args.spread,
-            encode: format::A8_ENCODE_FORMULA.into(),
-            decode: format::A8_DECODE_FORMULA.into(),
-            sign_convention: format::SIGN_CONVENTION.into(),
-            method: SdfMethod::Exact,
-            subpixel: false,
-            empty_mask_value: sdf::empty_mask_value(field.width, field.height),
-            source_hash: source_hash.clone(),
-            mip_count: 1,
-        };
-        let mut json = serde_json::to_vec_pretty(&sidecar)?;
-        json.push(b'\n');
-        staged.stage(&sidecar_path(path), &json)?;
+    for (path, file) in args.outputs.iter().zip(&conversion.files) {
+        staged.stage(path, &file.payload)?;
+        staged.stage(&sidecar_path(path), &file.sidecar_json)?;
     }
-    staged.commit()?;
+    staged.commit().context("writing the outputs")?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&conversion.summary)?);
+    } else if let Some(fidelity) = conversion.summary.fidelity {
+        let summary = &conversion.summary;
+        eprintln!(
+            "sprig: {}: {}x{} -> {}x{}; magnified back, {} of {} source pixels differ ({:.4} %) from the float field, \
+             {} ({:.4} %) from the 8-bit one",
+            args.input.display(),
+            summary.source_width,
+            summary.source_height,
+            summary.width,
+            summary.height,
+            fidelity.float.differing_pixels,
+            fidelity.float.total_pixels,
+            100.0 * fidelity.float.differing_fraction(),
+            fidelity.a8.differing_pixels,
+            100.0 * fidelity.a8.differing_fraction(),
+        );
+    }
     Ok(0)
 }
 
+/// The flags as stage settings (the same struct the asset graph reads from its manifest).
+pub fn settings_from(args: &SdfArgs) -> SdfSettings {
+    SdfSettings {
+        method: args.method,
+        channel: args.channel,
+        threshold: args.threshold,
+        spread: args.spread,
+        subpixel: args.subpixel,
+        size: args.size,
+        downsample: args.downsample,
+        mips: args.mips,
+        dx10: args.dx10,
+        max_pixels: args.max_pixels,
+    }
+}
+
+/// A setting error phrased with the flag the user typed.
+fn flag_message(error: &crate::sdf::SettingError) -> String {
+    format!("--{} {} is not allowed: {}", error.setting, error.value, error.allowed)
+}
+
 /// The sidecar of `output` is `output` with `.json` appended (`field.tga` -> `field.tga.json`).
-pub fn sidecar_path(output: &Path) -> std::path::PathBuf {
+pub fn sidecar_path(output: &Path) -> PathBuf {
     let mut name = output.as_os_str().to_owned();
     name.push(".json");
     name.into()
-}
-
-fn payload_for(path: &Path) -> Result<SdfPayload> {
-    match path.extension().and_then(|ext| ext.to_str()).map(str::to_ascii_lowercase).as_deref() {
-        Some("pfm") => Ok(SdfPayload::PfmF32),
-        Some("tga") => Ok(SdfPayload::TgaL8),
-        other => Err(input_error(format!(
-            "{}: unknown output extension {:?}; use .pfm, .tga or .dds",
-            path.display(),
-            other.unwrap_or("")
-        ))),
-    }
-}
-
-fn encode(field: &Field, payload: SdfPayload, spread: f32) -> Vec<u8> {
-    match payload {
-        SdfPayload::PfmF32 => pfm::encode(field.width, field.height, &field.values),
-        _ => {
-            let bytes: Vec<u8> = field.values.iter().map(|&d| format::encode_a8(d, spread)).collect();
-            tga_l8(field.width, field.height, &bytes)
-        }
-    }
-}
-
-/// An uncompressed 8-bit grayscale TGA, top row first.
-fn tga_l8(width: usize, height: usize, pixels: &[u8]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(18 + pixels.len());
-    out.extend_from_slice(&[0, 0, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0]);
-    out.extend_from_slice(&(width as u16).to_le_bytes());
-    out.extend_from_slice(&(height as u16).to_le_bytes());
-    out.extend_from_slice(&[8, 0x20]);
-    out.extend_from_slice(pixels);
-    out
 }

@@ -1,4 +1,5 @@
-//! Signed distance fields from masks (digest §1): the transforms, and the field type they produce.
+//! Signed distance fields from masks (digest §1): the transforms, resampling, mip chains, the
+//! 8-bit encoding, and [`convert`], the one entry point `sprig sdf` and the asset graph call.
 //!
 //! Convention (also in the README and the sidecar, [`sprig_runtime::format::sdf`]): the edge lies
 //! halfway between the centres of pixels of different classes. An inside pixel holds its Euclidean
@@ -7,7 +8,18 @@
 //! counts as outside, so a full mask is a well-defined field; a mask with no inside pixel holds
 //! [`empty_mask_value`] everywhere.
 
+pub mod convert;
+pub mod dead_reckoning;
 pub mod exact;
+pub mod quantize;
+pub mod reference;
+pub mod resample;
+pub mod settings;
+
+pub use convert::{Conversion, ConvertedFile, OutputKind, OutputRequest, SDF_STAGE_VERSION, convert, source_field};
+pub use settings::{MAX_SIDE, Method, SdfSettings, SettingError};
+
+use crate::mask::Mask;
 
 /// A signed distance field, row-major, top row first, in pixels, positive inside.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,4 +39,20 @@ impl Field {
 /// pixel of the image could be from anything inside it, and finite.
 pub fn empty_mask_value(width: usize, height: usize) -> f32 {
     -((width + height) as f32)
+}
+
+/// The field value of a pixel whose nearest pixel of the other class is `squared` (an integer)
+/// away. Every transform goes through this one function, so equal distances give equal bits.
+#[inline]
+pub fn signed_distance(inside: bool, squared: f32) -> f32 {
+    let distance = squared.sqrt() - 0.5;
+    if inside { distance } else { -distance }
+}
+
+/// The signed field of a binary mask by `method`.
+pub fn signed_field(mask: &Mask, method: Method) -> Field {
+    match method {
+        Method::DeadReckoning => dead_reckoning::signed_field(mask),
+        Method::Exact => exact::signed_field(mask),
+    }
 }

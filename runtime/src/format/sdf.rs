@@ -14,7 +14,7 @@ use super::ContentHash;
 /// The `format` tag of an SDF sidecar.
 pub const SDF_SIDECAR_FORMAT: &str = "sprig-sdf";
 /// Bumped whenever the meaning or layout of the sidecar or its payload changes.
-pub const SDF_SIDECAR_VERSION: u32 = 1;
+pub const SDF_SIDECAR_VERSION: u32 = 2;
 
 /// The 8-bit encoding, as text for humans; [`encode_a8`] and [`decode_a8`] are its definition.
 pub const A8_ENCODE_FORMULA: &str = "byte = clamp(floor(127.5 + 127.5 * d / spread + 0.5), 0, 255)";
@@ -55,6 +55,17 @@ pub enum SdfMethod {
     BruteForce,
 }
 
+/// The source channel the coverage was read from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SdfChannel {
+    Alpha,
+    Luma,
+    Red,
+    Green,
+    Blue,
+}
+
 /// The sidecar itself.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -82,13 +93,21 @@ pub struct SdfSidecar {
     pub method: SdfMethod,
     /// True when edge positions came from the mask's coverage (`--subpixel`).
     pub subpixel: bool,
-    /// Value stored everywhere when the mask has no inside pixel (a full mask needs no special
-    /// case: the outside beyond the border bounds every distance).
+    /// Channel of the source read as coverage, and the coverage at or above which a pixel is
+    /// inside (always 0.5 with `subpixel`).
+    pub channel: SdfChannel,
+    pub threshold: f32,
+    /// Value stored everywhere (in level-0 pixels) when the mask has no inside pixel: minus the
+    /// source's width plus height, rescaled like every distance. A full mask needs no special
+    /// case: the outside beyond the border bounds every distance.
     pub empty_mask_value: f32,
     /// Hash of the source image's bytes.
     pub source_hash: ContentHash,
     /// Number of mip levels in the payload (1 = level 0 only). Each level is a field for its own
-    /// resolution, with distances in that level's pixels.
+    /// resolution, sampled from the source-resolution field at the level's texel centres, with
+    /// distances in that level's pixels (level-0 pixels / 2^level); A8 levels use
+    /// [`level_spread`], so every level's bytes encode the same level-0 distance scale and
+    /// trilinear filtering between levels stays consistent.
     pub mip_count: u32,
 }
 

@@ -1,0 +1,321 @@
+//! The distance-field stage as one pure function: source bytes and settings in, encoded files
+//! out. `sprig sdf` and the asset graph both call [`convert`]; neither duplicates any of it.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use sprig_runtime::format::ContentHash;
+use sprig_runtime::format::sdf::{self as format, SdfChannel, SdfPayload, SdfSidecar};
+
+use super::resample::{self, Fidelity};
+use super::settings::{MAX_SIDE, SdfSettings};
+use super::{Field, quantize};
+use crate::dds::{self, A8Header};
+use crate::error::input_error;
+use crate::image_io::{self, Channel};
+use crate::mask::{Coverage, Mask};
+use crate::pfm;
+
+/// Bumped whenever [`convert`] may produce different bytes from the same source and settings, so
+/// the asset graph knows its outputs are stale.
+pub const SDF_STAGE_VERSION: u32 = 1;
+
+/// What one output file holds, chosen by its file name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OutputKind {
+    /// `.pfm`: the float field, lossless.
+    Pfm,
+    /// `.tga`: the 8-bit encoding as grayscale.
+    Tga,
+    /// `.dds`: the 8-bit encoding as A8, legacy header or DX10 (`dx10`), optional mips.
+    Dds,
+    /// `.r32f.dds`: the float field as DX10 R32_FLOAT, optional mips.
+    DdsR32f,
+}
+
+impl OutputKind {
+    /// The kind for a file name, by its (case-insensitive) extension.
+    pub fn for_file_name(name: &str) -> Option<Self> {
+        let name = name.to_ascii_lowercase();
+        if name.ends_with(".r32f.dds") {
+            Some(Self::DdsR32f)
+        } else if name.ends_with(".dds") {
+            Some(Self::Dds)
+        } else if name.ends_with(".tga") {
+            Some(Self::Tga)
+        } else if name.ends_with(".pfm") {
+            Some(Self::Pfm)
+        } else {
+            None
+        }
+    }
+
+    fn payload(self, settings: &SdfSettings) -> SdfPayload {
+        match self {
+            Self::Pfm => SdfPayload::PfmF32,
+            Self::Tga => SdfPayload::TgaL8,
+            Self::Dds if settings.dx10 => SdfPayload::DdsA8Dx10,
+            Self::Dds => SdfPayload::DdsA8,
+            Self::DdsR32f => SdfPayload::DdsR32F,
+        }
+    }
+}
+
+/// One requested output: its kind and the file name the sidecar will point at.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OutputRequest {
+    pub kind: OutputKind,
+    /// File name of the payload (no folder); its sidecar is this name plus `.json`.
+    pub file_name: String,
+}
+
+impl OutputRequest {
+    /// The request for writing to `path`; an unknown extension is an input error naming it.
+    pub fn for_path(path: &Path) -> Result<Self> {
+        let file_name = path.file_name().map(|name| name.to_string_lossy().into_owned()).unwrap_or_default();
+        let kind = OutputKind::for_file_name(&file_name).ok_or_else(|| {
+            input_error(format!(
+                "{}: unknown output extension; use .pfm (float), .tga (8-bit), .dds (A8) or .r32f.dds (float DDS)",
+                path.display()
+            ))
+        })?;
+        Ok(Self { kind, file_name })
+    }
+}
+
+/// One encoded output and its sidecar.
+#[derive(Debug, Clone)]
+pub struct ConvertedFile {
+    pub kind: OutputKind,
+    pub file_name: String,
+    pub payload: Vec<u8>,
+    /// `file_name` + `.json`.
+    pub sidecar_file_name: String,
+    /// The sidecar as pretty JSON with a final newline.
+    pub sidecar_json: Vec<u8>,
+    pub sidecar: SdfSidecar,
+}
+
+/// Everything [`convert`] produced: the files, in request order, and what it measured.
+#[derive(Debug, Clone)]
+pub struct Conversion {
+    pub files: Vec<ConvertedFile>,
+    pub summary: ConversionSummary,
+}
+
+/// Facts about one conversion, for people and for CI (`sprig sdf --json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConversionSummary {
+    pub source_width: u32,
+    pub source_height: u32,
+    pub width: u32,
+    pub height: u32,
+    pub method: &'static str,
+    pub subpixel: bool,
+    pub channel: Channel,
+    pub inside_pixels: u64,
+    /// Levels written into DDS outputs (1 without `mips`).
+    pub mip_count: u32,
+    /// When the field was resampled: the source mask against the small field magnified back
+    /// (bilinear, thresholded at 0), for the float field and for its 8-bit encoding.
+    pub fidelity: Option<FidelityReport>,
+    /// Wall time of the distance transform alone, in milliseconds.
+    pub transform_ms: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FidelityReport {
+    pub float: Fidelity,
+    pub a8: Fidelity,
+}
+
+/// The decoded source: its mask (thresholded coverage), the coverage itself, and the channel.
+#[derive(Debug, Clone)]
+pub struct Source {
+    pub coverage: Coverage,
+    pub mask: Mask,
+    pub channel: Channel,
+}
+
+/// Decodes `source` (TGA or PNG bytes; `source_name` names it in errors and gives the format when
+/// the bytes do not) into coverage and mask, with every input check of [`convert`].
+pub fn decode_source(source: &[u8], source_name: &Path, settings: &SdfSettings) -> Result<Source> {
+    check_settings(settings)?;
+    let image = image_io::decode(source, source_name, settings.max_pixels)?;
+    if image.width() > MAX_SIDE || image.height() > MAX_SIDE {
+        return Err(input_error(format!(
+            "{}: the image is {}x{}; sides over {MAX_SIDE} pixels are not supported",
+            source_name.display(),
+            image.width(),
+            image.height()
+        )));
+    }
+    let channel = settings.channel.unwrap_or_else(|| image_io::default_channel(&image));
+    let coverage = image_io::coverage(&image, channel, source_name)?;
+    drop(image);
+    let mask = coverage.threshold(settings.threshold);
+    Ok(Source { coverage, mask, channel })
+}
+
+/// The field at source resolution, before any resampling: what the tests compare.
+pub fn source_field(source: &[u8], source_name: &Path, settings: &SdfSettings) -> Result<Field> {
+    let decoded = decode_source(source, source_name, settings)?;
+    Ok(transform(&decoded, settings))
+}
+
+fn transform(source: &Source, settings: &SdfSettings) -> Field {
+    super::signed_field(&source.mask, settings.method)
+}
+
+fn check_settings(settings: &SdfSettings) -> Result<()> {
+    settings.validate().map_err(|error| input_error(format!("invalid sdf settings: {error}")))
+}
+
+/// Converts one mask into the requested outputs, each with its sidecar. Does no IO.
+///
+/// `source` holds the bytes of a TGA or PNG file and `source_name` its name (for messages, and for
+/// the format of TGA files, which have no magic number). The settings are validated first; every
+/// problem with them or with the source is an [`crate::error::InputError`] (exit code 2) naming the setting or
+/// the file. The field is computed at source resolution with `settings.method` (or the
+/// coverage-aware transform with `subpixel`), resampled to `size` / `downsample` when set
+/// (Green 2007), and encoded per request: PFM and R32F hold distances, TGA and A8 DDS the 8-bit
+/// encoding with `spread`. DDS outputs carry the full mip chain with `mips`. Deterministic: the
+/// same bytes for the same input and settings, whatever the thread count.
+pub fn convert(
+    source: &[u8],
+    source_name: &Path,
+    settings: &SdfSettings,
+    outputs: &[OutputRequest],
+) -> Result<Conversion> {
+    check_settings(settings)?;
+    for (index, request) in outputs.iter().enumerate() {
+        if outputs[..index].iter().any(|earlier| earlier.file_name == request.file_name) {
+            return Err(input_error(format!("output {} is requested twice", request.file_name)));
+        }
+    }
+    let decoded = decode_source(source, source_name, settings)?;
+    let (source_width, source_height) = (decoded.mask.width as u32, decoded.mask.height as u32);
+    let (width, height) = settings
+        .output_size(source_width, source_height)
+        .map_err(|error| input_error(format!("{}: {error}", source_name.display())))?;
+
+    let started = Instant::now();
+    let source_resolution = transform(&decoded, settings);
+    let transform_ms = started.elapsed().as_secs_f64() * 1e3;
+
+    let resized = (width, height) != (source_width, source_height);
+    let scale =
+        resample::distance_scale(source_resolution.width, source_resolution.height, width as usize, height as usize);
+    let wants_dds = outputs.iter().any(|request| matches!(request.kind, OutputKind::Dds | OutputKind::DdsR32f));
+    let mip_count = if settings.mips { format::full_mip_count(width, height) } else { 1 };
+    let lower_levels = if settings.mips && wants_dds {
+        resample::mip_levels(&source_resolution, width as usize, height as usize, mip_count as usize)
+    } else {
+        Vec::new()
+    };
+    let level0 = if resized {
+        resample::resample(&source_resolution, width as usize, height as usize, scale)
+    } else {
+        source_resolution
+    };
+    let level0_bytes = quantize::encode_field(&level0, settings.spread);
+    let fidelity = resized.then(|| FidelityReport {
+        float: resample::magnification_fidelity(&decoded.mask, &level0),
+        a8: resample::magnification_fidelity(
+            &decoded.mask,
+            &quantize::decode_field(level0.width, level0.height, &level0_bytes, settings.spread),
+        ),
+    });
+    let lower_level_bytes: Vec<Vec<u8>> = if outputs.iter().any(|request| request.kind == OutputKind::Dds) {
+        lower_levels
+            .iter()
+            .enumerate()
+            .map(|(index, level)| {
+                quantize::encode_field(level, format::level_spread(settings.spread, index as u32 + 1))
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+
+    let source_hash = ContentHash::from_bytes(blake3::hash(source).as_bytes());
+    let empty_mask_value = super::empty_mask_value(source_width as usize, source_height as usize) * scale;
+    let mut files = Vec::with_capacity(outputs.len());
+    for request in outputs {
+        let payload_kind = request.kind.payload(settings);
+        let (payload, file_mip_count) = match request.kind {
+            OutputKind::Pfm => (pfm::encode(level0.width, level0.height, &level0.values), 1),
+            OutputKind::Tga => (image_io::encode_tga_gray(level0.width, level0.height, &level0_bytes)?, 1),
+            OutputKind::Dds => {
+                let mut levels = vec![level0_bytes.as_slice()];
+                levels.extend(lower_level_bytes.iter().map(Vec::as_slice));
+                let header = if settings.dx10 { A8Header::Dx10 } else { A8Header::Legacy };
+                (dds::encode_a8(width, height, &levels, header).context("encoding the A8 DDS")?, levels.len())
+            }
+            OutputKind::DdsR32f => {
+                let mut levels = vec![level0.values.as_slice()];
+                levels.extend(lower_levels.iter().map(|level| level.values.as_slice()));
+                (dds::encode_r32f(width, height, &levels).context("encoding the R32F DDS")?, levels.len())
+            }
+        };
+        let sidecar = SdfSidecar {
+            format: format::SDF_SIDECAR_FORMAT.into(),
+            format_version: format::SDF_SIDECAR_VERSION,
+            file: request.file_name.clone(),
+            payload: payload_kind,
+            width,
+            height,
+            source_width,
+            source_height,
+            scale: [f64::from(width) / f64::from(source_width), f64::from(height) / f64::from(source_height)],
+            spread: settings.spread,
+            encode: format::A8_ENCODE_FORMULA.into(),
+            decode: format::A8_DECODE_FORMULA.into(),
+            sign_convention: format::SIGN_CONVENTION.into(),
+            method: settings.method.sidecar_method(),
+            subpixel: settings.subpixel,
+            channel: sidecar_channel(decoded.channel),
+            threshold: settings.threshold,
+            empty_mask_value,
+            source_hash: source_hash.clone(),
+            mip_count: file_mip_count as u32,
+        };
+        let mut sidecar_json = serde_json::to_vec_pretty(&sidecar)?;
+        sidecar_json.push(b'\n');
+        files.push(ConvertedFile {
+            kind: request.kind,
+            file_name: request.file_name.clone(),
+            payload,
+            sidecar_file_name: format!("{}.json", request.file_name),
+            sidecar_json,
+            sidecar,
+        });
+    }
+    let summary = ConversionSummary {
+        source_width,
+        source_height,
+        width,
+        height,
+        method: settings.method.name(),
+        subpixel: settings.subpixel,
+        channel: decoded.channel,
+        inside_pixels: decoded.mask.inside_count() as u64,
+        mip_count: if wants_dds { mip_count } else { 1 },
+        fidelity,
+        transform_ms,
+    };
+    Ok(Conversion { files, summary })
+}
+
+fn sidecar_channel(channel: Channel) -> SdfChannel {
+    match channel {
+        Channel::Alpha => SdfChannel::Alpha,
+        Channel::Luma => SdfChannel::Luma,
+        Channel::Red => SdfChannel::Red,
+        Channel::Green => SdfChannel::Green,
+        Channel::Blue => SdfChannel::Blue,
+    }
+}

@@ -1,0 +1,202 @@
+//! The distance transforms against their brute-force twin, analytic answers and their bounds.
+
+use sprig::mask::Mask;
+use sprig::sdf::reference::signed_field_reference;
+use sprig::sdf::{Field, Method, dead_reckoning, empty_mask_value, exact, signed_field};
+use sprig_runtime::format::sdf::encode_a8;
+
+/// xorshift64*: deterministic masks without a dependency.
+struct Random(u64);
+
+impl Random {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
+    }
+
+    fn below(&mut self, bound: u64) -> u64 {
+        self.next() % bound
+    }
+}
+
+/// Random masks of many shapes: uniform noise of any density, blobs, and a few big pixels.
+fn random_mask(random: &mut Random, width: usize, height: usize) -> Mask {
+    match random.below(3) {
+        0 => {
+            let fill = random.below(101);
+            Mask::from_fn(width, height, |_, _| random.below(100) < fill)
+        }
+        1 => {
+            let blobs: Vec<(f64, f64, f64)> = (0..1 + random.below(4))
+                .map(|_| {
+                    let cx = random.below(width as u64 * 10) as f64 / 10.0;
+                    let cy = random.below(height as u64 * 10) as f64 / 10.0;
+                    (cx, cy, 0.5 + random.below(width.max(height) as u64 * 5) as f64 / 10.0)
+                })
+                .collect();
+            Mask::from_fn(width, height, |x, y| {
+                blobs.iter().any(|&(cx, cy, r)| (x as f64 + 0.5 - cx).powi(2) + (y as f64 + 0.5 - cy).powi(2) < r * r)
+            })
+        }
+        _ => {
+            let cell = 1 + random.below(4) as usize;
+            let cells: Vec<bool> = (0..width * height).map(|_| random.below(2) == 0).collect();
+            Mask::from_fn(width, height, |x, y| cells[(y / cell) * width + x / cell])
+        }
+    }
+}
+
+const ODD_SIZES: [(usize, usize); 14] = [
+    (1, 1),
+    (1, 2),
+    (2, 1),
+    (1, 17),
+    (17, 1),
+    (2, 2),
+    (3, 5),
+    (7, 13),
+    (13, 7),
+    (16, 16),
+    (31, 9),
+    (9, 31),
+    (33, 33),
+    (47, 20),
+];
+
+fn assert_close(got: &Field, want: &Field, tolerance: f32, what: &str) {
+    assert_eq!((got.width, got.height), (want.width, want.height));
+    for (index, (&a, &b)) in got.values.iter().zip(&want.values).enumerate() {
+        assert!(
+            (a - b).abs() <= tolerance,
+            "{what}: pixel ({}, {}) of {}x{}: {a} vs reference {b}",
+            index % got.width,
+            index / got.width,
+            got.width,
+            got.height
+        );
+    }
+}
+
+#[test]
+fn exact_equals_brute_force_on_hundreds_of_random_masks() {
+    let mut random = Random(0x5eed_0001);
+    let mut checked = 0;
+    for &(width, height) in &ODD_SIZES {
+        for _ in 0..30 {
+            let mask = random_mask(&mut random, width, height);
+            assert_close(&exact::signed_field(&mask), &signed_field_reference(&mask), 1e-4, "exact");
+            checked += 1;
+        }
+    }
+    assert!(checked >= 400);
+}
+
+#[test]
+fn dead_reckoning_is_within_a_tenth_of_a_pixel_and_exact_in_the_band_on_random_masks() {
+    let mut random = Random(0x5eed_0002);
+    for &(width, height) in ODD_SIZES.iter().chain(&[(64, 64), (97, 41)]) {
+        for _ in 0..25 {
+            let mask = random_mask(&mut random, width, height);
+            let reference = exact::signed_field(&mask);
+            let approximate = dead_reckoning::signed_field(&mask);
+            assert_close(&approximate, &reference, 0.1, "dead reckoning");
+            for (&a, &b) in approximate.values.iter().zip(&reference.values) {
+                if b.abs() <= 8.0 {
+                    assert_eq!(encode_a8(a, 8.0), encode_a8(b, 8.0), "band code: {a} vs {b}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn every_pixel_has_the_sign_of_its_class_and_is_at_least_half_a_pixel_from_the_edge() {
+    let mut random = Random(0x5eed_0003);
+    for method in [Method::DeadReckoning, Method::Exact] {
+        for &(width, height) in &ODD_SIZES {
+            let mask = random_mask(&mut random, width, height);
+            if mask.inside_count() == 0 {
+                continue;
+            }
+            let field = signed_field(&mask, method);
+            for (&inside, &value) in mask.inside.iter().zip(&field.values) {
+                assert_eq!(value > 0.0, inside, "{method:?}: {value}");
+                assert!(value.abs() >= 0.5, "{method:?}: {value}");
+            }
+        }
+    }
+}
+
+#[test]
+fn a_filled_circle_matches_its_analytic_distance() {
+    // Radius 40 off-centre by a fraction of a pixel; the binary mask limits accuracy to about a
+    // pixel's diagonal half, and the convention puts the edge between pixel centres.
+    let (size, radius, cx, cy) = (128usize, 40.0f64, 64.3f64, 63.8f64);
+    let mask = Mask::from_fn(size, size, |x, y| (x as f64 + 0.5 - cx).hypot(y as f64 + 0.5 - cy) <= radius);
+    for method in [Method::DeadReckoning, Method::Exact] {
+        let field = signed_field(&mask, method);
+        let mut total = 0.0;
+        for y in 0..size {
+            for x in 0..size {
+                let analytic = radius - (x as f64 + 0.5 - cx).hypot(y as f64 + 0.5 - cy);
+                let error = (f64::from(field.at(x, y)) - analytic).abs();
+                assert!(error <= 0.75, "{method:?} ({x}, {y}): {} vs {analytic}", field.at(x, y));
+                total += error;
+            }
+        }
+        let mean = total / (size * size) as f64;
+        assert!(mean <= 0.3, "{method:?}: mean error {mean}");
+    }
+}
+
+#[test]
+fn an_empty_mask_gives_the_documented_finite_value_and_a_full_mask_measures_to_the_frame() {
+    for method in [Method::DeadReckoning, Method::Exact] {
+        let empty = signed_field(&Mask::from_fn(5, 3, |_, _| false), method);
+        assert!(empty.values.iter().all(|&value| value == empty_mask_value(5, 3)));
+        let full = signed_field(&Mask::from_fn(7, 5, |_, _| true), method);
+        assert_eq!(full.values, signed_field_reference(&Mask::from_fn(7, 5, |_, _| true)).values);
+        assert_eq!(full.at(0, 0), 0.5);
+        assert_eq!(full.at(3, 2), 2.5);
+    }
+}
+
+#[test]
+fn a_single_inside_pixel_gives_exact_euclidean_distances_around_it() {
+    let mask = Mask::from_fn(21, 15, |x, y| (x, y) == (6, 9));
+    for method in [Method::DeadReckoning, Method::Exact] {
+        let field = signed_field(&mask, method);
+        for y in 0..15 {
+            for x in 0..21 {
+                let expected = if (x, y) == (6, 9) {
+                    0.5
+                } else {
+                    -(((x as f32 - 6.0).powi(2) + (y as f32 - 9.0).powi(2)).sqrt() - 0.5)
+                };
+                assert_eq!(field.at(x, y), expected, "{method:?} ({x}, {y})");
+            }
+        }
+    }
+}
+
+#[test]
+fn dead_reckoning_and_exact_agree_bit_for_bit_where_dead_reckoning_finds_the_nearest_pixel() {
+    let mut random = Random(0x5eed_0004);
+    let mask = random_mask(&mut random, 200, 150);
+    let (approximate, reference) = (dead_reckoning::signed_field(&mask), exact::signed_field(&mask));
+    let same = approximate.values.iter().zip(&reference.values).filter(|(a, b)| a == b).count();
+    assert!(same as f64 >= 0.99 * reference.values.len() as f64, "{same} of {}", reference.values.len());
+}
+
+#[test]
+fn the_exact_transform_gives_the_same_bits_on_any_thread_count() {
+    let mut random = Random(0x5eed_0005);
+    let mask = Mask::from_fn(700, 300, |_, _| random.below(1000) < 3);
+    let one =
+        rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool").install(|| exact::signed_field(&mask));
+    let three =
+        rayon::ThreadPoolBuilder::new().num_threads(3).build().expect("pool").install(|| exact::signed_field(&mask));
+    assert_eq!(one, three);
+}
