@@ -109,13 +109,6 @@ impl SdfSettings {
         if !(self.spread.is_finite() && self.spread > 0.0) {
             return Err(SettingError::new("spread", self.spread, "a finite number of output pixels > 0"));
         }
-        if self.subpixel {
-            return Err(SettingError::new(
-                "subpixel",
-                true,
-                "false in this build (the coverage-aware mode is not landed yet)",
-            ));
-        }
         if self.subpixel && self.threshold != 0.5 {
             return Err(SettingError::new(
                 "threshold",
@@ -149,6 +142,20 @@ impl SdfSettings {
         }
         if self.max_pixels == 0 {
             return Err(SettingError::new("max-pixels", self.max_pixels, "an integer >= 1"));
+        }
+        if self.subpixel {
+            return Err(SettingError::new(
+                "subpixel",
+                true,
+                "false in this build (the coverage-aware mode is not landed yet)",
+            ));
+        }
+        if self.subpixel {
+            return Err(SettingError::new(
+                "subpixel",
+                true,
+                "false in this build (the coverage-aware mode is not landed yet)",
+            ));
         }
         Ok(())
     }
