@@ -167,7 +167,11 @@ pub fn source_field(source: &[u8], source_name: &Path, settings: &SdfSettings) -
 }
 
 fn transform(source: &Source, settings: &SdfSettings) -> Field {
-    super::signed_field(&source.mask, settings.method)
+    if settings.subpixel {
+        super::subpixel::signed_field(&source.coverage)
+    } else {
+        super::signed_field(&source.mask, settings.method)
+    }
 }
 
 fn check_settings(settings: &SdfSettings) -> Result<()> {

@@ -12,12 +12,13 @@
 //! this pixel's own class). Seeds are pixels with a 4-neighbour of the other class, the frame
 //! beyond the border counting as outside.
 //!
-//! Per row, the three neighbours of the previous row are tested in a loop the compiler
-//! vectorises; then the two horizontal sweeps run as two independent dependency chains in one loop
-//! (left to right and right to left over the same candidates) and are merged, which halves the
-//! serial latency of the published "forward row, then reverse row" order and can only add
-//! candidates. The forward state is written once; the backward pass turns it into the signed field
-//! in place, so the transform needs the mask plus 4 bytes a pixel.
+//! Per row, the seeds and the three neighbours of the finished row are tested in a loop the
+//! compiler vectorises; then the two horizontal sweeps run in place over the row, each as a loop
+//! whose "inherit from the neighbour" branch is rarely taken (a neighbour's target, shifted, is
+//! usually the one the pixel already holds), so the branch predicts well and the serial chain of
+//! a sweep mostly dissolves. Row buffers are padded by one frame pixel and swapped, never copied.
+//! The forward state (two i16 offsets) is written once and read once by the backward pass, which
+//! writes the field: the transform needs the mask plus 8 bytes a pixel.
 
 use super::{Field, empty_mask_value, signed_distance};
 use crate::mask::Mask;
@@ -42,54 +43,45 @@ pub fn signed_field(mask: &Mask) -> Field {
     if mask.inside_count() == 0 {
         return Field { width, height, values: vec![empty_mask_value(width, height); width * height] };
     }
-    let mut state = vec![0u32; width * height];
+    let mut forward_dx = vec![0i16; width * height];
+    let mut forward_dy = vec![0i16; width * height];
     let mut rows = Rows::new(width);
 
-    // Forward pass: top to bottom; the row above the image is the frame (no targets).
-    rows.neighbour.clear_to_frame();
+    // Forward pass, top to bottom; above the image is the frame (no targets).
+    rows.start(mask, 0, 1);
     for y in 0..height {
-        rows.load_classes(mask, y);
-        rows.seed();
-        rows.take_vertical(-1);
+        rows.seed_and_take_vertical(-1);
         rows.sweep_horizontally();
-        let out = &mut state[y * width..(y + 1) * width];
-        for (x, packed) in out.iter_mut().enumerate() {
-            *packed = pack(rows.merged.dx[x], rows.merged.dy[x]);
+        let range = y * width..(y + 1) * width;
+        for ((dx, dy), (&row_dx, &row_dy)) in forward_dx[range.clone()]
+            .iter_mut()
+            .zip(&mut forward_dy[range])
+            .zip(rows.current.dx[1..=width].iter().zip(&rows.current.dy[1..=width]))
+        {
+            *dx = row_dx as i16;
+            *dy = row_dy as i16;
         }
-        rows.merged_becomes_neighbour();
+        rows.advance(mask, y as isize + 2, 1);
     }
 
-    // Backward pass: bottom to top, from the forward state; writes the field over it.
-    rows.neighbour.clear_to_frame();
+    // Backward pass, bottom to top, from the forward state.
+    let mut values = vec![0.0f32; width * height];
+    rows.start(mask, height as isize - 1, -1);
     for y in (0..height).rev() {
-        rows.load_classes(mask, y);
-        let row = &mut state[y * width..(y + 1) * width];
-        for (x, &packed) in row.iter().enumerate() {
-            let (dx, dy) = unpack(packed);
-            rows.own.set(x, dx, dy);
-        }
-        rows.take_vertical(1);
+        let range = y * width..(y + 1) * width;
+        rows.take_vertical_over(&forward_dx[range.clone()], &forward_dy[range.clone()], 1);
         rows.sweep_horizontally();
-        for (x, out) in row.iter_mut().enumerate() {
-            let inside = rows.class[x + 1] == 1;
-            *out = signed_distance(inside, rows.merged.d2[x] as f32).to_bits();
+        let (class, d2) = (&rows.class[1..=width], &rows.current.d2[1..=width]);
+        for ((out, &class), &d2) in values[range].iter_mut().zip(class).zip(d2) {
+            *out = signed_distance(class == 1, d2 as f32);
         }
-        rows.merged_becomes_neighbour();
+        rows.advance(mask, y as isize - 2, -1);
     }
-    // Same size and alignment: this reuses the allocation.
-    let values = state.into_iter().map(f32::from_bits).collect();
     Field { width, height, values }
 }
 
-fn pack(dx: i32, dy: i32) -> u32 {
-    u32::from(dx as i16 as u16) | (u32::from(dy as i16 as u16) << 16)
-}
-
-fn unpack(packed: u32) -> (i32, i32) {
-    (i32::from(packed as u16 as i16), i32::from((packed >> 16) as u16 as i16))
-}
-
-/// Offsets and squared lengths of one row, structure of arrays so loops vectorise.
+/// Offsets to the target and their squared lengths for one row, padded by one frame pixel on
+/// each side (index x + 1 is pixel x), structure of arrays so loops vectorise.
 #[derive(Debug)]
 struct Offsets {
     dx: Vec<i32>,
@@ -98,214 +90,221 @@ struct Offsets {
 }
 
 impl Offsets {
-    fn new(len: usize) -> Self {
-        Self { dx: vec![0; len], dy: vec![NO_TARGET_DY; len], d2: vec![NO_TARGET_D2; len] }
+    fn new(width: usize) -> Self {
+        Self { dx: vec![0; width + 2], dy: vec![NO_TARGET_DY; width + 2], d2: vec![NO_TARGET_D2; width + 2] }
     }
 
-    fn set(&mut self, x: usize, dx: i32, dy: i32) {
-        self.dx[x] = dx;
-        self.dy[x] = dy;
-        // Unpacking keeps "no target" as (0, -32768), whose square is NO_TARGET_D2.
-        self.d2[x] = dx * dx + dy * dy;
-    }
-}
-
-/// The finished row next to the one being computed, padded by one frame pixel on each side.
-#[derive(Debug)]
-struct Neighbour {
-    offsets: Offsets,
-    /// Class of each pixel (0 outside, 1 inside), or [`NO_TARGET_TAG`].
-    tag: Vec<i32>,
-}
-
-impl Neighbour {
-    fn clear_to_frame(&mut self) {
-        self.offsets.dx.fill(0);
-        self.offsets.dy.fill(NO_TARGET_DY);
-        self.offsets.d2.fill(NO_TARGET_D2);
-        self.tag.fill(NO_TARGET_TAG);
+    fn clear(&mut self) {
+        self.dx.fill(0);
+        self.dy.fill(NO_TARGET_DY);
+        self.d2.fill(NO_TARGET_D2);
     }
 }
 
-/// Per-row working buffers; every image-sized array lives outside.
+/// Per-row working state; every image-sized array lives outside.
 #[derive(Debug)]
 struct Rows {
     width: usize,
-    /// Classes of the previous, current and next rows, padded with the frame (outside, 0).
-    class_up: Vec<i32>,
+    /// Classes (0 outside, 1 inside) of the row being computed, the finished row next to it
+    /// (`class_done`) and the row on its other side (`class_next`); padded with the frame, 0.
     class: Vec<i32>,
-    class_down: Vec<i32>,
-    /// The pixel's own state entering the row (seed, or the forward result).
-    own: Offsets,
-    neighbour: Neighbour,
-    vertical: Offsets,
-    left: Offsets,
-    right: Offsets,
-    merged: Offsets,
-    penalty_left: Vec<i32>,
-    penalty_right: Vec<i32>,
+    class_done: Vec<i32>,
+    class_next: Vec<i32>,
+    /// The finished row's classes, or [`NO_TARGET_TAG`] where it holds no target: a neighbour
+    /// passes its target on only when its tag equals the pixel's class.
+    tag_done: Vec<i32>,
+    /// 1 where a pixel and its left neighbour share a class, else the class-change penalty.
+    penalty: Vec<i32>,
+    /// The finished row and the row being computed; swapped after each row.
+    done: Offsets,
+    current: Offsets,
 }
 
 impl Rows {
     fn new(width: usize) -> Self {
         Self {
             width,
-            class_up: vec![0; width + 2],
             class: vec![0; width + 2],
-            class_down: vec![0; width + 2],
-            own: Offsets::new(width),
-            neighbour: Neighbour { offsets: Offsets::new(width + 2), tag: vec![NO_TARGET_TAG; width + 2] },
-            vertical: Offsets::new(width),
-            left: Offsets::new(width),
-            right: Offsets::new(width),
-            merged: Offsets::new(width),
-            penalty_left: vec![CLASS_CHANGE_PENALTY; width],
-            penalty_right: vec![CLASS_CHANGE_PENALTY; width],
+            class_done: vec![0; width + 2],
+            class_next: vec![0; width + 2],
+            tag_done: vec![NO_TARGET_TAG; width + 2],
+            penalty: vec![CLASS_CHANGE_PENALTY; width + 2],
+            done: Offsets::new(width),
+            current: Offsets::new(width),
         }
     }
 
-    fn load_classes(&mut self, mask: &Mask, y: usize) {
-        let width = self.width;
-        let row = |y: usize| &mask.inside[y * width..(y + 1) * width];
-        let fill = |target: &mut [i32], source: Option<&[bool]>| match source {
-            Some(source) => {
-                for (out, &inside) in target[1..=width].iter_mut().zip(source) {
-                    *out = i32::from(inside);
-                }
+    fn load_class(target: &mut [i32], mask: &Mask, y: isize) {
+        let width = mask.width;
+        if (0..mask.height as isize).contains(&y) {
+            let y = y as usize;
+            for (out, &inside) in target[1..=width].iter_mut().zip(&mask.inside[y * width..(y + 1) * width]) {
+                *out = i32::from(inside);
             }
-            None => target.fill(0),
-        };
-        fill(&mut self.class_up, y.checked_sub(1).map(row));
-        fill(&mut self.class, Some(row(y)));
-        fill(&mut self.class_down, (y + 1 < mask.height).then(|| row(y + 1)));
-        let class = &self.class[..width + 2];
-        for x in 0..width {
-            let here = class[x + 1];
-            self.penalty_left[x] = if x > 0 && class[x] == here { 1 } else { CLASS_CHANGE_PENALTY };
-            self.penalty_right[x] = if x + 1 < width && class[x + 2] == here { 1 } else { CLASS_CHANGE_PENALTY };
+        } else {
+            target.fill(0);
         }
     }
 
-    /// Pixels with a 4-neighbour of the other class start with that neighbour as their target
-    /// (the frame is outside, so inside pixels on the border see it). Order: up, left, right, down.
-    fn seed(&mut self) {
+    /// Prepares row `first` of a pass walking by `step` rows: the finished row is the frame.
+    fn start(&mut self, mask: &Mask, first: isize, step: isize) {
+        self.done.clear();
+        self.tag_done.fill(NO_TARGET_TAG);
+        Self::load_class(&mut self.class_done, mask, first - step);
+        Self::load_class(&mut self.class, mask, first);
+        Self::load_class(&mut self.class_next, mask, first + step);
+        self.update_penalty();
+    }
+
+    /// Moves on by one row: the computed row becomes the finished one; `incoming` is the new
+    /// "next" row.
+    fn advance(&mut self, mask: &Mask, incoming: isize, _step: isize) {
         let width = self.width;
-        let (up, class, down) = (&self.class_up[..width + 2], &self.class[..width + 2], &self.class_down[..width + 2]);
+        let (tag, class, d2) =
+            (&mut self.tag_done[1..][..width], &self.class[1..][..width], &self.current.d2[1..][..width]);
         for x in 0..width {
-            let here = class[x + 1];
-            let (dx, dy) = if up[x + 1] != here {
-                (0, -1)
-            } else if class[x] != here {
-                (-1, 0)
-            } else if class[x + 2] != here {
-                (1, 0)
-            } else if down[x + 1] != here {
-                (0, 1)
-            } else {
-                (0, NO_TARGET_DY)
-            };
-            self.own.set(x, dx, dy);
+            tag[x] = if d2[x] == NO_TARGET_D2 { NO_TARGET_TAG } else { class[x] };
+        }
+        std::mem::swap(&mut self.done, &mut self.current);
+        std::mem::swap(&mut self.class_done, &mut self.class);
+        std::mem::swap(&mut self.class, &mut self.class_next);
+        Self::load_class(&mut self.class_next, mask, incoming);
+        self.update_penalty();
+    }
+
+    fn update_penalty(&mut self) {
+        let width = self.width;
+        let (class, penalty) = (&self.class[..width + 2], &mut self.penalty[..width + 2]);
+        for j in 1..width + 2 {
+            penalty[j] = if class[j] == class[j - 1] { 1 } else { CLASS_CHANGE_PENALTY };
         }
     }
 
-    /// Best of the pixel's own state and the three neighbours of the finished row, which lies
-    /// `row_step` rows away (-1 above, +1 below). Each neighbour's target is offset by
+    /// Forward rows: seeds (a 4-neighbour of the other class; the frame is outside), then the
+    /// three neighbours of the finished row.
+    fn seed_and_take_vertical(&mut self, row_step: i32) {
+        let width = self.width;
+        let Rows { class, class_done, class_next, current, .. } = self;
+        let (class, up, down) = (&class[..width + 2], &class_done[..width + 2], &class_next[..width + 2]);
+        let (own_dx, own_dy, own_d2) =
+            (&mut current.dx[..width + 2], &mut current.dy[..width + 2], &mut current.d2[..width + 2]);
+        for j in 1..=width {
+            let here = class[j];
+            let (up, left, right, down) = (up[j] != here, class[j - 1] != here, class[j + 1] != here, down[j] != here);
+            // The first of up, left, right, down that is of the other class.
+            own_dx[j] = if up {
+                0
+            } else if left {
+                -1
+            } else if right {
+                1
+            } else {
+                0
+            };
+            own_dy[j] = if up {
+                -1
+            } else if left | right {
+                0
+            } else if down {
+                1
+            } else {
+                NO_TARGET_DY
+            };
+            own_d2[j] = if up | left | right | down { 1 } else { NO_TARGET_D2 };
+        }
+        self.take_vertical(row_step);
+    }
+
+    /// Backward rows: the forward state, then the three neighbours of the finished row.
+    fn take_vertical_over(&mut self, forward_dx: &[i16], forward_dy: &[i16], row_step: i32) {
+        let width = self.width;
+        let current = &mut self.current;
+        let (own_dx, own_dy, own_d2) =
+            (&mut current.dx[1..=width], &mut current.dy[1..=width], &mut current.d2[1..=width]);
+        for x in 0..width {
+            let (dx, dy) = (i32::from(forward_dx[x]), i32::from(forward_dy[x]));
+            own_dx[x] = dx;
+            own_dy[x] = dy;
+            own_d2[x] = dx * dx + dy * dy;
+        }
+        self.take_vertical(row_step);
+    }
+
+    /// Best of each pixel's own state and the three neighbours of the finished row, which lies
+    /// `row_step` rows away (-1 above, +1 below). A neighbour's target is offset by
     /// (neighbour - pixel); neighbours of the other class or without a target are refused.
     fn take_vertical(&mut self, row_step: i32) {
         let width = self.width;
-        let Rows { class, own, neighbour, vertical, .. } = self;
-        let class = &class[1..=width];
-        let (own_dx, own_dy, own_d2) = (&own.dx[..width], &own.dy[..width], &own.d2[..width]);
-        let (n_dx, n_dy, n_tag) =
-            (&neighbour.offsets.dx[..width + 2], &neighbour.offsets.dy[..width + 2], &neighbour.tag[..width + 2]);
-        let (v_dx, v_dy, v_d2) = (&mut vertical.dx[..width], &mut vertical.dy[..width], &mut vertical.d2[..width]);
+        let Rows { class, tag_done, done, current, .. } = self;
+        // Every slice is cut to exactly `width` elements, so the loop needs no bounds checks and
+        // vectorises: pixel x sees neighbours x - 1, x, x + 1 at padded indices x, x + 1, x + 2.
+        let here = &class[1..][..width];
+        let (l_dx, l_dy, l_tag) = (&done.dx[..width], &done.dy[..width], &tag_done[..width]);
+        let (m_dx, m_dy, m_tag) = (&done.dx[1..][..width], &done.dy[1..][..width], &tag_done[1..][..width]);
+        let (r_dx, r_dy, r_tag) = (&done.dx[2..][..width], &done.dy[2..][..width], &tag_done[2..][..width]);
+        let c_dx = &mut current.dx[1..][..width];
+        let c_dy = &mut current.dy[1..][..width];
+        let c_d2 = &mut current.d2[1..][..width];
+        // A neighbour of another class or without a target (tag 2) is refused.
         for x in 0..width {
-            let here = class[x];
-            let mut best_dx = own_dx[x];
-            let mut best_dy = own_dy[x];
-            let mut best_d2 = own_d2[x];
-            for column in 0..3 {
-                let j = x + column;
-                let dx = n_dx[j] + column as i32 - 1;
-                let dy = n_dy[j] + row_step;
-                let d2 = if n_tag[j] == here { dx * dx + dy * dy } else { REFUSED_D2 };
-                if d2 < best_d2 {
-                    best_dx = dx;
-                    best_dy = dy;
-                    best_d2 = d2;
-                }
-            }
-            v_dx[x] = best_dx;
-            v_dy[x] = best_dy;
-            v_d2[x] = best_d2;
+            let own = here[x];
+            let (mut best_dx, mut best_dy, mut best_d2) = (c_dx[x], c_dy[x], c_d2[x]);
+            let (dx, dy) = (l_dx[x] - 1, l_dy[x] + row_step);
+            let d2 = if l_tag[x] == own { dx * dx + dy * dy } else { REFUSED_D2 };
+            let better = d2 < best_d2;
+            best_dx = if better { dx } else { best_dx };
+            best_dy = if better { dy } else { best_dy };
+            best_d2 = if better { d2 } else { best_d2 };
+            let (dx, dy) = (m_dx[x], m_dy[x] + row_step);
+            let d2 = if m_tag[x] == own { dx * dx + dy * dy } else { REFUSED_D2 };
+            let better = d2 < best_d2;
+            best_dx = if better { dx } else { best_dx };
+            best_dy = if better { dy } else { best_dy };
+            best_d2 = if better { d2 } else { best_d2 };
+            let (dx, dy) = (r_dx[x] + 1, r_dy[x] + row_step);
+            let d2 = if r_tag[x] == own { dx * dx + dy * dy } else { REFUSED_D2 };
+            let better = d2 < best_d2;
+            c_dx[x] = if better { dx } else { best_dx };
+            c_dy[x] = if better { dy } else { best_dy };
+            c_d2[x] = if better { d2 } else { best_d2 };
         }
     }
 
-    /// The two horizontal sweeps over the vertical result, as independent chains, then merged.
+    /// Left to right, then right to left, in place: a pixel inherits its neighbour's target,
+    /// shifted by one pixel, when that is nearer than its own.
     fn sweep_horizontally(&mut self) {
         let width = self.width;
-        let Rows { vertical, left, right, merged, penalty_left, penalty_right, .. } = self;
-        let (v_dx, v_dy, v_d2) = (&vertical.dx[..width], &vertical.dy[..width], &vertical.d2[..width]);
-        let (pen_l, pen_r) = (&penalty_left[..width], &penalty_right[..width]);
-        let (l_dx, l_dy, l_d2) = (&mut left.dx[..width], &mut left.dy[..width], &mut left.d2[..width]);
-        let (r_dx, r_dy, r_d2) = (&mut right.dx[..width], &mut right.dy[..width], &mut right.d2[..width]);
-        let (mut ldx, mut ldy, mut ld2) = (0, NO_TARGET_DY, NO_TARGET_D2);
-        let (mut rdx, mut rdy, mut rd2) = (0, NO_TARGET_DY, NO_TARGET_D2);
-        for i in 0..width {
-            // Left to right: the target of x - 1 seen from x is offset by (-1, 0).
-            let x = i;
-            let candidate = ld2 - 2 * ldx + pen_l[x];
-            if candidate < v_d2[x] {
-                ldx -= 1;
-                ld2 = candidate;
+        let Rows { penalty, current, .. } = self;
+        let penalty = &penalty[..width + 2];
+        let (c_dx, c_dy, c_d2) =
+            (&mut current.dx[..width + 2], &mut current.dy[..width + 2], &mut current.d2[..width + 2]);
+        // The target of pixel j - 1 seen from j is offset by (-1, 0): d2 - 2 dx + 1.
+        let (mut dx, mut dy, mut d2) = (c_dx[1], c_dy[1], c_d2[1]);
+        for j in 2..=width {
+            let candidate = d2 - 2 * dx + penalty[j];
+            if candidate < c_d2[j] {
+                dx -= 1;
+                d2 = candidate;
+                c_dx[j] = dx;
+                c_dy[j] = dy;
+                c_d2[j] = d2;
             } else {
-                (ldx, ldy, ld2) = (v_dx[x], v_dy[x], v_d2[x]);
+                (dx, dy, d2) = (c_dx[j], c_dy[j], c_d2[j]);
             }
-            l_dx[x] = ldx;
-            l_dy[x] = ldy;
-            l_d2[x] = ld2;
-            // Right to left: the target of x + 1 seen from x is offset by (+1, 0).
-            let x = width - 1 - i;
-            let candidate = rd2 + 2 * rdx + pen_r[x];
-            if candidate < v_d2[x] {
-                rdx += 1;
-                rd2 = candidate;
+        }
+        // The target of pixel j + 1 seen from j is offset by (+1, 0): d2 + 2 dx + 1.
+        let (mut dx, mut dy, mut d2) = (c_dx[width], c_dy[width], c_d2[width]);
+        for j in (1..width).rev() {
+            let candidate = d2 + 2 * dx + penalty[j + 1];
+            if candidate < c_d2[j] {
+                dx += 1;
+                d2 = candidate;
+                c_dx[j] = dx;
+                c_dy[j] = dy;
+                c_d2[j] = d2;
             } else {
-                (rdx, rdy, rd2) = (v_dx[x], v_dy[x], v_d2[x]);
+                (dx, dy, d2) = (c_dx[j], c_dy[j], c_d2[j]);
             }
-            r_dx[x] = rdx;
-            r_dy[x] = rdy;
-            r_d2[x] = rd2;
-        }
-        let (m_dx, m_dy, m_d2) = (&mut merged.dx[..width], &mut merged.dy[..width], &mut merged.d2[..width]);
-        for x in 0..width {
-            let take_left = l_d2[x] <= r_d2[x];
-            m_dx[x] = if take_left { l_dx[x] } else { r_dx[x] };
-            m_dy[x] = if take_left { l_dy[x] } else { r_dy[x] };
-            m_d2[x] = if take_left { l_d2[x] } else { r_d2[x] };
-        }
-    }
-
-    fn merged_becomes_neighbour(&mut self) {
-        let width = self.width;
-        let Rows { merged, neighbour, class, .. } = self;
-        neighbour.offsets.dx[1..=width].copy_from_slice(&merged.dx);
-        neighbour.offsets.dy[1..=width].copy_from_slice(&merged.dy);
-        neighbour.offsets.d2[1..=width].copy_from_slice(&merged.d2);
-        for x in 0..width {
-            neighbour.tag[x + 1] = if merged.d2[x] == NO_TARGET_D2 { NO_TARGET_TAG } else { class[x + 1] };
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn offsets_pack_into_sixteen_bits_each() {
-        for (dx, dy) in [(0, 0), (-1, 1), (16384, -16384), (0, NO_TARGET_DY), (-16385, 123)] {
-            assert_eq!(unpack(pack(dx, dy)), (dx, dy));
         }
     }
 }

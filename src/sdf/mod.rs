@@ -15,6 +15,8 @@ pub mod quantize;
 pub mod reference;
 pub mod resample;
 pub mod settings;
+pub mod shapes;
+pub mod subpixel;
 
 pub use convert::{Conversion, ConvertedFile, OutputKind, OutputRequest, SDF_STAGE_VERSION, convert, source_field};
 pub use settings::{MAX_SIDE, Method, SdfSettings, SettingError};

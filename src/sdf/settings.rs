@@ -143,20 +143,6 @@ impl SdfSettings {
         if self.max_pixels == 0 {
             return Err(SettingError::new("max-pixels", self.max_pixels, "an integer >= 1"));
         }
-        if self.subpixel {
-            return Err(SettingError::new(
-                "subpixel",
-                true,
-                "false in this build (the coverage-aware mode is not landed yet)",
-            ));
-        }
-        if self.subpixel {
-            return Err(SettingError::new(
-                "subpixel",
-                true,
-                "false in this build (the coverage-aware mode is not landed yet)",
-            ));
-        }
         Ok(())
     }
 
