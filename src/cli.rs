@@ -18,6 +18,8 @@ pub struct Cli {
 pub enum Command {
     /// Convert a mask (TGA or PNG) into a signed distance field.
     Sdf(SdfArgs),
+    /// Measure every distance-field method's error against its run time.
+    SdfReport(SdfReportArgs),
 }
 
 #[derive(Debug, Args)]
@@ -68,4 +70,23 @@ fn parse_size(text: &str) -> Result<[u32; 2], String> {
     let (width, height) = text.split_once(['x', 'X']).ok_or_else(|| format!("{text:?} is not WxH, e.g. 64x64"))?;
     let side = |side: &str| side.trim().parse::<u32>().map_err(|_| format!("{text:?} is not WxH, e.g. 64x64"));
     Ok([side(width)?, side(height)?])
+}
+
+#[derive(Debug, Args)]
+pub struct SdfReportArgs {
+    /// Masks to measure (TGA or PNG) at their own size; default: the standard masks (circle,
+    /// blobs, points, line, silhouette) at every --sizes.
+    pub masks: Vec<PathBuf>,
+    /// Folder for report.json, report.csv, error-vs-time.svg, summary.md and the masks as TGA.
+    #[arg(short = 'o', long = "output", required = true)]
+    pub output: PathBuf,
+    /// Sizes of the standard masks (comma-separated); add 8192 on request.
+    #[arg(long, value_delimiter = ',', default_values_t = [256usize, 1024, 4096])]
+    pub sizes: Vec<usize>,
+    /// Timed runs per method (after one warm-up); the median is reported.
+    #[arg(long, default_value_t = 5)]
+    pub runs: usize,
+    /// The 8-bit band whose codes are compared, in pixels.
+    #[arg(long, default_value_t = 8.0)]
+    pub spread: f32,
 }

@@ -13,6 +13,7 @@ pub mod dead_reckoning;
 pub mod exact;
 pub mod quantize;
 pub mod reference;
+pub mod report;
 pub mod resample;
 pub mod settings;
 pub mod shapes;

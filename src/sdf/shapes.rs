@@ -156,7 +156,22 @@ pub fn antialiased_circle(size: usize) -> Antialiased {
     let (cx, cy, r) = circle_geometry(size);
     let (cx, cy) = (cx + 0.5, cy + 0.5);
     let inside = |x: f64, y: f64| (x - cx).hypot(y - cy) <= r;
-    let coverage = supersampled_coverage(size, size, 16, inside);
+    let mut coverage = supersampled_coverage(size, size, 1, inside);
+    // Only pixels within a pixel of the edge are partly covered: supersample just those.
+    let samples = 16usize;
+    let step = 1.0 / samples as f64;
+    for (i, value) in coverage.values.iter_mut().enumerate() {
+        let (x, y) = ((i % size) as f64, (i / size) as f64);
+        if (r - (x + 0.5 - cx).hypot(y + 0.5 - cy)).abs() <= 1.0 {
+            let mut hits = 0;
+            for sy in 0..samples {
+                for sx in 0..samples {
+                    hits += usize::from(inside(x + (sx as f64 + 0.5) * step, y + (sy as f64 + 0.5) * step));
+                }
+            }
+            *value = (hits as f64 / (samples * samples) as f64) as f32;
+        }
+    }
     let true_distance = (0..size * size)
         .map(|i| (r - ((i % size) as f64 + 0.5 - cx).hypot((i / size) as f64 + 0.5 - cy)) as f32)
         .collect();

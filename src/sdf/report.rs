@@ -1,0 +1,304 @@
+//! Error against run time (`sprig sdf-report`): every method on every mask and size, scored
+//! against the exact transform (and, where the true edge is known, against it), timed as the
+//! median of several runs. Pure measurement; the command writes the JSON, CSV, SVG and summary.
+
+use std::time::Instant;
+
+use serde::Serialize;
+use sprig_runtime::format::sdf::encode_a8;
+
+use super::shapes::{self, Shape};
+use super::{Field, Method, exact, signed_field, subpixel};
+use crate::mask::{Coverage, Mask};
+
+/// One measured point: a method on a mask at a size.
+#[derive(Debug, Clone, Serialize)]
+pub struct Measurement {
+    pub mask: String,
+    pub width: usize,
+    pub height: usize,
+    pub method: String,
+    /// What the errors are measured against: `exact` (the exact transform of the same binary
+    /// mask) or `true-edge` (the analytic or supersampled edge of an antialiased shape).
+    pub reference: &'static str,
+    pub max_error_px: f64,
+    pub mean_error_px: f64,
+    pub rms_error_px: f64,
+    pub p99_error_px: f64,
+    /// Pixels with |reference| <= spread, and among them those whose 8-bit code differs.
+    pub band_pixels: u64,
+    pub band_codes_differing: u64,
+    pub band_max_error_px: f64,
+    pub median_ms: f64,
+    pub min_ms: f64,
+    pub max_ms: f64,
+    pub ns_per_pixel: f64,
+    pub runs: usize,
+}
+
+/// Error statistics of `field` against `reference` (both in pixels), band of `spread`.
+pub fn score(field: &[f32], reference: &[f32], spread: f32) -> ErrorStats {
+    let mut errors: Vec<f32> = field.iter().zip(reference).map(|(&a, &b)| (a - b).abs()).collect();
+    let (mut band_pixels, mut band_codes, mut band_max) = (0u64, 0u64, 0.0f32);
+    for ((&a, &b), &error) in field.iter().zip(reference).zip(&errors) {
+        if b.abs() <= spread {
+            band_pixels += 1;
+            band_max = band_max.max(error);
+            band_codes += u64::from(encode_a8(a, spread) != encode_a8(b, spread));
+        }
+    }
+    let count = errors.len().max(1) as f64;
+    let mean = errors.iter().map(|&e| f64::from(e)).sum::<f64>() / count;
+    let rms = (errors.iter().map(|&e| f64::from(e) * f64::from(e)).sum::<f64>() / count).sqrt();
+    let p99_index = ((errors.len() as f64 * 0.99) as usize).min(errors.len().saturating_sub(1));
+    let (_, &mut p99, _) = errors.select_nth_unstable_by(p99_index, f32::total_cmp);
+    let max = errors.iter().copied().fold(0.0f32, f32::max);
+    ErrorStats {
+        max: f64::from(max),
+        mean,
+        rms,
+        p99: f64::from(p99),
+        band_pixels,
+        band_codes,
+        band_max: f64::from(band_max),
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct ErrorStats {
+    pub max: f64,
+    pub mean: f64,
+    pub rms: f64,
+    pub p99: f64,
+    pub band_pixels: u64,
+    pub band_codes: u64,
+    pub band_max: f64,
+}
+
+/// Runs `transform` `runs` times (after one warm-up) and returns its last result and the
+/// median, min and max wall time in milliseconds.
+pub fn time<T>(runs: usize, mut transform: impl FnMut() -> T) -> (T, f64, f64, f64) {
+    let mut result = transform();
+    let mut times = Vec::with_capacity(runs);
+    for _ in 0..runs.max(1) {
+        let started = Instant::now();
+        result = transform();
+        times.push(started.elapsed().as_secs_f64() * 1e3);
+    }
+    times.sort_by(f64::total_cmp);
+    (result, times[times.len() / 2], times[0], times[times.len() - 1])
+}
+
+/// A mask to measure and, when known, its true edge as an antialiased shape.
+#[derive(Debug, Clone)]
+pub struct Subject {
+    pub name: String,
+    pub mask: Mask,
+    /// Coverage and true distance, for the coverage-aware method and the true-edge scores.
+    pub antialiased: Option<shapes::Antialiased>,
+}
+
+/// The default subjects at `size`: the five standard shapes; the circle and the silhouette carry
+/// their antialiased versions (the silhouette's only up to 1024, its reference is costly).
+pub fn default_subjects(size: usize) -> Vec<Subject> {
+    Shape::ALL
+        .into_iter()
+        .map(|shape| {
+            let antialiased = match shape {
+                Shape::Circle => Some(shapes::antialiased_circle(size)),
+                Shape::Silhouette if size <= 1024 => Some(shapes::antialiased_silhouette(size, 8, 8)),
+                _ => None,
+            };
+            Subject { name: shape.name().to_string(), mask: shape.mask(size), antialiased }
+        })
+        .collect()
+}
+
+/// Every method on `subject`: dead reckoning and exact against the exact field; where the true
+/// edge is known, both binary methods and the coverage-aware one against it too.
+pub fn measure(subject: &Subject, runs: usize, spread: f32) -> Vec<Measurement> {
+    let mask = &subject.mask;
+    let (width, height) = (mask.width, mask.height);
+    let pixels = (width * height) as f64;
+    let mut out = Vec::new();
+    let (reference, exact_ms, exact_min, exact_max) = time(runs, || exact::signed_field(mask));
+    let mut push =
+        |method: &str, reference_name: &'static str, field: &Field, truth: &[f32], timing: (f64, f64, f64)| {
+            let stats = score(&field.values, truth, spread);
+            out.push(Measurement {
+                mask: subject.name.clone(),
+                width,
+                height,
+                method: method.to_string(),
+                reference: reference_name,
+                max_error_px: stats.max,
+                mean_error_px: stats.mean,
+                rms_error_px: stats.rms,
+                p99_error_px: stats.p99,
+                band_pixels: stats.band_pixels,
+                band_codes_differing: stats.band_codes,
+                band_max_error_px: stats.band_max,
+                median_ms: timing.0,
+                min_ms: timing.1,
+                max_ms: timing.2,
+                ns_per_pixel: timing.0 * 1e6 / pixels,
+                runs,
+            });
+        };
+    let (dead_reckoning, dr_ms, dr_min, dr_max) = time(runs, || signed_field(mask, Method::DeadReckoning));
+    push("dead-reckoning", "exact", &dead_reckoning, &reference.values, (dr_ms, dr_min, dr_max));
+    push("exact", "exact", &reference, &reference.values, (exact_ms, exact_min, exact_max));
+    if let Some(antialiased) = &subject.antialiased {
+        let coverage: &Coverage = &antialiased.coverage;
+        let binary = coverage.threshold(0.5);
+        let truth = &antialiased.true_distance;
+        let (binary_dr, ..) = time(0, || signed_field(&binary, Method::DeadReckoning));
+        push("dead-reckoning (binary of antialiased)", "true-edge", &binary_dr, truth, (dr_ms, dr_min, dr_max));
+        let (binary_exact, ..) = time(0, || signed_field(&binary, Method::Exact));
+        push("exact (binary of antialiased)", "true-edge", &binary_exact, truth, (exact_ms, exact_min, exact_max));
+        let (coverage_aware, ms, min, max) = time(runs, || subpixel::signed_field(coverage));
+        push("subpixel (coverage)", "true-edge", &coverage_aware, truth, (ms, min, max));
+    }
+    out
+}
+
+/// The SVG plot: error against run time, one point per method, mask and size; time on a log
+/// axis, max error (against the method's reference) on a symmetric-log-like axis.
+pub fn plot_svg(measurements: &[Measurement]) -> anyhow::Result<String> {
+    use plotters::prelude::*;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (960, 600)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let max_ms = measurements.iter().map(|m| m.median_ms).fold(1.0, f64::max) * 2.0;
+        let min_ms = measurements.iter().map(|m| m.median_ms).fold(f64::INFINITY, f64::min).max(1e-3) / 2.0;
+        // Exact results (error 0) sit on the floor of the log axis.
+        let floor = 1e-4;
+        let max_error = measurements.iter().map(|m| m.max_error_px).fold(1.0, f64::max) * 2.0;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("sprig sdf-report: max error against run time", ("sans-serif", 22))
+            .margin(16)
+            .x_label_area_size(48)
+            .y_label_area_size(64)
+            .build_cartesian_2d((min_ms..max_ms).log_scale(), (floor..max_error).log_scale())?;
+        chart
+            .configure_mesh()
+            .x_desc("median wall time, ms (log)")
+            .y_desc("max error, px (log; 1e-4 = exact)")
+            .draw()?;
+        let methods = [
+            "dead-reckoning",
+            "exact",
+            "dead-reckoning (binary of antialiased)",
+            "exact (binary of antialiased)",
+            "subpixel (coverage)",
+        ];
+        let colours = [RED, BLUE, MAGENTA, CYAN, GREEN];
+        for (method, colour) in methods.iter().zip(colours) {
+            let points: Vec<(f64, f64, String)> = measurements
+                .iter()
+                .filter(|m| m.method == *method)
+                .map(|m| (m.median_ms.max(min_ms), m.max_error_px.max(floor), format!("{} {}", m.mask, m.width)))
+                .collect();
+            if points.is_empty() {
+                continue;
+            }
+            chart
+                .draw_series(points.iter().map(|(x, y, _)| Circle::new((*x, *y), 4, colour.filled())))?
+                .label(*method)
+                .legend(move |(x, y)| Circle::new((x, y), 4, colour.filled()));
+            chart.draw_series(
+                points.iter().map(|(x, y, label)| Text::new(label.clone(), (*x, *y), ("sans-serif", 10).into_font())),
+            )?;
+        }
+        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+        root.present()?;
+    }
+    Ok(svg)
+}
+
+/// The CSV table, one row per measurement.
+pub fn csv(measurements: &[Measurement]) -> String {
+    let mut out = String::from(
+        "mask,width,height,method,reference,max_error_px,mean_error_px,rms_error_px,p99_error_px,band_pixels,\
+         band_codes_differing,band_max_error_px,median_ms,min_ms,max_ms,ns_per_pixel,runs\n",
+    );
+    for m in measurements {
+        out.push_str(&format!(
+            "{},{},{},\"{}\",{},{:.6},{:.8},{:.8},{:.6},{},{},{:.6},{:.3},{:.3},{:.3},{:.3},{}\n",
+            m.mask,
+            m.width,
+            m.height,
+            m.method,
+            m.reference,
+            m.max_error_px,
+            m.mean_error_px,
+            m.rms_error_px,
+            m.p99_error_px,
+            m.band_pixels,
+            m.band_codes_differing,
+            m.band_max_error_px,
+            m.median_ms,
+            m.min_ms,
+            m.max_ms,
+            m.ns_per_pixel,
+            m.runs
+        ));
+    }
+    out
+}
+
+/// A short human summary: the table as Markdown plus the worst figures per method.
+pub fn summary(measurements: &[Measurement]) -> String {
+    let mut out = String::from(
+        "| mask | size | method | reference | max px | mean px | RMS px | p99 px | band codes differing | median ms | ns/px |\n\
+         |---|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for m in measurements {
+        out.push_str(&format!(
+            "| {} | {}x{} | {} | {} | {:.4} | {:.5} | {:.5} | {:.4} | {} of {} | {:.1} | {:.1} |\n",
+            m.mask,
+            m.width,
+            m.height,
+            m.method,
+            m.reference,
+            m.max_error_px,
+            m.mean_error_px,
+            m.rms_error_px,
+            m.p99_error_px,
+            m.band_codes_differing,
+            m.band_pixels,
+            m.median_ms,
+            m.ns_per_pixel
+        ));
+    }
+    let mut methods: Vec<&str> = measurements.iter().map(|m| m.method.as_str()).collect();
+    methods.dedup();
+    methods.sort();
+    methods.dedup();
+    out.push('\n');
+    for method in methods {
+        let of_method: Vec<&Measurement> = measurements.iter().filter(|m| m.method == method).collect();
+        let worst_max = of_method.iter().map(|m| m.max_error_px).fold(0.0, f64::max);
+        let worst_mean = of_method.iter().map(|m| m.mean_error_px).fold(0.0, f64::max);
+        let codes: u64 = of_method.iter().map(|m| m.band_codes_differing).sum();
+        out.push_str(&format!(
+            "- {method}: worst max error {worst_max:.4} px, worst mean {worst_mean:.5} px, {codes} band codes differing in all\n"
+        ));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scores_count_band_codes_and_percentiles() {
+        let reference = [0.0f32, 1.0, 2.0, 20.0];
+        let field = [0.0f32, 1.0, 2.5, 21.0];
+        let stats = score(&field, &reference, 8.0);
+        assert_eq!((stats.max, stats.band_pixels, stats.band_codes), (1.0, 3, 1));
+        assert!((stats.mean - 0.375).abs() < 1e-9);
+    }
+}
