@@ -297,7 +297,9 @@ impl Plant {
 /// The plant, antialiased at `size x size`: coverage by `samples x samples` supersampling, and
 /// the reference distance from an exact transform of a mask `reference_factor` times finer,
 /// sampled at each pixel centre (its own error is about 0.5 / `reference_factor` px).
-pub fn antialiased_silhouette(size: usize, samples: usize, reference_factor: usize) -> Antialiased {
+/// The plant's coverage at `size x size` by `samples x samples` supersampling of the pixels near
+/// its edge, and the plant's distance (pixels) at every pixel centre.
+pub fn silhouette_coverage(size: usize, samples: usize) -> (Coverage, Vec<f64>) {
     let plant = Plant::new();
     let scale = 1.0 / size as f64;
     // The plant's distance never overstates the true one, so a pixel whose centre is more than
@@ -308,26 +310,28 @@ pub fn antialiased_silhouette(size: usize, samples: usize, reference_factor: usi
         })
         .collect();
     let step = 1.0 / samples as f64;
-    let coverage = Coverage {
-        width: size,
-        height: size,
-        values: (0..size * size)
-            .map(|i| {
-                if centre[i].abs() > 1.0 {
-                    return if centre[i] > 0.0 { 1.0 } else { 0.0 };
+    let values = (0..size * size)
+        .map(|i| {
+            if centre[i].abs() > 1.0 {
+                return if centre[i] > 0.0 { 1.0 } else { 0.0 };
+            }
+            let (x, y) = ((i % size) as f64, (i / size) as f64);
+            let mut hits = 0;
+            for sy in 0..samples {
+                for sx in 0..samples {
+                    let (u, v) = (x + (sx as f64 + 0.5) * step, y + (sy as f64 + 0.5) * step);
+                    hits += usize::from(plant.signed_distance(u * scale, v * scale) >= 0.0);
                 }
-                let (x, y) = ((i % size) as f64, (i / size) as f64);
-                let mut hits = 0;
-                for sy in 0..samples {
-                    for sx in 0..samples {
-                        let (u, v) = (x + (sx as f64 + 0.5) * step, y + (sy as f64 + 0.5) * step);
-                        hits += usize::from(plant.signed_distance(u * scale, v * scale) >= 0.0);
-                    }
-                }
-                (hits as f64 / (samples * samples) as f64) as f32
-            })
-            .collect(),
-    };
+            }
+            (hits as f64 / (samples * samples) as f64) as f32
+        })
+        .collect();
+    (Coverage { width: size, height: size, values }, centre)
+}
+
+pub fn antialiased_silhouette(size: usize, samples: usize, reference_factor: usize) -> Antialiased {
+    let plant = Plant::new();
+    let (coverage, centre) = silhouette_coverage(size, samples);
     let factor = reference_factor;
     let fine_size = size * factor;
     let fine_scale = 1.0 / fine_size as f64;
