@@ -18,6 +18,47 @@ pub struct Cli {
 pub enum Command {
     /// Convert a mask (TGA or PNG) into a signed distance field.
     Sdf(SdfArgs),
+    /// Trace a painted branch part: segment list, straightened strip, trace and report.
+    Trace(TraceArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TraceArgs {
+    /// The painted part, TGA or PNG with alpha.
+    pub part: PathBuf,
+    /// A hand trace, .svg or .json [default: trace automatically from alpha, with warnings].
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// A grayscale depth map for the growth order (bright grows first).
+    #[arg(long)]
+    pub depth: Option<PathBuf>,
+    /// Output folder.
+    #[arg(short = 'o', long = "output")]
+    pub output: PathBuf,
+    /// Also write NAME.preview.png: the trace over the painting, the strip and the re-skin.
+    #[arg(long)]
+    pub preview: bool,
+    /// Trace settings as TOML (the keys of the manifest's trace settings).
+    #[arg(long)]
+    pub settings: Option<PathBuf>,
+    /// Part name, the prefix of every output [default: the painting's file stem].
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Fail (exit 1) when the rest-pose re-skin is below this PSNR, dB.
+    #[arg(long)]
+    pub min_reskin_psnr: Option<f64>,
+    /// Fail (exit 1) when there are more warnings than this.
+    #[arg(long)]
+    pub max_warnings: Option<usize>,
+    /// Print the report as JSON on stdout instead of a summary.
+    #[arg(long, value_enum, default_value = "human")]
+    pub message_format: MessageFormat,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MessageFormat {
+    Human,
+    Json,
 }
 
 #[derive(Debug, Args)]

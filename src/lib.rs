@@ -11,3 +11,4 @@ pub mod image_io;
 pub mod mask;
 pub mod pfm;
 pub mod sdf;
+pub mod trace;

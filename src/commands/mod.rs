@@ -1,6 +1,7 @@
 //! One module per command: turn the parsed arguments into work, run it, report.
 
 mod sdf;
+mod trace;
 
 use anyhow::Result;
 
@@ -10,5 +11,6 @@ use crate::cli::{Cli, Command};
 pub fn run(cli: Cli) -> Result<u8> {
     match cli.command {
         Command::Sdf(args) => sdf::run(&args),
+        Command::Trace(args) => trace::run(&args),
     }
 }

@@ -1,0 +1,125 @@
+//! Shared helpers of the tracing tests: synthetic bent strips with a known answer, and metrics.
+#![allow(dead_code)]
+
+use sprig::trace::raster::{Raster, psnr};
+use sprig::trace::spline::Spine;
+use sprig::trace::straighten::{self, Sampler};
+use sprig::trace::synthetic::{KnownCurve, PaintedBranch, StripTexture, paint, truth_strip};
+
+/// Supersampling of every synthetic painting (per axis).
+pub const SUPERSAMPLE: usize = 4;
+/// Pixels trimmed at each end of a strip before comparing (the research note's convention).
+pub const END_TRIM: usize = 6;
+
+/// A painted case: the branches, the painting, its size.
+pub struct Case {
+    pub branches: Vec<PaintedBranch>,
+    pub painting: Raster,
+}
+
+/// Places curves so that everything fits with `margin` pixels around, and paints them.
+pub fn paint_case(curves: Vec<(KnownCurve, f64, f64, StripTexture)>, margin: f64) -> Case {
+    let max_width = curves.iter().map(|(_, base, tip, _)| base.max(*tip)).fold(0.0, f64::max);
+    let bounds = curves
+        .iter()
+        .map(|(curve, ..)| curve.bounds())
+        .fold([f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY], |b, c| {
+            [b[0].min(c[0]), b[1].min(c[1]), b[2].max(c[2]), b[3].max(c[3])]
+        });
+    let pad = max_width / 2.0 + margin;
+    let (dx, dy) = ((pad - bounds[0]).round(), (pad - bounds[1]).round());
+    let width = (bounds[2] - bounds[0] + 2.0 * pad).ceil() as usize;
+    let height = (bounds[3] - bounds[1] + 2.0 * pad).ceil() as usize;
+    let branches: Vec<PaintedBranch> = curves
+        .into_iter()
+        .map(|(curve, width_base, width_tip, texture)| PaintedBranch {
+            curve: curve.translated(dx, dy),
+            width_base,
+            width_tip,
+            texture,
+        })
+        .collect();
+    let painting = paint(&branches, width, height, SUPERSAMPLE);
+    Case { branches, painting }
+}
+
+/// An arc of width `width` with curvature * width / 2 = `bend`, at most `max_length` long and at
+/// most 270 degrees (so it never overlaps itself).
+pub fn arc_case(bend: f64, width: f64, max_length: f64, texture: StripTexture) -> Case {
+    let curve = if bend == 0.0 {
+        KnownCurve::line([0.0, 0.0], 0.3, max_length)
+    } else {
+        let radius = width / 2.0 / bend;
+        let length = max_length.min(1.5 * std::f64::consts::PI * radius);
+        KnownCurve::arc([0.0, 0.0], 0.3, radius, length, 1.0)
+    };
+    paint_case(vec![(curve, width, width, texture)], 6.0)
+}
+
+/// Straightens `case`'s first branch along `spine` into a strip of the branch's exact width and
+/// returns the PSNR (dB) of its colour against the ground truth over the interior.
+pub fn round_trip_psnr(case: &Case, spine: &Spine, sampler: Sampler) -> f64 {
+    let branch = &case.branches[0];
+    let rows = branch.width_base.round() as usize;
+    let columns = branch.curve.length().floor() as usize;
+    let strip = straighten::straighten(&case.painting, spine, 0.0, columns, rows, sampler);
+    let truth = truth_strip(&branch.texture, columns, rows, SUPERSAMPLE);
+    let mut sum = 0.0;
+    let mut count = 0;
+    for k in 0..rows {
+        for i in END_TRIM..columns - END_TRIM {
+            let colour = straighten::unpremultiply(strip.get(i, k), 1e-3).unwrap_or([0.0; 3]);
+            let expected = truth[k * columns + i];
+            for channel in 0..3 {
+                let difference = f64::from(colour[channel] - expected[channel]);
+                sum += difference * difference;
+                count += 1;
+            }
+        }
+    }
+    psnr(sum / count as f64)
+}
+
+/// The true spine, through points every 0.5 px of the known curve.
+pub fn true_spine(curve: &KnownCurve) -> Spine {
+    Spine::through(&curve.control_points(0.5), sprig::trace::spline::SplineKind::Natural).expect("spine")
+}
+
+/// Encodes a premultiplied raster as an RGBA TGA (straight alpha), as an artist would save it.
+pub fn tga_bytes(raster: &Raster) -> Vec<u8> {
+    let rgba: Vec<u8> = raster.pixels.iter().flat_map(|&p| sprig::trace::raster::straight_rgba8(p)).collect();
+    sprig::trace::encode_tga_rgba(raster.width, raster.height, &rgba).expect("tga")
+}
+
+/// Mean and max distance (pixels) from points sampled on `spine` over [from, to] of its arc
+/// length to the known curve (brute force over the curve's dense points).
+pub fn distance_to_curve(spine: &Spine, curve: &KnownCurve, from: f64, to: f64) -> (f64, f64) {
+    let mut sum = 0.0;
+    let mut max: f64 = 0.0;
+    let mut count = 0;
+    let mut s = from;
+    while s <= to {
+        let p = spine.at(s).position;
+        let d = curve
+            .points()
+            .windows(2)
+            .map(|pair| point_segment_distance(p, pair[0], pair[1]))
+            .fold(f64::INFINITY, f64::min);
+        sum += d;
+        max = max.max(d);
+        count += 1;
+        s += 1.0;
+    }
+    (sum / count.max(1) as f64, max)
+}
+
+pub fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let length_squared = dx * dx + dy * dy;
+    let t = if length_squared > 0.0 {
+        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / length_squared).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy)
+}
