@@ -2,7 +2,9 @@
 //!
 //! [`format`] is the one definition of every file the pipeline writes; the `sprig` CLI serialises
 //! these same types, so writer and reader cannot drift apart. Loading (the only fallible part) lives
-//! in [`load`]; everything else is pure.
+//! in [`load`]; everything else is pure: [`sim`] holds the subsystems, [`world`] steps them.
 
 pub mod format;
 pub mod load;
+pub mod sim;
+pub mod world;

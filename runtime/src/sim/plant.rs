@@ -1,0 +1,880 @@
+//! Plants as chains of rigid segments with relative angles, after Anjyo, Usami and Kurihara, "A
+//! Simple Method for Extracting the Natural Beauty of Hair", SIGGRAPH 1992 (digest §3.1-§3.5).
+//!
+//! Each segment i has a relative angle theta_i to its parent segment and obeys
+//! `I theta'' = tau_ext - k (theta - theta_rest) - c theta'`. Segments are solved root to tip,
+//! each with its parent already moved and held. `tau_ext` is the torque about the segment's base of
+//! gravity and wind on the segment *and everything beyond it* (Anjyo's cantilever balance: each
+//! element carries the load of the part of the chain beyond it), gathered tip to root in one pass.
+//! `I` is the inertia of that same part about the joint, in the rest pose: `m l^2 / 3` for a lone
+//! segment or a tip (a rod about its end), the whole branch's for the root. Pairing a joint's
+//! subtree load with only its own rod's inertia makes the root answer the whole plant's weight
+//! with the inertia of one segment: measured, a 10-segment chain then flips by a radian every
+//! step. The rest-pose inertia is constant once a plant is grown, so each joint stays an
+//! independent damped oscillator when unloaded and the scheme's energy can never grow.
+//!
+//! The spring-damper part is integrated by backward Euler, which is unconditionally stable; the
+//! part of the load that pulls back towards equilibrium (a hanging branch) and the air drag are
+//! linearised into the same implicit step, so nothing explicit is left that a stiff or light
+//! segment could make diverge.
+//!
+//! Positions are kept relative to the plant's root so that f32 keeps its precision far from the
+//! world origin.
+
+use std::sync::Arc;
+
+use glam::Vec2;
+
+use super::terrain::Terrain;
+use super::{Environment, StateHasher, growth};
+use crate::format::plant::SegmentList;
+use crate::format::scene::PlantInstance;
+use crate::load::LoadedPlant;
+
+/// Marks a segment that hangs from a fixed anchor rather than from a parent segment.
+pub const NO_PARENT: u32 = u32::MAX;
+
+/// A segment shorter than this fraction of its full length is locked at its rest angle: its
+/// inertia m l^2 / 3 vanishes at l = 0, and a bud has no business swinging.
+pub const LOCK_FRACTION: f32 = 1e-3;
+
+/// Iterations of the terrain push-out per joint (each one a projection along the field normal).
+pub const PUSH_OUT_ITERATIONS: usize = 4;
+
+/// The immutable description of one segment, in world units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SegmentModel {
+    /// Index of the parent segment in the plant, or [`NO_PARENT`].
+    pub parent: u32,
+    /// Where the base sits along the parent, 0 at its base and 1 at its end.
+    pub attach: f32,
+    /// Anchor of a parentless segment, relative to the plant root.
+    pub anchor: Vec2,
+    /// Rest angle relative to the parent's direction (absolute for a parentless segment).
+    pub rest_angle: f32,
+    /// Full length.
+    pub length: f32,
+    pub mass: f32,
+    pub stiffness: f32,
+    pub damping: f32,
+    /// Scene time at which growth starts, and its time constant.
+    pub growth_start: f64,
+    pub growth_tau: f64,
+    /// Diameter at the base and at the end.
+    pub thickness: [f32; 2],
+    /// Texture u (normalised to the strip width) at the base and at the end.
+    pub u: [f32; 2],
+}
+
+impl SegmentModel {
+    /// m l^2 / 3: the segment's own inertia about its base at length `l`.
+    pub fn rod_inertia(&self, length: f32) -> f32 {
+        self.mass * length * length / 3.0
+    }
+}
+
+/// A branch for skinning: a run of consecutive segments and where its strip lies in the texture.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BranchModel {
+    pub name: String,
+    pub first_segment: u32,
+    pub segment_count: u32,
+    /// Normalised v of the branch's left and right edges in the strip texture.
+    pub v: [f32; 2],
+    /// The part whose strip texture this branch samples.
+    pub part: u32,
+}
+
+/// Everything about a plant that does not change while it moves. Segments are ordered so that a
+/// parent always comes before its children; the segments of a branch are consecutive.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantModel {
+    pub name: String,
+    /// World position of the root.
+    pub root: Vec2,
+    pub segments: Vec<SegmentModel>,
+    pub branches: Vec<BranchModel>,
+}
+
+impl PlantModel {
+    /// Flattens a loaded plant assembly into one segment array, placed and scaled by `instance`.
+    pub fn from_loaded(plant: &LoadedPlant, instance: &PlantInstance) -> Self {
+        let lists: Vec<&SegmentList> = plant.parts.iter().map(|part| &part.segments).collect();
+        let scales: Vec<f32> = plant.plant.parts.iter().map(|part| part.scale * instance.scale).collect();
+        // first[p][b] = flattened index of the first segment of branch b of part p.
+        let mut first: Vec<Vec<u32>> = Vec::with_capacity(lists.len());
+        let mut segments = Vec::new();
+        let mut branches = Vec::new();
+        let planted = f64::from(instance.planted_at);
+        for (part_index, list) in lists.iter().enumerate() {
+            let scale = scales[part_index];
+            let attach = plant.plant.parts[part_index].attach.as_ref();
+            let strip_width = list.strip.width.max(1) as f32;
+            let strip_height = list.strip.height.max(1) as f32;
+            let mut part_first = Vec::with_capacity(list.branches.len());
+            let root_branch = &list.branches[0];
+            for branch in &list.branches {
+                let start = segments.len() as u32;
+                part_first.push(start);
+                for (k, segment) in branch.segments.iter().enumerate() {
+                    let (parent, attach_at, anchor, rest_angle) = if k > 0 {
+                        (start + k as u32 - 1, 1.0, Vec2::ZERO, segment.relative_angle)
+                    } else if let (Some(parent), Some(parent_segment)) = (branch.parent, branch.parent_segment) {
+                        let parent_branch = &list.branches[parent as usize];
+                        let parent_model = &parent_branch.segments[parent_segment as usize];
+                        let span = parent_model.s_range[1] - parent_model.s_range[0];
+                        let at = if span > 0.0 {
+                            ((branch.attach_s - parent_model.s_range[0]) / span).clamp(0.0, 1.0)
+                        } else {
+                            1.0
+                        };
+                        (part_first[parent as usize] + parent_segment, at, Vec2::ZERO, segment.relative_angle)
+                    } else if let Some(attachment) = attach {
+                        // A part's root branches hang from the parent part's segment; extra root
+                        // branches keep their traced angle to the first one.
+                        let parent = first[attachment.part as usize][attachment.branch as usize] + attachment.segment;
+                        let offset = segment.angle - root_branch.segments[0].angle;
+                        (parent, attachment.at, Vec2::ZERO, attachment.angle + offset)
+                    } else {
+                        // The plant's own root branches stand on fixed anchors, the first one at the
+                        // plant origin.
+                        let offset = (Vec2::from(segment.start) - Vec2::from(root_branch.segments[0].start)) * scale;
+                        (NO_PARENT, 0.0, offset, segment.relative_angle)
+                    };
+                    segments.push(SegmentModel {
+                        parent,
+                        attach: attach_at,
+                        anchor,
+                        rest_angle,
+                        length: segment.length * scale,
+                        mass: segment.mass,
+                        stiffness: segment.stiffness,
+                        damping: segment.damping,
+                        growth_start: planted + f64::from(segment.growth_start),
+                        growth_tau: f64::from(segment.growth_tau),
+                        thickness: [segment.thickness_start * scale, segment.thickness_end * scale],
+                        u: [segment.u_range[0] / strip_width, segment.u_range[1] / strip_width],
+                    });
+                }
+                let [_, y, _, h] = branch.strip_rect;
+                branches.push(BranchModel {
+                    name: branch.name.clone(),
+                    first_segment: start,
+                    segment_count: branch.segments.len() as u32,
+                    v: [y as f32 / strip_height, (y + h) as f32 / strip_height],
+                    part: part_index as u32,
+                });
+            }
+            first.push(part_first);
+        }
+        Self { name: plant.plant.name.clone(), root: Vec2::from(instance.position), segments, branches }
+    }
+
+    /// A straight chain of `count` equal segments pointing along `angle` from `root`, with the
+    /// stiffness stepping geometrically from `root_stiffness` to `tip_stiffness`, damping at ratio
+    /// `zeta` of critical, fully grown from t = 0. The building block of the extreme cases, tests
+    /// and benchmarks.
+    pub fn chain(name: &str, root: Vec2, angle: f32, spec: &ChainSpec) -> Self {
+        let count = spec.count.max(1);
+        let segment_length = spec.length / count as f32;
+        let mut segments = Vec::with_capacity(count);
+        for i in 0..count {
+            let t = if count > 1 { i as f32 / (count - 1) as f32 } else { 0.0 };
+            let stiffness = spec.root_stiffness * (spec.tip_stiffness / spec.root_stiffness).powf(t);
+            let mass = spec.mass / count as f32;
+            // Damping against the inertia the joint moves: the rest of the chain about this joint.
+            let beyond = (count - i) as f32;
+            let inertia = mass * segment_length * segment_length * beyond * beyond * beyond / 3.0;
+            segments.push(SegmentModel {
+                parent: if i == 0 { NO_PARENT } else { i as u32 - 1 },
+                attach: 1.0,
+                anchor: Vec2::ZERO,
+                rest_angle: if i == 0 { angle } else { spec.curl },
+                length: segment_length,
+                mass,
+                stiffness,
+                damping: 2.0 * spec.zeta * (stiffness * inertia).sqrt(),
+                growth_start: f64::NEG_INFINITY,
+                growth_tau: 1.0,
+                thickness: [spec.thickness, spec.thickness],
+                u: [i as f32 / count as f32, (i + 1) as f32 / count as f32],
+            });
+        }
+        let branches = vec![BranchModel {
+            name: name.to_string(),
+            first_segment: 0,
+            segment_count: count as u32,
+            v: [0.0, 1.0],
+            part: 0,
+        }];
+        Self { name: name.to_string(), root, segments, branches }
+    }
+
+    /// Largest sqrt(k / I) h over the segments at full length: an explicit or symplectic step
+    /// diverges once it reaches 2.
+    pub fn max_explicit_stability(&self, h: f32) -> f32 {
+        let lengths: Vec<f64> = self.segments.iter().map(|s| f64::from(s.length)).collect();
+        let inertia = rest_inertia(self, &self.rest_directions(), &lengths);
+        self.segments
+            .iter()
+            .zip(&inertia)
+            .filter(|(s, _)| s.length > 0.0)
+            .map(|(s, &i)| (s.stiffness / i).sqrt() * h)
+            .fold(0.0, f32::max)
+    }
+
+    /// Direction of every segment in the rest pose.
+    pub fn rest_directions(&self) -> Vec<Vec2> {
+        let mut absolute = vec![0.0f32; self.segments.len()];
+        for (i, segment) in self.segments.iter().enumerate() {
+            let parent = if segment.parent == NO_PARENT { 0.0 } else { absolute[segment.parent as usize] };
+            absolute[i] = parent + segment.rest_angle;
+        }
+        absolute.into_iter().map(Vec2::from_angle).collect()
+    }
+
+    /// Number of segments from the root to each segment (1 for a root segment).
+    pub fn depths(&self) -> Vec<u32> {
+        let mut depths = vec![0u32; self.segments.len()];
+        for (i, segment) in self.segments.iter().enumerate() {
+            depths[i] = if segment.parent == NO_PARENT { 1 } else { depths[segment.parent as usize] + 1 };
+        }
+        depths
+    }
+
+    /// The time by which every segment is fully grown.
+    pub fn growth_complete_at(&self) -> f64 {
+        self.segments
+            .iter()
+            .map(|s| growth::completion_time(s.growth_start, s.growth_tau))
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+}
+
+/// Parameters of [`PlantModel::chain`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChainSpec {
+    pub count: usize,
+    /// Total length and total mass.
+    pub length: f32,
+    pub mass: f32,
+    pub root_stiffness: f32,
+    pub tip_stiffness: f32,
+    /// Damping ratio of each joint.
+    pub zeta: f32,
+    /// Rest angle of every joint after the first, radians (0 = straight).
+    pub curl: f32,
+    pub thickness: f32,
+}
+
+impl Default for ChainSpec {
+    fn default() -> Self {
+        Self {
+            count: 10,
+            length: 1.0,
+            mass: 0.1,
+            root_stiffness: 10.0,
+            tip_stiffness: 0.01,
+            zeta: 0.1,
+            curl: 0.0,
+            thickness: 0.02,
+        }
+    }
+}
+
+/// The moving state of a plant, one entry per segment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantState {
+    /// Relative angle theta, unwrapped (never reduced modulo 2 pi, so the spring never sees a jump).
+    pub angle: Vec<f32>,
+    /// theta', rad/s.
+    pub omega: Vec<f32>,
+    /// Current length (f64 so that growth is exact to far below f32 resolution).
+    pub length: Vec<f64>,
+    /// Base of each segment relative to the root, and its direction.
+    pub base: Vec<Vec2>,
+    pub direction: Vec<Vec2>,
+    /// Absolute angle and absolute angular velocity.
+    pub absolute: Vec<f32>,
+    pub spin: Vec<f32>,
+    /// Velocity of each base.
+    pub base_velocity: Vec<Vec2>,
+}
+
+/// Inertia about each joint of the segment and everything beyond it, in the rest pose with the
+/// given lengths: the same tip-to-root shift of moments as the loads, with each rod's own
+/// m l^2 / 3.
+pub fn rest_inertia(model: &PlantModel, rest_directions: &[Vec2], lengths: &[f64]) -> Vec<f32> {
+    let n = model.segments.len();
+    let mut base = vec![Vec2::ZERO; n];
+    for (i, segment) in model.segments.iter().enumerate() {
+        base[i] = if segment.parent == NO_PARENT {
+            segment.anchor
+        } else {
+            let p = segment.parent as usize;
+            base[p] + rest_directions[p] * (segment.attach * lengths[p] as f32)
+        };
+    }
+    let mut mass: Vec<f32> = model.segments.iter().map(|s| s.mass).collect();
+    let mut first: Vec<Vec2> = model
+        .segments
+        .iter()
+        .enumerate()
+        .map(|(i, s)| rest_directions[i] * (0.5 * s.mass * lengths[i] as f32))
+        .collect();
+    let mut second: Vec<f32> =
+        model.segments.iter().enumerate().map(|(i, s)| s.rod_inertia(lengths[i] as f32)).collect();
+    for i in (0..n).rev() {
+        let parent = model.segments[i].parent;
+        if parent == NO_PARENT {
+            continue;
+        }
+        let p = parent as usize;
+        let offset = base[i] - base[p];
+        second[p] += second[i] + 2.0 * offset.dot(first[i]) + offset.length_squared() * mass[i];
+        let moved = first[i] + offset * mass[i];
+        first[p] += moved;
+        mass[p] += mass[i];
+    }
+    second
+}
+
+/// Per-segment sums of the load on the segment and everything beyond it, about its base.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct Loads {
+    force: Vec<Vec2>,
+    /// Torque of the load, sum r x F.
+    torque: Vec<f32>,
+    /// sum r . F: how fast the load torque changes as the subtree turns (positive pulls back).
+    along: Vec<f32>,
+    mass: Vec<f32>,
+    /// sum m r and sum m |r|^2, for the drag's rotational damping.
+    first_moment: Vec<Vec2>,
+    second_moment: Vec<f32>,
+}
+
+impl Loads {
+    fn resize(&mut self, n: usize) {
+        self.force.resize(n, Vec2::ZERO);
+        self.torque.resize(n, 0.0);
+        self.along.resize(n, 0.0);
+        self.mass.resize(n, 0.0);
+        self.first_moment.resize(n, Vec2::ZERO);
+        self.second_moment.resize(n, 0.0);
+    }
+}
+
+/// How the spring-damper part is integrated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Integrator {
+    BackwardEuler,
+    /// Symplectic Euler, only reachable through [`SymplecticStepper`], which checks its limit.
+    Symplectic,
+}
+
+/// A plant: its model and its state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plant {
+    pub model: Arc<PlantModel>,
+    pub state: PlantState,
+    /// Rest-pose inertia of each joint at the current lengths; recomputed only while growing.
+    inertia: Vec<f32>,
+    rest_directions: Vec<Vec2>,
+    loads: Loads,
+}
+
+impl Plant {
+    /// A plant at rest in its rest pose at time `time`: segments already past their growth start
+    /// have the length the growth curve gives them then.
+    pub fn new(model: Arc<PlantModel>, time: f64) -> Self {
+        let n = model.segments.len();
+        let length = model
+            .segments
+            .iter()
+            .map(|s| {
+                if s.growth_start == f64::NEG_INFINITY {
+                    f64::from(s.length)
+                } else {
+                    growth::length_at(f64::from(s.length), s.growth_start, s.growth_tau, time)
+                }
+            })
+            .collect();
+        let state = PlantState {
+            angle: model.segments.iter().map(|s| s.rest_angle).collect(),
+            omega: vec![0.0; n],
+            length,
+            base: vec![Vec2::ZERO; n],
+            direction: vec![Vec2::X; n],
+            absolute: vec![0.0; n],
+            spin: vec![0.0; n],
+            base_velocity: vec![Vec2::ZERO; n],
+        };
+        let rest_directions = model.rest_directions();
+        let inertia = rest_inertia(&model, &rest_directions, &state.length);
+        let mut plant = Self { model, state, inertia, rest_directions, loads: Loads::default() };
+        plant.loads.resize(n);
+        plant.update_pose();
+        plant
+    }
+
+    /// Recomputes absolute angles, directions and bases from the relative angles and lengths.
+    pub fn update_pose(&mut self) {
+        let state = &mut self.state;
+        for (i, segment) in self.model.segments.iter().enumerate() {
+            let (parent_absolute, base) = if segment.parent == NO_PARENT {
+                (0.0, segment.anchor)
+            } else {
+                let p = segment.parent as usize;
+                (state.absolute[p], state.base[p] + state.direction[p] * (segment.attach * state.length[p] as f32))
+            };
+            state.absolute[i] = parent_absolute + state.angle[i];
+            state.direction[i] = Vec2::from_angle(state.absolute[i]);
+            state.base[i] = base;
+        }
+    }
+
+    /// End of segment `i`, relative to the root.
+    pub fn end(&self, i: usize) -> Vec2 {
+        self.state.base[i] + self.state.direction[i] * self.state.length[i] as f32
+    }
+
+    /// World position of the base of segment `i`.
+    pub fn world_base(&self, i: usize) -> Vec2 {
+        self.model.root + self.state.base[i]
+    }
+
+    /// World position of the end of segment `i`.
+    pub fn world_end(&self, i: usize) -> Vec2 {
+        self.model.root + self.end(i)
+    }
+
+    /// One step of `h` seconds starting at scene time `time` (backward Euler; cannot fail).
+    pub fn step(&mut self, h: f32, time: f64, environment: &Environment, terrain: Option<&Terrain>) {
+        self.step_with(Integrator::BackwardEuler, h, time, environment, terrain);
+    }
+
+    fn step_with(
+        &mut self,
+        integrator: Integrator,
+        h: f32,
+        time: f64,
+        environment: &Environment,
+        terrain: Option<&Terrain>,
+    ) {
+        self.grow(time, f64::from(h));
+        self.gather_loads(time, environment);
+        self.integrate(integrator, h, terrain);
+    }
+
+    fn grow(&mut self, time: f64, h: f64) {
+        let mut changed = false;
+        for (length, segment) in self.state.length.iter_mut().zip(&self.model.segments) {
+            let next =
+                growth::advance(*length, f64::from(segment.length), segment.growth_start, segment.growth_tau, time, h);
+            changed |= next != *length;
+            *length = next;
+        }
+        if changed {
+            self.inertia = rest_inertia(&self.model, &self.rest_directions, &self.state.length);
+        }
+    }
+
+    /// The inertia each joint currently moves (see the module documentation).
+    pub fn inertia(&self) -> &[f32] {
+        &self.inertia
+    }
+
+    /// Tip to root: the load on each segment and everything beyond it, about the segment's base.
+    /// Moments are shifted from child base to parent base, so that no large coordinate ever enters
+    /// a difference.
+    fn gather_loads(&mut self, time: f64, environment: &Environment) {
+        let model = &*self.model;
+        let state = &self.state;
+        let loads = &mut self.loads;
+        let (wind, drag) = match &environment.wind {
+            Some(wind) => (wind.velocity_at(time, model.root), wind.drag),
+            None => (Vec2::ZERO, 0.0),
+        };
+        for (i, segment) in model.segments.iter().enumerate() {
+            let half = state.direction[i] * (0.5 * state.length[i] as f32);
+            let centre_velocity = state.base_velocity[i] + half.perp() * state.spin[i];
+            let force = segment.mass * (environment.gravity + drag * (wind - centre_velocity));
+            loads.force[i] = force;
+            loads.torque[i] = half.perp_dot(force);
+            loads.along[i] = half.dot(force);
+            loads.mass[i] = segment.mass;
+            loads.first_moment[i] = half * segment.mass;
+            loads.second_moment[i] = segment.mass * half.length_squared();
+        }
+        for i in (0..model.segments.len()).rev() {
+            let parent = model.segments[i].parent;
+            if parent == NO_PARENT {
+                continue;
+            }
+            let p = parent as usize;
+            let offset = state.base[i] - state.base[p];
+            let force = loads.force[i];
+            loads.force[p] += force;
+            loads.torque[p] += loads.torque[i] + offset.perp_dot(force);
+            loads.along[p] += loads.along[i] + offset.dot(force);
+            loads.second_moment[p] += loads.second_moment[i]
+                + 2.0 * offset.dot(loads.first_moment[i])
+                + offset.length_squared() * loads.mass[i];
+            let moved = loads.first_moment[i] + offset * loads.mass[i];
+            loads.first_moment[p] += moved;
+            loads.mass[p] += loads.mass[i];
+        }
+        // Only now is `drag` needed per segment; keep it beside the loads.
+        for value in &mut loads.second_moment {
+            *value *= drag;
+        }
+    }
+
+    /// Root to tip: each segment's angle with its parent already moved, then its pose, then the
+    /// terrain push-out of its end.
+    fn integrate(&mut self, integrator: Integrator, h: f32, terrain: Option<&Terrain>) {
+        let model = &*self.model;
+        let state = &mut self.state;
+        let loads = &self.loads;
+        for (i, segment) in model.segments.iter().enumerate() {
+            let length = state.length[i] as f32;
+            let inertia = self.inertia[i];
+            let (parent_absolute, parent_spin, base, base_velocity) = if segment.parent == NO_PARENT {
+                (0.0, 0.0, segment.anchor, Vec2::ZERO)
+            } else {
+                let p = segment.parent as usize;
+                let along_parent = state.direction[p] * (segment.attach * state.length[p] as f32);
+                (
+                    state.absolute[p],
+                    state.spin[p],
+                    state.base[p] + along_parent,
+                    state.base_velocity[p] + along_parent.perp() * state.spin[p],
+                )
+            };
+            if length <= LOCK_FRACTION * segment.length || length == 0.0 {
+                state.angle[i] = segment.rest_angle;
+                state.omega[i] = 0.0;
+            } else {
+                let deflection = state.angle[i] - segment.rest_angle;
+                let omega = state.omega[i];
+                let next = match integrator {
+                    Integrator::BackwardEuler => {
+                        // omega+ = (I omega + h (tau + C omega - k (theta - theta0)))
+                        //        / (I + h (c + C) + h^2 (k + K)),
+                        // the issue's backward Euler with the restoring load K and the drag C folded in.
+                        let restoring = loads.along[i].max(0.0);
+                        let drag = loads.second_moment[i];
+                        (inertia * omega + h * (loads.torque[i] + drag * omega - segment.stiffness * deflection))
+                            / (inertia + h * (segment.damping + drag) + h * h * (segment.stiffness + restoring))
+                    }
+                    Integrator::Symplectic => {
+                        omega
+                            + h * (loads.torque[i] - segment.stiffness * deflection - segment.damping * omega) / inertia
+                    }
+                };
+                state.omega[i] = next;
+                state.angle[i] += h * next;
+            }
+            state.absolute[i] = parent_absolute + state.angle[i];
+            state.direction[i] = Vec2::from_angle(state.absolute[i]);
+            state.base[i] = base;
+            state.base_velocity[i] = base_velocity;
+            if let Some(terrain) = terrain
+                && length > 0.0
+            {
+                push_out(model.root, i, length, state, terrain);
+            }
+            state.spin[i] = parent_spin + state.omega[i];
+        }
+    }
+
+    /// Model energy: sum of 1/2 I theta'^2 + 1/2 k (theta - theta_rest)^2 over the segments that
+    /// are free to move. With no load it is the Lyapunov function of the scheme: backward Euler
+    /// never lets it grow.
+    pub fn energy(&self) -> f64 {
+        let mut energy = 0.0;
+        for (i, segment) in self.model.segments.iter().enumerate() {
+            let length = self.state.length[i] as f32;
+            if length <= LOCK_FRACTION * segment.length || length == 0.0 {
+                continue;
+            }
+            let omega = f64::from(self.state.omega[i]);
+            let deflection = f64::from(self.state.angle[i] - segment.rest_angle);
+            energy += 0.5 * f64::from(self.inertia[i]) * omega * omega
+                + 0.5 * f64::from(segment.stiffness) * deflection * deflection;
+        }
+        energy
+    }
+
+    /// Folds the state into `hasher` (angles, rates and lengths determine everything else).
+    pub fn hash_state(&self, hasher: &mut StateHasher) {
+        hasher.write_f32s(&self.state.angle);
+        hasher.write_f32s(&self.state.omega);
+        hasher.write_f64s(&self.state.length);
+    }
+
+    /// True when every number of the state is finite.
+    pub fn is_finite(&self) -> bool {
+        let state = &self.state;
+        state.angle.iter().chain(&state.omega).chain(&state.absolute).chain(&state.spin).all(|v| v.is_finite())
+            && state.length.iter().all(|v| v.is_finite())
+            && state.base.iter().chain(&state.direction).chain(&state.base_velocity).all(|v| v.is_finite())
+    }
+}
+
+/// Turns segment `i` about its base until its end is out of the terrain (or the iterations run
+/// out). Turning rather than moving the joint keeps every length exact. An angular velocity that
+/// drives the end further in is cancelled.
+fn push_out(root: Vec2, i: usize, length: f32, state: &mut PlantState, terrain: &Terrain) {
+    let base = state.base[i];
+    for _ in 0..PUSH_OUT_ITERATIONS {
+        let end = base + state.direction[i] * length;
+        let world = root + end;
+        let depth = terrain.depth(world);
+        if depth <= 0.0 {
+            break;
+        }
+        let target = end + terrain.outward_normal(world) * depth;
+        let Some(direction) = (target - base).try_normalize() else { break };
+        let turn = state.direction[i].perp_dot(direction).atan2(state.direction[i].dot(direction));
+        state.angle[i] += turn;
+        state.absolute[i] += turn;
+        state.direction[i] = direction;
+        if state.omega[i] * turn < 0.0 {
+            state.omega[i] = 0.0;
+        }
+    }
+}
+
+/// Symplectic Euler on the same model, kept to measure what the implicit step buys. It refuses a
+/// plant whose stiffest segment has sqrt(k / I) h >= 2 (where it diverges), and a plant still
+/// growing (I -> 0 makes that limit unbounded).
+#[derive(Debug)]
+pub struct SymplecticStepper {
+    h: f32,
+}
+
+/// Why [`SymplecticStepper::new`] refused.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ExplicitRefusal {
+    /// sqrt(k / I) h of the worst segment, and its index.
+    BeyondStabilityLimit {
+        omega_h: f32,
+        segment: usize,
+    },
+    StillGrowing {
+        segment: usize,
+    },
+}
+
+impl std::fmt::Display for ExplicitRefusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::BeyondStabilityLimit { omega_h, segment } => write!(
+                f,
+                "segment {segment} has sqrt(k/I) h = {omega_h:.3}; an explicit step diverges from 2, use the implicit one"
+            ),
+            Self::StillGrowing { segment } => {
+                write!(f, "segment {segment} is still growing; its inertia has no lower bound")
+            }
+        }
+    }
+}
+
+impl std::error::Error for ExplicitRefusal {}
+
+impl SymplecticStepper {
+    pub const LIMIT: f32 = 2.0;
+
+    pub fn new(plant: &Plant, h: f32) -> Result<Self, ExplicitRefusal> {
+        for (i, segment) in plant.model.segments.iter().enumerate() {
+            if plant.state.length[i] != f64::from(segment.length) {
+                return Err(ExplicitRefusal::StillGrowing { segment: i });
+            }
+            if segment.length == 0.0 {
+                continue;
+            }
+            let omega_h = (segment.stiffness / plant.inertia[i]).sqrt() * h;
+            if omega_h.is_nan() || omega_h >= Self::LIMIT {
+                return Err(ExplicitRefusal::BeyondStabilityLimit { omega_h, segment: i });
+            }
+        }
+        Ok(Self { h })
+    }
+
+    pub fn step(&self, plant: &mut Plant, time: f64, environment: &Environment, terrain: Option<&Terrain>) {
+        plant.step_with(Integrator::Symplectic, self.h, time, environment, terrain);
+    }
+
+    /// The same step without the check, to show what the check prevents.
+    #[cfg(test)]
+    pub(crate) fn step_unchecked(plant: &mut Plant, h: f32, time: f64, environment: &Environment) {
+        plant.step_with(Integrator::Symplectic, h, time, environment, None);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::WindField;
+    use crate::sim::terrain::DistanceField;
+
+    fn run(plant: &mut Plant, environment: &Environment, h: f32, seconds: f32, mut each: impl FnMut(&Plant)) {
+        let steps = (seconds / h).round() as usize;
+        for n in 0..steps {
+            plant.step(h, n as f64 * f64::from(h), environment, None);
+            each(plant);
+        }
+    }
+
+    #[test]
+    fn joint_distances_equal_segment_lengths() {
+        let model =
+            Arc::new(PlantModel::chain("c", Vec2::ZERO, -1.2, &ChainSpec { curl: 0.2, ..ChainSpec::default() }));
+        let mut plant = Plant::new(model, 0.0);
+        let environment = Environment::still(Vec2::new(0.0, 9.81));
+        run(&mut plant, &environment, 1.0 / 60.0, 2.0, |plant| {
+            for i in 1..plant.model.segments.len() {
+                let joint = (plant.state.base[i] - plant.state.base[i - 1]).length();
+                assert!((joint - plant.state.length[i - 1] as f32).abs() < 1e-5);
+            }
+        });
+    }
+
+    #[test]
+    fn unforced_damped_energy_never_grows() {
+        let spec = ChainSpec { count: 12, root_stiffness: 1e3, tip_stiffness: 1.0, ..ChainSpec::default() };
+        let model = Arc::new(PlantModel::chain("c", Vec2::ZERO, 0.0, &spec));
+        let mut plant = Plant::new(model, 0.0);
+        for (i, omega) in plant.state.omega.iter_mut().enumerate() {
+            *omega = if i % 2 == 0 { 3.0 } else { -2.0 };
+        }
+        let environment = Environment::still(Vec2::ZERO);
+        let mut previous = plant.energy();
+        assert!(previous > 0.0);
+        run(&mut plant, &environment, 1.0 / 60.0, 10.0, |plant| {
+            let energy = plant.energy();
+            assert!(energy <= previous * (1.0 + 1e-6), "{previous} -> {energy}");
+            previous = energy;
+        });
+        assert!(previous < 1e-3 * 3.0);
+    }
+
+    #[test]
+    fn one_segment_settles_where_the_spring_balances_gravity() {
+        // k (theta* - theta0) = (l/2) u(theta*) x m g, solved by Newton for the reference.
+        let (k, m, l, g, rest) = (2.0f64, 0.5f64, 1.2f64, 9.81f64, -0.3f64);
+        let mut expected = rest;
+        for _ in 0..50 {
+            let residual = k * (expected - rest) - 0.5 * l * m * g * expected.cos();
+            let slope = k + 0.5 * l * m * g * expected.sin();
+            expected -= residual / slope;
+        }
+        let spec = ChainSpec {
+            count: 1,
+            length: l as f32,
+            mass: m as f32,
+            root_stiffness: k as f32,
+            tip_stiffness: k as f32,
+            zeta: 0.7,
+            ..ChainSpec::default()
+        };
+        let model = Arc::new(PlantModel::chain("one", Vec2::ZERO, rest as f32, &spec));
+        let mut plant = Plant::new(model, 0.0);
+        run(&mut plant, &Environment::still(Vec2::new(0.0, g as f32)), 1.0 / 60.0, 20.0, |_| {});
+        let settled = f64::from(plant.state.angle[0]);
+        assert!((settled - expected).abs() <= 1e-4, "settled {settled}, expected {expected}");
+    }
+
+    #[test]
+    fn implicit_step_stays_bounded_where_symplectic_diverges() {
+        // 10 segments, root:tip stiffness 1000:1, 60 Hz, picked so the stiffest has omega h near 2.
+        let h = 1.0 / 60.0;
+        let base = ChainSpec { count: 10, length: 1.0, mass: 0.1, zeta: 0.1, ..ChainSpec::default() };
+        let unit = PlantModel::chain(
+            "c",
+            Vec2::ZERO,
+            -1.5,
+            &ChainSpec { root_stiffness: 1.0, tip_stiffness: 1e-3, ..base.clone() },
+        );
+        let root_stiffness = (2.04 / unit.max_explicit_stability(h)).powi(2);
+        let spec = ChainSpec { root_stiffness, tip_stiffness: root_stiffness * 1e-3, ..base };
+        let model = Arc::new(PlantModel::chain("c", Vec2::ZERO, -1.5, &spec));
+        assert!((model.max_explicit_stability(h) - 2.04).abs() < 1e-3);
+        let environment = Environment {
+            gravity: Vec2::new(0.0, 9.81),
+            wind: Some(WindField { velocity: Vec2::new(2.0, 0.0), gust: 0.8, gust_period: 1.7, drag: 0.5 }),
+        };
+        let mut symplectic = Plant::new(model.clone(), 0.0);
+        assert!(matches!(SymplecticStepper::new(&symplectic, h), Err(ExplicitRefusal::BeyondStabilityLimit { .. })));
+        let mut blew_up = false;
+        for n in 0..600 {
+            SymplecticStepper::step_unchecked(&mut symplectic, h, f64::from(n) * f64::from(h), &environment);
+            if !symplectic.is_finite() || symplectic.state.omega.iter().any(|w| w.abs() > 1e6) {
+                blew_up = true;
+                break;
+            }
+        }
+        assert!(blew_up, "symplectic Euler should diverge at omega h = 2.04");
+        let mut implicit = Plant::new(model, 0.0);
+        run(&mut implicit, &environment, h, 10.0, |plant| {
+            assert!(plant.is_finite());
+            assert!(plant.state.omega.iter().all(|w| w.abs() * h < std::f32::consts::PI));
+        });
+    }
+
+    #[test]
+    fn symplectic_stepper_accepts_a_plant_within_its_limit() {
+        let spec = ChainSpec { root_stiffness: 0.05, tip_stiffness: 5e-5, ..ChainSpec::default() };
+        let model = Arc::new(PlantModel::chain("c", Vec2::ZERO, -1.5, &spec));
+        let plant = Plant::new(model.clone(), 0.0);
+        assert!(model.max_explicit_stability(1.0 / 60.0) < 2.0);
+        assert!(SymplecticStepper::new(&plant, 1.0 / 60.0).is_ok());
+    }
+
+    #[test]
+    fn zero_length_segments_are_locked_not_divided_by() {
+        let mut model = PlantModel::chain("c", Vec2::ZERO, -1.5, &ChainSpec::default());
+        model.segments[3].length = 0.0;
+        for segment in &mut model.segments {
+            segment.growth_start = 0.5;
+        }
+        let mut plant = Plant::new(Arc::new(model), 0.0);
+        assert!(plant.state.length.iter().all(|&l| l == 0.0));
+        run(&mut plant, &Environment::still(Vec2::new(0.0, 9.81)), 1.0 / 60.0, 3.0, |plant| {
+            assert!(plant.is_finite());
+            assert_eq!(plant.state.angle[3], plant.model.segments[3].rest_angle);
+        });
+    }
+
+    #[test]
+    fn a_joint_that_meets_the_terrain_is_pushed_out() {
+        // Flat ground: inside (positive) below y = 20 texels; a soft branch sags into it.
+        let size = 64u32;
+        let distances = (0..size * size).map(|k| (k / size) as f32 + 0.5 - 20.0).collect();
+        let field = DistanceField::from_distances(size, size, distances).expect("field");
+        let terrain = Terrain::new(field, 1.0, Vec2::ZERO);
+        let spec = ChainSpec {
+            count: 8,
+            length: 16.0,
+            mass: 1.0,
+            root_stiffness: 50.0,
+            tip_stiffness: 0.5,
+            zeta: 0.5,
+            ..ChainSpec::default()
+        };
+        let model = Arc::new(PlantModel::chain("c", Vec2::new(10.0, 18.0), 0.0, &spec));
+        let mut plant = Plant::new(model, 0.0);
+        let environment = Environment::still(Vec2::new(0.0, 100.0));
+        let mut touched = false;
+        for n in 0..600 {
+            plant.step(1.0 / 60.0, f64::from(n) / 60.0, &environment, Some(&terrain));
+            for i in 0..plant.model.segments.len() {
+                let depth = terrain.depth(plant.world_end(i));
+                assert!(depth <= 1.0, "joint {i} is {depth} texels deep at step {n}");
+                touched |= depth > -0.05;
+            }
+        }
+        assert!(touched, "the branch should rest on the ground");
+    }
+}
