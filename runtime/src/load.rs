@@ -321,15 +321,6 @@ pub fn load_field(sidecar_path: &Path) -> Result<LoadedField, LoadError> {
 pub fn load_field_in(resolver: &Resolver, sidecar_path: &Path) -> Result<LoadedField, LoadError> {
     let sidecar: SdfSidecar = read_json(sidecar_path, sdf_format::SDF_SIDECAR_FORMAT, sdf_format::SDF_SIDECAR_VERSION)?;
     validate_sidecar(sidecar_path, &sidecar)?;
-    let payload_path = resolver.resolve(sidecar_path, &sidecar.file)?;
-    let texture = read_dds(&payload_path)?;
-    let mismatch = |what: &'static str, sidecar_value: String, found: String| LoadError::Mismatch {
-        path: sidecar_path.to_path_buf(),
-        what,
-        sidecar: sidecar_value,
-        file: payload_path.display().to_string(),
-        found,
-    };
     let expected_layout = match sidecar.payload {
         SdfPayload::DdsA8 => DdsLayout::A8Legacy,
         SdfPayload::DdsA8Dx10 => DdsLayout::A8Dx10,
@@ -342,6 +333,15 @@ pub fn load_field_in(resolver: &Resolver, sidecar_path: &Path) -> Result<LoadedF
                 ),
             ));
         }
+    };
+    let payload_path = resolver.resolve(sidecar_path, &sidecar.file)?;
+    let texture = read_dds(&payload_path)?;
+    let mismatch = |what: &'static str, sidecar_value: String, found: String| LoadError::Mismatch {
+        path: sidecar_path.to_path_buf(),
+        what,
+        sidecar: sidecar_value,
+        file: payload_path.display().to_string(),
+        found,
     };
     if texture.layout != expected_layout {
         return Err(mismatch("the texel layout", expected_layout.describe().into(), texture.layout.describe().into()));

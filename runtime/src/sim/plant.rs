@@ -623,23 +623,32 @@ impl Plant {
 }
 
 /// Turns segment `i` about its base until its end is out of the terrain (or the iterations run
-/// out). Turning rather than moving the joint keeps every length exact. An angular velocity that
+/// out). Turning rather than moving the joint keeps every length exact. Newton's method on the
+/// turn angle: f(phi) = depth of the end, f'(phi) = -n . (l perp(u)) with n the outward normal
+/// (the field's gradient has unit length), so each step lands the end on the surface to first
+/// order and smooth terrain converges quadratically. Steps are capped at half a radian, so a
+/// segment pointing straight into the ground still turns out of it. An angular velocity that
 /// drives the end further in is cancelled.
 fn push_out(root: Vec2, i: usize, length: f32, state: &mut PlantState, terrain: &Terrain) {
+    const MAX_TURN: f32 = 0.5;
     let base = state.base[i];
     for _ in 0..PUSH_OUT_ITERATIONS {
-        let end = base + state.direction[i] * length;
-        let world = root + end;
+        let world = root + base + state.direction[i] * length;
         let depth = terrain.depth(world);
         if depth <= 0.0 {
             break;
         }
-        let target = end + terrain.outward_normal(world) * depth;
-        let Some(direction) = (target - base).try_normalize() else { break };
-        let turn = state.direction[i].perp_dot(direction).atan2(state.direction[i].dot(direction));
+        let normal = terrain.outward_normal(world);
+        let slope = normal.dot(state.direction[i].perp() * length);
+        // Turning towards +angle moves the end along perp(u): out of the terrain when slope > 0.
+        let turn = if slope.abs() > depth / MAX_TURN {
+            depth / slope
+        } else {
+            MAX_TURN * if slope < 0.0 { -1.0 } else { 1.0 }
+        };
         state.angle[i] += turn;
         state.absolute[i] += turn;
-        state.direction[i] = direction;
+        state.direction[i] = Vec2::from_angle(state.absolute[i]);
         if state.omega[i] * turn < 0.0 {
             state.omega[i] = 0.0;
         }
