@@ -408,6 +408,9 @@ fn validate_sidecar(path: &Path, sidecar: &SdfSidecar) -> Result<(), LoadError> 
     if !sidecar.scale.iter().all(|s| *s > 0.0 && s.is_finite()) {
         return Err(out_of_range("scale", format!("{:?}", sidecar.scale), "positive factors"));
     }
+    if !(0.0..=1.0).contains(&sidecar.threshold) {
+        return Err(out_of_range("threshold", sidecar.threshold.to_string(), "a coverage from 0 to 1"));
+    }
     if !sidecar.empty_mask_value.is_finite() {
         return Err(out_of_range("empty_mask_value", sidecar.empty_mask_value.to_string(), "a finite distance"));
     }

@@ -126,6 +126,8 @@ pub fn sidecar(file: &str, payload: SdfPayload, width: u32, height: u32, spread:
         sign_convention: sdf::SIGN_CONVENTION.into(),
         method: SdfMethod::Exact,
         subpixel: false,
+        channel: sdf::SdfChannel::Alpha,
+        threshold: 0.5,
         empty_mask_value: -((width + height) as f32),
         source_hash: ContentHash::from_bytes(&[7; 32]),
         mip_count: mips,
