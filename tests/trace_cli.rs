@@ -33,7 +33,7 @@ fn trace_writes_every_output_and_exits_zero() {
     let out = folder.path().join("out");
     let status = sprig().arg("trace").arg(&part).arg("--trace").arg(&trace).arg("-o").arg(&out).status().expect("run");
     assert!(status.success());
-    for name in ["twig.segments.json", "twig.strip.tga", "twig.trace.json", "twig.report.json"] {
+    for name in ["twig.segments.json", "twig.strip.tga", "twig.strip.dds", "twig.trace.json", "twig.report.json"] {
         assert!(out.join(name).is_file(), "{name} missing");
     }
     // The runtime's loader accepts the segment list.
@@ -44,6 +44,13 @@ fn trace_writes_every_output_and_exits_zero() {
     )
     .expect("loads");
     assert_eq!(list.branches.len(), 1);
+    sprig_runtime::load::validate_segment_list(&out.join("twig.segments.json"), &list).expect("valid");
+    // The strip DDS is what the segment list names, and the runtime reads it at that size.
+    let strip = sprig_runtime::load::read_dds(&out.join(&list.strip.file)).expect("strip dds");
+    assert_eq!((strip.width, strip.height), (list.strip.width, list.strip.height));
+    // The TGA beside it holds the same texels.
+    let tga = image::open(out.join("twig.strip.tga")).expect("tga").to_rgba8();
+    assert_eq!((tga.width(), tga.height()), (list.strip.width, list.strip.height));
 }
 
 #[test]

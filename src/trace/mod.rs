@@ -191,7 +191,8 @@ pub struct OutputFile {
 pub struct TracedPart {
     pub segments: SegmentList,
     pub report: TraceReport,
-    /// The files to write, in a fixed order: segment list, strip TGA, trace, report (, preview).
+    /// The files to write, in a fixed order: segment list, strip TGA, strip DDS, trace, report
+    /// (, preview).
     pub files: Vec<OutputFile>,
 }
 
@@ -395,7 +396,8 @@ pub fn trace_part(input: &PartInput, settings: &TraceSettings) -> Result<TracedP
         None => None,
     };
 
-    let strip_file = format!("{}.strip.tga", input.name);
+    let strip_file = format!("{}.strip.dds", input.name);
+    let strip_tga_file = format!("{}.strip.tga", input.name);
     let mut branches_out: Vec<Branch> = Vec::with_capacity(built.len());
     for (index, (branch, built_branch)) in trace.branches.iter().zip(&built).enumerate() {
         let parent_angle = branch.parent.and_then(|parent| {
@@ -517,7 +519,11 @@ pub fn trace_part(input: &PartInput, settings: &TraceSettings) -> Result<TracedP
     let trace_document: TraceDocument = trace.to_document(Some(painting_name), size);
     let files = vec![
         OutputFile { name: format!("{}.segments.json", input.name), bytes: json_bytes(&segment_list)? },
-        OutputFile { name: strip_file, bytes: encode_tga_rgba(strip_width, strip_height, &strip_rgba)? },
+        OutputFile { name: strip_tga_file, bytes: encode_tga_rgba(strip_width, strip_height, &strip_rgba)? },
+        OutputFile {
+            name: strip_file,
+            bytes: crate::dds::encode_rgba8(strip_width as u32, strip_height as u32, &[&strip_rgba])?,
+        },
         OutputFile { name: format!("{}.trace.json", input.name), bytes: json_bytes(&trace_document)? },
         OutputFile { name: format!("{}.report.json", input.name), bytes: json_bytes(&report)? },
     ];

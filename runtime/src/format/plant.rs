@@ -66,6 +66,14 @@ pub struct Branch {
     pub clipped_tip: bool,
     /// The branch's rectangle in the strip, in texels: [x, y, width, height]; u runs along the
     /// branch (base to tip) and v across it, v = 0 on the branch's left when looking base to tip.
+    ///
+    /// Texel column i of the rectangle holds arc length s = i + 0.5 (so u = x + s in texels, as in
+    /// `Segment::u_range`); texel row k holds the normal offset n = k + 0.5 - height / 2 pixels,
+    /// where the normal is the tangent turned by +90 degrees (the branch's right on screen). The
+    /// visible branch, `thickness` wide, sits in the middle; the rest of the height is a
+    /// transparent margin for the antialiased edge. A skin drawn `w` pixels wide around the
+    /// spine therefore maps across it v = y + height / 2 -+ w / 2 (texels), not the whole
+    /// rectangle; drawn at the full `height` it maps the whole rectangle.
     pub strip_rect: [u32; 4],
     pub segments: Vec<Segment>,
 }
@@ -90,7 +98,11 @@ pub struct Segment {
     pub s_range: [f32; 2],
     /// Range of u in the strip (texels from the strip's left edge), matching `s_range`.
     pub u_range: [f32; 2],
-    /// Signed rest curvature (1/px), positive when the branch turns towards +angle.
+    /// Signed rest curvature (1/px), positive when the branch turns towards +angle: the mean
+    /// over `s_range`, so the segment's rest shape is the circular arc through its two joints
+    /// that turns by `rest_curvature * (s_range[1] - s_range[0])` (its chord is `length` at
+    /// `angle`). Skinning along that arc instead of the chord reproduces the painting (the trace
+    /// stage's rest-pose check does so).
     pub rest_curvature: f32,
     pub mass: f32,
     pub stiffness: f32,
