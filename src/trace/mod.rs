@@ -11,6 +11,7 @@
 // Numeric kernels loop over colour channels and axes by index: clearer than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
+pub mod auto;
 pub mod document;
 pub mod raster;
 pub mod reskin;
@@ -67,6 +68,8 @@ pub struct TraceSettings {
     pub physics: PhysicsSettings,
     pub growth: GrowthSettings,
     pub gates: QualityGates,
+    /// The automatic trace, used when no hand trace is given.
+    pub auto: auto::AutoTraceSettings,
 }
 
 impl Default for TraceSettings {
@@ -85,6 +88,7 @@ impl Default for TraceSettings {
             physics: PhysicsSettings::default(),
             growth: GrowthSettings::default(),
             gates: QualityGates::default(),
+            auto: auto::AutoTraceSettings::default(),
         }
     }
 }
@@ -153,6 +157,9 @@ impl TraceSettings {
         if let Err(problem) = self.physics.validate() {
             problems.push(problem);
         }
+        if let Err(problem) = self.auto.validate() {
+            problems.push(problem);
+        }
         if problems.is_empty() { Ok(()) } else { Err(problems.join("; ")) }
     }
 }
@@ -191,6 +198,8 @@ pub struct OutputFile {
 pub struct TracedPart {
     pub segments: SegmentList,
     pub report: TraceReport,
+    /// What the automatic trace found, when it ran.
+    pub auto: Option<auto::AutoTraceInfo>,
     /// The files to write, in a fixed order: segment list, strip TGA, strip DDS, trace, report
     /// (, preview).
     pub files: Vec<OutputFile>,
@@ -273,12 +282,25 @@ pub fn trace_part(input: &PartInput, settings: &TraceSettings) -> Result<TracedP
     let size = [painting.width as u32, painting.height as u32];
     let mut warnings = Vec::new();
 
+    let mut auto_info: Option<auto::AutoTraceInfo> = None;
     let trace = match input.trace {
         Some(source) => read_trace(source, size)?,
         None => {
-            return Err(input_error(format!(
-                "{painting_name}: no trace given; the automatic trace is not available in this build yet, give --trace FILE.json"
-            )));
+            let (trace, info) = auto::auto_trace(&painting, &settings.auto).map_err(|error| match error {
+                auto::AutoTraceError::Empty => input_error(format!(
+                    "{painting_name}: no pixel has alpha >= {}; there is no branch to trace",
+                    settings.auto.threshold
+                )),
+                auto::AutoTraceError::Cycle { at } => input_error(format!(
+                    "{painting_name}: cannot trace automatically: the branch touches itself near ({:.0}, {:.0}) (a \
+                     self-touching curl or a closed loop), which alpha alone cannot disambiguate; give a hand trace \
+                     with --trace FILE.svg or FILE.json",
+                    at[0], at[1]
+                )),
+            })?;
+            warnings.extend(auto_warnings(input.name, &trace, &info));
+            auto_info = Some(info);
+            trace
         }
     };
     let trace_file = input.trace.map_or(painting_name, |source| source.name);
@@ -527,7 +549,49 @@ pub fn trace_part(input: &PartInput, settings: &TraceSettings) -> Result<TracedP
         OutputFile { name: format!("{}.trace.json", input.name), bytes: json_bytes(&trace_document)? },
         OutputFile { name: format!("{}.report.json", input.name), bytes: json_bytes(&report)? },
     ];
-    Ok(TracedPart { segments: segment_list, report, files })
+    Ok(TracedPart { segments: segment_list, report, auto: auto_info, files })
+}
+
+fn auto_warnings(part: &str, trace: &Trace, info: &auto::AutoTraceInfo) -> Vec<Warning> {
+    let mut warnings = vec![Warning {
+        code: "auto-trace".into(),
+        branch: None,
+        at: None,
+        message: format!(
+            "no hand trace: traced automatically from alpha ({} branches, {} junctions); check the preview and \
+             correct {part}.trace.json, then pass it back with --trace",
+            trace.branches.len(),
+            info.junctions.len()
+        ),
+    }];
+    if !info.pruned_spurs.is_empty() {
+        warnings.push(Warning {
+            code: "pruned-spurs".into(),
+            branch: None,
+            at: info.pruned_spurs[0].last().map(|p| [p[0] as f32, p[1] as f32]),
+            message: format!(
+                "{} short skeleton spurs were pruned as corner or edge noise; a real branch that short is lost",
+                info.pruned_spurs.len()
+            ),
+        });
+    }
+    if info.specks > 0 {
+        warnings.push(Warning {
+            code: "specks".into(),
+            branch: None,
+            at: None,
+            message: format!("{} tiny separate pieces of the painting were ignored", info.specks),
+        });
+    }
+    if info.components > 1 {
+        warnings.push(Warning {
+            code: "several-pieces".into(),
+            branch: None,
+            at: None,
+            message: format!("the painting has {} separate pieces; each became a root branch", info.components),
+        });
+    }
+    warnings
 }
 
 fn json_bytes<T: Serialize>(value: &T) -> Result<Vec<u8>> {

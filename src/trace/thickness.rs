@@ -45,7 +45,7 @@ pub struct ThicknessProfile {
 }
 
 /// How far inside the ends the thickness is measured, pixels.
-pub const END_INSET: f64 = 1.0;
+pub const END_INSET: f64 = 2.0;
 
 impl ThicknessProfile {
     pub fn measure(painting: &Raster, spine: &Spine, max_half_width: f64) -> Self {

@@ -1,0 +1,200 @@
+//! Quality gates of the automatic trace (issue 4) on synthetic parts with a known spine: interior
+//! centreline error, width error, end points, thin branches, forks, curls, clipped tips.
+
+mod support;
+
+use sprig::trace::spline::{Spine, SplineKind};
+use sprig::trace::synthetic::{KnownCurve, StripTexture};
+use sprig::trace::{PartInput, Source, TraceSettings, TracedPart, trace_part};
+use support::{Case, distance_to_curve, paint_case, tga_bytes};
+
+const WIDTH: f64 = 24.0;
+
+fn auto(case: &Case) -> anyhow::Result<TracedPart> {
+    let painting = tga_bytes(&case.painting);
+    let input = PartInput {
+        name: "auto",
+        painting: Source { name: "auto.tga", bytes: &painting },
+        trace: None,
+        depth: None,
+        preview: false,
+    };
+    trace_part(&input, &TraceSettings::default())
+}
+
+/// The traced spine of branch `index`, rebuilt from the trace the stage wrote.
+fn traced_spine(traced: &TracedPart, index: usize) -> Spine {
+    let file = traced.files.iter().find(|f| f.name.ends_with(".trace.json")).expect("trace file");
+    let document: serde_json::Value = serde_json::from_slice(&file.bytes).expect("json");
+    let points: Vec<[f64; 2]> = document["branches"][index]["points"]
+        .as_array()
+        .expect("points")
+        .iter()
+        .map(|p| [p[0].as_f64().expect("x"), p[1].as_f64().expect("y")])
+        .collect();
+    Spine::through(&points, SplineKind::Natural).expect("spine")
+}
+
+fn sine(amplitude: f64, wavelength: f64, length_x: f64) -> KnownCurve {
+    KnownCurve::parametric(|t| {
+        let x = t * length_x;
+        [x, amplitude * (std::f64::consts::TAU * x / wavelength).sin()]
+    })
+}
+
+struct Measured {
+    mean: f64,
+    max: f64,
+    width_error: f64,
+    end_error: f64,
+}
+
+fn measure(case: &Case, traced: &TracedPart) -> Measured {
+    let curve = &case.branches[0].curve;
+    assert_eq!(traced.segments.branches.len(), 1, "one branch expected, warnings {:?}", traced.report.warnings);
+    let spine = traced_spine(traced, 0);
+    let length = spine.length();
+    let (mean, max) = distance_to_curve(&spine, curve, WIDTH, length - WIDTH);
+    // Ends: the traced ends against the true ends, in either direction.
+    let (a, b) = (spine.at(0.0).position, spine.at(length).position);
+    let (p, q) = (curve.point(0.0), curve.point(curve.length()));
+    let d = |u: [f64; 2], v: [f64; 2]| (u[0] - v[0]).hypot(u[1] - v[1]);
+    let end_error = (d(a, p).max(d(b, q))).min(d(a, q).max(d(b, p)));
+    let branch = &traced.segments.branches[0];
+    let width_error = branch
+        .segments
+        .iter()
+        .filter(|s| s.s_range[0] > 4.0 && s.s_range[0] < branch.length - 4.0)
+        .map(|s| (f64::from(s.thickness_start) - WIDTH).abs())
+        .fold(0.0, f64::max);
+    Measured { mean, max, width_error, end_error }
+}
+
+#[test]
+fn the_automatic_trace_of_bent_strips_meets_the_centreline_width_and_end_gates() {
+    let cases = [
+        ("arc R=150", KnownCurve::arc([0.0, 0.0], 0.2, 150.0, 320.0, 1.0)),
+        ("arc R=60", KnownCurve::arc([0.0, 0.0], 0.2, 60.0, 1.5 * std::f64::consts::PI * 60.0, 1.0)),
+        ("sine A=30 L=160", sine(30.0, 160.0, 260.0)),
+    ];
+    let mut lines = Vec::new();
+    for (name, curve) in cases {
+        let case = paint_case(vec![(curve, WIDTH, WIDTH, StripTexture::soft(11))], 8.0);
+        let traced = auto(&case).expect("traces");
+        let m = measure(&case, &traced);
+        lines.push(format!(
+            "{name}: interior mean {:.3} px, max {:.3} px; width error {:.3} px; end error {:.3} px; re-skin {:.1} dB",
+            m.mean, m.max, m.width_error, m.end_error, traced.report.reskin_psnr_db
+        ));
+        assert!(m.mean <= 0.6 && m.max <= 2.0, "{}", lines.join("\n"));
+        assert!(m.width_error <= 0.25, "{}", lines.join("\n"));
+        assert!(m.end_error <= 1.5, "{}", lines.join("\n"));
+        assert!(traced.report.warnings.iter().any(|w| w.code == "auto-trace"));
+    }
+    eprintln!("{}", lines.join("\n"));
+}
+
+#[test]
+fn a_thin_antialiased_branch_gives_exactly_one_branch_with_its_smooth_length() {
+    let curve = sine(20.0, 140.0, 300.0);
+    let true_length = curve.length();
+    let case = paint_case(vec![(curve, 1.5, 1.5, StripTexture::soft(2))], 6.0);
+    let traced = auto(&case).expect("traces");
+    assert_eq!(traced.segments.branches.len(), 1, "{:?}", traced.report.warnings);
+    let length = f64::from(traced.segments.branches[0].length);
+    eprintln!("thin 1.5 px: length {length:.1} vs {true_length:.1} ({:+.2}%)", 100.0 * (length / true_length - 1.0));
+    // The pixel path would be 4-5% long; the smoothed spine must be within 1.5%.
+    assert!((length / true_length - 1.0).abs() < 0.015, "{length} vs {true_length}");
+}
+
+#[test]
+fn a_y_fork_gives_three_branches_and_one_junction() {
+    // A stem splitting into two arms at +-30 degrees: no arm is clearly the continuation.
+    let stem = KnownCurve::line([0.0, 200.0], -std::f64::consts::FRAC_PI_2, 100.0);
+    let top = stem.point(stem.length());
+    let left = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 - 0.52, 300.0, 120.0, -1.0);
+    let right = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 + 0.52, 300.0, 120.0, 1.0);
+    let texture = || StripTexture::soft(5);
+    let case = paint_case(vec![(stem, 24.0, 20.0, texture()), (left, 16.0, 10.0, texture()), (right, 16.0, 10.0, texture())], 8.0);
+    let traced = auto(&case).expect("traces");
+    let info = traced.auto.as_ref().expect("auto info");
+    eprintln!("Y fork: {} branches, {} junctions, {} edges, {} spurs pruned", traced.segments.branches.len(), info.junctions.len(), info.edges, info.pruned_spurs.len());
+    assert_eq!(info.junctions.len(), 1);
+    assert_eq!(info.edges, 3);
+    assert_eq!(traced.segments.branches.len(), 3);
+    // The root is the stem (thickest end), and both arms hang off its end.
+    let root = &traced.segments.branches[0];
+    assert!(root.segments[0].thickness_start > 20.0, "{}", root.segments[0].thickness_start);
+    assert!(traced.segments.branches[1..].iter().all(|b| b.parent == Some(0)));
+}
+
+#[test]
+fn a_side_shoot_continues_the_main_branch_and_hangs_off_it() {
+    let main = KnownCurve::arc([0.0, 300.0], -std::f64::consts::FRAC_PI_2, 400.0, 300.0, 1.0);
+    let attach = main.point(150.0);
+    let tangent = main.tangent(150.0);
+    let side = KnownCurve::line(attach, tangent[1].atan2(tangent[0]) - 53f64.to_radians(), 110.0);
+    let case = paint_case(vec![(main, 24.0, 16.0, StripTexture::soft(8)), (side, 14.0, 8.0, StripTexture::soft(9))], 8.0);
+    let traced = auto(&case).expect("traces");
+    let info = traced.auto.as_ref().expect("auto info");
+    assert_eq!(info.junctions.len(), 1, "{info:?}");
+    assert_eq!(info.edges, 3);
+    assert_eq!(traced.segments.branches.len(), 2);
+    let main_branch = &traced.segments.branches[0];
+    assert!((f64::from(main_branch.length) - 300.0).abs() < 3.0, "main length {}", main_branch.length);
+    assert_eq!(traced.segments.branches[1].parent, Some(0));
+}
+
+#[test]
+fn a_self_touching_curl_is_refused_with_a_request_for_a_hand_trace() {
+    // An Archimedean spiral whose turns are 0.9 widths apart: neighbouring turns merge.
+    let width = 20.0;
+    let pitch = 0.9 * width;
+    let curve = KnownCurve::parametric(|t| {
+        let angle = 1.0 + t * 3.0 * std::f64::consts::TAU;
+        let radius = 30.0 + pitch * (angle - 1.0) / std::f64::consts::TAU;
+        [radius * angle.cos(), radius * angle.sin()]
+    });
+    let case = paint_case(vec![(curve, width, width, StripTexture::soft(4))], 8.0);
+    let error = auto(&case).expect_err("a curl cannot be traced from alpha");
+    let message = format!("{error:#}");
+    assert!(message.contains("touches itself") && message.contains("--trace"), "{message}");
+    assert_eq!(sprig::error::exit_code_for(&error), 2);
+}
+
+#[test]
+fn a_tip_cut_by_the_image_border_is_flagged_clipped() {
+    let curve = KnownCurve::line([0.0, 0.0], 0.0, 200.0);
+    let mut case = paint_case(vec![(curve, 16.0, 16.0, StripTexture::soft(3))], 8.0);
+    // Crop the painting 40 px before the strip's right end.
+    let keep = case.painting.width - 48;
+    let mut cropped = sprig::trace::raster::Raster::new(keep, case.painting.height);
+    for y in 0..case.painting.height {
+        for x in 0..keep {
+            cropped.set(x, y, case.painting.get(x, y));
+        }
+    }
+    case.painting = cropped;
+    let traced = auto(&case).expect("traces");
+    assert_eq!(traced.segments.branches.len(), 1);
+    assert!(traced.segments.branches[0].clipped_tip || traced.report.warnings.iter().any(|w| w.code == "clipped-tip"));
+    assert!(traced.report.warnings.iter().any(|w| w.code == "clipped-tip"), "{:?}", traced.report.warnings);
+}
+
+#[test]
+fn diag_auto() {
+    let curve = if std::env::var("SINE").is_ok() { sine(30.0, 160.0, 260.0) } else if std::env::var("THIN").is_ok() { sine(20.0, 140.0, 300.0) } else { KnownCurve::arc([0.0, 0.0], 0.2, 60.0, 1.5 * std::f64::consts::PI * 60.0, 1.0) };
+    let w = if std::env::var("THIN").is_ok() { 1.5 } else { WIDTH };
+    let case = paint_case(vec![(curve, w, w, StripTexture::soft(11))], 8.0);
+    let traced = auto(&case).expect("traces");
+    let c = &case.branches[0].curve;
+    eprintln!("true ends {:?} {:?}", c.point(0.0), c.point(c.length()));
+    let spine = traced_spine(&traced, 0);
+    eprintln!("traced ends {:?} {:?} len {}", spine.at(0.0).position, spine.at(spine.length()).position, spine.length());
+    eprintln!("info {:?}", traced.auto.as_ref().map(|i| (&i.junctions, &i.ends, i.pruned_spurs.len(), i.edges)));
+    for s in &traced.segments.branches[0].segments { eprint!("{:.1}@{:.0} ", s.thickness_start, s.s_range[0]); }
+    eprintln!();
+    eprintln!("warnings {:?}", traced.report.warnings);
+    std::fs::write("/tmp/auto.tga", tga_bytes(&case.painting)).unwrap();
+    for f in &traced.files { std::fs::write(format!("/tmp/{}", f.name), &f.bytes).unwrap(); }
+}
