@@ -115,10 +115,19 @@ fn a_y_fork_gives_three_branches_and_one_junction() {
     let left = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 - 0.52, 300.0, 120.0, -1.0);
     let right = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 + 0.52, 300.0, 120.0, 1.0);
     let texture = || StripTexture::soft(5);
-    let case = paint_case(vec![(stem, 24.0, 20.0, texture()), (left, 16.0, 10.0, texture()), (right, 16.0, 10.0, texture())], 8.0);
+    let case = paint_case(
+        vec![(stem, 24.0, 20.0, texture()), (left, 16.0, 10.0, texture()), (right, 16.0, 10.0, texture())],
+        8.0,
+    );
     let traced = auto(&case).expect("traces");
     let info = traced.auto.as_ref().expect("auto info");
-    eprintln!("Y fork: {} branches, {} junctions, {} edges, {} spurs pruned", traced.segments.branches.len(), info.junctions.len(), info.edges, info.pruned_spurs.len());
+    eprintln!(
+        "Y fork: {} branches, {} junctions, {} edges, {} spurs pruned",
+        traced.segments.branches.len(),
+        info.junctions.len(),
+        info.edges,
+        info.pruned_spurs.len()
+    );
     assert_eq!(info.junctions.len(), 1);
     assert_eq!(info.edges, 3);
     assert_eq!(traced.segments.branches.len(), 3);
@@ -134,7 +143,8 @@ fn a_side_shoot_continues_the_main_branch_and_hangs_off_it() {
     let attach = main.point(150.0);
     let tangent = main.tangent(150.0);
     let side = KnownCurve::line(attach, tangent[1].atan2(tangent[0]) - 53f64.to_radians(), 110.0);
-    let case = paint_case(vec![(main, 24.0, 16.0, StripTexture::soft(8)), (side, 14.0, 8.0, StripTexture::soft(9))], 8.0);
+    let case =
+        paint_case(vec![(main, 24.0, 16.0, StripTexture::soft(8)), (side, 14.0, 8.0, StripTexture::soft(9))], 8.0);
     let traced = auto(&case).expect("traces");
     let info = traced.auto.as_ref().expect("auto info");
     assert_eq!(info.junctions.len(), 1, "{info:?}");
@@ -179,22 +189,4 @@ fn a_tip_cut_by_the_image_border_is_flagged_clipped() {
     assert_eq!(traced.segments.branches.len(), 1);
     assert!(traced.segments.branches[0].clipped_tip || traced.report.warnings.iter().any(|w| w.code == "clipped-tip"));
     assert!(traced.report.warnings.iter().any(|w| w.code == "clipped-tip"), "{:?}", traced.report.warnings);
-}
-
-#[test]
-fn diag_auto() {
-    let curve = if std::env::var("SINE").is_ok() { sine(30.0, 160.0, 260.0) } else if std::env::var("THIN").is_ok() { sine(20.0, 140.0, 300.0) } else { KnownCurve::arc([0.0, 0.0], 0.2, 60.0, 1.5 * std::f64::consts::PI * 60.0, 1.0) };
-    let w = if std::env::var("THIN").is_ok() { 1.5 } else { WIDTH };
-    let case = paint_case(vec![(curve, w, w, StripTexture::soft(11))], 8.0);
-    let traced = auto(&case).expect("traces");
-    let c = &case.branches[0].curve;
-    eprintln!("true ends {:?} {:?}", c.point(0.0), c.point(c.length()));
-    let spine = traced_spine(&traced, 0);
-    eprintln!("traced ends {:?} {:?} len {}", spine.at(0.0).position, spine.at(spine.length()).position, spine.length());
-    eprintln!("info {:?}", traced.auto.as_ref().map(|i| (&i.junctions, &i.ends, i.pruned_spurs.len(), i.edges)));
-    for s in &traced.segments.branches[0].segments { eprint!("{:.1}@{:.0} ", s.thickness_start, s.s_range[0]); }
-    eprintln!();
-    eprintln!("warnings {:?}", traced.report.warnings);
-    std::fs::write("/tmp/auto.tga", tga_bytes(&case.painting)).unwrap();
-    for f in &traced.files { std::fs::write(format!("/tmp/{}", f.name), &f.bytes).unwrap(); }
 }

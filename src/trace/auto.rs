@@ -171,7 +171,8 @@ pub fn zhang_suen(mask: &Mask) -> Vec<bool> {
                         continue;
                     }
                     let (p2, p4, p6, p8) = (p[0], p[2], p[4], p[6]);
-                    let keep = if step == 0 { (p2 && p4 && p6) || (p4 && p6 && p8) } else { (p2 && p4 && p8) || (p2 && p6 && p8) };
+                    // Step 1 needs P2.P4.P6 = 0 and P4.P6.P8 = 0; step 2 P2.P4.P8 = 0 and P2.P6.P8 = 0.
+                    let keep = if step == 0 { p4 && p6 && (p2 || p8) } else { p2 && p8 && (p4 || p6) };
                     if !keep {
                         removals.push(y as usize * width + x as usize);
                     }
@@ -218,7 +219,9 @@ fn path_length(path: &[Vec2]) -> f64 {
 
 impl Graph {
     fn build(on: &[bool], width: usize, height: usize, field: &[f32]) -> Result<Self, AutoTraceError> {
-        let is_on = |x: i64, y: i64| x >= 0 && y >= 0 && (x as usize) < width && (y as usize) < height && on[y as usize * width + x as usize];
+        let is_on = |x: i64, y: i64| {
+            x >= 0 && y >= 0 && (x as usize) < width && (y as usize) < height && on[y as usize * width + x as usize]
+        };
         // Neighbours with diagonal steps dropped where an orthogonal two-step path exists.
         let neighbours = |index: usize| -> Vec<usize> {
             let (x, y) = ((index % width) as i64, (index / width) as i64);
@@ -236,7 +239,8 @@ impl Graph {
         };
         let centre = |index: usize| [(index % width) as f64 + 0.5, (index / width) as f64 + 0.5];
         let pixels: Vec<usize> = (0..on.len()).filter(|&i| on[i]).collect();
-        let degree: std::collections::HashMap<usize, usize> = pixels.iter().map(|&i| (i, neighbours(i).len())).collect();
+        let degree: std::collections::HashMap<usize, usize> =
+            pixels.iter().map(|&i| (i, neighbours(i).len())).collect();
         let mut node_of = vec![usize::MAX; on.len()];
         let mut nodes: Vec<Node> = Vec::new();
         for &pixel in &pixels {
@@ -338,7 +342,10 @@ impl Graph {
                     continue;
                 }
                 let radius = self.nodes[edge.a].radius.max(self.nodes[edge.b].radius);
-                if self.degree(edge.a) >= 3 && self.degree(edge.b) >= 3 && edge.length < settings.junction_merge_factor * radius {
+                if self.degree(edge.a) >= 3
+                    && self.degree(edge.b) >= 3
+                    && edge.length < settings.junction_merge_factor * radius
+                {
                     self.edges[index] = None;
                     self.merge_nodes(edge.a, edge.b);
                     changed = true;
@@ -420,9 +427,13 @@ impl Graph {
                 if at.len() != 2 {
                     continue; // a self-loop
                 }
-                let (Some(first), Some(second)) = (self.edges[at[0]].take(), self.edges[at[1]].take()) else { continue };
-                let mut path = if first.b == node { first.path.clone() } else { first.path.iter().rev().copied().collect() };
-                let tail: Vec<Vec2> = if second.a == node { second.path.clone() } else { second.path.iter().rev().copied().collect() };
+                let (Some(first), Some(second)) = (self.edges[at[0]].take(), self.edges[at[1]].take()) else {
+                    continue;
+                };
+                let mut path =
+                    if first.b == node { first.path.clone() } else { first.path.iter().rev().copied().collect() };
+                let tail: Vec<Vec2> =
+                    if second.a == node { second.path.clone() } else { second.path.iter().rev().copied().collect() };
                 path.extend(tail.into_iter().skip(1));
                 dedup(&mut path);
                 let a = if first.b == node { first.a } else { first.b };
@@ -645,10 +656,15 @@ impl Graph {
         let end_radius = |tip: usize| {
             let edge = self.edges_at(tip)[0];
             let path = &self.edges[edge].as_ref().map_or(&[][..], |e| &e.path[..]).to_vec();
-            let from_tip = if self.edges[edge].as_ref().is_some_and(|e| e.a == tip) { path.clone() } else { path.iter().rev().copied().collect() };
+            let from_tip = if self.edges[edge].as_ref().is_some_and(|e| e.a == tip) {
+                path.clone()
+            } else {
+                path.iter().rev().copied().collect()
+            };
             // Width a few radii inside the end, from alpha.
             let probe = from_tip.get((from_tip.len() / 4).min(8)).copied().unwrap_or(self.nodes[tip].position);
-            let direction = normalize(sub(from_tip.get((from_tip.len() / 4).min(8) + 1).copied().unwrap_or(probe), probe));
+            let direction =
+                normalize(sub(from_tip.get((from_tip.len() / 4).min(8) + 1).copied().unwrap_or(probe), probe));
             let normal = [-direction[1], direction[0]];
             super::thickness::width_across(
                 painting,
@@ -690,7 +706,8 @@ impl Graph {
             let branch_index = raw.len();
             raw.push((parent, Vec::new(), parent.is_none(), false));
             loop {
-                let outgoing: Vec<usize> = self.edges_at(current_node).into_iter().filter(|&e| Some(e) != current_via).collect();
+                let outgoing: Vec<usize> =
+                    self.edges_at(current_node).into_iter().filter(|&e| Some(e) != current_via).collect();
                 if outgoing.is_empty() {
                     raw[branch_index].3 = true;
                     break;
@@ -725,7 +742,8 @@ impl Graph {
                         continue;
                     }
                     let path = oriented(edge);
-                    let other = self.edges[edge].as_ref().map_or(current_node, |e| if e.a == current_node { e.b } else { e.a });
+                    let other =
+                        self.edges[edge].as_ref().map_or(current_node, |e| if e.a == current_node { e.b } else { e.a });
                     stack.push(Pending {
                         node: other,
                         via: Some(edge),
@@ -737,7 +755,8 @@ impl Graph {
                 let path = oriented(edge);
                 points.extend(path.into_iter().skip(1));
                 current_via = Some(edge);
-                current_node = self.edges[edge].as_ref().map_or(current_node, |e| if e.a == current_node { e.b } else { e.a });
+                current_node =
+                    self.edges[edge].as_ref().map_or(current_node, |e| if e.a == current_node { e.b } else { e.a });
             }
             dedup(&mut points);
             raw[branch_index].1 = points;
@@ -767,7 +786,11 @@ impl Graph {
                 smoothed = smooth(&smoothed, sigma);
             }
             let controls = resample(&smoothed, spacing);
-            let name = if index == 0 && first_index == 0 { "main".to_string() } else { format!("branch-{}", first_index + index) };
+            let name = if index == 0 && first_index == 0 {
+                "main".to_string()
+            } else {
+                format!("branch-{}", first_index + index)
+            };
             branches.push(BranchTrace {
                 name,
                 parent,
@@ -879,7 +902,10 @@ fn smooth(points: &[Vec2], sigma: f64) -> Vec<Vec2> {
         if total - arc[i] > reach {
             break;
         }
-        samples.push((2.0 * total - arc[i], [2.0 * points[n - 1][0] - points[i][0], 2.0 * points[n - 1][1] - points[i][1]]));
+        samples.push((
+            2.0 * total - arc[i],
+            [2.0 * points[n - 1][0] - points[i][0], 2.0 * points[n - 1][1] - points[i][1]],
+        ));
     }
     samples.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut out = Vec::with_capacity(n);

@@ -37,6 +37,21 @@ pub fn width_across(painting: &Raster, point: SpinePoint, max_half_width: f64) -
     total
 }
 
+/// The smallest [`width_across`] over cross-sections turned up to 12 degrees either way: the
+/// perpendicular cross-section is the shortest, so a spine whose tangent is a few degrees off
+/// (an automatic trace) still measures the true width rather than width / cos(error).
+pub fn narrowest_width_across(painting: &Raster, point: SpinePoint, max_half_width: f64) -> f64 {
+    let mut best = f64::INFINITY;
+    for step in -4..=4 {
+        let angle = f64::from(step) * 3f64.to_radians();
+        let (sin, cos) = angle.sin_cos();
+        let normal = [point.normal[0] * cos - point.normal[1] * sin, point.normal[0] * sin + point.normal[1] * cos];
+        let turned = SpinePoint { normal, tangent: [normal[1], -normal[0]], ..point };
+        best = best.min(width_across(painting, turned, max_half_width));
+    }
+    best
+}
+
 /// Thickness sampled every pixel of arc length: `values[j]` is the width at s = j (clamped into
 /// [inset, length - inset], so the antialiased end faces do not count as thin).
 #[derive(Debug, Clone, PartialEq)]
@@ -53,8 +68,9 @@ impl ThicknessProfile {
         let count = length.ceil() as usize + 1;
         let (low, high) =
             if length > 2.0 * END_INSET { (END_INSET, length - END_INSET) } else { (length / 2.0, length / 2.0) };
-        let values =
-            (0..count).map(|j| width_across(painting, spine.at((j as f64).clamp(low, high)), max_half_width)).collect();
+        let values = (0..count)
+            .map(|j| narrowest_width_across(painting, spine.at((j as f64).clamp(low, high)), max_half_width))
+            .collect();
         Self { values }
     }
 
