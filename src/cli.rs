@@ -18,6 +18,34 @@ pub struct Cli {
 pub enum Command {
     /// Convert a mask (TGA or PNG) into a signed distance field.
     Sdf(SdfArgs),
+    /// Load built scenes, simulate them with their extreme cases, and report whether the assets
+    /// hold up (exit 1 when a check fails, 2 when a scene cannot be loaded).
+    Check(CheckArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// Built scene files to check, besides the --scene names.
+    pub files: Vec<PathBuf>,
+    /// Check the scene of this name (BUILD_OUT/scenes/NAME.scene.json); may be repeated. With no
+    /// --scene and no file, every scene in BUILD_OUT/scenes/ is checked.
+    #[arg(long = "scene", value_name = "NAME")]
+    pub scenes: Vec<String>,
+    /// Simulated seconds per scene and per timed extreme case.
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    /// `human` prints a table per scene; `json` prints one JSON object per scene per line.
+    #[arg(long, value_enum, default_value_t = MessageFormat::Human)]
+    pub message_format: MessageFormat,
+    /// The build folder: scenes are looked up in it and may not reference anything outside it.
+    #[arg(long, default_value = "build-out")]
+    pub build_out: PathBuf,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MessageFormat {
+    Human,
+    Json,
 }
 
 #[derive(Debug, Args)]

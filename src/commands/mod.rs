@@ -1,5 +1,6 @@
 //! One module per command: turn the parsed arguments into work, run it, report.
 
+mod check;
 mod sdf;
 
 use anyhow::Result;
@@ -10,5 +11,6 @@ use crate::cli::{Cli, Command};
 pub fn run(cli: Cli) -> Result<u8> {
     match cli.command {
         Command::Sdf(args) => sdf::run(&args),
+        Command::Check(args) => check::run(&args),
     }
 }
