@@ -2,6 +2,7 @@
 
 mod check;
 mod sdf;
+mod trace;
 
 use anyhow::Result;
 
@@ -12,5 +13,6 @@ pub fn run(cli: Cli) -> Result<u8> {
     match cli.command {
         Command::Sdf(args) => sdf::run(&args),
         Command::Check(args) => check::run(&args),
+        Command::Trace(args) => trace::run(&args),
     }
 }
