@@ -1,5 +1,6 @@
 //! One module per command: turn the parsed arguments into work, run it, report.
 
+mod check;
 mod sdf;
 mod trace;
 
@@ -11,6 +12,7 @@ use crate::cli::{Cli, Command};
 pub fn run(cli: Cli) -> Result<u8> {
     match cli.command {
         Command::Sdf(args) => sdf::run(&args),
+        Command::Check(args) => check::run(&args),
         Command::Trace(args) => trace::run(&args),
     }
 }
