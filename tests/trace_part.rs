@@ -233,3 +233,69 @@ fn a_grid_aligned_branch_reskins_exactly_so_the_pixel_conventions_agree() {
     let traced = trace_part(&input, &TraceSettings::default()).expect("trace");
     assert!(traced.report.reskin_psnr_db >= 55.0, "{:.2} dB", traced.report.reskin_psnr_db);
 }
+
+/// Cubic Bezier path data through `points` (uniform Catmull-Rom tangents), shifted by `offset`.
+fn bezier_path(points: &[[f64; 2]], offset: [f64; 2]) -> String {
+    let p = |i: isize| {
+        let i = i.clamp(0, points.len() as isize - 1) as usize;
+        [points[i][0] + offset[0], points[i][1] + offset[1]]
+    };
+    let mut d = format!("M {:.4} {:.4}", p(0)[0], p(0)[1]);
+    for i in 0..points.len() as isize - 1 {
+        let (a, b, c, e) = (p(i - 1), p(i), p(i + 1), p(i + 2));
+        let c1 = [b[0] + (c[0] - a[0]) / 6.0, b[1] + (c[1] - a[1]) / 6.0];
+        let c2 = [c[0] - (e[0] - b[0]) / 6.0, c[1] - (e[1] - b[1]) / 6.0];
+        d += &format!(" C {:.4} {:.4} {:.4} {:.4} {:.4} {:.4}", c1[0], c1[1], c2[0], c2[1], c[0], c[1]);
+    }
+    d
+}
+
+#[test]
+fn an_svg_trace_with_curves_groups_and_transforms_matches_the_json_trace() {
+    let case = forked_case();
+    let painting = tga_bytes(&case.painting);
+    let (width, height) = (case.painting.width, case.painting.height);
+    let main = bezier_path(&case.branches[0].curve.control_points(8.0), [-7.0, 4.0]);
+    let side = bezier_path(&case.branches[1].curve.control_points(8.0), [-7.0, 4.0]);
+    let svg = format!(
+        r#"<svg xmlns="http://www.w3.org/2000/svg" xmlns:inkscape="http://www.inkscape.org/namespaces/inkscape"
+               width="{width}" height="{height}" viewBox="0 0 {width} {height}">
+             <g transform="translate(7, -4)">
+               <path id="path12" inkscape:label="main" d="{main}" style="fill:none;stroke:#f00"/>
+               <g><path id="path14" inkscape:label="side" d="{side}" style="fill:none;stroke:#0f0"/></g>
+             </g></svg>"#
+    );
+    let run = |name: &str, bytes: &[u8]| {
+        let input = PartInput {
+            name: "fork",
+            painting: Source { name: "fork.tga", bytes: &painting },
+            trace: Some(Source { name, bytes }),
+            depth: None,
+            preview: false,
+        };
+        trace_part(&input, &TraceSettings::default()).expect("trace")
+    };
+    let from_svg = run("fork.svg", svg.as_bytes());
+    let json = json_trace(&case, 8.0);
+    let from_json = run("fork.json", json.as_bytes());
+    assert_eq!(from_svg.report.trace_source, sprig::trace::document::TraceSource::Svg);
+    assert_eq!(from_svg.segments.branches[1].parent, Some(0));
+    for (a, b) in from_svg.segments.branches.iter().zip(&from_json.segments.branches) {
+        assert_eq!(a.name, b.name);
+        assert!((a.length - b.length).abs() < 0.2, "{}: {} vs {}", a.name, a.length, b.length);
+        for s in [0.1f64, 0.5, 0.9] {
+            let at = |branch: &sprig_runtime::format::plant::Branch| {
+                let target = s as f32 * branch.length;
+                let segment = branch.segments.iter().find(|x| x.s_range[1] >= target).expect("segment");
+                let t = (target - segment.s_range[0]) / (segment.s_range[1] - segment.s_range[0]);
+                [
+                    segment.start[0] + t * segment.length * segment.angle.cos(),
+                    segment.start[1] + t * segment.length * segment.angle.sin(),
+                ]
+            };
+            let (p, q) = (at(a), at(b));
+            assert!((p[0] - q[0]).hypot(p[1] - q[1]) < 0.5, "{}: {p:?} vs {q:?}", a.name);
+        }
+    }
+    assert!(from_svg.report.reskin_psnr_db > 27.0);
+}

@@ -18,6 +18,7 @@ pub mod reskin;
 pub mod segments;
 pub mod spline;
 pub mod straighten;
+pub mod svg;
 pub mod synthetic;
 pub mod thickness;
 
@@ -625,7 +626,8 @@ fn read_trace(source: Source, size: [u32; 2]) -> Result<Trace> {
             .map_err(|error| input_error(format!("{}: not a valid trace: {error}", source.name)))?;
         Trace::validate(&document, TraceSource::Json, source.name, size).map_err(input_error)
     } else {
-        Err(input_error(format!("{}: SVG traces are not available in this build yet; give a JSON trace", source.name)))
+        let document = svg::read_svg(source.bytes, source.name, size).map_err(input_error)?;
+        Trace::validate(&document, TraceSource::Svg, source.name, size).map_err(input_error)
     }
 }
 
