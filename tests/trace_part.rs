@@ -299,3 +299,111 @@ fn an_svg_trace_with_curves_groups_and_transforms_matches_the_json_trace() {
     }
     assert!(from_svg.report.reskin_psnr_db > 27.0);
 }
+
+fn y_fork_with_trace() -> (Case, String) {
+    let stem = KnownCurve::line([0.0, 200.0], -std::f64::consts::FRAC_PI_2, 100.0);
+    let top = stem.point(stem.length());
+    let left = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 - 0.6, 200.0, 100.0, -1.0);
+    let right = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 + 0.6, 200.0, 100.0, 1.0);
+    let case = paint_case(
+        vec![
+            (stem, 20.0, 16.0, StripTexture::soft(1)),
+            (left, 12.0, 6.0, StripTexture::soft(2)),
+            (right, 12.0, 6.0, StripTexture::soft(3)),
+        ],
+        8.0,
+    );
+    let points = |index: usize| {
+        case.branches[index]
+            .curve
+            .control_points(8.0)
+            .iter()
+            .map(|p| format!("[{:.3}, {:.3}]", p[0], p[1]))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let trace = format!(
+        r#"{{"branches": [{{"name": "stem", "points": [{}]}}, {{"name": "left", "parent": "stem", "points": [{}]}}, {{"name": "right", "parent": "stem", "points": [{}]}}]}}"#,
+        points(0),
+        points(1),
+        points(2)
+    );
+    (case, trace)
+}
+
+fn gray_tga(width: usize, height: usize, value: impl Fn(usize, usize) -> u8) -> Vec<u8> {
+    let image =
+        image::GrayImage::from_fn(width as u32, height as u32, |x, y| image::Luma([value(x as usize, y as usize)]));
+    let mut bytes = Vec::new();
+    image::DynamicImage::ImageLuma8(image)
+        .write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Tga)
+        .expect("tga");
+    bytes
+}
+
+#[test]
+fn a_depth_map_orders_growth_from_bright_to_dark_and_never_before_the_parent() {
+    let (case, trace) = y_fork_with_trace();
+    let painting = tga_bytes(&case.painting);
+    let (width, height) = (case.painting.width, case.painting.height);
+    // Bright on the left, dark on the right: the left arm grows first.
+    let depth = gray_tga(width, height, |x, _| (255 - 255 * x / width) as u8);
+    let run = |depth: &[u8]| {
+        let input = PartInput {
+            name: "y",
+            painting: Source { name: "y.tga", bytes: &painting },
+            trace: Some(Source { name: "y.json", bytes: trace.as_bytes() }),
+            depth: Some(Source { name: "y.depth.tga", bytes: depth }),
+            preview: false,
+        };
+        trace_part(&input, &TraceSettings::default())
+    };
+    let traced = run(&depth).expect("trace");
+    let branches = &traced.segments.branches;
+    let tip_start = |name: &str| {
+        branches.iter().find(|b| b.name == name).expect("branch").segments.last().expect("segments").growth_start
+    };
+    assert!(tip_start("left") < tip_start("right"), "{} vs {}", tip_start("left"), tip_start("right"));
+    for branch in branches {
+        for pair in branch.segments.windows(2) {
+            assert!(pair[1].growth_start >= pair[0].growth_start);
+        }
+        if let (Some(parent), Some(segment)) = (branch.parent, branch.parent_segment) {
+            assert!(
+                branch.segments[0].growth_start >= branches[parent as usize].segments[segment as usize].growth_start
+            );
+        }
+    }
+    // All black and all white are valid: everything at the end, everything at once.
+    let settings = TraceSettings::default();
+    for (value, expected) in [(0u8, settings.growth.duration as f32), (255, 0.0)] {
+        let flat = run(&gray_tga(width, height, |_, _| value)).expect("trace");
+        assert!(
+            flat.segments.branches.iter().flat_map(|b| &b.segments).all(|s| (s.growth_start - expected).abs() < 1e-6)
+        );
+    }
+    // A depth map of another size needs growth.depth_origin.
+    let message = format!("{:#}", run(&gray_tga(10, 10, |_, _| 9)).expect_err("too small"));
+    assert!(message.contains("y.depth.tga") && message.contains("depth_origin"), "{message}");
+}
+
+#[test]
+fn without_a_depth_map_growth_follows_the_distance_from_the_root() {
+    let (case, trace) = y_fork_with_trace();
+    let painting = tga_bytes(&case.painting);
+    let input = PartInput {
+        name: "y",
+        painting: Source { name: "y.tga", bytes: &painting },
+        trace: Some(Source { name: "y.json", bytes: trace.as_bytes() }),
+        depth: None,
+        preview: false,
+    };
+    let traced = trace_part(&input, &TraceSettings::default()).expect("trace");
+    let all: Vec<f32> =
+        traced.segments.branches.iter().flat_map(|b| b.segments.iter().map(|s| s.growth_start)).collect();
+    assert_eq!(all[0], 0.0);
+    let stem_last = traced.segments.branches[0].segments.last().expect("segments").growth_start;
+    for branch in &traced.segments.branches[1..] {
+        assert!(branch.segments[0].growth_start >= stem_last);
+    }
+}
