@@ -13,6 +13,7 @@
 
 pub mod auto;
 pub mod document;
+pub mod plant;
 pub mod raster;
 pub mod reskin;
 pub mod segments;

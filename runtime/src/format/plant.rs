@@ -134,6 +134,25 @@ pub struct PlantPart {
     pub attach: Option<Attachment>,
     /// Uniform scale applied to the part (part pixels to plant units).
     pub scale: f32,
+    /// Multipliers of this part's segment presets (the plant description's per-part preset);
+    /// all 1 when absent.
+    #[serde(default)]
+    pub preset: PartPreset,
+}
+
+/// Multipliers the runtime applies to every segment of one part instance.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PartPreset {
+    pub mass_scale: f32,
+    pub stiffness_scale: f32,
+    pub damping_scale: f32,
+}
+
+impl Default for PartPreset {
+    fn default() -> Self {
+        Self { mass_scale: 1.0, stiffness_scale: 1.0, damping_scale: 1.0 }
+    }
 }
 
 /// Attachment of a part's root branch to a segment of an earlier part.

@@ -245,6 +245,7 @@ impl BuildOut {
                     angle: 0.7,
                 }),
                 scale: 1.0,
+                preset: Default::default(),
             })
             .collect();
         let plant =

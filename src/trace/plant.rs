@@ -1,0 +1,299 @@
+//! Plant assembly (digest §4.1: what the game did by script, here declarative data): which part
+//! hangs from which segment of which parent branch, at what angle, with what preset, turned into
+//! the runtime's [`Plant`] format. Pure: descriptions and segment lists in, a plant out.
+//!
+//! The description (TOML or JSON; unknown keys are errors):
+//!
+//! ```toml
+//! name = "fern"
+//! [[parts]]
+//! name = "trunk"                 # a traced part: its segment list
+//! [[parts]]
+//! name = "frond"
+//! scale = 0.8
+//! attach = { part = "trunk", branch = "main", at_s = 140.0, angle_degrees = -35.0 }
+//! preset = { preset = "floppy", stiffness_scale = 0.5 }
+//! ```
+//!
+//! `attach.branch` defaults to the parent part's first (root) branch; the attachment point is
+//! `at_s` pixels of arc length along that branch, or `segment` and `at` (0 at the segment's start,
+//! 1 at its end). `angle_degrees` is the child's first segment relative to that parent segment,
+//! positive towards +angle (clockwise on screen, y down). Exactly one part has no `attach`: the
+//! root, planted at the plant's origin. Per-part presets scale mass, stiffness and damping; a
+//! named preset scales stiffness (stiff 4, normal 1, floppy 1/4) and damping with its square
+//! root, so the damping ratio is kept, then the explicit scales multiply in.
+
+use serde::{Deserialize, Serialize};
+use sprig_runtime::format::plant::{self as format, Attachment, PartPreset, Plant, PlantPart, SegmentList};
+
+use super::segments::PresetName;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantDescription {
+    pub name: String,
+    pub parts: Vec<PartDescription>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PartDescription {
+    /// The traced part's name.
+    pub name: String,
+    #[serde(default = "one")]
+    pub scale: f64,
+    #[serde(default)]
+    pub attach: Option<AttachDescription>,
+    #[serde(default)]
+    pub preset: Option<PartPresetDescription>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AttachDescription {
+    /// The parent part's name.
+    pub part: String,
+    /// The parent branch's name [default: the parent part's first branch].
+    #[serde(default)]
+    pub branch: Option<String>,
+    /// Arc length along the parent branch, pixels of the parent part.
+    #[serde(default)]
+    pub at_s: Option<f64>,
+    /// Or: a segment index and a position along it in [0, 1].
+    #[serde(default)]
+    pub segment: Option<u32>,
+    #[serde(default)]
+    pub at: Option<f64>,
+    /// Angle of the child's first segment relative to the parent segment, degrees.
+    #[serde(default)]
+    pub angle_degrees: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct PartPresetDescription {
+    #[serde(default)]
+    pub preset: Option<PresetName>,
+    #[serde(default)]
+    pub mass_scale: Option<f64>,
+    #[serde(default)]
+    pub stiffness_scale: Option<f64>,
+    #[serde(default)]
+    pub damping_scale: Option<f64>,
+}
+
+/// One traced part as the assembly sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct PartRef<'a> {
+    pub name: &'a str,
+    /// Its segment list file, relative to the plant file's folder.
+    pub segments_file: &'a str,
+    pub segments: &'a SegmentList,
+}
+
+impl PlantDescription {
+    /// Parses TOML (or JSON when the text starts with `{`); `file` names it in messages.
+    pub fn parse(text: &str, file: &str) -> Result<Self, String> {
+        let description: Self = if text.trim_start().starts_with('{') {
+            serde_json::from_str(text).map_err(|error| format!("{file}: {error}"))?
+        } else {
+            toml::from_str(text).map_err(|error| format!("{file}: {error}"))?
+        };
+        Ok(description)
+    }
+
+    /// Names of the parts this plant needs.
+    pub fn part_names(&self) -> Vec<&str> {
+        self.parts.iter().map(|part| part.name.as_str()).collect()
+    }
+}
+
+/// Assembles a plant; every problem names the file, the part and what is wrong.
+pub fn assemble_plant(description: &PlantDescription, parts: &[PartRef], file: &str) -> Result<Plant, String> {
+    if description.parts.is_empty() {
+        return Err(format!("{file}: the plant has no parts"));
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for part in &description.parts {
+        if !seen.insert(part.name.as_str()) {
+            return Err(format!("{file}: part {:?} is listed twice", part.name));
+        }
+        if !(part.scale.is_finite() && part.scale > 0.0) {
+            return Err(format!("{file}: part {:?}: scale {} must be a positive number", part.name, part.scale));
+        }
+        if !parts.iter().any(|p| p.name == part.name) {
+            return Err(format!("{file}: part {:?} has no traced segment list", part.name));
+        }
+    }
+    let roots: Vec<&str> = description.parts.iter().filter(|p| p.attach.is_none()).map(|p| p.name.as_str()).collect();
+    if roots.len() != 1 {
+        return Err(format!(
+            "{file}: exactly one part must have no \"attach\" (the root); found {}: {:?}",
+            roots.len(),
+            roots
+        ));
+    }
+    // Parents first, root at index 0; a cycle or a missing parent is an error.
+    let mut order: Vec<usize> = Vec::with_capacity(description.parts.len());
+    let index_of = |name: &str| description.parts.iter().position(|p| p.name == name);
+    let mut placed = vec![false; description.parts.len()];
+    while order.len() < description.parts.len() {
+        let before = order.len();
+        for (index, part) in description.parts.iter().enumerate() {
+            if placed[index] {
+                continue;
+            }
+            let ready = match &part.attach {
+                None => true,
+                Some(attach) => {
+                    let parent = index_of(&attach.part).ok_or_else(|| {
+                        format!(
+                            "{file}: part {:?} attaches to {:?}, which is not a part of this plant",
+                            part.name, attach.part
+                        )
+                    })?;
+                    placed[parent]
+                }
+            };
+            if ready {
+                placed[index] = true;
+                order.push(index);
+            }
+        }
+        if order.len() == before {
+            let stuck: Vec<&str> =
+                (0..placed.len()).filter(|&i| !placed[i]).map(|i| description.parts[i].name.as_str()).collect();
+            return Err(format!("{file}: the parts {} attach to each other in a cycle", stuck.join(", ")));
+        }
+    }
+    let position_in_order = |index: usize| order.iter().position(|&o| o == index).unwrap_or(0) as u32;
+    let mut out = Vec::with_capacity(order.len());
+    for &index in &order {
+        let part = &description.parts[index];
+        let reference = parts
+            .iter()
+            .find(|p| p.name == part.name)
+            .ok_or_else(|| format!("{file}: part {:?} missing", part.name))?;
+        let attach = match &part.attach {
+            None => None,
+            Some(attach) => {
+                let parent_index = index_of(&attach.part).unwrap_or(0);
+                let parent = parts
+                    .iter()
+                    .find(|p| p.name == attach.part)
+                    .ok_or_else(|| format!("{file}: part {:?} missing", attach.part))?;
+                let list = parent.segments;
+                let branch_index = match &attach.branch {
+                    None => 0,
+                    Some(name) => list.branches.iter().position(|b| &b.name == name).ok_or_else(|| {
+                        format!(
+                            "{file}: part {:?} attaches to branch {name:?}, which part {:?} does not have",
+                            part.name, attach.part
+                        )
+                    })?,
+                };
+                let branch = &list.branches[branch_index];
+                let (segment, at) = match (attach.at_s, attach.segment, attach.at) {
+                    (Some(at_s), None, None) => {
+                        if !(at_s.is_finite() && at_s >= 0.0 && at_s <= f64::from(branch.length) + 1e-3) {
+                            return Err(format!(
+                                "{file}: part {:?}: at_s {at_s} is outside branch {:?} (0 to {:.1} px)",
+                                part.name, branch.name, branch.length
+                            ));
+                        }
+                        let at_s = at_s as f32;
+                        let segment = branch
+                            .segments
+                            .iter()
+                            .position(|s| at_s <= s.s_range[1])
+                            .unwrap_or(branch.segments.len() - 1);
+                        let range = branch.segments[segment].s_range;
+                        let span = range[1] - range[0];
+                        (segment as u32, if span > 0.0 { ((at_s - range[0]) / span).clamp(0.0, 1.0) } else { 1.0 })
+                    }
+                    (None, Some(segment), at) => {
+                        if segment as usize >= branch.segments.len() {
+                            return Err(format!(
+                                "{file}: part {:?}: segment {segment} is beyond branch {:?}'s {} segments",
+                                part.name,
+                                branch.name,
+                                branch.segments.len()
+                            ));
+                        }
+                        let at = at.unwrap_or(1.0);
+                        if !(0.0..=1.0).contains(&at) {
+                            return Err(format!("{file}: part {:?}: at {at} must be in [0, 1]", part.name));
+                        }
+                        (segment, at as f32)
+                    }
+                    _ => {
+                        return Err(format!(
+                            "{file}: part {:?}: attach needs either at_s, or segment (with an optional at)",
+                            part.name
+                        ));
+                    }
+                };
+                if !attach.angle_degrees.is_finite() {
+                    return Err(format!("{file}: part {:?}: angle_degrees is not finite", part.name));
+                }
+                Some(Attachment {
+                    part: position_in_order(parent_index),
+                    branch: branch_index as u32,
+                    segment,
+                    at,
+                    angle: attach.angle_degrees.to_radians() as f32,
+                })
+            }
+        };
+        out.push(PlantPart {
+            segments: reference.segments_file.to_string(),
+            attach,
+            scale: part.scale as f32,
+            preset: part_preset(part.preset.as_ref())
+                .map_err(|problem| format!("{file}: part {:?}: {problem}", part.name))?,
+        });
+    }
+    Ok(Plant {
+        format: format::PLANT_FORMAT.into(),
+        format_version: format::PLANT_VERSION,
+        name: description.name.clone(),
+        parts: out,
+    })
+}
+
+fn part_preset(description: Option<&PartPresetDescription>) -> Result<PartPreset, String> {
+    let Some(description) = description else { return Ok(PartPreset::default()) };
+    for (name, value) in [
+        ("mass_scale", description.mass_scale),
+        ("stiffness_scale", description.stiffness_scale),
+        ("damping_scale", description.damping_scale),
+    ] {
+        if let Some(value) = value
+            && !(value.is_finite() && value > 0.0)
+        {
+            return Err(format!("preset.{name} {value} must be a positive number"));
+        }
+    }
+    let named = match description.preset {
+        Some(PresetName::Stiff) => 4.0,
+        Some(PresetName::Floppy) => 0.25,
+        Some(PresetName::Normal) | None => 1.0,
+    };
+    let stiffness = named * description.stiffness_scale.unwrap_or(1.0);
+    Ok(PartPreset {
+        mass_scale: description.mass_scale.unwrap_or(1.0) as f32,
+        stiffness_scale: stiffness as f32,
+        damping_scale: (f64::sqrt(named) * description.damping_scale.unwrap_or(1.0)) as f32,
+    })
+}
+
+/// The plant file's bytes (pretty JSON, newline-terminated, deterministic).
+pub fn plant_json(plant: &Plant) -> Vec<u8> {
+    let mut bytes = serde_json::to_vec_pretty(plant).unwrap_or_default();
+    bytes.push(b'\n');
+    bytes
+}
