@@ -18,6 +18,113 @@ pub struct Cli {
 pub enum Command {
     /// Convert a mask (TGA or PNG) into a signed distance field.
     Sdf(SdfArgs),
+    /// Build assets-src/ into build-out/: every scene's closure, or the scenes and assets named.
+    Build(BuildArgs),
+    /// Remove what sprig built: everything, or with --dead the files no asset builds any more.
+    Clean(CleanArgs),
+    /// Print the dependency graph as Graphviz DOT, JSON, or a build.ninja that runs sprig's nodes.
+    Graph(GraphArgs),
+    /// Build exactly one node, without state or lock (what the edges of a generated build.ninja run).
+    BuildNode(BuildNodeArgs),
+}
+
+/// Where the project is.
+#[derive(Debug, Args)]
+pub struct ProjectArgs {
+    /// The project folder, holding assets-src/ and build-out/.
+    #[arg(short = 'C', long = "project", value_name = "DIR", default_value = ".")]
+    pub project: PathBuf,
+}
+
+/// What a build, a dry run or a graph covers.
+#[derive(Debug, Args)]
+pub struct TargetArgs {
+    /// Build only what this scene needs (repeatable). Without --scene or --asset, every scene's.
+    #[arg(long = "scene", value_name = "NAME")]
+    pub scenes: Vec<String>,
+    /// Build this asset and what it needs (repeatable).
+    #[arg(long = "asset", value_name = "NAME")]
+    pub assets: Vec<String>,
+    /// Build every asset, including those no scene uses.
+    #[arg(long, conflicts_with_all = ["scenes", "assets"])]
+    pub all: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct BuildArgs {
+    #[command(flatten)]
+    pub project: ProjectArgs,
+    #[command(flatten)]
+    pub targets: TargetArgs,
+    /// Jobs to run at once [default: one per core; under make -jN, make's jobserver also limits].
+    #[arg(short = 'j', long = "jobs", value_name = "N")]
+    pub jobs: Option<usize>,
+    /// Memory-heavy stages (distance fields, tracing) to run at once [default: one per GiB of
+    /// available memory, at most -j].
+    #[arg(long, value_name = "N")]
+    pub heavy_jobs: Option<usize>,
+    /// Plan and say why each node would run; run and write nothing. Exit code 1 when work is pending.
+    #[arg(short = 'n', long, conflicts_with = "check")]
+    pub dry_run: bool,
+    /// For every node that runs, print the first thing that changed since its last build.
+    #[arg(long)]
+    pub explain: bool,
+    /// For CI: list stale, missing and hand-edited outputs and exit 1 if there are any; write nothing.
+    #[arg(long)]
+    pub check: bool,
+    /// Fail at once when another sprig run holds build-out/, instead of waiting for it.
+    #[arg(long)]
+    pub no_wait: bool,
+    /// `json`: one JSON object per event on stdout, for CI.
+    #[arg(long, value_enum, default_value_t)]
+    pub message_format: crate::graph::report::MessageFormat,
+}
+
+#[derive(Debug, Args)]
+pub struct CleanArgs {
+    #[command(flatten)]
+    pub project: ProjectArgs,
+    /// Remove only files that no asset of the manifest builds any more (and leftover temporary files).
+    #[arg(long)]
+    pub dead: bool,
+    /// List what would be removed; remove nothing.
+    #[arg(short = 'n', long)]
+    pub dry_run: bool,
+    /// Fail at once when another sprig run holds build-out/.
+    #[arg(long)]
+    pub no_wait: bool,
+}
+
+/// Output formats of `sprig graph`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum GraphFormat {
+    Dot,
+    Json,
+    Ninja,
+}
+
+#[derive(Debug, Args)]
+pub struct GraphArgs {
+    #[command(flatten)]
+    pub project: ProjectArgs,
+    #[command(flatten)]
+    pub targets: TargetArgs,
+    #[arg(long, value_enum, default_value = "dot")]
+    pub format: GraphFormat,
+    /// Write to this file instead of stdout.
+    #[arg(short = 'o', long = "output", value_name = "FILE")]
+    pub output: Option<PathBuf>,
+    /// With --format ninja: the command edges run [default: this sprig's own path].
+    #[arg(long, value_name = "COMMAND")]
+    pub sprig: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct BuildNodeArgs {
+    #[command(flatten)]
+    pub project: ProjectArgs,
+    /// The node, as KIND:NAME (`sprig graph --format json` lists them).
+    pub node: String,
 }
 
 #[derive(Debug, Args)]

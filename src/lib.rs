@@ -7,6 +7,7 @@ pub mod cli;
 pub mod commands;
 pub mod error;
 pub mod fsio;
+pub mod graph;
 pub mod image_io;
 pub mod mask;
 pub mod pfm;

@@ -5,6 +5,8 @@ use std::process::ExitCode;
 use clap::Parser;
 
 fn main() -> ExitCode {
+    // First, before any file is opened: the descriptors make passed are only trustworthy now.
+    sprig::graph::jobs::connect_from_env();
     let cli = sprig::cli::Cli::parse();
     match sprig::commands::run(cli) {
         Ok(code) => ExitCode::from(code),

@@ -1,5 +1,8 @@
 //! One module per command: turn the parsed arguments into work, run it, report.
 
+mod build;
+mod clean;
+mod graph;
 mod sdf;
 
 use anyhow::Result;
@@ -10,5 +13,9 @@ use crate::cli::{Cli, Command};
 pub fn run(cli: Cli) -> Result<u8> {
     match cli.command {
         Command::Sdf(args) => sdf::run(&args),
+        Command::Build(args) => build::run(&args),
+        Command::Clean(args) => clean::run(&args),
+        Command::Graph(args) => graph::run(&args),
+        Command::BuildNode(args) => build::run_node(&args),
     }
 }

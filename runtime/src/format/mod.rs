@@ -6,6 +6,7 @@
 //! - Angles are radians, measured from +x towards +y; with y down that is clockwise on screen.
 //! - Every file carries a `format` tag and a `format_version`; a reader refuses any other version.
 
+pub mod build_manifest;
 pub mod plant;
 pub mod scene;
 pub mod sdf;

@@ -1,0 +1,26 @@
+//! `sprig clean [--dead]`.
+
+use anyhow::Result;
+
+use crate::cli::CleanArgs;
+use crate::graph::lock::Contention;
+use crate::graph::paths::Project;
+use crate::graph::{outputs, stages};
+
+pub fn run(args: &CleanArgs) -> Result<u8> {
+    let project = Project::open(&args.project.project)?;
+    let contention = if args.no_wait { Contention::Fail } else { Contention::Wait };
+    let cleaned = if args.dead {
+        outputs::clean_dead(&project, stages::builtin(), contention, args.dry_run)?
+    } else {
+        outputs::clean_all(&project, contention, args.dry_run)?
+    };
+    let verb = if args.dry_run { "would remove" } else { "removed" };
+    if args.dead || args.dry_run {
+        for file in &cleaned.files {
+            println!("{verb} {file}");
+        }
+    }
+    println!("{verb} {} files", cleaned.files.len());
+    Ok(0)
+}

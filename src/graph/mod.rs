@@ -1,0 +1,29 @@
+//! The asset graph (digest §2.1): every conversion runs from one dependency graph, incremental by
+//! content, parallel, pruned to the scenes asked for, and safe to interrupt at any moment.
+//!
+//! - [`manifest`] reads every `sprig.toml` in `assets-src/` with spans; [`kind`] turns entries into
+//!   nodes of a [`stage::Stage`]; [`plan`] links them into a checked, ordered [`plan::Graph`].
+//! - [`files`] keeps signatures and content hashes (the stat cache); [`key`] makes node keys and
+//!   explains what changed; [`state`] remembers each node's last build.
+//! - [`exec`] runs a build under the [`lock`], on rayon, within the limits of [`jobs`], reporting
+//!   through [`report`]; [`outputs`] writes `build-out/manifest.json` and cleans; [`export`]
+//!   writes the graph as DOT, JSON or `build.ninja`.
+//! - [`stages`] holds the built-in stages.
+
+pub mod exec;
+pub mod export;
+pub mod fault;
+pub mod files;
+pub mod jobs;
+pub mod key;
+pub mod kind;
+pub mod lock;
+pub mod manifest;
+pub mod outputs;
+pub mod paths;
+pub mod plan;
+pub mod report;
+pub mod stage;
+pub mod stages;
+pub mod state;
+mod store;

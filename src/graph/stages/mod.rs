@@ -1,0 +1,14 @@
+//! The built-in stages, each in one module that declares its manifest kind (inputs, outputs,
+//! settings) and its stage (name, output-format version, the pure function). To add a stage, write
+//! such a module and list its kind in [`builtin`].
+
+pub mod copy;
+pub mod scene;
+
+use super::kind::{DynKind, KindImpl};
+
+/// Every kind the manifest knows, in the order messages list them.
+pub fn builtin() -> &'static [&'static dyn DynKind] {
+    static KINDS: [&dyn DynKind; 2] = [&KindImpl::<copy::CopyKind>::NEW, &KindImpl::<scene::SceneKind>::NEW];
+    &KINDS
+}
