@@ -6,11 +6,11 @@ OUT := build-out
 
 .PHONY: assets test check bench samples clean
 
-# Build sprig, convert assets-src/ into build-out/.
+# Build sprig, then let its graph bring build-out/ up to date (every scene's closure). The `+`
+# hands make's jobserver to sprig, so `make -jN assets` never runs more than N jobs in all.
 assets:
 	$(CARGO) build --release --bin sprig
-	@mkdir -p $(OUT)/sdf
-	$(SPRIG) sdf assets-src/masks/terrain.tga -o $(OUT)/sdf/terrain.tga -o $(OUT)/sdf/terrain.pfm
+	+$(SPRIG) build
 
 # Everything CI checks: formatting, lints, every test of the workspace.
 test:
@@ -28,4 +28,4 @@ samples:
 	$(CARGO) run --release --bin sprig-samples -- assets-src
 
 clean:
-	rm -rf $(OUT)
+	@if [ -x $(SPRIG) ]; then $(SPRIG) clean; else rm -rf $(OUT); fi

@@ -28,7 +28,7 @@ pub fn run(args: &BuildArgs) -> Result<u8> {
         heavy_jobs: args.heavy_jobs.unwrap_or_else(|| jobs::default_heavy_jobs(jobs)),
         mode,
         contention: if args.no_wait { Contention::Fail } else { Contention::Wait },
-        jobserver: true,
+        jobserver: jobs::inherited(),
     };
     let mut reporter = Reporter::new(args.message_format, args.explain || mode == Mode::DryRun);
     let summary = exec::run(&project, stages::builtin(), &options, &mut reporter)?;

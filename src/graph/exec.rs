@@ -60,8 +60,8 @@ pub struct BuildOptions {
     pub heavy_jobs: usize,
     pub mode: Mode,
     pub contention: Contention,
-    /// Honour make's jobserver when there is one.
-    pub jobserver: bool,
+    /// Make's jobserver (see [`super::jobs::inherited`]): every job beyond the first needs a token.
+    pub jobserver: Option<jobserver::Client>,
 }
 
 /// Name of the marker that exists while a build may have files in flight.
@@ -444,8 +444,8 @@ impl<'a> Session<'a> {
         let jobs = self.options.jobs.max(1);
         let heavy_jobs = self.options.heavy_jobs.max(1);
         let (sender, receiver) = mpsc::channel::<Message>();
-        let helper = match (self.options.jobserver, super::jobs::inherited()) {
-            (true, Some(client)) => {
+        let helper = match self.options.jobserver.clone() {
+            Some(client) => {
                 let sender = sender.clone();
                 Some(
                     client
@@ -453,7 +453,7 @@ impl<'a> Session<'a> {
                         .context("cannot talk to make's jobserver")?,
                 )
             }
-            _ => None,
+            None => None,
         };
         let mut ready: VecDeque<usize> =
             graph.order.iter().copied().filter(|&index| self.status[index] == Status::Waiting(0)).collect();
@@ -629,6 +629,7 @@ impl<'a> Session<'a> {
                 self.output_hashes[index] = Some(executed.outputs.iter().map(|(_, hash)| *hash).collect());
                 self.status[index] = Status::Built;
                 self.summary.built += 1;
+                self.summary.built_nodes.push(node.id.clone());
                 let outputs = node
                     .outputs
                     .iter()

@@ -105,7 +105,8 @@ pub struct NodePlan<P> {
 /// What a kind can look up while planning: source paths and the other assets.
 pub struct Links<'a> {
     pub(crate) folder: &'a str,
-    pub(crate) lookup: &'a dyn Fn(&str) -> Option<LinkedAsset<'a>>,
+    pub(crate) lookup: &'a dyn Fn(&str, &[&str]) -> Vec<LinkedAsset<'a>>,
+    pub(crate) kinds_named: &'a dyn Fn(&str) -> Vec<&'static str>,
     pub(crate) own_outputs: &'a [ProjectPath],
 }
 
@@ -144,15 +145,27 @@ impl<'a> Links<'a> {
 
     /// Another asset named in the manifest, which must be of one of `kinds`.
     pub fn asset(&self, name: &Spanned<String>, kinds: &[&str]) -> Result<LinkedAsset<'a>, Diagnostic> {
-        let found = (self.lookup)(name.get_ref())
-            .ok_or_else(|| Diagnostic::at(name.span(), format!("no asset is named '{}'", name.get_ref())))?;
-        if !kinds.contains(&found.kind) {
-            return Err(Diagnostic::at(
+        let found = (self.lookup)(name.get_ref(), kinds);
+        match found.as_slice() {
+            [one] => Ok(*one),
+            [] => {
+                let others = (self.kinds_named)(name.get_ref());
+                let message = if others.is_empty() {
+                    format!("no asset is named '{}'", name.get_ref())
+                } else {
+                    format!("'{}' is a {} asset; expected {}", name.get_ref(), others.join(" and a "), kinds.join(" or "))
+                };
+                Err(Diagnostic::at(name.span(), message))
+            }
+            several => Err(Diagnostic::at(
                 name.span(),
-                format!("'{}' is a {} asset; expected {}", name.get_ref(), found.kind, kinds.join(" or ")),
-            ));
+                format!(
+                    "'{}' names several assets ({}); this reference takes one",
+                    name.get_ref(),
+                    several.iter().map(|asset| asset.kind).collect::<Vec<_>>().join(", ")
+                ),
+            )),
         }
-        Ok(found)
     }
 
     /// The path of one of this asset's own outputs (by position in [`Kind::outputs`]).

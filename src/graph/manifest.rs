@@ -265,19 +265,19 @@ pub fn declare(
         }
     }
 
-    // Names are global: scenes and plants refer to assets by name alone.
-    let mut by_name: BTreeMap<String, &RawAsset<'_>> = BTreeMap::new();
+    // Names are unique within a kind (a scene and its terrain may share a name); a name that
+    // differs only in case would collide on case-insensitive file systems.
+    let mut by_name: BTreeMap<(&str, String), &RawAsset<'_>> = BTreeMap::new();
     for asset in &assets {
-        let folded = asset.name.to_ascii_lowercase();
+        let folded = (asset.kind.table(), asset.name.to_ascii_lowercase());
         if let Some(first) = by_name.get(&folded) {
-            let what =
-                if first.name == asset.name { "is declared twice" } else { "differs only in case from another asset" };
+            let what = if first.name == asset.name { "is declared twice" } else { "differs only in case from another" };
             diagnostics.push(Diagnostic::at(
                 asset.header.clone(),
                 format!(
-                    "asset '{}' {what}; the other is {} '{}' at {}",
+                    "{} '{}' {what}; the other is '{}' at {}",
+                    asset.kind.table(),
                     asset.name,
-                    first.kind.table(),
                     first.name,
                     sources.locate(&first.header)
                 ),

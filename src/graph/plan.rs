@@ -51,7 +51,8 @@ pub struct Graph {
     pub nodes: Vec<Node>,
     /// Nodes in an order where every node comes after all its dependencies.
     pub order: Vec<usize>,
-    pub by_name: HashMap<String, usize>,
+    /// Nodes by asset name (a name may be used once per kind).
+    pub by_name: HashMap<String, Vec<usize>>,
     pub manifests: Vec<ProjectPath>,
 }
 
@@ -69,8 +70,10 @@ impl Graph {
 
     fn from_declared(sources: &ManifestSources, declared: Vec<DeclaredAsset>) -> Result<Self, Vec<Diagnostic>> {
         let mut diagnostics = Vec::new();
-        let by_name: HashMap<String, usize> =
-            declared.iter().enumerate().map(|(index, asset)| (asset.name.clone(), index)).collect();
+        let mut by_name: HashMap<String, Vec<usize>> = HashMap::new();
+        for (index, asset) in declared.iter().enumerate() {
+            by_name.entry(asset.name.clone()).or_default().push(index);
+        }
 
         // Outputs first: references resolve to them.
         let mut outputs: Vec<Vec<ProjectPath>> = Vec::with_capacity(declared.len());
@@ -117,19 +120,21 @@ impl Graph {
             roles.push(roles_of_asset);
         }
 
-        let lookup = |name: &str| -> Option<LinkedAsset<'_>> {
-            let &index = by_name.get(name)?;
-            Some(LinkedAsset {
+        let lookup = |name: &str, kinds: &[&str]| -> Vec<LinkedAsset<'_>> {
+            let Some(indices) = by_name.get(name) else { return Vec::new() };
+            indices.iter().filter(|&&index| kinds.contains(&declared[index].kind.table())).map(|&index| LinkedAsset {
                 name: &declared[index].name,
                 kind: declared[index].kind.table(),
                 roles: &roles[index],
                 outputs: &outputs[index],
-            })
+            }).collect()
         };
-
+        let kinds_named = |name: &str| -> Vec<&'static str> {
+            by_name.get(name).map_or_else(Vec::new, |indices| indices.iter().map(|&index| declared[index].kind.table()).collect())
+        };
         let mut nodes = Vec::with_capacity(declared.len());
         for (index, asset) in declared.iter().enumerate() {
-            let links = Links { folder: &asset.folder, lookup: &lookup, own_outputs: &outputs[index] };
+            let links = Links { folder: &asset.folder, lookup: &lookup, kinds_named: &kinds_named, own_outputs: &outputs[index] };
             let planned = match asset.loaded.plan(&links) {
                 Ok(planned) => planned,
                 Err(diagnostic) => {
@@ -211,8 +216,19 @@ impl Graph {
         included
     }
 
-    pub fn node_named(&self, name: &str) -> Option<&Node> {
-        self.by_name.get(name).map(|&index| &self.nodes[index])
+    /// The node for `--asset`: `NAME`, or `KIND:NAME` when several kinds use the name.
+    pub fn find_asset(&self, written: &str) -> Result<usize, String> {
+        if let Some(index) = self.nodes.iter().position(|node| node.id == written) {
+            return Ok(index);
+        }
+        match self.by_name.get(written).map(Vec::as_slice) {
+            Some([index]) => Ok(*index),
+            Some(several) => Err(format!(
+                "'{written}' names several assets ({}); write KIND:NAME",
+                several.iter().map(|&index| self.nodes[index].id.as_str()).collect::<Vec<_>>().join(", ")
+            )),
+            None => Err(format!("no asset is named '{written}'")),
+        }
     }
 }
 
@@ -282,17 +298,16 @@ impl Graph {
         let mut roots = Vec::new();
         let mut problems = Vec::new();
         for scene in &targets.scenes {
-            match self.by_name.get(scene) {
-                Some(&index) if self.nodes[index].kind == SCENE_KIND => roots.push(index),
-                Some(&index) => problems
-                    .push(format!("--scene {scene}: '{scene}' is a {} asset, not a scene", self.nodes[index].kind)),
+            let found = self.by_name.get(scene).and_then(|indices| indices.iter().find(|&&index| self.nodes[index].kind == SCENE_KIND));
+            match found {
+                Some(&index) => roots.push(index),
                 None => problems.push(format!("--scene {scene}: no scene is named '{scene}'{}", self.scene_hint())),
             }
         }
         for asset in &targets.assets {
-            match self.by_name.get(asset) {
-                Some(&index) => roots.push(index),
-                None => problems.push(format!("--asset {asset}: no asset is named '{asset}'")),
+            match self.find_asset(asset) {
+                Ok(index) => roots.push(index),
+                Err(problem) => problems.push(format!("--asset {asset}: {problem}")),
             }
         }
         if !problems.is_empty() {

@@ -36,6 +36,9 @@ pub struct Summary {
     /// Dry run and check: nodes that run only if what they need changes its bytes.
     pub maybe: usize,
     pub unused: usize,
+    /// The nodes built, in completion order (for tests and callers; not in JSON events).
+    #[serde(skip)]
+    pub built_nodes: Vec<String>,
 }
 
 /// Something that happened, in the order it happened.

@@ -4,11 +4,13 @@
 
 pub mod copy;
 pub mod scene;
+pub mod sdf;
 
 use super::kind::{DynKind, KindImpl};
 
 /// Every kind the manifest knows, in the order messages list them.
 pub fn builtin() -> &'static [&'static dyn DynKind] {
-    static KINDS: [&dyn DynKind; 2] = [&KindImpl::<copy::CopyKind>::NEW, &KindImpl::<scene::SceneKind>::NEW];
+    static KINDS: [&dyn DynKind; 3] =
+        [&KindImpl::<sdf::SdfKind>::NEW, &KindImpl::<copy::CopyKind>::NEW, &KindImpl::<scene::SceneKind>::NEW];
     &KINDS
 }

@@ -5,7 +5,7 @@
 //! ```toml
 //! [scene.meadow]
 //! gravity = [0.0, 9.81]                          # a setting: folders may default it
-//! terrain = { field = "hills", texel_size = 1.0 } # an sdf asset with a "dds" output
+//! terrain = { field = "hills", texel-size = 1.0 } # an sdf asset with a "dds" output
 //! plants = [{ plant = "fern", position = [300.0, 600.0], scale = 1.0 }]
 //! ```
 
@@ -35,7 +35,7 @@ pub struct SceneEntry {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
 pub struct TerrainEntry {
     /// An sdf asset that builds a DDS A8 field (`formats` includes "dds").
     pub field: Spanned<String>,
@@ -125,7 +125,7 @@ impl Kind for SceneKind {
                 let texel_size = *terrain.texel_size.get_ref();
                 if !(texel_size > 0.0 && texel_size.is_finite()) {
                     return Err(asset
-                        .error_at(&terrain.texel_size, format!("texel_size {texel_size} must be a positive number")));
+                        .error_at(&terrain.texel_size, format!("texel-size {texel_size} must be a positive number")));
                 }
                 Some(TerrainRef { field: relative_from(own, sidecar), float_field, texel_size })
             }
