@@ -104,6 +104,8 @@ pub struct NodePlan<P> {
 
 /// What a kind can look up while planning: source paths and the other assets.
 pub struct Links<'a> {
+    /// `kind 'name'` of the asset being planned, for messages.
+    pub(crate) owner: String,
     pub(crate) folder: &'a str,
     pub(crate) lookup: &'a dyn Fn(&str, &[&str]) -> Vec<LinkedAsset<'a>>,
     pub(crate) kinds_named: &'a dyn Fn(&str) -> Vec<&'static str>,
@@ -134,8 +136,9 @@ impl<'a> LinkedAsset<'a> {
 impl<'a> Links<'a> {
     /// A source file named in the manifest, relative to the manifest's folder; read by the stage.
     pub fn source(&self, written: &Spanned<String>) -> Result<InputDecl, Diagnostic> {
-        let relative = paths::normalise(self.folder, written.get_ref())
-            .map_err(|error| Diagnostic::at(written.span(), format!("{:?}: {error}", written.get_ref())))?;
+        let relative = paths::normalise(self.folder, written.get_ref()).map_err(|error| {
+            Diagnostic::at(written.span(), format!("{}: {:?}: {error}", self.owner, written.get_ref()))
+        })?;
         Ok(InputDecl {
             path: ProjectPath::new(Root::Source, &relative),
             use_: InputUse::Read,
@@ -151,16 +154,23 @@ impl<'a> Links<'a> {
             [] => {
                 let others = (self.kinds_named)(name.get_ref());
                 let message = if others.is_empty() {
-                    format!("no asset is named '{}'", name.get_ref())
+                    format!("{}: no asset is named '{}'", self.owner, name.get_ref())
                 } else {
-                    format!("'{}' is a {} asset; expected {}", name.get_ref(), others.join(" and a "), kinds.join(" or "))
+                    format!(
+                        "{}: '{}' is a {} asset; expected {}",
+                        self.owner,
+                        name.get_ref(),
+                        others.join(" and a "),
+                        kinds.join(" or ")
+                    )
                 };
                 Err(Diagnostic::at(name.span(), message))
             }
             several => Err(Diagnostic::at(
                 name.span(),
                 format!(
-                    "'{}' names several assets ({}); this reference takes one",
+                    "{}: '{}' names several assets ({}); this reference takes one",
+                    self.owner,
                     name.get_ref(),
                     several.iter().map(|asset| asset.kind).collect::<Vec<_>>().join(", ")
                 ),
@@ -298,7 +308,7 @@ impl<K: Kind> DynKind for KindImpl<K> {
             let span = error.span().unwrap_or(unit.header.clone());
             let mut message = format!("{} '{}': {}", K::TABLE, unit.name, error.message().trim_end());
             if message.contains("unknown field") {
-                message.push_str(&format!(" (a {} also takes: {})", K::TABLE, K::ENTRY_KEYS.join(", ")));
+                message.push_str(&format!(" ({} assets also take: {})", K::TABLE, K::ENTRY_KEYS.join(", ")));
             }
             Diagnostic::at(span, message)
         };

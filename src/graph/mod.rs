@@ -27,3 +27,5 @@ pub mod stage;
 pub mod stages;
 pub mod state;
 mod store;
+#[cfg(test)]
+mod tests;

@@ -122,19 +122,31 @@ impl Graph {
 
         let lookup = |name: &str, kinds: &[&str]| -> Vec<LinkedAsset<'_>> {
             let Some(indices) = by_name.get(name) else { return Vec::new() };
-            indices.iter().filter(|&&index| kinds.contains(&declared[index].kind.table())).map(|&index| LinkedAsset {
-                name: &declared[index].name,
-                kind: declared[index].kind.table(),
-                roles: &roles[index],
-                outputs: &outputs[index],
-            }).collect()
+            indices
+                .iter()
+                .filter(|&&index| kinds.contains(&declared[index].kind.table()))
+                .map(|&index| LinkedAsset {
+                    name: &declared[index].name,
+                    kind: declared[index].kind.table(),
+                    roles: &roles[index],
+                    outputs: &outputs[index],
+                })
+                .collect()
         };
         let kinds_named = |name: &str| -> Vec<&'static str> {
-            by_name.get(name).map_or_else(Vec::new, |indices| indices.iter().map(|&index| declared[index].kind.table()).collect())
+            by_name
+                .get(name)
+                .map_or_else(Vec::new, |indices| indices.iter().map(|&index| declared[index].kind.table()).collect())
         };
         let mut nodes = Vec::with_capacity(declared.len());
         for (index, asset) in declared.iter().enumerate() {
-            let links = Links { folder: &asset.folder, lookup: &lookup, kinds_named: &kinds_named, own_outputs: &outputs[index] };
+            let links = Links {
+                owner: format!("{} '{}'", asset.kind.table(), asset.name),
+                folder: &asset.folder,
+                lookup: &lookup,
+                kinds_named: &kinds_named,
+                own_outputs: &outputs[index],
+            };
             let planned = match asset.loaded.plan(&links) {
                 Ok(planned) => planned,
                 Err(diagnostic) => {
@@ -298,7 +310,10 @@ impl Graph {
         let mut roots = Vec::new();
         let mut problems = Vec::new();
         for scene in &targets.scenes {
-            let found = self.by_name.get(scene).and_then(|indices| indices.iter().find(|&&index| self.nodes[index].kind == SCENE_KIND));
+            let found = self
+                .by_name
+                .get(scene)
+                .and_then(|indices| indices.iter().find(|&&index| self.nodes[index].kind == SCENE_KIND));
             match found {
                 Some(&index) => roots.push(index),
                 None => problems.push(format!("--scene {scene}: no scene is named '{scene}'{}", self.scene_hint())),

@@ -99,6 +99,7 @@ pub struct Reporter {
     bar: Option<ProgressBar>,
     /// Nodes a bar counts (the selection); dry runs and checks show no bar.
     total: u64,
+    silent: bool,
 }
 
 impl std::fmt::Debug for Reporter {
@@ -109,7 +110,12 @@ impl std::fmt::Debug for Reporter {
 
 impl Reporter {
     pub fn new(format: MessageFormat, explain: bool) -> Self {
-        Self { format, explain, bar: None, total: 0 }
+        Self { format, explain, bar: None, total: 0, silent: false }
+    }
+
+    /// Writes nothing (for callers that read the summary, and tests).
+    pub fn silent() -> Self {
+        Self { silent: true, ..Self::new(MessageFormat::Human, false) }
     }
 
     /// Shows a bar over `total` nodes when stderr is a terminal and messages are for humans.
@@ -141,6 +147,9 @@ impl Reporter {
     }
 
     pub fn event(&self, event: &Event<'_>) {
+        if self.silent {
+            return;
+        }
         match self.format {
             MessageFormat::Json => {
                 if let Ok(line) = serde_json::to_string(event) {

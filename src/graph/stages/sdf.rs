@@ -107,7 +107,8 @@ impl Kind for SdfKind {
             .into_iter()
             .map(|(extension, _, _, kind)| (*kind, format!("{}.{extension}", asset.name)))
             .collect();
-        let params = SdfParams { source_name: source.path.as_str().to_owned(), settings: asset.settings.clone(), outputs };
+        let params =
+            SdfParams { source_name: source.path.as_str().to_owned(), settings: asset.settings.clone(), outputs };
         Ok(NodePlan { params, inputs: vec![source] })
     }
 }
@@ -122,9 +123,13 @@ impl Stage for SdfStage {
     type Params = SdfParams;
 
     fn run(params: &SdfParams, inputs: &StageInputs<'_>, _reads: &mut dyn ExtraReads) -> anyhow::Result<StageOutput> {
-        let requests: Vec<OutputRequest> =
-            params.outputs.iter().map(|(kind, file_name)| OutputRequest { kind: *kind, file_name: file_name.clone() }).collect();
-        let conversion = crate::sdf::convert(inputs.bytes(0)?, Path::new(&params.source_name), &params.settings, &requests)?;
+        let requests: Vec<OutputRequest> = params
+            .outputs
+            .iter()
+            .map(|(kind, file_name)| OutputRequest { kind: *kind, file_name: file_name.clone() })
+            .collect();
+        let conversion =
+            crate::sdf::convert(inputs.bytes(0)?, Path::new(&params.source_name), &params.settings, &requests)?;
         let files = conversion.files.into_iter().flat_map(|file| [file.payload, file.sidecar_json]).collect();
         Ok(StageOutput::files(files))
     }
