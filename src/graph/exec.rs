@@ -86,6 +86,9 @@ pub fn run(
         Mode::Build => Some(lock::exclusive(&project.state_dir(), options.contention, on_wait)?),
         Mode::DryRun | Mode::Check => lock::shared(&project.state_dir(), options.contention, on_wait)?,
     };
+    if options.mode == Mode::Build {
+        fault::step("lock taken");
+    }
     let graph = Graph::load(project, kinds)?;
     let selection = graph.select(&options.targets)?;
     let (state, state_note) = State::load(project);

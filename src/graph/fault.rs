@@ -1,20 +1,31 @@
 //! Fault injection for the crash tests: with `SPRIG_FAULT_ABORT_AT=N` in the environment, the
 //! process aborts (no destructors, no clean-up: as abrupt as `kill -9`) at the N-th durable step of
 //! a build (an output staged or renamed, a state file saved). The tests walk N over every step and
-//! check that the next build still ends equal to a clean one. Without the variable this is a
-//! relaxed atomic increment.
+//! check that the next build still ends equal to a clean one. `SPRIG_FAULT_STALL_AT=N` sleeps at
+//! that step instead (holding the build lock), for the tests of concurrent builds. Without the
+//! variables this is a relaxed atomic increment.
 
 use std::sync::OnceLock;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// The variable's name.
 pub const ABORT_AT_VARIABLE: &str = "SPRIG_FAULT_ABORT_AT";
+pub const STALL_AT_VARIABLE: &str = "SPRIG_FAULT_STALL_AT";
 
 static STEPS: AtomicU64 = AtomicU64::new(0);
 
+fn read(variable: &str) -> Option<u64> {
+    std::env::var(variable).ok().and_then(|value| value.trim().parse().ok())
+}
+
 fn abort_at() -> Option<u64> {
     static ABORT_AT: OnceLock<Option<u64>> = OnceLock::new();
-    *ABORT_AT.get_or_init(|| std::env::var(ABORT_AT_VARIABLE).ok().and_then(|value| value.trim().parse().ok()))
+    *ABORT_AT.get_or_init(|| read(ABORT_AT_VARIABLE))
+}
+
+fn stall_at() -> Option<u64> {
+    static STALL_AT: OnceLock<Option<u64>> = OnceLock::new();
+    *STALL_AT.get_or_init(|| read(STALL_AT_VARIABLE))
 }
 
 /// Marks a durable step; aborts here when this is the step the environment asked for.
@@ -23,5 +34,9 @@ pub fn step(what: &str) {
     if abort_at() == Some(count) {
         eprintln!("sprig: fault injection: aborting at step {count} ({what})");
         std::process::abort();
+    }
+    if stall_at() == Some(count) {
+        eprintln!("sprig: fault injection: stalling at step {count} ({what})");
+        std::thread::sleep(std::time::Duration::from_secs(120));
     }
 }

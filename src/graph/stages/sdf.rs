@@ -50,11 +50,13 @@ impl SdfEntry {
 #[derive(Debug)]
 pub struct SdfKind;
 
-/// The stage's parameters: the settings, the outputs in order, and the source's name (for
-/// messages, and for TGA files, whose format only their extension tells).
+/// The stage's parameters: the settings (flattened, so `--explain` says `setting spread 8 -> 12`),
+/// the outputs in order, and the source's name (for messages, and for TGA files, whose format only
+/// their extension tells).
 #[derive(Debug, Serialize, Deserialize)]
 pub struct SdfParams {
     pub source_name: String,
+    #[serde(flatten)]
     pub settings: SdfSettings,
     pub outputs: Vec<(OutputKind, String)>,
 }

@@ -1,0 +1,198 @@
+//! Interrupted and concurrent builds, through the binary. A build killed at any moment (at every
+//! durable step by fault injection, and by a real SIGKILL at moments spread over a build) leaves
+//! nothing a later build takes as fresh: the next build's `build-out/` equals a clean build's, byte
+//! for byte, and the one after it runs nothing. Two builds on one `build-out/` never overlap.
+
+mod graph_support;
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use graph_support::{Project, differences, disc_tga};
+
+/// The sample project after a change that rebuilds most of it: new mask bytes, a new setting,
+/// a new copy source.
+fn change(project: &Project) {
+    project.write("masks/hills.tga", &disc_tga(48, 32, (30.0, 10.0), 11.0));
+    project.write("notes.txt", b"changed notes\n");
+    let manifest = graph_support::MANIFEST.replace("spread = 4", "spread = 5");
+    project.write("sprig.toml", manifest.as_bytes());
+}
+
+fn abort_at(project: &Project, step: u64) -> i32 {
+    let output = project
+        .command(&["build", "--all", "-j1"])
+        .env("SPRIG_FAULT_ABORT_AT", step.to_string())
+        .output()
+        .expect("run");
+    output.status.code().unwrap_or(-1)
+}
+
+/// For every step of the build, in turn: kill there, rebuild, compare with the clean build.
+fn every_step(start: &Project, expected: &std::collections::BTreeMap<String, Vec<u8>>) -> u64 {
+    let mut step = 1;
+    loop {
+        let project = start.duplicate();
+        let code = abort_at(&project, step);
+        if code == 0 {
+            // Past the last step: the build finished.
+            assert_eq!(differences(expected, &project.snapshot()), Vec::<String>::new(), "uninterrupted");
+            return step - 1;
+        }
+        assert_eq!(code, -1, "step {step}: the build should have been killed (exit by signal)");
+        let rebuilt = project.ok(&["build", "--all"]);
+        assert_eq!(
+            differences(expected, &project.snapshot()),
+            Vec::<String>::new(),
+            "killed at step {step}\n{}",
+            rebuilt.all()
+        );
+        assert!(
+            project.built(&["build", "--all"]).is_empty(),
+            "killed at step {step}: the build after the rebuild ran something"
+        );
+        step += 1;
+        assert!(step < 500, "the build never finished");
+    }
+}
+
+#[test]
+fn a_first_build_killed_at_any_step_then_rebuilt_equals_a_clean_build() {
+    let clean = Project::sample();
+    clean.ok(&["build", "--all"]);
+    let steps = every_step(&Project::sample(), &clean.snapshot());
+    assert!(steps > 40, "only {steps} steps: the fault injection does not reach the outputs");
+}
+
+#[test]
+fn an_incremental_build_killed_at_any_step_then_rebuilt_equals_a_clean_build() {
+    let clean = Project::sample();
+    change(&clean);
+    clean.ok(&["build", "--all"]);
+    let before = Project::sample();
+    before.ok(&["build", "--all"]);
+    change(&before);
+    let steps = every_step(&before, &clean.snapshot());
+    assert!(steps > 20, "only {steps} steps");
+}
+
+/// A project big enough that a build takes a while: `count` masks of `side` pixels, every format.
+fn big_project(count: usize, side: u16) -> Project {
+    let project = Project::empty();
+    let mut manifest =
+        String::from("[defaults.sdf]\nformats = [\"tga\", \"pfm\", \"dds\", \"r32f.dds\"]\nmethod = \"exact\"\n");
+    for index in 0..count {
+        let radius = f32::from(side) * (0.2 + 0.01 * index as f32);
+        project.write(
+            &format!("masks/m{index}.tga"),
+            &disc_tga(side, side, (f32::from(side) * 0.5, f32::from(side) * 0.4), radius),
+        );
+        manifest.push_str(&format!(
+            "[sdf.m{index}]\nsource = \"masks/m{index}.tga\"\n[copy.c{index}]\nsource = \"masks/m{index}.tga\"\n"
+        ));
+    }
+    project.write("sprig.toml", manifest.as_bytes());
+    project
+}
+
+#[test]
+fn a_build_killed_by_sigkill_at_many_moments_then_rebuilt_equals_a_clean_build() {
+    let clean = big_project(12, 512);
+    let started = Instant::now();
+    clean.ok(&["build", "--all", "-j2"]);
+    let duration = started.elapsed();
+    let expected = clean.snapshot();
+    let pristine = big_project(12, 512);
+    // Moments spread over a whole build, from right after start to near its end.
+    for tenth in 0..10u32 {
+        let project = pristine.duplicate();
+        let mut child = project
+            .command(&["build", "--all", "-j2"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn");
+        std::thread::sleep(duration * tenth / 10);
+        let _ = child.kill();
+        let _ = child.wait();
+        let rebuilt = project.ok(&["build", "--all"]);
+        assert_eq!(
+            differences(&expected, &project.snapshot()),
+            Vec::<String>::new(),
+            "killed at {tenth}/10\n{}",
+            rebuilt.all()
+        );
+        assert!(project.built(&["build", "--all"]).is_empty(), "killed at {tenth}/10: the next build ran something");
+    }
+}
+
+/// Lines of a child's stderr, as they come.
+fn stderr_lines(child: &mut Child) -> mpsc::Receiver<String> {
+    let (sender, receiver) = mpsc::channel();
+    let stderr = child.stderr.take().expect("stderr");
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if sender.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    receiver
+}
+
+fn wait_for_line(lines: &mpsc::Receiver<String>, needle: &str) -> String {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match lines.recv_timeout(left) {
+            Ok(line) if line.contains(needle) => return line,
+            Ok(_) => {}
+            Err(error) => panic!("no line with {needle:?} ({error})"),
+        }
+    }
+}
+
+#[test]
+fn a_second_build_waits_for_the_first_or_fails_at_once_with_no_wait() {
+    let project = Project::sample();
+    // The first build stalls right after taking the lock.
+    let mut first = project
+        .command(&["build", "--all"])
+        .env("SPRIG_FAULT_STALL_AT", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let first_lines = stderr_lines(&mut first);
+    wait_for_line(&first_lines, "stalling at step 1 (lock taken)");
+    let pid = first.id();
+
+    let refused = project.sprig(&["build", "--all", "--no-wait"]);
+    assert_eq!(refused.code(), 1, "{}", refused.all());
+    assert!(
+        refused
+            .stderr()
+            .contains(&format!("build-out/ is locked by another sprig run (pid {pid}); not waiting (--no-wait)")),
+        "{}",
+        refused.all()
+    );
+    let check = project.sprig(&["build", "--all", "--check", "--no-wait"]);
+    assert_eq!(check.code(), 1, "{}", check.all());
+    assert!(check.stderr().contains("locked by another sprig run"), "{}", check.all());
+
+    let mut second =
+        project.command(&["build", "--all"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
+    let second_lines = stderr_lines(&mut second);
+    wait_for_line(&second_lines, &format!("waiting for another sprig run (pid {pid}) to finish with build-out/"));
+    assert!(second.try_wait().expect("try_wait").is_none(), "the second build did not wait");
+    first.kill().expect("kill the first build");
+    first.wait().expect("reap");
+    let status = second.wait().expect("second");
+    assert!(status.success());
+
+    let clean = Project::sample();
+    clean.ok(&["build", "--all"]);
+    assert_eq!(differences(&clean.snapshot(), &project.snapshot()), Vec::<String>::new());
+}
