@@ -182,7 +182,7 @@ fn a_scene_build_touches_nothing_outside_its_closure() {
         files,
         [
             "manifest.json",
-            "scenes/valley.json",
+            "scenes/valley.scene.json",
             "sdf/hills.dds",
             "sdf/hills.dds.json",
             "sdf/hills.r32f.dds",
@@ -215,7 +215,7 @@ fn a_scene_build_touches_nothing_outside_its_closure() {
 fn scene_files_name_built_files_relative_to_themselves() {
     let project = Project::sample();
     project.ok(&["build"]);
-    let scene_path = project.out("scenes/valley.json");
+    let scene_path = project.out("scenes/valley.scene.json");
     let scene: Scene = serde_json::from_slice(&std::fs::read(&scene_path).expect("scene")).expect("a runtime scene");
     let terrain = scene.terrain.expect("terrain");
     assert_eq!(terrain.field, "../sdf/hills.dds.json");
@@ -227,7 +227,7 @@ fn scene_files_name_built_files_relative_to_themselves() {
     assert!(sidecar_path.parent().expect("folder").join(&sidecar.file).is_file());
     assert_eq!((sidecar.width, sidecar.height), (48, 32));
     let cave: Scene =
-        serde_json::from_slice(&std::fs::read(project.out("scenes/cave.json")).expect("scene")).expect("scene");
+        serde_json::from_slice(&std::fs::read(project.out("scenes/cave.scene.json")).expect("scene")).expect("scene");
     assert_eq!(cave.gravity, [0.0, 4.0]);
 }
 
@@ -245,7 +245,7 @@ fn the_build_manifest_lists_every_output_sorted_with_its_hash_and_node() {
         let bytes = std::fs::read(project.out(&output.path)).expect("output");
         assert_eq!(output.hash.0, format!("blake3:{}", blake3::hash(&bytes).to_hex()), "{}", output.path);
     }
-    let scene = manifest.outputs.iter().find(|output| output.path == "scenes/cave.json").expect("scene");
+    let scene = manifest.outputs.iter().find(|output| output.path == "scenes/cave.scene.json").expect("scene");
     assert_eq!(scene.node, "scene:cave");
 }
 
@@ -329,8 +329,8 @@ fn a_failing_asset_is_reported_with_its_stage_and_the_others_still_build() {
     assert_eq!(run.code(), 1, "{}", run.all());
     assert!(run.stderr().contains("sprig: error: sdf:rocks (assets-src/sprig.toml:8:6):"), "{}", run.all());
     assert!(run.stdout().contains("5 built, 0 up to date, 1 failed, 1 skipped"), "{}", run.all());
-    assert!(project.out("scenes/valley.json").exists());
-    assert!(!project.out("scenes/cave.json").exists());
+    assert!(project.out("scenes/valley.scene.json").exists());
+    assert!(!project.out("scenes/cave.scene.json").exists());
     let json = project.sprig(&["build", "--all", "--message-format", "json"]);
     let failed = json.events("failed");
     assert_eq!(failed.len(), 1);

@@ -4,6 +4,7 @@ mod build;
 mod clean;
 mod graph;
 mod sdf;
+mod trace;
 
 use anyhow::Result;
 
@@ -17,5 +18,6 @@ pub fn run(cli: Cli) -> Result<u8> {
         Command::Clean(args) => clean::run(&args),
         Command::Graph(args) => graph::run(&args),
         Command::BuildNode(args) => build::run_node(&args),
+        Command::Trace(args) => trace::run(&args),
     }
 }

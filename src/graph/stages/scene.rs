@@ -1,16 +1,17 @@
 //! `scene`: what the runtime instantiates (`sprig_runtime::format::scene::Scene`), built to
-//! `build-out/scenes/NAME.json` with every reference relative to that file. Scenes are the build's
+//! `build-out/scenes/NAME.scene.json` with every reference relative to that file. Scenes are the build's
 //! default targets: `sprig build` builds every scene's closure, `--scene NAME` one closure.
 //!
 //! ```toml
 //! [scene.meadow]
-//! gravity = [0.0, 9.81]                          # a setting: folders may default it
-//! terrain = { field = "hills", texel-size = 1.0 } # an sdf asset with a "dds" output
-//! plants = [{ plant = "fern", position = [300.0, 600.0], scale = 1.0 }]
+//! gravity = [0.0, 9.81]                          # settings (folders may default them) ...
+//! wind = { velocity = [3.0, 0.0], gust = 0.4, gust-period = 3.0, drag = 1.5 }
+//! terrain = { field = "hills", texel-size = 1.0, origin = [0.0, 0.0] } # an sdf asset with "dds"
+//! plants = [{ plant = "fern", position = [300.0, 600.0], scale = 1.0, planted-at = 0.0 }]
 //! ```
 
 use serde::{Deserialize, Serialize};
-use sprig_runtime::format::scene::{PlantInstance, SCENE_FORMAT, SCENE_VERSION, Scene, TerrainRef};
+use sprig_runtime::format::scene::{self as format, PlantInstance, SCENE_FORMAT, SCENE_VERSION, Scene, TerrainRef, Wind};
 use toml::Spanned;
 
 use crate::graph::kind::{AssetDecl, InputDecl, InputUse, Kind, Links, NodePlan, Output};
@@ -42,33 +43,66 @@ pub struct TerrainEntry {
     /// World units per texel of the field's level 0.
     #[serde(default = "one")]
     pub texel_size: Spanned<f32>,
+    /// World position of the field's top-left corner.
+    #[serde(default)]
+    pub origin: [f32; 2],
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
 pub struct PlantEntry {
     pub plant: Spanned<String>,
     /// Root position in world units.
     pub position: Spanned<[f32; 2]>,
     #[serde(default = "one")]
     pub scale: Spanned<f32>,
+    /// Scene time at which the plant is planted, seconds.
+    #[serde(default = "zero")]
+    pub planted_at: Spanned<f32>,
 }
 
 fn one() -> Spanned<f32> {
     Spanned::new(0..0, 1.0)
 }
 
+fn zero() -> Spanned<f32> {
+    Spanned::new(0..0, 0.0)
+}
+
 #[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields, default, rename_all = "kebab-case")]
 pub struct SceneSettings {
     /// World units per second squared; y is down, so gravity points to +y.
     pub gravity: [f32; 2],
+    /// Wind over the plants; none is still air.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wind: Option<WindSettings>,
 }
 
 impl Default for SceneSettings {
     fn default() -> Self {
-        Self { gravity: [0.0, 9.81] }
+        Self { gravity: [0.0, 9.81], wind: None }
     }
+}
+
+/// [`Wind`] in manifest spelling.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct WindSettings {
+    /// Mean velocity, world units per second.
+    pub velocity: [f32; 2],
+    /// Gust strength as a fraction of the mean velocity.
+    #[serde(default)]
+    pub gust: f32,
+    /// Period of the main gust, seconds.
+    #[serde(default = "gust_period")]
+    pub gust_period: f32,
+    /// Drag rate per unit mass, 1/s.
+    pub drag: f32,
+}
+
+fn gust_period() -> f32 {
+    3.0
 }
 
 #[derive(Debug)]
@@ -86,11 +120,22 @@ impl Kind for SceneKind {
         if settings.gravity.iter().any(|g| !g.is_finite()) {
             return Err(format!("gravity {:?} must be finite", settings.gravity));
         }
+        if let Some(wind) = &settings.wind {
+            if wind.velocity.iter().any(|v| !v.is_finite()) || !wind.gust.is_finite() {
+                return Err(format!("wind velocity {:?} and gust {} must be finite", wind.velocity, wind.gust));
+            }
+            if !(wind.gust_period > 0.0 && wind.gust_period.is_finite()) {
+                return Err(format!("wind gust-period {} must be a positive number of seconds", wind.gust_period));
+            }
+            if !(wind.drag >= 0.0 && wind.drag.is_finite()) {
+                return Err(format!("wind drag {} must be a finite rate >= 0", wind.drag));
+            }
+        }
         Ok(())
     }
 
     fn outputs(asset: &AssetDecl<'_, Self>) -> Vec<Output> {
-        vec![Output { role: "scene", path: format!("scenes/{}.json", asset.name) }]
+        vec![Output { role: "scene", path: format::scene_file(asset.name) }]
     }
 
     fn node(asset: &AssetDecl<'_, Self>, links: &Links<'_>) -> Result<NodePlan<Scene>, Diagnostic> {
@@ -127,7 +172,10 @@ impl Kind for SceneKind {
                     return Err(asset
                         .error_at(&terrain.texel_size, format!("texel-size {texel_size} must be a positive number")));
                 }
-                Some(TerrainRef { field: relative_from(own, sidecar), float_field, texel_size })
+                if terrain.origin.iter().any(|v| !v.is_finite()) {
+                    return Err(asset.error_at(&terrain.field, format!("terrain origin {:?} must be finite", terrain.origin)));
+                }
+                Some(TerrainRef { field: relative_from(own, sidecar), float_field, texel_size, origin: terrain.origin })
             }
         };
         let mut plants = Vec::new();
@@ -144,14 +192,24 @@ impl Kind for SceneKind {
             if !(scale > 0.0 && scale.is_finite()) {
                 return Err(asset.error_at(&entry.scale, format!("scale {scale} must be a positive number")));
             }
+            let planted_at = *entry.planted_at.get_ref();
+            if !(planted_at >= 0.0 && planted_at.is_finite()) {
+                return Err(asset.error_at(&entry.planted_at, format!("planted-at {planted_at} must be a time >= 0")));
+            }
             inputs.push(key_only(path, entry.plant.span()));
-            plants.push(PlantInstance { plant: relative_from(own, path), position, scale });
+            plants.push(PlantInstance { plant: relative_from(own, path), position, scale, planted_at });
         }
         let scene = Scene {
             format: SCENE_FORMAT.into(),
             format_version: SCENE_VERSION,
             name: asset.name.to_owned(),
             gravity: asset.settings.gravity,
+            wind: asset.settings.wind.as_ref().map(|wind| Wind {
+                velocity: wind.velocity,
+                gust: wind.gust,
+                gust_period: wind.gust_period,
+                drag: wind.drag,
+            }),
             terrain,
             plants,
         };
