@@ -11,7 +11,9 @@
 //! ```
 
 use serde::{Deserialize, Serialize};
-use sprig_runtime::format::scene::{self as format, PlantInstance, SCENE_FORMAT, SCENE_VERSION, Scene, TerrainRef, Wind};
+use sprig_runtime::format::scene::{
+    self as format, PlantInstance, SCENE_FORMAT, SCENE_VERSION, Scene, TerrainRef, Wind,
+};
 use toml::Spanned;
 
 use crate::graph::kind::{AssetDecl, InputDecl, InputUse, Kind, Links, NodePlan, Output};
@@ -173,7 +175,9 @@ impl Kind for SceneKind {
                         .error_at(&terrain.texel_size, format!("texel-size {texel_size} must be a positive number")));
                 }
                 if terrain.origin.iter().any(|v| !v.is_finite()) {
-                    return Err(asset.error_at(&terrain.field, format!("terrain origin {:?} must be finite", terrain.origin)));
+                    return Err(
+                        asset.error_at(&terrain.field, format!("terrain origin {:?} must be finite", terrain.origin))
+                    );
                 }
                 Some(TerrainRef { field: relative_from(own, sidecar), float_field, texel_size, origin: terrain.origin })
             }
