@@ -6,11 +6,13 @@ OUT := build-out
 
 .PHONY: assets test check bench samples clean
 
-# Build sprig, then let its graph bring build-out/ up to date (every scene's closure). The `+`
-# hands make's jobserver to sprig, so `make -jN assets` never runs more than N jobs in all.
+# Build sprig, let its graph bring build-out/ up to date (every scene's closure), then load and
+# simulate every built scene. The `+` hands make's jobserver to sprig, so `make -jN assets` never
+# runs more than N jobs in all.
 assets:
 	$(CARGO) build --release --bin sprig
 	+$(SPRIG) build
+	$(SPRIG) check
 
 # Everything CI checks: formatting, lints, every test of the workspace.
 test:

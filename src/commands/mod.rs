@@ -3,6 +3,7 @@
 mod build;
 mod clean;
 mod graph;
+mod check;
 mod sdf;
 mod trace;
 
@@ -18,6 +19,7 @@ pub fn run(cli: Cli) -> Result<u8> {
         Command::Clean(args) => clean::run(&args),
         Command::Graph(args) => graph::run(&args),
         Command::BuildNode(args) => build::run_node(&args),
+        Command::Check(args) => check::run(&args),
         Command::Trace(args) => trace::run(&args),
     }
 }

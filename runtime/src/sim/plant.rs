@@ -79,8 +79,11 @@ pub struct BranchModel {
     pub name: String,
     pub first_segment: u32,
     pub segment_count: u32,
-    /// Normalised v of the branch's left and right edges in the strip texture.
-    pub v: [f32; 2],
+    /// Normalised v of the branch's spine in the strip texture, and how much v changes per world
+    /// unit across it (positive towards the branch's right). The strip holds the painted branch
+    /// centred on the spine, one texel per part pixel.
+    pub v_centre: f32,
+    pub v_per_unit: f32,
     /// The part whose strip texture this branch samples.
     pub part: u32,
 }
@@ -161,7 +164,8 @@ impl PlantModel {
                     name: branch.name.clone(),
                     first_segment: start,
                     segment_count: branch.segments.len() as u32,
-                    v: [y as f32 / strip_height, (y + h) as f32 / strip_height],
+                    v_centre: (y as f32 + 0.5 * h as f32) / strip_height,
+                    v_per_unit: 1.0 / (scale * strip_height),
                     part: part_index as u32,
                 });
             }
@@ -204,7 +208,8 @@ impl PlantModel {
             name: name.to_string(),
             first_segment: 0,
             segment_count: count as u32,
-            v: [0.0, 1.0],
+            v_centre: 0.5,
+            v_per_unit: 0.5 / spec.thickness.max(f32::MIN_POSITIVE),
             part: 0,
         }];
         Self { name: name.to_string(), root, segments, branches }

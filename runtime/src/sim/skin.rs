@@ -38,6 +38,9 @@ pub struct SkinMesh {
     // Scratch reused every frame: bisector and mitre length per joint of the current branch.
     bisectors: Vec<Vec2>,
     mitres: Vec<f32>,
+    /// Full-grown half width per joint: v spans it, so a growing branch squeezes its texture
+    /// rather than cropping it.
+    half_widths: Vec<f32>,
 }
 
 impl SkinMesh {
@@ -90,6 +93,7 @@ pub fn skin_plant(plant: &Plant, mesh: &mut SkinMesh) {
         let first_vertex = mesh.positions.len() as u32;
         mesh.bisectors.clear();
         mesh.mitres.clear();
+        mesh.half_widths.clear();
         // Per joint: bisector of the adjacent left normals and the full mitre length.
         for j in 0..joints {
             let before = if j > 0 { Some(first + j - 1) } else { None };
@@ -100,15 +104,16 @@ pub fn skin_plant(plant: &Plant, mesh: &mut SkinMesh) {
             };
             let (normal_before, normal_after) =
                 (before.map(|i| left_of(state.direction[i])), after.map(|i| left_of(state.direction[i])));
-            let half_width = 0.5
-                * match (before, after) {
-                    (Some(b), Some(a)) => {
-                        0.5 * (model.segments[b].thickness[1] + model.segments[a].thickness[0]) * growth(b)
-                    }
-                    (Some(b), None) => model.segments[b].thickness[1] * growth(b),
-                    (None, Some(a)) => model.segments[a].thickness[0] * growth(a),
-                    (None, None) => 0.0,
-                };
+            let (full_width, fraction) = match (before, after) {
+                (Some(b), Some(a)) => {
+                    (0.5 * (model.segments[b].thickness[1] + model.segments[a].thickness[0]), growth(b))
+                }
+                (Some(b), None) => (model.segments[b].thickness[1], growth(b)),
+                (None, Some(a)) => (model.segments[a].thickness[0], growth(a)),
+                (None, None) => (0.0, 1.0),
+            };
+            mesh.half_widths.push(0.5 * full_width);
+            let half_width = 0.5 * full_width * fraction;
             let (bisector, cosine) = match (normal_before, normal_after) {
                 (Some(nb), Some(na)) => match (nb + na).try_normalize() {
                     Some(bisector) => (bisector, bisector.dot(nb)),
@@ -130,8 +135,10 @@ pub fn skin_plant(plant: &Plant, mesh: &mut SkinMesh) {
             let position = if j == 0 { plant.world_base(first) } else { plant.world_end(first + j - 1) };
             let offset = mesh.bisectors[j] * mesh.mitres[j];
             let u = if j == 0 { model.segments[first].u[0] } else { model.segments[first + j - 1].u[1] };
+            // The left vertex samples the strip's left half (v below the spine's row).
+            let dv = mesh.half_widths[j] * branch.v_per_unit;
             mesh.positions.extend([position + offset, position - offset]);
-            mesh.uvs.extend([Vec2::new(u, branch.v[0]), Vec2::new(u, branch.v[1])]);
+            mesh.uvs.extend([Vec2::new(u, branch.v_centre - dv), Vec2::new(u, branch.v_centre + dv)]);
         }
         mesh.strips.push(SkinStrip { first_vertex, vertex_count: 2 * joints as u32, part: branch.part });
     }
@@ -206,14 +213,22 @@ mod tests {
     }
 
     #[test]
-    fn uvs_run_along_the_strip_base_to_tip() {
-        let plant = bent_chain(&[1.0, 1.0], &[0.5], &[0.2, 0.2, 0.2]);
+    fn uvs_run_along_the_strip_and_span_the_drawn_width_around_the_spine() {
+        let mut plant = bent_chain(&[1.0, 1.0], &[0.5], &[0.2, 0.4, 0.2]);
+        let mut model = (*plant.model).clone();
+        // A strip 64 texels high with the branch's rectangle at rows 16..48, one texel per unit.
+        model.branches[0].v_centre = 32.0 / 64.0;
+        model.branches[0].v_per_unit = 1.0 / 64.0;
+        plant = Plant::new(Arc::new(model), 0.0);
         let mut mesh = SkinMesh::default();
         skin_plant(&plant, &mut mesh);
         let us: Vec<f32> = mesh.uvs.iter().step_by(2).map(|uv| uv.x).collect();
         assert_eq!(us, vec![0.0, 0.5, 1.0]);
-        assert_eq!(mesh.uvs[0].y, 0.0);
-        assert_eq!(mesh.uvs[1].y, 1.0);
+        for (j, width) in [0.2f32, 0.4, 0.2].into_iter().enumerate() {
+            let (left, right) = (mesh.uvs[2 * j].y, mesh.uvs[2 * j + 1].y);
+            assert!((left - (32.0 - width / 2.0) / 64.0).abs() < 1e-6, "joint {j}");
+            assert!((right - (32.0 + width / 2.0) / 64.0).abs() < 1e-6, "joint {j}");
+        }
     }
 
     #[test]
