@@ -1,9 +1,9 @@
 //! One module per command: turn the parsed arguments into work, run it, report.
 
 mod build;
+mod check;
 mod clean;
 mod graph;
-mod check;
 mod sdf;
 mod trace;
 
