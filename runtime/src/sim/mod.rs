@@ -1,0 +1,5 @@
+//! The simulation: every subsystem a scene can use, each pure (state in, state out) and unable to
+//! fail once built.
+
+pub mod cases;
+pub mod silk;
