@@ -2,4 +2,8 @@
 //! fail once built.
 
 pub mod cases;
+pub mod field;
+pub mod grid;
+pub mod particles;
+pub mod rng;
 pub mod silk;

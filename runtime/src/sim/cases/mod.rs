@@ -1,6 +1,7 @@
 //! The stiff and extreme cases of silk and particles, as functions: the tests assert them on the
 //! canonical parameters, and `sprig check` runs them on each scene's own parameters.
 
+pub mod particles;
 pub mod silk;
 
 /// One extreme case's outcome: what was measured, the criterion, and whether it held.

@@ -1,0 +1,342 @@
+//! The uniform grid of particle repulsion (digest §8.4, §8.5) and its two binning schemes:
+//!
+//! - [`CellSort`] (sort and gather, after Green 2010): every particle in the cell of its centre by
+//!   a counting sort; a particle meets its neighbours in the 3x3 cells around it, each pair seen
+//!   from both sides, so there are no write conflicts and the result cannot depend on threads.
+//! - [`MultiCellBins`] (the talk's, §8.5): every particle in each cell its bounding box overlaps
+//!   (at most 2x2 with cells at least one diameter wide); a pair met in several cells is computed
+//!   only in its owner, the top-left-most shared cell `cell(max(min_a, min_b))` (y down).
+//!
+//! Both are exact: they find the same pair sets as the brute-force [`contact_pairs_reference`].
+
+use glam::Vec2;
+
+/// The grid: `columns x rows` square cells from `origin`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridSpec {
+    pub origin: Vec2,
+    pub cell_size: f32,
+    pub columns: u32,
+    pub rows: u32,
+}
+
+impl GridSpec {
+    /// A grid covering `[min, max]` with cells of `cell_size` (at least one).
+    pub fn covering(min: Vec2, max: Vec2, cell_size: f32) -> Self {
+        let extent = (max - min).max(Vec2::splat(cell_size));
+        let columns = (extent.x / cell_size).ceil().clamp(1.0, 65_535.0) as u32;
+        let rows = (extent.y / cell_size).ceil().clamp(1.0, 65_535.0) as u32;
+        Self { origin: min, cell_size, columns, rows }
+    }
+
+    pub fn cell_count(&self) -> usize {
+        self.columns as usize * self.rows as usize
+    }
+
+    /// Column and row of a point, clamped into the grid (a point on a shared edge belongs to the
+    /// cell on its right or below).
+    #[inline]
+    pub fn cell_of(&self, point: Vec2) -> (u32, u32) {
+        let relative = (point - self.origin) / self.cell_size;
+        let column = (relative.x.floor().max(0.0) as u32).min(self.columns - 1);
+        let row = (relative.y.floor().max(0.0) as u32).min(self.rows - 1);
+        (column, row)
+    }
+
+    #[inline]
+    pub fn index(&self, column: u32, row: u32) -> usize {
+        row as usize * self.columns as usize + column as usize
+    }
+}
+
+/// Sort-and-gather binning: the particles' order by cell (stable), and where each cell starts.
+#[derive(Debug, Clone, Default)]
+pub struct CellSort {
+    /// `cell_start[c]..cell_start[c + 1]` are cell `c`'s particles in sorted order.
+    pub cell_start: Vec<u32>,
+    /// Sorted position to original particle index.
+    pub order: Vec<u32>,
+    cell_of: Vec<u32>,
+}
+
+impl CellSort {
+    /// Counting sort by the cell of each centre; stable, so equal cells keep their input order.
+    pub fn build(&mut self, grid: &GridSpec, x: &[f32], y: &[f32]) {
+        self.cell_of.clear();
+        self.cell_of.extend(x.iter().zip(y).map(|(&x, &y)| {
+            let (column, row) = grid.cell_of(Vec2::new(x, y));
+            grid.index(column, row) as u32
+        }));
+        self.sort_cells(grid.cell_count());
+    }
+
+    /// The same sort from precomputed cell indices (each `< cells`).
+    pub fn build_from_cells(&mut self, cells: usize, cell_of: &[u32]) {
+        self.cell_of.clear();
+        self.cell_of.extend_from_slice(cell_of);
+        self.sort_cells(cells);
+    }
+
+    fn sort_cells(&mut self, cells: usize) {
+        self.cell_start.clear();
+        self.cell_start.resize(cells + 1, 0);
+        for &cell in &self.cell_of {
+            self.cell_start[cell as usize + 1] += 1;
+        }
+        for cell in 0..cells {
+            self.cell_start[cell + 1] += self.cell_start[cell];
+        }
+        self.order.clear();
+        self.order.resize(self.cell_of.len(), 0);
+        let mut cursor: Vec<u32> = self.cell_start[..cells].to_vec();
+        for (index, &cell) in self.cell_of.iter().enumerate() {
+            let slot = &mut cursor[cell as usize];
+            self.order[*slot as usize] = index as u32;
+            *slot += 1;
+        }
+    }
+
+    /// The contiguous sorted ranges holding the 3x3 cells around `(column, row)`: one range per
+    /// row, since the cells of a row are adjacent in sorted order.
+    #[inline]
+    pub fn neighbour_rows(&self, grid: &GridSpec, column: u32, row: u32) -> [std::ops::Range<usize>; 3] {
+        let first_column = column.saturating_sub(1);
+        let last_column = (column + 1).min(grid.columns - 1);
+        let mut ranges = [0..0, 0..0, 0..0];
+        for (slot, offset) in ranges.iter_mut().zip([-1i64, 0, 1]) {
+            let neighbour_row = i64::from(row) + offset;
+            if neighbour_row < 0 || neighbour_row >= i64::from(grid.rows) {
+                continue;
+            }
+            let start = self.cell_start[grid.index(first_column, neighbour_row as u32)] as usize;
+            let end = self.cell_start[grid.index(last_column, neighbour_row as u32) + 1] as usize;
+            *slot = start..end;
+        }
+        ranges
+    }
+}
+
+/// The talk's binning: each particle in every cell its bounding box overlaps.
+#[derive(Debug, Clone, Default)]
+pub struct MultiCellBins {
+    /// `cell_start[c]..cell_start[c + 1]` index `entries` for cell `c`.
+    pub cell_start: Vec<u32>,
+    /// Particle indices, cell by cell, each cell in increasing particle order.
+    pub entries: Vec<u32>,
+    /// Cells that hold at least two particles, in increasing order.
+    pub busy_cells: Vec<u32>,
+}
+
+/// The cell range `[first, last]` (inclusive) a bounding box covers.
+#[inline]
+pub fn box_cells(grid: &GridSpec, min: Vec2, max: Vec2) -> ((u32, u32), (u32, u32)) {
+    (grid.cell_of(min), grid.cell_of(max))
+}
+
+impl MultiCellBins {
+    pub fn build(&mut self, grid: &GridSpec, x: &[f32], y: &[f32], radius: &[f32]) {
+        let cells = grid.cell_count();
+        self.cell_start.clear();
+        self.cell_start.resize(cells + 1, 0);
+        let bounds = |index: usize| {
+            let centre = Vec2::new(x[index], y[index]);
+            box_cells(grid, centre - radius[index], centre + radius[index])
+        };
+        for index in 0..x.len() {
+            let ((c0, r0), (c1, r1)) = bounds(index);
+            for row in r0..=r1 {
+                for column in c0..=c1 {
+                    self.cell_start[grid.index(column, row) + 1] += 1;
+                }
+            }
+        }
+        self.busy_cells.clear();
+        for cell in 0..cells {
+            if self.cell_start[cell + 1] >= 2 {
+                self.busy_cells.push(cell as u32);
+            }
+            self.cell_start[cell + 1] += self.cell_start[cell];
+        }
+        self.entries.clear();
+        self.entries.resize(self.cell_start[cells] as usize, 0);
+        let mut cursor: Vec<u32> = self.cell_start[..cells].to_vec();
+        for index in 0..x.len() {
+            let ((c0, r0), (c1, r1)) = bounds(index);
+            for row in r0..=r1 {
+                for column in c0..=c1 {
+                    let slot = &mut cursor[grid.index(column, row)];
+                    self.entries[*slot as usize] = index as u32;
+                    *slot += 1;
+                }
+            }
+        }
+    }
+
+    /// Calls `visit(a, b)` once for every pair whose bounding boxes overlap, in the pair's owner
+    /// cell `cell(max(min_a, min_b))`; `a < b` by index within `cell`.
+    #[inline]
+    pub fn for_each_owned_pair(
+        &self,
+        grid: &GridSpec,
+        cell: u32,
+        x: &[f32],
+        y: &[f32],
+        radius: &[f32],
+        mut visit: impl FnMut(usize, usize),
+    ) {
+        let range = self.cell_start[cell as usize] as usize..self.cell_start[cell as usize + 1] as usize;
+        let members = &self.entries[range];
+        for (slot, &a) in members.iter().enumerate() {
+            let a = a as usize;
+            let (min_ax, min_ay) = (x[a] - radius[a], y[a] - radius[a]);
+            let (max_ax, max_ay) = (x[a] + radius[a], y[a] + radius[a]);
+            for &b in &members[slot + 1..] {
+                let b = b as usize;
+                let (min_bx, min_by) = (x[b] - radius[b], y[b] - radius[b]);
+                let (max_bx, max_by) = (x[b] + radius[b], y[b] + radius[b]);
+                let shared_min = Vec2::new(min_ax.max(min_bx), min_ay.max(min_by));
+                let overlap = shared_min.x <= max_ax.min(max_bx) && shared_min.y <= max_ay.min(max_by);
+                if !overlap {
+                    continue;
+                }
+                let (column, row) = grid.cell_of(shared_min);
+                if grid.index(column, row) == cell as usize {
+                    visit(a, b);
+                }
+            }
+        }
+    }
+}
+
+/// Two discs touch when their centres are closer than the sum of their radii.
+#[inline]
+pub fn discs_overlap(ax: f32, ay: f32, ar: f32, bx: f32, by: f32, br: f32) -> bool {
+    let (dx, dy) = (bx - ax, by - ay);
+    let reach = ar + br;
+    dx * dx + dy * dy < reach * reach
+}
+
+/// Every overlapping pair `(a, b)`, `a < b`, by testing all pairs: the reference.
+pub fn contact_pairs_reference(x: &[f32], y: &[f32], radius: &[f32]) -> Vec<(u32, u32)> {
+    let mut pairs = Vec::new();
+    for a in 0..x.len() {
+        for b in a + 1..x.len() {
+            if discs_overlap(x[a], y[a], radius[a], x[b], y[b], radius[b]) {
+                pairs.push((a as u32, b as u32));
+            }
+        }
+    }
+    pairs
+}
+
+/// Every overlapping pair found by sort and gather (indices of the input order), sorted.
+pub fn contact_pairs_sort_gather(grid: &GridSpec, x: &[f32], y: &[f32], radius: &[f32]) -> Vec<(u32, u32)> {
+    let mut sort = CellSort::default();
+    sort.build(grid, x, y);
+    let mut pairs = Vec::new();
+    for &a in &sort.order {
+        let a = a as usize;
+        let (column, row) = grid.cell_of(Vec2::new(x[a], y[a]));
+        for range in sort.neighbour_rows(grid, column, row) {
+            for &b in &sort.order[range] {
+                let b = b as usize;
+                if a < b && discs_overlap(x[a], y[a], radius[a], x[b], y[b], radius[b]) {
+                    pairs.push((a as u32, b as u32));
+                }
+            }
+        }
+    }
+    pairs.sort_unstable();
+    pairs
+}
+
+/// Every overlapping pair found by the talk's multi-cell binning, sorted; also returns how many
+/// times pairs were computed (each exactly once when the owner rule works).
+pub fn contact_pairs_multi_cell(grid: &GridSpec, x: &[f32], y: &[f32], radius: &[f32]) -> (Vec<(u32, u32)>, usize) {
+    let mut bins = MultiCellBins::default();
+    bins.build(grid, x, y, radius);
+    let mut pairs = Vec::new();
+    let mut computed = 0;
+    for &cell in &bins.busy_cells {
+        bins.for_each_owned_pair(grid, cell, x, y, radius, |a, b| {
+            if discs_overlap(x[a], y[a], radius[a], x[b], y[b], radius[b]) {
+                computed += 1;
+                pairs.push((a.min(b) as u32, a.max(b) as u32));
+            }
+        });
+    }
+    pairs.sort_unstable();
+    (pairs, computed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::rng::SplitMix64;
+
+    /// Random discs with some centres exactly on cell edges and corners and at the domain edges.
+    fn awkward_discs(seed: u64, count: usize, grid: &GridSpec, max_radius: f32) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+        let mut rng = SplitMix64::new(seed);
+        let size = Vec2::new(grid.columns as f32, grid.rows as f32) * grid.cell_size;
+        let (mut x, mut y, mut r) = (Vec::new(), Vec::new(), Vec::new());
+        for index in 0..count {
+            let mut point = grid.origin + Vec2::new(rng.next_f32(), rng.next_f32()) * size;
+            match index % 5 {
+                // On a vertical cell edge, on a corner, on the domain border.
+                0 => point.x = grid.origin.x + (point.x / grid.cell_size).round() * grid.cell_size,
+                1 => point = grid.origin + ((point - grid.origin) / grid.cell_size).round() * grid.cell_size,
+                2 => point.y = grid.origin.y + if rng.next_f32() < 0.5 { 0.0 } else { size.y },
+                _ => {}
+            }
+            x.push(point.x);
+            y.push(point.y);
+            // Radii up to half a cell, some exactly half (pairs exactly one cell apart touch).
+            r.push(if index % 7 == 0 { max_radius } else { max_radius * (0.25 + 0.75 * rng.next_f32()) });
+        }
+        (x, y, r)
+    }
+
+    #[test]
+    fn both_binnings_find_exactly_the_brute_force_pairs() {
+        for seed in 0..40 {
+            let grid = GridSpec::covering(Vec2::new(-3.0, 5.0), Vec2::new(13.0, 17.0), 2.0);
+            let count = 50 + (seed as usize * 37) % 400;
+            let (x, y, r) = awkward_discs(seed, count, &grid, 1.0);
+            let reference = contact_pairs_reference(&x, &y, &r);
+            assert!(!reference.is_empty());
+            assert_eq!(contact_pairs_sort_gather(&grid, &x, &y, &r), reference, "seed {seed}");
+            let (multi, computed) = contact_pairs_multi_cell(&grid, &x, &y, &r);
+            assert_eq!(multi, reference, "seed {seed}");
+            assert_eq!(computed, reference.len(), "each pair exactly once, seed {seed}");
+        }
+    }
+
+    #[test]
+    fn coincident_and_exactly_touching_discs_are_handled_like_the_reference() {
+        let grid = GridSpec::covering(Vec2::ZERO, Vec2::new(8.0, 8.0), 2.0);
+        // Coincident at a corner, touching exactly (not overlapping), and overlapping across an edge.
+        let x = vec![2.0, 2.0, 4.0, 6.0, 5.9];
+        let y = vec![2.0, 2.0, 2.0, 2.0, 2.5];
+        let r = vec![1.0; 5];
+        let reference = contact_pairs_reference(&x, &y, &r);
+        assert_eq!(reference, vec![(0, 1), (3, 4)]);
+        assert_eq!(contact_pairs_sort_gather(&grid, &x, &y, &r), reference);
+        assert_eq!(contact_pairs_multi_cell(&grid, &x, &y, &r).0, reference);
+    }
+
+    #[test]
+    fn the_counting_sort_is_stable_and_complete() {
+        let grid = GridSpec::covering(Vec2::ZERO, Vec2::new(10.0, 10.0), 2.5);
+        let (x, y, _) = awkward_discs(3, 300, &grid, 1.0);
+        let mut sort = CellSort::default();
+        sort.build(&grid, &x, &y);
+        let mut seen = sort.order.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..300).collect::<Vec<u32>>());
+        let key = |index: u32| {
+            let (column, row) = grid.cell_of(Vec2::new(x[index as usize], y[index as usize]));
+            (grid.index(column, row), index)
+        };
+        assert!(sort.order.windows(2).all(|pair| key(pair[0]) < key(pair[1])));
+    }
+}
