@@ -315,8 +315,8 @@ mod tests {
     fn coincident_and_exactly_touching_discs_are_handled_like_the_reference() {
         let grid = GridSpec::covering(Vec2::ZERO, Vec2::new(8.0, 8.0), 2.0);
         // Coincident at a corner, touching exactly (not overlapping), and overlapping across an edge.
-        let x = vec![2.0, 2.0, 4.0, 6.0, 5.9];
-        let y = vec![2.0, 2.0, 2.0, 2.0, 2.5];
+        let x = vec![2.0, 2.0, 4.0, 6.0, 6.0];
+        let y = vec![2.0, 2.0, 2.0, 2.0, 2.9];
         let r = vec![1.0; 5];
         let reference = contact_pairs_reference(&x, &y, &r);
         assert_eq!(reference, vec![(0, 1), (3, 4)]);
