@@ -5,5 +5,6 @@ pub mod cases;
 pub mod field;
 pub mod grid;
 pub mod particles;
+pub mod query;
 pub mod rng;
 pub mod silk;
