@@ -5,6 +5,7 @@ pub mod cases;
 pub mod field;
 pub mod grid;
 pub mod particles;
+pub mod picking;
 pub mod query;
 pub mod rng;
 pub mod silk;
