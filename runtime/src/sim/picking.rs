@@ -115,7 +115,7 @@ impl PickingLayout {
         let relative = ((point - self.origin) / self.texel_size).floor();
         let inside =
             relative.x >= 0.0 && relative.y >= 0.0 && relative.x < self.width as f32 && relative.y < self.height as f32;
-        inside.then(|| (relative.x as u32, relative.y as u32))
+        inside.then_some((relative.x as u32, relative.y as u32))
     }
 
     pub fn full(&self) -> TexelRect {
@@ -314,7 +314,7 @@ impl PickScene {
 fn clip(first: f32, last: f32, start: u32, size: u32) -> std::ops::Range<u32> {
     let low = first.max(start as f32);
     let high = (last + 1.0).min((start + size) as f32);
-    if !(low < high) {
+    if low.is_nan() || high.is_nan() || low >= high {
         return 0..0;
     }
     low as u32..high as u32
@@ -406,7 +406,7 @@ mod tests {
                 false,
             );
             assert!(found.lost_objects(&found.render_full(None)).is_empty(), "{centre}");
-            let direction = Vec2::from_angle(rng.next_f32() * 6.28);
+            let direction = Vec2::from_angle(rng.next_f32() * std::f32::consts::TAU);
             let wide = PickScene::new(
                 layout(),
                 Coverage::Centre,
