@@ -944,6 +944,16 @@ impl ChainBlock {
             let (pya, pyb) = (&head[node - 1], &mut tail[0]);
             let w = &self.inverse_mass[node];
             let max_distance = &self.max_distance[node - 1];
+            // The clamp rarely acts: test squared lengths first and skip the row when no lane needs it.
+            let mut any = false;
+            for lane in 0..LANES {
+                let dx = xb[lane] - xa[lane];
+                let dy = yb[lane] - ya[lane];
+                any |= dx * dx + dy * dy > max_distance[lane] * max_distance[lane] && w[lane] > 0.0;
+            }
+            if !any {
+                continue;
+            }
             for lane in 0..LANES {
                 let dx = xb[lane] - xa[lane];
                 let dy = yb[lane] - ya[lane];
@@ -969,6 +979,15 @@ impl ChainBlock {
         for node in 0..self.nodes {
             let (x, y) = (&self.x[node], &self.y[node]);
             let (px, py) = (&mut self.previous_x[node], &mut self.previous_y[node]);
+            let mut any = false;
+            for lane in 0..LANES {
+                let vx = x[lane] - px[lane];
+                let vy = y[lane] - py[lane];
+                any |= vx * vx + vy * vy > max_step[lane] * max_step[lane] && self.inverse_mass[node][lane] > 0.0;
+            }
+            if !any {
+                continue;
+            }
             for lane in 0..LANES {
                 let vx = x[lane] - px[lane];
                 let vy = y[lane] - py[lane];
