@@ -9,7 +9,9 @@ use sprig_runtime::sim::particles::{Binning, EmitterSpec, ParticleFrame, Particl
 use sprig_runtime::sim::rng::SplitMix64;
 
 /// A system of `count` particles with radii in [0.5, 1] at area fraction `fraction` in a square
-/// domain, falling on a floor, with about 1% dying and respawning per frame.
+/// domain, stirred (random velocities, wind, about 1% dying and respawning per frame) but without
+/// gravity, so that the packing stays at `fraction` however long criterion runs; the floor still
+/// costs its distance-field sample per particle.
 fn system(count: usize, fraction: f32, binning: Binning) -> (ParticleSystem, HalfPlane) {
     let mean_area = std::f32::consts::PI * (1.0 + 0.5 + 0.25) / 3.0;
     let side = (count as f32 * mean_area / fraction).sqrt();
@@ -31,6 +33,7 @@ fn system(count: usize, fraction: f32, binning: Binning) -> (ParticleSystem, Hal
         position: Vec2::splat(side * 0.5),
         spread: side * 0.45,
         rate: count as f32 * 0.6,
+        velocity_spread: 2.0,
         radius: [0.5, 1.0],
         lifetime: [1.0, 2.3],
         ..EmitterSpec::default()
@@ -39,14 +42,15 @@ fn system(count: usize, fraction: f32, binning: Binning) -> (ParticleSystem, Hal
     let mut rng = SplitMix64::new(1);
     for _ in 0..count {
         let position = Vec2::new(rng.next_f32(), rng.next_f32()) * side;
-        system.insert(position, Vec2::ZERO, 0.5 + 0.5 * rng.next_f32(), 1.0, false);
+        let velocity = Vec2::new(rng.next_f32() - 0.5, rng.next_f32() - 0.5) * 4.0;
+        system.insert(position, velocity, 0.5 + 0.5 * rng.next_f32(), 1.0, false);
     }
     let floor = HalfPlane { point: Vec2::new(0.0, side - 2.0), outward: Vec2::new(0.0, -1.0) };
     (system, floor)
 }
 
 fn frame() -> ParticleFrame {
-    ParticleFrame { gravity: Vec2::new(0.0, 9.81), wind: Vec2::new(1.0, 0.0) }
+    ParticleFrame { gravity: Vec2::ZERO, wind: Vec2::new(1.0, 0.0) }
 }
 
 fn bench_step(criterion: &mut Criterion) {

@@ -37,9 +37,11 @@ impl GridSpec {
     /// cell on its right or below).
     #[inline]
     pub fn cell_of(&self, point: Vec2) -> (u32, u32) {
+        // Truncation is floor for the non-negative values left after max(0) (and NaN becomes 0);
+        // it avoids a libm call where SSE4.1 rounding is not available.
         let relative = (point - self.origin) / self.cell_size;
-        let column = (relative.x.floor().max(0.0) as u32).min(self.columns - 1);
-        let row = (relative.y.floor().max(0.0) as u32).min(self.rows - 1);
+        let column = (relative.x.max(0.0) as u32).min(self.columns - 1);
+        let row = (relative.y.max(0.0) as u32).min(self.rows - 1);
         (column, row)
     }
 

@@ -509,6 +509,7 @@ pub struct ParticleSystem {
     sort: CellSort,
     bins: MultiCellBins,
     sorted_cells: Vec<u32>,
+    unsorted_cells: Vec<u32>,
     acceleration_x: Vec<f32>,
     acceleration_y: Vec<f32>,
     dead: Vec<bool>,
@@ -622,6 +623,7 @@ impl ParticleSystem {
             sort: CellSort::default(),
             bins: MultiCellBins::default(),
             sorted_cells: Vec::new(),
+            unsorted_cells: Vec::new(),
             acceleration_x: Vec::new(),
             acceleration_y: Vec::new(),
             dead: Vec::new(),
@@ -738,14 +740,13 @@ impl ParticleSystem {
                     let (column, row) = grid.cell_of(buffer.position(index));
                     grid.index(column, row) as u32
                 };
-                let cells: Vec<u32> = (0..front.len())
-                    .into_par_iter()
-                    .with_min_len(CHUNK)
-                    .map(|index| cell(front, index))
-                    .chain((0..spawned.len()).into_par_iter().map(|index| cell(spawned, index)))
-                    .collect();
+                let split = front.len();
+                let mut cells = std::mem::take(&mut self.unsorted_cells);
+                gather_par(&mut cells, total, |index| {
+                    if index < split { cell(front, index) } else { cell(spawned, index - split) }
+                });
                 self.sort.build_from_cells(grid.cell_count(), &cells);
-                let split = front.len() as u32;
+                let split = split as u32;
                 let order = &self.sort.order;
                 let pick = |sorted: usize| -> (&ParticleBuffer, usize) {
                     let index = order[sorted];
@@ -794,6 +795,7 @@ impl ParticleSystem {
                 });
                 self.sorted_cells.clear();
                 self.sorted_cells.extend(order.iter().map(|&index| cells[index as usize]));
+                self.unsorted_cells = cells;
             }
             Binning::MultiCell => {
                 for (source, count) in [(front, front.len()), (spawned, spawned.len())] {
@@ -839,12 +841,20 @@ impl ParticleSystem {
                     .zip(self.acceleration_y.par_chunks_mut(CHUNK))
                     .enumerate()
                     .for_each(|(chunk, (out_x, out_y))| {
+                        let mut candidates = Candidates::default();
+                        let mut cached_cell = u32::MAX;
                         for (offset, (ax, ay)) in out_x.iter_mut().zip(out_y.iter_mut()).enumerate() {
                             let index = chunk * CHUNK + offset;
-                            let cell = cells[index] as usize;
-                            let (column, row) =
-                                ((cell % grid.columns as usize) as u32, (cell / grid.columns as usize) as u32);
-                            let (push, damp) = gather_push(back, sort.neighbour_rows(grid, column, row), index);
+                            let cell = cells[index];
+                            let (column, row) = ((cell % grid.columns), (cell / grid.columns));
+                            let rows = sort.neighbour_rows(grid, column, row);
+                            // Particles of one cell are adjacent in sorted order and share their
+                            // candidates: copy them once per cell.
+                            if cell != cached_cell {
+                                candidates.fill(back, &rows);
+                                cached_cell = cell;
+                            }
+                            let (push, damp) = gather_push(back, &candidates, rows, index);
                             let w = back.inverse_mass[index];
                             let total = push * (scale * w) + damp * (damping_scale * w);
                             *ax = total.x;
@@ -1035,43 +1045,166 @@ fn pair_push(buffer: &ParticleBuffer, a: usize, b: usize) -> Option<(Vec2, Vec2)
     Some((delta * ((reach - distance) / distance), delta * relative))
 }
 
-/// The total push and damping term on sorted particle `index` from the three contiguous row
-/// ranges around it (see [`pair_push`]). The loop is branch-free so it vectorises; coincident
-/// neighbours are rare and redone apart.
-#[inline]
-fn gather_push(buffer: &ParticleBuffer, rows: [std::ops::Range<usize>; 3], index: usize) -> (Vec2, Vec2) {
-    let (xi, yi, ri) = (buffer.x[index], buffer.y[index], buffer.radius[index]);
-    let (sxi, syi) = (xi - buffer.previous_x[index], yi - buffer.previous_y[index]);
-    let (mut sum_x, mut sum_y) = (0.0_f32, 0.0_f32);
-    let (mut damp_x, mut damp_y) = (0.0_f32, 0.0_f32);
-    let mut coincident = 0u32;
-    let limit = COINCIDENT_DISTANCE * COINCIDENT_DISTANCE;
-    for range in rows.clone() {
-        let xs = &buffer.x[range.clone()];
-        let ys = &buffer.y[range.clone()];
-        let pxs = &buffer.previous_x[range.clone()];
-        let pys = &buffer.previous_y[range.clone()];
-        let rs = &buffer.radius[range];
-        for ((((&xj, &yj), &pxj), &pyj), &rj) in xs.iter().zip(ys).zip(pxs).zip(pys).zip(rs) {
-            let (dx, dy) = (xi - xj, yi - yj);
-            let distance_squared = dx * dx + dy * dy;
-            let reach = ri + rj;
-            let touching = distance_squared < reach * reach;
-            let apart = distance_squared > limit;
-            let distance = distance_squared.sqrt();
-            let contact = touching && apart;
-            let factor = if contact { (reach - distance) / distance } else { 0.0 };
-            let relative = ((xj - pxj - sxi) * dx + (yj - pyj - syi) * dy) / distance_squared;
-            let relative = if contact { relative } else { 0.0 };
-            sum_x += dx * factor;
-            sum_y += dy * factor;
-            damp_x += dx * relative;
-            damp_y += dy * relative;
-            coincident += u32::from(touching && !apart);
+/// Lanes of the pair kernel: the neighbours are visited 8 at a time with 8 partial sums, which the
+/// compiler turns into vector code (a single running float sum could not be reordered), and the
+/// partial sums are added in a fixed order, so the result is still deterministic.
+const PAIR_LANES: usize = 8;
+
+/// One candidate neighbour's contribution: the push `(reach - d) / d * delta`, the damping term
+/// `((s_j - s_i) . delta) / d^2 * delta`, and whether it is a coincident contact.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn contact_terms(
+    xi: f32,
+    yi: f32,
+    sxi: f32,
+    syi: f32,
+    ri: f32,
+    xj: f32,
+    yj: f32,
+    pxj: f32,
+    pyj: f32,
+    rj: f32,
+) -> (f32, f32, f32, f32, u32) {
+    let (dx, dy) = (xi - xj, yi - yj);
+    let distance_squared = dx * dx + dy * dy;
+    let reach = ri + rj;
+    let touching = distance_squared < reach * reach;
+    let apart = distance_squared > COINCIDENT_DISTANCE * COINCIDENT_DISTANCE;
+    let contact = touching && apart;
+    let distance = distance_squared.sqrt();
+    let inverse = 1.0 / distance;
+    let factor = if contact { reach * inverse - 1.0 } else { 0.0 };
+    let relative = ((xj - pxj - sxi) * dx + (yj - pyj - syi) * dy) * (inverse * inverse);
+    let relative = if contact { relative } else { 0.0 };
+    (dx * factor, dy * factor, dx * relative, dy * relative, u32::from(touching && !apart))
+}
+
+/// Most candidates a cell's 3x3 neighbourhood keeps in the fast path (a denser neighbourhood is
+/// handled by the plain loop over the rows).
+const MAX_CANDIDATES: usize = 128;
+
+/// The neighbours of one cell copied into contiguous arrays padded to whole [`PAIR_LANES`] with
+/// far-away entries that touch nothing.
+#[derive(Debug)]
+struct Candidates {
+    count: usize,
+    x: [f32; MAX_CANDIDATES],
+    y: [f32; MAX_CANDIDATES],
+    previous_x: [f32; MAX_CANDIDATES],
+    previous_y: [f32; MAX_CANDIDATES],
+    radius: [f32; MAX_CANDIDATES],
+}
+
+impl Default for Candidates {
+    fn default() -> Self {
+        Self {
+            count: 0,
+            x: [0.0; MAX_CANDIDATES],
+            y: [0.0; MAX_CANDIDATES],
+            previous_x: [0.0; MAX_CANDIDATES],
+            previous_y: [0.0; MAX_CANDIDATES],
+            radius: [0.0; MAX_CANDIDATES],
         }
     }
+}
+
+impl Candidates {
+    /// Copies the rows' particles; false when they do not fit.
+    fn fill(&mut self, buffer: &ParticleBuffer, rows: &[std::ops::Range<usize>; 3]) -> bool {
+        let total: usize = rows.iter().map(|range| range.len()).sum();
+        let padded = total.div_ceil(PAIR_LANES) * PAIR_LANES;
+        if padded > MAX_CANDIDATES {
+            self.count = usize::MAX;
+            return false;
+        }
+        let mut slot = 0;
+        for range in rows.iter().cloned() {
+            for index in range {
+                self.x[slot] = buffer.x[index];
+                self.y[slot] = buffer.y[index];
+                self.previous_x[slot] = buffer.previous_x[index];
+                self.previous_y[slot] = buffer.previous_y[index];
+                self.radius[slot] = buffer.radius[index];
+                slot += 1;
+            }
+        }
+        const FAR: f32 = 1e18;
+        for slot in total..padded {
+            self.x[slot] = FAR;
+            self.y[slot] = FAR;
+            self.previous_x[slot] = FAR;
+            self.previous_y[slot] = FAR;
+            self.radius[slot] = 0.0;
+        }
+        self.count = padded;
+        true
+    }
+}
+
+/// The total push and damping term on sorted particle `index` from its cell's candidates (see
+/// [`pair_push`]); coincident neighbours are rare and redone apart from the `rows`.
+#[inline]
+fn gather_push(
+    buffer: &ParticleBuffer,
+    candidates: &Candidates,
+    rows: [std::ops::Range<usize>; 3],
+    index: usize,
+) -> (Vec2, Vec2) {
+    let (xi, yi, ri) = (buffer.x[index], buffer.y[index], buffer.radius[index]);
+    let (sxi, syi) = (xi - buffer.previous_x[index], yi - buffer.previous_y[index]);
+    let mut push_x = [0.0_f32; PAIR_LANES];
+    let mut push_y = [0.0_f32; PAIR_LANES];
+    let mut damp_x = [0.0_f32; PAIR_LANES];
+    let mut damp_y = [0.0_f32; PAIR_LANES];
+    let mut coincident = [0u32; PAIR_LANES];
+    if candidates.count <= MAX_CANDIDATES {
+        let count = candidates.count;
+        let chunks = candidates.x[..count]
+            .chunks_exact(PAIR_LANES)
+            .zip(candidates.y[..count].chunks_exact(PAIR_LANES))
+            .zip(candidates.previous_x[..count].chunks_exact(PAIR_LANES))
+            .zip(candidates.previous_y[..count].chunks_exact(PAIR_LANES))
+            .zip(candidates.radius[..count].chunks_exact(PAIR_LANES));
+        for ((((x8, y8), px8), py8), r8) in chunks {
+            for lane in 0..PAIR_LANES {
+                let (fx, fy, gx, gy, same) =
+                    contact_terms(xi, yi, sxi, syi, ri, x8[lane], y8[lane], px8[lane], py8[lane], r8[lane]);
+                push_x[lane] += fx;
+                push_y[lane] += fy;
+                damp_x[lane] += gx;
+                damp_y[lane] += gy;
+                coincident[lane] += same;
+            }
+        }
+    } else {
+        // Overfull neighbourhood: the same terms straight from the rows, lane by position.
+        for (position, other) in rows.iter().cloned().flatten().enumerate() {
+            let lane = position % PAIR_LANES;
+            let (fx, fy, gx, gy, same) = contact_terms(
+                xi,
+                yi,
+                sxi,
+                syi,
+                ri,
+                buffer.x[other],
+                buffer.y[other],
+                buffer.previous_x[other],
+                buffer.previous_y[other],
+                buffer.radius[other],
+            );
+            push_x[lane] += fx;
+            push_y[lane] += fy;
+            damp_x[lane] += gx;
+            damp_y[lane] += gy;
+            coincident[lane] += same;
+        }
+    }
+    let sum = |lanes: &[f32; PAIR_LANES]| lanes.iter().fold(0.0_f32, |total, value| total + value);
+    let (mut sum_x, mut sum_y) = (sum(&push_x), sum(&push_y));
     // Itself is always one coincident "neighbour"; anything beyond is a real coincident pair.
-    if coincident > 1 {
+    if coincident.iter().sum::<u32>() > 1 {
+        let limit = COINCIDENT_DISTANCE * COINCIDENT_DISTANCE;
         for range in rows {
             for other in range {
                 if other == index {
@@ -1086,7 +1219,7 @@ fn gather_push(buffer: &ParticleBuffer, rows: [std::ops::Range<usize>; 3], index
             }
         }
     }
-    (Vec2::new(sum_x, sum_y), Vec2::new(damp_x, damp_y))
+    (Vec2::new(sum_x, sum_y), Vec2::new(sum(&damp_x), sum(&damp_y)))
 }
 
 #[cfg(test)]
