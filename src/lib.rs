@@ -5,9 +5,11 @@
 
 pub mod cli;
 pub mod commands;
+pub mod dds;
 pub mod error;
 pub mod fsio;
 pub mod image_io;
 pub mod mask;
 pub mod pfm;
 pub mod sdf;
+pub mod trace;
