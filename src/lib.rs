@@ -8,6 +8,7 @@ pub mod commands;
 pub mod dds;
 pub mod error;
 pub mod fsio;
+pub mod graph;
 pub mod image_io;
 pub mod mask;
 pub mod pfm;

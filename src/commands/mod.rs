@@ -1,6 +1,9 @@
 //! One module per command: turn the parsed arguments into work, run it, report.
 
+mod build;
 mod check;
+mod clean;
+mod graph;
 mod sdf;
 mod trace;
 
@@ -12,6 +15,10 @@ use crate::cli::{Cli, Command};
 pub fn run(cli: Cli) -> Result<u8> {
     match cli.command {
         Command::Sdf(args) => sdf::run(&args),
+        Command::Build(args) => build::run(&args),
+        Command::Clean(args) => clean::run(&args),
+        Command::Graph(args) => graph::run(&args),
+        Command::BuildNode(args) => build::run_node(&args),
         Command::Check(args) => check::run(&args),
         Command::Trace(args) => trace::run(&args),
     }
