@@ -1,0 +1,100 @@
+//! Plants simulated and skinned per 60 Hz step: 10,000 segments (200 plants of 50) and 100,000
+//! (2,000 of 50), standing on distance-field ground with gravity and gusty wind, on one thread and
+//! two. The explicit (symplectic) step of the same model runs beside it as the in-run baseline.
+
+use std::sync::Arc;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use glam::Vec2;
+use sprig_runtime::sim::plant::{ChainSpec, Plant, PlantModel, SymplecticStepper};
+use sprig_runtime::sim::terrain::{DistanceField, Terrain};
+use sprig_runtime::sim::{Environment, WindField};
+use sprig_runtime::world::{World, WorldSettings};
+
+const GROUND: f32 = 200.0;
+
+fn ground() -> Terrain {
+    let (width, height) = (2048u32, 256u32);
+    let distances = (0..width * height).map(|k| ((k / width) as f32 + 0.5 - GROUND).clamp(-8.0, 8.0)).collect();
+    Terrain::new(DistanceField::from_distances(width, height, distances).expect("field"), 1.0, Vec2::ZERO)
+}
+
+fn environment() -> Environment {
+    Environment {
+        gravity: Vec2::new(0.0, 98.1),
+        wind: Some(WindField { velocity: Vec2::new(30.0, 0.0), gust: 0.7, gust_period: 2.5, drag: 0.8 }),
+    }
+}
+
+fn spec() -> ChainSpec {
+    ChainSpec {
+        count: 50,
+        length: 60.0,
+        mass: 0.5,
+        root_stiffness: 4e4,
+        tip_stiffness: 40.0,
+        zeta: 0.3,
+        curl: 0.01,
+        thickness: 3.0,
+    }
+}
+
+fn garden(plants: usize) -> World {
+    let spacing = 2000.0 / plants as f32;
+    let models = (0..plants)
+        .map(|k| {
+            Arc::new(PlantModel::chain(
+                "p",
+                Vec2::new(20.0 + spacing * k as f32, GROUND),
+                -1.5 + 0.001 * k as f32,
+                &spec(),
+            ))
+        })
+        .collect();
+    let mut world = World::new(WorldSettings::default(), environment()).with_terrain(ground()).with_plants(models);
+    // Into the swaying regime before timing.
+    for _ in 0..120 {
+        world.step();
+    }
+    world
+}
+
+fn step_and_skin(c: &mut Criterion) {
+    let mut group = c.benchmark_group("plants_step_and_skin");
+    group.sample_size(30);
+    for plants in [200usize, 2000] {
+        for threads in [1usize, 2] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+            let mut world = garden(plants);
+            group.throughput(Throughput::Elements((plants * 50) as u64));
+            group.bench_function(BenchmarkId::new(format!("{threads}_thread"), plants * 50), |b| {
+                pool.install(|| b.iter(|| world.step()))
+            });
+        }
+    }
+    group.finish();
+}
+
+fn integrators(c: &mut Criterion) {
+    // The same 10,000 segments without terrain or skin, one thread: the implicit step against the
+    // explicit one it replaces (soft enough that the explicit one is within its limit).
+    let mut group = c.benchmark_group("plants_integrator_10000");
+    group.sample_size(30);
+    let soft = ChainSpec { root_stiffness: 40.0, tip_stiffness: 0.04, ..spec() };
+    let model = Arc::new(PlantModel::chain("p", Vec2::ZERO, -1.5, &soft));
+    let h = 1.0 / 60.0;
+    assert!(model.max_explicit_stability(h) < 2.0);
+    let environment = environment();
+    let mut plants: Vec<Plant> = (0..200).map(|_| Plant::new(model.clone(), 0.0)).collect();
+    group.bench_function("backward_euler", |b| {
+        b.iter(|| plants.iter_mut().for_each(|plant| plant.step(h, 1.0, &environment, None)))
+    });
+    let stepper = SymplecticStepper::new(&plants[0], h).expect("within the explicit limit");
+    group.bench_function("symplectic_euler", |b| {
+        b.iter(|| plants.iter_mut().for_each(|plant| stepper.step(plant, 1.0, &environment, None)))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, step_and_skin, integrators);
+criterion_main!(benches);

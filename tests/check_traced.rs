@@ -1,0 +1,76 @@
+//! The chain an artist's plant goes through: `sprig trace` writes a segment list and strip, a plant
+//! assembly and a scene reference them, and `sprig check` runs the scene and the extreme cases on
+//! the traced plant.
+
+mod support;
+
+use std::process::Command;
+
+use sprig::trace::synthetic::{KnownCurve, StripTexture};
+use sprig_runtime::format::plant::{PLANT_FORMAT, PLANT_VERSION, Plant, PlantPart};
+use sprig_runtime::format::scene::{PlantInstance, SCENE_FORMAT, SCENE_VERSION, Scene, Wind};
+use support::{paint_case, tga_bytes};
+
+#[test]
+fn a_traced_plant_passes_the_check() {
+    let folder = tempfile::tempdir().expect("temp dir");
+    let build = folder.path().join("build-out");
+    let case = paint_case(
+        vec![(KnownCurve::arc([0.0, 0.0], 0.2, 80.0, 120.0, 1.0), 14.0, 8.0, StripTexture::bark(5, [0.4, 0.3, 0.2]))],
+        6.0,
+    );
+    let part = folder.path().join("twig.tga");
+    std::fs::write(&part, tga_bytes(&case.painting)).expect("write part");
+    let points: Vec<String> =
+        case.branches[0].curve.control_points(8.0).iter().map(|p| format!("[{:.3}, {:.3}]", p[0], p[1])).collect();
+    let trace = folder.path().join("twig.json");
+    std::fs::write(&trace, format!(r#"{{"branches": [{{"name": "twig", "points": [{}]}}]}}"#, points.join(", ")))
+        .expect("write trace");
+    let sprig = || Command::new(env!("CARGO_BIN_EXE_sprig"));
+    let traced = sprig()
+        .arg("trace")
+        .arg(&part)
+        .arg("--trace")
+        .arg(&trace)
+        .arg("-o")
+        .arg(build.join("parts"))
+        .output()
+        .expect("run");
+    assert!(traced.status.success(), "{}", String::from_utf8_lossy(&traced.stderr));
+    let plant = Plant {
+        format: PLANT_FORMAT.into(),
+        format_version: PLANT_VERSION,
+        name: "twig".into(),
+        parts: vec![PlantPart { segments: "../parts/twig.segments.json".into(), attach: None, scale: 1.0 }],
+    };
+    std::fs::create_dir_all(build.join("plants")).expect("mkdir");
+    std::fs::write(build.join("plants/twig.plant.json"), serde_json::to_vec(&plant).expect("json")).expect("write");
+    let scene = Scene {
+        format: SCENE_FORMAT.into(),
+        format_version: SCENE_VERSION,
+        name: "twig".into(),
+        gravity: [0.0, 98.1],
+        wind: Some(Wind { velocity: [30.0, 0.0], gust: 0.6, gust_period: 2.0, drag: 0.5 }),
+        terrain: None,
+        plants: vec![PlantInstance {
+            plant: "../plants/twig.plant.json".into(),
+            position: [100.0, 200.0],
+            scale: 1.0,
+            planted_at: 0.0,
+        }],
+    };
+    std::fs::create_dir_all(build.join("scenes")).expect("mkdir");
+    std::fs::write(build.join("scenes/twig.scene.json"), serde_json::to_vec(&scene).expect("json")).expect("write");
+    let checked = sprig()
+        .args(["check", "--seconds", "3", "--message-format", "json"])
+        .current_dir(folder.path())
+        .output()
+        .expect("run");
+    let stdout = String::from_utf8_lossy(&checked.stdout);
+    let report: serde_json::Value = serde_json::from_str(stdout.lines().next().expect("one line")).expect("json");
+    let failed: Vec<&serde_json::Value> =
+        report["metrics"].as_array().expect("metrics").iter().filter(|m| m["passed"] == false).collect();
+    assert!(failed.is_empty(), "failed metrics: {failed:#?}");
+    assert_eq!(checked.status.code(), Some(0), "{stdout}");
+    assert!(report["segments"].as_u64().is_some_and(|n| n > 3), "{report}");
+}
