@@ -80,7 +80,7 @@ fn integrators(c: &mut Criterion) {
     // explicit one it replaces (soft enough that the explicit one is within its limit).
     let mut group = c.benchmark_group("plants_integrator_10000");
     group.sample_size(30);
-    let soft = ChainSpec { root_stiffness: 40.0, tip_stiffness: 0.04, ..spec() };
+    let soft = ChainSpec { root_stiffness: 4.0, tip_stiffness: 0.004, ..spec() };
     let model = Arc::new(PlantModel::chain("p", Vec2::ZERO, -1.5, &soft));
     let h = 1.0 / 60.0;
     assert!(model.max_explicit_stability(h) < 2.0);
@@ -89,7 +89,7 @@ fn integrators(c: &mut Criterion) {
     group.bench_function("backward_euler", |b| {
         b.iter(|| plants.iter_mut().for_each(|plant| plant.step(h, 1.0, &environment, None)))
     });
-    let stepper = SymplecticStepper::new(&plants[0], h).expect("within the explicit limit");
+    let stepper = SymplecticStepper::new(&plants[0], h, &environment).expect("within the explicit limit");
     group.bench_function("symplectic_euler", |b| {
         b.iter(|| plants.iter_mut().for_each(|plant| stepper.step(plant, 1.0, &environment, None)))
     });

@@ -376,3 +376,26 @@ pub fn unforced_energy(model: &PlantModel, seconds: f64) -> Vec<Metric> {
     });
     vec![Metric::at_most("unforced_energy.max_growth", worst.max(0.0), 1e-6, "relative/step")]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cantilever_converges_to_euler_bernoulli() {
+        let mut previous = f64::INFINITY;
+        for n in [10usize, 20, 40] {
+            let lengths = vec![1.0 / n as f32; n];
+            let error = cantilever_error(&lengths, true);
+            // Joint shares make the chain a consistent beam discretisation: error 1 / n^2.
+            assert!(error <= 0.05 && error < previous, "n = {n}: {error}");
+            assert!((error - 1.0 / (n * n) as f64).abs() < 2e-3, "n = {n}: {error}");
+            previous = error;
+            // k = EI / l_i at every joint overestimates the tip deflection by exactly
+            // (1 + 1/n)^2 - 1 (moments taken at each segment's base).
+            let naive = cantilever_error(&lengths, false);
+            let expected = (1.0 + 1.0 / n as f64).powi(2) - 1.0;
+            assert!((naive - expected).abs() < 2e-3, "n = {n}: naive {naive}, expected {expected}");
+        }
+    }
+}

@@ -468,7 +468,8 @@ impl Plant {
     ) {
         self.grow(time, f64::from(h));
         self.gather_loads(time, environment);
-        self.integrate(integrator, h, terrain);
+        let drag_rate = environment.wind.as_ref().map_or(0.0, |wind| wind.drag);
+        self.integrate(integrator, h, drag_rate, terrain);
     }
 
     fn grow(&mut self, time: f64, h: f64) {
@@ -529,15 +530,11 @@ impl Plant {
             loads.first_moment[p] += moved;
             loads.mass[p] += loads.mass[i];
         }
-        // Only now is `drag` needed per segment; keep it beside the loads.
-        for value in &mut loads.second_moment {
-            *value *= drag;
-        }
     }
 
     /// Root to tip: each segment's angle with its parent already moved, then its pose, then the
     /// terrain push-out of its end.
-    fn integrate(&mut self, integrator: Integrator, h: f32, terrain: Option<&Terrain>) {
+    fn integrate(&mut self, integrator: Integrator, h: f32, drag_rate: f32, terrain: Option<&Terrain>) {
         let model = &*self.model;
         let state = &mut self.state;
         let loads = &self.loads;
@@ -568,7 +565,7 @@ impl Plant {
                         //        / (I + h (c + C) + h^2 (k + K)),
                         // the backward Euler with the restoring load K and the drag C folded in.
                         let restoring = loads.along[i].max(0.0);
-                        let drag = loads.second_moment[i];
+                        let drag = drag_rate * loads.second_moment[i];
                         (inertia * omega + h * (loads.torque[i] + drag * omega - segment.stiffness * deflection))
                             / (inertia + h * (segment.damping + drag) + h * h * (segment.stiffness + restoring))
                     }
@@ -660,9 +657,12 @@ fn push_out(root: Vec2, i: usize, length: f32, state: &mut PlantState, terrain: 
     }
 }
 
-/// Symplectic Euler on the same model, kept to measure what the implicit step buys. It refuses a
-/// plant whose stiffest segment has sqrt(k / I) h >= 2 (where it diverges), and a plant still
-/// growing (I -> 0 makes that limit unbounded).
+/// Symplectic Euler on the same model, kept to measure what the implicit step buys. Every term is
+/// explicit, so for each joint, seen as x'' = -w^2 x - g x' with w^2 = (k + K) / I and
+/// g = (c + C) / I, it is stable only while h^2 w^2 + 2 h g < 4 (K and C bound the load's
+/// stiffness and the drag: subtree mass times the largest acceleration times the subtree's reach,
+/// and drag times mass times reach squared). It refuses a plant beyond that, and a plant still
+/// growing (I -> 0 makes the limit unbounded). Without load this is the familiar sqrt(k / I) h < 2.
 #[derive(Debug)]
 pub struct SymplecticStepper {
     h: f32,
@@ -671,9 +671,9 @@ pub struct SymplecticStepper {
 /// Why [`SymplecticStepper::new`] refused.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ExplicitRefusal {
-    /// sqrt(k / I) h of the worst segment, and its index.
+    /// h^2 w^2 + 2 h g of the worst segment (stable below 4), and its index.
     BeyondStabilityLimit {
-        omega_h: f32,
+        margin: f32,
         segment: usize,
     },
     StillGrowing {
@@ -684,9 +684,9 @@ pub enum ExplicitRefusal {
 impl std::fmt::Display for ExplicitRefusal {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::BeyondStabilityLimit { omega_h, segment } => write!(
+            Self::BeyondStabilityLimit { margin, segment } => write!(
                 f,
-                "segment {segment} has sqrt(k/I) h = {omega_h:.3}; an explicit step diverges from 2, use the implicit one"
+                "segment {segment} has h^2 w^2 + 2 h g = {margin:.3}; an explicit step diverges from 4, use the implicit one"
             ),
             Self::StillGrowing { segment } => {
                 write!(f, "segment {segment} is still growing; its inertia has no lower bound")
@@ -698,19 +698,38 @@ impl std::fmt::Display for ExplicitRefusal {
 impl std::error::Error for ExplicitRefusal {}
 
 impl SymplecticStepper {
-    pub const LIMIT: f32 = 2.0;
+    /// The bound on h^2 w^2 + 2 h g.
+    pub const LIMIT: f32 = 4.0;
 
-    pub fn new(plant: &Plant, h: f32) -> Result<Self, ExplicitRefusal> {
-        for (i, segment) in plant.model.segments.iter().enumerate() {
+    pub fn new(plant: &Plant, h: f32, environment: &Environment) -> Result<Self, ExplicitRefusal> {
+        let model = &*plant.model;
+        let n = model.segments.len();
+        let (mut mass, mut reach) = (vec![0f32; n], vec![0f32; n]);
+        for i in (0..n).rev() {
+            mass[i] += model.segments[i].mass;
+            reach[i] += model.segments[i].length;
+            let parent = model.segments[i].parent;
+            if parent != NO_PARENT {
+                mass[parent as usize] += mass[i];
+                reach[parent as usize] += reach[i];
+            }
+        }
+        let (wind, drag) =
+            environment.wind.as_ref().map_or((0.0, 0.0), |w| (w.velocity.length() * (1.0 + w.gust), w.drag));
+        let acceleration = environment.gravity.length() + drag * wind;
+        for (i, segment) in model.segments.iter().enumerate() {
             if plant.state.length[i] != f64::from(segment.length) {
                 return Err(ExplicitRefusal::StillGrowing { segment: i });
             }
             if segment.length == 0.0 {
                 continue;
             }
-            let omega_h = (segment.stiffness / plant.inertia[i]).sqrt() * h;
-            if omega_h.is_nan() || omega_h >= Self::LIMIT {
-                return Err(ExplicitRefusal::BeyondStabilityLimit { omega_h, segment: i });
+            let inertia = plant.inertia[i];
+            let stiffness = segment.stiffness + mass[i] * acceleration * reach[i];
+            let damping = segment.damping + drag * mass[i] * reach[i] * reach[i];
+            let margin = h * h * stiffness / inertia + 2.0 * h * damping / inertia;
+            if margin.is_nan() || margin >= Self::LIMIT {
+                return Err(ExplicitRefusal::BeyondStabilityLimit { margin, segment: i });
             }
         }
         Ok(Self { h })
@@ -820,7 +839,10 @@ mod tests {
             wind: Some(WindField { velocity: Vec2::new(2.0, 0.0), gust: 0.8, gust_period: 1.7, drag: 0.5 }),
         };
         let mut symplectic = Plant::new(model.clone(), 0.0);
-        assert!(matches!(SymplecticStepper::new(&symplectic, h), Err(ExplicitRefusal::BeyondStabilityLimit { .. })));
+        assert!(matches!(
+            SymplecticStepper::new(&symplectic, h, &environment),
+            Err(ExplicitRefusal::BeyondStabilityLimit { .. })
+        ));
         let mut blew_up = false;
         for n in 0..600 {
             SymplecticStepper::step_unchecked(&mut symplectic, h, f64::from(n) * f64::from(h), &environment);
@@ -838,12 +860,53 @@ mod tests {
     }
 
     #[test]
+    fn implicit_step_stays_bounded_at_any_stiffness_and_symplectic_below_its_limit() {
+        let h = 1.0 / 60.0;
+        let base = ChainSpec { count: 10, length: 1.0, mass: 0.1, zeta: 0.1, ..ChainSpec::default() };
+        let unit = PlantModel::chain(
+            "c",
+            Vec2::ZERO,
+            -1.5,
+            &ChainSpec { root_stiffness: 1.0, tip_stiffness: 1e-3, ..base.clone() },
+        );
+        let environment = Environment {
+            gravity: Vec2::new(0.0, 9.81),
+            wind: Some(WindField { velocity: Vec2::new(2.0, 0.0), gust: 0.8, gust_period: 1.7, drag: 0.5 }),
+        };
+        for omega_h in [1.9f32, 10.0, 100.0, 1000.0] {
+            let root_stiffness = (omega_h / unit.max_explicit_stability(h)).powi(2);
+            let spec = ChainSpec { root_stiffness, tip_stiffness: root_stiffness * 1e-3, ..base.clone() };
+            let model = Arc::new(PlantModel::chain("c", Vec2::ZERO, -1.5, &spec));
+            let mut implicit = Plant::new(model.clone(), 0.0);
+            run(&mut implicit, &environment, h, 10.0, |plant| {
+                assert!(plant.is_finite() && plant.state.omega.iter().all(|w| w.abs() * h < 1.0), "omega h {omega_h}");
+            });
+        }
+        // Whatever the explicit stepper accepts stays bounded; it must accept something.
+        let mut accepted = 0;
+        for root_stiffness in [1e-4f32, 1e-3, 1e-2, 0.1, 1.0, 10.0] {
+            let spec = ChainSpec { root_stiffness, tip_stiffness: root_stiffness * 1e-3, ..base.clone() };
+            let mut symplectic = Plant::new(Arc::new(PlantModel::chain("c", Vec2::ZERO, -1.5, &spec)), 0.0);
+            let Ok(stepper) = SymplecticStepper::new(&symplectic, h, &environment) else { continue };
+            accepted += 1;
+            for n in 0..600 {
+                stepper.step(&mut symplectic, f64::from(n) * f64::from(h), &environment, None);
+                assert!(
+                    symplectic.is_finite() && symplectic.state.omega.iter().all(|w| w.abs() * h < 1.0),
+                    "k {root_stiffness}"
+                );
+            }
+        }
+        assert!(accepted > 0);
+    }
+
+    #[test]
     fn symplectic_stepper_accepts_a_plant_within_its_limit() {
         let spec = ChainSpec { root_stiffness: 0.05, tip_stiffness: 5e-5, ..ChainSpec::default() };
         let model = Arc::new(PlantModel::chain("c", Vec2::ZERO, -1.5, &spec));
         let plant = Plant::new(model.clone(), 0.0);
         assert!(model.max_explicit_stability(1.0 / 60.0) < 2.0);
-        assert!(SymplecticStepper::new(&plant, 1.0 / 60.0).is_ok());
+        assert!(SymplecticStepper::new(&plant, 1.0 / 60.0, &Environment::still(Vec2::ZERO)).is_ok());
     }
 
     #[test]

@@ -59,30 +59,27 @@ impl DistanceField {
         self.quantisation_step
     }
 
-    /// The stored distance at texel (i, j), clamped to the field.
-    fn texel(&self, i: i64, j: i64) -> f32 {
-        let i = i.clamp(0, i64::from(self.width) - 1) as usize;
-        let j = j.clamp(0, i64::from(self.height) - 1) as usize;
-        self.distances[j * self.width as usize + i]
-    }
-
     /// Bilinear distance at a point in texel coordinates. Beyond the outermost texel centres the
     /// field continues as the border value minus the distance past it, so that beyond the image is
     /// outside, as the sign convention says, and the value stays continuous.
     pub fn sample(&self, point: Vec2) -> f32 {
+        let (width, height) = (self.width as usize, self.height as usize);
         let low = Vec2::splat(0.5);
         let high = Vec2::new(self.width as f32 - 0.5, self.height as f32 - 0.5);
         let clamped = point.clamp(low, high);
-        let outside = (point - clamped).length();
+        let beyond = point - clamped;
+        let outside = if beyond == Vec2::ZERO { 0.0 } else { beyond.length() };
         let x = clamped.x - 0.5;
         let y = clamped.y - 0.5;
-        let i = x.floor();
-        let j = y.floor();
-        let fx = x - i;
-        let fy = y - j;
-        let (i, j) = (i as i64, j as i64);
-        let top = self.texel(i, j) * (1.0 - fx) + self.texel(i + 1, j) * fx;
-        let bottom = self.texel(i, j + 1) * (1.0 - fx) + self.texel(i + 1, j + 1) * fx;
+        // Both are >= 0 after the clamp, so truncation is floor (and avoids a libm call on
+        // targets without SSE4.1).
+        let (i, j) = ((x as usize).min(width - 1), (y as usize).min(height - 1));
+        let (fx, fy) = (x - i as f32, y - j as f32);
+        let (i1, j1) = ((i + 1).min(width - 1), (j + 1).min(height - 1));
+        let d = &self.distances;
+        let (row, row1) = (j * width, j1 * width);
+        let top = d[row + i] * (1.0 - fx) + d[row + i1] * fx;
+        let bottom = d[row1 + i] * (1.0 - fx) + d[row1 + i1] * fx;
         top * (1.0 - fy) + bottom * fy - outside
     }
 
