@@ -1,8 +1,16 @@
 //! The simulation: pure functions and state that cannot fail once the loader has validated the
 //! inputs. One file per subsystem; [`crate::world::World`] owns them and steps them in a fixed order.
 
+pub mod cases;
+pub mod field;
+pub mod grid;
 pub mod growth;
+pub mod particles;
+pub mod picking;
 pub mod plant;
+pub mod query;
+pub mod rng;
+pub mod silk;
 pub mod skin;
 pub mod terrain;
 
