@@ -41,7 +41,12 @@ fn a_traced_plant_passes_the_check() {
         format: PLANT_FORMAT.into(),
         format_version: PLANT_VERSION,
         name: "twig".into(),
-        parts: vec![PlantPart { segments: "../parts/twig.segments.json".into(), attach: None, scale: 1.0 }],
+        parts: vec![PlantPart {
+            segments: "../parts/twig.segments.json".into(),
+            attach: None,
+            scale: 1.0,
+            preset: Default::default(),
+        }],
     };
     std::fs::create_dir_all(build.join("plants")).expect("mkdir");
     std::fs::write(build.join("plants/twig.plant.json"), serde_json::to_vec(&plant).expect("json")).expect("write");
