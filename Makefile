@@ -6,15 +6,13 @@ OUT := build-out
 
 .PHONY: assets test check bench samples clean
 
-# Build sprig, convert assets-src/ into build-out/.
+# Build sprig, let its graph bring build-out/ up to date (every scene's closure), then load and
+# simulate every built scene. The `+` hands make's jobserver to sprig, so `make -jN assets` never
+# runs more than N jobs in all.
 assets:
 	$(CARGO) build --release --bin sprig
-	$(SPRIG) sdf assets-src/masks/terrain.tga --mips -o $(OUT)/sdf/terrain.dds -o $(OUT)/sdf/terrain.r32f.dds \
-	    -o $(OUT)/sdf/terrain.tga -o $(OUT)/sdf/terrain.pfm
-	$(SPRIG) sdf assets-src/masks/terrain.tga --downsample 8 --mips -o $(OUT)/sdf/terrain-small.dds
-	$(SPRIG) sdf assets-src/masks/thin-features.tga --mips -o $(OUT)/sdf/thin-features.dds -o $(OUT)/sdf/thin-features.pfm
-	$(SPRIG) sdf assets-src/masks/antialiased.tga --subpixel --mips -o $(OUT)/sdf/antialiased.dds \
-	    -o $(OUT)/sdf/antialiased.pfm
+	+$(SPRIG) build
+	$(SPRIG) check
 
 # Everything CI checks: formatting, lints, every test of the workspace.
 test:
@@ -32,4 +30,4 @@ samples:
 	$(CARGO) run --release --bin sprig-samples -- assets-src
 
 clean:
-	rm -rf $(OUT)
+	@if [ -x $(SPRIG) ]; then $(SPRIG) clean; else rm -rf $(OUT); fi
