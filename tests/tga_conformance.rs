@@ -31,14 +31,16 @@ fn every_conformance_file_decodes_to_its_reference_or_is_refused_clearly() {
         let result = sprig::image_io::decode(&bytes, &path, 1 << 28);
         if entry["expect_error"].as_bool() == Some(true) || KNOWN_GAPS.contains(&name) {
             let error = result.expect_err(name);
-            assert!(format!("{error:#}").contains(path.file_name().unwrap().to_str().unwrap()), "{name}: {error:#}");
+            let file_name = path.file_name().and_then(|name| name.to_str()).expect("file name");
+            assert!(format!("{error:#}").contains(file_name), "{name}: {error:#}");
             assert_eq!(sprig::error::exit_code_for(&error), 2, "{name}");
             refused += 1;
             continue;
         }
         let image = result.unwrap_or_else(|error| panic!("{name}: {error:#}"));
         let size = (u64::from(image.width()), u64::from(image.height()));
-        assert_eq!(size, (entry["width"].as_u64().unwrap(), entry["height"].as_u64().unwrap()), "{name}");
+        let manifest_size = (entry["width"].as_u64().expect("width"), entry["height"].as_u64().expect("height"));
+        assert_eq!(size, manifest_size, "{name}");
         let Some(reference) = entry["reference_png"].as_str() else {
             decoded_without_reference += 1;
             continue;
