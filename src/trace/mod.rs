@@ -640,6 +640,12 @@ fn correct_thickness_at_junctions(trace: &Trace, built: &mut [BuiltBranch]) {
         let Some(parent) = trace.branches[index].parent else { continue };
         let parent_half = built[parent].profile.at(built[index].attach_s) / 2.0;
         let child = &built[index];
+        // The child's own width, away from both ends, bounds how far its cross-sections reach.
+        let mut middle: Vec<f64> = child.profile.values[child.profile.values.len() / 3
+            ..(2 * child.profile.values.len() / 3).max(child.profile.values.len() / 3 + 1)]
+            .to_vec();
+        middle.sort_by(f64::total_cmp);
+        let child_width = middle.get(middle.len() / 2).copied().unwrap_or(0.0);
         // First arc length where the child is clear of its parent.
         let mut exit = 0.0;
         let length = child.spine.length();
@@ -647,16 +653,21 @@ fn correct_thickness_at_junctions(trace: &Trace, built: &mut [BuiltBranch]) {
             let point = child.spine.at(exit).position;
             let nearest = built[parent].spine.nearest_arc_length(point);
             let distance = spline::distance(point, built[parent].spine.at(nearest).position);
-            if distance > parent_half + 1.0 {
+            if distance > parent_half + child_width + 1.0 {
                 break;
             }
             exit += 0.5;
         }
         let exit = exit.min(length);
-        let child_half = child.profile.at(exit) / 2.0;
         let attach = child.attach_s;
+        // The parent's normals cross the child over about w / sin(a) + r / tan(a) either side of
+        // the attachment, for a child w wide leaving at angle a from a parent of half width r.
+        let angle = wrap_angle(child.spine.angle_at(exit.min(length)) - built[parent].spine.angle_at(attach)).abs();
+        let angle = angle.min(std::f64::consts::PI - angle).max(0.3);
+        let reach =
+            (child_width / angle.sin() + parent_half / angle.tan()).min(4.0 * (child_width + parent_half)) + 1.0;
         built[index].profile.hold_before(exit);
-        built[parent].profile.bridge(attach - child_half - 1.0, attach + child_half + 1.0);
+        built[parent].profile.bridge(attach - reach, attach + reach);
     }
 }
 

@@ -9,7 +9,8 @@
 //! [[parts]]
 //! name = "trunk"                 # a traced part: its segment list
 //! [[parts]]
-//! name = "frond"
+//! name = "frond-1"
+//! part = "frond"                 # the traced part, when one is used several times
 //! scale = 0.8
 //! attach = { part = "trunk", branch = "main", at_s = 140.0, angle_degrees = -35.0 }
 //! preset = { preset = "floppy", stiffness_scale = 0.5 }
@@ -38,8 +39,12 @@ pub struct PlantDescription {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PartDescription {
-    /// The traced part's name.
+    /// This part instance's name (what `attach.part` refers to); also the traced part's name
+    /// unless `part` says otherwise.
     pub name: String,
+    /// The traced part this instance uses, when one part appears several times.
+    #[serde(default)]
+    pub part: Option<String>,
     #[serde(default = "one")]
     pub scale: f64,
     #[serde(default)]
@@ -95,6 +100,13 @@ pub struct PartRef<'a> {
     pub segments: &'a SegmentList,
 }
 
+impl PartDescription {
+    /// The traced part this instance uses.
+    pub fn traced_part(&self) -> &str {
+        self.part.as_deref().unwrap_or(&self.name)
+    }
+}
+
 impl PlantDescription {
     /// Parses TOML (or JSON when the text starts with `{`); `file` names it in messages.
     pub fn parse(text: &str, file: &str) -> Result<Self, String> {
@@ -106,9 +118,12 @@ impl PlantDescription {
         Ok(description)
     }
 
-    /// Names of the parts this plant needs.
+    /// Names of the traced parts this plant needs, sorted, without repeats.
     pub fn part_names(&self) -> Vec<&str> {
-        self.parts.iter().map(|part| part.name.as_str()).collect()
+        let mut names: Vec<&str> = self.parts.iter().map(PartDescription::traced_part).collect();
+        names.sort_unstable();
+        names.dedup();
+        names
     }
 }
 
@@ -125,8 +140,8 @@ pub fn assemble_plant(description: &PlantDescription, parts: &[PartRef], file: &
         if !(part.scale.is_finite() && part.scale > 0.0) {
             return Err(format!("{file}: part {:?}: scale {} must be a positive number", part.name, part.scale));
         }
-        if !parts.iter().any(|p| p.name == part.name) {
-            return Err(format!("{file}: part {:?} has no traced segment list", part.name));
+        if !parts.iter().any(|p| p.name == part.traced_part()) {
+            return Err(format!("{file}: part {:?} has no traced segment list", part.traced_part()));
         }
     }
     let roots: Vec<&str> = description.parts.iter().filter(|p| p.attach.is_none()).map(|p| p.name.as_str()).collect();
@@ -176,16 +191,17 @@ pub fn assemble_plant(description: &PlantDescription, parts: &[PartRef], file: &
         let part = &description.parts[index];
         let reference = parts
             .iter()
-            .find(|p| p.name == part.name)
-            .ok_or_else(|| format!("{file}: part {:?} missing", part.name))?;
+            .find(|p| p.name == part.traced_part())
+            .ok_or_else(|| format!("{file}: part {:?} missing", part.traced_part()))?;
         let attach = match &part.attach {
             None => None,
             Some(attach) => {
                 let parent_index = index_of(&attach.part).unwrap_or(0);
+                let parent_traced = description.parts[parent_index].traced_part();
                 let parent = parts
                     .iter()
-                    .find(|p| p.name == attach.part)
-                    .ok_or_else(|| format!("{file}: part {:?} missing", attach.part))?;
+                    .find(|p| p.name == parent_traced)
+                    .ok_or_else(|| format!("{file}: part {parent_traced:?} missing"))?;
                 let list = parent.segments;
                 let branch_index = match &attach.branch {
                     None => 0,

@@ -2,6 +2,7 @@
 //! paintings, traces). Deterministic: the same bytes on every run and machine.
 
 mod masks;
+mod plants;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -11,7 +12,7 @@ fn main() -> ExitCode {
         eprintln!("usage: sprig-samples ASSETS_SRC_DIR");
         return ExitCode::from(2);
     };
-    match masks::generate(&folder.join("masks")) {
+    match masks::generate(&folder.join("masks")).and_then(|()| plants::generate(&folder.join("plants"))) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("sprig-samples: error: {error:#}");
