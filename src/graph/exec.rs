@@ -20,11 +20,13 @@ use rayon::prelude::*;
 
 use crate::fsio::StagedOutputs;
 
+use super::fastpath;
 use super::fault;
 use super::files::{self, FileSig, FileState, Hash, StatCache};
 use super::key::{self, KeyParts, Reason};
 use super::kind::{DynKind, InputUse};
 use super::lock::{self, Contention};
+use super::manifest::ManifestSources;
 use super::outputs;
 use super::paths::{self, ContainmentCheck, Project, ProjectPath, Root};
 use super::plan::{Graph, Node, Selection, Targets};
@@ -89,7 +91,28 @@ pub fn run(
     if options.mode == Mode::Build {
         fault::step("lock taken");
     }
-    let graph = Graph::load(project, kinds)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.jobs.max(1))
+        .thread_name(|index| format!("sprig-job-{index}"))
+        .build()
+        .context("cannot start the worker threads")?;
+    let sources = ManifestSources::discover(project)?;
+    let fast_key = fastpath::key(kinds, &sources.texts(), &options.targets);
+    if let Some(hit) = fastpath::check(project, &fast_key, &pool) {
+        let summary = Summary { up_to_date: hit.selected, unused: hit.unused.len(), ..Summary::default() };
+        reporter.event(&Event::Plan { nodes: hit.nodes, selected: hit.selected, unused: &hit.unused });
+        report_unused(reporter, options.mode, &hit.unused);
+        reporter.event(&Event::Summary {
+            summary: &summary,
+            duration_ms: millis(started.elapsed()),
+            mode: options.mode.name(),
+        });
+        return Ok(summary);
+    }
+    if options.mode == Mode::Build {
+        fastpath::remove(&project.state_dir());
+    }
+    let graph = Graph::load_from(sources, kinds)?;
     let selection = graph.select(&options.targets)?;
     let (state, state_note) = State::load(project);
     let (cache, cache_note) = StatCache::load(project);
@@ -99,25 +122,11 @@ pub fn run(
     if options.mode == Mode::Build {
         sweep_if_interrupted(project, reporter)?;
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.jobs.max(1))
-        .thread_name(|index| format!("sprig-job-{index}"))
-        .build()
-        .context("cannot start the worker threads")?;
-
     let mut session = Session::new(project, &graph, &selection, state, cache, options, &pool)?;
     let unused: Vec<String> = selection.unused.iter().map(|&index| graph.nodes[index].name.clone()).collect();
     session.summary.unused = unused.len();
     reporter.event(&Event::Plan { nodes: graph.nodes.len(), selected: session.selected, unused: &unused });
-    if !unused.is_empty() && options.mode == Mode::Build {
-        let shown: Vec<&str> = unused.iter().take(10).map(String::as_str).collect();
-        let more = if unused.len() > shown.len() {
-            format!(" and {} more", unused.len() - shown.len())
-        } else {
-            String::new()
-        };
-        reporter.event(&Event::Note { message: &format!("unused, not built: {}{more}", shown.join(", ")) });
-    }
+    report_unused(reporter, options.mode, &unused);
     if options.mode == Mode::Build {
         reporter.start_bar(session.selected);
     }
@@ -132,14 +141,33 @@ pub fn run(
     result?;
     if options.mode == Mode::Build {
         session.finish()?;
+        if session.summary.failed == 0 && session.summary.skipped == 0 {
+            session.write_fast_path(&fast_key, &unused)?;
+        }
     }
     let summary = session.summary.clone();
+    // The process ends right after: freeing tens of thousands of small allocations one by one
+    // would cost more than the whole no-op decision.
+    std::mem::forget(session);
+    std::mem::forget(graph);
     reporter.event(&Event::Summary {
         summary: &summary,
         duration_ms: millis(started.elapsed()),
         mode: options.mode.name(),
     });
     Ok(summary)
+}
+
+fn report_unused(reporter: &Reporter, mode: Mode, unused: &[String]) {
+    if !unused.is_empty() && mode == Mode::Build {
+        let shown: Vec<&str> = unused.iter().take(10).map(String::as_str).collect();
+        let more = if unused.len() > shown.len() {
+            format!(" and {} more", unused.len() - shown.len())
+        } else {
+            String::new()
+        };
+        reporter.event(&Event::Note { message: &format!("unused, not built: {}{more}", shown.join(", ")) });
+    }
 }
 
 fn millis(duration: Duration) -> f64 {
@@ -272,7 +300,7 @@ impl<'a> Session<'a> {
                 }
             }
             if let Some(record) = state.get(&node.id) {
-                extra.extend(record.extra_inputs.iter().filter_map(|(path, _)| ProjectPath::parse(path)));
+                extra.extend(record.extra_inputs.iter().filter_map(|(path, _)| ProjectPath::from_stored(path)));
             }
         }
         for path in extra {
@@ -374,7 +402,7 @@ impl<'a> Session<'a> {
         let record = self.state.get(&node.id);
         key::key_change(&parts, record).or_else(|| {
             let record = record?;
-            key::check_files(record, |path| ProjectPath::parse(path).and_then(|path| self.files.get(&path)))
+            key::check_files(record, |path| self.files.get(path))
         })
     }
 
@@ -692,22 +720,29 @@ impl<'a> Session<'a> {
     /// save, and drop the marker.
     fn finish(&mut self) -> Result<()> {
         let graph = self.graph;
-        let ids: HashSet<&str> = graph.nodes.iter().map(|node| node.id.as_str()).collect();
-        self.state.retain(|id| ids.contains(id));
-        let mut known: HashSet<&str> = HashSet::new();
-        for node in &graph.nodes {
-            known.extend(node.inputs.iter().map(|input| input.path.as_str()));
-            known.extend(node.outputs.iter().map(ProjectPath::as_str));
-        }
-        let extra: Vec<String> = self
-            .state
-            .records()
-            .flat_map(|(_, record)| record.extra_inputs.iter().map(|(path, _)| path.clone()))
-            .collect();
-        known.extend(extra.iter().map(String::as_str));
         let manifest_path = ProjectPath::new(Root::Output, paths::BUILD_MANIFEST);
-        known.insert(manifest_path.as_str());
-        self.cache.retain(|path| known.contains(path.as_str()));
+        // Forgetting nodes and files the graph no longer has only matters once there are more of
+        // them than the graph holds; checking the counts first keeps the common case cheap.
+        if self.state.len() > graph.nodes.len() {
+            let ids: HashSet<&str> = graph.nodes.iter().map(|node| node.id.as_str()).collect();
+            self.state.retain(|id| ids.contains(id));
+        }
+        let file_count: usize = graph.nodes.iter().map(|node| node.inputs.len() + node.outputs.len()).sum();
+        if self.cache.len() > file_count + 1 {
+            let mut known: HashSet<&str> = HashSet::new();
+            for node in &graph.nodes {
+                known.extend(node.inputs.iter().map(|input| input.path.as_str()));
+                known.extend(node.outputs.iter().map(ProjectPath::as_str));
+            }
+            let extra: Vec<String> = self
+                .state
+                .records()
+                .flat_map(|(_, record)| record.extra_inputs.iter().map(|(path, _)| path.clone()))
+                .collect();
+            known.extend(extra.iter().map(String::as_str));
+            known.insert(manifest_path.as_str());
+            self.cache.retain(|path| known.contains(path.as_str()));
+        }
 
         let needs_manifest = self.state.is_changed() || !self.manifest_is_current(&manifest_path);
         if needs_manifest && (self.project.output_dir().exists() || self.state.records().next().is_some()) {
@@ -735,6 +770,27 @@ impl<'a> Session<'a> {
             self.running_marker = false;
         }
         Ok(())
+    }
+
+    /// Writes the fast path when every file the build looked at is present and none is a source
+    /// changed so recently that its signature could hide a second change.
+    fn write_fast_path(&self, key: &Hash, unused: &[String]) -> Result<()> {
+        let now = SystemTime::now();
+        let manifest_path = ProjectPath::new(Root::Output, paths::BUILD_MANIFEST);
+        let manifest_sig =
+            std::fs::symlink_metadata(self.project.path(&manifest_path)).ok().map(|metadata| FileSig::of(&metadata));
+        let mut files: Vec<(&str, FileSig)> = Vec::with_capacity(self.files.len() + 1);
+        for (path, state) in &self.files {
+            match state {
+                FileState::Present { sig, .. } if path.root() == Root::Output || !sig.is_racy(now) => {
+                    files.push((path.as_str(), *sig))
+                }
+                _ => return Ok(()),
+            }
+        }
+        let Some(manifest_sig) = manifest_sig else { return Ok(()) };
+        files.push((manifest_path.as_str(), manifest_sig));
+        fastpath::write(self.project, key, &files, (self.graph.nodes.len(), self.selected), unused)
     }
 
     fn manifest_is_current(&self, path: &ProjectPath) -> bool {

@@ -87,13 +87,13 @@ pub fn hash_file(path: &Path) -> std::io::Result<Hash> {
 
 /// `blake3:` and 64 hex digits, as build outputs write hashes.
 pub fn hash_text(hash: &Hash) -> String {
-    sprig_runtime::format::ContentHash::from_bytes(hash).0
+    format!("{}{}", sprig_runtime::format::ContentHash::PREFIX, blake3::Hash::from_bytes(*hash).to_hex())
 }
 
 const MAGIC: &[u8] = b"sprig-stat-cache\n";
 /// Bumped when the cache layout changes; another version is ignored (and costs a re-hash).
 const VERSION: u32 = 1;
-const FILE_NAME: &str = "stat-cache";
+pub(crate) const CACHE_FILE_NAME: &str = "stat-cache";
 
 #[derive(Serialize, Deserialize)]
 struct Stored {
@@ -110,12 +110,12 @@ pub struct StatCache {
 impl StatCache {
     /// Loads the cache; a missing or unusable one is an empty cache (and a note for the user).
     pub fn load(project: &Project) -> (Self, Option<String>) {
-        match store::load::<Stored>(&project.state_dir().join(FILE_NAME), MAGIC, VERSION) {
+        match store::load::<Stored>(&project.state_dir().join(CACHE_FILE_NAME), MAGIC, VERSION) {
             Ok(stored) => {
                 let entries = stored
                     .entries
                     .into_iter()
-                    .filter_map(|(path, sig, hash)| ProjectPath::parse(&path).map(|path| (path, (sig, hash))))
+                    .filter_map(|(path, sig, hash)| ProjectPath::from_stored(&path).map(|path| (path, (sig, hash))))
                     .collect();
                 (Self { entries, changed: false }, None)
             }
@@ -162,11 +162,19 @@ impl StatCache {
         self.changed
     }
 
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
     pub fn save(&mut self, project: &Project) -> anyhow::Result<()> {
         let mut entries: Vec<(String, FileSig, Hash)> =
             self.entries.iter().map(|(path, (sig, hash))| (path.as_str().to_owned(), *sig, *hash)).collect();
         entries.sort_unstable_by(|a, b| a.0.cmp(&b.0));
-        store::save(&project.state_dir().join(FILE_NAME), &Stored { entries }, MAGIC, VERSION)?;
+        store::save(&project.state_dir().join(CACHE_FILE_NAME), &Stored { entries }, MAGIC, VERSION)?;
         self.changed = false;
         Ok(())
     }

@@ -85,6 +85,14 @@ impl ManifestSources {
         self.files.len() - 1
     }
 
+    /// The manifest files (not the virtual ones) and their bytes.
+    pub fn texts(&self) -> Vec<(ProjectPath, Vec<u8>)> {
+        self.files
+            .iter()
+            .filter_map(|file| ProjectPath::parse(&file.name).map(|path| (path, file.text.clone().into_bytes())))
+            .collect()
+    }
+
     /// The manifest files (not the virtual ones), as project paths.
     pub fn manifest_paths(&self) -> Vec<ProjectPath> {
         self.files.iter().filter_map(|file| ProjectPath::parse(&file.name)).collect()

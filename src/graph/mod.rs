@@ -12,6 +12,7 @@
 
 pub mod exec;
 pub mod export;
+pub mod fastpath;
 pub mod fault;
 pub mod files;
 pub mod jobs;

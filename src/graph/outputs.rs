@@ -23,10 +23,12 @@ pub fn build_manifest(graph: &Graph, state: &State) -> Result<Vec<u8>> {
     for node in &graph.nodes {
         let Some(record) = state.get(&node.id) else { continue };
         for (path, hash) in &record.outputs {
-            let Some(path) = ProjectPath::parse(path) else { continue };
+            let Some(relative) = path.strip_prefix(paths::OUTPUT_DIR).and_then(|rest| rest.strip_prefix('/')) else {
+                continue;
+            };
             outputs.push(BuiltOutput {
-                path: path.relative().to_owned(),
-                hash: ContentHash::from_bytes(hash),
+                path: relative.to_owned(),
+                hash: ContentHash(super::files::hash_text(hash)),
                 node: node.id.clone(),
             });
         }
@@ -34,8 +36,18 @@ pub fn build_manifest(graph: &Graph, state: &State) -> Result<Vec<u8>> {
     outputs.sort_by(|a, b| a.path.cmp(&b.path));
     let manifest =
         BuildManifest { format: BUILD_MANIFEST_FORMAT.into(), format_version: BUILD_MANIFEST_VERSION, outputs };
-    let mut bytes = serde_json::to_vec_pretty(&manifest)?;
-    bytes.push(b'\n');
+    // One output per line: small diffs between builds, and far cheaper than pretty-printing.
+    let mut bytes = format!(
+        "{{\"format\":{},\"format_version\":{},\"outputs\":[\n",
+        serde_json::to_string(&manifest.format)?,
+        manifest.format_version
+    )
+    .into_bytes();
+    for (index, output) in manifest.outputs.iter().enumerate() {
+        serde_json::to_writer(&mut bytes, output)?;
+        bytes.extend_from_slice(if index + 1 < manifest.outputs.len() { b",\n" } else { b"\n" });
+    }
+    bytes.extend_from_slice(b"]}\n");
     Ok(bytes)
 }
 
@@ -52,6 +64,7 @@ pub fn clean_all(project: &Project, contention: Contention, dry_run: bool) -> Re
         return Ok(Cleaned::default());
     }
     let _lock = lock::exclusive(&project.state_dir(), contention, waiting)?;
+    super::fastpath::remove(&project.state_dir());
     let mut cleaned = Cleaned::default();
     let lock_file = project.state_dir().join("lock");
     remove_tree(&output, &output, &mut |path| path != lock_file, dry_run, &mut cleaned)?;
@@ -72,6 +85,9 @@ pub fn clean_dead(
         return Ok(Cleaned::default());
     }
     let _lock = lock::exclusive(&project.state_dir(), contention, waiting)?;
+    if !dry_run {
+        super::fastpath::remove(&project.state_dir());
+    }
     let live: HashSet<std::path::PathBuf> = graph
         .nodes
         .iter()

@@ -57,6 +57,15 @@ impl ProjectPath {
         (normalise("", rest).ok()? == rest).then(|| Self::new(root, rest))
     }
 
+    /// Rebuilds a path from sprig's own checksummed files, checking only the tree prefix (the text
+    /// was a [`ProjectPath`] when it was written).
+    pub fn from_stored(text: &str) -> Option<Self> {
+        let ok = [SOURCE_DIR, OUTPUT_DIR]
+            .iter()
+            .any(|root| text.strip_prefix(root).is_some_and(|rest| rest.starts_with('/')));
+        ok.then(|| Self(text.into()))
+    }
+
     pub fn as_str(&self) -> &str {
         &self.0
     }
@@ -82,6 +91,13 @@ impl ProjectPath {
     /// Where the file is on disk under the project root.
     pub fn on_disk(&self, project_root: &Path) -> PathBuf {
         project_root.join(&*self.0)
+    }
+}
+
+// Hash and Eq of a ProjectPath are those of its text, so maps keyed by paths can be searched by &str.
+impl std::borrow::Borrow<str> for ProjectPath {
+    fn borrow(&self) -> &str {
+        &self.0
     }
 }
 

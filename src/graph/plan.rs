@@ -60,7 +60,11 @@ impl Graph {
     /// Reads every manifest under the project's `assets-src/` and builds the graph. Any problem in
     /// any manifest is an input error listing all of them with file, line and column.
     pub fn load(project: &Project, kinds: &[&'static dyn DynKind]) -> Result<Self> {
-        let mut sources = ManifestSources::discover(project)?;
+        Self::load_from(ManifestSources::discover(project)?, kinds)
+    }
+
+    /// [`Graph::load`] on manifests already read.
+    pub fn load_from(mut sources: ManifestSources, kinds: &[&'static dyn DynKind]) -> Result<Self> {
         let declared = match manifest::declare(&mut sources, kinds) {
             Ok(declared) => declared,
             Err(diagnostics) => return Err(sources.error(&diagnostics)),

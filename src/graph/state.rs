@@ -17,7 +17,7 @@ const MAGIC: &[u8] = b"sprig-graph-state\n";
 /// Bumped whenever the record layout or the key recipe changes: another version means starting
 /// over (every node rebuilds), never trusting what the file says.
 pub const VERSION: u32 = 1;
-const FILE_NAME: &str = "state";
+pub(crate) const FILE_NAME: &str = "state";
 
 /// What the state remembers about one node's last successful build.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -91,6 +91,14 @@ impl State {
 
     pub fn records(&self) -> impl Iterator<Item = (&String, &NodeRecord)> {
         self.nodes.iter()
+    }
+
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
     }
 
     pub fn is_changed(&self) -> bool {

@@ -31,6 +31,15 @@ pub fn load<T: DeserializeOwned>(path: &Path, magic: &[u8], version: u32) -> Res
 
 /// Decodes the bytes of a framed file.
 pub fn decode<T: DeserializeOwned>(bytes: &[u8], magic: &[u8], version: u32) -> Result<T, Unusable> {
+    decode_borrowed(bytes, magic, version)
+}
+
+/// [`decode`] into a value that may borrow strings from `bytes`.
+pub fn decode_borrowed<'a, T: serde::Deserialize<'a>>(
+    bytes: &'a [u8],
+    magic: &[u8],
+    version: u32,
+) -> Result<T, Unusable> {
     let header = magic.len() + 4;
     if bytes.len() < header + 32 || !bytes.starts_with(magic) {
         return Err(Unusable::Invalid("not a sprig file of this kind".into()));
