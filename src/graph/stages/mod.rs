@@ -3,14 +3,21 @@
 //! such a module and list its kind in [`builtin`].
 
 pub mod copy;
+pub mod plant;
 pub mod scene;
 pub mod sdf;
+pub mod trace;
 
 use super::kind::{DynKind, KindImpl};
 
 /// Every kind the manifest knows, in the order messages list them.
 pub fn builtin() -> &'static [&'static dyn DynKind] {
-    static KINDS: [&dyn DynKind; 3] =
-        [&KindImpl::<sdf::SdfKind>::NEW, &KindImpl::<copy::CopyKind>::NEW, &KindImpl::<scene::SceneKind>::NEW];
+    static KINDS: [&dyn DynKind; 5] = [
+        &KindImpl::<sdf::SdfKind>::NEW,
+        &KindImpl::<trace::PartKind>::NEW,
+        &KindImpl::<plant::PlantKind>::NEW,
+        &KindImpl::<copy::CopyKind>::NEW,
+        &KindImpl::<scene::SceneKind>::NEW,
+    ];
     &KINDS
 }

@@ -26,8 +26,7 @@ pub const FIELD_ROLE: &str = "dds.json";
 pub const FIELD_PAYLOAD_ROLE: &str = "dds";
 pub const FLOAT_FIELD_ROLE: &str = "r32f.dds.json";
 pub const FLOAT_FIELD_PAYLOAD_ROLE: &str = "r32f.dds";
-/// Role of a plant asset's assembly file.
-pub const PLANT_ROLE: &str = "plant";
+use super::plant::PLANT_ROLE;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]

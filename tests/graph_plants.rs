@@ -1,0 +1,130 @@
+//! Plants through the graph: painted parts traced (`plant-part`), assembled (`plant`) and placed
+//! in a scene that `sprig check` loads and simulates. Paintings and traces are synthetic (the
+//! tracer's own test helpers), so the expected geometry is known.
+
+mod graph_support;
+mod support;
+
+use graph_support::{Project, disc_tga};
+use sprig::trace::synthetic::{KnownCurve, StripTexture};
+use sprig_runtime::format::plant::{Plant, SegmentList};
+use support::{paint_case, tga_bytes};
+
+fn arc_part(project: &Project, name: &str, bend: f64, length: f64) {
+    let case = paint_case(
+        vec![(
+            KnownCurve::arc([0.0, 0.0], bend, length, 120.0, 1.0),
+            14.0,
+            8.0,
+            StripTexture::bark(5, [0.4, 0.3, 0.2]),
+        )],
+        6.0,
+    );
+    project.write(&format!("plants/{name}.tga"), &tga_bytes(&case.painting));
+    let points: Vec<String> =
+        case.branches[0].curve.control_points(8.0).iter().map(|p| format!("[{:.3}, {:.3}]", p[0], p[1])).collect();
+    project.write(
+        &format!("plants/{name}.json"),
+        format!(r#"{{"branches": [{{"name": "main", "points": [{}]}}]}}"#, points.join(", ")).as_bytes(),
+    );
+}
+
+const MANIFEST: &str = r#"
+[defaults.plant-part]
+max_segment_length = 10.0
+
+[plant-part.twig]
+painting = "twig.tga"
+trace = "twig.json"
+
+[plant-part.leaf]
+painting = "leaf.tga"
+trace = "leaf.json"
+
+[plant.bush]
+parts = [
+  { part = "twig" },
+  { part = "leaf", scale = 0.5, attach = { to = "twig", branch = "main", segment = 2, at = 0.5, angle = 0.6 } },
+]
+"#;
+
+fn garden() -> Project {
+    let project = Project::empty();
+    arc_part(&project, "twig", 0.2, 80.0);
+    arc_part(&project, "leaf", 0.4, 40.0);
+    project.write("plants/sprig.toml", MANIFEST.as_bytes());
+    project.write("masks/ground.tga", &disc_tga(96, 64, (48.0, 90.0), 50.0));
+    project.write(
+        "sprig.toml",
+        br#"
+[sdf.ground]
+source = "masks/ground.tga"
+
+[scene.garden]
+terrain = { field = "ground" }
+plants = [{ plant = "bush", position = [40.0, 30.0] }]
+"#,
+    );
+    project
+}
+
+#[test]
+fn a_scene_with_plants_builds_its_parts_and_assembly_and_passes_the_runtime_check() {
+    let project = garden();
+    let built = project.built(&["build"]);
+    assert_eq!(built, ["plant-part:leaf", "plant-part:twig", "plant:bush", "scene:garden", "sdf:ground"]);
+    let plant: Plant =
+        serde_json::from_slice(&std::fs::read(project.out("plants/bush.plant.json")).expect("plant")).expect("a plant");
+    assert_eq!(plant.parts.len(), 2);
+    assert_eq!(plant.parts[0].segments, "../parts/twig.segments.json");
+    let attach = plant.parts[1].attach.as_ref().expect("attached");
+    assert_eq!((attach.part, attach.branch, attach.segment), (0, 0, 2));
+    let twig: SegmentList =
+        serde_json::from_slice(&std::fs::read(project.out("parts/twig.segments.json")).expect("segments"))
+            .expect("list");
+    assert!(twig.branches[0].segments.len() >= 8, "{} segments", twig.branches[0].segments.len());
+    assert!(twig.branches[0].segments.iter().all(|segment| segment.length <= 10.0 + 1e-3));
+    for file in ["twig.strip.tga", "twig.strip.dds", "twig.trace.json", "twig.report.json"] {
+        assert!(project.out(&format!("parts/{file}")).is_file(), "{file}");
+    }
+    let check = std::process::Command::new(env!("CARGO_BIN_EXE_sprig"))
+        .args(["check", "--seconds", "1", "--build-out"])
+        .arg(project.root().join("build-out"))
+        .output()
+        .expect("check");
+    assert!(
+        check.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&check.stdout),
+        String::from_utf8_lossy(&check.stderr)
+    );
+}
+
+#[test]
+fn a_new_trace_rebuilds_its_part_and_plant_and_identical_bytes_stop_there() {
+    let project = garden();
+    project.ok(&["build"]);
+    // A trace through the same curve, sampled differently: new segments, and a plant file whose
+    // bytes (paths and attachment) do not change, so the scene is cut off.
+    arc_part(&project, "leaf", 0.45, 40.0);
+    assert_eq!(project.built(&["build"]), ["plant-part:leaf", "plant:bush"]);
+}
+
+#[test]
+fn plant_errors_name_the_part_and_the_problem() {
+    let project = garden();
+    project.write("plants/sprig.toml", MANIFEST.replace("to = \"twig\"", "to = \"leaf\"").as_bytes());
+    let run = project.sprig(&["build"]);
+    assert_eq!(run.code(), 2, "{}", run.all());
+    assert!(
+        run.stderr()
+            .contains("assets-src/plants/sprig.toml:16:49: plant 'bush': 'leaf' is not an earlier part of this plant"),
+        "{}",
+        run.all()
+    );
+    project.write("plants/sprig.toml", MANIFEST.replace("segment = 2", "segment = 99").as_bytes());
+    let run = project.sprig(&["build"]);
+    assert_eq!(run.code(), 1, "{}", run.all());
+    assert!(run.stderr().contains("sprig: error: plant:bush"), "{}", run.all());
+    assert!(run.stderr().contains("there is no segment 99"), "{}", run.all());
+}
