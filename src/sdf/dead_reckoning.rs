@@ -6,34 +6,46 @@
 //! - a candidate is accepted when its true squared distance (an exact integer) is smaller, instead
 //!   of Grevera's chamfer increment `d(n) + δ < d(p)`, which brings the whole field within 0.1 px.
 //!
-//! What is propagated is the offset from each pixel to its nearest pixel of the other class (two
-//! signed 16-bit integers, 4 bytes a pixel), as Grevera's nearest-point array; distances are
-//! recomputed from it. Neighbours of the other class pass nothing on (their targets are pixels of
-//! this pixel's own class). Seeds are pixels with a 4-neighbour of the other class, the frame
-//! beyond the border counting as outside.
+//! What is propagated is the offset from each pixel to its nearest pixel of the other class, as
+//! Grevera's nearest-point array; distances are recomputed from it. Neighbours of the other class
+//! pass nothing on (their targets are pixels of this pixel's own class). Seeds are pixels with a
+//! 4-neighbour of the other class, the frame beyond the border counting as outside.
 //!
-//! Per row, the seeds and the three neighbours of the finished row are tested in a loop the
-//! compiler vectorises; then the two horizontal sweeps run in place over the row, each as a loop
-//! whose "inherit from the neighbour" branch is rarely taken (a neighbour's target, shifted, is
-//! usually the one the pixel already holds), so the branch predicts well and the serial chain of
-//! a sweep mostly dissolves. Row buffers are padded by one frame pixel and swapped, never copied.
-//! The forward state (two i16 offsets) is written once and read once by the backward pass, which
-//! writes the field: the transform needs the mask plus 8 bytes a pixel.
+//! How it is made fast (no `unsafe`, no target-specific code; the loops are written so that the
+//! compiler vectorises them for baseline SSE2):
+//! - No multiplication in the propagation: a neighbour's candidate is its own squared distance
+//!   plus an increment (`(dx ± 1)^2 = dx^2 ± 2 dx + 1`), and each finished row is turned once into
+//!   the three candidates it offers the row after it (up-left, up, up-right), so the
+//!   three-neighbour step is compares and selects over whole rows.
+//! - Squared distances are kept minus one and biased by `i32::MIN`, so that a signed compare
+//!   orders them as unsigned numbers: the one impossible candidate, a pixel's own position
+//!   (squared distance 0, biased to `i32::MAX`), can never win, which refuses every candidate
+//!   crossing a class change between 4-neighbours without a test. Diagonal neighbours of the other
+//!   class are refused with a mask.
+//! - The two horizontal sweeps are the serial part. They run in place and the "inherit from the
+//!   neighbour" branch predicts well (runs of inheritance are long), so a sweep costs a few
+//!   instructions a pixel and its dependency chain is one add.
+//! - Seeding is fused into the forward rows, sign and output into the backward rows; everything
+//!   per row stays in cache. The transform reads the mask and keeps 4 bytes a pixel (the packed
+//!   forward offsets) besides the field it writes.
+
+use wide::{f32x8, i16x16, i32x8};
+use wide::bytemuck;
 
 use super::{Field, empty_mask_value, signed_distance};
 use crate::mask::Mask;
 
-/// Offset (0, -32768) of a pixel that has no target yet: its squared length, 2^30, exceeds every
-/// real one, and with dx = 0 neither horizontal sweep can turn it into a smaller candidate.
-const NO_TARGET_DY: i32 = i16::MIN as i32;
-const NO_TARGET_D2: i32 = 1 << 30;
-/// Tag of a neighbour that passes nothing on (no target yet, or the frame).
-const NO_TARGET_TAG: i32 = 2;
-/// Squared distance of a candidate that must never win.
-const REFUSED_D2: i32 = i32::MAX;
-/// Added to a horizontal candidate that crosses a class change: larger than every real squared
-/// distance (at most 2 * 16384^2 = 2^29) even after the `-2 dx` term, yet free of i32 overflow.
-const CLASS_CHANGE_PENALTY: i32 = (1 << 29) + (1 << 17);
+/// Squared distances are stored as `d2 - 1 + BIAS` (wrapping): see the module comment.
+const BIAS: i32 = i32::MIN;
+/// Stored distance of a pixel without a target yet: squared distance 2^30, beyond every real one
+/// (at most 2 * 16385^2 < 2^30), far enough from `i32::MAX` that increments cannot wrap.
+const NO_TARGET: i32 = (1 << 30) - 1 + BIAS;
+/// What a refused or absent neighbour offers: never smaller than anything.
+const REFUSED: i32 = i32::MAX;
+/// One row down, in a packed offset `dy * ROW + dx` (|dx|, |dy| < 2^15).
+const ROW: i32 = 1 << 16;
+/// Pixels per vector step; rows are padded to a multiple of it.
+const LANES: usize = 8;
 
 /// The signed field of `mask` (conventions in [`super`]). Sides must be at most
 /// [`super::settings::MAX_SIDE`] so that offsets fit 16 bits; the conversion API checks this.
@@ -43,94 +55,106 @@ pub fn signed_field(mask: &Mask) -> Field {
     if mask.inside_count() == 0 {
         return Field { width, height, values: vec![empty_mask_value(width, height); width * height] };
     }
-    let mut forward_dx = vec![0i16; width * height];
-    let mut forward_dy = vec![0i16; width * height];
+    // Forward pass, top to bottom: the packed offset of every pixel, for the backward pass.
+    let mut forward = vec![0i32; width * height];
     let mut rows = Rows::new(width);
-
-    // Forward pass, top to bottom; above the image is the frame (no targets).
     rows.start(mask, 0, 1);
-    for y in 0..height {
-        rows.seed_and_take_vertical(-1);
-        rows.sweep_horizontally();
-        let range = y * width..(y + 1) * width;
-        for ((dx, dy), (&row_dx, &row_dy)) in forward_dx[range.clone()]
-            .iter_mut()
-            .zip(&mut forward_dy[range])
-            .zip(rows.current.dx[1..=width].iter().zip(&rows.current.dy[1..=width]))
-        {
-            *dx = row_dx as i16;
-            *dy = row_dy as i16;
-        }
-        rows.advance(mask, y as isize + 2, 1);
+    for (y, forward_row) in forward.chunks_exact_mut(width).enumerate() {
+        rows.seed_and_take_vertical();
+        rows.sweep();
+        forward_row.copy_from_slice(&rows.offset[1..][..width]);
+        rows.offer();
+        rows.advance(mask, y as isize + 2);
     }
-
-    // Backward pass, bottom to top, from the forward state.
+    // Backward pass, bottom to top, from the forward state; writes the field.
     let mut values = vec![0.0f32; width * height];
     rows.start(mask, height as isize - 1, -1);
-    for y in (0..height).rev() {
-        let range = y * width..(y + 1) * width;
-        rows.take_vertical_over(&forward_dx[range.clone()], &forward_dy[range.clone()], 1);
-        rows.sweep_horizontally();
-        let (class, d2) = (&rows.class[1..=width], &rows.current.d2[1..=width]);
-        for ((out, &class), &d2) in values[range].iter_mut().zip(class).zip(d2) {
-            *out = signed_distance(class == 1, d2 as f32);
-        }
-        rows.advance(mask, y as isize - 2, -1);
+    for (y, (forward_row, out)) in forward.chunks_exact(width).zip(values.chunks_exact_mut(width)).enumerate().rev() {
+        rows.offset[1..][..width].copy_from_slice(forward_row);
+        rows.load_and_take_vertical();
+        rows.sweep();
+        rows.write_field(out);
+        rows.offer();
+        rows.advance(mask, y as isize - 2);
     }
     Field { width, height, values }
 }
 
-/// Offsets to the target and their squared lengths for one row, padded by one frame pixel on
-/// each side (index x + 1 is pixel x), structure of arrays so loops vectorise.
-#[derive(Debug)]
-struct Offsets {
-    dx: Vec<i32>,
-    dy: Vec<i32>,
-    d2: Vec<i32>,
+/// `row[start..]` as `chunks` vector steps. Every loop cuts its rows to exactly `chunks` steps,
+/// so the compiler drops the bounds checks.
+#[inline]
+fn steps(row: &[i32], start: usize, chunks: usize) -> &[[i32; LANES]] {
+    &row[start..].as_chunks::<LANES>().0[..chunks]
 }
 
-impl Offsets {
-    fn new(width: usize) -> Self {
-        Self { dx: vec![0; width + 2], dy: vec![NO_TARGET_DY; width + 2], d2: vec![NO_TARGET_D2; width + 2] }
-    }
-
-    fn clear(&mut self) {
-        self.dx.fill(0);
-        self.dy.fill(NO_TARGET_DY);
-        self.d2.fill(NO_TARGET_D2);
-    }
+#[inline]
+fn steps_mut(row: &mut [i32], start: usize, chunks: usize) -> &mut [[i32; LANES]] {
+    &mut row[start..].as_chunks_mut::<LANES>().0[..chunks]
 }
 
-/// Per-row working state; every image-sized array lives outside.
+/// The x components of packed offsets `dy * ROW + dx`.
+#[inline]
+fn offset_x(packed: i32x8) -> i32x8 {
+    (packed << 16u32) >> 16u32
+}
+
+/// The y components of packed offsets.
+#[inline]
+fn offset_y(packed: i32x8) -> i32x8 {
+    (packed - offset_x(packed)) >> 16u32
+}
+
+/// Per-row working state, padded by one frame pixel on the left and to a whole number of vector
+/// steps plus one on the right (index x + 1 is pixel x), structure of arrays. Lanes past the
+/// row's end compute garbage that nothing reads; the frame entries are restored after each row.
+/// Every image-sized array lives outside.
 #[derive(Debug)]
 struct Rows {
     width: usize,
-    /// Classes (0 outside, 1 inside) of the row being computed, the finished row next to it
-    /// (`class_done`) and the row on its other side (`class_next`); padded with the frame, 0.
+    /// Vector steps per row.
+    chunks: usize,
+    /// Walking direction: +1 top to bottom (forward), -1 bottom to top.
+    step: isize,
+    /// Classes (0 outside, -1 inside) of the row being computed (`class`), the finished row next
+    /// to it (`class_done`) and the row on its other side (`class_next`); the frame is 0.
     class: Vec<i32>,
     class_done: Vec<i32>,
     class_next: Vec<i32>,
-    /// The finished row's classes, or [`NO_TARGET_TAG`] where it holds no target: a neighbour
-    /// passes its target on only when its tag equals the pixel's class.
-    tag_done: Vec<i32>,
-    /// 1 where a pixel and its left neighbour share a class, else the class-change penalty.
-    penalty: Vec<i32>,
-    /// The finished row and the row being computed; swapped after each row.
-    done: Offsets,
-    current: Offsets,
+    /// The row being computed: stored squared distance, slope `1 - 2 dx`, packed offset.
+    distance: Vec<i32>,
+    slope: Vec<i32>,
+    offset: Vec<i32>,
+    /// What each pixel of the finished row offers the row being computed: its target's stored
+    /// distance seen from the pixel beside it across the rows (`straight`), from that pixel's right
+    /// neighbour (`to_right`: this pixel is its diagonal neighbour on the left) and from its left
+    /// neighbour (`to_left`), and its packed offset moved by one row. The frame offers nothing.
+    straight: Vec<i32>,
+    to_right: Vec<i32>,
+    to_left: Vec<i32>,
+    moved: Vec<i32>,
+    /// One row of the field, padded like the rest.
+    field: Vec<f32>,
 }
 
 impl Rows {
     fn new(width: usize) -> Self {
+        let chunks = width.div_ceil(LANES);
+        let padded = |value: i32| vec![value; chunks * LANES + 2];
         Self {
             width,
-            class: vec![0; width + 2],
-            class_done: vec![0; width + 2],
-            class_next: vec![0; width + 2],
-            tag_done: vec![NO_TARGET_TAG; width + 2],
-            penalty: vec![CLASS_CHANGE_PENALTY; width + 2],
-            done: Offsets::new(width),
-            current: Offsets::new(width),
+            chunks,
+            step: 1,
+            class: padded(0),
+            class_done: padded(0),
+            class_next: padded(0),
+            distance: padded(NO_TARGET),
+            slope: padded(1),
+            offset: padded(0),
+            straight: padded(REFUSED),
+            to_right: padded(REFUSED),
+            to_left: padded(REFUSED),
+            moved: padded(0),
+            field: vec![0.0; chunks * LANES],
         }
     }
 
@@ -138,8 +162,8 @@ impl Rows {
         let width = mask.width;
         if (0..mask.height as isize).contains(&y) {
             let y = y as usize;
-            for (out, &inside) in target[1..=width].iter_mut().zip(&mask.inside[y * width..(y + 1) * width]) {
-                *out = i32::from(inside);
+            for (out, &inside) in target[1..][..width].iter_mut().zip(&mask.inside[y * width..][..width]) {
+                *out = -i32::from(inside);
             }
         } else {
             target.fill(0);
@@ -148,163 +172,235 @@ impl Rows {
 
     /// Prepares row `first` of a pass walking by `step` rows: the finished row is the frame.
     fn start(&mut self, mask: &Mask, first: isize, step: isize) {
-        self.done.clear();
-        self.tag_done.fill(NO_TARGET_TAG);
+        self.step = step;
+        for offered in [&mut self.straight, &mut self.to_right, &mut self.to_left] {
+            offered.fill(REFUSED);
+        }
+        self.moved.fill(0);
         Self::load_class(&mut self.class_done, mask, first - step);
         Self::load_class(&mut self.class, mask, first);
         Self::load_class(&mut self.class_next, mask, first + step);
-        self.update_penalty();
     }
 
-    /// Moves on by one row: the computed row becomes the finished one; `incoming` is the new
-    /// "next" row.
-    fn advance(&mut self, mask: &Mask, incoming: isize, _step: isize) {
-        let width = self.width;
-        let (tag, class, d2) =
-            (&mut self.tag_done[1..][..width], &self.class[1..][..width], &self.current.d2[1..][..width]);
-        for x in 0..width {
-            tag[x] = if d2[x] == NO_TARGET_D2 { NO_TARGET_TAG } else { class[x] };
-        }
-        std::mem::swap(&mut self.done, &mut self.current);
+    /// Moves on by one row; `incoming` is the new "next" row.
+    fn advance(&mut self, mask: &Mask, incoming: isize) {
         std::mem::swap(&mut self.class_done, &mut self.class);
         std::mem::swap(&mut self.class, &mut self.class_next);
         Self::load_class(&mut self.class_next, mask, incoming);
-        self.update_penalty();
     }
 
-    fn update_penalty(&mut self) {
-        let width = self.width;
-        let (class, penalty) = (&self.class[..width + 2], &mut self.penalty[..width + 2]);
-        for j in 1..width + 2 {
-            penalty[j] = if class[j] == class[j - 1] { 1 } else { CLASS_CHANGE_PENALTY };
+    /// Forward rows: seeds (the first of up, left, right, down of the other class; the frame is
+    /// outside), then the three neighbours of the finished row.
+    fn seed_and_take_vertical(&mut self) {
+        let n = self.chunks;
+        let (here, left, right) = (steps(&self.class, 1, n), steps(&self.class, 0, n), steps(&self.class, 2, n));
+        let (up, down) = (steps(&self.class_done, 1, n), steps(&self.class_next, 1, n));
+        let finished = Finished::new(&self.class_done, &self.to_right, &self.straight, &self.to_left, &self.moved, n);
+        let mut current = Current::new(&mut self.distance, &mut self.offset, &mut self.slope, n);
+        for chunk in 0..n {
+            let here_class = i32x8::new(here[chunk]);
+            let up = i32x8::new(up[chunk]) ^ here_class;
+            let left = i32x8::new(left[chunk]) ^ here_class;
+            let right = i32x8::new(right[chunk]) ^ here_class;
+            let down = i32x8::new(down[chunk]) ^ here_class;
+            // Each is 0 or -1 (differs); later selects take precedence.
+            let mut packed = down & i32x8::splat(ROW);
+            packed = right.select(i32x8::splat(1), packed);
+            packed = left.select(i32x8::splat(-1), packed);
+            packed = up.select(i32x8::splat(-ROW), packed);
+            let seeded = up | left | right | down;
+            let own = seeded.select(i32x8::splat(BIAS), i32x8::splat(NO_TARGET));
+            current.set(chunk, finished.take_vertical(chunk, here_class, own, packed));
         }
     }
 
-    /// Forward rows: seeds (a 4-neighbour of the other class; the frame is outside), then the
-    /// three neighbours of the finished row.
-    fn seed_and_take_vertical(&mut self, row_step: i32) {
-        let width = self.width;
-        let Rows { class, class_done, class_next, current, .. } = self;
-        let (class, up, down) = (&class[..width + 2], &class_done[..width + 2], &class_next[..width + 2]);
-        let (own_dx, own_dy, own_d2) =
-            (&mut current.dx[..width + 2], &mut current.dy[..width + 2], &mut current.d2[..width + 2]);
-        for j in 1..=width {
-            let here = class[j];
-            let (up, left, right, down) = (up[j] != here, class[j - 1] != here, class[j + 1] != here, down[j] != here);
-            // The first of up, left, right, down that is of the other class.
-            own_dx[j] = if up {
-                0
-            } else if left {
-                -1
-            } else if right {
-                1
-            } else {
-                0
-            };
-            own_dy[j] = if up {
-                -1
-            } else if left | right {
-                0
-            } else if down {
-                1
-            } else {
-                NO_TARGET_DY
-            };
-            own_d2[j] = if up | left | right | down { 1 } else { NO_TARGET_D2 };
-        }
-        self.take_vertical(row_step);
-    }
-
-    /// Backward rows: the forward state, then the three neighbours of the finished row.
-    fn take_vertical_over(&mut self, forward_dx: &[i16], forward_dy: &[i16], row_step: i32) {
-        let width = self.width;
-        let current = &mut self.current;
-        let (own_dx, own_dy, own_d2) =
-            (&mut current.dx[1..=width], &mut current.dy[1..=width], &mut current.d2[1..=width]);
-        for x in 0..width {
-            let (dx, dy) = (i32::from(forward_dx[x]), i32::from(forward_dy[x]));
-            own_dx[x] = dx;
-            own_dy[x] = dy;
-            own_d2[x] = dx * dx + dy * dy;
-        }
-        self.take_vertical(row_step);
-    }
-
-    /// Best of each pixel's own state and the three neighbours of the finished row, which lies
-    /// `row_step` rows away (-1 above, +1 below). A neighbour's target is offset by
-    /// (neighbour - pixel); neighbours of the other class or without a target are refused.
-    fn take_vertical(&mut self, row_step: i32) {
-        let width = self.width;
-        let Rows { class, tag_done, done, current, .. } = self;
-        // Every slice is cut to exactly `width` elements, so the loop needs no bounds checks and
-        // vectorises: pixel x sees neighbours x - 1, x, x + 1 at padded indices x, x + 1, x + 2.
-        let here = &class[1..][..width];
-        let (l_dx, l_dy, l_tag) = (&done.dx[..width], &done.dy[..width], &tag_done[..width]);
-        let (m_dx, m_dy, m_tag) = (&done.dx[1..][..width], &done.dy[1..][..width], &tag_done[1..][..width]);
-        let (r_dx, r_dy, r_tag) = (&done.dx[2..][..width], &done.dy[2..][..width], &tag_done[2..][..width]);
-        let c_dx = &mut current.dx[1..][..width];
-        let c_dy = &mut current.dy[1..][..width];
-        let c_d2 = &mut current.d2[1..][..width];
-        // A neighbour of another class or without a target (tag 2) is refused.
-        for x in 0..width {
-            let own = here[x];
-            let (mut best_dx, mut best_dy, mut best_d2) = (c_dx[x], c_dy[x], c_d2[x]);
-            let (dx, dy) = (l_dx[x] - 1, l_dy[x] + row_step);
-            let d2 = if l_tag[x] == own { dx * dx + dy * dy } else { REFUSED_D2 };
-            let better = d2 < best_d2;
-            best_dx = if better { dx } else { best_dx };
-            best_dy = if better { dy } else { best_dy };
-            best_d2 = if better { d2 } else { best_d2 };
-            let (dx, dy) = (m_dx[x], m_dy[x] + row_step);
-            let d2 = if m_tag[x] == own { dx * dx + dy * dy } else { REFUSED_D2 };
-            let better = d2 < best_d2;
-            best_dx = if better { dx } else { best_dx };
-            best_dy = if better { dy } else { best_dy };
-            best_d2 = if better { d2 } else { best_d2 };
-            let (dx, dy) = (r_dx[x] + 1, r_dy[x] + row_step);
-            let d2 = if r_tag[x] == own { dx * dx + dy * dy } else { REFUSED_D2 };
-            let better = d2 < best_d2;
-            c_dx[x] = if better { dx } else { best_dx };
-            c_dy[x] = if better { dy } else { best_dy };
-            c_d2[x] = if better { d2 } else { best_d2 };
+    /// Backward rows: the forward state (already in `offset`), then the three neighbours of the
+    /// finished row.
+    fn load_and_take_vertical(&mut self) {
+        let n = self.chunks;
+        let here = steps(&self.class, 1, n);
+        let finished = Finished::new(&self.class_done, &self.to_right, &self.straight, &self.to_left, &self.moved, n);
+        let mut current = Current::new(&mut self.distance, &mut self.offset, &mut self.slope, n);
+        for chunk in 0..n {
+            let packed = i32x8::new(current.offset[chunk]);
+            // dx^2 + dy^2 with one multiply-add of 16-bit pairs.
+            let pair = (offset_y(packed) << 16u32) | (packed & i32x8::splat(0xffff));
+            let pair: i16x16 = bytemuck::cast(pair);
+            let squared = pair.dot(pair);
+            // Offset (0, 0) is "no target": a target is never the pixel itself.
+            let own = squared
+                .simd_eq(i32x8::ZERO)
+                .select(i32x8::splat(NO_TARGET), squared + i32x8::splat(BIAS.wrapping_sub(1)));
+            current.set(chunk, finished.take_vertical(chunk, i32x8::new(here[chunk]), own, packed));
         }
     }
 
     /// Left to right, then right to left, in place: a pixel inherits its neighbour's target,
     /// shifted by one pixel, when that is nearer than its own.
-    fn sweep_horizontally(&mut self) {
+    fn sweep(&mut self) {
         let width = self.width;
-        let Rows { penalty, current, .. } = self;
-        let penalty = &penalty[..width + 2];
-        let (c_dx, c_dy, c_d2) =
-            (&mut current.dx[..width + 2], &mut current.dy[..width + 2], &mut current.d2[..width + 2]);
-        // The target of pixel j - 1 seen from j is offset by (-1, 0): d2 - 2 dx + 1.
-        let (mut dx, mut dy, mut d2) = (c_dx[1], c_dy[1], c_d2[1]);
-        for j in 2..=width {
-            let candidate = d2 - 2 * dx + penalty[j];
-            if candidate < c_d2[j] {
-                dx -= 1;
-                d2 = candidate;
-                c_dx[j] = dx;
-                c_dy[j] = dy;
-                c_d2[j] = d2;
+        let distance = &mut self.distance[1..][..width];
+        let slope = &mut self.slope[1..][..width];
+        let offset = &mut self.offset[1..][..width];
+        // The target of pixel x - 1 seen from x: d2 - 2 dx + 1, i.e. plus the slope.
+        let (mut best, mut slope_here, mut packed) = (distance[0], slope[0], offset[0]);
+        for x in 1..width {
+            let candidate = best.wrapping_add(slope_here);
+            let own = distance[x];
+            if candidate < own {
+                best = candidate;
+                slope_here += 2;
+                packed -= 1;
+                distance[x] = best;
+                slope[x] = slope_here;
+                offset[x] = packed;
             } else {
-                (dx, dy, d2) = (c_dx[j], c_dy[j], c_d2[j]);
+                (best, slope_here, packed) = (own, slope[x], offset[x]);
             }
         }
-        // The target of pixel j + 1 seen from j is offset by (+1, 0): d2 + 2 dx + 1.
-        let (mut dx, mut dy, mut d2) = (c_dx[width], c_dy[width], c_d2[width]);
-        for j in (1..width).rev() {
-            let candidate = d2 + 2 * dx + penalty[j + 1];
-            if candidate < c_d2[j] {
-                dx += 1;
-                d2 = candidate;
-                c_dx[j] = dx;
-                c_dy[j] = dy;
-                c_d2[j] = d2;
+        // The target of pixel x + 1 seen from x: d2 + 2 dx + 1 = d2 + 2 - slope.
+        let (mut best, mut rise, mut packed) = (distance[width - 1], 2 - slope[width - 1], offset[width - 1]);
+        for x in (0..width - 1).rev() {
+            let candidate = best.wrapping_add(rise);
+            let own = distance[x];
+            if candidate < own {
+                best = candidate;
+                rise += 2;
+                packed += 1;
+                distance[x] = best;
+                slope[x] = 2 - rise;
+                offset[x] = packed;
             } else {
-                (dx, dy, d2) = (c_dx[j], c_dy[j], c_d2[j]);
+                (best, rise, packed) = (own, 2 - slope[x], offset[x]);
             }
         }
+    }
+
+    /// Turns the finished row into what it offers the next one, `step` rows further on, and
+    /// restores the frame.
+    fn offer(&mut self) {
+        let n = self.chunks;
+        // Seen from a pixel of the next row, the target is `step` rows nearer: dy + s with
+        // s = -step, so d2 grows by 2 s dy + 1.
+        let flip = i32x8::splat(if self.step > 0 { -1 } else { 0 });
+        let moved_by = i32x8::splat(-(self.step as i32) * ROW);
+        let (distance, slope, offset) =
+            (steps(&self.distance, 1, n), steps(&self.slope, 1, n), steps(&self.offset, 1, n));
+        let straight = steps_mut(&mut self.straight, 1, n);
+        let to_right = steps_mut(&mut self.to_right, 1, n);
+        let to_left = steps_mut(&mut self.to_left, 1, n);
+        let moved = steps_mut(&mut self.moved, 1, n);
+        for chunk in 0..n {
+            let (distance, slope, packed) =
+                (i32x8::new(distance[chunk]), i32x8::new(slope[chunk]), i32x8::new(offset[chunk]));
+            let twice_dy = offset_y(packed) << 1u32;
+            let vertical = distance + ((twice_dy ^ flip) - flip) + i32x8::ONE;
+            straight[chunk] = vertical.to_array();
+            // Seen from the right neighbour the target is one further left: + (1 - 2 dx).
+            to_right[chunk] = (vertical + slope).to_array();
+            to_left[chunk] = (vertical + i32x8::splat(2) - slope).to_array();
+            moved[chunk] = (packed + moved_by).to_array();
+        }
+        let frame = self.width + 1;
+        for offered in [&mut self.straight, &mut self.to_right, &mut self.to_left] {
+            offered[frame..].fill(REFUSED);
+        }
+        self.moved[frame..].fill(0);
+    }
+
+    /// The field of the finished backward row: the same bits as [`signed_distance`] gives.
+    fn write_field(&mut self, out: &mut [f32]) {
+        let n = self.chunks;
+        let sign = i32x8::splat(i32::MIN);
+        let (distance, class) = (steps(&self.distance, 1, n), steps(&self.class, 1, n));
+        let field = &mut self.field.as_chunks_mut::<LANES>().0[..n];
+        for chunk in 0..n {
+            let (stored, class) = (i32x8::new(distance[chunk]), i32x8::new(class[chunk]));
+            let squared = (stored - i32x8::splat(BIAS.wrapping_sub(1))).round_float();
+            let distance = squared.sqrt() - f32x8::splat(0.5);
+            // Negative outside (class 0).
+            let bits: i32x8 = bytemuck::cast(distance);
+            let value: f32x8 = bytemuck::cast(bits ^ (sign & !class));
+            field[chunk] = value.to_array();
+        }
+        out.copy_from_slice(&self.field[..self.width]);
+        debug_assert!(out.iter().zip(&self.distance[1..]).zip(&self.class[1..]).all(|((&value, &stored), &class)| {
+            value.to_bits() == signed_distance(class != 0, (stored.wrapping_sub(BIAS) + 1) as f32).to_bits()
+        }));
+    }
+}
+
+/// The finished row, seen from the row being computed, as vector steps aligned with it:
+/// `*_left` is what each pixel's diagonal neighbour on the left offers, and so on.
+struct Finished<'a> {
+    class_left: &'a [[i32; LANES]],
+    class_right: &'a [[i32; LANES]],
+    from_left: &'a [[i32; LANES]],
+    from_middle: &'a [[i32; LANES]],
+    from_right: &'a [[i32; LANES]],
+    moved_left: &'a [[i32; LANES]],
+    moved_middle: &'a [[i32; LANES]],
+    moved_right: &'a [[i32; LANES]],
+}
+
+impl<'a> Finished<'a> {
+    fn new(
+        class_done: &'a [i32],
+        to_right: &'a [i32],
+        straight: &'a [i32],
+        to_left: &'a [i32],
+        moved: &'a [i32],
+        n: usize,
+    ) -> Self {
+        Self {
+            class_left: steps(class_done, 0, n),
+            class_right: steps(class_done, 2, n),
+            from_left: steps(to_right, 0, n),
+            from_middle: steps(straight, 1, n),
+            from_right: steps(to_left, 2, n),
+            moved_left: steps(moved, 0, n),
+            moved_middle: steps(moved, 1, n),
+            moved_right: steps(moved, 2, n),
+        }
+    }
+
+    /// Best of a pixel's own state and what the three neighbours of the finished row offer, in
+    /// the order own, left, middle, right (the first of equals is kept): distance and packed offset.
+    #[inline(always)]
+    fn take_vertical(&self, chunk: usize, here: i32x8, own: i32x8, own_packed: i32x8) -> (i32x8, i32x8) {
+        // A diagonal neighbour of the other class is refused (all bits set: the largest stored
+        // distance). A straight one needs no test: see the module comment.
+        let left = i32x8::new(self.from_left[chunk]) | (i32x8::new(self.class_left[chunk]) ^ here);
+        let middle = i32x8::new(self.from_middle[chunk]);
+        let right = i32x8::new(self.from_right[chunk]) | (i32x8::new(self.class_right[chunk]) ^ here);
+        let better = left.simd_lt(own);
+        let best = better.select(left, own);
+        let packed = better.select(i32x8::new(self.moved_left[chunk]) - i32x8::ONE, own_packed);
+        let better = middle.simd_lt(best);
+        let best = better.select(middle, best);
+        let packed = better.select(i32x8::new(self.moved_middle[chunk]), packed);
+        let better = right.simd_lt(best);
+        (better.select(right, best), better.select(i32x8::new(self.moved_right[chunk]) + i32x8::ONE, packed))
+    }
+}
+
+/// The row being computed, as vector steps.
+struct Current<'a> {
+    distance: &'a mut [[i32; LANES]],
+    offset: &'a mut [[i32; LANES]],
+    slope: &'a mut [[i32; LANES]],
+}
+
+impl<'a> Current<'a> {
+    fn new(distance: &'a mut [i32], offset: &'a mut [i32], slope: &'a mut [i32], n: usize) -> Self {
+        Self { distance: steps_mut(distance, 1, n), offset: steps_mut(offset, 1, n), slope: steps_mut(slope, 1, n) }
+    }
+
+    /// Stores a step's distances and offsets, and the slopes `1 - 2 dx` the sweeps use.
+    #[inline(always)]
+    fn set(&mut self, chunk: usize, (distance, packed): (i32x8, i32x8)) {
+        self.distance[chunk] = distance.to_array();
+        self.offset[chunk] = packed.to_array();
+        self.slope[chunk] = (i32x8::ONE - (offset_x(packed) << 1u32)).to_array();
     }
 }
