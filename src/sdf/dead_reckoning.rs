@@ -26,11 +26,11 @@
 //!   neighbour" branch predicts well (runs of inheritance are long), so a sweep costs a few
 //!   instructions a pixel and its dependency chain is one add.
 //! - Seeding is fused into the forward rows, sign and output into the backward rows; everything
-//!   per row stays in cache. The transform reads the mask and keeps 4 bytes a pixel (the packed
-//!   forward offsets) besides the field it writes.
+//!   per row stays in cache. The forward pass keeps the packed offsets in the field's own buffer,
+//!   which the backward pass overwrites row by row: the transform needs the mask and the field.
 
-use wide::{f32x8, i16x16, i32x8};
 use wide::bytemuck;
+use wide::{f32x8, i16x16, i32x8};
 
 use super::{Field, empty_mask_value, signed_distance};
 use crate::mask::Mask;
@@ -55,25 +55,26 @@ pub fn signed_field(mask: &Mask) -> Field {
     if mask.inside_count() == 0 {
         return Field { width, height, values: vec![empty_mask_value(width, height); width * height] };
     }
-    // Forward pass, top to bottom: the packed offset of every pixel, for the backward pass.
-    let mut forward = vec![0i32; width * height];
+    // Forward pass, top to bottom: the packed offset of every pixel, kept for the backward pass
+    // in the buffer that will hold the field (same size, and each row is read before it is
+    // overwritten), so no second image-sized array is allocated.
+    let mut values = vec![0.0f32; width * height];
     let mut rows = Rows::new(width);
     rows.start(mask, 0, 1);
-    for (y, forward_row) in forward.chunks_exact_mut(width).enumerate() {
+    for (y, forward_row) in bytemuck::cast_slice_mut::<f32, i32>(&mut values).chunks_exact_mut(width).enumerate() {
         rows.seed_and_take_vertical();
         rows.sweep();
         forward_row.copy_from_slice(&rows.offset[1..][..width]);
         rows.offer();
         rows.advance(mask, y as isize + 2);
     }
-    // Backward pass, bottom to top, from the forward state; writes the field.
-    let mut values = vec![0.0f32; width * height];
+    // Backward pass, bottom to top, from the forward state; writes the field over it.
     rows.start(mask, height as isize - 1, -1);
-    for (y, (forward_row, out)) in forward.chunks_exact(width).zip(values.chunks_exact_mut(width)).enumerate().rev() {
-        rows.offset[1..][..width].copy_from_slice(forward_row);
+    for (y, row) in values.chunks_exact_mut(width).enumerate().rev() {
+        rows.offset[1..][..width].copy_from_slice(bytemuck::cast_slice::<f32, i32>(row));
         rows.load_and_take_vertical();
         rows.sweep();
-        rows.write_field(out);
+        rows.write_field(row);
         rows.offer();
         rows.advance(mask, y as isize - 2);
     }
@@ -90,6 +91,13 @@ fn steps(row: &[i32], start: usize, chunks: usize) -> &[[i32; LANES]] {
 #[inline]
 fn steps_mut(row: &mut [i32], start: usize, chunks: usize) -> &mut [[i32; LANES]] {
     &mut row[start..].as_chunks_mut::<LANES>().0[..chunks]
+}
+
+/// Eight entries of a padded row from index `at`.
+#[inline(always)]
+fn load(row: &[i32], at: usize) -> i32x8 {
+    let lanes: [i32; LANES] = row[at..][..LANES].try_into().expect("eight lanes");
+    i32x8::new(lanes)
 }
 
 /// The x components of packed offsets `dy * ROW + dx`.
@@ -237,41 +245,65 @@ impl Rows {
 
     /// Left to right, then right to left, in place: a pixel inherits its neighbour's target,
     /// shifted by one pixel, when that is nearer than its own.
+    ///
+    /// Most pixels inherit nothing, so each sweep first tests a whole vector step at once against
+    /// its neighbours as they stand and runs the serial loop only over steps where some pixel
+    /// would inherit. Skipping is exact: the neighbour outside the step is already final, and if
+    /// no pixel of the step inherits from its current neighbour, none of them changes.
     fn sweep(&mut self) {
-        let width = self.width;
-        let distance = &mut self.distance[1..][..width];
-        let slope = &mut self.slope[1..][..width];
-        let offset = &mut self.offset[1..][..width];
+        let (width, n) = (self.width, self.chunks);
         // The target of pixel x - 1 seen from x: d2 - 2 dx + 1, i.e. plus the slope.
-        let (mut best, mut slope_here, mut packed) = (distance[0], slope[0], offset[0]);
-        for x in 1..width {
-            let candidate = best.wrapping_add(slope_here);
-            let own = distance[x];
-            if candidate < own {
-                best = candidate;
-                slope_here += 2;
-                packed -= 1;
-                distance[x] = best;
-                slope[x] = slope_here;
-                offset[x] = packed;
-            } else {
-                (best, slope_here, packed) = (own, slope[x], offset[x]);
+        for chunk in 0..n {
+            let at = chunk * LANES;
+            let (left, left_slope) = (load(&self.distance, at), load(&self.slope, at));
+            if !(left + left_slope).simd_lt(load(&self.distance, at + 1)).any() {
+                continue;
+            }
+            let (distance, slope, offset) = (&mut self.distance[1..], &mut self.slope[1..], &mut self.offset[1..]);
+            let (mut best, mut slope_here, mut packed) =
+                (distance[at.max(1) - 1], slope[at.max(1) - 1], offset[at.max(1) - 1]);
+            for x in at.max(1)..(at + LANES).min(width) {
+                let candidate = best.wrapping_add(slope_here);
+                let own = distance[x];
+                if candidate < own {
+                    best = candidate;
+                    slope_here += 2;
+                    packed -= 1;
+                    distance[x] = best;
+                    slope[x] = slope_here;
+                    offset[x] = packed;
+                } else {
+                    (best, slope_here, packed) = (own, slope[x], offset[x]);
+                }
             }
         }
         // The target of pixel x + 1 seen from x: d2 + 2 dx + 1 = d2 + 2 - slope.
-        let (mut best, mut rise, mut packed) = (distance[width - 1], 2 - slope[width - 1], offset[width - 1]);
-        for x in (0..width - 1).rev() {
-            let candidate = best.wrapping_add(rise);
-            let own = distance[x];
-            if candidate < own {
-                best = candidate;
-                rise += 2;
-                packed += 1;
-                distance[x] = best;
-                slope[x] = 2 - rise;
-                offset[x] = packed;
-            } else {
-                (best, rise, packed) = (own, 2 - slope[x], offset[x]);
+        for chunk in (0..n).rev() {
+            let at = chunk * LANES;
+            let (right, right_slope) = (load(&self.distance, at + 2), load(&self.slope, at + 2));
+            let rise = i32x8::splat(2) - right_slope;
+            if !(right + rise).simd_lt(load(&self.distance, at + 1)).any() {
+                continue;
+            }
+            let (distance, slope, offset) = (&mut self.distance[1..], &mut self.slope[1..], &mut self.offset[1..]);
+            let end = (at + LANES).min(width - 1);
+            if end <= at {
+                continue;
+            }
+            let (mut best, mut rise, mut packed) = (distance[end], 2 - slope[end], offset[end]);
+            for x in (at..end).rev() {
+                let candidate = best.wrapping_add(rise);
+                let own = distance[x];
+                if candidate < own {
+                    best = candidate;
+                    rise += 2;
+                    packed += 1;
+                    distance[x] = best;
+                    slope[x] = 2 - rise;
+                    offset[x] = packed;
+                } else {
+                    (best, rise, packed) = (own, 2 - slope[x], offset[x]);
+                }
             }
         }
     }
