@@ -1,0 +1,111 @@
+#!/usr/bin/env python3
+"""sprig's graph beside ninja and make on the same synthetic graph, in the same rounds.
+
+  benches/graph_peers.py DIR [--assets 10000] [--rounds 3] [--sprig target/release/sprig]
+                             [--peers ../shared/bench/graph_peers.py] [--json OUT]
+
+The graph comes from the shared peers script (`graph_peers.py gen N DIR`): N masks of 4 KiB, each
+copied twice (stage 1 and stage 2), as build.ninja and a Makefile. sprig gets the same graph as a
+manifest: for each mask a `copy` asset of the mask and a `copy` asset of that copy. Each round
+times, for every tool in turn: a full build from nothing, a no-op, and a rebuild after one mask's
+bytes changed (one pixel flipped). Reports medians and the median of per-round ratios to ninja.
+Everything stays under DIR.
+"""
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+
+
+def run(cmd, cwd):
+    started = time.perf_counter()
+    subprocess.run(cmd, cwd=cwd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - started
+
+
+def flip_one(directory):
+    masks = sorted(os.listdir(os.path.join(directory, "assets-src", "masks")))
+    path = os.path.join(directory, "assets-src", "masks", masks[len(masks) // 2])
+    with open(path, "r+b") as f:
+        f.seek(18 + 2080)
+        byte = f.read(1)
+        f.seek(18 + 2080)
+        f.write(bytes([255 - byte[0]]))
+
+
+def clean(directory):
+    for sub in ("s1", "s2"):
+        shutil.rmtree(os.path.join(directory, "out", sub), ignore_errors=True)
+        os.makedirs(os.path.join(directory, "out", sub))
+    for name in (".ninja_log", ".ninja_deps"):
+        try:
+            os.remove(os.path.join(directory, name))
+        except FileNotFoundError:
+            pass
+    shutil.rmtree(os.path.join(directory, "build-out"), ignore_errors=True)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("dir")
+    parser.add_argument("--assets", type=int, default=10000)
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--sprig", default=os.path.join(REPO, "target", "release", "sprig"))
+    parser.add_argument("--peers", default=os.path.join(REPO, "..", "shared", "bench", "graph_peers.py"))
+    parser.add_argument("--json")
+    args = parser.parse_args()
+    if not os.path.exists(args.peers):
+        sys.exit(f"{args.peers}: the shared peers script is not there; pass --peers")
+    for tool in ("ninja", "make"):
+        if not shutil.which(tool):
+            sys.exit(f"{tool} not found (apt-get install ninja-build make)")
+    subprocess.run([sys.executable, args.peers, "gen", str(args.assets), args.dir], check=True)
+    with open(os.path.join(args.dir, "assets-src", "sprig.toml"), "w") as f:
+        for i in range(args.assets):
+            f.write(f'[copy.a{i:05d}-s1]\nsource = "masks/a{i:05d}.tga"\n[copy.a{i:05d}]\nfrom = "a{i:05d}-s1"\n')
+    sprig = os.path.abspath(args.sprig)
+    tools = {
+        "ninja -j2": ["ninja", "-j2"],
+        "make -j2 -rR": ["make", "-j2", "-rR"],
+        "sprig -j2": [sprig, "build", "--all", "-j2"],
+    }
+    times = {tool: {"full": [], "noop": [], "one_changed": []} for tool in tools}
+    for round_index in range(args.rounds):
+        for tool, cmd in tools.items():
+            clean(args.dir)
+            times[tool]["full"].append(run(cmd, args.dir))
+            times[tool]["noop"].append(run(cmd, args.dir))
+            flip_one(args.dir)
+            times[tool]["one_changed"].append(run(cmd, args.dir))
+        print(f"round {round_index + 1}/{args.rounds} done", file=sys.stderr)
+    result = {"assets": args.assets, "edges": 2 * args.assets, "rounds": args.rounds, "load_average": os.getloadavg(), "tools": {}}
+    for tool in tools:
+        entry = {}
+        for scenario, values in times[tool].items():
+            ratios = [value / base for value, base in zip(values, times["ninja -j2"][scenario])]
+            entry[scenario] = {
+                "median_ms": statistics.median(values) * 1e3,
+                "min_ms": min(values) * 1e3,
+                "max_ms": max(values) * 1e3,
+                "ratio_to_ninja": statistics.median(ratios),
+            }
+        result["tools"][tool] = entry
+    text = json.dumps(result, indent=2)
+    if args.json:
+        with open(args.json, "w") as f:
+            f.write(text + "\n")
+    print(text)
+    for tool, entry in result["tools"].items():
+        cells = "  ".join(f"{s} {e['median_ms']:9.1f} ms (x{e['ratio_to_ninja']:.2f})" for s, e in entry.items())
+        print(f"{tool:14s} {cells}")
+
+
+if __name__ == "__main__":
+    main()
