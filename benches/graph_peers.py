@@ -60,6 +60,8 @@ def main():
     parser.add_argument("--sprig", default=os.path.join(REPO, "target", "release", "sprig"))
     parser.add_argument("--peers", default=os.path.join(REPO, "..", "shared", "bench", "graph_peers.py"))
     parser.add_argument("--json")
+    parser.add_argument("--no-full", action="store_true", help="time only no-op and one-change rebuilds "
+                        "(each round first brings every tool up to date, untimed)")
     args = parser.parse_args()
     if not os.path.exists(args.peers):
         sys.exit(f"{args.peers}: the shared peers script is not there; pass --peers")
@@ -76,11 +78,15 @@ def main():
         "make -j2 -rR": ["make", "-j2", "-rR"],
         "sprig -j2": [sprig, "build", "--all", "-j2"],
     }
-    times = {tool: {"full": [], "noop": [], "one_changed": []} for tool in tools}
+    scenarios = ["noop", "one_changed"] if args.no_full else ["full", "noop", "one_changed"]
+    times = {tool: {scenario: [] for scenario in scenarios} for tool in tools}
     for round_index in range(args.rounds):
         for tool, cmd in tools.items():
-            clean(args.dir)
-            times[tool]["full"].append(run(cmd, args.dir))
+            if args.no_full:
+                run(cmd, args.dir)  # catch up with the masks other tools' rounds changed
+            else:
+                clean(args.dir)
+                times[tool]["full"].append(run(cmd, args.dir))
             times[tool]["noop"].append(run(cmd, args.dir))
             flip_one(args.dir)
             times[tool]["one_changed"].append(run(cmd, args.dir))

@@ -56,13 +56,19 @@ impl FileSig {
 
     /// True when the file was changed so shortly before `seen` that another change within the
     /// same timestamp tick would leave the signature as it is (git's "racy clean" problem). Such
-    /// signatures are not kept, so the next run hashes the file again. Three seconds covers the
-    /// coarsest common timestamps (FAT's two seconds).
+    /// signatures are not kept, so the next run hashes the file again. File systems with
+    /// sub-second timestamps stamp files from the kernel's coarse clock (a tick is at most 10 ms),
+    /// so 100 ms is a wide margin; timestamps in whole seconds (FAT keeps two) get three seconds.
+    /// A file stamped after `seen` (clock skew) is always racy.
     pub fn is_racy(&self, seen: SystemTime) -> bool {
-        const MARGIN: Duration = Duration::from_secs(3);
+        const FINE: Duration = Duration::from_millis(100);
+        const COARSE: Duration = Duration::from_secs(3);
+        let whole_seconds =
+            self.mtime_ns.rem_euclid(1_000_000_000) == 0 && self.ctime_ns.rem_euclid(1_000_000_000) == 0;
+        let margin = if whole_seconds { COARSE } else { FINE };
         let seen_ns = seen.duration_since(SystemTime::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64);
         let newest = self.mtime_ns.max(self.ctime_ns);
-        seen_ns.saturating_sub(newest) < MARGIN.as_nanos() as i64
+        seen_ns.saturating_sub(newest) < margin.as_nanos() as i64
     }
 }
 
@@ -249,13 +255,19 @@ mod tests {
 
     #[test]
     fn a_signature_is_racy_only_within_the_margin() {
-        let sig = FileSig { size: 1, mtime_ns: 10_000_000_000, ctime_ns: 10_000_000_000, inode: 1 };
         let at = |seconds: f64| SystemTime::UNIX_EPOCH + Duration::from_secs_f64(seconds);
-        assert!(sig.is_racy(at(10.0)));
-        assert!(sig.is_racy(at(12.9)));
-        assert!(!sig.is_racy(at(13.1)));
+        // Whole-second timestamps: a coarse file system, three seconds of margin.
+        let coarse = FileSig { size: 1, mtime_ns: 10_000_000_000, ctime_ns: 10_000_000_000, inode: 1 };
+        assert!(coarse.is_racy(at(10.0)));
+        assert!(coarse.is_racy(at(12.9)));
+        assert!(!coarse.is_racy(at(13.1)));
+        // Nanosecond timestamps: a tick of the coarse clock is at most 10 ms; 100 ms of margin.
+        let fine = FileSig { size: 1, mtime_ns: 10_000_000_123, ctime_ns: 10_000_000_123, inode: 1 };
+        assert!(fine.is_racy(at(10.05)));
+        assert!(!fine.is_racy(at(10.2)));
         // A clock behind the file (a file from the future) is racy, never trusted.
-        assert!(sig.is_racy(at(5.0)));
+        assert!(coarse.is_racy(at(5.0)));
+        assert!(fine.is_racy(at(5.0)));
     }
 
     #[test]
