@@ -749,6 +749,20 @@ pub fn load_scene(path: &Path, root: Option<&Path>, options: LoadOptions) -> Res
         };
         instance_plants.push(index);
     }
+    // Silk attachments name plant segments: checked now that the plants are known.
+    let segment_counts: Vec<usize> = instance_plants
+        .iter()
+        .map(|&index| {
+            plants[index]
+                .parts
+                .iter()
+                .flat_map(|part| &part.segments.branches)
+                .map(|branch| branch.segments.len())
+                .sum()
+        })
+        .collect();
+    crate::sim::effects::validate(&scene, Some(&segment_counts))
+        .map_err(|message| LoadError::invalid(path, message))?;
     Ok(LoadedScene { path: path.to_path_buf(), scene, terrain, plants, instance_plants, files_read })
 }
 

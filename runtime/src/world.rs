@@ -4,8 +4,9 @@
 //! [`World::step`] steps the present ones in a fixed order:
 //!
 //! 1. plants (growth, dynamics, terrain push-out, skinning);
-//! 2. silk, 3. particles, 4. picking (issue 6 adds these as further `Option` members, stepped here
-//!    in this order, each reading what the earlier ones produced this step).
+//! 2. silk (anchors follow this step's plant segments), 3. particles (queries declared, particles
+//!    moved against the terrain, coins answered), 4. picking (local windows around the scene's
+//!    points over everything above); each reads what the earlier ones produced this step.
 //!
 //! The terrain is static: it is read by every subsystem and never stepped. Time advances by a
 //! fixed step behind an accumulator with a cap on steps per frame, so a frame hitch changes how
@@ -18,6 +19,7 @@ use glam::Vec2;
 use rayon::prelude::*;
 
 use crate::load::LoadedScene;
+use crate::sim::effects::{Particles, Picking, Silk};
 use crate::sim::plant::{Plant, PlantModel};
 use crate::sim::skin::{SkinMesh, skin_plant};
 use crate::sim::terrain::Terrain;
@@ -133,6 +135,12 @@ pub struct World {
     pub environment: Environment,
     pub terrain: Option<Terrain>,
     pub plants: Option<Plants>,
+    pub silk: Option<Silk>,
+    pub particles: Option<Particles>,
+    pub picking: Option<Picking>,
+    /// Subsystems the scene describes but that could not be built (the loader validates scenes,
+    /// so this stays empty for anything it accepted); the check reports them as failures.
+    pub build_errors: Vec<String>,
     time: f64,
     steps: u64,
     accumulator: f64,
@@ -141,7 +149,19 @@ pub struct World {
 impl World {
     /// An empty world: no terrain, no subsystems.
     pub fn new(settings: WorldSettings, environment: Environment) -> Self {
-        Self { settings, environment, terrain: None, plants: None, time: 0.0, steps: 0, accumulator: 0.0 }
+        Self {
+            settings,
+            environment,
+            terrain: None,
+            plants: None,
+            silk: None,
+            particles: None,
+            picking: None,
+            build_errors: Vec::new(),
+            time: 0.0,
+            steps: 0,
+            accumulator: 0.0,
+        }
     }
 
     /// Instantiates exactly what the scene uses: terrain only if it names one, plants only if it
@@ -166,7 +186,39 @@ impl World {
                 .collect();
             world.plants = Some(Plants::new(models, 0.0, settings.skinning));
         }
+        world.add_effects(&scene.scene);
         world
+    }
+
+    /// Builds the silk, particles and picking the scene describes (and nothing it does not).
+    pub fn add_effects(&mut self, scene: &crate::format::scene::Scene) {
+        let step = self.settings.step.step;
+        let segment_counts: Vec<usize> = self
+            .plants
+            .as_ref()
+            .map(|plants| plants.plants.iter().map(|plant| plant.model.segments.len()).collect())
+            .unwrap_or_default();
+        if let Some(desc) = &scene.silk {
+            match Silk::build(desc, &segment_counts, self.plants.as_ref(), self.environment.gravity, step) {
+                Ok(silk) => self.silk = Some(silk),
+                Err(error) => self.build_errors.push(error),
+            }
+        }
+        if let Some(desc) = &scene.particles {
+            match Particles::build(desc, step as f32) {
+                Ok(particles) => self.particles = Some(particles),
+                Err(error) => self.build_errors.push(error),
+            }
+        }
+        if let Some(desc) = &scene.picking {
+            match crate::sim::effects::picking_area(scene, self.terrain.as_ref()) {
+                Some(area) => match Picking::build(desc, area) {
+                    Ok(picking) => self.picking = Some(picking),
+                    Err(error) => self.build_errors.push(error),
+                },
+                None => self.build_errors.push("picking: the scene has neither particles nor terrain to cover".into()),
+            }
+        }
     }
 
     /// Adds a plant subsystem built from models (tests, benchmarks and the check's cases).
@@ -201,6 +253,29 @@ impl World {
         if let Some(plants) = &mut self.plants {
             plants.step(&context);
         }
+        let wind = |position: Vec2| {
+            self.environment.wind.as_ref().map_or(Vec2::ZERO, |wind| wind.velocity_at(self.time, position))
+        };
+        if let Some(silk) = &mut self.silk {
+            // Wind reaches silk as the drag acceleration of still nodes, drag * wind.
+            let drag = self.environment.wind.as_ref().map_or(0.0, |wind| wind.drag);
+            let at = silk.chains.first().map_or(Vec2::ZERO, |chain| chain.positions[0].as_vec2());
+            silk.step(&self.environment, wind(at) * drag, self.plants.as_ref());
+        }
+        if let Some(particles) = &mut self.particles {
+            let settings = particles.system.settings();
+            let centre = (settings.domain_min + settings.domain_max) * 0.5;
+            particles.step(&self.environment, wind(centre), self.time, self.terrain.as_ref());
+        }
+        if let Some(picking) = &mut self.picking {
+            let scene = picking.scene(
+                self.plants.as_ref(),
+                self.silk.as_ref(),
+                self.particles.as_ref(),
+                self.terrain.is_some(),
+            );
+            picking.step(&scene, self.terrain.as_ref(), self.time + self.settings.step.step);
+        }
         self.steps += 1;
         // From the step count, not by summing, so that time never drifts.
         self.time = self.steps as f64 * self.settings.step.step;
@@ -231,6 +306,18 @@ impl World {
         if let Some(plants) = &self.plants {
             hasher.write_bytes(b"plants");
             plants.hash_state(&mut hasher);
+        }
+        if let Some(silk) = &self.silk {
+            hasher.write_bytes(b"silk");
+            silk.hash_state(&mut hasher);
+        }
+        if let Some(particles) = &self.particles {
+            hasher.write_bytes(b"particles");
+            particles.hash_state(&mut hasher);
+        }
+        if let Some(picking) = &self.picking {
+            hasher.write_bytes(b"picking");
+            picking.hash_state(&mut hasher);
         }
         hasher.finish()
     }

@@ -5,6 +5,7 @@
 
 pub mod accuracy;
 pub mod cases;
+pub mod effects;
 
 use std::collections::BTreeSet;
 
@@ -97,7 +98,10 @@ pub fn check_scene(scene: &LoadedScene, settings: &CheckSettings, progress: &mut
     let mut world = World::from_scene(scene, world_settings);
     let mut metrics = Vec::new();
     progress("scene run");
-    metrics.extend(run_scene(&mut world, settings.seconds));
+    let mut watch = effects::EffectsWatch::default();
+    metrics.extend(run_scene(&mut world, settings.seconds, &mut watch));
+    metrics.extend(watch.metrics(&world));
+    metrics.extend(effects::extreme_cases(&world, progress));
     let gravity = Vec2::from(scene.scene.gravity);
     let mut seen = BTreeSet::new();
     if let Some(plants) = &world.plants {
@@ -201,7 +205,7 @@ pub fn length_error(plant: &Plant) -> f64 {
 }
 
 /// The scene itself for `seconds`, invariants checked after every step.
-fn run_scene(world: &mut World, seconds: f64) -> Vec<Metric> {
+fn run_scene(world: &mut World, seconds: f64, watch: &mut effects::EffectsWatch) -> Vec<Metric> {
     let steps = (seconds / world.settings.step.step).round() as u64;
     let h = world.settings.step.step;
     let terrain = world.terrain.clone();
@@ -215,6 +219,7 @@ fn run_scene(world: &mut World, seconds: f64) -> Vec<Metric> {
         .unwrap_or_default();
     for _ in 0..steps {
         world.step();
+        watch.observe(world);
         let time = world.time();
         let Some(plants) = &world.plants else { continue };
         for (k, (plant, skin)) in plants.plants.iter().zip(&plants.skins).enumerate() {

@@ -7,6 +7,7 @@
 //! - Every file carries a `format` tag and a `format_version`; a reader refuses any other version.
 
 pub mod build_manifest;
+pub mod effects;
 pub mod plant;
 pub mod scene;
 pub mod sdf;

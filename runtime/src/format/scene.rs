@@ -35,6 +35,15 @@ pub struct Scene {
     pub terrain: Option<TerrainRef>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub plants: Vec<PlantInstance>,
+    /// Silk threads hanging from plants and terrain (see [`super::effects`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub silk: Option<super::effects::SilkDesc>,
+    /// The particle system, with its coins and prefetch queries.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub particles: Option<super::effects::ParticlesDesc>,
+    /// The picking buffer and the points picked every step.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub picking: Option<super::effects::PickingDesc>,
 }
 
 /// Wind: a mean velocity with gusts that travel with it. Each segment feels the drag

@@ -8,7 +8,7 @@
 use glam::Vec2;
 
 /// A signed distance to the terrain surface, world units, positive inside the solid.
-pub trait DistanceField: Sync {
+pub trait SignedDistance: Sync {
     fn distance(&self, point: Vec2) -> f32;
 
     /// Offset of the 4 normal samples around a contact point, world units (half a texel for a
@@ -24,7 +24,7 @@ pub trait DistanceField: Sync {
 
 /// The unit normal pointing out of the solid at `point`, from 4 samples (digest §1.4); `None` where
 /// the field is flat (no direction).
-pub fn outward_normal(field: &(impl DistanceField + ?Sized), point: Vec2) -> Option<Vec2> {
+pub fn outward_normal(field: &(impl SignedDistance + ?Sized), point: Vec2) -> Option<Vec2> {
     let step = field.normal_step();
     let gradient = Vec2::new(
         field.distance(point - Vec2::new(step, 0.0)) - field.distance(point + Vec2::new(step, 0.0)),
@@ -37,7 +37,7 @@ pub fn outward_normal(field: &(impl DistanceField + ?Sized), point: Vec2) -> Opt
 #[derive(Debug, Clone, Copy, Default)]
 pub struct NoTerrain;
 
-impl DistanceField for NoTerrain {
+impl SignedDistance for NoTerrain {
     fn distance(&self, _point: Vec2) -> f32 {
         -1e30
     }
@@ -55,7 +55,7 @@ pub struct HalfPlane {
     pub outward: Vec2,
 }
 
-impl DistanceField for HalfPlane {
+impl SignedDistance for HalfPlane {
     fn distance(&self, point: Vec2) -> f32 {
         -(point - self.point).dot(self.outward)
     }
@@ -72,7 +72,7 @@ pub struct Disc {
     pub radius: f32,
 }
 
-impl DistanceField for Disc {
+impl SignedDistance for Disc {
     fn distance(&self, point: Vec2) -> f32 {
         self.radius - point.distance(self.centre)
     }
@@ -89,7 +89,7 @@ pub struct SolidBox {
     pub max: Vec2,
 }
 
-impl DistanceField for SolidBox {
+impl SignedDistance for SolidBox {
     fn distance(&self, point: Vec2) -> f32 {
         let centre = (self.min + self.max) * 0.5;
         let half = (self.max - self.min) * 0.5;
@@ -108,7 +108,7 @@ impl DistanceField for SolidBox {
 #[derive(Debug, Clone, Copy)]
 pub struct Union<A, B>(pub A, pub B);
 
-impl<A: DistanceField, B: DistanceField> DistanceField for Union<A, B> {
+impl<A: SignedDistance, B: SignedDistance> SignedDistance for Union<A, B> {
     fn distance(&self, point: Vec2) -> f32 {
         self.0.distance(point).max(self.1.distance(point))
     }
@@ -122,7 +122,7 @@ impl<A: DistanceField, B: DistanceField> DistanceField for Union<A, B> {
     }
 }
 
-impl<F: DistanceField + ?Sized> DistanceField for &F {
+impl<F: SignedDistance + ?Sized> SignedDistance for &F {
     fn distance(&self, point: Vec2) -> f32 {
         (**self).distance(point)
     }

@@ -2,6 +2,7 @@
 //! inputs. One file per subsystem; [`crate::world::World`] owns them and steps them in a fixed order.
 
 pub mod cases;
+pub mod effects;
 pub mod field;
 pub mod grid;
 pub mod growth;

@@ -16,7 +16,7 @@ use glam::Vec2;
 use rayon::prelude::*;
 use thiserror::Error;
 
-use super::field::{DistanceField, outward_normal};
+use super::field::{SignedDistance, outward_normal};
 use super::grid::{CellSort, GridSpec, MultiCellBins};
 use super::rng::{SplitMix64, mix};
 
@@ -378,7 +378,7 @@ pub struct Sweep {
 ///
 /// The skin is a tenth of the normal step (a twentieth of a texel). Each part takes at most
 /// [`MAX_MARCH_STEPS`] samples; a sweep that runs out stops where it is, short but never through.
-pub fn sweep(field: &(impl DistanceField + ?Sized), start: Vec2, end: Vec2, radius: f32) -> Sweep {
+pub fn sweep(field: &(impl SignedDistance + ?Sized), start: Vec2, end: Vec2, radius: f32) -> Sweep {
     let margin = field.error_bound();
     let skin = 0.1 * field.normal_step();
     let clearance_at = |point: Vec2| -field.distance(point) - radius - margin;
@@ -473,7 +473,7 @@ pub fn sweep(field: &(impl DistanceField + ?Sized), start: Vec2, end: Vec2, radi
 }
 
 /// The plain method for comparison: move to `end`, then project out once if inside.
-pub fn project_once(field: &(impl DistanceField + ?Sized), end: Vec2, radius: f32) -> Sweep {
+pub fn project_once(field: &(impl SignedDistance + ?Sized), end: Vec2, radius: f32) -> Sweep {
     let depth = radius + field.distance(end);
     if depth <= 0.0 {
         return Sweep { position: end, contact: None, penetration: 0.0, samples: 1, truncated: false };
@@ -664,7 +664,7 @@ impl ParticleSystem {
     }
 
     /// Advances one fixed frame. Never fails.
-    pub fn step(&mut self, frame: &ParticleFrame, field: &(impl DistanceField + ?Sized)) -> StepStats {
+    pub fn step(&mut self, frame: &ParticleFrame, field: &(impl SignedDistance + ?Sized)) -> StepStats {
         let mut stats = StepStats { spawned: self.emit(), ..StepStats::default() };
         self.gather_into_back();
         self.repulsion();
@@ -897,7 +897,7 @@ impl ParticleSystem {
     fn integrate(
         &mut self,
         frame: &ParticleFrame,
-        field: &(impl DistanceField + ?Sized),
+        field: &(impl SignedDistance + ?Sized),
     ) -> (usize, f32, usize, usize, usize, f32) {
         let settings = &self.settings;
         let h = settings.frame_dt;

@@ -16,7 +16,7 @@
 
 use glam::Vec2;
 
-use super::field::DistanceField;
+use super::field::SignedDistance;
 use super::query::{Aabb, AabbTree};
 
 /// Largest id a 24-bit picking texel can hold.
@@ -226,7 +226,7 @@ impl PickScene {
 
     /// Renders a rectangle: terrain where the field is inside at the texel centre, then every
     /// object overlapping the rectangle in list order.
-    pub fn render(&self, rect: TexelRect, field: Option<&dyn DistanceField>) -> IdImage {
+    pub fn render(&self, rect: TexelRect, field: Option<&dyn SignedDistance>) -> IdImage {
         let layout = &self.layout;
         let mut ids = vec![0u32; (rect.width * rect.height) as usize];
         if let (Some(terrain), Some(field)) = (self.terrain_id, field) {
@@ -271,13 +271,13 @@ impl PickScene {
     }
 
     /// The whole buffer.
-    pub fn render_full(&self, field: Option<&dyn DistanceField>) -> IdImage {
+    pub fn render_full(&self, field: Option<&dyn SignedDistance>) -> IdImage {
         self.render(self.layout.full(), field)
     }
 
     /// Local picking (§5.2): only the window of `radius` texels around `point`, or `None` when
     /// the point is outside the buffer.
-    pub fn render_local(&self, point: Vec2, radius: u32, field: Option<&dyn DistanceField>) -> Option<IdImage> {
+    pub fn render_local(&self, point: Vec2, radius: u32, field: Option<&dyn SignedDistance>) -> Option<IdImage> {
         let (column, row) = self.layout.texel_of(point)?;
         Some(self.render(self.layout.window_around(column, row, radius), field))
     }

@@ -268,6 +268,9 @@ pub fn scene(name: &str) -> Scene {
         wind: Some(Wind { velocity: [20.0, 0.0], gust: 0.6, gust_period: 2.5, drag: 0.8 }),
         terrain: None,
         plants: vec![],
+        silk: None,
+        particles: None,
+        picking: None,
     }
 }
 

@@ -35,6 +35,11 @@ pub struct SceneEntry {
     pub terrain: Option<TerrainEntry>,
     #[serde(default)]
     pub plants: Vec<PlantEntry>,
+    /// Silk, particles and picking, in the scene file's own spelling
+    /// (`sprig_runtime::format::effects`), copied into the built scene.
+    pub silk: Option<sprig_runtime::format::effects::SilkDesc>,
+    pub particles: Option<sprig_runtime::format::effects::ParticlesDesc>,
+    pub picking: Option<sprig_runtime::format::effects::PickingDesc>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -113,7 +118,7 @@ pub struct SceneKind;
 impl Kind for SceneKind {
     const TABLE: &'static str = "scene";
     const DESCRIPTION: &'static str = "scene the runtime loads";
-    const ENTRY_KEYS: &'static [&'static str] = &["terrain", "plants"];
+    const ENTRY_KEYS: &'static [&'static str] = &["terrain", "plants", "silk", "particles", "picking"];
     type Entry = SceneEntry;
     type Settings = SceneSettings;
     type Stage = SceneStage;
@@ -216,7 +221,11 @@ impl Kind for SceneKind {
             }),
             terrain,
             plants,
+            silk: asset.entry.silk.clone(),
+            particles: asset.entry.particles.clone(),
+            picking: asset.entry.picking.clone(),
         };
+        sprig_runtime::sim::effects::validate(&scene, None).map_err(|message| asset.error(message))?;
         Ok(NodePlan { params: scene, inputs })
     }
 }

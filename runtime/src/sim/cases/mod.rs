@@ -13,12 +13,14 @@ pub struct CaseReport {
     pub criterion: String,
     /// Every metric measured, by name (SI units unless the name says otherwise).
     pub metrics: Vec<(String, f64)>,
+    /// The metrics that broke their requirement.
+    pub failures: Vec<String>,
     pub passed: bool,
 }
 
 impl CaseReport {
     pub fn new(name: impl Into<String>, criterion: impl Into<String>) -> Self {
-        Self { name: name.into(), criterion: criterion.into(), metrics: Vec::new(), passed: true }
+        Self { name: name.into(), criterion: criterion.into(), metrics: Vec::new(), failures: Vec::new(), passed: true }
     }
 
     /// Records a metric.
@@ -29,8 +31,17 @@ impl CaseReport {
 
     /// Records a metric that must satisfy `holds`; a failed (or non-finite) one fails the case.
     pub fn require(&mut self, name: impl Into<String>, value: f64, holds: bool) -> &mut Self {
-        self.passed &= holds && value.is_finite();
+        let name = name.into();
+        if !(holds && value.is_finite()) {
+            self.passed = false;
+            self.failures.push(name.clone());
+        }
         self.metric(name, value)
+    }
+
+    /// Whether one metric met its requirement (a case that could not run fails them all).
+    pub fn metric_passed(&self, name: &str) -> bool {
+        self.passed || (!self.failures.is_empty() && !self.failures.iter().any(|failed| failed == name))
     }
 
     /// Looks a metric up by name.

@@ -1,0 +1,262 @@
+//! The check of silk, particles and picking (issue 6): invariants watched at every step of the
+//! scene run, then the extreme cases on the scene's own threads and particles. Only the
+//! subsystems a scene has are checked.
+
+use glam::Vec2;
+
+use super::Metric;
+use crate::sim::cases::{CaseReport, particles as particle_cases, silk as silk_cases};
+use crate::sim::field::SignedDistance;
+use crate::sim::query::{Aabb, resolve_reference};
+use crate::sim::terrain::Terrain;
+use crate::world::World;
+
+/// What the scene run saw, step by step.
+#[derive(Debug, Clone, Default)]
+pub struct EffectsWatch {
+    silk_non_finite: u64,
+    silk_extension: f64,
+    silk_speed_excess: f64,
+    particle_non_finite: u64,
+    outside_domain: u64,
+    penetration: f64,
+    truncated: u64,
+    query_mismatches: u64,
+    queried_coins: u64,
+    picked: u64,
+}
+
+impl EffectsWatch {
+    /// Called after every step of the scene run.
+    pub fn observe(&mut self, world: &World) {
+        if let Some(silk) = &world.silk {
+            let system = &silk.system;
+            self.silk_non_finite += u64::from(!system.is_finite());
+            for (chain, spec) in silk.chains.iter().enumerate() {
+                if spec.max_stretch.is_finite() {
+                    self.silk_extension =
+                        self.silk_extension.max(system.max_extension(chain) - (spec.max_stretch - 1.0));
+                }
+                self.silk_speed_excess =
+                    self.silk_speed_excess.max(system.max_free_speed(chain) / spec.max_speed - 1.0);
+            }
+        }
+        if let Some(particles) = &world.particles {
+            let stats = particles.last;
+            self.particle_non_finite += stats.non_finite as u64;
+            self.truncated += stats.truncated_sweeps as u64;
+            let texel = world.terrain.as_ref().map_or(1.0, |terrain| terrain.texel_size);
+            self.penetration = self.penetration.max(f64::from(stats.max_penetration / texel));
+            let front = particles.system.front();
+            let settings = particles.system.settings();
+            self.outside_domain += (0..front.len())
+                .filter(|&index| {
+                    let p = front.position(index);
+                    !(p.x >= settings.domain_min.x
+                        && p.y >= settings.domain_min.y
+                        && p.x <= settings.domain_max.x
+                        && p.y <= settings.domain_max.y)
+                })
+                .count() as u64;
+            // The prefetch answer against brute force on the same (post-update) positions.
+            let time = world.time() - world.settings.step.step;
+            let regions: Vec<Aabb> = particles
+                .queries
+                .iter()
+                .map(|query| {
+                    let offset = Vec2::from(query.velocity) * time as f32;
+                    Aabb::new(Vec2::from(query.min) + offset, Vec2::from(query.max) + offset)
+                })
+                .collect();
+            self.query_mismatches += u64::from(resolve_reference(&regions, front) != particles.answers);
+            self.queried_coins += particles.answers.iter().map(|answer| answer.len() as u64).sum::<u64>();
+        }
+        if let Some(picking) = &world.picking {
+            self.picked += picking.picked.iter().filter(|&&id| id != 0).count() as u64;
+        }
+    }
+
+    /// The run's metrics.
+    pub fn metrics(&self, world: &World) -> Vec<Metric> {
+        let mut metrics = Vec::new();
+        let any = world.silk.is_some() || world.particles.is_some() || world.picking.is_some();
+        if any || !world.build_errors.is_empty() {
+            metrics.push(Metric::at_most("effects.build_errors", world.build_errors.len() as f64, 0.0, "subsystems"));
+        }
+        if world.silk.is_some() {
+            metrics.push(Metric::at_most("silk.run.non_finite", self.silk_non_finite as f64, 0.0, "steps"));
+            metrics.push(Metric::at_most(
+                "silk.run.extension_beyond_clamp",
+                self.silk_extension.max(0.0),
+                1e-6,
+                "relative",
+            ));
+            metrics.push(Metric::at_most(
+                "silk.run.speed_beyond_limit",
+                self.silk_speed_excess.max(0.0),
+                1e-6,
+                "relative",
+            ));
+        }
+        if world.particles.is_some() {
+            metrics.push(Metric::at_most(
+                "particles.run.non_finite",
+                self.particle_non_finite as f64,
+                0.0,
+                "particles",
+            ));
+            metrics.push(Metric::at_most(
+                "particles.run.outside_domain",
+                self.outside_domain as f64,
+                0.0,
+                "particle-steps",
+            ));
+            if world.terrain.is_some() {
+                metrics.push(Metric::at_most("particles.run.max_penetration", self.penetration, 1.0, "texel"));
+                metrics.push(Metric::info("particles.run.truncated_sweeps", self.truncated as f64, "sweeps"));
+            }
+            metrics.push(Metric::at_most("particles.run.query_mismatches", self.query_mismatches as f64, 0.0, "steps"));
+            metrics.push(Metric::info("particles.run.coins_found", self.queried_coins as f64, "coin-steps"));
+        }
+        if world.picking.is_some() {
+            metrics.push(Metric::info("picking.run.hits", self.picked as f64, "point-steps"));
+        }
+        metrics
+    }
+}
+
+/// A case's metrics, each passing with the case.
+fn case_metrics(report: &CaseReport) -> Vec<Metric> {
+    report
+        .metrics
+        .iter()
+        .map(|(name, value)| Metric {
+            name: format!("{}.{name}", report.name),
+            value: *value,
+            limit: None,
+            unit: if report.metric_passed(name) { "" } else { "FAILED (case criterion)" },
+            passed: report.metric_passed(name),
+        })
+        .collect()
+}
+
+/// Thinnest terrain wall, in texels: twice the smallest ridge value of the field (a texel inside
+/// whose distance is a local maximum along x or along y; a wall of `w` texels peaks at `w / 2`).
+pub fn thinnest_wall_texels(terrain: &Terrain) -> Option<f32> {
+    let field = &terrain.field;
+    let (width, height) = (field.width() as usize, field.height() as usize);
+    let distances = field.distances();
+    let at = |i: usize, j: usize| distances[j * width + i];
+    let mut thinnest: Option<f32> = None;
+    for j in 1..height.saturating_sub(1) {
+        for i in 1..width.saturating_sub(1) {
+            let d = at(i, j);
+            if d <= 0.0 {
+                continue;
+            }
+            let ridge_x = d >= at(i - 1, j) && d >= at(i + 1, j);
+            let ridge_y = d >= at(i, j - 1) && d >= at(i, j + 1);
+            if ridge_x || ridge_y {
+                thinnest = Some(thinnest.map_or(2.0 * d, |t: f32| t.min(2.0 * d)));
+            }
+        }
+    }
+    thinnest
+}
+
+/// The extreme cases on the scene's own subsystems.
+pub fn extreme_cases(world: &World, progress: &mut dyn FnMut(&str)) -> Vec<Metric> {
+    let mut metrics = Vec::new();
+    if let Some(silk) = &world.silk {
+        let settings = *silk.system.settings();
+        let mut seen: Vec<(usize, u64, u64)> = Vec::new();
+        for (chain, name) in silk.chains.iter().zip(&silk.names) {
+            let key = (chain.node_count(), chain.rest_length().to_bits(), chain.free_mass().to_bits());
+            if seen.contains(&key) {
+                continue;
+            }
+            seen.push(key);
+            progress(&format!("silk cases of {name}"));
+            for report in silk_cases::all_cases(chain, settings) {
+                metrics.extend(case_metrics(&report).into_iter().map(|mut metric| {
+                    metric.name = format!("thread {name}.{}", metric.name);
+                    metric
+                }));
+            }
+        }
+        for warning in silk.warnings() {
+            metrics.push(Metric::info(&format!("silk.warning: {warning}"), 1.0, ""));
+        }
+    }
+    if let Some(particles) = &world.particles {
+        progress("particle cases");
+        let settings = particles.system.settings().clone();
+        let mut reports = vec![
+            particle_cases::pairs_match_brute_force(&settings, 20),
+            particle_cases::coincident_particles_separate(&settings),
+            particle_cases::pile_settles(&settings),
+            particle_cases::dense_packing(&settings, 3000),
+            particle_cases::compaction_extremes(),
+        ];
+        match &world.terrain {
+            Some(terrain) => reports.push(particle_cases::same_hash_at_one_and_two_threads(
+                &settings,
+                &particles.emitters,
+                terrain as &dyn SignedDistance,
+                90,
+            )),
+            None => reports.push(particle_cases::same_hash_at_one_and_two_threads(
+                &settings,
+                &particles.emitters,
+                &crate::sim::field::NoTerrain,
+                90,
+            )),
+        }
+        // Thin walls: the scene's thinnest wall against its fastest particle.
+        let wall = world
+            .terrain
+            .as_ref()
+            .and_then(|terrain| thinnest_wall_texels(terrain).map(|texels| texels * terrain.texel_size));
+        let smallest_radius = particles.emitters.iter().map(|emitter| emitter.radius[0]).fold(f32::INFINITY, f32::min);
+        let step = settings.max_speed * settings.frame_dt;
+        if let Some(wall) = wall {
+            metrics.push(Metric::info("particles.thinnest_wall", f64::from(wall), "world units"));
+            metrics.push(Metric::info("particles.fastest_step", f64::from(step), "world units"));
+            // Plain projection would tunnel once v h >= w / 2 + r.
+            metrics.push(Metric::info(
+                "particles.plain_projection_would_tunnel",
+                f64::from(u8::from(step >= wall / 2.0 + smallest_radius)),
+                "bool",
+            ));
+            reports.push(particle_cases::thin_wall_shots(&settings, wall, 10_000));
+        }
+        progress("particle stress (1,000,000)");
+        reports.push(particle_cases::stress(&settings, 1_000_000, 2));
+        for report in &reports {
+            metrics.extend(case_metrics(report));
+        }
+    }
+    if let Some(picking) = &world.picking {
+        progress("picking: local against full");
+        let scene = picking.scene(
+            world.plants.as_ref(),
+            world.silk.as_ref(),
+            world.particles.as_ref(),
+            world.terrain.is_some(),
+        );
+        let field = world.terrain.as_ref().map(|terrain| terrain as &dyn SignedDistance);
+        let full = scene.render_full(field);
+        let mut mismatches = 0;
+        for point in picking.points_at(world.time()) {
+            for radius in [0, picking.desc.window_radius, 2 * picking.desc.window_radius + 1] {
+                if let Some(local) = scene.render_local(point, radius, field) {
+                    mismatches += usize::from(local != full.crop(local.rect));
+                }
+            }
+        }
+        metrics.push(Metric::at_most("picking.local_differs_from_full", mismatches as f64, 0.0, "windows"));
+        metrics.push(Metric::info("picking.objects", scene.objects().len() as f64, "objects"));
+        metrics.push(Metric::info("picking.lost_objects", scene.lost_objects(&full).len() as f64, "objects"));
+    }
+    metrics
+}
