@@ -31,6 +31,19 @@ pub enum Command {
     Check(CheckArgs),
     /// Trace a painted branch part: segment list, straightened strip, trace and report.
     Trace(TraceArgs),
+    /// Measure the simulation's error against a 64x finer reference while sweeping its cost knobs;
+    /// write JSON, CSV, log-log SVG plots and a summary.
+    SimReport(SimReportArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct SimReportArgs {
+    /// Folder the report is written to (created if missing).
+    #[arg(short = 'o', long = "output", value_name = "DIR")]
+    pub output: PathBuf,
+    /// Fewer and shorter runs (for tests); the shape stays, the figures are noisier.
+    #[arg(long)]
+    pub quick: bool,
 }
 
 /// Where the project is.

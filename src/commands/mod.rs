@@ -5,6 +5,7 @@ mod check;
 mod clean;
 mod graph;
 mod sdf;
+mod sim_report;
 mod trace;
 
 use anyhow::Result;
@@ -21,5 +22,6 @@ pub fn run(cli: Cli) -> Result<u8> {
         Command::BuildNode(args) => build::run_node(&args),
         Command::Check(args) => check::run(&args),
         Command::Trace(args) => trace::run(&args),
+        Command::SimReport(args) => sim_report::run(&args),
     }
 }
