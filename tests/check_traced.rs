@@ -63,6 +63,9 @@ fn a_traced_plant_passes_the_check() {
             scale: 1.0,
             planted_at: 0.0,
         }],
+        silk: None,
+        particles: None,
+        picking: None,
     };
     std::fs::create_dir_all(build.join("scenes")).expect("mkdir");
     std::fs::write(build.join("scenes/twig.scene.json"), serde_json::to_vec(&scene).expect("json")).expect("write");
