@@ -5,6 +5,7 @@ mod check;
 mod clean;
 mod graph;
 mod sdf;
+mod sdf_report;
 mod sim_report;
 mod trace;
 
@@ -16,6 +17,7 @@ use crate::cli::{Cli, Command};
 pub fn run(cli: Cli) -> Result<u8> {
     match cli.command {
         Command::Sdf(args) => sdf::run(&args),
+        Command::SdfReport(args) => sdf_report::run(&args),
         Command::Build(args) => build::run(&args),
         Command::Clean(args) => clean::run(&args),
         Command::Graph(args) => graph::run(&args),
