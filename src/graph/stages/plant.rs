@@ -64,7 +64,8 @@ impl Kind for PlantKind {
         let mut inputs = Vec::new();
         let mut segment_files = Vec::new();
         for part in asset.entry.parts.get_ref() {
-            let written = Spanned::new(asset.entry.parts.span(), part.name.clone());
+            let traced = part.part.as_ref().unwrap_or(&part.name);
+            let written = Spanned::new(asset.entry.parts.span(), traced.clone());
             let linked = links.asset(&written, &["plant-part"])?;
             let segments = linked
                 .output(SEGMENTS_ROLE)
@@ -99,7 +100,11 @@ impl Stage for PlantStage {
             .iter()
             .zip(&params.segment_files)
             .zip(&lists)
-            .map(|((part, file), segments)| PartRef { name: &part.name, segments_file: file, segments })
+            .map(|((part, file), segments)| PartRef {
+                name: part.part.as_deref().unwrap_or(&part.name),
+                segments_file: file,
+                segments,
+            })
             .collect();
         let plant = assemble_plant(&params.description, &parts, &params.file).map_err(anyhow::Error::msg)?;
         Ok(StageOutput::files(vec![plant_json(&plant)]))
