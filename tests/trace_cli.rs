@@ -85,3 +85,38 @@ fn bad_input_exits_two_and_writes_nothing() {
     assert!(stderr.contains("bad.json") && stderr.contains("\"x\""), "{stderr}");
     assert!(!out.exists());
 }
+
+#[test]
+fn preview_writes_a_png_with_the_painting_reskin_and_heat_map_side_by_side() {
+    let (folder, part, trace) = project();
+    let out = folder.path().join("out");
+    let status = sprig()
+        .arg("trace")
+        .arg(&part)
+        .arg("--trace")
+        .arg(&trace)
+        .arg("-o")
+        .arg(&out)
+        .arg("--preview")
+        .status()
+        .expect("run");
+    assert!(status.success());
+    let painting = image::open(&part).expect("painting");
+    let preview = image::open(out.join("twig.preview.png")).expect("preview png");
+    assert!(preview.width() >= 3 * painting.width() && preview.height() > painting.height());
+    // Without --preview no PNG is written.
+    let plain = folder.path().join("plain");
+    assert!(
+        sprig()
+            .arg("trace")
+            .arg(&part)
+            .arg("--trace")
+            .arg(&trace)
+            .arg("-o")
+            .arg(&plain)
+            .status()
+            .expect("run")
+            .success()
+    );
+    assert!(!plain.join("twig.preview.png").exists());
+}

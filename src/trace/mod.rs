@@ -14,6 +14,7 @@
 pub mod auto;
 pub mod document;
 pub mod plant;
+pub mod preview;
 pub mod raster;
 pub mod reskin;
 pub mod segments;
@@ -494,7 +495,7 @@ pub fn trace_part(input: &PartInput, settings: &TraceSettings) -> Result<TracedP
         premultiplied: settings.premultiplied,
     };
     let skinned = reskin::rest_pose(&segment_list, texels);
-    let (reskin_psnr_db, _errors) = reskin::compare(&painting, &skinned);
+    let (reskin_psnr_db, errors) = reskin::compare(&painting, &skinned);
 
     let mut gates = Vec::new();
     if let Some(limit) = settings.gates.min_reskin_psnr_db {
@@ -540,6 +541,25 @@ pub fn trace_part(input: &PartInput, settings: &TraceSettings) -> Result<TracedP
         gates,
     };
 
+    let preview_png = if input.preview {
+        let branches: Vec<preview::PreviewBranch> = built
+            .iter()
+            .map(|branch| preview::PreviewBranch { spine: &branch.spine, profile: &branch.profile, cuts: &branch.cuts })
+            .collect();
+        Some(preview::render(&preview::PreviewInput {
+            painting: &painting,
+            reskin: &skinned,
+            errors: &errors,
+            strip_rgba: &strip_rgba,
+            segments: &segment_list,
+            branches: &branches,
+            auto: auto_info.as_ref(),
+            warnings: &report.warnings,
+            reskin_psnr_db,
+        })?)
+    } else {
+        None
+    };
     let trace_document: TraceDocument = trace.to_document(Some(painting_name), size);
     let files = vec![
         OutputFile { name: format!("{}.segments.json", input.name), bytes: json_bytes(&segment_list)? },
@@ -551,6 +571,10 @@ pub fn trace_part(input: &PartInput, settings: &TraceSettings) -> Result<TracedP
         OutputFile { name: format!("{}.trace.json", input.name), bytes: json_bytes(&trace_document)? },
         OutputFile { name: format!("{}.report.json", input.name), bytes: json_bytes(&report)? },
     ];
+    let mut files = files;
+    if let Some(bytes) = preview_png {
+        files.push(OutputFile { name: format!("{}.preview.png", input.name), bytes });
+    }
     Ok(TracedPart { segments: segment_list, report, auto: auto_info, files })
 }
 

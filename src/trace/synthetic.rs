@@ -50,6 +50,8 @@ pub struct StripTexture {
     base: [f64; 3],
     contrast: f64,
     waves: Vec<Wave>,
+    /// One brightness pattern scaling the base colour (bark), rather than one per channel.
+    brightness_only: bool,
 }
 
 impl StripTexture {
@@ -69,7 +71,7 @@ impl StripTexture {
                 }
             })
             .collect();
-        Self { base, contrast, waves }
+        Self { base, contrast, waves, brightness_only: false }
     }
 
     /// The "soft", painterly texture of the quality gates: up to 0.12 cycles per pixel.
@@ -85,11 +87,12 @@ impl StripTexture {
     /// Bark-like: brown, with grain running along the branch (low frequency across s, higher
     /// across n is avoided so it reads as bark from a distance).
     pub fn bark(seed: u64, base: [f64; 3]) -> Self {
-        let mut texture = Self::waves(seed, 0.18, base, 0.22);
+        let mut texture = Self::waves(seed, 0.18, base, 0.45);
         for wave in &mut texture.waves {
             // Stretch along the branch: grain.
             wave.frequency[0] *= 0.35;
         }
+        texture.brightness_only = true;
         texture
     }
 
@@ -100,6 +103,16 @@ impl StripTexture {
             for channel in 0..3 {
                 sum[channel] += wave.amplitude[channel] * value;
             }
+        }
+        if self.brightness_only {
+            // Brightness from the first channel's pattern, a slight warm shift from the second.
+            let light = 1.0 + self.contrast * sum[0].tanh();
+            let warm = 0.04 * sum[1].tanh();
+            return [
+                (self.base[0] * light + warm).clamp(0.0, 1.0),
+                (self.base[1] * light).clamp(0.0, 1.0),
+                (self.base[2] * light - warm).clamp(0.0, 1.0),
+            ];
         }
         [0, 1, 2].map(|channel| (self.base[channel] + self.contrast * sum[channel].tanh()).clamp(0.0, 1.0))
     }
