@@ -59,7 +59,7 @@ pub struct ProjectArgs {
 /// What a build, a dry run or a graph covers.
 #[derive(Debug, Args)]
 pub struct TargetArgs {
-    /// Build only what this scene needs (repeatable). Without --scene or --asset, every scene's.
+    /// Build only what this scene needs (repeatable); without --scene or --asset, what every scene needs.
     #[arg(long = "scene", value_name = "NAME")]
     pub scenes: Vec<String>,
     /// Build this asset and what it needs (repeatable).
