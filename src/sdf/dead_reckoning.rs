@@ -229,7 +229,7 @@ impl Rows {
         let here = steps(&self.class, 1, n);
         let finished = Finished::new(&self.class_done, &self.to_right, &self.straight, &self.to_left, &self.moved, n);
         let mut current = Current::new(&mut self.distance, &mut self.offset, &mut self.slope, n);
-        for chunk in 0..n {
+        for (chunk, &here) in here.iter().enumerate() {
             let packed = i32x8::new(current.offset[chunk]);
             // dx^2 + dy^2 with one multiply-add of 16-bit pairs.
             let pair = (offset_y(packed) << 16u32) | (packed & i32x8::splat(0xffff));
@@ -239,7 +239,7 @@ impl Rows {
             let own = squared
                 .simd_eq(i32x8::ZERO)
                 .select(i32x8::splat(NO_TARGET), squared + i32x8::splat(BIAS.wrapping_sub(1)));
-            current.set(chunk, finished.take_vertical(chunk, i32x8::new(here[chunk]), own, packed));
+            current.set(chunk, finished.take_vertical(chunk, i32x8::new(here), own, packed));
         }
     }
 
