@@ -5,10 +5,12 @@
 //!
 //! Signed in one transform: the column pass stores, per pixel, the vertical distance to the
 //! nearest pixel of the other class in its column (the frame rows above and below count as
-//! outside). The row pass then runs two envelopes per row, one over "distance to outside" (inside
-//! pixels' column distances, 0 at outside pixels and at the frame columns) and one over "distance
-//! to inside", and each pixel reads the one for its class. The column distances are stored in the
-//! output buffer and replaced by the field in place: the mask plus 4 bytes a pixel.
+//! outside). The row pass then works run by run: for a pixel in a run of pixels of one class,
+//! the pixels of the other class just beyond the run's ends (or the frame, which is outside) are
+//! at row distance 0 from the other class, so nothing farther along the row can be nearer. Each
+//! run therefore needs only the envelope over itself and those two end pixels, and every pixel of
+//! the row is in one envelope, not two. The column distances are stored in the output buffer and
+//! replaced by the field in place: the mask plus 4 bytes a pixel.
 //!
 //! Parallel with rayon over column stripes, then over rows. Every column and every row is computed
 //! the same way whatever the split, so the result does not depend on the thread count. Squared
@@ -55,136 +57,141 @@ fn column_pass(mask: &Mask, values: &mut [f32]) {
             rest = tail;
         }
     }
+    let frame = vec![false; STRIPE_WIDTH.min(width)];
     stripes.into_par_iter().enumerate().for_each(|(index, mut rows)| {
         let first = index * STRIPE_WIDTH;
         let columns = rows[0].len();
-        let inside_at = |y: usize| &mask.inside[y * width + first..y * width + first + columns];
-        // Down: distance to the last pixel of each class seen above (the frame above is outside).
-        let mut last_inside = vec![-(FAR_COLUMN as i64); columns];
-        let mut last_outside = vec![-1i64; columns];
+        let inside_at = |y: usize| &mask.inside[y * width + first..][..columns];
+        // Distance to the nearest pixel of the other class on one side, run by run: one more than
+        // the neighbour's where the class goes on, 1 where it changes. The frame rows are outside
+        // and have no inside pixel beyond them (FAR_COLUMN, which + 1 rounds back to in f32).
+        // Branch-free over a row's columns, so the loops vectorise.
+        let step = |run: &mut [f32], here: &[bool], beside: &[bool]| {
+            for ((run, &here), &beside) in run.iter_mut().zip(here).zip(beside) {
+                *run = if here == beside { (*run + 1.0).min(FAR_COLUMN) } else { 1.0 };
+            }
+        };
+        let mut run = vec![FAR_COLUMN; columns];
+        let mut beside = &frame[..columns];
         for (y, row) in rows.iter_mut().enumerate() {
-            let y_here = y as i64;
-            for (((out, &inside), last_in), last_out) in
-                row.iter_mut().zip(inside_at(y)).zip(&mut last_inside).zip(&mut last_outside)
-            {
-                let other = if inside { *last_out } else { *last_in };
-                *out = (y_here - other).min(FAR_COLUMN as i64) as f32;
-                if inside {
-                    *last_in = y_here;
-                } else {
-                    *last_out = y_here;
-                }
-            }
+            let here = inside_at(y);
+            step(&mut run, here, beside);
+            row.copy_from_slice(&run);
+            beside = here;
         }
-        // Up: the same from below (the frame below is outside), keeping the nearer.
-        let mut next_inside = vec![(height as i64) + FAR_COLUMN as i64; columns];
-        let mut next_outside = vec![height as i64; columns];
+        run.fill(FAR_COLUMN);
+        let mut beside = &frame[..columns];
         for (y, row) in rows.iter_mut().enumerate().rev() {
-            let y_here = y as i64;
-            for (((out, &inside), next_in), next_out) in
-                row.iter_mut().zip(inside_at(y)).zip(&mut next_inside).zip(&mut next_outside)
-            {
-                let other = if inside { *next_out } else { *next_in };
-                *out = out.min((other - y_here).min(FAR_COLUMN as i64) as f32);
-                if inside {
-                    *next_in = y_here;
-                } else {
-                    *next_out = y_here;
-                }
+            let here = inside_at(y);
+            step(&mut run, here, beside);
+            for (out, &up) in row.iter_mut().zip(&run) {
+                *out = out.min(up);
             }
+            beside = here;
         }
     });
 }
 
 /// Buffers of the row pass, one set per worker.
 struct RowScratch {
-    /// Squared column distance to the nearest outside pixel, with the frame column at each end.
-    to_outside: Vec<f64>,
-    /// Squared column distance to the nearest inside pixel (no frame: the frame is outside).
-    to_inside: Vec<f64>,
+    /// Squared column distances of one run, with a 0 for each end pixel of the other class.
+    squared: Vec<f64>,
     envelope: Envelope,
-    outside_result: Vec<f64>,
-    inside_result: Vec<f64>,
+    result: Vec<f64>,
 }
 
 impl RowScratch {
     fn new(width: usize) -> Self {
-        Self {
-            to_outside: vec![0.0; width + 2],
-            to_inside: vec![0.0; width],
-            envelope: Envelope::new(width + 2),
-            outside_result: vec![0.0; width + 2],
-            inside_result: vec![0.0; width],
-        }
+        Self { squared: vec![0.0; width + 2], envelope: Envelope::new(width + 2), result: vec![0.0; width + 2] }
     }
 
-    /// Turns one row of column distances into the signed field.
+    /// Turns one row of column distances into the signed field, run by run.
     fn signed_row(&mut self, row: &mut [f32], inside: &[bool]) {
         let width = row.len();
-        self.to_outside[0] = 0.0;
-        self.to_outside[width + 1] = 0.0;
-        for x in 0..width {
-            let column_squared = f64::from(row[x]) * f64::from(row[x]);
-            self.to_outside[x + 1] = if inside[x] { column_squared } else { 0.0 };
-            self.to_inside[x] = if inside[x] { 0.0 } else { column_squared };
-        }
-        // Each envelope only where some pixel of the row reads it.
-        if inside.iter().any(|&inside| inside) {
-            self.envelope.lower_envelope(&self.to_outside, &mut self.outside_result);
-        }
-        if inside.iter().any(|&inside| !inside) {
-            self.envelope.lower_envelope(&self.to_inside, &mut self.inside_result);
-        }
-        for x in 0..width {
-            row[x] = if inside[x] {
-                signed_distance(true, self.outside_result[x + 1] as f32)
-            } else {
-                signed_distance(false, self.inside_result[x] as f32)
-            };
+        let mut start = 0;
+        while start < width {
+            let class = inside[start];
+            let end = start + inside[start..].iter().position(|&other| other != class).unwrap_or(width - start);
+            // The pixel before and after the run are of the other class; beyond the image is
+            // outside, which is the other class only for an inside run.
+            let before = start > 0 || class;
+            let after = end < width || class;
+            let first = usize::from(before);
+            let count = first + (end - start) + usize::from(after);
+            let squared = &mut self.squared[..count];
+            if before {
+                squared[0] = 0.0;
+            }
+            if after {
+                squared[count - 1] = 0.0;
+            }
+            for (out, &column) in squared[first..].iter_mut().zip(&row[start..end]) {
+                *out = f64::from(column) * f64::from(column);
+            }
+            let result = &mut self.result[..count];
+            self.envelope.lower_envelope(squared, result);
+            for (value, &squared) in row[start..end].iter_mut().zip(&result[first..]) {
+                *value = signed_distance(class, squared as f32);
+            }
+            start = end;
         }
     }
 }
 
 /// The 1-D pass of Felzenszwalb and Huttenlocher: D(p) = min_q (p - q)^2 + f(q), in O(n).
+/// Positions are kept as f64 (exact integers) so that no integer conversion sits in the loops.
 struct Envelope {
-    vertices: Vec<usize>,
+    /// Per vertex of the envelope: its position q, f(q) and its key f(q) + q^2.
+    positions: Vec<f64>,
+    values: Vec<f64>,
+    keys: Vec<f64>,
+    /// Where each vertex's parabola starts to be the lowest.
     boundaries: Vec<f64>,
 }
 
 impl Envelope {
     fn new(capacity: usize) -> Self {
-        Self { vertices: vec![0; capacity], boundaries: vec![0.0; capacity + 1] }
+        Self {
+            positions: vec![0.0; capacity],
+            values: vec![0.0; capacity],
+            keys: vec![0.0; capacity],
+            boundaries: vec![0.0; capacity + 1],
+        }
     }
 
     fn lower_envelope(&mut self, f: &[f64], out: &mut [f64]) {
         let n = f.len();
-        let (vertices, boundaries) = (&mut self.vertices[..n], &mut self.boundaries[..n + 1]);
+        let (positions, values, keys) = (&mut self.positions[..n], &mut self.values[..n], &mut self.keys[..n]);
+        let boundaries = &mut self.boundaries[..n + 1];
         let mut k = 0;
-        vertices[0] = 0;
+        (positions[0], values[0], keys[0]) = (0.0, f[0], f[0]);
         boundaries[0] = f64::NEG_INFINITY;
         boundaries[1] = f64::INFINITY;
-        for q in 1..n {
-            let key_q = f[q] + (q * q) as f64;
-            let intersection = |v: usize| (key_q - (f[v] + (v * v) as f64)) / (2 * (q - v)) as f64;
-            let mut s = intersection(vertices[k]);
+        let mut q = 0.0;
+        for &f_q in &f[1..] {
+            q += 1.0;
+            let key_q = f_q + q * q;
+            // Numerator and denominator are exact integers, so the quotient is correctly rounded.
+            let mut s = (key_q - keys[k]) / (2.0 * (q - positions[k]));
             // boundaries[0] is -inf, so this stops at k = 0 at the latest.
             while s <= boundaries[k] {
                 k -= 1;
-                s = intersection(vertices[k]);
+                s = (key_q - keys[k]) / (2.0 * (q - positions[k]));
             }
             k += 1;
-            vertices[k] = q;
+            (positions[k], values[k], keys[k]) = (q, f_q, key_q);
             boundaries[k] = s;
             boundaries[k + 1] = f64::INFINITY;
         }
         let mut k = 0;
-        for (p, out) in out[..n].iter_mut().enumerate() {
-            while boundaries[k + 1] < p as f64 {
+        let mut p = 0.0;
+        for out in &mut out[..n] {
+            while boundaries[k + 1] < p {
                 k += 1;
             }
-            let v = vertices[k];
-            let delta = p as f64 - v as f64;
-            *out = delta * delta + f[v];
+            let delta = p - positions[k];
+            *out = delta * delta + values[k];
+            p += 1.0;
         }
     }
 }
