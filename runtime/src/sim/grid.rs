@@ -1,8 +1,9 @@
 //! The uniform grid of particle repulsion (digest §8.4, §8.5) and its two binning schemes:
 //!
-//! - [`CellSort`] (sort and gather, after Green 2010): every particle in the cell of its centre by
-//!   a counting sort; a particle meets its neighbours in the 3x3 cells around it, each pair seen
-//!   from both sides, so there are no write conflicts and the result cannot depend on threads.
+//! - [`counting_sort`] and [`forward_ranges`] (sort and gather, after Green 2010): every particle
+//!   in the cell of its centre by a stable counting sort, its state reordered into cell order; a
+//!   particle meets the neighbours in the forward half of its 3x3 cells, read as two contiguous
+//!   ranges of the sorted arrays, so each pair is computed once.
 //! - [`MultiCellBins`] (the talk's, §8.5): every particle in each cell its bounding box overlaps
 //!   (at most 2x2 with cells at least one diameter wide); a pair met in several cells is computed
 //!   only in its owner, the top-left-most shared cell `cell(max(min_a, min_b))` (y down).
@@ -51,70 +52,100 @@ impl GridSpec {
     }
 }
 
-/// Sort-and-gather binning: the particles' order by cell (stable), and where each cell starts.
+/// Stable counting sort by cell: `keys` is split in `parts` (the system's last frame and its
+/// newly spawned particles) read as one sequence. Fills `cell_start` (`cells + 1` entries, cell
+/// `c` holds sorted slots `cell_start[c]..cell_start[c + 1]`) and calls `place(part, index, slot)`
+/// once per key with its sorted slot. One counting pass and one placing pass over the keys; the
+/// placing pass runs backwards over decrementing cell ends, so it needs no cursor array and
+/// equal keys keep their input order.
+pub fn counting_sort(
+    cells: usize,
+    parts: &[&[u32]],
+    cell_start: &mut Vec<u32>,
+    mut place: impl FnMut(usize, usize, usize),
+) {
+    cell_start.clear();
+    cell_start.resize(cells + 1, 0);
+    for keys in parts {
+        for &key in *keys {
+            cell_start[key as usize] += 1;
+        }
+    }
+    // Inclusive prefix: every entry becomes the end of its cell.
+    let mut total = 0u32;
+    for entry in cell_start[..cells].iter_mut() {
+        total += *entry;
+        *entry = total;
+    }
+    cell_start[cells] = total;
+    for (part, keys) in parts.iter().enumerate().rev() {
+        for (index, &key) in keys.iter().enumerate().rev() {
+            let end = &mut cell_start[key as usize];
+            *end -= 1;
+            place(part, index, *end as usize);
+        }
+    }
+}
+
+/// The forward half of the 3x3 neighbourhood of sorted slot `slot` in cell `(column, row)`: the
+/// slots after it in its own row up to the end of the cell to its right, and the three cells
+/// below (one contiguous range, since a row's cells are adjacent in sorted order). Over every
+/// slot these visit each pair of particles in neighbouring cells exactly once, from the one
+/// that comes first in sorted order, and read the particles straight from the sorted arrays.
+#[inline]
+pub fn forward_ranges(
+    grid: &GridSpec,
+    cell_start: &[u32],
+    column: u32,
+    row: u32,
+    slot: usize,
+) -> [std::ops::Range<usize>; 2] {
+    let columns = grid.columns as usize;
+    let row_base = row as usize * columns;
+    let right = (column as usize + 1).min(columns - 1);
+    let own = slot + 1..cell_start[row_base + right + 1] as usize;
+    let below = if row + 1 < grid.rows {
+        let below_base = row_base + columns;
+        let left = (column as usize).saturating_sub(1);
+        cell_start[below_base + left] as usize..cell_start[below_base + right + 1] as usize
+    } else {
+        0..0
+    };
+    [own, below]
+}
+
+/// Sort-and-gather binning of a set of points: their order by cell (stable), and where each
+/// cell starts.
 #[derive(Debug, Clone, Default)]
 pub struct CellSort {
     /// `cell_start[c]..cell_start[c + 1]` are cell `c`'s particles in sorted order.
     pub cell_start: Vec<u32>,
     /// Sorted position to original particle index.
     pub order: Vec<u32>,
-    cell_of: Vec<u32>,
+    /// The cell of each sorted position.
+    pub sorted_cells: Vec<u32>,
 }
 
 impl CellSort {
     /// Counting sort by the cell of each centre; stable, so equal cells keep their input order.
     pub fn build(&mut self, grid: &GridSpec, x: &[f32], y: &[f32]) {
-        self.cell_of.clear();
-        self.cell_of.extend(x.iter().zip(y).map(|(&x, &y)| {
-            let (column, row) = grid.cell_of(Vec2::new(x, y));
-            grid.index(column, row) as u32
-        }));
-        self.sort_cells(grid.cell_count());
-    }
-
-    /// The same sort from precomputed cell indices (each `< cells`).
-    pub fn build_from_cells(&mut self, cells: usize, cell_of: &[u32]) {
-        self.cell_of.clear();
-        self.cell_of.extend_from_slice(cell_of);
-        self.sort_cells(cells);
-    }
-
-    fn sort_cells(&mut self, cells: usize) {
-        self.cell_start.clear();
-        self.cell_start.resize(cells + 1, 0);
-        for &cell in &self.cell_of {
-            self.cell_start[cell as usize + 1] += 1;
-        }
-        for cell in 0..cells {
-            self.cell_start[cell + 1] += self.cell_start[cell];
-        }
+        let keys: Vec<u32> = x
+            .iter()
+            .zip(y)
+            .map(|(&x, &y)| {
+                let (column, row) = grid.cell_of(Vec2::new(x, y));
+                grid.index(column, row) as u32
+            })
+            .collect();
         self.order.clear();
-        self.order.resize(self.cell_of.len(), 0);
-        let mut cursor: Vec<u32> = self.cell_start[..cells].to_vec();
-        for (index, &cell) in self.cell_of.iter().enumerate() {
-            let slot = &mut cursor[cell as usize];
-            self.order[*slot as usize] = index as u32;
-            *slot += 1;
-        }
-    }
-
-    /// The contiguous sorted ranges holding the 3x3 cells around `(column, row)`: one range per
-    /// row, since the cells of a row are adjacent in sorted order.
-    #[inline]
-    pub fn neighbour_rows(&self, grid: &GridSpec, column: u32, row: u32) -> [std::ops::Range<usize>; 3] {
-        let first_column = column.saturating_sub(1);
-        let last_column = (column + 1).min(grid.columns - 1);
-        let mut ranges = [0..0, 0..0, 0..0];
-        for (slot, offset) in ranges.iter_mut().zip([-1i64, 0, 1]) {
-            let neighbour_row = i64::from(row) + offset;
-            if neighbour_row < 0 || neighbour_row >= i64::from(grid.rows) {
-                continue;
-            }
-            let start = self.cell_start[grid.index(first_column, neighbour_row as u32)] as usize;
-            let end = self.cell_start[grid.index(last_column, neighbour_row as u32) + 1] as usize;
-            *slot = start..end;
-        }
-        ranges
+        self.order.resize(keys.len(), 0);
+        self.sorted_cells.clear();
+        self.sorted_cells.resize(keys.len(), 0);
+        let (order, sorted_cells) = (&mut self.order, &mut self.sorted_cells);
+        counting_sort(grid.cell_count(), &[&keys], &mut self.cell_start, |_, index, slot| {
+            order[slot] = index as u32;
+            sorted_cells[slot] = keys[index];
+        });
     }
 }
 
@@ -231,19 +262,22 @@ pub fn contact_pairs_reference(x: &[f32], y: &[f32], radius: &[f32]) -> Vec<(u32
     pairs
 }
 
-/// Every overlapping pair found by sort and gather (indices of the input order), sorted.
+/// Every overlapping pair found by sort and gather (indices of the input order), sorted: the
+/// traversal the particle system uses, each pair met once in the forward half-neighbourhood of
+/// the particle that sorts first.
 pub fn contact_pairs_sort_gather(grid: &GridSpec, x: &[f32], y: &[f32], radius: &[f32]) -> Vec<(u32, u32)> {
     let mut sort = CellSort::default();
     sort.build(grid, x, y);
     let mut pairs = Vec::new();
-    for &a in &sort.order {
+    for (slot, &a) in sort.order.iter().enumerate() {
         let a = a as usize;
-        let (column, row) = grid.cell_of(Vec2::new(x[a], y[a]));
-        for range in sort.neighbour_rows(grid, column, row) {
+        let cell = sort.sorted_cells[slot];
+        let (column, row) = (cell % grid.columns, cell / grid.columns);
+        for range in forward_ranges(grid, &sort.cell_start, column, row, slot) {
             for &b in &sort.order[range] {
                 let b = b as usize;
-                if a < b && discs_overlap(x[a], y[a], radius[a], x[b], y[b], radius[b]) {
-                    pairs.push((a as u32, b as u32));
+                if discs_overlap(x[a], y[a], radius[a], x[b], y[b], radius[b]) {
+                    pairs.push((a.min(b) as u32, a.max(b) as u32));
                 }
             }
         }

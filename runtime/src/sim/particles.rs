@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use super::field::{SignedDistance, outward_normal};
-use super::grid::{CellSort, GridSpec, MultiCellBins};
+use super::grid::{GridSpec, MultiCellBins, counting_sort, forward_ranges};
 use super::rng::{SplitMix64, mix};
 
 /// Largest accepted `kappa = k h^2 / m` of the repulsion force. A dense hexagonal pile is stable
@@ -192,6 +192,84 @@ pub struct ParticleBuffer {
     /// Unique and stable for the particle's life: spawn order across the system.
     pub id: Vec<u32>,
     pub coin: Vec<bool>,
+    /// Grid cell of the centre when the step that wrote the particle ended: the next frame's
+    /// sort key ([`UNKNOWN_CELL`] until a step computes it).
+    cell: Vec<u32>,
+    /// A lower bound on the free distance between the disc and the terrain, world units (0 when
+    /// unknown): while a particle moves less than this, it cannot touch anything and needs no
+    /// field sample. Valid for the field of the step that wrote it (the terrain is static).
+    clearance: Vec<f32>,
+}
+
+/// The sort key of a particle whose cell no step has computed yet.
+const UNKNOWN_CELL: u32 = u32::MAX;
+
+/// Mutable views of one range of every array of a [`ParticleBuffer`], for the parallel passes
+/// that write disjoint ranges of it.
+struct BufferSlices<'a> {
+    x: &'a mut [f32],
+    y: &'a mut [f32],
+    previous_x: &'a mut [f32],
+    previous_y: &'a mut [f32],
+    radius: &'a mut [f32],
+    inverse_mass: &'a mut [f32],
+    age: &'a mut [f32],
+    lifetime: &'a mut [f32],
+    id: &'a mut [u32],
+    coin: &'a mut [bool],
+    cell: &'a mut [u32],
+    clearance: &'a mut [f32],
+}
+
+impl<'a> BufferSlices<'a> {
+    fn split_at(self, middle: usize) -> (Self, Self) {
+        let (x, x_rest) = self.x.split_at_mut(middle);
+        let (y, y_rest) = self.y.split_at_mut(middle);
+        let (previous_x, previous_x_rest) = self.previous_x.split_at_mut(middle);
+        let (previous_y, previous_y_rest) = self.previous_y.split_at_mut(middle);
+        let (radius, radius_rest) = self.radius.split_at_mut(middle);
+        let (inverse_mass, inverse_mass_rest) = self.inverse_mass.split_at_mut(middle);
+        let (age, age_rest) = self.age.split_at_mut(middle);
+        let (lifetime, lifetime_rest) = self.lifetime.split_at_mut(middle);
+        let (id, id_rest) = self.id.split_at_mut(middle);
+        let (coin, coin_rest) = self.coin.split_at_mut(middle);
+        let (cell, cell_rest) = self.cell.split_at_mut(middle);
+        let (clearance, clearance_rest) = self.clearance.split_at_mut(middle);
+        (
+            Self { x, y, previous_x, previous_y, radius, inverse_mass, age, lifetime, id, coin, cell, clearance },
+            Self {
+                x: x_rest,
+                y: y_rest,
+                previous_x: previous_x_rest,
+                previous_y: previous_y_rest,
+                radius: radius_rest,
+                inverse_mass: inverse_mass_rest,
+                age: age_rest,
+                lifetime: lifetime_rest,
+                id: id_rest,
+                coin: coin_rest,
+                cell: cell_rest,
+                clearance: clearance_rest,
+            },
+        )
+    }
+
+    /// Copies particle `index` of `source` into `slot`.
+    #[inline(always)]
+    fn copy_from(&mut self, slot: usize, source: &ParticleBuffer, index: usize) {
+        self.x[slot] = source.x[index];
+        self.y[slot] = source.y[index];
+        self.previous_x[slot] = source.previous_x[index];
+        self.previous_y[slot] = source.previous_y[index];
+        self.radius[slot] = source.radius[index];
+        self.inverse_mass[slot] = source.inverse_mass[index];
+        self.age[slot] = source.age[index];
+        self.lifetime[slot] = source.lifetime[index];
+        self.id[slot] = source.id[index];
+        self.coin[slot] = source.coin[index];
+        self.cell[slot] = source.cell[index];
+        self.clearance[slot] = source.clearance[index];
+    }
 }
 
 impl ParticleBuffer {
@@ -212,8 +290,8 @@ impl ParticleBuffer {
         Vec2::new(self.x[index] - self.previous_x[index], self.y[index] - self.previous_y[index]) / dt
     }
 
-    fn clear(&mut self) {
-        for values in [
+    fn float_arrays(&mut self) -> [&mut Vec<f32>; 9] {
+        [
             &mut self.x,
             &mut self.y,
             &mut self.previous_x,
@@ -222,11 +300,49 @@ impl ParticleBuffer {
             &mut self.inverse_mass,
             &mut self.age,
             &mut self.lifetime,
-        ] {
-            values.clear();
+            &mut self.clearance,
+        ]
+    }
+
+    fn truncate(&mut self, count: usize) {
+        for values in self.float_arrays() {
+            values.truncate(count);
         }
-        self.id.clear();
-        self.coin.clear();
+        self.id.truncate(count);
+        self.coin.truncate(count);
+        self.cell.truncate(count);
+    }
+
+    /// Sets the length to `count` (new entries are overwritten by the caller). A buffer reused
+    /// frame after frame keeps about its length, so this writes almost nothing.
+    fn set_len(&mut self, count: usize) {
+        for values in self.float_arrays() {
+            values.resize(count, 0.0);
+        }
+        self.id.resize(count, 0);
+        self.coin.resize(count, false);
+        self.cell.resize(count, 0);
+    }
+
+    fn slices(&mut self) -> BufferSlices<'_> {
+        BufferSlices {
+            x: &mut self.x,
+            y: &mut self.y,
+            previous_x: &mut self.previous_x,
+            previous_y: &mut self.previous_y,
+            radius: &mut self.radius,
+            inverse_mass: &mut self.inverse_mass,
+            age: &mut self.age,
+            lifetime: &mut self.lifetime,
+            id: &mut self.id,
+            coin: &mut self.coin,
+            cell: &mut self.cell,
+            clearance: &mut self.clearance,
+        }
+    }
+
+    fn clear(&mut self) {
+        self.truncate(0);
     }
 
     fn push_from(&mut self, source: &ParticleBuffer, index: usize) {
@@ -240,6 +356,8 @@ impl ParticleBuffer {
         self.lifetime.push(source.lifetime[index]);
         self.id.push(source.id[index]);
         self.coin.push(source.coin[index]);
+        self.cell.push(source.cell[index]);
+        self.clearance.push(source.clearance[index]);
     }
 
     /// Appends a particle at rest or moving with `velocity`.
@@ -264,6 +382,8 @@ impl ParticleBuffer {
         self.lifetime.push(lifetime);
         self.id.push(id);
         self.coin.push(coin);
+        self.cell.push(UNKNOWN_CELL);
+        self.clearance.push(0.0);
     }
 
     /// Keeps the particles whose flag is false, in order (digest §8.7 step 6): a stable write
@@ -282,24 +402,13 @@ impl ParticleBuffer {
                 self.lifetime[write] = self.lifetime[read];
                 self.id[write] = self.id[read];
                 self.coin[write] = self.coin[read];
+                self.cell[write] = self.cell[read];
+                self.clearance[write] = self.clearance[read];
             }
             write += 1;
         }
         let removed = self.len() - write;
-        for values in [
-            &mut self.x,
-            &mut self.y,
-            &mut self.previous_x,
-            &mut self.previous_y,
-            &mut self.radius,
-            &mut self.inverse_mass,
-            &mut self.age,
-            &mut self.lifetime,
-        ] {
-            values.truncate(write);
-        }
-        self.id.truncate(write);
-        self.coin.truncate(write);
+        self.truncate(write);
         removed
     }
 
@@ -365,6 +474,10 @@ pub struct Sweep {
     pub penetration: f32,
     pub samples: u32,
     pub truncated: bool,
+    /// A lower bound on the free clearance of the disc at `position` (world units beyond the
+    /// field's error bound), 0 when the sweep does not know one: a particle that then moves less
+    /// than this needs no sample (see [`ParticleSystem::step`]).
+    pub clearance: f32,
 }
 
 /// Moves a disc of `radius` from `start` toward `end` without passing through the solid.
@@ -391,6 +504,7 @@ pub fn sweep(field: &(impl SignedDistance + ?Sized), start: Vec2, end: Vec2, rad
     let length = delta.length();
     let mut travelled = 0.0_f32;
     let mut touched = false;
+    let mut clearance_left = 0.0_f32;
     if length > 0.0 {
         let direction = delta / length;
         for step in 0..=MAX_MARCH_STEPS {
@@ -406,10 +520,13 @@ pub fn sweep(field: &(impl SignedDistance + ?Sized), start: Vec2, end: Vec2, rad
             }
             let advance = clearance.min(length - travelled);
             travelled += advance;
-            position = start + direction * travelled;
             if travelled >= length {
+                // Clear all the way: land exactly on the end, with what is left of the clearance.
+                position = end;
+                clearance_left = clearance - advance;
                 break;
             }
+            position = start + direction * travelled;
         }
     }
     // 2. Slide along the surface for the rest of the step, tracing a disc of half the radius: it
@@ -469,21 +586,30 @@ pub fn sweep(field: &(impl SignedDistance + ?Sized), start: Vec2, end: Vec2, rad
             penetration = radius + field.distance(position);
         }
     }
-    Sweep { position, contact, penetration: penetration.max(0.0), samples, truncated }
+    let clearance = if touched || samples > 1 { 0.0 } else { clearance_left.max(0.0) };
+    Sweep { position, contact, penetration: penetration.max(0.0), samples, truncated, clearance }
 }
 
 /// The plain method for comparison: move to `end`, then project out once if inside.
 pub fn project_once(field: &(impl SignedDistance + ?Sized), end: Vec2, radius: f32) -> Sweep {
     let depth = radius + field.distance(end);
     if depth <= 0.0 {
-        return Sweep { position: end, contact: None, penetration: 0.0, samples: 1, truncated: false };
+        let clearance = (-depth - field.error_bound()).max(0.0);
+        return Sweep { position: end, contact: None, penetration: 0.0, samples: 1, truncated: false, clearance };
     }
     let Some(normal) = outward_normal(field, end) else {
-        return Sweep { position: end, contact: None, penetration: depth, samples: 5, truncated: false };
+        return Sweep {
+            position: end,
+            contact: None,
+            penetration: depth,
+            samples: 5,
+            truncated: false,
+            clearance: 0.0,
+        };
     };
     let position = end + normal * depth;
     let penetration = (radius + field.distance(position)).max(0.0);
-    Sweep { position, contact: Some(normal), penetration, samples: 6, truncated: false }
+    Sweep { position, contact: Some(normal), penetration, samples: 6, truncated: false, clearance: 0.0 }
 }
 
 #[derive(Debug, Clone)]
@@ -500,21 +626,32 @@ struct EmitterState {
 pub struct ParticleSystem {
     settings: ParticleSettings,
     grid: GridSpec,
+    /// Grid rows per band of the pair phase (fixed by the grid, so the schedule and therefore
+    /// every sum are the same at any thread count).
+    band_rows: u32,
+    /// The last finished frame; untouched while the next one is computed.
     front: ParticleBuffer,
-    back: ParticleBuffer,
+    /// This frame's particles in cell order (the sort's output, the pair phase's input).
+    sorted: ParticleBuffer,
+    /// The integration's output, which becomes the front.
+    next: ParticleBuffer,
     spawned: ParticleBuffer,
     emitters: Vec<EmitterState>,
     next_id: u32,
     time: f64,
-    sort: CellSort,
+    /// `cell_start[c]..cell_start[c + 1]` are cell `c`'s slots in `sorted`.
+    cell_start: Vec<u32>,
     bins: MultiCellBins,
-    sorted_cells: Vec<u32>,
-    unsorted_cells: Vec<u32>,
-    acceleration_x: Vec<f32>,
-    acceleration_y: Vec<f32>,
+    /// Repulsion displacement per sorted particle before its inverse mass, world units.
+    push_x: Vec<f32>,
+    push_y: Vec<f32>,
+    /// The deletion flags of this frame (digest §8.7 step 6), per sorted particle.
     dead: Vec<bool>,
     last: StepStats,
 }
+
+/// Bands the pair phase splits the grid rows into.
+const PAIR_BANDS: u32 = 32;
 
 fn check(condition: bool, what: &'static str, rule: &'static str, value: f32) -> Result<(), ParticleError> {
     if condition { Ok(()) } else { Err(ParticleError::BadParameter { what, rule, value }) }
@@ -614,18 +751,18 @@ impl ParticleSystem {
         Ok(Self {
             settings,
             grid,
+            band_rows: grid.rows.div_ceil(PAIR_BANDS).max(1),
             front: ParticleBuffer::default(),
-            back: ParticleBuffer::default(),
+            sorted: ParticleBuffer::default(),
+            next: ParticleBuffer::default(),
             spawned: ParticleBuffer::default(),
             emitters,
             next_id: 0,
             time: 0.0,
-            sort: CellSort::default(),
+            cell_start: Vec::new(),
             bins: MultiCellBins::default(),
-            sorted_cells: Vec::new(),
-            unsorted_cells: Vec::new(),
-            acceleration_x: Vec::new(),
-            acceleration_y: Vec::new(),
+            push_x: Vec::new(),
+            push_y: Vec::new(),
             dead: Vec::new(),
             last: StepStats::default(),
         })
@@ -664,20 +801,34 @@ impl ParticleSystem {
     }
 
     /// Advances one fixed frame. Never fails.
+    ///
+    /// The passes (digest §8.7): (1) the emitters append to a small spawn buffer; (2) a stable
+    /// counting sort by the cell each particle ended the last step in moves the front and the
+    /// spawned particles into cell order in one scatter; (3)-(4) each particle meets the forward
+    /// half of its 3x3 neighbourhood as two contiguous ranges of the sorted arrays, each pair
+    /// once, the push added to one side and subtracted from the other; (5)-(6) integration,
+    /// terrain and compaction in one pass that writes the survivors, in order, into the next
+    /// front and computes their cells for the next sort.
+    ///
+    /// `field` must be the same every step (the terrain is static): a particle keeps a lower
+    /// bound on its clearance from the last sample and skips sampling while it moves less.
     pub fn step(&mut self, frame: &ParticleFrame, field: &(impl SignedDistance + ?Sized)) -> StepStats {
-        let mut stats = StepStats { spawned: self.emit(), ..StepStats::default() };
-        self.gather_into_back();
-        self.repulsion();
-        let (contacts, penetration, truncated, samples, non_finite, speed) = self.integrate(frame, field);
-        stats.terrain_contacts = contacts;
-        stats.max_penetration = penetration;
-        stats.truncated_sweeps = truncated;
-        stats.field_samples = samples;
-        stats.non_finite = non_finite;
-        stats.max_speed = speed;
-        stats.died = self.back.compact(&self.dead);
-        stats.alive = self.back.len();
-        std::mem::swap(&mut self.front, &mut self.back);
+        let spawned = self.emit();
+        self.sort();
+        let repulsion = self.repulsion();
+        let totals = self.integrate(frame, field, repulsion);
+        std::mem::swap(&mut self.front, &mut self.next);
+        let stats = StepStats {
+            spawned,
+            died: totals.died,
+            alive: self.front.len(),
+            terrain_contacts: totals.contacts,
+            max_penetration: totals.penetration,
+            truncated_sweeps: totals.truncated,
+            field_samples: totals.samples,
+            non_finite: totals.non_finite,
+            max_speed: totals.speed,
+        };
         self.time += f64::from(self.settings.frame_dt);
         self.last = stats;
         stats
@@ -727,153 +878,101 @@ impl ParticleSystem {
         spawned
     }
 
-    /// Step (2): the front buffer and the newly spawned particles, reordered into cell order
-    /// (sort and gather) or copied as they are (multi-cell), into the back buffer.
-    fn gather_into_back(&mut self) {
-        let (front, spawned) = (&self.front, &self.spawned);
-        let total = front.len() + spawned.len();
-        self.back.clear();
+    /// Step (2): the front and the newly spawned particles into `sorted`: in cell order by a
+    /// stable counting sort on the cells the last integration stored (sort and gather), or as
+    /// they are (multi-cell).
+    fn sort(&mut self) {
+        let grid = self.grid;
+        let Self { front, spawned, sorted, cell_start, .. } = self;
+        for index in 0..spawned.len() {
+            let (column, row) = grid.cell_of(spawned.position(index));
+            spawned.cell[index] = grid.index(column, row) as u32;
+        }
+        sorted.set_len(front.len() + spawned.len());
+        let mut out = sorted.slices();
         match self.settings.binning {
             Binning::SortGather => {
-                let grid = &self.grid;
-                let cell = |buffer: &ParticleBuffer, index: usize| {
-                    let (column, row) = grid.cell_of(buffer.position(index));
-                    grid.index(column, row) as u32
-                };
-                let split = front.len();
-                let mut cells = std::mem::take(&mut self.unsorted_cells);
-                gather_par(&mut cells, total, |index| {
-                    if index < split { cell(front, index) } else { cell(spawned, index - split) }
+                counting_sort(grid.cell_count(), &[&front.cell, &spawned.cell], cell_start, |part, index, slot| {
+                    out.copy_from(slot, if part == 0 { front } else { spawned }, index);
                 });
-                self.sort.build_from_cells(grid.cell_count(), &cells);
-                let split = split as u32;
-                let order = &self.sort.order;
-                let pick = |sorted: usize| -> (&ParticleBuffer, usize) {
-                    let index = order[sorted];
-                    if index < split { (front, index as usize) } else { (spawned, (index - split) as usize) }
-                };
-                let back = &mut self.back;
-                gather_par(&mut back.x, total, |k| {
-                    let (b, i) = pick(k);
-                    b.x[i]
-                });
-                gather_par(&mut back.y, total, |k| {
-                    let (b, i) = pick(k);
-                    b.y[i]
-                });
-                gather_par(&mut back.previous_x, total, |k| {
-                    let (b, i) = pick(k);
-                    b.previous_x[i]
-                });
-                gather_par(&mut back.previous_y, total, |k| {
-                    let (b, i) = pick(k);
-                    b.previous_y[i]
-                });
-                gather_par(&mut back.radius, total, |k| {
-                    let (b, i) = pick(k);
-                    b.radius[i]
-                });
-                gather_par(&mut back.inverse_mass, total, |k| {
-                    let (b, i) = pick(k);
-                    b.inverse_mass[i]
-                });
-                gather_par(&mut back.age, total, |k| {
-                    let (b, i) = pick(k);
-                    b.age[i]
-                });
-                gather_par(&mut back.lifetime, total, |k| {
-                    let (b, i) = pick(k);
-                    b.lifetime[i]
-                });
-                gather_par(&mut back.id, total, |k| {
-                    let (b, i) = pick(k);
-                    b.id[i]
-                });
-                gather_par(&mut back.coin, total, |k| {
-                    let (b, i) = pick(k);
-                    b.coin[i]
-                });
-                self.sorted_cells.clear();
-                self.sorted_cells.extend(order.iter().map(|&index| cells[index as usize]));
-                self.unsorted_cells = cells;
             }
             Binning::MultiCell => {
-                for (source, count) in [(front, front.len()), (spawned, spawned.len())] {
-                    self.back.x.extend_from_slice(&source.x[..count]);
-                    self.back.y.extend_from_slice(&source.y[..count]);
-                    self.back.previous_x.extend_from_slice(&source.previous_x[..count]);
-                    self.back.previous_y.extend_from_slice(&source.previous_y[..count]);
-                    self.back.radius.extend_from_slice(&source.radius[..count]);
-                    self.back.inverse_mass.extend_from_slice(&source.inverse_mass[..count]);
-                    self.back.age.extend_from_slice(&source.age[..count]);
-                    self.back.lifetime.extend_from_slice(&source.lifetime[..count]);
-                    self.back.id.extend_from_slice(&source.id[..count]);
-                    self.back.coin.extend_from_slice(&source.coin[..count]);
+                let (mut into_front, mut into_spawned) = out.split_at(front.len());
+                for (out, source) in [(&mut into_front, &*front), (&mut into_spawned, &*spawned)] {
+                    out.x.copy_from_slice(&source.x);
+                    out.y.copy_from_slice(&source.y);
+                    out.previous_x.copy_from_slice(&source.previous_x);
+                    out.previous_y.copy_from_slice(&source.previous_y);
+                    out.radius.copy_from_slice(&source.radius);
+                    out.inverse_mass.copy_from_slice(&source.inverse_mass);
+                    out.age.copy_from_slice(&source.age);
+                    out.lifetime.copy_from_slice(&source.lifetime);
+                    out.id.copy_from_slice(&source.id);
+                    out.coin.copy_from_slice(&source.coin);
+                    out.cell.copy_from_slice(&source.cell);
+                    out.clearance.copy_from_slice(&source.clearance);
                 }
             }
         }
-        self.spawned.clear();
+        spawned.clear();
     }
 
-    /// Steps (3) and (4): repulsion accelerations times `h^2` (displacements) per particle.
-    fn repulsion(&mut self) {
-        let count = self.back.len();
-        self.acceleration_x.clear();
-        self.acceleration_x.resize(count, 0.0);
-        self.acceleration_y.clear();
-        self.acceleration_y.resize(count, 0.0);
+    /// Steps (3) and (4): the repulsion displacement of every sorted particle before its inverse
+    /// mass, into `push_x`, `push_y`. False when there is no repulsion at all.
+    fn repulsion(&mut self) -> bool {
+        let count = self.sorted.len();
         let stiffness = self.settings.repulsion_stiffness;
         let damping = self.settings.contact_damping;
         if (stiffness == 0.0 && damping == 0.0) || count < 2 {
-            return;
+            return false;
+        }
+        for sums in [&mut self.push_x, &mut self.push_y] {
+            sums.clear();
+            sums.resize(count, 0.0);
         }
         let h = self.settings.frame_dt;
-        let scale = stiffness * h * h;
-        let damping_scale = damping * h;
-        let back = &self.back;
-        let grid = &self.grid;
+        let gains = ContactGains { stiffness: stiffness * h * h, damping: damping * h };
+        let Self { grid, sorted, cell_start, bins, push_x, push_y, band_rows, .. } = self;
+        let (grid, sorted, band_rows) = (&*grid, &*sorted, *band_rows);
         match self.settings.binning {
             Binning::SortGather => {
-                let sort = &self.sort;
-                let cells = &self.sorted_cells;
-                self.acceleration_x
-                    .par_chunks_mut(CHUNK)
-                    .zip(self.acceleration_y.par_chunks_mut(CHUNK))
-                    .enumerate()
-                    .for_each(|(chunk, (out_x, out_y))| {
-                        let mut candidates = Candidates::default();
-                        let mut cached_cell = u32::MAX;
-                        for (offset, (ax, ay)) in out_x.iter_mut().zip(out_y.iter_mut()).enumerate() {
-                            let index = chunk * CHUNK + offset;
-                            let cell = cells[index];
-                            let (column, row) = ((cell % grid.columns), (cell / grid.columns));
-                            let rows = sort.neighbour_rows(grid, column, row);
-                            // Particles of one cell are adjacent in sorted order and share their
-                            // candidates: copy them once per cell.
-                            if cell != cached_cell {
-                                candidates.fill(back, &rows);
-                                cached_cell = cell;
-                            }
-                            let (push, damp) = gather_push(back, &candidates, rows, index);
-                            let w = back.inverse_mass[index];
-                            let total = push * (scale * w) + damp * (damping_scale * w);
-                            *ax = total.x;
-                            *ay = total.y;
-                        }
+                // Bands of rows: a band writes its own particles and the row below it, so bands
+                // of one parity never overlap. Even bands run first, then odd ones; the order
+                // of every sum is fixed by the bands alone, whatever runs them.
+                let columns = grid.columns as usize;
+                let bands = grid.rows.div_ceil(band_rows);
+                for parity in 0..2 {
+                    let mut jobs = Vec::new();
+                    let (mut rest_x, mut rest_y) = (&mut push_x[..], &mut push_y[..]);
+                    let mut consumed = 0;
+                    for band in (parity..bands).step_by(2) {
+                        let rows = band * band_rows..((band + 1) * band_rows).min(grid.rows);
+                        let low = cell_start[rows.start as usize * columns] as usize;
+                        let high = cell_start[(rows.end + 1).min(grid.rows) as usize * columns] as usize;
+                        let (_, tail_x) = std::mem::take(&mut rest_x).split_at_mut(low - consumed);
+                        let (_, tail_y) = std::mem::take(&mut rest_y).split_at_mut(low - consumed);
+                        let (out_x, tail_x) = tail_x.split_at_mut(high - low);
+                        let (out_y, tail_y) = tail_y.split_at_mut(high - low);
+                        (rest_x, rest_y, consumed) = (tail_x, tail_y, high);
+                        jobs.push((rows, low, out_x, out_y));
+                    }
+                    jobs.into_par_iter().for_each(|(rows, base, out_x, out_y)| {
+                        band_pairs(grid, cell_start, sorted, rows, base, out_x, out_y, gains);
                     });
+                }
             }
             Binning::MultiCell => {
-                self.bins.build(grid, &back.x, &back.y, &back.radius);
-                let bins = &self.bins;
+                bins.build(grid, &sorted.x, &sorted.y, &sorted.radius);
+                let bins = &*bins;
                 let contributions: Vec<Vec<(u32, Vec2)>> = bins
                     .busy_cells
                     .par_chunks(256)
                     .map(|cells| {
                         let mut out = Vec::new();
                         for &cell in cells {
-                            bins.for_each_owned_pair(grid, cell, &back.x, &back.y, &back.radius, |a, b| {
-                                if let Some((push, damp)) = pair_push(back, a, b) {
-                                    let total = push * scale + damp * damping_scale;
+                            bins.for_each_owned_pair(grid, cell, &sorted.x, &sorted.y, &sorted.radius, |a, b| {
+                                if let Some((push, damp)) = pair_push(sorted, a, b) {
+                                    let total = push * gains.stiffness + damp * gains.damping;
                                     out.push((a as u32, total));
                                     out.push((b as u32, -total));
                                 }
@@ -883,108 +982,91 @@ impl ParticleSystem {
                     })
                     .collect();
                 for (index, total) in contributions.iter().flatten() {
-                    let index = *index as usize;
-                    let w = back.inverse_mass[index];
-                    self.acceleration_x[index] += total.x * w;
-                    self.acceleration_y[index] += total.y * w;
+                    push_x[*index as usize] += total.x;
+                    push_y[*index as usize] += total.y;
                 }
             }
         }
+        true
     }
 
-    /// Step (5): Verlet with drag toward the wind, gravity and repulsion, the speed clamp, the
-    /// terrain and the domain; ages the particles and flags the dead.
+    /// Steps (5) and (6): Verlet with drag toward the wind, gravity and repulsion, the speed
+    /// clamp, the terrain and the domain; aging and compaction. The deletion flags come first
+    /// (one cheap pass over ages), so every chunk knows where its survivors go and writes them,
+    /// in order, straight into the next front; the rare particle that turns non-finite is
+    /// removed by a stable compaction afterwards.
     fn integrate(
         &mut self,
         frame: &ParticleFrame,
         field: &(impl SignedDistance + ?Sized),
-    ) -> (usize, f32, usize, usize, usize, f32) {
+        repulsion: bool,
+    ) -> StepTotals {
         let settings = &self.settings;
+        let grid = self.grid;
         let h = settings.frame_dt;
-        let keep = (-settings.drag * h).exp();
-        let wind_step = frame.wind * h;
-        let gravity_step = frame.gravity * h * h;
-        let max_step = settings.max_speed * h;
-        let count = self.back.len();
-        self.dead.clear();
-        self.dead.resize(count, false);
-        let back = &mut self.back;
-        let (ax, ay) = (&self.acceleration_x, &self.acceleration_y);
-        let totals: Vec<(usize, f32, usize, usize, usize, f32)> = back
-            .x
+        let count = self.sorted.len();
+        let Self { sorted, next, dead, push_x, push_y, .. } = self;
+        let sorted = &*sorted;
+        dead.clear();
+        dead.resize(count, false);
+        let survivors: Vec<usize> = dead
             .par_chunks_mut(CHUNK)
-            .zip(back.y.par_chunks_mut(CHUNK))
-            .zip(back.previous_x.par_chunks_mut(CHUNK))
-            .zip(back.previous_y.par_chunks_mut(CHUNK))
-            .zip(back.age.par_chunks_mut(CHUNK))
-            .zip(self.dead.par_chunks_mut(CHUNK))
-            .enumerate()
-            .map(|(chunk, (((((x, y), px), py), age), dead))| {
-                let (mut contacts, mut penetration, mut truncated, mut samples, mut non_finite, mut speed) =
-                    (0, 0.0_f32, 0, 0, 0, 0.0_f32);
-                for offset in 0..x.len() {
-                    let index = chunk * CHUNK + offset;
-                    let radius = back.radius[index];
-                    let position = Vec2::new(x[offset], y[offset]);
-                    let step = Vec2::new(x[offset] - px[offset], y[offset] - py[offset]);
-                    let step = wind_step + (step - wind_step) * keep;
-                    let mut step = step + gravity_step + Vec2::new(ax[index], ay[index]);
-                    let length = step.length();
-                    if length > max_step {
-                        step *= max_step / length;
-                    }
-                    let target = position + step;
-                    let outcome = match settings.terrain {
-                        TerrainCollision::Swept => sweep(field, position, target, radius),
-                        TerrainCollision::Projection => project_once(field, target, radius),
-                        TerrainCollision::Off => {
-                            Sweep { position: target, contact: None, penetration: 0.0, samples: 0, truncated: false }
-                        }
-                    };
-                    let mut next = outcome.position;
-                    let mut velocity = next - position;
-                    if let Some(normal) = outcome.contact {
-                        contacts += 1;
-                        let normal_part = step.dot(normal);
-                        let tangent = velocity - normal * velocity.dot(normal);
-                        velocity = tangent * (1.0 - settings.friction);
-                        if normal_part < 0.0 {
-                            velocity -= normal * (normal_part * settings.restitution);
-                        }
-                    }
-                    penetration = penetration.max(outcome.penetration);
-                    truncated += usize::from(outcome.truncated);
-                    samples += outcome.samples as usize;
-                    // The domain's walls: clamp inside and drop the outward velocity.
-                    let low = settings.domain_min + Vec2::splat(radius);
-                    let high = settings.domain_max - Vec2::splat(radius);
-                    if next.x < low.x || next.x > high.x {
-                        next.x = next.x.clamp(low.x, high.x.max(low.x));
-                        velocity.x = 0.0;
-                    }
-                    if next.y < low.y || next.y > high.y {
-                        next.y = next.y.clamp(low.y, high.y.max(low.y));
-                        velocity.y = 0.0;
-                    }
-                    let previous = next - velocity;
-                    let finite = next.is_finite() && previous.is_finite();
-                    non_finite += usize::from(!finite);
-                    x[offset] = next.x;
-                    y[offset] = next.y;
-                    px[offset] = previous.x;
-                    py[offset] = previous.y;
-                    age[offset] += h;
-                    dead[offset] = !finite || age[offset] >= back.lifetime[index];
-                    if finite {
-                        speed = speed.max(velocity.length() / h);
-                    }
+            .zip(sorted.age.par_chunks(CHUNK).zip(sorted.lifetime.par_chunks(CHUNK)))
+            .map(|(flags, (age, lifetime))| {
+                let mut alive = 0;
+                for ((flag, &age), &lifetime) in flags.iter_mut().zip(age).zip(lifetime) {
+                    *flag = age + h >= lifetime;
+                    alive += usize::from(!*flag);
                 }
-                (contacts, penetration, truncated, samples, non_finite, speed)
+                alive
             })
             .collect();
-        totals.into_iter().fold((0, 0.0, 0, 0, 0, 0.0), |a, b| {
-            (a.0 + b.0, a.1.max(b.1), a.2 + b.2, a.3 + b.3, a.4 + b.4, a.5.max(b.5))
-        })
+        next.set_len(survivors.iter().sum());
+        let mut outputs = Vec::with_capacity(survivors.len());
+        let mut rest = next.slices();
+        for &alive in &survivors {
+            let (mine, tail) = rest.split_at(alive);
+            outputs.push(mine);
+            rest = tail;
+        }
+        let motion = Motion {
+            keep: (-settings.drag * h).exp(),
+            wind_step: frame.wind * h,
+            gravity_step: frame.gravity * h * h,
+            max_step: settings.max_speed * h,
+            skin: 0.1 * field.normal_step(),
+        };
+        let (dead, push_x, push_y) = (&*dead, &*push_x, &*push_y);
+        let totals = outputs
+            .into_par_iter()
+            .enumerate()
+            .map(|(chunk, mut out)| {
+                let mut totals = StepTotals::default();
+                let mut slot = 0;
+                for index in chunk * CHUNK..((chunk + 1) * CHUNK).min(count) {
+                    if dead[index] {
+                        totals.died += 1;
+                        continue;
+                    }
+                    let push = if repulsion { Vec2::new(push_x[index], push_y[index]) } else { Vec2::ZERO };
+                    integrate_one(settings, &grid, &motion, field, sorted, index, push, &mut out, slot, &mut totals);
+                    slot += 1;
+                }
+                totals
+            })
+            .reduce(StepTotals::default, StepTotals::merge);
+        if totals.non_finite > 0 {
+            let broken: Vec<bool> = (0..next.len())
+                .map(|index| {
+                    !(next.x[index].is_finite()
+                        && next.y[index].is_finite()
+                        && next.previous_x[index].is_finite()
+                        && next.previous_y[index].is_finite())
+                })
+                .collect();
+            next.compact(&broken);
+        }
+        StepTotals { died: totals.died + totals.non_finite, ..totals }
     }
 
     /// Feeds the front buffer's exact state to a hasher.
@@ -993,15 +1075,207 @@ impl ParticleSystem {
     }
 }
 
-/// Fills `out` with `value(k)` for `k` in `0..count`, in parallel chunks.
-fn gather_par<T: Send + Copy + Default>(out: &mut Vec<T>, count: usize, value: impl Fn(usize) -> T + Sync) {
-    out.clear();
-    out.resize(count, T::default());
-    out.par_chunks_mut(CHUNK).enumerate().for_each(|(chunk, slice)| {
-        for (offset, slot) in slice.iter_mut().enumerate() {
-            *slot = value(chunk * CHUNK + offset);
+/// The per-frame constants of the integration.
+#[derive(Debug, Clone, Copy)]
+struct Motion {
+    /// Fraction of the velocity relative to the wind kept over one step (`exp(-drag h)`).
+    keep: f32,
+    wind_step: Vec2,
+    gravity_step: Vec2,
+    max_step: f32,
+    /// The sweep's skin: a particle whose clearance exceeds its step by more may skip the field.
+    skin: f32,
+}
+
+/// What the integration counted; merged over chunks (sums, maxima: order-independent).
+#[derive(Debug, Clone, Copy, Default)]
+struct StepTotals {
+    died: usize,
+    contacts: usize,
+    penetration: f32,
+    truncated: usize,
+    samples: usize,
+    non_finite: usize,
+    speed: f32,
+}
+
+impl StepTotals {
+    fn merge(self, other: Self) -> Self {
+        Self {
+            died: self.died + other.died,
+            contacts: self.contacts + other.contacts,
+            penetration: self.penetration.max(other.penetration),
+            truncated: self.truncated + other.truncated,
+            samples: self.samples + other.samples,
+            non_finite: self.non_finite + other.non_finite,
+            speed: self.speed.max(other.speed),
         }
-    });
+    }
+}
+
+/// Integrates sorted particle `index` and writes it to `slot` of `out`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn integrate_one(
+    settings: &ParticleSettings,
+    grid: &GridSpec,
+    motion: &Motion,
+    field: &(impl SignedDistance + ?Sized),
+    sorted: &ParticleBuffer,
+    index: usize,
+    push: Vec2,
+    out: &mut BufferSlices<'_>,
+    slot: usize,
+    totals: &mut StepTotals,
+) {
+    let h = settings.frame_dt;
+    let radius = sorted.radius[index];
+    let inverse_mass = sorted.inverse_mass[index];
+    let position = Vec2::new(sorted.x[index], sorted.y[index]);
+    let step = position - Vec2::new(sorted.previous_x[index], sorted.previous_y[index]);
+    let step = motion.wind_step + (step - motion.wind_step) * motion.keep;
+    let mut step = step + motion.gravity_step + push * inverse_mass;
+    let mut travel = step.length();
+    if travel > motion.max_step {
+        step *= motion.max_step / travel;
+        travel = motion.max_step;
+    }
+    let target = position + step;
+    let clearance = sorted.clearance[index];
+    let outcome = match settings.terrain {
+        TerrainCollision::Off => free_move(target, 0.0),
+        // Farther from any surface than this step reaches: nothing to sample. Each coasting step
+        // also gives up a little for the rounding of `position + step`.
+        _ if clearance > travel + motion.skin => {
+            free_move(target, clearance - travel - 1e-6 * (position.x.abs() + position.y.abs() + 1.0))
+        }
+        TerrainCollision::Swept => sweep(field, position, target, radius),
+        TerrainCollision::Projection => project_once(field, target, radius),
+    };
+    let mut next = outcome.position;
+    let mut velocity = next - position;
+    if let Some(normal) = outcome.contact {
+        totals.contacts += 1;
+        let normal_part = step.dot(normal);
+        let tangent = velocity - normal * velocity.dot(normal);
+        velocity = tangent * (1.0 - settings.friction);
+        if normal_part < 0.0 {
+            velocity -= normal * (normal_part * settings.restitution);
+        }
+    }
+    totals.penetration = totals.penetration.max(outcome.penetration);
+    totals.truncated += usize::from(outcome.truncated);
+    totals.samples += outcome.samples as usize;
+    // The domain's walls: clamp inside and drop the outward velocity.
+    let low = settings.domain_min + Vec2::splat(radius);
+    let high = settings.domain_max - Vec2::splat(radius);
+    let mut clearance = outcome.clearance;
+    if next.x < low.x || next.x > high.x || next.y < low.y || next.y > high.y {
+        let swept = next;
+        if next.x < low.x || next.x > high.x {
+            next.x = next.x.clamp(low.x, high.x.max(low.x));
+            velocity.x = 0.0;
+        }
+        if next.y < low.y || next.y > high.y {
+            next.y = next.y.clamp(low.y, high.y.max(low.y));
+            velocity.y = 0.0;
+        }
+        clearance -= (next - swept).length();
+    }
+    let previous = next - velocity;
+    let finite = next.is_finite() && previous.is_finite();
+    totals.non_finite += usize::from(!finite);
+    if finite {
+        totals.speed = totals.speed.max(velocity.length() / h);
+    }
+    let (column, row) = grid.cell_of(next);
+    out.x[slot] = next.x;
+    out.y[slot] = next.y;
+    out.previous_x[slot] = previous.x;
+    out.previous_y[slot] = previous.y;
+    out.radius[slot] = radius;
+    out.inverse_mass[slot] = inverse_mass;
+    out.age[slot] = sorted.age[index] + h;
+    out.lifetime[slot] = sorted.lifetime[index];
+    out.id[slot] = sorted.id[index];
+    out.coin[slot] = sorted.coin[index];
+    out.cell[slot] = grid.index(column, row) as u32;
+    out.clearance[slot] = clearance.max(0.0);
+}
+
+/// A move that met nothing, keeping `clearance`.
+#[inline(always)]
+fn free_move(target: Vec2, clearance: f32) -> Sweep {
+    Sweep { position: target, contact: None, penetration: 0.0, samples: 0, truncated: false, clearance }
+}
+
+/// The gains that turn a contact's push and damping terms into a displacement (before the
+/// inverse mass): `k h^2` and `c h`.
+#[derive(Debug, Clone, Copy)]
+struct ContactGains {
+    stiffness: f32,
+    damping: f32,
+}
+
+/// The pair phase of one band of grid rows: every sorted particle of the band against the
+/// forward half of its neighbourhood (see [`forward_ranges`]). `out_x`, `out_y` cover the
+/// band's particles and the row below it, from sorted slot `base`.
+#[allow(clippy::too_many_arguments)]
+fn band_pairs(
+    grid: &GridSpec,
+    cell_start: &[u32],
+    sorted: &ParticleBuffer,
+    rows: std::ops::Range<u32>,
+    base: usize,
+    out_x: &mut [f32],
+    out_y: &mut [f32],
+    gains: ContactGains,
+) {
+    let columns = grid.columns;
+    for row in rows {
+        let row_base = row * columns;
+        let first = cell_start[row_base as usize] as usize;
+        let last = cell_start[(row_base + columns) as usize] as usize;
+        for index in first..last {
+            let column = sorted.cell[index] - row_base;
+            let (xi, yi, ri) = (sorted.x[index], sorted.y[index], sorted.radius[index]);
+            let (sxi, syi) = (xi - sorted.previous_x[index], yi - sorted.previous_y[index]);
+            let (mut sum_x, mut sum_y) = (0.0_f32, 0.0_f32);
+            for range in forward_ranges(grid, cell_start, column, row, index) {
+                let start = range.start;
+                let candidates =
+                    sorted.x[range.clone()].iter().zip(&sorted.y[range.clone()]).zip(&sorted.radius[range]);
+                for (offset, ((&xj, &yj), &rj)) in candidates.enumerate() {
+                    let (dx, dy) = (xi - xj, yi - yj);
+                    let distance_squared = dx * dx + dy * dy;
+                    let reach = ri + rj;
+                    if distance_squared < reach * reach {
+                        let other = start + offset;
+                        let (tx, ty) = if distance_squared > COINCIDENT_DISTANCE * COINCIDENT_DISTANCE {
+                            // The push `(reach - d) / d * delta` and the damping of the relative
+                            // normal step `((s_j - s_i) . delta) / d^2 * delta`.
+                            let inverse = 1.0 / distance_squared.sqrt();
+                            let relative = ((xj - sorted.previous_x[other] - sxi) * dx
+                                + (yj - sorted.previous_y[other] - syi) * dy)
+                                * (inverse * inverse);
+                            let factor = (reach * inverse - 1.0) * gains.stiffness + relative * gains.damping;
+                            (dx * factor, dy * factor)
+                        } else {
+                            let push =
+                                tie_break_direction(sorted.id[index], sorted.id[other]) * (reach * gains.stiffness);
+                            (push.x, push.y)
+                        };
+                        sum_x += tx;
+                        sum_y += ty;
+                        out_x[other - base] -= tx;
+                        out_y[other - base] -= ty;
+                    }
+                }
+            }
+            out_x[index - base] += sum_x;
+            out_y[index - base] += sum_y;
+        }
+    }
 }
 
 /// A uniform point in the unit disc (rejection sampling: exact and deterministic).
@@ -1043,183 +1317,6 @@ fn pair_push(buffer: &ParticleBuffer, a: usize, b: usize) -> Option<(Vec2, Vec2)
     let step_b = Vec2::new(buffer.x[b] - buffer.previous_x[b], buffer.y[b] - buffer.previous_y[b]);
     let relative = (step_b - step_a).dot(delta) / distance_squared;
     Some((delta * ((reach - distance) / distance), delta * relative))
-}
-
-/// Lanes of the pair kernel: the neighbours are visited 8 at a time with 8 partial sums, which the
-/// compiler turns into vector code (a single running float sum could not be reordered), and the
-/// partial sums are added in a fixed order, so the result is still deterministic.
-const PAIR_LANES: usize = 8;
-
-/// One candidate neighbour's contribution: the push `(reach - d) / d * delta`, the damping term
-/// `((s_j - s_i) . delta) / d^2 * delta`, and whether it is a coincident contact.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn contact_terms(
-    xi: f32,
-    yi: f32,
-    sxi: f32,
-    syi: f32,
-    ri: f32,
-    xj: f32,
-    yj: f32,
-    pxj: f32,
-    pyj: f32,
-    rj: f32,
-) -> (f32, f32, f32, f32, u32) {
-    let (dx, dy) = (xi - xj, yi - yj);
-    let distance_squared = dx * dx + dy * dy;
-    let reach = ri + rj;
-    let touching = distance_squared < reach * reach;
-    let apart = distance_squared > COINCIDENT_DISTANCE * COINCIDENT_DISTANCE;
-    let contact = touching && apart;
-    let distance = distance_squared.sqrt();
-    let inverse = 1.0 / distance;
-    let factor = if contact { reach * inverse - 1.0 } else { 0.0 };
-    let relative = ((xj - pxj - sxi) * dx + (yj - pyj - syi) * dy) * (inverse * inverse);
-    let relative = if contact { relative } else { 0.0 };
-    (dx * factor, dy * factor, dx * relative, dy * relative, u32::from(touching && !apart))
-}
-
-/// Most candidates a cell's 3x3 neighbourhood keeps in the fast path (a denser neighbourhood is
-/// handled by the plain loop over the rows).
-const MAX_CANDIDATES: usize = 128;
-
-/// The neighbours of one cell copied into contiguous arrays padded to whole [`PAIR_LANES`] with
-/// far-away entries that touch nothing.
-#[derive(Debug)]
-struct Candidates {
-    count: usize,
-    x: [f32; MAX_CANDIDATES],
-    y: [f32; MAX_CANDIDATES],
-    previous_x: [f32; MAX_CANDIDATES],
-    previous_y: [f32; MAX_CANDIDATES],
-    radius: [f32; MAX_CANDIDATES],
-}
-
-impl Default for Candidates {
-    fn default() -> Self {
-        Self {
-            count: 0,
-            x: [0.0; MAX_CANDIDATES],
-            y: [0.0; MAX_CANDIDATES],
-            previous_x: [0.0; MAX_CANDIDATES],
-            previous_y: [0.0; MAX_CANDIDATES],
-            radius: [0.0; MAX_CANDIDATES],
-        }
-    }
-}
-
-impl Candidates {
-    /// Copies the rows' particles; false when they do not fit.
-    fn fill(&mut self, buffer: &ParticleBuffer, rows: &[std::ops::Range<usize>; 3]) -> bool {
-        let total: usize = rows.iter().map(|range| range.len()).sum();
-        let padded = total.div_ceil(PAIR_LANES) * PAIR_LANES;
-        if padded > MAX_CANDIDATES {
-            self.count = usize::MAX;
-            return false;
-        }
-        let mut slot = 0;
-        for range in rows.iter().cloned() {
-            for index in range {
-                self.x[slot] = buffer.x[index];
-                self.y[slot] = buffer.y[index];
-                self.previous_x[slot] = buffer.previous_x[index];
-                self.previous_y[slot] = buffer.previous_y[index];
-                self.radius[slot] = buffer.radius[index];
-                slot += 1;
-            }
-        }
-        const FAR: f32 = 1e18;
-        for slot in total..padded {
-            self.x[slot] = FAR;
-            self.y[slot] = FAR;
-            self.previous_x[slot] = FAR;
-            self.previous_y[slot] = FAR;
-            self.radius[slot] = 0.0;
-        }
-        self.count = padded;
-        true
-    }
-}
-
-/// The total push and damping term on sorted particle `index` from its cell's candidates (see
-/// [`pair_push`]); coincident neighbours are rare and redone apart from the `rows`.
-#[inline]
-fn gather_push(
-    buffer: &ParticleBuffer,
-    candidates: &Candidates,
-    rows: [std::ops::Range<usize>; 3],
-    index: usize,
-) -> (Vec2, Vec2) {
-    let (xi, yi, ri) = (buffer.x[index], buffer.y[index], buffer.radius[index]);
-    let (sxi, syi) = (xi - buffer.previous_x[index], yi - buffer.previous_y[index]);
-    let mut push_x = [0.0_f32; PAIR_LANES];
-    let mut push_y = [0.0_f32; PAIR_LANES];
-    let mut damp_x = [0.0_f32; PAIR_LANES];
-    let mut damp_y = [0.0_f32; PAIR_LANES];
-    let mut coincident = [0u32; PAIR_LANES];
-    if candidates.count <= MAX_CANDIDATES {
-        let count = candidates.count;
-        let chunks = candidates.x[..count]
-            .chunks_exact(PAIR_LANES)
-            .zip(candidates.y[..count].chunks_exact(PAIR_LANES))
-            .zip(candidates.previous_x[..count].chunks_exact(PAIR_LANES))
-            .zip(candidates.previous_y[..count].chunks_exact(PAIR_LANES))
-            .zip(candidates.radius[..count].chunks_exact(PAIR_LANES));
-        for ((((x8, y8), px8), py8), r8) in chunks {
-            for lane in 0..PAIR_LANES {
-                let (fx, fy, gx, gy, same) =
-                    contact_terms(xi, yi, sxi, syi, ri, x8[lane], y8[lane], px8[lane], py8[lane], r8[lane]);
-                push_x[lane] += fx;
-                push_y[lane] += fy;
-                damp_x[lane] += gx;
-                damp_y[lane] += gy;
-                coincident[lane] += same;
-            }
-        }
-    } else {
-        // Overfull neighbourhood: the same terms straight from the rows, lane by position.
-        for (position, other) in rows.iter().cloned().flatten().enumerate() {
-            let lane = position % PAIR_LANES;
-            let (fx, fy, gx, gy, same) = contact_terms(
-                xi,
-                yi,
-                sxi,
-                syi,
-                ri,
-                buffer.x[other],
-                buffer.y[other],
-                buffer.previous_x[other],
-                buffer.previous_y[other],
-                buffer.radius[other],
-            );
-            push_x[lane] += fx;
-            push_y[lane] += fy;
-            damp_x[lane] += gx;
-            damp_y[lane] += gy;
-            coincident[lane] += same;
-        }
-    }
-    let sum = |lanes: &[f32; PAIR_LANES]| lanes.iter().fold(0.0_f32, |total, value| total + value);
-    let (mut sum_x, mut sum_y) = (sum(&push_x), sum(&push_y));
-    // Itself is always one coincident "neighbour"; anything beyond is a real coincident pair.
-    if coincident.iter().sum::<u32>() > 1 {
-        let limit = COINCIDENT_DISTANCE * COINCIDENT_DISTANCE;
-        for range in rows {
-            for other in range {
-                if other == index {
-                    continue;
-                }
-                let (dx, dy) = (xi - buffer.x[other], yi - buffer.y[other]);
-                if dx * dx + dy * dy <= limit {
-                    let push = tie_break_direction(buffer.id[index], buffer.id[other]) * (ri + buffer.radius[other]);
-                    sum_x += push.x;
-                    sum_y += push.y;
-                }
-            }
-        }
-    }
-    (Vec2::new(sum_x, sum_y), Vec2::new(sum(&damp_x), sum(&damp_y)))
 }
 
 #[cfg(test)]

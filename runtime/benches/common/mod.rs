@@ -1,0 +1,85 @@
+//! The benchmark workloads, shared by the criterion benches and the `sim_steps` example (which
+//! runs them under callgrind for instruction counts).
+
+#![allow(dead_code)]
+
+use glam::{DVec2, Vec2};
+use sprig_runtime::sim::field::HalfPlane;
+use sprig_runtime::sim::particles::{Binning, EmitterSpec, ParticleFrame, ParticleSettings, ParticleSystem};
+use sprig_runtime::sim::rng::SplitMix64;
+use sprig_runtime::sim::silk::{ChainSpec, LinkSolver, SilkFrame, SilkSystem, SolverSettings};
+
+/// Area fraction of the dense and sparse particle workloads (sim-anchors §4).
+pub const DENSE: f32 = 0.7;
+pub const SPARSE: f32 = 0.35;
+
+/// A system of `count` particles with radii in [0.5, 1] at area fraction `fraction` in a square
+/// domain, stirred (random velocities, wind, about 1% dying and respawning per frame) but without
+/// gravity, so that the packing stays at `fraction` however long criterion runs; the floor still
+/// costs its distance-field sample per particle.
+pub fn particle_system(count: usize, fraction: f32, binning: Binning) -> (ParticleSystem, HalfPlane) {
+    let mean_area = std::f32::consts::PI * (1.0 + 0.5 + 0.25) / 3.0;
+    let side = (count as f32 * mean_area / fraction).sqrt();
+    let dt = 1.0 / 60.0;
+    let settings = ParticleSettings {
+        frame_dt: dt,
+        domain_min: Vec2::ZERO,
+        domain_max: Vec2::splat(side),
+        cell_size: 2.0,
+        binning,
+        repulsion_stiffness: 0.3 * 1.0 / (dt * dt),
+        contact_damping: 0.1 / dt,
+        max_speed: 60.0,
+        capacity: count,
+        ..ParticleSettings::default()
+    };
+    // Lifetimes around 100 frames: about 1% die each frame, and the emitter refills them.
+    let emitter = EmitterSpec {
+        position: Vec2::splat(side * 0.5),
+        spread: side * 0.45,
+        rate: count as f32 * 0.6,
+        velocity_spread: 2.0,
+        radius: [0.5, 1.0],
+        lifetime: [1.0, 2.3],
+        ..EmitterSpec::default()
+    };
+    let mut system = ParticleSystem::new(settings, vec![emitter]).expect("valid settings");
+    let mut rng = SplitMix64::new(1);
+    for _ in 0..count {
+        let position = Vec2::new(rng.next_f32(), rng.next_f32()) * side;
+        let velocity = Vec2::new(rng.next_f32() - 0.5, rng.next_f32() - 0.5) * 4.0;
+        system.insert(position, velocity, 0.5 + 0.5 * rng.next_f32(), 1.0, false);
+    }
+    let floor = HalfPlane { point: Vec2::new(0.0, side - 2.0), outward: Vec2::new(0.0, -1.0) };
+    (system, floor)
+}
+
+pub fn particle_frame() -> ParticleFrame {
+    ParticleFrame { gravity: Vec2::ZERO, wind: Vec2::new(1.0, 0.0) }
+}
+
+/// `count` chains of 20 links, 1 m long, laid out sideways from anchors on a 2 m grid.
+pub fn silk_chains(count: usize) -> (Vec<ChainSpec>, Vec<DVec2>) {
+    let anchors: Vec<DVec2> =
+        (0..count).map(|index| DVec2::new((index % 50) as f64 * 2.0, (index / 50) as f64 * 2.0)).collect();
+    let chains = anchors
+        .iter()
+        .enumerate()
+        .map(|(index, &anchor)| ChainSpec::straight(anchor, anchor + DVec2::new(1.0, 0.0), 20, 0.05, Some(index)))
+        .collect();
+    (chains, anchors)
+}
+
+pub fn silk_system(count: usize, substeps: u32) -> (SilkSystem, Vec<DVec2>) {
+    let (specs, anchors) = silk_chains(count);
+    let settings = SolverSettings { substeps, solver: LinkSolver::Auto, ..SolverSettings::DEFAULT };
+    (SilkSystem::new(settings, &specs, &anchors).expect("valid chains"), anchors)
+}
+
+/// One silk frame: the anchors sway sideways.
+pub fn silk_step(system: &mut SilkSystem, anchors: &[DVec2], frame_index: u32) {
+    let sway = (f64::from(frame_index) * 0.05).sin() * 0.2;
+    let moved: Vec<DVec2> = anchors.iter().map(|a| *a + DVec2::new(sway, 0.0)).collect();
+    let frame = SilkFrame { gravity: DVec2::new(0.0, 9.81), wind: DVec2::new(2.0, 0.0), anchors: &moved };
+    system.step(&frame);
+}
