@@ -25,7 +25,7 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 /// Chains per block: the width of the lane arrays every kernel loops over.
-pub const LANES: usize = 8;
+pub const LANES: usize = 16;
 type Lanes = [f64; LANES];
 const ZERO: Lanes = [0.0; LANES];
 
@@ -258,6 +258,17 @@ struct ChainBlock {
     any_max_speed: bool,
 }
 
+/// The swing centre of a block's substep: the first node's position and velocity per lane.
+#[derive(Debug, Clone, Copy)]
+struct Pivot {
+    x: Lanes,
+    y: Lanes,
+    vx: Lanes,
+    vy: Lanes,
+    /// Whether any lane damps radially at all.
+    damp: bool,
+}
+
 /// Per-frame input: the environment and where every anchor is at the end of the frame.
 #[derive(Debug, Clone, Copy)]
 pub struct SilkFrame<'a> {
@@ -465,6 +476,16 @@ impl SilkSystem {
     /// Advances every chain by one fixed frame step (`settings.frame_dt`). Never fails: the
     /// parameters were validated when the system was built.
     pub fn step(&mut self, frame: &SilkFrame<'_>) {
+        self.step_with(frame, true);
+    }
+
+    /// [`Self::step`] through the separate passes only (the reference of the fused sweep).
+    #[cfg(test)]
+    fn step_unfused(&mut self, frame: &SilkFrame<'_>) {
+        self.step_with(frame, false);
+    }
+
+    fn step_with(&mut self, frame: &SilkFrame<'_>, allow_fused: bool) {
         let settings = self.settings;
         let previous = &self.anchors;
         let anchor_at = |slot: usize, t: f64| -> DVec2 {
@@ -472,7 +493,7 @@ impl SilkSystem {
             let to = frame.anchors.get(slot).copied().filter(|target| target.is_finite()).unwrap_or(from);
             from.lerp(to, t)
         };
-        self.blocks.par_iter_mut().for_each(|block| block.step_frame(&settings, frame, &anchor_at));
+        self.blocks.par_iter_mut().for_each(|block| block.step_frame(&settings, frame, &anchor_at, allow_fused));
         for (slot, anchor) in self.anchors.iter_mut().enumerate() {
             if let Some(target) = frame.anchors.get(slot).filter(|target| target.is_finite()) {
                 *anchor = *target;
@@ -677,6 +698,7 @@ impl ChainBlock {
         settings: &SolverSettings,
         frame: &SilkFrame<'_>,
         anchor_at: &impl Fn(usize, f64) -> DVec2,
+        allow_fused: bool,
     ) {
         let substeps = settings.substeps.max(1);
         let h = settings.substep_dt();
@@ -709,9 +731,14 @@ impl ChainBlock {
                 *scratch = vec![ZERO; self.nodes - 1];
             }
         }
+        let fused = allow_fused && !spring && !direct && settings.iterations == 1;
         for substep in 0..substeps {
             let t = f64::from(substep + 1) / f64::from(substeps);
             self.move_pinned_nodes(t, anchor_at);
+            if fused {
+                self.substep_fused(step_x, step_y, &damping_fraction, &max_step);
+                continue;
+            }
             if spring {
                 self.integrate::<true>(step_x, step_y, h, &damping_fraction);
             } else {
@@ -758,47 +785,89 @@ impl ChainBlock {
         if SPRING {
             (force_x, force_y) = self.spring_accelerations(h);
         }
-        let pivot_x = self.x[0];
-        let pivot_y = self.y[0];
-        let mut pivot_vx = ZERO;
-        let mut pivot_vy = ZERO;
-        for lane in 0..LANES {
-            pivot_vx[lane] = self.x[0][lane] - self.previous_x[0][lane];
-            pivot_vy[lane] = self.y[0][lane] - self.previous_y[0][lane];
-        }
-        let damp = self.any_radial_damping;
+        let pivot = self.pivot();
         for node in 0..self.nodes {
-            let (x, y) = (&mut self.x[node], &mut self.y[node]);
-            let (px, py) = (&mut self.previous_x[node], &mut self.previous_y[node]);
-            let w = &self.inverse_mass[node];
-            for lane in 0..LANES {
-                let mut vx = x[lane] - px[lane];
-                let mut vy = y[lane] - py[lane];
-                if damp {
-                    let rx = pivot_x[lane] - x[lane];
-                    let ry = pivot_y[lane] - y[lane];
-                    let r2 = rx * rx + ry * ry;
-                    let inverse_r2 = if r2 > DEGENERATE_LENGTH * DEGENERATE_LENGTH { 1.0 / r2 } else { 0.0 };
-                    let radial =
-                        ((vx - pivot_vx[lane]) * rx + (vy - pivot_vy[lane]) * ry) * inverse_r2 * damping_fraction[lane];
-                    vx -= radial * rx;
-                    vy -= radial * ry;
+            let (mut ax, mut ay) = ([step_x; LANES], [step_y; LANES]);
+            if SPRING {
+                for lane in 0..LANES {
+                    ax[lane] += force_x[node][lane];
+                    ay[lane] += force_y[node][lane];
                 }
-                let mut ax = step_x;
-                let mut ay = step_y;
-                if SPRING {
-                    ax += force_x[node][lane];
-                    ay += force_y[node][lane];
+            }
+            self.integrate_node(node, &ax, &ay, &pivot, damping_fraction);
+        }
+    }
+
+    /// The swing centre of this substep (the first node) and its velocity, before integration.
+    fn pivot(&self) -> Pivot {
+        let mut pivot = Pivot { x: self.x[0], y: self.y[0], vx: ZERO, vy: ZERO, damp: self.any_radial_damping };
+        for lane in 0..LANES {
+            pivot.vx[lane] = self.x[0][lane] - self.previous_x[0][lane];
+            pivot.vy[lane] = self.y[0][lane] - self.previous_y[0][lane];
+        }
+        pivot
+    }
+
+    /// Position Verlet of one node row; `ax`, `ay` are accelerations times `h^2`.
+    #[inline(always)]
+    fn integrate_node(&mut self, node: usize, ax: &Lanes, ay: &Lanes, pivot: &Pivot, damping_fraction: &Lanes) {
+        integrate_row(
+            &mut self.x[node],
+            &mut self.y[node],
+            &mut self.previous_x[node],
+            &mut self.previous_y[node],
+            &self.inverse_mass[node],
+            ax,
+            ay,
+            pivot,
+            damping_fraction,
+        );
+    }
+
+    /// One substep of the shipped path (XPBD, one Gauss-Seidel iteration) as a single sweep root
+    /// to tip: node `i + 1` is integrated just before link `i` is projected, and each node is
+    /// clamped (distance, then speed) as soon as nothing later in the sweep changes what its
+    /// clamp reads. Every node sees the same operations in the same order as in the separate
+    /// passes (integrate, project, clamp distance, clamp speed), so the result is bit-identical
+    /// to them, but each row is revisited while it is still in L1.
+    fn substep_fused(&mut self, step_x: f64, step_y: f64, damping_fraction: &Lanes, max_step: &Lanes) {
+        let pivot = self.pivot();
+        let (ax, ay) = ([step_x; LANES], [step_y; LANES]);
+        let (distance, speed) = (self.any_max_distance, self.any_max_speed);
+        self.integrate_node(0, &ax, &ay, &pivot, damping_fraction);
+        let last = self.nodes - 1;
+        for link in 0..last {
+            self.integrate_node(link + 1, &ax, &ay, &pivot, damping_fraction);
+            self.project_link_once(link);
+            if link >= 1 {
+                // Node `link` is final: clamp it against its (clamped) predecessor, then the
+                // predecessor's speed, which that clamp read.
+                if distance {
+                    self.clamp_distance_node(link);
                 }
-                let moving = w[lane] > 0.0;
-                let next_x = x[lane] + vx + ax;
-                let next_y = y[lane] + vy + ay;
-                px[lane] = if moving { x[lane] } else { px[lane] };
-                py[lane] = if moving { y[lane] } else { py[lane] };
-                x[lane] = if moving { next_x } else { x[lane] };
-                y[lane] = if moving { next_y } else { y[lane] };
+                if speed {
+                    self.clamp_speed_node(link - 1, max_step);
+                }
             }
         }
+        if distance {
+            self.clamp_distance_node(last);
+        }
+        if speed {
+            self.clamp_speed_node(last - 1, max_step);
+            self.clamp_speed_node(last, max_step);
+        }
+    }
+
+    /// [`Self::project_links`] for one link with `lambda = 0` (the first and only iteration).
+    #[inline(always)]
+    fn project_link_once(&mut self, link: usize) {
+        let (head, tail) = self.x.split_at_mut(link + 1);
+        let (xa, xb) = (&mut head[link], &mut tail[0]);
+        let (head, tail) = self.y.split_at_mut(link + 1);
+        let (ya, yb) = (&mut head[link], &mut tail[0]);
+        let (wa, wb) = (&self.inverse_mass[link], &self.inverse_mass[link + 1]);
+        project_row(xa, ya, xb, yb, wa, wb, &self.rest[link], &self.inverse_denominator[link]);
     }
 
     /// Spring accelerations times `h^2` per node: `w k (|d| - L) n`, with `k = 1 / compliance`.
@@ -934,70 +1003,180 @@ impl ChainBlock {
     /// relative to its predecessor, as a taut inextensible thread would.
     fn clamp_node_distance(&mut self) {
         for node in 1..self.nodes {
-            let (head, tail) = self.x.split_at_mut(node);
-            let (xa, xb) = (&head[node - 1], &mut tail[0]);
-            let (head, tail) = self.y.split_at_mut(node);
-            let (ya, yb) = (&head[node - 1], &mut tail[0]);
-            let (head, tail) = self.previous_x.split_at_mut(node);
-            let (pxa, pxb) = (&head[node - 1], &mut tail[0]);
-            let (head, tail) = self.previous_y.split_at_mut(node);
-            let (pya, pyb) = (&head[node - 1], &mut tail[0]);
-            let w = &self.inverse_mass[node];
-            let max_distance = &self.max_distance[node - 1];
-            // The clamp rarely acts: test squared lengths first and skip the row when no lane needs it.
-            let mut any = false;
-            for lane in 0..LANES {
-                let dx = xb[lane] - xa[lane];
-                let dy = yb[lane] - ya[lane];
-                any |= dx * dx + dy * dy > max_distance[lane] * max_distance[lane] && w[lane] > 0.0;
-            }
-            if !any {
-                continue;
-            }
-            for lane in 0..LANES {
-                let dx = xb[lane] - xa[lane];
-                let dy = yb[lane] - ya[lane];
-                let length = (dx * dx + dy * dy).sqrt();
-                let too_far = length > max_distance[lane] && w[lane] > 0.0;
-                let inverse_length = if too_far { 1.0 / length } else { 0.0 };
-                let scale = max_distance[lane] * inverse_length - 1.0;
-                let (shift_x, shift_y) = if too_far { (dx * scale, dy * scale) } else { (0.0, 0.0) };
-                let (nx, ny) = (dx * inverse_length, dy * inverse_length);
-                let outward = ((xb[lane] - pxb[lane]) - (xa[lane] - pxa[lane])) * nx
-                    + ((yb[lane] - pyb[lane]) - (ya[lane] - pya[lane])) * ny;
-                xb[lane] += shift_x;
-                yb[lane] += shift_y;
-                let removed = if outward > 0.0 { outward } else { 0.0 };
-                pxb[lane] += shift_x + removed * nx;
-                pyb[lane] += shift_y + removed * ny;
-            }
+            self.clamp_distance_node(node);
         }
+    }
+
+    /// The maximum node distance of node `node` against node `node - 1`.
+    #[inline(always)]
+    fn clamp_distance_node(&mut self, node: usize) {
+        let (head, tail) = self.x.split_at_mut(node);
+        let (xa, xb) = (&head[node - 1], &mut tail[0]);
+        let (head, tail) = self.y.split_at_mut(node);
+        let (ya, yb) = (&head[node - 1], &mut tail[0]);
+        let (head, tail) = self.previous_x.split_at_mut(node);
+        let (pxa, pxb) = (&head[node - 1], &mut tail[0]);
+        let (head, tail) = self.previous_y.split_at_mut(node);
+        let (pya, pyb) = (&head[node - 1], &mut tail[0]);
+        let (w, max_distance) = (&self.inverse_mass[node], &self.max_distance[node - 1]);
+        clamp_distance_row(xb, yb, pxb, pyb, xa, ya, pxa, pya, w, max_distance);
     }
 
     /// Maximum node speed (§7.4): `|x - x-| <= v_max h`, by moving the previous position.
     fn clamp_node_speed(&mut self, max_step: &Lanes) {
         for node in 0..self.nodes {
-            let (x, y) = (&self.x[node], &self.y[node]);
-            let (px, py) = (&mut self.previous_x[node], &mut self.previous_y[node]);
-            let mut any = false;
-            for lane in 0..LANES {
-                let vx = x[lane] - px[lane];
-                let vy = y[lane] - py[lane];
-                any |= vx * vx + vy * vy > max_step[lane] * max_step[lane] && self.inverse_mass[node][lane] > 0.0;
-            }
-            if !any {
-                continue;
-            }
-            for lane in 0..LANES {
-                let vx = x[lane] - px[lane];
-                let vy = y[lane] - py[lane];
-                let speed = (vx * vx + vy * vy).sqrt();
-                let too_fast = speed > max_step[lane] && self.inverse_mass[node][lane] > 0.0;
-                let keep = max_step[lane] / speed;
-                px[lane] = if too_fast { x[lane] - vx * keep } else { px[lane] };
-                py[lane] = if too_fast { y[lane] - vy * keep } else { py[lane] };
-            }
+            self.clamp_speed_node(node, max_step);
         }
+    }
+
+    #[inline(always)]
+    fn clamp_speed_node(&mut self, node: usize, max_step: &Lanes) {
+        let (x, y) = (&self.x[node], &self.y[node]);
+        let (px, py) = (&mut self.previous_x[node], &mut self.previous_y[node]);
+        clamp_speed_row(x, y, px, py, &self.inverse_mass[node], max_step);
+    }
+}
+
+// The row kernels: one node (or link) of every lane of a block. Each takes its rows as separate
+// reference parameters, which the compiler knows do not alias, and uses selects instead of
+// branches, so the lane loops vectorise; they are kept out of line because inlined into the
+// sweep they lose that knowledge and stay scalar (measured: 2.5x the instructions).
+
+/// Position Verlet of one node row: `x+ = x + v h + a h^2` with `v h = x - x-` (§7.3), the radial
+/// part of the velocity relative to the swing centre decaying by `damping_fraction`.
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn integrate_row(
+    x: &mut Lanes,
+    y: &mut Lanes,
+    px: &mut Lanes,
+    py: &mut Lanes,
+    w: &Lanes,
+    ax: &Lanes,
+    ay: &Lanes,
+    pivot: &Pivot,
+    damping_fraction: &Lanes,
+) {
+    for lane in 0..LANES {
+        let mut vx = x[lane] - px[lane];
+        let mut vy = y[lane] - py[lane];
+        if pivot.damp {
+            let rx = pivot.x[lane] - x[lane];
+            let ry = pivot.y[lane] - y[lane];
+            let r2 = rx * rx + ry * ry;
+            let inverse_r2 = if r2 > DEGENERATE_LENGTH * DEGENERATE_LENGTH { 1.0 / r2 } else { 0.0 };
+            let radial =
+                ((vx - pivot.vx[lane]) * rx + (vy - pivot.vy[lane]) * ry) * inverse_r2 * damping_fraction[lane];
+            vx -= radial * rx;
+            vy -= radial * ry;
+        }
+        let moving = w[lane] > 0.0;
+        let next_x = x[lane] + vx + ax[lane];
+        let next_y = y[lane] + vy + ay[lane];
+        px[lane] = if moving { x[lane] } else { px[lane] };
+        py[lane] = if moving { y[lane] } else { py[lane] };
+        x[lane] = if moving { next_x } else { x[lane] };
+        y[lane] = if moving { next_y } else { y[lane] };
+    }
+}
+
+/// One XPBD projection of a link row with `lambda = 0` (see [`ChainBlock::project_links`]).
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn project_row(
+    xa: &mut Lanes,
+    ya: &mut Lanes,
+    xb: &mut Lanes,
+    yb: &mut Lanes,
+    wa: &Lanes,
+    wb: &Lanes,
+    rest: &Lanes,
+    inverse_denominator: &Lanes,
+) {
+    for lane in 0..LANES {
+        let dx = xb[lane] - xa[lane];
+        let dy = yb[lane] - ya[lane];
+        let length = (dx * dx + dy * dy).sqrt();
+        // A coincident pair has no direction: skip it this substep (its neighbours recover it).
+        let valid = length > DEGENERATE_LENGTH;
+        let inverse_length = if valid { 1.0 / length } else { 0.0 };
+        let delta = -(length - rest[lane]) * inverse_denominator[lane];
+        let delta = if valid { delta } else { 0.0 };
+        let nx = dx * inverse_length * delta;
+        let ny = dy * inverse_length * delta;
+        xa[lane] -= wa[lane] * nx;
+        ya[lane] -= wa[lane] * ny;
+        xb[lane] += wb[lane] * nx;
+        yb[lane] += wb[lane] * ny;
+    }
+}
+
+/// The maximum node distance of node row `b` against its predecessor `a` (see
+/// [`ChainBlock::clamp_node_distance`]).
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn clamp_distance_row(
+    xb: &mut Lanes,
+    yb: &mut Lanes,
+    pxb: &mut Lanes,
+    pyb: &mut Lanes,
+    xa: &Lanes,
+    ya: &Lanes,
+    pxa: &Lanes,
+    pya: &Lanes,
+    w: &Lanes,
+    max_distance: &Lanes,
+) {
+    // The clamp rarely acts: test squared lengths first and skip the row when no lane needs it.
+    let mut any = false;
+    for lane in 0..LANES {
+        let dx = xb[lane] - xa[lane];
+        let dy = yb[lane] - ya[lane];
+        any |= (dx * dx + dy * dy > max_distance[lane] * max_distance[lane]) & (w[lane] > 0.0);
+    }
+    if !any {
+        return;
+    }
+    for lane in 0..LANES {
+        let dx = xb[lane] - xa[lane];
+        let dy = yb[lane] - ya[lane];
+        let length = (dx * dx + dy * dy).sqrt();
+        let too_far = (length > max_distance[lane]) & (w[lane] > 0.0);
+        let inverse_length = if too_far { 1.0 / length } else { 0.0 };
+        let scale = max_distance[lane] * inverse_length - 1.0;
+        let shift_x = if too_far { dx * scale } else { 0.0 };
+        let shift_y = if too_far { dy * scale } else { 0.0 };
+        let (nx, ny) = (dx * inverse_length, dy * inverse_length);
+        let outward = ((xb[lane] - pxb[lane]) - (xa[lane] - pxa[lane])) * nx
+            + ((yb[lane] - pyb[lane]) - (ya[lane] - pya[lane])) * ny;
+        xb[lane] += shift_x;
+        yb[lane] += shift_y;
+        let removed = if outward > 0.0 { outward } else { 0.0 };
+        pxb[lane] += shift_x + removed * nx;
+        pyb[lane] += shift_y + removed * ny;
+    }
+}
+
+/// The maximum node speed of one node row (see [`ChainBlock::clamp_node_speed`]).
+#[inline(never)]
+fn clamp_speed_row(x: &Lanes, y: &Lanes, px: &mut Lanes, py: &mut Lanes, w: &Lanes, max_step: &Lanes) {
+    let mut any = false;
+    for lane in 0..LANES {
+        let vx = x[lane] - px[lane];
+        let vy = y[lane] - py[lane];
+        any |= (vx * vx + vy * vy > max_step[lane] * max_step[lane]) & (w[lane] > 0.0);
+    }
+    if !any {
+        return;
+    }
+    for lane in 0..LANES {
+        let vx = x[lane] - px[lane];
+        let vy = y[lane] - py[lane];
+        let speed = (vx * vx + vy * vy).sqrt();
+        let too_fast = (speed > max_step[lane]) & (w[lane] > 0.0);
+        let keep = max_step[lane] / speed;
+        px[lane] = if too_fast { x[lane] - vx * keep } else { px[lane] };
+        py[lane] = if too_fast { y[lane] - vy * keep } else { py[lane] };
     }
 }
 
@@ -1095,6 +1274,48 @@ mod tests {
         }
         let gap = a.positions(0).iter().zip(b.positions(0)).map(|(p, q)| p.distance(q)).fold(0.0, f64::max);
         assert!(a.is_finite() && gap < 0.05, "spring and XPBD differ by {gap} m");
+    }
+
+    #[test]
+    fn the_fused_sweep_equals_the_separate_passes_bit_for_bit() {
+        // Chains of several lengths (partly filled blocks), with and without every trick, pinned
+        // at one or both ends, under a swaying anchor, gusty wind and the clamps acting.
+        let mut chains = Vec::new();
+        for index in 0..40usize {
+            let links = 3 + index % 7;
+            let from = DVec2::new(index as f64, 0.0);
+            let mut chain = ChainSpec::straight(from, from + DVec2::new(0.8, 0.3), links, 0.02, Some(index));
+            chain.radial_damping = if index % 3 == 0 { 0.0 } else { 4.0 };
+            chain.max_stretch = if index % 4 == 0 { f64::INFINITY } else { 1.02 };
+            chain.max_speed = if index % 5 == 0 { f64::INFINITY } else { 3.0 };
+            chain.compliance = if index % 2 == 0 { 0.0 } else { 1e-3 };
+            if index % 6 == 0 {
+                chain.tip = Some(40 + index);
+            }
+            chains.push(chain);
+        }
+        let mut anchors: Vec<DVec2> = (0..40).map(|index| DVec2::new(index as f64, 0.0)).collect();
+        anchors.extend(chains.iter().map(|chain| *chain.positions.last().expect("nodes")));
+        let settings = SolverSettings { substeps: 8, solver: LinkSolver::GaussSeidel, ..shipped() };
+        let mut fused = SilkSystem::new(settings, &chains, &anchors).expect("valid test chains");
+        let mut separate = fused.clone();
+        for frame_index in 0..240 {
+            let t = f64::from(frame_index) / 60.0;
+            let moved: Vec<DVec2> =
+                anchors.iter().map(|anchor| *anchor + DVec2::new((t * 7.0).sin() * 0.3, 0.0)).collect();
+            let frame =
+                SilkFrame { gravity: cases::GRAVITY, wind: DVec2::new(20.0 * (t * 3.0).sin(), 0.0), anchors: &moved };
+            fused.step(&frame);
+            separate.step_unfused(&frame);
+        }
+        let hash = |system: &SilkSystem| {
+            let mut hasher = std::collections::hash_map::DefaultHasher::new();
+            system.hash_state(&mut hasher);
+            std::hash::Hasher::finish(&hasher)
+        };
+        assert!(fused.is_finite());
+        assert_eq!(hash(&fused), hash(&separate));
+        assert!((0..40).any(|chain| fused.max_free_speed(chain) > 1.0), "the test must move the chains");
     }
 
     #[test]
