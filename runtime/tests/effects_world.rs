@@ -203,3 +203,29 @@ fn a_scene_with_bad_effects_is_refused_at_load_naming_the_file_and_the_problem()
     let error = load_scene(&path, None, LoadOptions::ALL).expect_err("no such plant").to_string();
     assert!(error.contains("plant instance 0 does not exist"), "{error}");
 }
+
+#[test]
+fn the_check_watches_that_plant_held_ends_stay_on_their_segments() {
+    use sprig_runtime::check::effects::EffectsWatch;
+    use sprig_runtime::sim::effects::AnchorSource;
+    let metric = |watch: &EffectsWatch, world: &World, name: &str| {
+        let metrics = watch.metrics(world);
+        metrics.into_iter().find(|metric| metric.name == name).unwrap_or_else(|| panic!("no metric {name}"))
+    };
+    let mut world = world();
+    let mut watch = EffectsWatch::default();
+    for _ in 0..120 {
+        world.step();
+        watch.observe(&world);
+    }
+    let gap = metric(&watch, &world, "silk.run.plant_anchor_gap");
+    assert!(gap.passed && gap.value < 1e-9, "{gap:?}");
+    assert!(metric(&watch, &world, "silk.run.plant_anchor_travel").value > 0.01, "the plants must move the ends");
+    // An end that is not where its segment is gets caught: point the first anchor at another
+    // segment after the step, as a broken attachment would leave it.
+    let silk = world.silk.as_mut().expect("silk");
+    silk.anchors[0] = AnchorSource::Plant { instance: 0, segment: 2, at: 1.0 };
+    watch.observe(&world);
+    let gap = metric(&watch, &world, "silk.run.plant_anchor_gap");
+    assert!(!gap.passed && gap.value > 0.1, "{gap:?}");
+}

@@ -6,10 +6,11 @@ use glam::Vec2;
 
 use super::Metric;
 use crate::sim::cases::{CaseReport, particles as particle_cases, silk as silk_cases};
+use crate::sim::effects::{AnchorSource, Silk};
 use crate::sim::field::SignedDistance;
 use crate::sim::query::{Aabb, resolve_reference};
 use crate::sim::terrain::Terrain;
-use crate::world::World;
+use crate::world::{Plants, World};
 
 /// What the scene run saw, step by step.
 #[derive(Debug, Clone, Default)]
@@ -17,6 +18,12 @@ pub struct EffectsWatch {
     silk_non_finite: u64,
     silk_extension: f64,
     silk_speed_excess: f64,
+    /// Largest distance between a plant-held thread end and its point on the segment.
+    plant_anchor_gap: f64,
+    /// How far the plant-held ends moved over the run, and where each was last step.
+    plant_anchor_travel: f64,
+    plant_anchor_last: Vec<Option<Vec2>>,
+    plant_anchors: usize,
     particle_non_finite: u64,
     outside_domain: u64,
     penetration: f64,
@@ -40,6 +47,7 @@ impl EffectsWatch {
                 self.silk_speed_excess =
                     self.silk_speed_excess.max(system.max_free_speed(chain) / spec.max_speed - 1.0);
             }
+            self.observe_plant_anchors(silk, world.plants.as_ref());
         }
         if let Some(particles) = &world.particles {
             let stats = particles.last;
@@ -76,6 +84,33 @@ impl EffectsWatch {
         }
     }
 
+    /// A thread end held by a plant segment must sit on the point of the segment as the plant
+    /// stands after this step (the attachment follows the simulated, growing segment).
+    fn observe_plant_anchors(&mut self, silk: &Silk, plants: Option<&Plants>) {
+        self.plant_anchor_last.resize(silk.anchors.len(), None);
+        self.plant_anchors = 0;
+        for (chain, spec) in silk.chains.iter().enumerate() {
+            let nodes = silk.system.positions(chain);
+            for (node, slot) in [(0, spec.root), (nodes.len() - 1, spec.tip)] {
+                let Some(slot) = slot else { continue };
+                let source = &silk.anchors[slot];
+                if !matches!(source, AnchorSource::Plant { .. }) {
+                    continue;
+                }
+                self.plant_anchors += 1;
+                // A plant that vanished leaves the end where it was: an infinite gap.
+                let Some(point) = source.position(plants) else {
+                    self.plant_anchor_gap = f64::INFINITY;
+                    continue;
+                };
+                self.plant_anchor_gap = self.plant_anchor_gap.max(nodes[node].distance(point.as_dvec2()));
+                if let Some(last) = self.plant_anchor_last[slot].replace(point) {
+                    self.plant_anchor_travel += f64::from(last.distance(point));
+                }
+            }
+        }
+    }
+
     /// The run's metrics.
     pub fn metrics(&self, world: &World) -> Vec<Metric> {
         let mut metrics = Vec::new();
@@ -97,6 +132,10 @@ impl EffectsWatch {
                 1e-6,
                 "relative",
             ));
+            if self.plant_anchors > 0 {
+                metrics.push(Metric::at_most("silk.run.plant_anchor_gap", self.plant_anchor_gap, 1e-4, "world units"));
+                metrics.push(Metric::info("silk.run.plant_anchor_travel", self.plant_anchor_travel, "world units"));
+            }
         }
         if world.particles.is_some() {
             metrics.push(Metric::at_most(

@@ -41,12 +41,17 @@ pub struct Silk {
     pub anchors: Vec<AnchorSource>,
 }
 
-fn anchor_position(source: &AnchorSource, plants: Option<&Plants>) -> Option<Vec2> {
-    match *source {
-        AnchorSource::Fixed(point) => Some(point),
-        AnchorSource::Plant { instance, segment, at } => {
-            let plant = plants?.plants.get(instance)?;
-            (segment < plant.model.segments.len()).then(|| plant.world_base(segment).lerp(plant.world_end(segment), at))
+impl AnchorSource {
+    /// Where the anchor is in this step's world: on its plant segment as the plants stand now
+    /// (simulated, after growth), or fixed. `None` when the plant is missing.
+    pub fn position(&self, plants: Option<&Plants>) -> Option<Vec2> {
+        match *self {
+            AnchorSource::Fixed(point) => Some(point),
+            AnchorSource::Plant { instance, segment, at } => {
+                let plant = plants?.plants.get(instance)?;
+                (segment < plant.model.segments.len())
+                    .then(|| plant.world_base(segment).lerp(plant.world_end(segment), at))
+            }
         }
     }
 }
@@ -132,7 +137,7 @@ impl Silk {
             names.push(name.clone());
         }
         let positions: Vec<Vec2> =
-            anchors.iter().map(|source| anchor_position(source, plants).unwrap_or(Vec2::ZERO)).collect();
+            anchors.iter().map(|source| source.position(plants).unwrap_or(Vec2::ZERO)).collect();
         for (thread, &(root, tip)) in desc.threads.iter().zip(&resolved) {
             let links = thread.links as usize;
             let from = positions[root].as_dvec2();
@@ -166,7 +171,7 @@ impl Silk {
         let anchors: Vec<DVec2> = self
             .anchors
             .iter()
-            .map(|source| anchor_position(source, plants).map_or(DVec2::NAN, |p| p.as_dvec2()))
+            .map(|source| source.position(plants).map_or(DVec2::NAN, |p| p.as_dvec2()))
             .collect();
         self.system.step(&SilkFrame {
             gravity: environment.gravity.as_dvec2(),

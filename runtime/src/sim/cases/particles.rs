@@ -226,7 +226,7 @@ pub fn thin_wall_shots(settings: &ParticleSettings, wall: f32, shots: usize) -> 
 pub fn dense_packing(settings: &ParticleSettings, count: usize) -> CaseReport {
     let mut report = CaseReport::new(
         "particles.dense_packing",
-        "finite; all inside the domain; max overlap non-increasing after 1 s (within 0.02)",
+        "finite; all inside the domain; max overlap non-increasing after 1 s (within 2% of the contact distance)",
     );
     let mass = 1.0;
     let radius = settings.cell_size * 0.25;
@@ -265,7 +265,8 @@ pub fn dense_packing(settings: &ParticleSettings, count: usize) -> CaseReport {
     }
     report.require("outside_domain", outside as f64, outside == 0 && all_finite(system.front()));
     // Jitter allowance: 10% of the settled overlap, at least 2% of the contact distance.
-    report.require("overlap_growth_after_1s", growth, growth <= (0.1 * settled_overlap).max(0.02));
+    let contact = 2.0 * f64::from(radius);
+    report.require("overlap_growth_after_1s", growth, growth <= (0.1 * settled_overlap).max(0.02 * contact));
     report
 }
 
