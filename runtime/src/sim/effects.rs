@@ -136,8 +136,7 @@ impl Silk {
             resolved.push((root, tip));
             names.push(name.clone());
         }
-        let positions: Vec<Vec2> =
-            anchors.iter().map(|source| source.position(plants).unwrap_or(Vec2::ZERO)).collect();
+        let positions: Vec<Vec2> = anchors.iter().map(|source| source.position(plants).unwrap_or(Vec2::ZERO)).collect();
         for (thread, &(root, tip)) in desc.threads.iter().zip(&resolved) {
             let links = thread.links as usize;
             let from = positions[root].as_dvec2();
@@ -168,11 +167,8 @@ impl Silk {
 
     /// One fixed step: anchors follow this step's plant segments.
     pub fn step(&mut self, environment: &Environment, wind: Vec2, plants: Option<&Plants>) {
-        let anchors: Vec<DVec2> = self
-            .anchors
-            .iter()
-            .map(|source| source.position(plants).map_or(DVec2::NAN, |p| p.as_dvec2()))
-            .collect();
+        let anchors: Vec<DVec2> =
+            self.anchors.iter().map(|source| source.position(plants).map_or(DVec2::NAN, |p| p.as_dvec2())).collect();
         self.system.step(&SilkFrame {
             gravity: environment.gravity.as_dvec2(),
             wind: wind.as_dvec2(),
