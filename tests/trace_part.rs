@@ -407,3 +407,36 @@ fn without_a_depth_map_growth_follows_the_distance_from_the_root() {
         assert!(branch.segments[0].growth_start >= stem_last);
     }
 }
+
+fn arc_trace_report(bend: f64, spacing: f64) -> sprig::trace::TraceReport {
+    let case = support::arc_case(bend, 24.0, 320.0, StripTexture::soft(7));
+    let painting = tga_bytes(&case.painting);
+    let points: Vec<String> =
+        case.branches[0].curve.control_points(spacing).iter().map(|p| format!("[{:.3}, {:.3}]", p[0], p[1])).collect();
+    let trace = format!(r#"{{"branches": [{{"name": "bend", "points": [{}]}}]}}"#, points.join(", "));
+    let input = PartInput {
+        name: "bend",
+        painting: Source { name: "bend.tga", bytes: &painting },
+        trace: Some(Source { name: "bend.json", bytes: trace.as_bytes() }),
+        depth: None,
+        preview: false,
+    };
+    trace_part(&input, &TraceSettings::default()).expect("trace").report
+}
+
+#[test]
+fn a_hand_trace_coarser_than_half_the_bend_radius_is_warned_about() {
+    // Radius 24 px: points 20 px apart are coarser than R / 2 = 12 px, points 10 px apart are not.
+    let coarse = arc_trace_report(0.5, 20.0);
+    assert!(coarse.warnings.iter().any(|w| w.code == "coarse-trace"), "{:?}", coarse.warnings);
+    let fine = arc_trace_report(0.5, 10.0);
+    assert!(!fine.warnings.iter().any(|w| w.code == "coarse-trace"), "{:?}", fine.warnings);
+}
+
+#[test]
+fn a_bend_near_half_the_width_is_warned_about_as_fold_over() {
+    let tight = arc_trace_report(0.9, 4.0);
+    assert!(tight.warnings.iter().any(|w| w.code == "fold-over"), "{:?}", tight.warnings);
+    let gentle = arc_trace_report(0.3, 4.0);
+    assert!(!gentle.warnings.iter().any(|w| w.code == "fold-over"), "{:?}", gentle.warnings);
+}

@@ -729,7 +729,9 @@ fn coarse_trace_warnings(name: &str, points: &[spline::Vec2], spine: &Spine) -> 
     let mut worst: Option<(f64, usize)> = None;
     for index in 0..knots.len().saturating_sub(1) {
         let (a, b) = (knots[index], knots[index + 1]);
-        let radius = 1.0 / spine.max_curvature(a, b).max(1e-9);
+        // The span's mean bend radius (its length over its turning): robust to the spline's own
+        // curvature wobble between points.
+        let radius = (b - a) / spine.turning(a, b).max(1e-9);
         let ratio = (b - a) / (radius / 2.0);
         if ratio > 1.0 && worst.is_none_or(|(value, _)| ratio > value) {
             worst = Some((ratio, index));
