@@ -1,5 +1,6 @@
 //! The trace stage on a synthetic part (a 24 px wide arc of radius 60, 280 px long): from a JSON
-//! hand trace, and traced automatically from alpha; plus straightening alone.
+//! hand trace, and traced automatically from alpha; plus straightening alone; and every committed
+//! sample part (`assets-src/plants/`) as `sprig trace` runs it (no preview).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use sprig::trace::spline::{Spine, SplineKind};
@@ -8,10 +9,15 @@ use sprig::trace::synthetic::{KnownCurve, PaintedBranch, StripTexture, paint};
 use sprig::trace::{PartInput, Source, TraceSettings, encode_tga_rgba, trace_part};
 
 fn part() -> (sprig::trace::raster::Raster, KnownCurve) {
-    let curve = KnownCurve::arc([40.0, 200.0], -1.2, 60.0, 280.0, 1.0);
+    let curve = KnownCurve::arc([0.0, 0.0], -1.2, 60.0, 280.0, 1.0);
+    // Placed with 20 px (half the width and a margin) around it.
+    let bounds = curve.bounds();
+    let curve = curve.translated((20.0 - bounds[0]).round(), (20.0 - bounds[1]).round());
+    let (width, height) =
+        ((bounds[2] - bounds[0] + 40.0).ceil() as usize, (bounds[3] - bounds[1] + 40.0).ceil() as usize);
     let branch =
         PaintedBranch { curve: curve.clone(), width_base: 24.0, width_tip: 24.0, texture: StripTexture::soft(1) };
-    (paint(&[branch], 240, 240, 4), curve)
+    (paint(&[branch], width, height, 4), curve)
 }
 
 fn bench(c: &mut Criterion) {
@@ -23,7 +29,7 @@ fn bench(c: &mut Criterion) {
     let settings = TraceSettings::default();
     let mut group = c.benchmark_group("trace");
     group.sample_size(20);
-    group.bench_function("json_trace_240x240", |b| {
+    group.bench_function(format!("json_trace_{}x{}", painting.width, painting.height), |b| {
         b.iter(|| {
             let input = PartInput {
                 name: "arc",
@@ -35,7 +41,7 @@ fn bench(c: &mut Criterion) {
             trace_part(&input, &settings).expect("trace")
         })
     });
-    group.bench_function("auto_trace_240x240", |b| {
+    group.bench_function(format!("auto_trace_{}x{}", painting.width, painting.height), |b| {
         b.iter(|| {
             let input = PartInput {
                 name: "arc",
@@ -54,6 +60,32 @@ fn bench(c: &mut Criterion) {
         });
     }
     group.finish();
+
+    let folder = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets-src/plants");
+    let read = |file: &str| std::fs::read(folder.join(file)).ok();
+    let mut samples = c.benchmark_group("trace_sample_part");
+    samples.sample_size(10);
+    for name in ["fern-stem", "fern-frond", "fern-leaf", "willow-trunk", "willow-twig"] {
+        let painting_name = format!("{name}.tga");
+        let painting = read(&painting_name).expect("sample painting");
+        let trace = [format!("{name}.trace.json"), format!("{name}.svg")]
+            .into_iter()
+            .find_map(|file| read(&file).map(|bytes| (file, bytes)));
+        let depth = read(&format!("{name}.depth.tga"));
+        samples.bench_function(name, |b| {
+            b.iter(|| {
+                let input = PartInput {
+                    name,
+                    painting: Source { name: &painting_name, bytes: &painting },
+                    trace: trace.as_ref().map(|(file, bytes)| Source { name: file, bytes }),
+                    depth: depth.as_deref().map(|bytes| Source { name: "depth.tga", bytes }),
+                    preview: false,
+                };
+                trace_part(&input, &settings).expect("trace")
+            })
+        });
+    }
+    samples.finish();
 }
 
 criterion_group!(benches, bench);

@@ -94,6 +94,42 @@ fn the_automatic_trace_of_bent_strips_meets_the_centreline_width_and_end_gates()
     eprintln!("{}", lines.join("\n"));
 }
 
+/// The peer's length: the Zhang-Suen skeleton's longest shortest 8-connected pixel path, 1 per
+/// orthogonal step and sqrt 2 per diagonal one, as skan's `branch_distance` measures a path.
+fn skeleton_pixel_path_length(case: &Case) -> f64 {
+    let (width, height) = (case.painting.width, case.painting.height);
+    let mask = sprig::mask::Mask::from_fn(width, height, |x, y| case.painting.get(x, y)[3] >= 0.5);
+    let on = sprig::trace::auto::zhang_suen(&mask);
+    // Dijkstra over skeleton pixels from `start`: the farthest pixel and its distance.
+    let farthest = |start: usize| -> (usize, f64) {
+        let mut distance = vec![f64::INFINITY; on.len()];
+        let mut heap = std::collections::BinaryHeap::new();
+        distance[start] = 0.0;
+        heap.push((std::cmp::Reverse(0u64), start));
+        while let Some((std::cmp::Reverse(_), index)) = heap.pop() {
+            let (x, y) = ((index % width) as i64, (index / width) as i64);
+            for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                let (nx, ny) = (x + dx, y + dy);
+                if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
+                    continue;
+                }
+                let next = ny as usize * width + nx as usize;
+                let step = if dx != 0 && dy != 0 { std::f64::consts::SQRT_2 } else { 1.0 };
+                if on[next] && distance[index] + step < distance[next] {
+                    distance[next] = distance[index] + step;
+                    heap.push((std::cmp::Reverse((distance[next] * 1e6) as u64), next));
+                }
+            }
+        }
+        (0..on.len())
+            .filter(|&i| distance[i].is_finite())
+            .map(|i| (i, distance[i]))
+            .fold((start, 0.0), |a, b| if b.1 > a.1 { b } else { a })
+    };
+    let start = on.iter().position(|&v| v).expect("a skeleton");
+    farthest(farthest(start).0).1
+}
+
 #[test]
 fn a_thin_antialiased_branch_gives_exactly_one_branch_with_its_smooth_length() {
     let curve = sine(20.0, 140.0, 300.0);
@@ -102,9 +138,16 @@ fn a_thin_antialiased_branch_gives_exactly_one_branch_with_its_smooth_length() {
     let traced = auto(&case).expect("traces");
     assert_eq!(traced.segments.branches.len(), 1, "{:?}", traced.report.warnings);
     let length = f64::from(traced.segments.branches[0].length);
-    eprintln!("thin 1.5 px: length {length:.1} vs {true_length:.1} ({:+.2}%)", 100.0 * (length / true_length - 1.0));
-    // The pixel path would be 4-5% long; the smoothed spine must be within 1.5%.
+    let pixel_path = skeleton_pixel_path_length(&case);
+    eprintln!(
+        "thin 1.5 px: length {length:.1} vs {true_length:.1} ({:+.2}%); the 8-connected pixel path (skan's \
+         branch_distance) {pixel_path:.1} ({:+.2}%)",
+        100.0 * (length / true_length - 1.0),
+        100.0 * (pixel_path / true_length - 1.0)
+    );
+    // The pixel path is 4-5% long; the smoothed spine must be within 1.5%.
     assert!((length / true_length - 1.0).abs() < 0.015, "{length} vs {true_length}");
+    assert!((length - true_length).abs() < (pixel_path - true_length).abs());
 }
 
 #[test]
@@ -189,4 +232,26 @@ fn a_tip_cut_by_the_image_border_is_flagged_clipped() {
     assert_eq!(traced.segments.branches.len(), 1);
     assert!(traced.segments.branches[0].clipped_tip || traced.report.warnings.iter().any(|w| w.code == "clipped-tip"));
     assert!(traced.report.warnings.iter().any(|w| w.code == "clipped-tip"), "{:?}", traced.report.warnings);
+}
+
+#[test]
+fn a_knob_shorter_than_the_radius_is_pruned_as_a_spur_and_warned_about() {
+    // A 24 px strip with an 8 px wide knob sticking out 5 px past its edge (17 px from the
+    // centreline, under the 2-radius spur limit of 24 px).
+    let main = KnownCurve::line([0.0, 0.0], 0.0, 200.0);
+    let foot = main.point(100.0);
+    let knob = KnownCurve::line(foot, -std::f64::consts::FRAC_PI_2, 17.0);
+    let case =
+        paint_case(vec![(main, WIDTH, WIDTH, StripTexture::soft(6)), (knob, 8.0, 8.0, StripTexture::soft(7))], 8.0);
+    let knob_tip = case.branches[1].curve.point(17.0);
+    let traced = auto(&case).expect("traces");
+    let info = traced.auto.as_ref().expect("auto info");
+    assert_eq!(traced.segments.branches.len(), 1, "{info:?}");
+    assert!(traced.report.warnings.iter().any(|w| w.code == "pruned-spurs"), "{:?}", traced.report.warnings);
+    let near_knob =
+        info.pruned_spurs.iter().any(|spur| spur.iter().any(|p| (p[0] - knob_tip[0]).hypot(p[1] - knob_tip[1]) < 8.0));
+    assert!(near_knob, "the knob's spur was not pruned: {:?}", info.pruned_spurs);
+    // The main branch keeps its full length and straightness past the knob.
+    let m = measure(&case, &traced);
+    assert!(m.max <= 1.0 && m.end_error <= 1.5, "max {:.2} px, ends {:.2} px", m.max, m.end_error);
 }

@@ -440,3 +440,58 @@ fn a_bend_near_half_the_width_is_warned_about_as_fold_over() {
     let gentle = arc_trace_report(0.3, 4.0);
     assert!(!gentle.warnings.iter().any(|w| w.code == "fold-over"), "{:?}", gentle.warnings);
 }
+
+#[test]
+fn a_depth_map_of_the_whole_plant_is_read_at_the_parts_origin() {
+    let (case, trace) = y_fork_with_trace();
+    let painting = tga_bytes(&case.painting);
+    let (width, height) = (case.painting.width, case.painting.height);
+    let gradient = |x: usize, y: usize| (255 - 255 * x / width) as u8 / 2 + (y * 100 / height) as u8;
+    let part_map = gray_tga(width, height, gradient);
+    // The part sits at (37, 11) in a plant-sized map that is black elsewhere.
+    let origin = [37usize, 11];
+    let plant_map = gray_tga(width + 60, height + 30, |x, y| {
+        if (origin[0]..origin[0] + width).contains(&x) && (origin[1]..origin[1] + height).contains(&y) {
+            gradient(x - origin[0], y - origin[1])
+        } else {
+            0
+        }
+    });
+    let run = |depth: &[u8], depth_origin: [u32; 2]| {
+        let input = PartInput {
+            name: "y",
+            painting: Source { name: "y.tga", bytes: &painting },
+            trace: Some(Source { name: "y.json", bytes: trace.as_bytes() }),
+            depth: Some(Source { name: "plant.depth.tga", bytes: depth }),
+            preview: false,
+        };
+        let mut settings = TraceSettings::default();
+        settings.growth.depth_origin = depth_origin;
+        trace_part(&input, &settings).expect("trace").segments
+    };
+    let times = |list: &sprig_runtime::format::plant::SegmentList| -> Vec<f32> {
+        list.branches.iter().flat_map(|b| b.segments.iter().map(|s| s.growth_start)).collect()
+    };
+    let from_part = times(&run(&part_map, [0, 0]));
+    let from_plant = times(&run(&plant_map, [origin[0] as u32, origin[1] as u32]));
+    assert_eq!(from_part, from_plant);
+    // Read at the wrong place, the black surround changes the order.
+    assert_ne!(from_part, times(&run(&plant_map, [0, 0])));
+}
+
+#[test]
+fn automatic_traces_and_previews_are_byte_identical_across_runs() {
+    let (case, _) = y_fork_with_trace();
+    let painting = tga_bytes(&case.painting);
+    let input = PartInput {
+        name: "y",
+        painting: Source { name: "y.tga", bytes: &painting },
+        trace: None,
+        depth: None,
+        preview: true,
+    };
+    let first = trace_part(&input, &TraceSettings::default()).expect("trace");
+    let second = trace_part(&input, &TraceSettings::default()).expect("trace");
+    assert_eq!(first.files.len(), 6, "segments, strip tga, strip dds, trace, report, preview");
+    assert_eq!(first.files, second.files);
+}

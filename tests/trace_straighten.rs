@@ -6,7 +6,7 @@ mod support;
 use sprig::trace::spline::{Spine, SplineKind};
 use sprig::trace::straighten::Sampler;
 use sprig::trace::synthetic::StripTexture;
-use support::{arc_case, round_trip_psnr, true_spine};
+use support::{arc_case, imagej_straighten, round_trip_psnr, strip_psnr, true_spine};
 
 const WIDTH: f64 = 24.0;
 
@@ -29,13 +29,19 @@ fn the_known_spine_round_trip_holds_50_db_up_to_half_bend_and_its_floors_beyond(
         let bicubic = round_trip_psnr(&case, &spine, Sampler::Bicubic);
         let bspline = round_trip_psnr(&case, &spine, Sampler::BSpline);
         let bilinear = round_trip_psnr(&case, &spine, Sampler::Bilinear);
+        let branch = &case.branches[0];
+        let (columns, rows) = (branch.curve.length().floor() as usize, branch.width_base.round() as usize);
+        let imagej = strip_psnr(&case, &imagej_straighten(&case.painting, &spine, columns, rows));
         table.push(format!(
-            "kappa*W/2 = {bend:.2}: b-spline {bspline:.1} dB, bicubic {bicubic:.1} dB, bilinear {bilinear:.1} dB"
+            "kappa*W/2 = {bend:.2}: b-spline {bspline:.1} dB, bicubic {bicubic:.1} dB, bilinear {bilinear:.1} dB, \
+             ImageJ offsets {imagej:.1} dB"
         ));
         assert!(bspline >= floor, "bend {bend}: {bspline:.2} dB < {floor} dB\n{}", table.join("\n"));
         // The default sampler must beat bilinear by a clear margin wherever the texture survives.
         if bend <= 0.5 {
             assert!(bspline > bilinear + 6.0, "bend {bend}: b-spline {bspline:.1} vs bilinear {bilinear:.1}");
+            // ImageJ's half-pixel offsets cost more than its bilinear filter.
+            assert!(bilinear > imagej + 6.0, "bend {bend}: centred bilinear {bilinear:.1} vs ImageJ {imagej:.1}");
         }
     }
     eprintln!("{}", table.join("\n"));

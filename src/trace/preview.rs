@@ -46,11 +46,20 @@ const TIP: [u8; 3] = [255, 140, 40];
 const GAP: u32 = 8;
 const LINE_HEIGHT: u32 = 10;
 
+/// Where the three image panels (painting + trace, re-skin, difference) of a painting this size
+/// sit in the preview: their top-left corners, and the zoom of each painting pixel.
+pub fn panel_layout(width: u32, height: u32) -> ([[u32; 2]; 3], u32) {
+    // Small parts are drawn larger so ticks and numbers stay legible.
+    let zoom = (480 / width.max(height).max(1)).clamp(1, 3);
+    let panel_w = width * zoom;
+    let top = GAP + LINE_HEIGHT;
+    ([[GAP, top], [2 * GAP + panel_w, top], [3 * GAP + 2 * panel_w, top]], zoom)
+}
+
 /// Renders the preview as PNG bytes.
 pub fn render(input: &PreviewInput) -> anyhow::Result<Vec<u8>> {
     let (width, height) = (input.painting.width as u32, input.painting.height as u32);
-    // Small parts are drawn larger so ticks and numbers stay legible.
-    let zoom = (480 / width.max(height).max(1)).clamp(1, 3);
+    let (panels, zoom) = panel_layout(width, height);
     let (panel_w, panel_h) = (width * zoom, height * zoom);
     let strip = (input.segments.strip.width, input.segments.strip.height);
     let canvas_w_guess = (3 * panel_w + 4 * GAP).max(strip.0 + 2 * GAP).max(360);
@@ -74,8 +83,8 @@ pub fn render(input: &PreviewInput) -> anyhow::Result<Vec<u8>> {
     let mut canvas =
         RgbaImage::from_pixel(canvas_w, canvas_h, Rgba([BACKGROUND[0], BACKGROUND[1], BACKGROUND[2], 255]));
 
-    let top = GAP + LINE_HEIGHT;
-    let columns = [GAP, 2 * GAP + panel_w, 3 * GAP + 2 * panel_w];
+    let top = panels[0][1];
+    let columns = panels.map(|panel| panel[0]);
     text(&mut canvas, columns[0], GAP, "painting + trace", TEXT);
     text(&mut canvas, columns[1], GAP, &format!("rest-pose re-skin {:.1} dB", input.reskin_psnr_db), TEXT);
     text(&mut canvas, columns[2], GAP, "difference (x4)", TEXT);

@@ -25,6 +25,8 @@ use super::spline::Vec2;
 
 const SVG_NAMESPACE: &str = "http://www.w3.org/2000/svg";
 const INKSCAPE_NAMESPACE: &str = "http://www.inkscape.org/namespaces/inkscape";
+/// Affinity Designer writes layer names as `serif:id`.
+const SERIF_NAMESPACE: &str = "http://www.serif.com/";
 
 /// Flattening tolerance, pixels of the painting.
 const TOLERANCE: f64 = 0.02;
@@ -78,6 +80,16 @@ pub fn read_svg(bytes: &[u8], file: &str, image_size: [u32; 2]) -> Result<TraceD
     };
 
     let mut branches = Vec::new();
+    let drawn: std::collections::BTreeSet<&str> = paths.iter().map(|path| path.id()).collect();
+    // usvg drops paths with no length; a branch drawn that way is a mistake worth naming.
+    for (id, fact) in &facts {
+        if !drawn.contains(id.as_str()) && fact.distinct_points < 2 {
+            let name = fact.label.as_deref().unwrap_or(id);
+            return Err(format!(
+                "{file}: branch {name:?} is empty or a single point; a branch needs two distinct points, base to tip"
+            ));
+        }
+    }
     for path in paths {
         let id = path.id();
         if id.is_empty() {
@@ -218,6 +230,8 @@ fn resample(polyline: &[Vec2]) -> Vec<Vec2> {
 /// What the XML says about one drawn element.
 struct Fact {
     label: Option<String>,
+    /// Distinct points of the element's own geometry (2 meaning "two or more").
+    distinct_points: usize,
     data_parent: Option<String>,
     /// Id of the parent path by group nesting.
     group_parent: Option<String>,
@@ -236,7 +250,12 @@ fn xml_facts(xml: &usvg::roxmltree::Document, file: &str) -> Result<BTreeMap<Str
         if in_defs {
             continue;
         }
-        let label = node.attribute((INKSCAPE_NAMESPACE, "label")).map(str::to_owned);
+        // Inkscape's label, Affinity's layer name, Illustrator's original layer name, in that order.
+        let label = node
+            .attribute((INKSCAPE_NAMESPACE, "label"))
+            .or_else(|| node.attribute((SERIF_NAMESPACE, "id")))
+            .or_else(|| node.attribute("data-name"))
+            .map(str::to_owned);
         let name =
             label.clone().or_else(|| node.attribute("id").map(str::to_owned)).unwrap_or_else(|| format!("<{tag}>"));
         if CLOSED_ELEMENTS.contains(&tag) {
@@ -268,10 +287,41 @@ fn xml_facts(xml: &usvg::roxmltree::Document, file: &str) -> Result<BTreeMap<Str
         }
         facts.insert(
             id.to_string(),
-            Fact { label, data_parent: node.attribute("data-parent").map(str::to_owned), group_parent },
+            Fact {
+                label,
+                distinct_points: distinct_points(&node),
+                data_parent: node.attribute("data-parent").map(str::to_owned),
+                group_parent,
+            },
         );
     }
     Ok(facts)
+}
+
+/// How many distinct points a `<path>`, `<line>` or `<polyline>` has, counting to 2.
+fn distinct_points(node: &usvg::roxmltree::Node) -> usize {
+    let points: Vec<(f64, f64)> = match node.tag_name().name() {
+        "path" => kurbo::BezPath::from_svg(node.attribute("d").unwrap_or(""))
+            .map(|path| path.elements().iter().filter_map(|element| element.end_point()).map(|p| (p.x, p.y)).collect())
+            .unwrap_or_default(),
+        "line" => {
+            let value = |name: &str| node.attribute(name).and_then(|v| v.trim().parse::<f64>().ok()).unwrap_or(0.0);
+            vec![(value("x1"), value("y1")), (value("x2"), value("y2"))]
+        }
+        _ => {
+            let numbers: Vec<f64> = node
+                .attribute("points")
+                .unwrap_or("")
+                .split(|c: char| c == ',' || c.is_whitespace())
+                .filter_map(|v| v.parse().ok())
+                .collect();
+            numbers.chunks_exact(2).map(|pair| (pair[0], pair[1])).collect()
+        }
+    };
+    match points.first() {
+        None => 0,
+        Some(&first) => 1 + usize::from(points.iter().any(|&p| p != first)),
+    }
 }
 
 /// A PNG signature and IHDR chunk saying `size`: enough for usvg to place an `<image>` on the
@@ -341,6 +391,60 @@ mod tests {
         assert_eq!(by_name["p4"], Some("arm"));
     }
 
+    /// The quadratic Bezier a, b, c at t.
+    fn quadratic(a: Vec2, b: Vec2, c: Vec2, t: f64) -> Vec2 {
+        let u = 1.0 - t;
+        [u * u * a[0] + 2.0 * u * t * b[0] + t * t * c[0], u * u * a[1] + 2.0 * u * t * b[1] + t * t * c[1]]
+    }
+
+    /// Distance from `point` to the nearest of many points on the curve `at`.
+    fn distance_to(point: &[f64], at: impl Fn(f64) -> Vec2) -> f64 {
+        (0..=4000)
+            .map(|i| super::super::spline::distance([point[0], point[1]], at(f64::from(i) / 4000.0)))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn absolute_and_relative_quadratics_are_flattened_onto_the_curve() {
+        // Q, then a relative q and a smooth T continuing it (reflected control point).
+        let document = read(
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="200" height="100">
+                 <path id="q" d="M 10 90 Q 60 10 110 90 q 20 -20 40 0 T 190 90"/></svg>"#,
+        )
+        .expect("valid");
+        let points = &document.branches[0].points;
+        let pieces: [(Vec2, Vec2, Vec2); 3] = [
+            ([10.0, 90.0], [60.0, 10.0], [110.0, 90.0]),
+            ([110.0, 90.0], [130.0, 70.0], [150.0, 90.0]),
+            ([150.0, 90.0], [170.0, 110.0], [190.0, 90.0]),
+        ];
+        for point in points {
+            let nearest = pieces
+                .iter()
+                .map(|&(a, b, c)| distance_to(point, |t| quadratic(a, b, c, t)))
+                .fold(f64::INFINITY, f64::min);
+            assert!(nearest < 0.03, "{point:?} is {nearest} px off the curve");
+        }
+        assert_eq!(points[0], vec![10.0, 90.0]);
+        let last = points.last().expect("points");
+        assert!((last[0] - 190.0).abs() < 1e-4 && (last[1] - 90.0).abs() < 1e-4, "{last:?}");
+        // Points every pixel of arc length: the third piece (dipping down) is covered too.
+        assert!(points.iter().any(|p| p[1] > 95.0), "the T piece is missing");
+    }
+
+    #[test]
+    fn affinity_and_illustrator_layer_names_name_the_branch() {
+        let document = read(
+            r#"<svg xmlns="http://www.w3.org/2000/svg" xmlns:serif="http://www.serif.com/" width="200" height="100">
+                 <path id="_x31_" data-name="1 trunk" d="M 10 90 L 10 10"/>
+                 <path id="p2" serif:id="left arm" data-parent="_x31_" d="M 10 50 L 60 20"/></svg>"#,
+        )
+        .expect("valid");
+        let names: Vec<(&str, Option<&str>)> =
+            document.branches.iter().map(|b| (b.name.as_str(), b.parent.as_deref())).collect();
+        assert_eq!(names, [("1 trunk", None), ("left arm", Some("1 trunk"))]);
+    }
+
     #[test]
     fn the_painting_image_defines_the_pixel_frame() {
         // The painting is placed at (100, 50) and drawn at half size: a path at the image's
@@ -374,10 +478,29 @@ mod tests {
                 r#"<svg xmlns="http://www.w3.org/2000/svg" width="9" height="9"><path d="M 1 1 L 5 5"/></svg>"#,
                 "has no id",
             ),
+            (
+                r#"<svg xmlns="http://www.w3.org/2000/svg" width="9" height="9"><path id="e" d=""/><path id="ok" d="M 1 1 L 5 5"/></svg>"#,
+                "\"e\" is empty or a single point",
+            ),
+            (
+                r#"<svg xmlns="http://www.w3.org/2000/svg" width="9" height="9"><path id="ok" d="M 1 1 L 5 5"/><path id="dot" d="m 3 3"/></svg>"#,
+                "\"dot\" is empty or a single point",
+            ),
             ("<svg", "not valid XML"),
         ] {
             let error = read(svg).expect_err(svg);
             assert!(error.contains(expected), "{svg}: {error}");
         }
+        // A zero-length line reaches the trace as one point, which validation refuses.
+        let line = read_svg(
+            br#"<svg xmlns="http://www.w3.org/2000/svg" width="9" height="9"><line id="l" x1="2" y1="2" x2="2" y2="2"/></svg>"#,
+            "t.svg",
+            [9, 9],
+        )
+        .expect("parses");
+        let error =
+            super::super::document::Trace::validate(&line, super::super::document::TraceSource::Svg, "t.svg", [9, 9])
+                .expect_err("no length");
+        assert!(error.contains("\"l\" has 1 point(s) but no length"), "{error}");
     }
 }

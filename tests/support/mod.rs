@@ -63,6 +63,34 @@ pub fn round_trip_psnr(case: &Case, spine: &Spine, sampler: Sampler) -> f64 {
     let rows = branch.width_base.round() as usize;
     let columns = branch.curve.length().floor() as usize;
     let strip = straighten::straighten(&case.painting, spine, 0.0, columns, rows, sampler);
+    strip_psnr(case, &strip)
+}
+
+/// The peer: ImageJ's `Straightener.straightenLine` re-implemented (Kocsis et al. 1991; ImageJ
+/// `ij/plugin/Straightener.java`): column i at arc length s = i, the direction the backward
+/// difference p[i] - p[i-1] (p[-1] extrapolated), W samples across starting at n = -W/2, 1 px
+/// apart, bilinear. Premultiplied here, so only the offsets and the filter differ from sprig.
+pub fn imagej_straighten(painting: &Raster, spine: &Spine, columns: usize, rows: usize) -> Raster {
+    let points: Vec<[f64; 2]> = (0..columns).map(|i| spine.at(i as f64).position).collect();
+    let mut strip = Raster::new(columns, rows);
+    for i in 0..columns {
+        let previous =
+            if i == 0 { [2.0 * points[0][0] - points[1][0], 2.0 * points[0][1] - points[1][1]] } else { points[i - 1] };
+        let (dx, dy) = (points[i][0] - previous[0], points[i][1] - previous[1]);
+        let length = dx.hypot(dy).max(1e-12);
+        let normal = [-dy / length, dx / length];
+        for k in 0..rows {
+            let n = k as f64 - rows as f64 / 2.0;
+            strip.set(i, k, painting.bilinear(points[i][0] + n * normal[0], points[i][1] + n * normal[1]));
+        }
+    }
+    strip
+}
+
+/// PSNR (dB) of a straightened strip's colour against `case`'s ground truth over the interior.
+pub fn strip_psnr(case: &Case, strip: &Raster) -> f64 {
+    let branch = &case.branches[0];
+    let (columns, rows) = (strip.width, strip.height);
     let truth = truth_strip(&branch.texture, columns, rows, SUPERSAMPLE);
     let mut sum = 0.0;
     let mut count = 0;
