@@ -82,10 +82,15 @@ fn the_automatic_trace_of_bent_strips_meets_the_centreline_width_and_end_gates()
         let case = paint_case(vec![(curve, WIDTH, WIDTH, StripTexture::soft(11))], 8.0);
         let traced = auto(&case).expect("traces");
         let m = measure(&case, &traced);
+        let peer = skeleton_peer(&case);
         lines.push(format!(
-            "{name}: interior mean {:.3} px, max {:.3} px; width error {:.3} px; end error {:.3} px; re-skin {:.1} dB",
-            m.mean, m.max, m.width_error, m.end_error, traced.report.reskin_psnr_db
+            "{name}: interior mean {:.3} px, max {:.3} px; width error {:.3} px; end error {:.3} px; re-skin {:.1} dB\n  \
+             peer (raw Zhang-Suen path, 2 x distance transform): interior mean {:.3} px, max {:.3} px; width error \
+             {:.3} px; end error {:.3} px",
+            m.mean, m.max, m.width_error, m.end_error, traced.report.reskin_psnr_db, peer.0, peer.1, peer.3, peer.2
         ));
+        // Re-extension is what fixes the ends: the raw path's are off by about half the width.
+        assert!(m.end_error < peer.2, "{}", lines.join("\n"));
         assert!(m.mean <= 0.6 && m.max <= 2.0, "{}", lines.join("\n"));
         assert!(m.width_error <= 0.25, "{}", lines.join("\n"));
         assert!(m.end_error <= 1.5, "{}", lines.join("\n"));
@@ -94,15 +99,17 @@ fn the_automatic_trace_of_bent_strips_meets_the_centreline_width_and_end_gates()
     eprintln!("{}", lines.join("\n"));
 }
 
-/// The peer's length: the Zhang-Suen skeleton's longest shortest 8-connected pixel path, 1 per
-/// orthogonal step and sqrt 2 per diagonal one, as skan's `branch_distance` measures a path.
-fn skeleton_pixel_path_length(case: &Case) -> f64 {
+/// The Zhang-Suen skeleton of the painting's alpha >= 0.5, its mask, and its longest shortest
+/// 8-connected pixel path (1 per orthogonal step, sqrt 2 per diagonal) with that path's length:
+/// the path skan reports as a tip-to-tip branch, and its `branch_distance`.
+fn skeleton_longest_path(case: &Case) -> (sprig::mask::Mask, Vec<[f64; 2]>, f64) {
     let (width, height) = (case.painting.width, case.painting.height);
     let mask = sprig::mask::Mask::from_fn(width, height, |x, y| case.painting.get(x, y)[3] >= 0.5);
     let on = sprig::trace::auto::zhang_suen(&mask);
-    // Dijkstra over skeleton pixels from `start`: the farthest pixel and its distance.
-    let farthest = |start: usize| -> (usize, f64) {
+    // Dijkstra over skeleton pixels from `start`: the farthest pixel, its distance, predecessors.
+    let farthest = |start: usize| -> (usize, f64, Vec<usize>) {
         let mut distance = vec![f64::INFINITY; on.len()];
+        let mut previous = vec![usize::MAX; on.len()];
         let mut heap = std::collections::BinaryHeap::new();
         distance[start] = 0.0;
         heap.push((std::cmp::Reverse(0u64), start));
@@ -117,17 +124,70 @@ fn skeleton_pixel_path_length(case: &Case) -> f64 {
                 let step = if dx != 0 && dy != 0 { std::f64::consts::SQRT_2 } else { 1.0 };
                 if on[next] && distance[index] + step < distance[next] {
                     distance[next] = distance[index] + step;
+                    previous[next] = index;
                     heap.push((std::cmp::Reverse((distance[next] * 1e6) as u64), next));
                 }
             }
         }
-        (0..on.len())
+        let (end, length) = (0..on.len())
             .filter(|&i| distance[i].is_finite())
             .map(|i| (i, distance[i]))
-            .fold((start, 0.0), |a, b| if b.1 > a.1 { b } else { a })
+            .fold((start, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+        (end, length, previous)
     };
     let start = on.iter().position(|&v| v).expect("a skeleton");
-    farthest(farthest(start).0).1
+    let (a, _, _) = farthest(start);
+    let (b, length, previous) = farthest(a);
+    let mut path = Vec::new();
+    let mut current = b;
+    while current != usize::MAX {
+        path.push([(current % width) as f64 + 0.5, (current / width) as f64 + 0.5]);
+        current = previous[current];
+    }
+    (mask, path, length)
+}
+
+/// The peer's length: [`skeleton_longest_path`]'s.
+fn skeleton_pixel_path_length(case: &Case) -> f64 {
+    skeleton_longest_path(case).2
+}
+
+/// The peer's figures on a one-branch case, as the research note measured skimage + skan: the
+/// raw skeleton path's interior mean / max distance to the true spine, its worse end's distance
+/// to the true end, and the worst error of twice the distance transform as the width.
+fn skeleton_peer(case: &Case) -> (f64, f64, f64, f64) {
+    let curve = &case.branches[0].curve;
+    let (mask, path, _) = skeleton_longest_path(case);
+    let field = sprig::sdf::exact::signed_field(&mask);
+    let to_curve = |p: [f64; 2]| {
+        curve
+            .points()
+            .windows(2)
+            .map(|pair| support::point_segment_distance(p, pair[0], pair[1]))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let mut walked = 0.0;
+    let total: f64 = path.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+    let (mut sum, mut max, mut count, mut width_error) = (0.0, 0.0f64, 0.0, 0.0f64);
+    for (index, &p) in path.iter().enumerate() {
+        if index > 0 {
+            walked += (p[0] - path[index - 1][0]).hypot(p[1] - path[index - 1][1]);
+        }
+        if walked < WIDTH || walked > total - WIDTH {
+            continue;
+        }
+        let d = to_curve(p);
+        sum += d;
+        max = max.max(d);
+        count += 1.0;
+        let radius = f64::from(field.at(p[0] as usize, p[1] as usize));
+        width_error = width_error.max((2.0 * radius - WIDTH).abs());
+    }
+    let d = |u: [f64; 2], v: [f64; 2]| (u[0] - v[0]).hypot(u[1] - v[1]);
+    let (a, b) = (path[0], path[path.len() - 1]);
+    let (p, q) = (curve.point(0.0), curve.point(curve.length()));
+    let end_error = (d(a, p).max(d(b, q))).min(d(a, q).max(d(b, p)));
+    (sum / count, max, end_error, width_error)
 }
 
 #[test]

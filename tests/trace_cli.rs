@@ -66,6 +66,16 @@ fn trace_writes_every_output_and_exits_zero() {
         .filter(|&(tx, ty)| tga.get_pixel(tx, ty)[3] == 255);
     // The twig tapers from 14 to 8 px in an 18-row rectangle: at least 8 of 18 rows are opaque.
     assert!(opaque.count() as u32 > w * h / 3, "the strip rectangle is mostly transparent");
+    // Edge extension: over the rectangle and its bleed ring, transparent texels carry the
+    // branch's colour, not black, so bilinear filtering at run time shows no dark fringe.
+    let bleed = list.strip.bleed;
+    assert!((2..=4).contains(&bleed), "bleed {bleed}");
+    for ty in y - bleed..y + h + bleed {
+        for tx in x - bleed..x + w + bleed {
+            let texel = tga.get_pixel(tx, ty).0;
+            assert!(texel[0] > 40, "texel ({tx}, {ty}) {texel:?} is dark");
+        }
+    }
 }
 
 #[test]

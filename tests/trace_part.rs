@@ -495,3 +495,47 @@ fn automatic_traces_and_previews_are_byte_identical_across_runs() {
     assert_eq!(first.files.len(), 6, "segments, strip tga, strip dds, trace, report, preview");
     assert_eq!(first.files, second.files);
 }
+
+#[test]
+fn a_branch_preset_in_the_trace_overrides_the_thickness_defaults_of_that_branch_only() {
+    let case = forked_case();
+    let painting = tga_bytes(&case.painting);
+    let plain = json_trace(&case, 8.0);
+    let overridden = plain.replace(
+        r#""name": "side", "parent""#,
+        r#""name": "side", "preset": {"preset": "stiff", "stiffness_scale": 2.0, "density": 0.5}, "parent""#,
+    );
+    assert_ne!(plain, overridden);
+    let run = |trace: &str| {
+        let input = PartInput {
+            name: "fork",
+            painting: Source { name: "fork.tga", bytes: &painting },
+            trace: Some(Source { name: "fork.json", bytes: trace.as_bytes() }),
+            depth: None,
+            preview: false,
+        };
+        trace_part(&input, &TraceSettings::default()).expect("trace").segments
+    };
+    let (before, after) = (run(&plain), run(&overridden));
+    let settings = TraceSettings::default();
+    // The main branch is untouched.
+    assert_eq!(before.branches[0].segments, after.branches[0].segments);
+    for (x, y) in before.branches[1].segments.iter().zip(&after.branches[1].segments) {
+        // Stiff (x4) times 2; the density replaced.
+        assert!((y.stiffness / x.stiffness - 8.0).abs() < 1e-3, "{} vs {}", y.stiffness, x.stiffness);
+        let expected_mass = 0.5 / settings.physics.density * f64::from(x.mass);
+        assert!((f64::from(y.mass) - expected_mass).abs() < 1e-4 * expected_mass);
+    }
+    // The override is kept in the trace sprig writes back.
+    let input = PartInput {
+        name: "fork",
+        painting: Source { name: "fork.tga", bytes: &painting },
+        trace: Some(Source { name: "fork.json", bytes: overridden.as_bytes() }),
+        depth: None,
+        preview: false,
+    };
+    let traced = trace_part(&input, &settings).expect("trace");
+    let written = &traced.files.iter().find(|f| f.name == "fork.trace.json").expect("trace").bytes;
+    let document: serde_json::Value = serde_json::from_slice(written).expect("json");
+    assert_eq!(document["branches"][1]["preset"]["preset"], "stiff");
+}
