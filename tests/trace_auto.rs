@@ -315,3 +315,27 @@ fn a_knob_shorter_than_the_radius_is_pruned_as_a_spur_and_warned_about() {
     let m = measure(&case, &traced);
     assert!(m.max <= 1.0 && m.end_error <= 1.5, "max {:.2} px, ends {:.2} px", m.max, m.end_error);
 }
+
+/// Writes the cases of the gates above for `benches/trace_peers.py` (the skimage peer): each
+/// painting as `NAME.tga` and its true spine as `NAME.curve.json`. Run with
+/// `SPRIG_TRACE_PEER_DIR=DIR cargo test --test trace_auto -- --ignored`.
+#[test]
+#[ignore = "writes files for the peer script; run by hand"]
+fn writes_the_peer_cases() {
+    let folder = std::path::PathBuf::from(std::env::var("SPRIG_TRACE_PEER_DIR").expect("SPRIG_TRACE_PEER_DIR"));
+    std::fs::create_dir_all(&folder).expect("folder");
+    let cases = [
+        ("arc-r150", KnownCurve::arc([0.0, 0.0], 0.2, 150.0, 320.0, 1.0), WIDTH, 11),
+        ("arc-r60", KnownCurve::arc([0.0, 0.0], 0.2, 60.0, 1.5 * std::f64::consts::PI * 60.0, 1.0), WIDTH, 11),
+        ("sine-a30", sine(30.0, 160.0, 260.0), WIDTH, 11),
+        ("thin-1.5", sine(20.0, 140.0, 300.0), 1.5, 2),
+    ];
+    for (name, curve, width, seed) in cases {
+        let margin = if width < 2.0 { 6.0 } else { 8.0 };
+        let case = paint_case(vec![(curve, width, width, StripTexture::soft(seed))], margin);
+        std::fs::write(folder.join(format!("{name}.tga")), tga_bytes(&case.painting)).expect("write");
+        let curve = &case.branches[0].curve;
+        let json = serde_json::json!({"width": width, "length": curve.length(), "points": curve.points()});
+        std::fs::write(folder.join(format!("{name}.curve.json")), json.to_string()).expect("write");
+    }
+}

@@ -231,6 +231,7 @@ fn a_grid_aligned_branch_reskins_exactly_so_the_pixel_conventions_agree() {
         preview: false,
     };
     let traced = trace_part(&input, &TraceSettings::default()).expect("trace");
+    eprintln!("grid-aligned re-skin {:.2} dB", traced.report.reskin_psnr_db);
     assert!(traced.report.reskin_psnr_db >= 55.0, "{:.2} dB", traced.report.reskin_psnr_db);
 }
 

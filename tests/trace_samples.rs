@@ -41,6 +41,7 @@ fn every_sample_part_traces_and_both_plants_assemble() {
         let unexpected: Vec<&str> =
             report.warnings.iter().map(|w| w.code.as_str()).filter(|code| *code != "auto-trace").collect();
         assert!(unexpected.is_empty(), "{name}: {unexpected:?}");
+        eprintln!("{name}: {} branches, re-skin {:.1} dB", report.branches.len(), report.reskin_psnr_db);
         assert!(report.reskin_psnr_db > 25.0, "{name}: {:.1} dB", report.reskin_psnr_db);
     }
     assert_eq!(traced[2].1.trace_source, sprig::trace::document::TraceSource::Auto);

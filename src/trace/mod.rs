@@ -393,9 +393,18 @@ pub fn trace_part(input: &PartInput, settings: &TraceSettings) -> Result<TracedP
     }
     let strip_height = round_up4(cursor.max(1));
     let mut strip = Raster::new(strip_width, strip_height);
+    // One edge extension of the painting serves every branch.
+    let mut extended = Raster::new(painting.width, painting.height);
+    extended.pixels = straighten::edge_extend(&painting, straighten::EXTEND_MIN_ALPHA);
     for (branch, &y) in built.iter().zip(&rect_y) {
-        let straight =
-            straighten::straighten(&painting, &branch.spine, 0.0, branch.columns, branch.rows, settings.sampler);
+        let straight = straighten::straighten_extended(
+            &extended,
+            &branch.spine,
+            0.0,
+            branch.columns,
+            branch.rows,
+            settings.sampler,
+        );
         // Copy with clamp-to-edge into the bleed ring.
         let (x0, y0) = (bleed as i64, y as i64);
         for ty in (y0 - bleed as i64)..(y0 + branch.rows as i64 + bleed as i64) {

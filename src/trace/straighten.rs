@@ -23,6 +23,9 @@ pub enum Sampler {
     Bilinear,
 }
 
+/// Alpha below which a painting pixel's colour is not trusted and is extended from neighbours.
+pub const EXTEND_MIN_ALPHA: f32 = 1.0 / 512.0;
+
 /// Straightens the `columns` x `rows` strip of `spine` out of `painting`, premultiplied.
 /// Column i is at s = s_offset + i + 0.5.
 ///
@@ -39,7 +42,7 @@ pub fn straighten(
     sampler: Sampler,
 ) -> Raster {
     let mut source = Raster::new(painting.width, painting.height);
-    source.pixels = edge_extend(painting, 1.0 / 512.0);
+    source.pixels = edge_extend(painting, EXTEND_MIN_ALPHA);
     straighten_extended(&source, spine, s_offset, columns, rows, sampler)
 }
 
@@ -97,35 +100,54 @@ pub fn edge_extend(premultiplied: &Raster, min_alpha: f32) -> Vec<[f32; 4]> {
     let (width, height) = (premultiplied.width, premultiplied.height);
     let mut colour: Vec<Option<[f32; 3]>> =
         premultiplied.pixels.iter().map(|&texel| unpremultiply(texel, min_alpha)).collect();
-    let mut frontier_changed = true;
-    while frontier_changed && colour.iter().any(Option::is_none) {
-        frontier_changed = false;
-        let previous = colour.clone();
-        for y in 0..height {
-            for x in 0..width {
-                if previous[y * width + x].is_some() {
-                    continue;
-                }
+    // The 8 neighbours inside the image, always in the same order (so the sums are too).
+    let neighbours = |index: usize| {
+        let (x, y) = ((index % width) as i64, (index / width) as i64);
+        [(-1i64, 0i64), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)].into_iter().filter_map(
+            move |(dx, dy)| {
+                let (nx, ny) = (x + dx, y + dy);
+                (nx >= 0 && ny >= 0 && nx < width as i64 && ny < height as i64)
+                    .then(|| ny as usize * width + nx as usize)
+            },
+        )
+    };
+    // Ring by ring: each ring is the uncoloured pixels next to a coloured one, all filled from
+    // the colours before the ring. Only the frontier is visited, so this is linear in pixels.
+    let mut queued: Vec<bool> = colour.iter().map(Option::is_some).collect();
+    let mut frontier: Vec<usize> = (0..colour.len())
+        .filter(|&index| colour[index].is_none() && neighbours(index).any(|next| colour[next].is_some()))
+        .collect();
+    for &index in &frontier {
+        queued[index] = true;
+    }
+    while !frontier.is_empty() {
+        let fills: Vec<[f32; 3]> = frontier
+            .iter()
+            .map(|&index| {
                 let mut sum = [0.0f32; 3];
                 let mut count = 0.0f32;
-                for (dx, dy) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)] {
-                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-                    if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
-                        continue;
+                for value in neighbours(index).filter_map(|next| colour[next]) {
+                    for channel in 0..3 {
+                        sum[channel] += value[channel];
                     }
-                    if let Some(value) = previous[ny as usize * width + nx as usize] {
-                        for channel in 0..3 {
-                            sum[channel] += value[channel];
-                        }
-                        count += 1.0;
-                    }
+                    count += 1.0;
                 }
-                if count > 0.0 {
-                    colour[y * width + x] = Some([sum[0] / count, sum[1] / count, sum[2] / count]);
-                    frontier_changed = true;
+                [sum[0] / count, sum[1] / count, sum[2] / count]
+            })
+            .collect();
+        for (&index, fill) in frontier.iter().zip(fills) {
+            colour[index] = Some(fill);
+        }
+        let mut next_ring = Vec::new();
+        for &index in &frontier {
+            for next in neighbours(index) {
+                if !queued[next] {
+                    queued[next] = true;
+                    next_ring.push(next);
                 }
             }
         }
+        frontier = next_ring;
     }
     colour
         .iter()
@@ -159,6 +181,70 @@ mod tests {
                 assert_eq!(strip.get(i, k), painting.get(i + 2, k + 2), "texel ({i}, {k})");
             }
         }
+    }
+
+    /// [`edge_extend`] by brute force: every ring rescans the whole image.
+    fn edge_extend_reference(premultiplied: &Raster, min_alpha: f32) -> Vec<[f32; 4]> {
+        let (width, height) = (premultiplied.width, premultiplied.height);
+        let mut colour: Vec<Option<[f32; 3]>> =
+            premultiplied.pixels.iter().map(|&texel| unpremultiply(texel, min_alpha)).collect();
+        let mut changed = true;
+        while changed {
+            changed = false;
+            let previous = colour.clone();
+            for y in 0..height {
+                for x in 0..width {
+                    if previous[y * width + x].is_some() {
+                        continue;
+                    }
+                    let (mut sum, mut count) = ([0.0f32; 3], 0.0f32);
+                    for (dx, dy) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)] {
+                        let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                        if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
+                            continue;
+                        }
+                        if let Some(value) = previous[ny as usize * width + nx as usize] {
+                            for channel in 0..3 {
+                                sum[channel] += value[channel];
+                            }
+                            count += 1.0;
+                        }
+                    }
+                    if count > 0.0 {
+                        colour[y * width + x] = Some([sum[0] / count, sum[1] / count, sum[2] / count]);
+                        changed = true;
+                    }
+                }
+            }
+        }
+        colour
+            .iter()
+            .zip(&premultiplied.pixels)
+            .map(|(v, t)| {
+                let [r, g, b] = v.unwrap_or([0.0; 3]);
+                [r, g, b, t[3]]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn edge_extension_matches_its_brute_force_reference_bit_for_bit() {
+        // Scattered coloured texels of varied alpha (some below the threshold) in a larger image.
+        let mut raster = Raster::new(37, 23);
+        let mut state = 12345u64;
+        for index in 0..raster.pixels.len() {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            if (state >> 60) == 0 {
+                let alpha = ((state >> 40) & 0xff) as f32 / 255.0;
+                let value = |shift: u32| ((state >> shift) & 0xff) as f32 / 255.0 * alpha;
+                raster.pixels[index] = [value(8), value(16), value(24), alpha];
+            }
+        }
+        assert!(raster.pixels.iter().any(|p| p[3] > 0.0));
+        assert_eq!(edge_extend(&raster, 1.0 / 512.0), edge_extend_reference(&raster, 1.0 / 512.0));
+        // Nothing coloured: nothing to extend from.
+        let empty = Raster::new(5, 4);
+        assert_eq!(edge_extend(&empty, 0.01), edge_extend_reference(&empty, 0.01));
     }
 
     #[test]
