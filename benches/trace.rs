@@ -1,4 +1,4 @@
-//! The trace stage on a synthetic part (a 24 px wide arc of radius 60, 280 px long): from a JSON
+//! The trace stage on a synthetic part (a 24 px wide arc of radius 60, 283 px long): from a JSON
 //! hand trace, and traced automatically from alpha; plus straightening alone; and every committed
 //! sample part (`assets-src/plants/`) as `sprig trace` runs it (no preview).
 
@@ -9,14 +9,15 @@ use sprig::trace::synthetic::{KnownCurve, PaintedBranch, StripTexture, paint};
 use sprig::trace::{PartInput, Source, TraceSettings, encode_tga_rgba, trace_part};
 
 fn part() -> (sprig::trace::raster::Raster, KnownCurve) {
-    let curve = KnownCurve::arc([0.0, 0.0], -1.2, 60.0, 280.0, 1.0);
+    // The `arc-r60` case of the automatic trace's gates (and of `benches/trace_peers.py`).
+    let curve = KnownCurve::arc([0.0, 0.0], 0.2, 60.0, 1.5 * std::f64::consts::PI * 60.0, 1.0);
     // Placed with 20 px (half the width and a margin) around it.
     let bounds = curve.bounds();
     let curve = curve.translated((20.0 - bounds[0]).round(), (20.0 - bounds[1]).round());
     let (width, height) =
         ((bounds[2] - bounds[0] + 40.0).ceil() as usize, (bounds[3] - bounds[1] + 40.0).ceil() as usize);
     let branch =
-        PaintedBranch { curve: curve.clone(), width_base: 24.0, width_tip: 24.0, texture: StripTexture::soft(1) };
+        PaintedBranch { curve: curve.clone(), width_base: 24.0, width_tip: 24.0, texture: StripTexture::soft(11) };
     (paint(&[branch], width, height, 4), curve)
 }
 
@@ -52,6 +53,11 @@ fn bench(c: &mut Criterion) {
             };
             trace_part(&input, &settings).expect("trace")
         })
+    });
+    // The automatic trace alone (thinning, skeleton graph, re-extension, smoothing): the stage
+    // the scikit-image peer of `benches/trace_peers.py` does the first half of.
+    group.bench_function(format!("auto_trace_only_{}x{}", painting.width, painting.height), |b| {
+        b.iter(|| sprig::trace::auto::auto_trace(&painting, &settings.auto).expect("traces"))
     });
     let spine = Spine::through(&curve.control_points(8.0), SplineKind::Natural).expect("spine");
     for sampler in [Sampler::BSpline, Sampler::Bicubic, Sampler::Bilinear] {

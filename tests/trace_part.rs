@@ -540,3 +540,47 @@ fn a_branch_preset_in_the_trace_overrides_the_thickness_defaults_of_that_branch_
     let document: serde_json::Value = serde_json::from_slice(written).expect("json");
     assert_eq!(document["branches"][1]["preset"]["preset"], "stiff");
 }
+
+#[test]
+fn a_png_painting_traces_exactly_like_the_same_painting_as_tga() {
+    let case = forked_case();
+    let tga = tga_bytes(&case.painting);
+    let decoded = image::load_from_memory_with_format(&tga, image::ImageFormat::Tga).expect("tga");
+    let mut png = Vec::new();
+    decoded.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).expect("png");
+    let trace = json_trace(&case, 8.0);
+    let run = |name: &str, bytes: &[u8]| {
+        let input = PartInput {
+            name: "fork",
+            painting: Source { name, bytes },
+            trace: Some(Source { name: "fork.json", bytes: trace.as_bytes() }),
+            depth: None,
+            preview: false,
+        };
+        trace_part(&input, &TraceSettings::default()).expect("trace")
+    };
+    let (from_tga, from_png) = (run("fork.tga", &tga), run("fork.png", &png));
+    assert_eq!(from_tga.segments.branches, from_png.segments.branches);
+    assert_eq!(from_tga.files[1], from_png.files[1], "strip TGA");
+}
+
+#[test]
+fn a_trace_that_names_another_painting_is_warned_about() {
+    let case = forked_case();
+    let painting = tga_bytes(&case.painting);
+    let trace = json_trace(&case, 8.0); // says "image": "fork.tga"
+    let warnings = |painting_name: &str| {
+        let input = PartInput {
+            name: "fork",
+            painting: Source { name: painting_name, bytes: &painting },
+            trace: Some(Source { name: "fork.json", bytes: trace.as_bytes() }),
+            depth: None,
+            preview: false,
+        };
+        trace_part(&input, &TraceSettings::default()).expect("trace").report.warnings
+    };
+    let wrong = warnings("leaf.tga");
+    assert!(wrong.iter().any(|w| w.code == "trace-image-mismatch" && w.message.contains("leaf.tga")), "{wrong:?}");
+    // The same file in another folder is the same painting.
+    assert!(!warnings("art/parts/fork.tga").iter().any(|w| w.code == "trace-image-mismatch"));
+}

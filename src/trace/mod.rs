@@ -42,7 +42,7 @@ use thickness::ThicknessProfile;
 
 /// Version of what [`trace_part`] writes; bumped whenever its output bytes change for the same
 /// input (the asset graph keys on it).
-pub const TRACE_STAGE_VERSION: u32 = 1;
+pub const TRACE_STAGE_VERSION: u32 = 2;
 
 /// Every setting of the trace stage. Embeddable in a TOML manifest; unknown keys are errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -287,7 +287,13 @@ pub fn trace_part(input: &PartInput, settings: &TraceSettings) -> Result<TracedP
 
     let mut auto_info: Option<auto::AutoTraceInfo> = None;
     let trace = match input.trace {
-        Some(source) => read_trace(source, size)?,
+        Some(source) => {
+            let (trace, image) = read_trace(source, size)?;
+            if let Some(warning) = image.and_then(|image| image_mismatch_warning(source.name, &image, painting_name)) {
+                warnings.push(warning);
+            }
+            trace
+        }
         None => {
             let (trace, info) = auto::auto_trace(&painting, &settings.auto).map_err(|error| match error {
                 auto::AutoTraceError::Empty => input_error(format!(
@@ -651,18 +657,35 @@ pub fn encode_tga_rgba(width: usize, height: usize, rgba: &[u8]) -> Result<Vec<u
     Ok(bytes)
 }
 
-/// Parses a hand trace by its extension (`.svg` or `.json`), or by its first byte.
-fn read_trace(source: Source, size: [u32; 2]) -> Result<Trace> {
+/// Parses a hand trace by its extension (`.svg` or `.json`), or by its first byte; also returns
+/// the painting a JSON trace says it was drawn on.
+fn read_trace(source: Source, size: [u32; 2]) -> Result<(Trace, Option<String>)> {
     let lower = source.name.to_ascii_lowercase();
     let looks_json = source.bytes.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{');
     if lower.ends_with(".json") || (!lower.ends_with(".svg") && looks_json) {
         let document: TraceDocument = serde_json::from_slice(source.bytes)
             .map_err(|error| input_error(format!("{}: not a valid trace: {error}", source.name)))?;
-        Trace::validate(&document, TraceSource::Json, source.name, size).map_err(input_error)
+        let trace = Trace::validate(&document, TraceSource::Json, source.name, size).map_err(input_error)?;
+        Ok((trace, document.image))
     } else {
         let document = svg::read_svg(source.bytes, source.name, size).map_err(input_error)?;
-        Trace::validate(&document, TraceSource::Svg, source.name, size).map_err(input_error)
+        Ok((Trace::validate(&document, TraceSource::Svg, source.name, size).map_err(input_error)?, None))
     }
+}
+
+/// A trace whose `"image"` names another painting (by file name) was probably passed with the
+/// wrong part; its points may still fit inside this one, so it is a warning, not an error.
+fn image_mismatch_warning(trace_file: &str, image: &str, painting: &str) -> Option<Warning> {
+    let file_name = |path: &str| path.rsplit(['/', '\\']).next().unwrap_or(path).to_string();
+    (file_name(image) != file_name(painting)).then(|| Warning {
+        code: "trace-image-mismatch".into(),
+        branch: None,
+        at: None,
+        message: format!(
+            "{trace_file} says it traces {image:?}, but it was given with {:?}; check that it is this part's trace",
+            file_name(painting)
+        ),
+    })
 }
 
 /// Where another branch crosses a parent's normals or a child starts inside its parent, the
