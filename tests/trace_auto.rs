@@ -339,3 +339,37 @@ fn writes_the_peer_cases() {
         std::fs::write(folder.join(format!("{name}.curve.json")), json.to_string()).expect("write");
     }
 }
+
+#[test]
+fn the_automatic_trace_written_out_reads_back_as_a_hand_trace_of_the_same_part() {
+    let stem = KnownCurve::line([0.0, 200.0], -std::f64::consts::FRAC_PI_2, 100.0);
+    let top = stem.point(stem.length());
+    let left = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 - 0.52, 300.0, 120.0, -1.0);
+    let right = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 + 0.52, 300.0, 120.0, 1.0);
+    let case = paint_case(
+        vec![
+            (stem, 24.0, 20.0, StripTexture::soft(5)),
+            (left, 16.0, 10.0, StripTexture::soft(5)),
+            (right, 16.0, 10.0, StripTexture::soft(5)),
+        ],
+        8.0,
+    );
+    let automatic = auto(&case).expect("traces");
+    let written = &automatic.files.iter().find(|f| f.name == "auto.trace.json").expect("trace").bytes;
+    let painting = tga_bytes(&case.painting);
+    let input = PartInput {
+        name: "auto",
+        painting: Source { name: "auto.tga", bytes: &painting },
+        trace: Some(Source { name: "auto.trace.json", bytes: written }),
+        depth: None,
+        preview: false,
+    };
+    let by_hand = trace_part(&input, &TraceSettings::default()).expect("the written trace is valid input");
+    assert!(!by_hand.report.warnings.iter().any(|w| w.code == "auto-trace"));
+    assert_eq!(by_hand.segments.branches.len(), automatic.segments.branches.len());
+    for (a, b) in automatic.segments.branches.iter().zip(&by_hand.segments.branches) {
+        assert_eq!((&a.name, a.parent), (&b.name, b.parent));
+        assert!((a.length - b.length).abs() < 0.05, "{}: {} vs {}", a.name, a.length, b.length);
+        assert_eq!(a.segments.len(), b.segments.len());
+    }
+}
