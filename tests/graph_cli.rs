@@ -322,12 +322,52 @@ fn no_path_in_a_manifest_leads_outside_the_project_trees() {
 }
 
 #[test]
+fn a_manifest_linked_from_outside_assets_src_is_refused() {
+    let project = Project::sample();
+    let outside = tempfile::tempdir().expect("outside");
+    std::fs::write(outside.path().join("sprig.toml"), b"[copy.stolen]\nsource = \"notes.txt\"\n").expect("write");
+    std::fs::create_dir_all(project.source("levels")).expect("folder");
+    std::os::unix::fs::symlink(outside.path().join("sprig.toml"), project.source("levels/sprig.toml")).expect("link");
+    let run = project.sprig(&["build", "--all"]);
+    assert_eq!(run.code(), 2, "{}", run.all());
+    assert!(run.stderr().contains("assets-src/levels/sprig.toml resolves to"), "{}", run.all());
+    assert!(run.stderr().contains("outside assets-src/"), "{}", run.all());
+    assert!(!project.root().join("build-out/files").exists());
+}
+
+#[test]
+fn a_project_moved_to_another_folder_and_environment_rebuilds_nothing() {
+    // Keys hold no absolute path, timestamp or environment: a copy elsewhere (new paths, new
+    // mtimes and inodes, so every file is hashed again) finds every node up to date.
+    let project = Project::sample();
+    project.ok(&["build", "--all"]);
+    let moved = project.duplicate();
+    let before = moved.snapshot();
+    let run = moved
+        .command(&["build", "--all", "--message-format", "json"])
+        .env("HOME", moved.root())
+        .env("TZ", "Pacific/Chatham")
+        .env("LANG", "fr_FR.UTF-8")
+        .env("SPRIG_UNRELATED", "1")
+        .output()
+        .expect("run");
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(!stdout.contains("\"event\":\"started\""), "{stdout}");
+    assert!(stdout.contains("\"up_to_date\":7"), "{stdout}");
+    assert_eq!(differences(&before, &moved.snapshot()), Vec::<String>::new());
+    // And the moved copy still notices a real change.
+    moved.write("notes.txt", b"moved notes\n");
+    assert_eq!(moved.built(&["build", "--all"]), ["copy:notes", "copy:notes-raw"]);
+}
+
+#[test]
 fn a_failing_asset_is_reported_with_its_stage_and_the_others_still_build() {
     let project = Project::sample();
     std::fs::write(project.source("masks/rocks.tga"), b"not a tga at all").expect("corrupt");
     let run = project.sprig(&["build", "--all"]);
     assert_eq!(run.code(), 1, "{}", run.all());
-    assert!(run.stderr().contains("sprig: error: sdf:rocks (assets-src/sprig.toml:8:6):"), "{}", run.all());
+    assert!(run.stderr().contains("sprig: error: sdf:rocks (assets-src/sprig.toml:8:6, stage sdf):"), "{}", run.all());
     assert!(run.stdout().contains("5 built, 0 up to date, 1 failed, 1 skipped"), "{}", run.all());
     assert!(project.out("scenes/valley.scene.json").exists());
     assert!(!project.out("scenes/cave.scene.json").exists());
@@ -463,20 +503,37 @@ fn make_minus_j_hands_its_jobserver_to_sprig() {
         return;
     };
     assert!(version.status.success());
+    // The most nodes running at once, from the order of the events (the scheduler emits them).
+    fn peak_concurrency(stdout: &str) -> usize {
+        let (mut running, mut peak) = (0usize, 0usize);
+        for line in stdout.lines() {
+            let event: serde_json::Value = serde_json::from_str(line).expect("json");
+            match event["event"].as_str() {
+                Some("started") => running += 1,
+                Some("finished" | "failed") => running -= 1,
+                _ => {}
+            }
+            peak = peak.max(running);
+        }
+        peak
+    }
+    // Without make, -j8 starts the four independent roots of the sample at once.
+    let alone = Project::sample();
+    let run = alone.ok(&["build", "--all", "-j8", "--message-format", "json"]);
+    assert_eq!(peak_concurrency(&run.stdout()), 4, "{}", run.all());
+    // Under make -j2, the same -j8 build never runs more than two nodes at once.
     let project = Project::sample();
     let makefile = format!(
-        "all:\n\t+{} build --all -C {} --message-format json\n",
+        "all:\n\t+{} build --all -j8 -C {} --message-format json\n",
         env!("CARGO_BIN_EXE_sprig"),
         project.root().display()
     );
     std::fs::write(project.root().join("Makefile"), makefile).expect("makefile");
     let output =
         std::process::Command::new("make").arg("-s").arg("-j2").current_dir(project.root()).output().expect("make");
-    assert!(
-        output.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
-    assert!(String::from_utf8_lossy(&output.stdout).contains("\"built\":7"));
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{stdout}{}", String::from_utf8_lossy(&output.stderr));
+    assert!(stdout.contains("\"built\":7"), "{stdout}");
+    let peak = peak_concurrency(&stdout);
+    assert!((1..=2).contains(&peak), "{peak} nodes ran at once under make -j2:\n{stdout}");
 }

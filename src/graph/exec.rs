@@ -250,7 +250,8 @@ struct Session<'a> {
 /// What a job hands back.
 struct Executed {
     read_hashes: Vec<Option<Hash>>,
-    extra_inputs: Vec<(String, Hash)>,
+    /// Files the stage read beyond its inputs: each with the signature it had before it was read.
+    extra_inputs: Vec<(ProjectPath, Option<FileSig>, Hash)>,
     outputs: Vec<(FileSig, Hash)>,
     warnings: Vec<String>,
     duration: Duration,
@@ -655,7 +656,22 @@ impl<'a> Session<'a> {
                     self.cache.record(path, *sig, *hash, now, true);
                     self.files.insert(path.clone(), FileState::Present { sig: *sig, hash: *hash });
                 }
-                let record = key_parts(node, &inputs, &output_paths).record(executed.extra_inputs, outputs);
+                // Discovered dependencies join the files this run looked at, so that the fast path
+                // a build leaves checks them too (a change to one must not pass for a no-op).
+                let mut extra_inputs = Vec::with_capacity(executed.extra_inputs.len());
+                for (path, sig, hash) in executed.extra_inputs {
+                    extra_inputs.push((path.as_str().to_owned(), hash));
+                    match sig {
+                        Some(sig) => {
+                            self.cache.record(&path, sig, hash, now, false);
+                            self.files.insert(path, FileState::Present { sig, hash });
+                        }
+                        None => {
+                            self.files.insert(path, FileState::Unusable("changed while it was read".into()));
+                        }
+                    }
+                }
+                let record = key_parts(node, &inputs, &output_paths).record(extra_inputs, outputs);
                 self.state.insert(&node.id, record);
                 self.output_hashes[index] = Some(executed.outputs.iter().map(|(_, hash)| *hash).collect());
                 self.status[index] = Status::Built;
@@ -889,7 +905,7 @@ fn execute(project: &Project, node: &Node, write: WriteMode) -> Result<Executed>
 struct SourceReads<'a> {
     project: &'a Project,
     folder: &'a str,
-    read: Vec<(String, Hash)>,
+    read: Vec<(ProjectPath, Option<FileSig>, Hash)>,
 }
 
 impl ExtraReads for SourceReads<'_> {
@@ -897,9 +913,15 @@ impl ExtraReads for SourceReads<'_> {
         let relative = paths::normalise(self.folder, written).map_err(|error| anyhow!("{written:?}: {error}"))?;
         let path = ProjectPath::new(Root::Source, &relative);
         self.project.check_inside(&path).map_err(|problem| anyhow!(problem))?;
-        let bytes = std::fs::read(self.project.path(&path)).with_context(|| format!("{path}: cannot read"))?;
-        if !self.read.iter().any(|(seen, _)| seen == path.as_str()) {
-            self.read.push((path.as_str().to_owned(), files::hash_bytes(&bytes)));
+        let on_disk = self.project.path(&path);
+        // The signature from before the read, and again after it: if they differ the file changed
+        // while it was read, and no signature is trusted for it.
+        let before = std::fs::metadata(&on_disk).with_context(|| format!("{path}: cannot read"))?;
+        let bytes = std::fs::read(&on_disk).with_context(|| format!("{path}: cannot read"))?;
+        let after = std::fs::metadata(&on_disk).with_context(|| format!("{path}: cannot read"))?;
+        let sig = (FileSig::of(&before) == FileSig::of(&after)).then(|| FileSig::of(&before));
+        if !self.read.iter().any(|(seen, _, _)| *seen == path) {
+            self.read.push((path, sig, files::hash_bytes(&bytes)));
         }
         Ok(bytes)
     }

@@ -65,6 +65,8 @@ impl ManifestSources {
         let mut sources = Self::default();
         for relative in found {
             let path = ProjectPath::new(Root::Source, &relative);
+            // A manifest may be a link, but only to a file inside assets-src/.
+            project.check_inside(&path).map_err(crate::error::input_error)?;
             let text = std::fs::read_to_string(project.path(&path))
                 .with_context(|| format!("{path}: cannot read"))
                 .map_err(|error| crate::error::input_error(format!("{error:#}")))?;

@@ -172,8 +172,8 @@ impl Reporter {
                     self.eprintln(&format!("sprig: warning: {node}: {warning}"));
                 }
             }
-            Event::Failed { node, asset, error, .. } => {
-                self.eprintln(&format!("sprig: error: {node} ({asset}): {error}"));
+            Event::Failed { node, stage, asset, error } => {
+                self.eprintln(&format!("sprig: error: {node} ({asset}, stage {stage}): {error}"));
             }
             Event::Skipped { node, because } if self.explain => self.println(&format!("{node}: skipped: {because}")),
             Event::Stale { node, reason } => self.println(&format!("stale: {node}: {reason}")),

@@ -209,6 +209,21 @@ impl TestProject {
     fn build(&self) -> Summary {
         self.run(kinds_v1(), Mode::Build, 2).expect("build")
     }
+
+    /// Waits until the sources are older than the racy-clean margin, so that the next build
+    /// trusts their signatures and leaves a fast path (the ordinary case on a desk).
+    fn settle(&self) {
+        let probe = self.root().join("assets-src/.settle");
+        std::fs::write(&probe, "").expect("probe");
+        let sig = super::files::FileSig::of(&std::fs::metadata(&probe).expect("metadata"));
+        std::fs::remove_file(&probe).expect("remove probe");
+        let whole_seconds = sig.mtime_ns % 1_000_000_000 == 0;
+        std::thread::sleep(Duration::from_millis(if whole_seconds { 3100 } else { 150 }));
+    }
+
+    fn has_fast_path(&self) -> bool {
+        self.root().join("build-out/.sprig/fastpath").exists()
+    }
 }
 
 fn built(summary: &Summary) -> Vec<&str> {
@@ -311,6 +326,49 @@ fn discovered_dependencies_are_recorded_and_checked() {
     project.write("parts/body.txt", "body v2\n");
     assert_eq!(built(&project.build()), ["echo:doc"]);
     assert_eq!(project.output("echo/doc.txt"), "head\nbody v2\n");
+}
+
+#[test]
+fn a_changed_discovered_dependency_is_not_taken_for_a_no_op_by_the_fast_path() {
+    let project = TestProject::new("[echo.doc]\nsources = [\"doc.txt\"]\n");
+    project.write("doc.txt", "head\n#include parts/body.txt\n");
+    project.write("parts/body.txt", "body v1\n");
+    project.settle();
+    assert_eq!(built(&project.build()), ["echo:doc"]);
+    assert!(project.has_fast_path(), "the first build left no fast path: this test would prove nothing");
+    project.write("parts/body.txt", "body v2, longer\n");
+    assert_eq!(built(&project.build()), ["echo:doc"]);
+    assert_eq!(project.output("echo/doc.txt"), "head\nbody v2, longer\n");
+    // A dependency discovered by a rebuild (not there at the first build) is checked as well.
+    project.write("doc.txt", "head\n#include parts/body.txt\n#include parts/tail.txt\n");
+    project.write("parts/tail.txt", "tail v1\n");
+    project.settle();
+    assert_eq!(built(&project.build()), ["echo:doc"]);
+    assert!(project.has_fast_path());
+    project.write("parts/tail.txt", "tail v2, longer\n");
+    assert_eq!(built(&project.build()), ["echo:doc"]);
+    assert_eq!(project.output("echo/doc.txt"), "head\nbody v2, longer\ntail v2, longer\n");
+}
+
+#[test]
+fn the_fast_path_sees_every_kind_of_change() {
+    let project = chain();
+    project.settle();
+    project.build();
+    assert!(project.has_fast_path());
+    assert!(project.build().built_nodes.is_empty());
+    // A source, an output edited by hand, an output deleted, a setting.
+    project.write("lone.txt", "other lone\n");
+    assert_eq!(built(&project.build()), ["echo:lone"]);
+    project.settle();
+    project.build();
+    std::fs::write(project.root().join("build-out/echo/b.txt"), "edited by hand\n").expect("edit");
+    assert_eq!(built(&project.build()), ["echo:b"]);
+    assert_eq!(project.output("echo/b.txt"), "b:alpha\n");
+    std::fs::remove_file(project.root().join("build-out/echo/c.txt")).expect("delete");
+    assert_eq!(built(&project.build()), ["echo:c"]);
+    project.write("sprig.toml", &CHAIN.replace("prefix = \"b:\"", "prefix = \"B:\""));
+    assert_eq!(built(&project.build()), ["echo:b", "echo:c"]);
 }
 
 #[test]
