@@ -31,6 +31,7 @@ use super::outputs;
 use super::paths::{self, ContainmentCheck, Project, ProjectPath, Root};
 use super::plan::{Graph, Node, Selection, Targets};
 use super::report::{Event, OutputHash, Reporter, Summary};
+use super::snapshot;
 use super::stage::{ExtraReads, StageInputs};
 use super::state::State;
 
@@ -97,7 +98,8 @@ pub fn run(
         .build()
         .context("cannot start the worker threads")?;
     let sources = ManifestSources::discover(project)?;
-    let fast_key = fastpath::key(kinds, &sources.texts(), &options.targets);
+    let texts = sources.texts();
+    let fast_key = fastpath::key(kinds, &texts, &options.targets);
     if let Some(hit) = fastpath::check(project, &fast_key, &pool) {
         let summary = Summary { up_to_date: hit.selected, unused: hit.unused.len(), ..Summary::default() };
         reporter.event(&Event::Plan { nodes: hit.nodes, selected: hit.selected, unused: &hit.unused });
@@ -112,7 +114,18 @@ pub fn run(
     if options.mode == Mode::Build {
         fastpath::remove(&project.state_dir());
     }
-    let graph = Graph::load_from(sources, kinds)?;
+    let graph_key = fastpath::graph_key(kinds, &texts);
+    drop(texts);
+    let graph = match snapshot::load(&project.state_dir(), &graph_key, kinds) {
+        Some(graph) => graph,
+        None => {
+            let graph = Graph::load_from(sources, kinds)?;
+            if options.mode == Mode::Build {
+                snapshot::save(&project.state_dir(), &graph_key, &graph)?;
+            }
+            graph
+        }
+    };
     let selection = graph.select(&options.targets)?;
     let (state, state_note) = State::load(project);
     let (cache, cache_note) = StatCache::load(project);

@@ -50,7 +50,21 @@ pub struct Hit {
 
 /// The key of a build: everything that decides the graph besides the files' bytes.
 pub fn key(kinds: &[&'static dyn DynKind], manifests: &[(ProjectPath, Vec<u8>)], targets: &Targets) -> Hash {
-    let mut hasher = blake3::Hasher::new_derive_key("sprig asset graph fast path, version 1");
+    let mut hasher = graph_hasher("sprig asset graph fast path, version 1", kinds, manifests);
+    let targets = format!("{:?} {:?} {}", targets.scenes, targets.assets, targets.all);
+    hasher.update(&(targets.len() as u64).to_le_bytes());
+    hasher.update(targets.as_bytes());
+    *hasher.finalize().as_bytes()
+}
+
+/// The key of a planned graph (see [`super::snapshot`]): the fast path's key without the targets.
+pub fn graph_key(kinds: &[&'static dyn DynKind], manifests: &[(ProjectPath, Vec<u8>)]) -> Hash {
+    *graph_hasher("sprig asset graph snapshot, version 1", kinds, manifests).finalize().as_bytes()
+}
+
+/// Hashes what decides the graph: this sprig, its kinds and stage versions, every manifest.
+fn graph_hasher(context: &str, kinds: &[&'static dyn DynKind], manifests: &[(ProjectPath, Vec<u8>)]) -> blake3::Hasher {
+    let mut hasher = blake3::Hasher::new_derive_key(context);
     let mut text = |text: &str| {
         hasher.update(&(text.len() as u64).to_le_bytes());
         hasher.update(text.as_bytes());
@@ -72,8 +86,7 @@ pub fn key(kinds: &[&'static dyn DynKind], manifests: &[(ProjectPath, Vec<u8>)],
         text(path.as_str());
         text(&blake3::hash(bytes).to_hex());
     }
-    text(&format!("{:?} {:?} {}", targets.scenes, targets.assets, targets.all));
-    *hasher.finalize().as_bytes()
+    hasher
 }
 
 /// `Some` when the last build had this key and no file it looked at changed since.

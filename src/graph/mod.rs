@@ -7,7 +7,8 @@
 //!   explains what changed; [`state`] remembers each node's last build.
 //! - [`exec`] runs a build under the [`lock`], on rayon, within the limits of [`jobs`], reporting
 //!   through [`report`]; [`outputs`] writes `build-out/manifest.json` and cleans; [`export`]
-//!   writes the graph as DOT, JSON or `build.ninja`.
+//!   writes the graph as DOT, JSON or `build.ninja`; [`fastpath`] and [`snapshot`] keep what the
+//!   next run can reuse (the no-op answer, the planned graph).
 //! - [`stages`] holds the built-in stages.
 
 pub mod exec;
@@ -24,6 +25,7 @@ pub mod outputs;
 pub mod paths;
 pub mod plan;
 pub mod report;
+pub mod snapshot;
 pub mod stage;
 pub mod stages;
 pub mod state;

@@ -537,3 +537,52 @@ fn a_damaged_state_file_means_starting_over() {
     std::fs::write(&state, bytes).expect("damage");
     assert_eq!(project.build().built, 4);
 }
+
+#[test]
+fn a_saved_graph_loads_back_equal_to_the_parsed_one_and_only_under_its_key() {
+    let project = TestProject::new(
+        "[defaults.echo]\nprefix = \"p:\"\n[echo.a]\nsources = [\"a.txt\"]\n[echo.b]\nuses = [\"a\"]\nfirst-bytes = true\n",
+    );
+    project.write("a.txt", "a\n");
+    project.write("deep/sprig.toml", "[heavy-echo.c]\nsources = [\"../a.txt\"]\nuses = [\"b\"]\n");
+    let opened = Project::open(project.root()).expect("project");
+    let parsed = super::plan::Graph::load(&opened, kinds_v1()).expect("graph");
+    let state_dir = project.root().join("build-out/.sprig");
+    let key = [7u8; 32];
+    super::snapshot::save(&state_dir, &key, &parsed).expect("save");
+    let loaded = super::snapshot::load(&state_dir, &key, kinds_v1()).expect("load");
+    let everything = vec![true; parsed.nodes.len()];
+    assert_eq!(super::export::to_json(&loaded, &everything), super::export::to_json(&parsed, &everything));
+    assert_eq!(loaded.order, parsed.order);
+    for (a, b) in loaded.nodes.iter().zip(&parsed.nodes) {
+        assert_eq!((&a.id, &a.folder, &a.deps, &a.dependents), (&b.id, &b.folder, &b.deps, &b.dependents));
+        assert_eq!(
+            a.inputs.iter().map(|input| &input.location).collect::<Vec<_>>(),
+            b.inputs.iter().map(|input| &input.location).collect::<Vec<_>>()
+        );
+        assert!(std::ptr::eq(a.stage, b.stage), "{}", a.id);
+    }
+    let mut names: Vec<_> = loaded.by_name.iter().collect();
+    names.sort();
+    let mut expected: Vec<_> = parsed.by_name.iter().collect();
+    expected.sort();
+    assert_eq!(names, expected);
+    // Another key (other manifests, another sprig) or a damaged file: parse again.
+    assert!(super::snapshot::load(&state_dir, &[8u8; 32], kinds_v1()).is_none());
+    let file = state_dir.join(super::snapshot::FILE_NAME);
+    let mut bytes = std::fs::read(&file).expect("read");
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 1;
+    std::fs::write(&file, bytes).expect("damage");
+    assert!(super::snapshot::load(&state_dir, &key, kinds_v1()).is_none());
+}
+
+#[test]
+fn a_build_after_a_damaged_graph_snapshot_parses_the_manifest_again() {
+    let project = chain();
+    project.build();
+    std::fs::write(project.root().join("build-out/.sprig/graph"), "not a snapshot").expect("damage");
+    project.write("lone.txt", "changed\n");
+    assert_eq!(built(&project.build()), ["echo:lone"]);
+    assert_eq!(project.output("echo/lone.txt"), "changed\n");
+}
