@@ -537,3 +537,30 @@ fn make_minus_j_hands_its_jobserver_to_sprig() {
     let peak = peak_concurrency(&stdout);
     assert!((1..=2).contains(&peak), "{peak} nodes ran at once under make -j2:\n{stdout}");
 }
+
+#[test]
+fn a_terminal_gets_a_progress_bar_and_a_pipe_only_the_summary() {
+    let Ok(version) = std::process::Command::new("script").arg("--version").output() else {
+        eprintln!("SKIPPED: `script` (util-linux) is not installed; the progress bar is untested here");
+        return;
+    };
+    assert!(version.status.success());
+    let project = Project::sample();
+    // `script` runs sprig on a pseudo-terminal and relays what it draws.
+    let command = format!("{} build --all -j1 -C {}", env!("CARGO_BIN_EXE_sprig"), project.root().display());
+    let output = std::process::Command::new("script")
+        .args(["-qfec", &command, "/dev/null"])
+        .env("TERM", "xterm")
+        .env_remove("MAKEFLAGS")
+        .output()
+        .expect("script");
+    let drawn = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{drawn}");
+    assert!(drawn.contains("/7"), "no progress bar over the 7 nodes on a terminal:\n{drawn:?}");
+    assert!(drawn.contains("7 built, 0 up to date"), "{drawn:?}");
+    // Not a terminal: the summary line and nothing else, no escape sequences.
+    project.ok(&["clean"]);
+    let piped = project.ok(&["build", "--all", "-j1"]);
+    assert_eq!(piped.stdout(), "7 built, 0 up to date\n");
+    assert_eq!(piped.stderr(), "");
+}
