@@ -674,15 +674,21 @@ impl<'a> Session<'a> {
                 let mut extra_inputs = Vec::with_capacity(executed.extra_inputs.len());
                 for (path, sig, hash) in executed.extra_inputs {
                     extra_inputs.push((path.as_str().to_owned(), hash));
-                    match sig {
-                        Some(sig) => {
+                    let seen = match (sig, self.files.get(&path)) {
+                        (Some(sig), None) => {
                             self.cache.record(&path, sig, hash, now, false);
-                            self.files.insert(path, FileState::Present { sig, hash });
+                            FileState::Present { sig, hash }
                         }
-                        None => {
-                            self.files.insert(path, FileState::Unusable("changed while it was read".into()));
+                        (Some(sig), Some(FileState::Present { sig: earlier, hash: known }))
+                            if *earlier == sig && *known == hash =>
+                        {
+                            continue;
                         }
-                    }
+                        // Read while it changed, or other bytes than this run saw before: no
+                        // signature of it may vouch for the next run.
+                        _ => FileState::Unusable(format!("{path} changed while the build ran")),
+                    };
+                    self.files.insert(path, seen);
                 }
                 let record = key_parts(node, &inputs, &output_paths).record(extra_inputs, outputs);
                 self.state.insert(&node.id, record);
