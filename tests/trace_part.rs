@@ -231,6 +231,7 @@ fn a_grid_aligned_branch_reskins_exactly_so_the_pixel_conventions_agree() {
         preview: false,
     };
     let traced = trace_part(&input, &TraceSettings::default()).expect("trace");
+    eprintln!("grid-aligned re-skin {:.2} dB", traced.report.reskin_psnr_db);
     assert!(traced.report.reskin_psnr_db >= 55.0, "{:.2} dB", traced.report.reskin_psnr_db);
 }
 
@@ -406,4 +407,180 @@ fn without_a_depth_map_growth_follows_the_distance_from_the_root() {
     for branch in &traced.segments.branches[1..] {
         assert!(branch.segments[0].growth_start >= stem_last);
     }
+}
+
+fn arc_trace_report(bend: f64, spacing: f64) -> sprig::trace::TraceReport {
+    let case = support::arc_case(bend, 24.0, 320.0, StripTexture::soft(7));
+    let painting = tga_bytes(&case.painting);
+    let points: Vec<String> =
+        case.branches[0].curve.control_points(spacing).iter().map(|p| format!("[{:.3}, {:.3}]", p[0], p[1])).collect();
+    let trace = format!(r#"{{"branches": [{{"name": "bend", "points": [{}]}}]}}"#, points.join(", "));
+    let input = PartInput {
+        name: "bend",
+        painting: Source { name: "bend.tga", bytes: &painting },
+        trace: Some(Source { name: "bend.json", bytes: trace.as_bytes() }),
+        depth: None,
+        preview: false,
+    };
+    trace_part(&input, &TraceSettings::default()).expect("trace").report
+}
+
+#[test]
+fn a_hand_trace_coarser_than_half_the_bend_radius_is_warned_about() {
+    // Radius 24 px: points 20 px apart are coarser than R / 2 = 12 px, points 10 px apart are not.
+    let coarse = arc_trace_report(0.5, 20.0);
+    assert!(coarse.warnings.iter().any(|w| w.code == "coarse-trace"), "{:?}", coarse.warnings);
+    let fine = arc_trace_report(0.5, 10.0);
+    assert!(!fine.warnings.iter().any(|w| w.code == "coarse-trace"), "{:?}", fine.warnings);
+}
+
+#[test]
+fn a_bend_near_half_the_width_is_warned_about_as_fold_over() {
+    let tight = arc_trace_report(0.9, 4.0);
+    assert!(tight.warnings.iter().any(|w| w.code == "fold-over"), "{:?}", tight.warnings);
+    let gentle = arc_trace_report(0.3, 4.0);
+    assert!(!gentle.warnings.iter().any(|w| w.code == "fold-over"), "{:?}", gentle.warnings);
+}
+
+#[test]
+fn a_depth_map_of_the_whole_plant_is_read_at_the_parts_origin() {
+    let (case, trace) = y_fork_with_trace();
+    let painting = tga_bytes(&case.painting);
+    let (width, height) = (case.painting.width, case.painting.height);
+    let gradient = |x: usize, y: usize| (255 - 255 * x / width) as u8 / 2 + (y * 100 / height) as u8;
+    let part_map = gray_tga(width, height, gradient);
+    // The part sits at (37, 11) in a plant-sized map that is black elsewhere.
+    let origin = [37usize, 11];
+    let plant_map = gray_tga(width + 60, height + 30, |x, y| {
+        if (origin[0]..origin[0] + width).contains(&x) && (origin[1]..origin[1] + height).contains(&y) {
+            gradient(x - origin[0], y - origin[1])
+        } else {
+            0
+        }
+    });
+    let run = |depth: &[u8], depth_origin: [u32; 2]| {
+        let input = PartInput {
+            name: "y",
+            painting: Source { name: "y.tga", bytes: &painting },
+            trace: Some(Source { name: "y.json", bytes: trace.as_bytes() }),
+            depth: Some(Source { name: "plant.depth.tga", bytes: depth }),
+            preview: false,
+        };
+        let mut settings = TraceSettings::default();
+        settings.growth.depth_origin = depth_origin;
+        trace_part(&input, &settings).expect("trace").segments
+    };
+    let times = |list: &sprig_runtime::format::plant::SegmentList| -> Vec<f32> {
+        list.branches.iter().flat_map(|b| b.segments.iter().map(|s| s.growth_start)).collect()
+    };
+    let from_part = times(&run(&part_map, [0, 0]));
+    let from_plant = times(&run(&plant_map, [origin[0] as u32, origin[1] as u32]));
+    assert_eq!(from_part, from_plant);
+    // Read at the wrong place, the black surround changes the order.
+    assert_ne!(from_part, times(&run(&plant_map, [0, 0])));
+}
+
+#[test]
+fn automatic_traces_and_previews_are_byte_identical_across_runs() {
+    let (case, _) = y_fork_with_trace();
+    let painting = tga_bytes(&case.painting);
+    let input = PartInput {
+        name: "y",
+        painting: Source { name: "y.tga", bytes: &painting },
+        trace: None,
+        depth: None,
+        preview: true,
+    };
+    let first = trace_part(&input, &TraceSettings::default()).expect("trace");
+    let second = trace_part(&input, &TraceSettings::default()).expect("trace");
+    assert_eq!(first.files.len(), 6, "segments, strip tga, strip dds, trace, report, preview");
+    assert_eq!(first.files, second.files);
+}
+
+#[test]
+fn a_branch_preset_in_the_trace_overrides_the_thickness_defaults_of_that_branch_only() {
+    let case = forked_case();
+    let painting = tga_bytes(&case.painting);
+    let plain = json_trace(&case, 8.0);
+    let overridden = plain.replace(
+        r#""name": "side", "parent""#,
+        r#""name": "side", "preset": {"preset": "stiff", "stiffness_scale": 2.0, "density": 0.5}, "parent""#,
+    );
+    assert_ne!(plain, overridden);
+    let run = |trace: &str| {
+        let input = PartInput {
+            name: "fork",
+            painting: Source { name: "fork.tga", bytes: &painting },
+            trace: Some(Source { name: "fork.json", bytes: trace.as_bytes() }),
+            depth: None,
+            preview: false,
+        };
+        trace_part(&input, &TraceSettings::default()).expect("trace").segments
+    };
+    let (before, after) = (run(&plain), run(&overridden));
+    let settings = TraceSettings::default();
+    // The main branch is untouched.
+    assert_eq!(before.branches[0].segments, after.branches[0].segments);
+    for (x, y) in before.branches[1].segments.iter().zip(&after.branches[1].segments) {
+        // Stiff (x4) times 2; the density replaced.
+        assert!((y.stiffness / x.stiffness - 8.0).abs() < 1e-3, "{} vs {}", y.stiffness, x.stiffness);
+        let expected_mass = 0.5 / settings.physics.density * f64::from(x.mass);
+        assert!((f64::from(y.mass) - expected_mass).abs() < 1e-4 * expected_mass);
+    }
+    // The override is kept in the trace sprig writes back.
+    let input = PartInput {
+        name: "fork",
+        painting: Source { name: "fork.tga", bytes: &painting },
+        trace: Some(Source { name: "fork.json", bytes: overridden.as_bytes() }),
+        depth: None,
+        preview: false,
+    };
+    let traced = trace_part(&input, &settings).expect("trace");
+    let written = &traced.files.iter().find(|f| f.name == "fork.trace.json").expect("trace").bytes;
+    let document: serde_json::Value = serde_json::from_slice(written).expect("json");
+    assert_eq!(document["branches"][1]["preset"]["preset"], "stiff");
+}
+
+#[test]
+fn a_png_painting_traces_exactly_like_the_same_painting_as_tga() {
+    let case = forked_case();
+    let tga = tga_bytes(&case.painting);
+    let decoded = image::load_from_memory_with_format(&tga, image::ImageFormat::Tga).expect("tga");
+    let mut png = Vec::new();
+    decoded.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).expect("png");
+    let trace = json_trace(&case, 8.0);
+    let run = |name: &str, bytes: &[u8]| {
+        let input = PartInput {
+            name: "fork",
+            painting: Source { name, bytes },
+            trace: Some(Source { name: "fork.json", bytes: trace.as_bytes() }),
+            depth: None,
+            preview: false,
+        };
+        trace_part(&input, &TraceSettings::default()).expect("trace")
+    };
+    let (from_tga, from_png) = (run("fork.tga", &tga), run("fork.png", &png));
+    assert_eq!(from_tga.segments.branches, from_png.segments.branches);
+    assert_eq!(from_tga.files[1], from_png.files[1], "strip TGA");
+}
+
+#[test]
+fn a_trace_that_names_another_painting_is_warned_about() {
+    let case = forked_case();
+    let painting = tga_bytes(&case.painting);
+    let trace = json_trace(&case, 8.0); // says "image": "fork.tga"
+    let warnings = |painting_name: &str| {
+        let input = PartInput {
+            name: "fork",
+            painting: Source { name: painting_name, bytes: &painting },
+            trace: Some(Source { name: "fork.json", bytes: trace.as_bytes() }),
+            depth: None,
+            preview: false,
+        };
+        trace_part(&input, &TraceSettings::default()).expect("trace").report.warnings
+    };
+    let wrong = warnings("leaf.tga");
+    assert!(wrong.iter().any(|w| w.code == "trace-image-mismatch" && w.message.contains("leaf.tga")), "{wrong:?}");
+    // The same file in another folder is the same painting.
+    assert!(!warnings("art/parts/fork.tga").iter().any(|w| w.code == "trace-image-mismatch"));
 }
