@@ -31,6 +31,7 @@ use super::outputs;
 use super::paths::{self, ContainmentCheck, Project, ProjectPath, Root};
 use super::plan::{Graph, Node, Selection, Targets};
 use super::report::{Event, OutputHash, Reporter, Summary};
+use super::snapshot;
 use super::stage::{ExtraReads, StageInputs};
 use super::state::State;
 
@@ -97,7 +98,8 @@ pub fn run(
         .build()
         .context("cannot start the worker threads")?;
     let sources = ManifestSources::discover(project)?;
-    let fast_key = fastpath::key(kinds, &sources.texts(), &options.targets);
+    let texts = sources.texts();
+    let fast_key = fastpath::key(kinds, &texts, &options.targets);
     if let Some(hit) = fastpath::check(project, &fast_key, &pool) {
         let summary = Summary { up_to_date: hit.selected, unused: hit.unused.len(), ..Summary::default() };
         reporter.event(&Event::Plan { nodes: hit.nodes, selected: hit.selected, unused: &hit.unused });
@@ -112,7 +114,18 @@ pub fn run(
     if options.mode == Mode::Build {
         fastpath::remove(&project.state_dir());
     }
-    let graph = Graph::load_from(sources, kinds)?;
+    let graph_key = fastpath::graph_key(kinds, &texts);
+    drop(texts);
+    let graph = match snapshot::load(&project.state_dir(), &graph_key, kinds) {
+        Some(graph) => graph,
+        None => {
+            let graph = Graph::load_from(sources, kinds)?;
+            if options.mode == Mode::Build {
+                snapshot::save(&project.state_dir(), &graph_key, &graph)?;
+            }
+            graph
+        }
+    };
     let selection = graph.select(&options.targets)?;
     let (state, state_note) = State::load(project);
     let (cache, cache_note) = StatCache::load(project);
@@ -250,7 +263,8 @@ struct Session<'a> {
 /// What a job hands back.
 struct Executed {
     read_hashes: Vec<Option<Hash>>,
-    extra_inputs: Vec<(String, Hash)>,
+    /// Files the stage read beyond its inputs: each with the signature it had before it was read.
+    extra_inputs: Vec<(ProjectPath, Option<FileSig>, Hash)>,
     outputs: Vec<(FileSig, Hash)>,
     warnings: Vec<String>,
     duration: Duration,
@@ -655,7 +669,28 @@ impl<'a> Session<'a> {
                     self.cache.record(path, *sig, *hash, now, true);
                     self.files.insert(path.clone(), FileState::Present { sig: *sig, hash: *hash });
                 }
-                let record = key_parts(node, &inputs, &output_paths).record(executed.extra_inputs, outputs);
+                // Discovered dependencies join the files this run looked at, so that the fast path
+                // a build leaves checks them too (a change to one must not pass for a no-op).
+                let mut extra_inputs = Vec::with_capacity(executed.extra_inputs.len());
+                for (path, sig, hash) in executed.extra_inputs {
+                    extra_inputs.push((path.as_str().to_owned(), hash));
+                    let seen = match (sig, self.files.get(&path)) {
+                        (Some(sig), None) => {
+                            self.cache.record(&path, sig, hash, now, false);
+                            FileState::Present { sig, hash }
+                        }
+                        (Some(sig), Some(FileState::Present { sig: earlier, hash: known }))
+                            if *earlier == sig && *known == hash =>
+                        {
+                            continue;
+                        }
+                        // Read while it changed, or other bytes than this run saw before: no
+                        // signature of it may vouch for the next run.
+                        _ => FileState::Unusable(format!("{path} changed while the build ran")),
+                    };
+                    self.files.insert(path, seen);
+                }
+                let record = key_parts(node, &inputs, &output_paths).record(extra_inputs, outputs);
                 self.state.insert(&node.id, record);
                 self.output_hashes[index] = Some(executed.outputs.iter().map(|(_, hash)| *hash).collect());
                 self.status[index] = Status::Built;
@@ -889,7 +924,7 @@ fn execute(project: &Project, node: &Node, write: WriteMode) -> Result<Executed>
 struct SourceReads<'a> {
     project: &'a Project,
     folder: &'a str,
-    read: Vec<(String, Hash)>,
+    read: Vec<(ProjectPath, Option<FileSig>, Hash)>,
 }
 
 impl ExtraReads for SourceReads<'_> {
@@ -897,9 +932,15 @@ impl ExtraReads for SourceReads<'_> {
         let relative = paths::normalise(self.folder, written).map_err(|error| anyhow!("{written:?}: {error}"))?;
         let path = ProjectPath::new(Root::Source, &relative);
         self.project.check_inside(&path).map_err(|problem| anyhow!(problem))?;
-        let bytes = std::fs::read(self.project.path(&path)).with_context(|| format!("{path}: cannot read"))?;
-        if !self.read.iter().any(|(seen, _)| seen == path.as_str()) {
-            self.read.push((path.as_str().to_owned(), files::hash_bytes(&bytes)));
+        let on_disk = self.project.path(&path);
+        // The signature from before the read, and again after it: if they differ the file changed
+        // while it was read, and no signature is trusted for it.
+        let before = std::fs::metadata(&on_disk).with_context(|| format!("{path}: cannot read"))?;
+        let bytes = std::fs::read(&on_disk).with_context(|| format!("{path}: cannot read"))?;
+        let after = std::fs::metadata(&on_disk).with_context(|| format!("{path}: cannot read"))?;
+        let sig = (FileSig::of(&before) == FileSig::of(&after)).then(|| FileSig::of(&before));
+        if !self.read.iter().any(|(seen, _, _)| *seen == path) {
+            self.read.push((path, sig, files::hash_bytes(&bytes)));
         }
         Ok(bytes)
     }
