@@ -21,6 +21,7 @@
 //! Positions are kept relative to the plant's root so that f32 keeps its precision far from the
 //! world origin.
 
+use std::ops::Range;
 use std::sync::Arc;
 
 use glam::Vec2;
@@ -344,29 +345,180 @@ pub fn rest_inertia(model: &PlantModel, rest_directions: &[Vec2], lengths: &[f64
     second
 }
 
-/// Per-segment sums of the load on the segment and everything beyond it, about its base.
-#[derive(Debug, Clone, Default, PartialEq)]
-struct Loads {
-    force: Vec<Vec2>,
-    /// Torque of the load, sum r x F.
-    torque: Vec<f32>,
-    /// sum r . F: how fast the load torque changes as the subtree turns (positive pulls back).
-    along: Vec<f32>,
-    mass: Vec<f32>,
-    /// sum m r and sum m |r|^2, for the drag's rotational damping.
-    first_moment: Vec<Vec2>,
-    second_moment: Vec<f32>,
+/// The direction `(cos angle, sin angle)` to within one f32 rounding per component, from basic
+/// arithmetic only: inlined in the hot loops (a libm call spills every live float register) and the
+/// same on every machine. The angle is reduced by the nearest multiple of pi/2 in f64 (Cody and
+/// Waite's two-part pi/2, exact for |angle| < 1.6e6), then the Taylor series of sin to r^9 and of
+/// cos to r^10 are summed in f64 on |r| <= pi/4, where the first omitted terms are below 2e-9
+/// (a thirtieth of an f32 rounding); beyond that range, and for non-finite angles, it falls back to
+/// the f64 library.
+#[inline]
+pub fn direction_of(angle: f32) -> Vec2 {
+    // pi/2 as a 33-bit head (so that k * head is exact for |k| < 2^20) and the rest.
+    const HALF_PI_HEAD: f64 = 1.570_796_326_734_125_6;
+    const HALF_PI_TAIL: f64 = 6.077_100_506_506_192e-11;
+    // Adding and subtracting 1.5 * 2^52 rounds to the nearest integer.
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    let x = f64::from(angle);
+    if x.abs() >= 1.6e6 || x.is_nan() {
+        let (sin, cos) = x.sin_cos();
+        return Vec2::new(cos as f32, sin as f32);
+    }
+    let k = (x * std::f64::consts::FRAC_2_PI + ROUND) - ROUND;
+    let r = (x - k * HALF_PI_HEAD) - k * HALF_PI_TAIL;
+    let r2 = r * r;
+    let sin = r + r * r2 * (-1.0 / 6.0 + r2 * (1.0 / 120.0 + r2 * (-1.0 / 5040.0 + r2 * (1.0 / 362_880.0))));
+    let cos =
+        1.0 + r2 * (-0.5 + r2 * (1.0 / 24.0 + r2 * (-1.0 / 720.0 + r2 * (1.0 / 40_320.0 + r2 * (-1.0 / 3_628_800.0)))));
+    // Rotate (cos r, sin r) by k quarter turns: multiplying by 0 and 1 is exact, and takes no branch.
+    const QUARTER_TURNS: [[f64; 2]; 4] = [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]];
+    let [turn_cos, turn_sin] = QUARTER_TURNS[(k as i64 & 3) as usize];
+    Vec2::new((turn_cos * cos - turn_sin * sin) as f32, (turn_sin * cos + turn_cos * sin) as f32)
 }
 
-impl Loads {
-    fn resize(&mut self, n: usize) {
-        self.force.resize(n, Vec2::ZERO);
-        self.torque.resize(n, 0.0);
-        self.along.resize(n, 0.0);
-        self.mass.resize(n, 0.0);
-        self.first_moment.resize(n, Vec2::ZERO);
-        self.second_moment.resize(n, 0.0);
+/// The load on a segment and everything beyond it, about the segment's base.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct LoadSum {
+    force: Vec2,
+    /// Torque of the load, sum r x F.
+    torque: f32,
+    /// sum r . F: how fast the load torque changes as the subtree turns (positive pulls back).
+    along: f32,
+    mass: f32,
+    /// sum m r and sum m |r|^2, for the drag's rotational damping (and, in the rest pose with each
+    /// rod's own m l^2 / 3, the inertia).
+    first_moment: Vec2,
+    second_moment: f32,
+}
+
+impl LoadSum {
+    /// Adds `other`, taken about a point `offset` from this sum's point, moving its moments here.
+    /// Offsets are between neighbouring joints, so that no large coordinate enters a difference.
+    #[inline]
+    fn add_shifted(&mut self, other: &LoadSum, offset: Vec2) {
+        self.force += other.force;
+        self.torque += other.torque + offset.perp_dot(other.force);
+        self.along += other.along + offset.dot(other.force);
+        self.second_moment +=
+            other.second_moment + 2.0 * offset.dot(other.first_moment) + offset.length_squared() * other.mass;
+        self.first_moment += other.first_moment + offset * other.mass;
+        self.mass += other.mass;
     }
+}
+
+/// What the implicit step needs of each joint's load, one array per quantity, and the total of each
+/// chain for the chain it hangs from.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct Loads {
+    torque: Vec<f32>,
+    along: Vec<f32>,
+    second_moment: Vec<f32>,
+    chain_totals: Vec<LoadSum>,
+}
+
+/// A maximal run of consecutive segments each hanging from the one before it: a branch, or the
+/// part of one up to where another chain starts. The passes walk chains and carry the parent's
+/// values from one segment to the next instead of looking them up.
+#[derive(Debug, Clone, PartialEq)]
+struct Chain {
+    segments: Range<usize>,
+    /// The segment the first one hangs from; `None` for one standing on its anchor.
+    parent: Option<usize>,
+    /// The chains that hang from this chain's segments, as a range of [`Topology::forks`].
+    forks: Range<usize>,
+}
+
+/// A chain hanging from a segment of another.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Fork {
+    segment: usize,
+    chain: usize,
+}
+
+/// A plant's segments as chains. Parents come before children, so the chains in order are root to
+/// tip and in reverse tip to root: a fork's chain starts after the segment it hangs from.
+#[derive(Debug, Clone, PartialEq)]
+struct Topology {
+    chains: Vec<Chain>,
+    /// Grouped by the chain holding their segment, each group in segment order.
+    forks: Vec<Fork>,
+}
+
+impl Topology {
+    fn of(model: &PlantModel) -> Self {
+        let mut chains: Vec<Chain> = Vec::new();
+        for (i, segment) in model.segments.iter().enumerate() {
+            let parent = (segment.parent != NO_PARENT).then_some(segment.parent as usize);
+            match chains.last_mut() {
+                Some(chain) if parent.is_some() && parent == i.checked_sub(1) => chain.segments.end = i + 1,
+                _ => chains.push(Chain { segments: i..i + 1, parent, forks: 0..0 }),
+            }
+        }
+        let mut forks: Vec<(usize, Fork)> = Vec::new();
+        for (k, chain) in chains.iter().enumerate() {
+            if let Some(segment) = chain.parent {
+                let holder = chains.partition_point(|c| c.segments.start <= segment).saturating_sub(1);
+                forks.push((holder, Fork { segment, chain: k }));
+            }
+        }
+        forks.sort_by_key(|&(holder, fork)| (holder, fork.segment, fork.chain));
+        for (k, chain) in chains.iter_mut().enumerate() {
+            let from = forks.partition_point(|&(holder, _)| holder < k);
+            let to = forks.partition_point(|&(holder, _)| holder <= k);
+            chain.forks = from..to;
+        }
+        Self { chains, forks: forks.into_iter().map(|(_, fork)| fork).collect() }
+    }
+}
+
+/// Per-segment constants of the dynamics, copied out of the model's records once so that each pass
+/// streams through only the arrays it needs (structure of arrays).
+#[derive(Debug, Clone, PartialEq)]
+struct Constants {
+    rest_angle: Vec<f32>,
+    stiffness: Vec<f32>,
+    damping: Vec<f32>,
+    mass: Vec<f32>,
+    attach: Vec<f32>,
+    /// At or below this length a segment is locked ([`LOCK_FRACTION`] of its full length).
+    lock_length: Vec<f32>,
+    full_length: Vec<f64>,
+    growth_start: Vec<f64>,
+    growth_tau: Vec<f64>,
+}
+
+impl Constants {
+    fn of(model: &PlantModel) -> Self {
+        let each = |f: fn(&SegmentModel) -> f32| model.segments.iter().map(f).collect();
+        let each64 = |f: fn(&SegmentModel) -> f64| model.segments.iter().map(f).collect();
+        Self {
+            rest_angle: each(|s| s.rest_angle),
+            stiffness: each(|s| s.stiffness),
+            damping: each(|s| s.damping),
+            mass: each(|s| s.mass),
+            attach: each(|s| s.attach),
+            lock_length: each(|s| LOCK_FRACTION * s.length),
+            full_length: each64(|s| f64::from(s.length)),
+            growth_start: each64(|s| s.growth_start),
+            growth_tau: each64(|s| s.growth_tau),
+        }
+    }
+}
+
+/// How far any joint of the plant can be from its root: the largest anchor offset plus every
+/// segment's full length and attachment offset along the way (lengths never exceed their full
+/// length, growth never overshoots).
+fn reach_of(model: &PlantModel) -> f32 {
+    let mut reach_at_base = vec![0f32; model.segments.len()];
+    let mut reach = 0f32;
+    for (i, segment) in model.segments.iter().enumerate() {
+        reach_at_base[i] = match segment.parent {
+            NO_PARENT => segment.anchor.length(),
+            p => reach_at_base[p as usize] + segment.attach.abs() * model.segments[p as usize].length,
+        };
+        reach = reach.max(reach_at_base[i] + segment.length);
+    }
+    reach
 }
 
 /// How the spring-damper part is integrated.
@@ -377,6 +529,41 @@ enum Integrator {
     Symplectic,
 }
 
+/// What a segment hangs from while the pose pass walks a chain: the parent segment's new pose, or
+/// for a chain standing on its anchor, the anchor (no direction, no length, at rest).
+#[derive(Debug, Clone, Copy)]
+struct Frame {
+    absolute: f32,
+    spin: f32,
+    base: Vec2,
+    base_velocity: Vec2,
+    direction: Vec2,
+    length: f32,
+    /// An upper bound on the terrain depth at the frame's end (infinite when unknown).
+    end_depth: f32,
+}
+
+/// The terrain as the pose pass sees it: the field, and the Lipschitz bound that lets a joint skip
+/// sampling when no point within its distance of the last sampled joint can be inside.
+#[derive(Debug, Clone, Copy)]
+struct Ground<'a> {
+    terrain: &'a Terrain,
+    /// Largest change of the sampled depth per world unit moved along the chain.
+    slope: f32,
+    /// A joint is sampled unless its bound is below `-margin`: room for the rounding of the
+    /// samples, of the positions far from the origin and of the path lengths.
+    margin: f32,
+}
+
+impl<'a> Ground<'a> {
+    fn new(terrain: &'a Terrain, root: Vec2, reach: f32) -> Self {
+        let field = &terrain.field;
+        let slope = if terrain.contains_disc(root, reach) { field.slope_bound_inside() } else { field.slope_bound() };
+        let scale = (root - terrain.origin).abs().max_element() + reach;
+        Self { terrain, slope: slope * (1.0 + 1e-4), margin: 1e-3 * terrain.texel_size + slope * 1e-5 * scale }
+    }
+}
+
 /// A plant: its model and its state.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plant {
@@ -385,7 +572,14 @@ pub struct Plant {
     /// Rest-pose inertia of each joint at the current lengths; recomputed only while growing.
     inertia: Vec<f32>,
     rest_directions: Vec<Vec2>,
+    constants: Constants,
+    topology: Topology,
+    reach: f32,
     loads: Loads,
+    /// Scratch: the bound on the terrain depth at each segment's end from the last pose pass, and
+    /// the rest-pose bases for the inertia.
+    end_depths: Vec<f32>,
+    rest_bases: Vec<Vec2>,
 }
 
 impl Plant {
@@ -414,28 +608,34 @@ impl Plant {
             spin: vec![0.0; n],
             base_velocity: vec![Vec2::ZERO; n],
         };
-        let rest_directions = model.rest_directions();
-        let inertia = rest_inertia(&model, &rest_directions, &state.length);
-        let mut plant = Self { model, state, inertia, rest_directions, loads: Loads::default() };
-        plant.loads.resize(n);
+        let topology = Topology::of(&model);
+        let loads = Loads {
+            torque: vec![0.0; n],
+            along: vec![0.0; n],
+            second_moment: vec![0.0; n],
+            chain_totals: vec![LoadSum::default(); topology.chains.len()],
+        };
+        let mut plant = Self {
+            state,
+            inertia: vec![0.0; n],
+            rest_directions: model.rest_directions(),
+            constants: Constants::of(&model),
+            topology,
+            reach: reach_of(&model),
+            loads,
+            end_depths: vec![f32::INFINITY; n],
+            rest_bases: vec![Vec2::ZERO; n],
+            model,
+        };
+        plant.refresh_inertia();
         plant.update_pose();
         plant
     }
 
-    /// Recomputes absolute angles, directions and bases from the relative angles and lengths.
+    /// Recomputes absolute angles, directions, bases and their velocities from the relative
+    /// angles, rates and lengths.
     pub fn update_pose(&mut self) {
-        let state = &mut self.state;
-        for (i, segment) in self.model.segments.iter().enumerate() {
-            let (parent_absolute, base) = if segment.parent == NO_PARENT {
-                (0.0, segment.anchor)
-            } else {
-                let p = segment.parent as usize;
-                (state.absolute[p], state.base[p] + state.direction[p] * (segment.attach * state.length[p] as f32))
-            };
-            state.absolute[i] = parent_absolute + state.angle[i];
-            state.direction[i] = Vec2::from_angle(state.absolute[i]);
-            state.base[i] = base;
-        }
+        self.pose(None);
     }
 
     /// End of segment `i`, relative to the root.
@@ -469,19 +669,24 @@ impl Plant {
         self.grow(time, f64::from(h));
         self.gather_loads(time, environment);
         let drag_rate = environment.wind.as_ref().map_or(0.0, |wind| wind.drag);
-        self.integrate(integrator, h, drag_rate, terrain);
+        self.update_rates(integrator, h, drag_rate);
+        let ground = terrain.map(|terrain| Ground::new(terrain, self.model.root, self.reach));
+        self.pose(ground);
     }
 
     fn grow(&mut self, time: f64, h: f64) {
+        let c = &self.constants;
         let mut changed = false;
-        for (length, segment) in self.state.length.iter_mut().zip(&self.model.segments) {
-            let next =
-                growth::advance(*length, f64::from(segment.length), segment.growth_start, segment.growth_tau, time, h);
-            changed |= next != *length;
-            *length = next;
+        let lengths = self.state.length.iter_mut().zip(&c.full_length).zip(&c.growth_start).zip(&c.growth_tau);
+        for (((length, &target), &start), &tau) in lengths {
+            if *length < target {
+                let next = growth::advance(*length, target, start, tau, time, h);
+                changed |= next != *length;
+                *length = next;
+            }
         }
         if changed {
-            self.inertia = rest_inertia(&self.model, &self.rest_directions, &self.state.length);
+            self.refresh_inertia();
         }
     }
 
@@ -490,9 +695,51 @@ impl Plant {
         &self.inertia
     }
 
-    /// Tip to root: the load on each segment and everything beyond it, about the segment's base.
-    /// Moments are shifted from child base to parent base, so that no large coordinate ever enters
-    /// a difference.
+    /// [`rest_inertia`] at the current lengths, chain by chain into the plant's own buffers.
+    fn refresh_inertia(&mut self) {
+        let (state, c) = (&self.state, &self.constants);
+        for chain in &self.topology.chains {
+            let start = chain.segments.start;
+            let (mut base, mut direction, mut length) = match chain.parent {
+                Some(p) => (self.rest_bases[p], self.rest_directions[p], state.length[p] as f32),
+                None => (self.model.segments[start].anchor, Vec2::ZERO, 0.0),
+            };
+            for i in chain.segments.clone() {
+                base += direction * (c.attach[i] * length);
+                self.rest_bases[i] = base;
+                (direction, length) = (self.rest_directions[i], state.length[i] as f32);
+            }
+        }
+        let totals = &mut self.loads.chain_totals;
+        for (k, chain) in self.topology.chains.iter().enumerate().rev() {
+            let forks = &self.topology.forks[chain.forks.clone()];
+            let mut pending = forks.len();
+            let mut carry = LoadSum::default();
+            let mut carry_base = self.rest_bases[chain.segments.end - 1];
+            for i in chain.segments.clone().rev() {
+                let (mass, length, base) = (c.mass[i], state.length[i] as f32, self.rest_bases[i]);
+                let mut total = LoadSum {
+                    mass,
+                    first_moment: self.rest_directions[i] * (0.5 * mass * length),
+                    second_moment: mass * length * length / 3.0,
+                    ..LoadSum::default()
+                };
+                total.add_shifted(&carry, carry_base - base);
+                while let Some(fork) = pending.checked_sub(1).map(|f| forks[f]).filter(|f| f.segment == i) {
+                    let fork_base = self.rest_bases[self.topology.chains[fork.chain].segments.start];
+                    total.add_shifted(&totals[fork.chain], fork_base - base);
+                    pending -= 1;
+                }
+                self.inertia[i] = total.second_moment;
+                (carry, carry_base) = (total, base);
+            }
+            totals[k] = carry;
+        }
+    }
+
+    /// Tip to root, chain by chain: the load on each segment and everything beyond it, about the
+    /// segment's base. Each segment adds its own load to what the next one carries back, moved
+    /// from that one's base to its own; a chain's total joins its parent's where it forks off.
     fn gather_loads(&mut self, time: f64, environment: &Environment) {
         let model = &*self.model;
         let state = &self.state;
@@ -501,92 +748,151 @@ impl Plant {
             Some(wind) => (wind.velocity_at(time, model.root), wind.drag),
             None => (Vec2::ZERO, 0.0),
         };
-        for (i, segment) in model.segments.iter().enumerate() {
-            let half = state.direction[i] * (0.5 * state.length[i] as f32);
-            let centre_velocity = state.base_velocity[i] + half.perp() * state.spin[i];
-            let force = segment.mass * (environment.gravity + drag * (wind - centre_velocity));
-            loads.force[i] = force;
-            loads.torque[i] = half.perp_dot(force);
-            loads.along[i] = half.dot(force);
-            loads.mass[i] = segment.mass;
-            loads.first_moment[i] = half * segment.mass;
-            loads.second_moment[i] = segment.mass * half.length_squared();
-        }
-        for i in (0..model.segments.len()).rev() {
-            let parent = model.segments[i].parent;
-            if parent == NO_PARENT {
-                continue;
+        let gravity = environment.gravity;
+        for (k, chain) in self.topology.chains.iter().enumerate().rev() {
+            let range = chain.segments.clone();
+            let base = &state.base[range.clone()];
+            let m = base.len();
+            let direction = &state.direction[range.clone()][..m];
+            let length = &state.length[range.clone()][..m];
+            let base_velocity = &state.base_velocity[range.clone()][..m];
+            let spin = &state.spin[range.clone()][..m];
+            let mass = &self.constants.mass[range.clone()][..m];
+            let torque = &mut loads.torque[range.clone()][..m];
+            let along = &mut loads.along[range.clone()][..m];
+            let second_moment = &mut loads.second_moment[range.clone()][..m];
+            let forks = &self.topology.forks[chain.forks.clone()];
+            let mut pending = forks.len();
+            let mut carry = LoadSum::default();
+            let mut carry_base = base[m - 1];
+            for j in (0..m).rev() {
+                let half = direction[j] * (0.5 * length[j] as f32);
+                let centre_velocity = base_velocity[j] + half.perp() * spin[j];
+                let force = mass[j] * (gravity + drag * (wind - centre_velocity));
+                let mut total = LoadSum {
+                    force,
+                    torque: half.perp_dot(force),
+                    along: half.dot(force),
+                    mass: mass[j],
+                    first_moment: half * mass[j],
+                    second_moment: mass[j] * half.length_squared(),
+                };
+                total.add_shifted(&carry, carry_base - base[j]);
+                while let Some(fork) = pending.checked_sub(1).map(|f| forks[f]).filter(|f| f.segment == range.start + j)
+                {
+                    let fork_base = state.base[self.topology.chains[fork.chain].segments.start];
+                    total.add_shifted(&loads.chain_totals[fork.chain], fork_base - base[j]);
+                    pending -= 1;
+                }
+                (torque[j], along[j], second_moment[j]) = (total.torque, total.along, total.second_moment);
+                (carry, carry_base) = (total, base[j]);
             }
-            let p = parent as usize;
-            let offset = state.base[i] - state.base[p];
-            let force = loads.force[i];
-            loads.force[p] += force;
-            loads.torque[p] += loads.torque[i] + offset.perp_dot(force);
-            loads.along[p] += loads.along[i] + offset.dot(force);
-            loads.second_moment[p] += loads.second_moment[i]
-                + 2.0 * offset.dot(loads.first_moment[i])
-                + offset.length_squared() * loads.mass[i];
-            let moved = loads.first_moment[i] + offset * loads.mass[i];
-            loads.first_moment[p] += moved;
-            loads.mass[p] += loads.mass[i];
+            loads.chain_totals[k] = carry;
         }
     }
 
-    /// Root to tip: each segment's angle with its parent already moved, then its pose, then the
-    /// terrain push-out of its end.
-    fn integrate(&mut self, integrator: Integrator, h: f32, drag_rate: f32, terrain: Option<&Terrain>) {
+    /// Every joint's new rate and angle, independently of the others: each needs only its own
+    /// state and the load gathered from the pose at the start of the step.
+    fn update_rates(&mut self, integrator: Integrator, h: f32, drag_rate: f32) {
+        let c = &self.constants;
+        let n = c.rest_angle.len();
+        let (rest_angle, stiffness, damping, lock_length) =
+            (&c.rest_angle[..n], &c.stiffness[..n], &c.damping[..n], &c.lock_length[..n]);
+        let (torque, along, second_moment) =
+            (&self.loads.torque[..n], &self.loads.along[..n], &self.loads.second_moment[..n]);
+        let (angle, omega, length, inertia) =
+            (&mut self.state.angle[..n], &mut self.state.omega[..n], &self.state.length[..n], &self.inertia[..n]);
+        for i in 0..n {
+            let length = length[i] as f32;
+            let locked = length <= lock_length[i] || length == 0.0;
+            let deflection = angle[i] - rest_angle[i];
+            let next = match integrator {
+                Integrator::BackwardEuler => {
+                    // omega+ = (I omega + h (tau + C omega - k (theta - theta0)))
+                    //        / (I + h (c + C) + h^2 (k + K)),
+                    // the backward Euler with the restoring load K and the drag C folded in.
+                    let restoring = along[i].max(0.0);
+                    let drag = drag_rate * second_moment[i];
+                    (inertia[i] * omega[i] + h * (torque[i] + drag * omega[i] - stiffness[i] * deflection))
+                        / (inertia[i] + h * (damping[i] + drag) + h * h * (stiffness[i] + restoring))
+                }
+                Integrator::Symplectic => {
+                    omega[i] + h * (torque[i] - stiffness[i] * deflection - damping[i] * omega[i]) / inertia[i]
+                }
+            };
+            // A locked segment holds its rest angle; what `next` computed for it is discarded.
+            (omega[i], angle[i]) = if locked { (0.0, rest_angle[i]) } else { (next, angle[i] + h * next) };
+        }
+    }
+
+    /// Root to tip, chain by chain: each segment's absolute angle, direction, base and base
+    /// velocity from its parent's, then the terrain push-out of its end. A joint is sampled only
+    /// when the depth bound carried from the last sampled joint (its depth plus the field's slope
+    /// bound times the path length since) does not rule the terrain out.
+    fn pose(&mut self, ground: Option<Ground<'_>>) {
         let model = &*self.model;
         let state = &mut self.state;
-        let loads = &self.loads;
-        for (i, segment) in model.segments.iter().enumerate() {
-            let length = state.length[i] as f32;
-            let inertia = self.inertia[i];
-            let (parent_absolute, parent_spin, base, base_velocity) = if segment.parent == NO_PARENT {
-                (0.0, 0.0, segment.anchor, Vec2::ZERO)
-            } else {
-                let p = segment.parent as usize;
-                let along_parent = state.direction[p] * (segment.attach * state.length[p] as f32);
-                (
-                    state.absolute[p],
-                    state.spin[p],
-                    state.base[p] + along_parent,
-                    state.base_velocity[p] + along_parent.perp() * state.spin[p],
-                )
+        let slope = ground.map_or(0.0, |g| g.slope);
+        for chain in &self.topology.chains {
+            let range = chain.segments.clone();
+            let mut parent = match chain.parent {
+                Some(p) => Frame {
+                    absolute: state.absolute[p],
+                    spin: state.spin[p],
+                    base: state.base[p],
+                    base_velocity: state.base_velocity[p],
+                    direction: state.direction[p],
+                    length: state.length[p] as f32,
+                    end_depth: self.end_depths[p],
+                },
+                None => Frame {
+                    absolute: 0.0,
+                    spin: 0.0,
+                    base: model.segments[range.start].anchor,
+                    base_velocity: Vec2::ZERO,
+                    direction: Vec2::ZERO,
+                    length: 0.0,
+                    end_depth: f32::INFINITY,
+                },
             };
-            if length <= LOCK_FRACTION * segment.length || length == 0.0 {
-                state.angle[i] = segment.rest_angle;
-                state.omega[i] = 0.0;
-            } else {
-                let deflection = state.angle[i] - segment.rest_angle;
-                let omega = state.omega[i];
-                let next = match integrator {
-                    Integrator::BackwardEuler => {
-                        // omega+ = (I omega + h (tau + C omega - k (theta - theta0)))
-                        //        / (I + h (c + C) + h^2 (k + K)),
-                        // the backward Euler with the restoring load K and the drag C folded in.
-                        let restoring = loads.along[i].max(0.0);
-                        let drag = drag_rate * loads.second_moment[i];
-                        (inertia * omega + h * (loads.torque[i] + drag * omega - segment.stiffness * deflection))
-                            / (inertia + h * (segment.damping + drag) + h * h * (segment.stiffness + restoring))
-                    }
-                    Integrator::Symplectic => {
-                        omega
-                            + h * (loads.torque[i] - segment.stiffness * deflection - segment.damping * omega) / inertia
-                    }
+            let angle = &mut state.angle[range.clone()];
+            let m = angle.len();
+            let omega = &mut state.omega[range.clone()][..m];
+            let length = &state.length[range.clone()][..m];
+            let attach = &self.constants.attach[range.clone()][..m];
+            let absolute = &mut state.absolute[range.clone()][..m];
+            let direction = &mut state.direction[range.clone()][..m];
+            let base = &mut state.base[range.clone()][..m];
+            let base_velocity = &mut state.base_velocity[range.clone()][..m];
+            let spin = &mut state.spin[range.clone()][..m];
+            let end_depth = &mut self.end_depths[range][..m];
+            for j in 0..m {
+                let along_parent = parent.direction * (attach[j] * parent.length);
+                let segment_length = length[j] as f32;
+                let mut frame = Frame {
+                    absolute: parent.absolute + angle[j],
+                    spin: 0.0,
+                    base: parent.base + along_parent,
+                    base_velocity: parent.base_velocity + along_parent.perp() * parent.spin,
+                    direction: Vec2::ZERO,
+                    length: segment_length,
+                    // From the parent's end back along it to this base, then out along this segment.
+                    end_depth: parent.end_depth + slope * ((1.0 - attach[j]).abs() * parent.length + segment_length),
                 };
-                state.omega[i] = next;
-                state.angle[i] += h * next;
+                frame.direction = direction_of(frame.absolute);
+                if let Some(ground) = &ground
+                    && segment_length > 0.0
+                    // NaN never rules the terrain out.
+                    && (frame.end_depth >= -ground.margin || frame.end_depth.is_nan())
+                {
+                    frame.end_depth =
+                        push_out(ground.terrain, model.root + frame.base, &mut frame, &mut angle[j], &mut omega[j]);
+                }
+                frame.spin = parent.spin + omega[j];
+                (absolute[j], direction[j], base[j], base_velocity[j], spin[j], end_depth[j]) =
+                    (frame.absolute, frame.direction, frame.base, frame.base_velocity, frame.spin, frame.end_depth);
+                parent = frame;
             }
-            state.absolute[i] = parent_absolute + state.angle[i];
-            state.direction[i] = Vec2::from_angle(state.absolute[i]);
-            state.base[i] = base;
-            state.base_velocity[i] = base_velocity;
-            if let Some(terrain) = terrain
-                && length > 0.0
-            {
-                push_out(model.root, i, length, state, terrain);
-            }
-            state.spin[i] = parent_spin + state.omega[i];
         }
     }
 
@@ -624,37 +930,56 @@ impl Plant {
     }
 }
 
-/// Turns segment `i` about its base until its end is out of the terrain (or the iterations run
-/// out). Turning rather than moving the joint keeps every length exact. Newton's method on the
-/// turn angle: f(phi) = depth of the end, f'(phi) = -n . (l perp(u)) with n the outward normal
-/// (the field's gradient has unit length), so each step lands the end on the surface to first
-/// order and smooth terrain converges quadratically. Steps are capped at half a radian, so a
-/// segment pointing straight into the ground still turns out of it. An angular velocity that
-/// drives the end further in is cancelled.
-fn push_out(root: Vec2, i: usize, length: f32, state: &mut PlantState, terrain: &Terrain) {
+/// Turns a segment about its base until its end is out of the terrain (or the iterations run out)
+/// and returns the depth last sampled at the end, infinite when the last turn was not sampled.
+/// Turning rather than moving the joint keeps every length exact. Newton's method on the turn
+/// angle: f(phi) = depth of the end, f'(phi) = -n . (l perp(u)) with n the outward normal (the
+/// field's gradient has unit length), so each step lands the end on the surface to first order and
+/// smooth terrain converges quadratically. Steps are capped at half a radian, so a segment pointing
+/// straight into the ground still turns out of it. An angular velocity that drives the end further
+/// in is cancelled.
+#[inline]
+fn push_out(terrain: &Terrain, world_base: Vec2, frame: &mut Frame, angle: &mut f32, omega: &mut f32) -> f32 {
+    let depth = terrain.depth(world_base + frame.direction * frame.length);
+    if depth <= 0.0 { depth } else { turn_out(terrain, world_base, depth, frame, angle, omega) }
+}
+
+/// The push-out proper, from a first sample `depth > 0`; rare, so kept out of the hot loop.
+#[cold]
+#[inline(never)]
+fn turn_out(
+    terrain: &Terrain,
+    world_base: Vec2,
+    mut depth: f32,
+    frame: &mut Frame,
+    angle: &mut f32,
+    omega: &mut f32,
+) -> f32 {
     const MAX_TURN: f32 = 0.5;
-    let base = state.base[i];
-    for _ in 0..PUSH_OUT_ITERATIONS {
-        let world = root + base + state.direction[i] * length;
-        let depth = terrain.depth(world);
-        if depth <= 0.0 {
-            break;
+    for iteration in 0..PUSH_OUT_ITERATIONS {
+        if iteration > 0 {
+            depth = terrain.depth(world_base + frame.direction * frame.length);
+            if depth <= 0.0 {
+                return depth;
+            }
         }
+        let world = world_base + frame.direction * frame.length;
         let normal = terrain.outward_normal(world);
-        let slope = normal.dot(state.direction[i].perp() * length);
+        let slope = normal.dot(frame.direction.perp() * frame.length);
         // Turning towards +angle moves the end along perp(u): out of the terrain when slope > 0.
         let turn = if slope.abs() > depth / MAX_TURN {
             depth / slope
         } else {
             MAX_TURN * if slope < 0.0 { -1.0 } else { 1.0 }
         };
-        state.angle[i] += turn;
-        state.absolute[i] += turn;
-        state.direction[i] = Vec2::from_angle(state.absolute[i]);
-        if state.omega[i] * turn < 0.0 {
-            state.omega[i] = 0.0;
+        *angle += turn;
+        frame.absolute += turn;
+        frame.direction = direction_of(frame.absolute);
+        if *omega * turn < 0.0 {
+            *omega = 0.0;
         }
     }
+    f32::INFINITY
 }
 
 /// Symplectic Euler on the same model, kept to measure what the implicit step buys. Every term is

@@ -6,10 +6,15 @@
 //! normals, so neighbouring quads share an edge (no cracks). At a tight bend a full mitre would
 //! push the inner vertex past the next joint and fold the strip over; each mitre is shortened
 //! just enough to keep every triangle's orientation (see [`limit_mitres`]).
+//!
+//! The mesh's layout (strips, vertex count) and its UVs depend only on the plant's model, so they
+//! are written once; every step rewrites only the positions, in place.
+
+use std::sync::Arc;
 
 use glam::Vec2;
 
-use super::plant::Plant;
+use super::plant::{Plant, PlantModel};
 
 /// Fraction of the fold-over limit a mitre may use: below 1 so that the thinnest quad at the
 /// tightest bend still has positive area.
@@ -32,18 +37,33 @@ pub struct SkinStrip {
 /// A plant's skin: world positions and texture coordinates, one strip per branch.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SkinMesh {
-    pub positions: Vec<Vec2>,
-    pub uvs: Vec<Vec2>,
-    pub strips: Vec<SkinStrip>,
-    // Scratch reused every frame: bisector and mitre length per joint of the current branch.
-    bisectors: Vec<Vec2>,
-    mitres: Vec<f32>,
-    /// Full-grown half width per joint: v spans it, so a growing branch squeezes its texture
-    /// rather than cropping it.
+    positions: Vec<Vec2>,
+    uvs: Vec<Vec2>,
+    strips: Vec<SkinStrip>,
+    /// The model the layout, the UVs and the joint widths were built for.
+    model: Option<Arc<PlantModel>>,
+    /// Per joint, strip by strip: the full-grown half width (v spans it, so a growing branch
+    /// squeezes its texture rather than cropping it), and the full length of the segment whose
+    /// growth scales it.
     half_widths: Vec<f32>,
+    full_lengths: Vec<f32>,
 }
 
 impl SkinMesh {
+    /// World positions, strip after strip.
+    pub fn positions(&self) -> &[Vec2] {
+        &self.positions
+    }
+
+    /// Texture coordinates, one per position, normalised to the part's strip texture.
+    pub fn uvs(&self) -> &[Vec2] {
+        &self.uvs
+    }
+
+    pub fn strips(&self) -> &[SkinStrip] {
+        &self.strips
+    }
+
     /// The triangles of a strip with one consistent winding, as a GPU draws a strip: for a
     /// straight branch every signed area (b - a) x (c - a) is negative (y down).
     pub fn triangles(&self, strip: &SkinStrip) -> impl Iterator<Item = [Vec2; 3]> + '_ {
@@ -72,6 +92,43 @@ impl SkinMesh {
     pub fn is_finite(&self) -> bool {
         self.positions.iter().chain(&self.uvs).all(|v| v.is_finite())
     }
+
+    /// Sizes the buffers for `model` and writes what depends on it alone: strips, UVs and the
+    /// joints' full widths.
+    fn lay_out(&mut self, model: &Arc<PlantModel>) {
+        self.strips.clear();
+        self.uvs.clear();
+        self.half_widths.clear();
+        self.full_lengths.clear();
+        let segments = &model.segments;
+        for branch in &model.branches {
+            let first = branch.first_segment as usize;
+            let count = branch.segment_count as usize;
+            let first_vertex = self.uvs.len() as u32;
+            for j in 0..=count {
+                let before = j.checked_sub(1).map(|j| &segments[first + j]);
+                let after = (j < count).then(|| &segments[first + j]);
+                let full_width = match (before, after) {
+                    (Some(b), Some(a)) => 0.5 * (b.thickness[1] + a.thickness[0]),
+                    (Some(b), None) => b.thickness[1],
+                    (None, Some(a)) => a.thickness[0],
+                    (None, None) => 0.0,
+                };
+                // The joint grows with the segment before it, the first one with the one after.
+                let growing = before.or(after);
+                self.half_widths.push(0.5 * full_width);
+                self.full_lengths.push(growing.map_or(0.0, |s| s.length));
+                let u = before.map_or_else(|| after.map_or(0.0, |a| a.u[0]), |b| b.u[1]);
+                // The left vertex samples the strip's left half (v below the spine's row).
+                let dv = 0.5 * full_width * branch.v_per_unit;
+                self.uvs.extend([Vec2::new(u, branch.v_centre - dv), Vec2::new(u, branch.v_centre + dv)]);
+            }
+            self.strips.push(SkinStrip { first_vertex, vertex_count: 2 * (count as u32 + 1), part: branch.part });
+        }
+        self.positions.clear();
+        self.positions.resize(self.uvs.len(), Vec2::ZERO);
+        self.model = Some(Arc::clone(model));
+    }
 }
 
 /// The left normal of a direction: with y down, looking along `direction`, left is `(d.y, -d.x)`.
@@ -79,91 +136,100 @@ fn left_of(direction: Vec2) -> Vec2 {
     Vec2::new(direction.y, -direction.x)
 }
 
-/// Rebuilds `mesh` from the plant's current pose.
-pub fn skin_plant(plant: &Plant, mesh: &mut SkinMesh) {
-    let model = &*plant.model;
-    let state = &plant.state;
-    mesh.positions.clear();
-    mesh.uvs.clear();
-    mesh.strips.clear();
-    for branch in &model.branches {
-        let first = branch.first_segment as usize;
-        let count = branch.segment_count as usize;
-        let joints = count + 1;
-        let first_vertex = mesh.positions.len() as u32;
-        mesh.bisectors.clear();
-        mesh.mitres.clear();
-        mesh.half_widths.clear();
-        // Per joint: bisector of the adjacent left normals and the full mitre length.
-        for j in 0..joints {
-            let before = if j > 0 { Some(first + j - 1) } else { None };
-            let after = if j < count { Some(first + j) } else { None };
-            let growth = |i: usize| {
-                let full = model.segments[i].length;
-                if full > 0.0 { (state.length[i] as f32 / full).clamp(0.0, 1.0) } else { 1.0 }
-            };
-            let (normal_before, normal_after) =
-                (before.map(|i| left_of(state.direction[i])), after.map(|i| left_of(state.direction[i])));
-            let (full_width, fraction) = match (before, after) {
-                (Some(b), Some(a)) => {
-                    (0.5 * (model.segments[b].thickness[1] + model.segments[a].thickness[0]), growth(b))
-                }
-                (Some(b), None) => (model.segments[b].thickness[1], growth(b)),
-                (None, Some(a)) => (model.segments[a].thickness[0], growth(a)),
-                (None, None) => (0.0, 1.0),
-            };
-            mesh.half_widths.push(0.5 * full_width);
-            let half_width = 0.5 * full_width * fraction;
-            let (bisector, cosine) = match (normal_before, normal_after) {
-                (Some(nb), Some(na)) => match (nb + na).try_normalize() {
-                    Some(bisector) => (bisector, bisector.dot(nb)),
-                    None => (nb, 0.0),
-                },
-                (Some(n), None) | (None, Some(n)) => (n, 1.0),
-                (None, None) => (Vec2::ZERO, 0.0),
-            };
-            mesh.bisectors.push(bisector);
-            mesh.mitres.push(if cosine < MIN_HALF_COSINE { 0.0 } else { half_width / cosine });
-        }
-        limit_mitres(
-            &mut mesh.mitres,
-            &mesh.bisectors,
-            &state.direction[first..first + count],
-            &state.length[first..first + count],
-        );
-        for j in 0..joints {
-            let position = if j == 0 { plant.world_base(first) } else { plant.world_end(first + j - 1) };
-            let offset = mesh.bisectors[j] * mesh.mitres[j];
-            let u = if j == 0 { model.segments[first].u[0] } else { model.segments[first + j - 1].u[1] };
-            // The left vertex samples the strip's left half (v below the spine's row).
-            let dv = mesh.half_widths[j] * branch.v_per_unit;
-            mesh.positions.extend([position + offset, position - offset]);
-            mesh.uvs.extend([Vec2::new(u, branch.v_centre - dv), Vec2::new(u, branch.v_centre + dv)]);
-        }
-        mesh.strips.push(SkinStrip { first_vertex, vertex_count: 2 * joints as u32, part: branch.part });
+/// How much of a joint's width has grown: its segment's length over its full length.
+fn grown_fraction(length: f64, full: f32) -> f32 {
+    let length = length as f32;
+    if length >= full {
+        1.0
+    } else if full > 0.0 {
+        (length / full).clamp(0.0, 1.0)
+    } else {
+        1.0
     }
 }
 
-/// Shortens mitres so that no triangle of the strip flips.
+/// A joint's vertex offset is `sum * scale`, where `sum` is the sum of the adjacent segments' unit
+/// left normals (twice the one normal at a strip's end). With `|sum| = 2 cos(half bend)` the
+/// bisector is `sum / |sum|` and the full mitre `half_width / cos(half bend)`, so the scale is
+/// `2 half_width / |sum|^2`: no square root. Zero where the bisector is unusable.
+fn mitre_scale(sum: Vec2, half_width: f32) -> f32 {
+    let squared = sum.length_squared();
+    if squared < 4.0 * MIN_HALF_COSINE * MIN_HALF_COSINE { 0.0 } else { 2.0 * half_width / squared }
+}
+
+/// Shortens the mitres at the two ends of one segment so that neither triangle of its quad flips.
 ///
-/// In the frame of segment i (x along it, y to its left), let joint j's offset be `mu_j * b_j`
-/// with `b_j = (A, Y)` and joint j+1's be `mu_k * b_k` with `b_k = (B, Z)`; Y, Z > 0 for any bend
-/// below 180 degrees. Both triangles of the quad keep the orientation of a straight strip exactly
-/// when `mu_k * D / Y < l` and `mu_j * (-D) / Z < l`, with `D = A Z - Y B` (the sine between the
-/// two bisectors). At most one of the two binds, and each bounds a single mitre with a coefficient
-/// that no other mitre changes, so shortening one never breaks another.
-fn limit_mitres(mitres: &mut [f32], bisectors: &[Vec2], directions: &[Vec2], lengths: &[f64]) {
-    for (i, (&direction, &length)) in directions.iter().zip(lengths).enumerate() {
-        let left = left_of(direction);
-        let (start, end) = (bisectors[i], bisectors[i + 1]);
-        let (a, y) = (start.dot(direction), start.dot(left));
-        let (b, z) = (end.dot(direction), end.dot(left));
-        let d = a * z - y * b;
-        let room = MITRE_SAFETY * length as f32;
-        if d > 0.0 && y > 0.0 {
-            mitres[i + 1] = mitres[i + 1].min(room * y / d);
-        } else if d < 0.0 && z > 0.0 {
-            mitres[i] = mitres[i].min(room * z / -d);
+/// In the frame of the segment (x along `direction`, y to its left), let the joint at its base have
+/// offset `scale_j * s_j` with `s_j = (A, Y)` and the joint at its end `scale_k * s_k` with
+/// `s_k = (B, Z)`; Y, Z > 0 for any bend below 180 degrees. Both triangles of the quad keep the
+/// orientation of a straight strip exactly when `scale_k * D / Y < l` and `scale_j * (-D) / Z < l`,
+/// with `D = A Z - Y B`. The conditions are invariant under rescaling either `s`, so the unnormalised
+/// sums serve as well as the unit bisectors. At most one of the two binds, and each bounds a single
+/// mitre with a coefficient that no other mitre changes, so shortening one never breaks another.
+fn limit_mitres(start: (Vec2, &mut f32), end: (Vec2, &mut f32), direction: Vec2, length: f32) {
+    let left = left_of(direction);
+    let (a, y) = (start.0.dot(direction), start.0.dot(left));
+    let (b, z) = (end.0.dot(direction), end.0.dot(left));
+    let d = a * z - y * b;
+    let room = MITRE_SAFETY * length;
+    if d > 0.0 && y > 0.0 {
+        *end.1 = end.1.min(room * y / d);
+    } else if d < 0.0 && z > 0.0 {
+        *start.1 = start.1.min(room * z / -d);
+    }
+}
+
+/// Rebuilds `mesh`'s positions from the plant's current pose, in place; its layout and UVs are
+/// rebuilt only when the mesh was last used for another model.
+pub fn skin_plant(plant: &Plant, mesh: &mut SkinMesh) {
+    let model = &plant.model;
+    if !mesh.model.as_ref().is_some_and(|built| Arc::ptr_eq(built, model)) {
+        mesh.lay_out(model);
+    }
+    let state = &plant.state;
+    let root = model.root;
+    let mut joint_first = 0;
+    for (branch, strip) in model.branches.iter().zip(&mesh.strips) {
+        let first = branch.first_segment as usize;
+        let count = branch.segment_count as usize;
+        let joints = count + 1;
+        let vertices = &mut mesh.positions[strip.first_vertex as usize..][..2 * joints];
+        let half_widths = &mesh.half_widths[joint_first..][..joints];
+        let full_lengths = &mesh.full_lengths[joint_first..][..joints];
+        joint_first += joints;
+        if count == 0 {
+            // A branch without segments is a zero-width strip at its base.
+            vertices.fill(state.base.get(first).map_or(root, |&base| root + base));
+            continue;
+        }
+        let first_base = state.base[first];
+        let directions = &state.direction[first..first + count];
+        let bases = &state.base[first..first + count][..directions.len()];
+        let lengths = &state.length[first..first + count][..directions.len()];
+        // Joint j = i is the current one, its offset still open to the limit of segment i.
+        let mut position = root + first_base;
+        let mut sum = 2.0 * left_of(directions[0]);
+        let mut scale = mitre_scale(sum, half_widths[0] * grown_fraction(lengths[0], full_lengths[0]));
+        let (inner, last) = vertices.split_at_mut(2 * count);
+        for (i, pair) in inner.chunks_exact_mut(2).enumerate() {
+            let (direction, length) = (directions[i], lengths[i] as f32);
+            let left = left_of(direction);
+            let end_position = root + (bases[i] + direction * length);
+            let end_sum = match directions.get(i + 1) {
+                Some(&next) => left + left_of(next),
+                None => 2.0 * left,
+            };
+            let mut end_scale =
+                mitre_scale(end_sum, half_widths[i + 1] * grown_fraction(lengths[i], full_lengths[i + 1]));
+            limit_mitres((sum, &mut scale), (end_sum, &mut end_scale), direction, length);
+            let offset = sum * scale;
+            pair[0] = position + offset;
+            pair[1] = position - offset;
+            (position, sum, scale) = (end_position, end_sum, end_scale);
+        }
+        if let [left, right] = last {
+            let offset = sum * scale;
+            (*left, *right) = (position + offset, position - offset);
         }
     }
 }

@@ -19,6 +19,9 @@ pub struct DistanceField {
     distances: Vec<f32>,
     /// Size of one quantisation step in texels when the field came from 8-bit texels.
     quantisation_step: Option<f32>,
+    /// Largest difference between horizontally and between vertically adjacent texels: they bound
+    /// the partial derivatives of the bilinear interpolant (see [`Self::slope_bound`]).
+    steepest: [f32; 2],
 }
 
 impl DistanceField {
@@ -26,11 +29,9 @@ impl DistanceField {
     /// field is empty; the loader has checked both before calling.
     pub fn from_distances(width: u32, height: u32, distances: Vec<f32>) -> Option<Self> {
         let expected = (width as usize).checked_mul(height as usize)?;
-        (expected > 0 && distances.len() == expected).then_some(Self {
-            width,
-            height,
-            distances,
-            quantisation_step: None,
+        (expected > 0 && distances.len() == expected).then(|| {
+            let steepest = steepest_differences(width as usize, &distances);
+            Self { width, height, distances, quantisation_step: None, steepest }
         })
     }
 
@@ -63,7 +64,7 @@ impl DistanceField {
     /// field continues as the border value minus the distance past it, so that beyond the image is
     /// outside, as the sign convention says, and the value stays continuous.
     pub fn sample(&self, point: Vec2) -> f32 {
-        let (width, height) = (self.width as usize, self.height as usize);
+        let (last_column, last_row) = (self.width - 1, self.height - 1);
         let low = Vec2::splat(0.5);
         let high = Vec2::new(self.width as f32 - 0.5, self.height as f32 - 0.5);
         let clamped = point.clamp(low, high);
@@ -71,15 +72,16 @@ impl DistanceField {
         let outside = if beyond == Vec2::ZERO { 0.0 } else { beyond.length() };
         let x = clamped.x - 0.5;
         let y = clamped.y - 0.5;
-        // Both are >= 0 after the clamp, so truncation is floor (and avoids a libm call on
-        // targets without SSE4.1).
-        let (i, j) = ((x as usize).min(width - 1), (y as usize).min(height - 1));
+        // Both are in [0, last] after the clamp, so truncation is floor (and avoids a libm call on
+        // targets without SSE4.1); u32 rather than usize converts in fewer instructions.
+        let (i, j) = ((x as u32).min(last_column), (y as u32).min(last_row));
         let (fx, fy) = (x - i as f32, y - j as f32);
-        let (i1, j1) = ((i + 1).min(width - 1), (j + 1).min(height - 1));
-        let d = &self.distances;
-        let (row, row1) = (j * width, j1 * width);
-        let top = d[row + i] * (1.0 - fx) + d[row + i1] * fx;
-        let bottom = d[row1 + i] * (1.0 - fx) + d[row1 + i1] * fx;
+        let (i1, j1) = ((i + 1).min(last_column) as usize, (j + 1).min(last_row) as usize);
+        let (i, j, width) = (i as usize, j as usize, self.width as usize);
+        // Whole rows, so that the four lookups need no bounds checks of their own.
+        let (row, row1) = (&self.distances[j * width..][..width], &self.distances[j1 * width..][..width]);
+        let top = row[i] * (1.0 - fx) + row[i1] * fx;
+        let bottom = row1[i] * (1.0 - fx) + row1[i1] * fx;
         top * (1.0 - fy) + bottom * fy - outside
     }
 
@@ -122,13 +124,55 @@ impl DistanceField {
                 distances.push(self.sample(centre) / scale);
             }
         }
-        DistanceField { width, height, distances, quantisation_step: self.quantisation_step.map(|step| step / scale) }
+        let steepest = steepest_differences(width as usize, &distances);
+        DistanceField {
+            width,
+            height,
+            distances,
+            quantisation_step: self.quantisation_step.map(|step| step / scale),
+            steepest,
+        }
+    }
+
+    /// A Lipschitz constant of [`Self::sample`]: `|sample(p) - sample(q)| <= bound * |p - q|` for
+    /// any two points, in texels per texel (so also in world units per world unit). Inside the box
+    /// of texel centres, the bilinear interpolant's partial derivatives are bounded by the largest
+    /// differences between adjacent texels, `Lx` and `Ly`, so its gradient by `sqrt(Lx^2 + Ly^2)`
+    /// ([`Self::slope_bound_inside`]); beyond the box the clamped lookup moves less than the point
+    /// and the distance past the box is 1-Lipschitz, which adds at most 1. A true distance field
+    /// has `Lx, Ly <= 1`. Infinite when the field holds a non-finite value.
+    pub fn slope_bound(&self) -> f32 {
+        self.slope_bound_inside() + 1.0
+    }
+
+    /// The same bound for two points that both lie inside the box of texel centres,
+    /// `[0.5, width - 0.5] x [0.5, height - 0.5]`: the segment between them stays inside, where
+    /// only the interpolant changes.
+    pub fn slope_bound_inside(&self) -> f32 {
+        let [x, y] = self.steepest;
+        x.hypot(y)
     }
 
     /// Memory of this field's texels at 8 bits each (the A8 payload of level 0).
     pub fn a8_bytes(&self) -> u64 {
         u64::from(self.width) * u64::from(self.height)
     }
+}
+
+/// Largest `|d[i + 1] - d[i]|` along rows and `|d[i + width] - d[i]|` along columns; infinite
+/// when any distance is not finite, so that a bound built on it never claims anything.
+fn steepest_differences(width: usize, distances: &[f32]) -> [f32; 2] {
+    if distances.iter().any(|d| !d.is_finite()) {
+        return [f32::INFINITY; 2];
+    }
+    let along_rows =
+        distances.chunks_exact(width).flat_map(|row| row.windows(2).map(|w| (w[1] - w[0]).abs())).fold(0.0, f32::max);
+    let along_columns = distances
+        .chunks_exact(width)
+        .zip(distances.chunks_exact(width).skip(1))
+        .flat_map(|(row, next)| row.iter().zip(next).map(|(a, b)| (b - a).abs()))
+        .fold(0.0, f32::max);
+    [along_rows, along_columns]
 }
 
 /// A field placed in the world: `texel_size` world units per texel, texel (0, 0)'s corner at
@@ -161,6 +205,15 @@ impl Terrain {
     /// Outward unit normal at `world`.
     pub fn outward_normal(&self, world: Vec2) -> Vec2 {
         self.field.outward_normal(self.to_texels(world))
+    }
+
+    /// True when the disc of `radius` around `world` lies inside the box of texel centres, where
+    /// [`DistanceField::slope_bound_inside`] holds.
+    pub fn contains_disc(&self, world: Vec2, radius: f32) -> bool {
+        let low = self.to_world(Vec2::splat(0.5));
+        let high = self.to_world(Vec2::new(self.field.width as f32 - 0.5, self.field.height as f32 - 0.5));
+        let (near, far) = (low.min(high), low.max(high));
+        (world - radius).cmpge(near).all() && (world + radius).cmple(far).all()
     }
 }
 
@@ -291,6 +344,43 @@ mod tests {
                 }
             }
         }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_slope_bound_bounds_every_change_of_the_sampled_field(
+            values in proptest::collection::vec(-6.0f32..6.0, 20),
+            p in (-4.0f32..9.0, -4.0f32..8.0),
+            q in (-4.0f32..9.0, -4.0f32..8.0),
+        ) {
+            let field = DistanceField::from_distances(5, 4, values).expect("field");
+            let (p, q) = (Vec2::from(p), Vec2::from(q));
+            let change = (field.sample(p) - field.sample(q)).abs();
+            proptest::prop_assert!(change <= field.slope_bound() * p.distance(q) + 1e-4, "{change}");
+            let inside = |v: Vec2| v.clamp(Vec2::splat(0.5), Vec2::new(4.5, 3.5));
+            let (p, q) = (inside(p), inside(q));
+            let change = (field.sample(p) - field.sample(q)).abs();
+            proptest::prop_assert!(change <= field.slope_bound_inside() * p.distance(q) + 1e-4, "{change}");
+        }
+    }
+
+    #[test]
+    fn the_slope_bound_of_a_distance_field_is_about_one_and_never_claims_on_nan() {
+        let (field, _) = disc_field(64, 20.0);
+        assert!(field.slope_bound_inside() <= 2f32.sqrt() + 1e-5 && field.slope_bound_inside() > 0.99);
+        assert_eq!(field.slope_bound(), field.slope_bound_inside() + 1.0);
+        assert!((field.decimate(4).slope_bound_inside() - field.slope_bound_inside()).abs() < 0.1);
+        let broken = DistanceField::from_distances(2, 1, vec![0.0, f32::NAN]).expect("field");
+        assert_eq!(broken.slope_bound(), f32::INFINITY);
+    }
+
+    #[test]
+    fn a_disc_inside_the_texel_centres_is_contained_and_one_crossing_them_is_not() {
+        let terrain = Terrain::new(DistanceField::from_distances(10, 4, vec![0.0; 40]).expect("field"), 2.0, Vec2::X);
+        // Texel centres span x in [2, 20] and y in [1, 7] in the world.
+        assert!(terrain.contains_disc(Vec2::new(10.0, 4.0), 3.0));
+        assert!(!terrain.contains_disc(Vec2::new(10.0, 4.0), 3.5));
+        assert!(!terrain.contains_disc(Vec2::new(3.0, 4.0), 1.5));
     }
 
     #[test]
