@@ -580,6 +580,7 @@ pub struct Plant {
     /// the rest-pose bases for the inertia.
     end_depths: Vec<f32>,
     rest_bases: Vec<Vec2>,
+    terrain_samples: u32,
 }
 
 impl Plant {
@@ -625,6 +626,7 @@ impl Plant {
             loads,
             end_depths: vec![f32::INFINITY; n],
             rest_bases: vec![Vec2::ZERO; n],
+            terrain_samples: 0,
             model,
         };
         plant.refresh_inertia();
@@ -666,12 +668,28 @@ impl Plant {
         environment: &Environment,
         terrain: Option<&Terrain>,
     ) {
+        let ground = terrain.map(|terrain| Ground::new(terrain, self.model.root, self.reach));
+        self.step_on(integrator, h, time, environment, ground);
+    }
+
+    fn step_on(
+        &mut self,
+        integrator: Integrator,
+        h: f32,
+        time: f64,
+        environment: &Environment,
+        ground: Option<Ground>,
+    ) {
         self.grow(time, f64::from(h));
         self.gather_loads(time, environment);
         let drag_rate = environment.wind.as_ref().map_or(0.0, |wind| wind.drag);
         self.update_rates(integrator, h, drag_rate);
-        let ground = terrain.map(|terrain| Ground::new(terrain, self.model.root, self.reach));
         self.pose(ground);
+    }
+
+    /// How many joints the last step sampled the terrain at; the slope bound ruled out the others.
+    pub fn terrain_samples(&self) -> u32 {
+        self.terrain_samples
     }
 
     fn grow(&mut self, time: f64, h: f64) {
@@ -833,6 +851,7 @@ impl Plant {
         let model = &*self.model;
         let state = &mut self.state;
         let slope = ground.map_or(0.0, |g| g.slope);
+        let mut samples = 0;
         for chain in &self.topology.chains {
             let range = chain.segments.clone();
             let mut parent = match chain.parent {
@@ -887,6 +906,7 @@ impl Plant {
                 {
                     frame.end_depth =
                         push_out(ground.terrain, model.root + frame.base, &mut frame, &mut angle[j], &mut omega[j]);
+                    samples += 1;
                 }
                 frame.spin = parent.spin + omega[j];
                 (absolute[j], direction[j], base[j], base_velocity[j], spin[j], end_depth[j]) =
@@ -894,6 +914,7 @@ impl Plant {
                 parent = frame;
             }
         }
+        self.terrain_samples = samples;
     }
 
     /// Model energy: sum of 1/2 I theta'^2 + 1/2 k (theta - theta_rest)^2 over the segments that
@@ -1278,5 +1299,212 @@ mod tests {
             }
         }
         assert!(touched, "the branch should rest on the ground");
+    }
+
+    /// A trunk of 8 with a twig of 4 on its tip (hanging from the segment just before it, so one
+    /// chain with the trunk), a twig of 4 from the middle of segment 3, a twig of 2 from the second
+    /// segment of that one, and a second root on its own anchor.
+    fn branched_model() -> PlantModel {
+        let mut model = PlantModel::chain(
+            "trunk",
+            Vec2::new(3.0, 2.0),
+            -1.4,
+            &ChainSpec { count: 8, curl: 0.05, ..ChainSpec::default() },
+        );
+        let twig = |count| {
+            PlantModel::chain(
+                "twig",
+                Vec2::ZERO,
+                0.6,
+                &ChainSpec { count, length: 0.4, mass: 0.03, curl: -0.1, ..ChainSpec::default() },
+            )
+        };
+        for (parent, attach, count) in [(7u32, 1.0f32, 4usize), (3, 0.5, 4), (13, 0.3, 2), (NO_PARENT, 0.0, 3)] {
+            let first = model.segments.len() as u32;
+            for (k, segment) in twig(count).segments.into_iter().enumerate() {
+                let mut segment = segment;
+                if k == 0 {
+                    (segment.parent, segment.attach) = (parent, attach);
+                    if parent == NO_PARENT {
+                        (segment.anchor, segment.rest_angle) = (Vec2::new(0.3, 0.0), -1.7);
+                    }
+                } else {
+                    segment.parent = first + k as u32 - 1;
+                }
+                model.segments.push(segment);
+            }
+            model.branches.push(BranchModel {
+                first_segment: first,
+                segment_count: count as u32,
+                ..model.branches[0].clone()
+            });
+        }
+        model
+    }
+
+    fn gusty() -> Environment {
+        Environment {
+            gravity: Vec2::new(0.0, 9.81),
+            wind: Some(WindField { velocity: Vec2::new(3.0, -1.0), gust: 0.8, gust_period: 1.3, drag: 1.5 }),
+        }
+    }
+
+    #[test]
+    fn a_branched_plant_is_walked_as_chains_with_forks_in_segment_order() {
+        let topology = Topology::of(&branched_model());
+        let starts: Vec<(Range<usize>, Option<usize>)> =
+            topology.chains.iter().map(|chain| (chain.segments.clone(), chain.parent)).collect();
+        assert_eq!(starts, vec![(0..12, None), (12..16, Some(3)), (16..18, Some(13)), (18..21, None)]);
+        assert_eq!(topology.chains[0].forks, 0..1);
+        assert_eq!(topology.forks[0], Fork { segment: 3, chain: 1 });
+        assert_eq!(topology.forks[topology.chains[1].forks.clone()], [Fork { segment: 13, chain: 2 }]);
+        assert!(topology.chains[2].forks.is_empty() && topology.chains[3].forks.is_empty());
+    }
+
+    /// Every joint's load as the direct sum over the segments beyond it, each one's load at its
+    /// centre: torque and `r . F` of the forces, and the second moment of the masses, about the
+    /// joint.
+    fn loads_reference(plant: &Plant, time: f64, environment: &Environment) -> Vec<[f64; 3]> {
+        let (model, state) = (&*plant.model, &plant.state);
+        let wind = environment.wind.as_ref().map_or(Vec2::ZERO, |w| w.velocity_at(time, model.root));
+        let drag = environment.wind.as_ref().map_or(0.0, |w| w.drag);
+        let beyond = |i: usize, mut j: usize| loop {
+            if j == i {
+                return true;
+            }
+            match model.segments[j].parent {
+                NO_PARENT => return false,
+                p => j = p as usize,
+            }
+        };
+        (0..model.segments.len())
+            .map(|i| {
+                let mut sums = [0f64; 3];
+                for (j, segment) in model.segments.iter().enumerate().filter(|&(j, _)| beyond(i, j)) {
+                    let half = state.direction[j] * (0.5 * state.length[j] as f32);
+                    let velocity = state.base_velocity[j] + half.perp() * state.spin[j];
+                    let force = (segment.mass * (environment.gravity + drag * (wind - velocity))).as_dvec2();
+                    let r = (state.base[j] + half - state.base[i]).as_dvec2();
+                    sums[0] += r.perp_dot(force);
+                    sums[1] += r.dot(force);
+                    sums[2] += f64::from(segment.mass) * r.length_squared();
+                }
+                sums
+            })
+            .collect()
+    }
+
+    #[test]
+    fn loads_gathered_chain_by_chain_match_the_direct_sums_over_each_subtree() {
+        let mut plant = Plant::new(Arc::new(branched_model()), 0.0);
+        let environment = gusty();
+        for n in 0..90 {
+            plant.step(1.0 / 60.0, f64::from(n) / 60.0, &environment, None);
+        }
+        let time = 1.5;
+        plant.gather_loads(time, &environment);
+        let expected = loads_reference(&plant, time, &environment);
+        let scale = expected.iter().map(|e| e[0].abs().max(e[1].abs())).fold(0.0, f64::max);
+        for (i, e) in expected.iter().enumerate() {
+            let got = [plant.loads.torque[i], plant.loads.along[i], plant.loads.second_moment[i]].map(f64::from);
+            assert!((got[0] - e[0]).abs() <= 1e-5 * scale, "torque {i}: {} vs {}", got[0], e[0]);
+            assert!((got[1] - e[1]).abs() <= 1e-5 * scale, "along {i}: {} vs {}", got[1], e[1]);
+            assert!((got[2] - e[2]).abs() <= 1e-5 * e[2].max(1e-9), "second moment {i}: {} vs {}", got[2], e[2]);
+        }
+    }
+
+    #[test]
+    fn inertia_refreshed_chain_by_chain_matches_the_rest_pose_reference_while_growing() {
+        let mut model = branched_model();
+        for (i, segment) in model.segments.iter_mut().enumerate() {
+            (segment.growth_start, segment.growth_tau) = (0.05 * i as f64, 0.3);
+        }
+        let model = Arc::new(model);
+        let mut plant = Plant::new(model.clone(), 0.0);
+        for n in 0..120 {
+            plant.step(1.0 / 60.0, f64::from(n) / 60.0, &gusty(), None);
+            let reference = rest_inertia(&model, &model.rest_directions(), &plant.state.length);
+            for (i, (&got, &expected)) in plant.inertia().iter().zip(&reference).enumerate() {
+                assert!(
+                    (got - expected).abs() <= 1e-5 * expected.max(1e-12),
+                    "step {n} joint {i}: {got} vs {expected}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn direction_of_is_within_one_rounding_of_the_exact_direction() {
+        let mut angles: Vec<f32> = (-20_000..=20_000).map(|k| k as f32 * 1.37e-3).collect();
+        // Near multiples of pi/2, where one component is tiny and only relative error tells.
+        for k in -8..=8 {
+            let at = k as f32 * std::f32::consts::FRAC_PI_2;
+            angles.extend([at, f32::from_bits(at.to_bits() + 1), f32::from_bits(at.to_bits().saturating_sub(1))]);
+        }
+        angles.extend([1e3, -7.5e4, 1.2e6, 3e6, -1e9, 0.0, -0.0]);
+        for angle in angles {
+            let exact = (f64::from(angle).cos(), f64::from(angle).sin());
+            let got = direction_of(angle);
+            for (value, exact) in [(got.x, exact.0), (got.y, exact.1)] {
+                let error = (f64::from(value) - exact).abs();
+                assert!(error <= f64::from(f32::EPSILON) * exact.abs().max(1e-30), "angle {angle}: {value} vs {exact}");
+            }
+        }
+        assert!(direction_of(f32::NAN).is_nan() && direction_of(f32::INFINITY).is_nan());
+    }
+
+    /// Ground in swells: inside below y = 30 + 4 sin(x / 5), as a field of distances in texels.
+    fn swelling_ground() -> Terrain {
+        let (width, height) = (160u32, 64u32);
+        let distances = (0..width * height)
+            .map(|k| {
+                let (x, y) = ((k % width) as f32 + 0.5, (k / width) as f32 + 0.5);
+                (y - 30.0 - 4.0 * (x / 5.0).sin()).clamp(-8.0, 8.0) * 0.9
+            })
+            .collect();
+        Terrain::new(DistanceField::from_distances(width, height, distances).expect("field"), 0.5, Vec2::new(-4.0, 0.0))
+    }
+
+    #[test]
+    fn skipping_joints_under_the_slope_bound_changes_nothing_but_the_work() {
+        let terrain = swelling_ground();
+        let spec = ChainSpec {
+            count: 30,
+            length: 14.0,
+            mass: 0.5,
+            root_stiffness: 300.0,
+            tip_stiffness: 0.3,
+            zeta: 0.3,
+            ..ChainSpec::default()
+        };
+        let environment = Environment {
+            gravity: Vec2::new(0.0, 60.0),
+            wind: Some(WindField { velocity: Vec2::new(12.0, 0.0), gust: 0.9, gust_period: 1.1, drag: 1.0 }),
+        };
+        let mut branched = branched_model();
+        branched.root = Vec2::new(40.0, 12.0);
+        let models = [
+            Arc::new(PlantModel::chain("standing", Vec2::new(20.0, 14.5), -1.5, &spec)),
+            Arc::new(PlantModel::chain("leaning", Vec2::new(60.0, 14.0), -0.4, &spec)),
+            Arc::new(branched),
+        ];
+        let (mut sampled, mut total, mut pushed) = (0u64, 0u64, false);
+        for model in models {
+            let mut skipping = Plant::new(model.clone(), 0.0);
+            let mut sampling = Plant::new(model, 0.0);
+            for n in 0..300 {
+                let time = f64::from(n) / 60.0;
+                skipping.step(1.0 / 60.0, time, &environment, Some(&terrain));
+                let every_joint = Ground { terrain: &terrain, slope: 0.0, margin: f32::INFINITY };
+                sampling.step_on(Integrator::BackwardEuler, 1.0 / 60.0, time, &environment, Some(every_joint));
+                assert_eq!(skipping.state, sampling.state, "step {n}");
+                sampled += u64::from(skipping.terrain_samples());
+                total += u64::from(sampling.terrain_samples());
+                pushed |= (0..skipping.model.segments.len()).any(|i| terrain.depth(skipping.world_end(i)) > -0.05);
+            }
+        }
+        assert!(pushed, "some joint should rest on the ground");
+        // Here the plants lean on the ground most of the time; over a quarter of the joints skip.
+        assert!(4 * sampled < 3 * total, "the bound should rule out many joints: {sampled} of {total} sampled");
     }
 }

@@ -306,6 +306,98 @@ mod tests {
         assert!(mesh.is_finite());
     }
 
+    /// The skin computed the direct way, as it was first written: unit bisectors, full mitres
+    /// `half_width / cos(half bend)`, then every segment's limit, then the vertices.
+    fn skin_reference(plant: &Plant) -> Vec<Vec2> {
+        let (model, state) = (&*plant.model, &plant.state);
+        let mut positions = Vec::new();
+        for branch in &model.branches {
+            let (first, count) = (branch.first_segment as usize, branch.segment_count as usize);
+            let growth = |i: usize| (state.length[i] as f32 / model.segments[i].length).clamp(0.0, 1.0);
+            let (mut bisectors, mut mitres) = (Vec::new(), Vec::new());
+            for j in 0..=count {
+                let before = j.checked_sub(1).map(|j| first + j);
+                let after = (j < count).then_some(first + j);
+                let (width, fraction) = match (before, after) {
+                    (Some(b), Some(a)) => {
+                        (0.5 * (model.segments[b].thickness[1] + model.segments[a].thickness[0]), growth(b))
+                    }
+                    (Some(b), None) => (model.segments[b].thickness[1], growth(b)),
+                    (None, Some(a)) => (model.segments[a].thickness[0], growth(a)),
+                    (None, None) => (0.0, 1.0),
+                };
+                let normals = [before, after].map(|i| i.map(|i| left_of(state.direction[i])));
+                let (bisector, cosine) = match normals {
+                    [Some(nb), Some(na)] => (nb + na).try_normalize().map_or((nb, 0.0), |b| (b, b.dot(nb))),
+                    [Some(n), None] | [None, Some(n)] => (n, 1.0),
+                    [None, None] => (Vec2::ZERO, 0.0),
+                };
+                bisectors.push(bisector);
+                mitres.push(if cosine < MIN_HALF_COSINE { 0.0 } else { 0.5 * width * fraction / cosine });
+            }
+            for i in 0..count {
+                let (start, end) = (mitres[i], mitres[i + 1]);
+                let (mut start, mut end) = (start, end);
+                let direction = state.direction[first + i];
+                limit_mitres(
+                    (bisectors[i], &mut start),
+                    (bisectors[i + 1], &mut end),
+                    direction,
+                    state.length[first + i] as f32,
+                );
+                (mitres[i], mitres[i + 1]) = (start, end);
+            }
+            for j in 0..=count {
+                let position = if j == 0 { plant.world_base(first) } else { plant.world_end(first + j - 1) };
+                let offset = bisectors[j] * mitres[j];
+                positions.extend([position + offset, position - offset]);
+            }
+        }
+        positions
+    }
+
+    #[test]
+    fn a_mesh_reused_for_another_plant_is_laid_out_for_that_plant() {
+        let small = bent_chain(&[1.0, 2.0], &[0.3], &[0.2, 0.2, 0.2]);
+        let large = bent_chain(&[1.0, 1.0, 1.0, 0.5], &[0.1, -0.2, 0.4], &[0.3, 0.2, 0.2, 0.1, 0.05]);
+        let mut reused = SkinMesh::default();
+        skin_plant(&small, &mut reused);
+        skin_plant(&large, &mut reused);
+        let mut fresh = SkinMesh::default();
+        skin_plant(&large, &mut fresh);
+        assert_eq!(
+            (reused.positions(), reused.uvs(), reused.strips()),
+            (fresh.positions(), fresh.uvs(), fresh.strips())
+        );
+        assert_eq!(fresh.positions().len(), 10);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+        #[test]
+        fn positions_match_the_direct_construction(
+            lengths in prop::collection::vec(0.05f32..3.0, 2..8),
+            bends in prop::collection::vec(-3.1f32..3.1, 7),
+            widths in prop::collection::vec(0.0f32..2.0, 9),
+        ) {
+            let n = lengths.len();
+            let plant = bent_chain(&lengths, &bends[..n - 1], &widths[..n + 1]);
+            let mut mesh = SkinMesh::default();
+            skin_plant(&plant, &mut mesh);
+            let expected = skin_reference(&plant);
+            prop_assert_eq!(mesh.positions().len(), expected.len());
+            // Rounding is amplified along with the mitre at a hairpin, so the offsets are compared
+            // relative to their own length; a wrong construction is off by its whole length.
+            for (k, (got, expected)) in mesh.positions().chunks(2).zip(expected.chunks(2)).enumerate() {
+                let (centre, offset) = (0.5 * (expected[0] + expected[1]), 0.5 * (expected[0] - expected[1]));
+                let tolerance = 1e-5 * (1.0 + (centre - plant.model.root).length()) + 1e-3 * offset.length();
+                for side in 0..2 {
+                    prop_assert!((got[side] - expected[side]).length() <= tolerance, "joint {} side {}: {:?} vs {:?}", k, side, got, expected);
+                }
+            }
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(512))]
         #[test]
