@@ -364,7 +364,8 @@ pub fn direction_of(angle: f32) -> Vec2 {
         let (sin, cos) = x.sin_cos();
         return Vec2::new(cos as f32, sin as f32);
     }
-    let k = (x * std::f64::consts::FRAC_2_PI + ROUND) - ROUND;
+    let shifted = x * std::f64::consts::FRAC_2_PI + ROUND;
+    let k = shifted - ROUND;
     let r = (x - k * HALF_PI_HEAD) - k * HALF_PI_TAIL;
     let r2 = r * r;
     let sin = r + r * r2 * (-1.0 / 6.0 + r2 * (1.0 / 120.0 + r2 * (-1.0 / 5040.0 + r2 * (1.0 / 362_880.0))));
@@ -372,7 +373,8 @@ pub fn direction_of(angle: f32) -> Vec2 {
         1.0 + r2 * (-0.5 + r2 * (1.0 / 24.0 + r2 * (-1.0 / 720.0 + r2 * (1.0 / 40_320.0 + r2 * (-1.0 / 3_628_800.0)))));
     // Rotate (cos r, sin r) by k quarter turns: multiplying by 0 and 1 is exact, and takes no branch.
     const QUARTER_TURNS: [[f64; 2]; 4] = [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]];
-    let [turn_cos, turn_sin] = QUARTER_TURNS[(k as i64 & 3) as usize];
+    // The low mantissa bits of `shifted` hold k in two's complement (1.5 * 2^52 is a multiple of 4).
+    let [turn_cos, turn_sin] = QUARTER_TURNS[(shifted.to_bits() & 3) as usize];
     Vec2::new((turn_cos * cos - turn_sin * sin) as f32, (turn_sin * cos + turn_cos * sin) as f32)
 }
 
@@ -904,8 +906,16 @@ impl Plant {
                     // NaN never rules the terrain out.
                     && (frame.end_depth >= -ground.margin || frame.end_depth.is_nan())
                 {
-                    frame.end_depth =
-                        push_out(ground.terrain, model.root + frame.base, &mut frame, &mut angle[j], &mut omega[j]);
+                    let turned = Turned {
+                        angle: angle[j],
+                        absolute: frame.absolute,
+                        direction: frame.direction,
+                        omega: omega[j],
+                        depth: 0.0,
+                    };
+                    let turned = push_out(ground.terrain, model.root + frame.base, segment_length, turned);
+                    (angle[j], omega[j]) = (turned.angle, turned.omega);
+                    (frame.absolute, frame.direction, frame.end_depth) = (turned.absolute, turned.direction, turned.depth);
                     samples += 1;
                 }
                 frame.spin = parent.spin + omega[j];
@@ -960,47 +970,51 @@ impl Plant {
 /// straight into the ground still turns out of it. An angular velocity that drives the end further
 /// in is cancelled.
 #[inline]
-fn push_out(terrain: &Terrain, world_base: Vec2, frame: &mut Frame, angle: &mut f32, omega: &mut f32) -> f32 {
-    let depth = terrain.depth(world_base + frame.direction * frame.length);
-    if depth <= 0.0 { depth } else { turn_out(terrain, world_base, depth, frame, angle, omega) }
+fn push_out(terrain: &Terrain, world_base: Vec2, length: f32, turned: Turned) -> Turned {
+    let depth = terrain.depth(world_base + turned.direction * length);
+    if depth <= 0.0 { Turned { depth, ..turned } } else { turn_out(terrain, world_base, length, Turned { depth, ..turned }) }
+}
+
+/// A segment's orientation as the push-out leaves it, and the depth last sampled at its end.
+#[derive(Debug, Clone, Copy)]
+struct Turned {
+    angle: f32,
+    absolute: f32,
+    direction: Vec2,
+    omega: f32,
+    depth: f32,
 }
 
 /// The push-out proper, from a first sample `depth > 0`; rare, so kept out of the hot loop.
 #[cold]
 #[inline(never)]
-fn turn_out(
-    terrain: &Terrain,
-    world_base: Vec2,
-    mut depth: f32,
-    frame: &mut Frame,
-    angle: &mut f32,
-    omega: &mut f32,
-) -> f32 {
+fn turn_out(terrain: &Terrain, world_base: Vec2, length: f32, mut turned: Turned) -> Turned {
     const MAX_TURN: f32 = 0.5;
     for iteration in 0..PUSH_OUT_ITERATIONS {
         if iteration > 0 {
-            depth = terrain.depth(world_base + frame.direction * frame.length);
-            if depth <= 0.0 {
-                return depth;
+            turned.depth = terrain.depth(world_base + turned.direction * length);
+            if turned.depth <= 0.0 {
+                return turned;
             }
         }
-        let world = world_base + frame.direction * frame.length;
+        let depth = turned.depth;
+        let world = world_base + turned.direction * length;
         let normal = terrain.outward_normal(world);
-        let slope = normal.dot(frame.direction.perp() * frame.length);
+        let slope = normal.dot(turned.direction.perp() * length);
         // Turning towards +angle moves the end along perp(u): out of the terrain when slope > 0.
         let turn = if slope.abs() > depth / MAX_TURN {
             depth / slope
         } else {
             MAX_TURN * if slope < 0.0 { -1.0 } else { 1.0 }
         };
-        *angle += turn;
-        frame.absolute += turn;
-        frame.direction = direction_of(frame.absolute);
-        if *omega * turn < 0.0 {
-            *omega = 0.0;
+        turned.angle += turn;
+        turned.absolute += turn;
+        turned.direction = direction_of(turned.absolute);
+        if turned.omega * turn < 0.0 {
+            turned.omega = 0.0;
         }
     }
-    f32::INFINITY
+    Turned { depth: f32::INFINITY, ..turned }
 }
 
 /// Symplectic Euler on the same model, kept to measure what the implicit step buys. Every term is
