@@ -6,6 +6,7 @@ mod clean;
 mod graph;
 mod sdf;
 mod sdf_report;
+mod sim_report;
 mod trace;
 
 use anyhow::Result;
@@ -23,5 +24,6 @@ pub fn run(cli: Cli) -> Result<u8> {
         Command::BuildNode(args) => build::run_node(&args),
         Command::Check(args) => check::run(&args),
         Command::Trace(args) => trace::run(&args),
+        Command::SimReport(args) => sim_report::run(&args),
     }
 }
