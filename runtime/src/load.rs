@@ -599,6 +599,20 @@ pub fn validate_plant(path: &Path, plant: &Plant, parts: &[SegmentList]) -> Resu
         if !(part.scale > 0.0 && part.scale.is_finite()) {
             return Err(out_of_range(format!("part {index} scale"), part.scale.to_string(), "a finite number > 0"));
         }
+        let preset = &part.preset;
+        for (name, value) in [
+            ("mass_scale", preset.mass_scale),
+            ("stiffness_scale", preset.stiffness_scale),
+            ("damping_scale", preset.damping_scale),
+        ] {
+            if !(value > 0.0 && value.is_finite()) {
+                return Err(out_of_range(
+                    format!("part {index} preset.{name}"),
+                    value.to_string(),
+                    "a finite number > 0",
+                ));
+            }
+        }
         match (&part.attach, index) {
             (None, 0) => {}
             (None, _) => {

@@ -327,3 +327,46 @@ fn scene_values_are_validated() {
         Err(LoadError::OutOfRange { .. })
     ));
 }
+
+#[test]
+fn a_part_preset_scales_the_mass_stiffness_and_damping_of_its_segments_only() {
+    use sprig_runtime::format::plant::{PartPreset, Plant};
+    use sprig_runtime::sim::plant::PlantModel;
+    let out = BuildOut::new();
+    let (stem, frond) = (stem_part("fern-stem", 8), stem_part("fern-frond", 5));
+    let relative = out.plant("fern", &[&stem, &frond], 4);
+    let plant_path = out.path(&relative);
+    let mut plant: Plant = serde_json::from_slice(&std::fs::read(&plant_path).expect("read")).expect("parse");
+    plant.parts[1].preset = PartPreset { mass_scale: 2.0, stiffness_scale: 0.25, damping_scale: 0.5 };
+    out.write_json(&relative, &plant);
+    let mut scene = scene("garden");
+    scene.plants = vec![instance(&relative, 10.0, 100.0)];
+    let loaded = load::load_scene(&out.scene(&scene), Some(out.dir.path()), LoadOptions::default()).expect("load");
+    let model = PlantModel::from_loaded(&loaded.plants[0], &scene.plants[0]);
+    let traced = |list: &sprig_runtime::format::plant::SegmentList| {
+        list.branches.iter().flat_map(|b| b.segments.clone()).collect::<Vec<_>>()
+    };
+    let (stem_segments, frond_segments) = (traced(&stem), traced(&frond));
+    assert_eq!(model.segments.len(), stem_segments.len() + frond_segments.len());
+    for (simulated, segment) in model.segments.iter().zip(&stem_segments) {
+        assert_eq!(
+            (simulated.mass, simulated.stiffness, simulated.damping),
+            (segment.mass, segment.stiffness, segment.damping)
+        );
+    }
+    for (simulated, segment) in model.segments[stem_segments.len()..].iter().zip(&frond_segments) {
+        assert_eq!(
+            (simulated.mass, simulated.stiffness, simulated.damping),
+            (2.0 * segment.mass, 0.25 * segment.stiffness, 0.5 * segment.damping)
+        );
+    }
+
+    for bad in [0.0, -1.0, f32::NAN, f32::INFINITY] {
+        let mut edited = plant.clone();
+        edited.parts[1].preset.damping_scale = bad;
+        let lists = [stem.clone(), frond.clone()];
+        let error = load::validate_plant(&plant_path, &edited, &lists).expect_err("bad preset");
+        assert!(error.to_string().contains("part 1 preset.damping_scale"), "{error}");
+        assert_names(&plant_path, &error);
+    }
+}

@@ -46,11 +46,37 @@ fn damp(model: &mut PlantModel, zeta: f32) {
     }
 }
 
+/// The largest gravity torque about the root the plant can feel: |g| times the sum of each
+/// segment's mass times the distance of its centre from the root in the rest pose, at full length.
+/// The stiffness sweep counts its stiffness in this unit.
+pub fn weight_torque(model: &PlantModel, gravity: Vec2) -> f32 {
+    let directions = model.rest_directions();
+    let mut base = vec![Vec2::ZERO; model.segments.len()];
+    let mut moment = 0.0f64;
+    for (i, segment) in model.segments.iter().enumerate() {
+        base[i] = match segment.parent {
+            NO_PARENT => segment.anchor,
+            p => base[p as usize] + directions[p as usize] * (segment.attach * model.segments[p as usize].length),
+        };
+        let centre = base[i] + directions[i] * (0.5 * segment.length);
+        moment += f64::from(segment.mass) * f64::from(centre.length());
+    }
+    (moment * f64::from(case_gravity(gravity).length())) as f32
+}
+
 /// P1: root stiffness 1 to 1e4 with root:tip 1000:1 (geometric in depth), gravity and gusty wind,
 /// 10 s at 60 and at 30 Hz: every value finite, no joint turning half a turn in one step, no
 /// deflection beyond two turns. Also reports the largest sqrt(k/I) h, what an explicit step would
 /// have had to stay below 2.
+///
+/// The stiffness is counted in units of the plant's [`weight_torque`]: the sweep's numbers are the
+/// issue's for its reference chain (1 m, 0.1 kg, 9.81 m/s^2: a weight torque of 0.49 N m, so
+/// 1 to 1e4 spans a chain folding under its own weight to one far beyond the explicit limit), and
+/// in absolute units its verdict would depend on the unit of mass. A traced plant in texels
+/// weighs 1e8 in those units: absolute stiffnesses of 1 to 1e4 left every run the same limp
+/// chain falling over, with nothing stiff in it (largest sqrt(k/I) h 0.007).
 pub fn stiffness_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metric> {
+    let unit = weight_torque(model, gravity);
     let gravity = case_gravity(gravity);
     let g = gravity.length();
     let environment = Environment {
@@ -63,7 +89,7 @@ pub fn stiffness_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<M
     for root_stiffness in [1.0f32, 10.0, 100.0, 1e3, 1e4] {
         let mut swept = grown(model);
         for (segment, depth) in swept.segments.iter_mut().zip(&depths) {
-            segment.stiffness = root_stiffness * 1e-3f32.powf((depth - 1) as f32 / deepest as f32);
+            segment.stiffness = unit * root_stiffness * 1e-3f32.powf((depth - 1) as f32 / deepest as f32);
         }
         damp(&mut swept, 0.1);
         for rate in [60.0, 30.0] {
@@ -92,6 +118,7 @@ pub fn stiffness_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<M
         Metric::at_most("stiffness_sweep.max_turn_per_step", f64::from(worst_step_turn), std::f64::consts::PI, "rad"),
         Metric::info("stiffness_sweep.max_deflection", f64::from(worst_deflection), "rad"),
         Metric::info("stiffness_sweep.max_explicit_omega_h", f64::from(worst_explicit), ""),
+        Metric::info("stiffness_sweep.stiffness_unit", f64::from(unit), "torque"),
     ]
 }
 
@@ -380,6 +407,65 @@ pub fn unforced_energy(model: &PlantModel, seconds: f64) -> Vec<Metric> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A plant the size of a traced one: 300 texels tall, 20 segments, mass counted in texels of
+    /// painted area (4000), under 98.1 texels/s^2.
+    fn texel_sized_chain() -> PlantModel {
+        let spec = crate::sim::plant::ChainSpec {
+            count: 20,
+            length: 300.0,
+            mass: 4000.0,
+            root_stiffness: 3e8,
+            tip_stiffness: 3e6,
+            zeta: 0.3,
+            curl: 0.02,
+            thickness: 10.0,
+        };
+        PlantModel::chain("tall", Vec2::ZERO, -1.5, &spec)
+    }
+
+    #[test]
+    fn the_stiffness_sweep_gives_the_same_verdict_in_any_unit_of_mass() {
+        // Scaling every mass, stiffness and damping by a power of two scales every product and
+        // quotient of the step exactly: the motion is bit for bit the same, and so must the
+        // verdict be. With absolute stiffnesses it was not (the heavier copy folded over).
+        let model = texel_sized_chain();
+        let mut heavier = model.clone();
+        for segment in &mut heavier.segments {
+            segment.mass *= 1048576.0;
+            segment.stiffness *= 1048576.0;
+            segment.damping *= 1048576.0;
+        }
+        let gravity = Vec2::new(0.0, 98.1);
+        let (light, heavy) = (stiffness_sweep(&model, gravity, 2.0), stiffness_sweep(&heavier, gravity, 2.0));
+        assert_eq!(light.len(), heavy.len());
+        for (a, b) in light.iter().zip(&heavy) {
+            if a.name == "stiffness_sweep.stiffness_unit" {
+                assert_eq!(b.value, a.value * 1048576.0);
+            } else {
+                assert_eq!(a, b);
+            }
+        }
+    }
+
+    #[test]
+    fn the_stiffness_sweep_reaches_the_stiff_regime_on_a_plant_in_texels() {
+        let metrics = stiffness_sweep(&texel_sized_chain(), Vec2::new(0.0, 98.1), 2.0);
+        let value = |name: &str| metrics.iter().find(|m| m.name == name).map(|m| m.value).expect(name);
+        assert!(metrics.iter().all(|m| m.passed), "{metrics:?}");
+        // Well past where an explicit step diverges (2), and the softest runs still bend visibly.
+        assert!(value("stiffness_sweep.max_explicit_omega_h") > 2.0, "{metrics:?}");
+        assert!(value("stiffness_sweep.max_deflection") > 0.1, "{metrics:?}");
+    }
+
+    #[test]
+    fn the_weight_torque_of_a_straight_chain_is_its_weight_at_half_its_length() {
+        let spec = crate::sim::plant::ChainSpec { curl: 0.0, ..Default::default() };
+        // Horizontal or upright, the distances of the segment centres from the root are the same.
+        let chain = PlantModel::chain("c", Vec2::ZERO, 0.3, &spec);
+        let expected = spec.mass * 9.81 * spec.length / 2.0;
+        assert!((weight_torque(&chain, Vec2::new(0.0, 9.81)) - expected).abs() < 1e-5 * expected);
+    }
 
     #[test]
     fn cantilever_converges_to_euler_bernoulli() {

@@ -101,7 +101,8 @@ pub struct PlantModel {
 }
 
 impl PlantModel {
-    /// Flattens a loaded plant assembly into one segment array, placed and scaled by `instance`.
+    /// Flattens a loaded plant assembly into one segment array, placed and scaled by `instance`, with
+    /// each part's preset multiplying its segments' mass, stiffness and damping.
     pub fn from_loaded(plant: &LoadedPlant, instance: &PlantInstance) -> Self {
         let lists: Vec<&SegmentList> = plant.parts.iter().map(|part| &part.segments).collect();
         let scales: Vec<f32> = plant.plant.parts.iter().map(|part| part.scale * instance.scale).collect();
@@ -112,6 +113,7 @@ impl PlantModel {
         let planted = f64::from(instance.planted_at);
         for (part_index, list) in lists.iter().enumerate() {
             let scale = scales[part_index];
+            let preset = plant.plant.parts[part_index].preset;
             let attach = plant.plant.parts[part_index].attach.as_ref();
             let strip_width = list.strip.width.max(1) as f32;
             let strip_height = list.strip.height.max(1) as f32;
@@ -151,9 +153,9 @@ impl PlantModel {
                         anchor,
                         rest_angle,
                         length: segment.length * scale,
-                        mass: segment.mass,
-                        stiffness: segment.stiffness,
-                        damping: segment.damping,
+                        mass: segment.mass * preset.mass_scale,
+                        stiffness: segment.stiffness * preset.stiffness_scale,
+                        damping: segment.damping * preset.damping_scale,
                         growth_start: planted + f64::from(segment.growth_start),
                         growth_tau: f64::from(segment.growth_tau),
                         thickness: [segment.thickness_start * scale, segment.thickness_end * scale],
@@ -915,7 +917,8 @@ impl Plant {
                     };
                     let turned = push_out(ground.terrain, model.root + frame.base, segment_length, turned);
                     (angle[j], omega[j]) = (turned.angle, turned.omega);
-                    (frame.absolute, frame.direction, frame.end_depth) = (turned.absolute, turned.direction, turned.depth);
+                    (frame.absolute, frame.direction, frame.end_depth) =
+                        (turned.absolute, turned.direction, turned.depth);
                     samples += 1;
                 }
                 frame.spin = parent.spin + omega[j];
@@ -972,7 +975,11 @@ impl Plant {
 #[inline]
 fn push_out(terrain: &Terrain, world_base: Vec2, length: f32, turned: Turned) -> Turned {
     let depth = terrain.depth(world_base + turned.direction * length);
-    if depth <= 0.0 { Turned { depth, ..turned } } else { turn_out(terrain, world_base, length, Turned { depth, ..turned }) }
+    if depth <= 0.0 {
+        Turned { depth, ..turned }
+    } else {
+        turn_out(terrain, world_base, length, Turned { depth, ..turned })
+    }
 }
 
 /// A segment's orientation as the push-out leaves it, and the depth last sampled at its end.

@@ -75,15 +75,24 @@ impl SkinMesh {
         })
     }
 
-    /// The largest positive signed area among the strip's triangles, relative to the square of the
-    /// local width: above 0 means a triangle flipped (a fold-over).
+    /// The largest signed area among the strip's triangles beyond what rounding their vertices to
+    /// f32 can produce, relative to the square of the local width: above 0 means a triangle flipped
+    /// (a fold-over). The allowance matters where a quad has no area at all (a segment that has
+    /// not started growing): far from the origin, its triangles' areas are rounding noise of
+    /// either sign (measured: 1.8e-5 at coordinates near 500, for a width of 2.5).
     pub fn worst_fold(&self) -> f32 {
         let mut worst = f32::NEG_INFINITY;
         for strip in &self.strips {
             for [a, b, c] in self.triangles(strip) {
                 let area = 0.5 * (b - a).perp_dot(c - a);
                 let scale = (b - a).length_squared().max((c - a).length_squared()).max(1e-12);
-                worst = worst.max(area / scale);
+                // Each coordinate is within half an ulp of its magnitude, and moving a vertex by d
+                // changes the area by at most d times half the opposite edge; the area's own
+                // rounding is below epsilon times the edges' product.
+                let magnitude = a.abs().max(b.abs()).max(c.abs()).max_element();
+                let perimeter = (b - a).length() + (c - b).length() + (a - c).length();
+                let rounding = f32::EPSILON * (magnitude * perimeter + scale);
+                worst = worst.max((area - rounding) / scale);
             }
         }
         worst
@@ -295,6 +304,26 @@ mod tests {
             assert!((left - (32.0 - width / 2.0) / 64.0).abs() < 1e-6, "joint {j}");
             assert!((right - (32.0 + width / 2.0) / 64.0).abs() < 1e-6, "joint {j}");
         }
+    }
+
+    #[test]
+    fn an_ungrown_segment_far_from_the_origin_is_no_fold_but_a_flipped_triangle_is() {
+        // The meadow fern's stem at step 66: joint 15 (width 2.5) and joint 16 of segment 15, not
+        // yet growing (length 0, so width 0 and the same point). The triangle has no area; rounded
+        // to f32 at y near 512, its area came out +1.8e-5 (7e-6 of its width squared).
+        let (a, b, c) = (Vec2::new(313.53067, 512.1943), Vec2::new(315.946, 511.59286), Vec2::new(314.73834, 511.8936));
+        let raw = 0.5 * (b - a).perp_dot(c - a) / (b - a).length_squared();
+        assert!(raw > 1e-6, "{raw}");
+        let mut mesh = SkinMesh {
+            positions: vec![a, b, c],
+            strips: vec![SkinStrip { first_vertex: 0, vertex_count: 3, part: 0 }],
+            ..SkinMesh::default()
+        };
+        assert!(mesh.worst_fold() <= 0.0, "fold {}", mesh.worst_fold());
+        // Moving the end joint a tenth of the width off the line to the folded side is a fold
+        // ((b - a) x perp(b - a) > 0).
+        mesh.positions[2] += 0.25 * (b - a).perp().normalize();
+        assert!(mesh.worst_fold() > 1e-3, "fold {}", mesh.worst_fold());
     }
 
     #[test]
