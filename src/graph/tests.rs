@@ -209,6 +209,21 @@ impl TestProject {
     fn build(&self) -> Summary {
         self.run(kinds_v1(), Mode::Build, 2).expect("build")
     }
+
+    /// Waits until the sources are older than the racy-clean margin, so that the next build
+    /// trusts their signatures and leaves a fast path (the ordinary case on a desk).
+    fn settle(&self) {
+        let probe = self.root().join("assets-src/.settle");
+        std::fs::write(&probe, "").expect("probe");
+        let sig = super::files::FileSig::of(&std::fs::metadata(&probe).expect("metadata"));
+        std::fs::remove_file(&probe).expect("remove probe");
+        let whole_seconds = sig.mtime_ns % 1_000_000_000 == 0;
+        std::thread::sleep(Duration::from_millis(if whole_seconds { 3100 } else { 150 }));
+    }
+
+    fn has_fast_path(&self) -> bool {
+        self.root().join("build-out/.sprig/fastpath").exists()
+    }
 }
 
 fn built(summary: &Summary) -> Vec<&str> {
@@ -311,6 +326,49 @@ fn discovered_dependencies_are_recorded_and_checked() {
     project.write("parts/body.txt", "body v2\n");
     assert_eq!(built(&project.build()), ["echo:doc"]);
     assert_eq!(project.output("echo/doc.txt"), "head\nbody v2\n");
+}
+
+#[test]
+fn a_changed_discovered_dependency_is_not_taken_for_a_no_op_by_the_fast_path() {
+    let project = TestProject::new("[echo.doc]\nsources = [\"doc.txt\"]\n");
+    project.write("doc.txt", "head\n#include parts/body.txt\n");
+    project.write("parts/body.txt", "body v1\n");
+    project.settle();
+    assert_eq!(built(&project.build()), ["echo:doc"]);
+    assert!(project.has_fast_path(), "the first build left no fast path: this test would prove nothing");
+    project.write("parts/body.txt", "body v2, longer\n");
+    assert_eq!(built(&project.build()), ["echo:doc"]);
+    assert_eq!(project.output("echo/doc.txt"), "head\nbody v2, longer\n");
+    // A dependency discovered by a rebuild (not there at the first build) is checked as well.
+    project.write("doc.txt", "head\n#include parts/body.txt\n#include parts/tail.txt\n");
+    project.write("parts/tail.txt", "tail v1\n");
+    project.settle();
+    assert_eq!(built(&project.build()), ["echo:doc"]);
+    assert!(project.has_fast_path());
+    project.write("parts/tail.txt", "tail v2, longer\n");
+    assert_eq!(built(&project.build()), ["echo:doc"]);
+    assert_eq!(project.output("echo/doc.txt"), "head\nbody v2, longer\ntail v2, longer\n");
+}
+
+#[test]
+fn the_fast_path_sees_every_kind_of_change() {
+    let project = chain();
+    project.settle();
+    project.build();
+    assert!(project.has_fast_path());
+    assert!(project.build().built_nodes.is_empty());
+    // A source, an output edited by hand, an output deleted, a setting.
+    project.write("lone.txt", "other lone\n");
+    assert_eq!(built(&project.build()), ["echo:lone"]);
+    project.settle();
+    project.build();
+    std::fs::write(project.root().join("build-out/echo/b.txt"), "edited by hand\n").expect("edit");
+    assert_eq!(built(&project.build()), ["echo:b"]);
+    assert_eq!(project.output("echo/b.txt"), "b:alpha\n");
+    std::fs::remove_file(project.root().join("build-out/echo/c.txt")).expect("delete");
+    assert_eq!(built(&project.build()), ["echo:c"]);
+    project.write("sprig.toml", &CHAIN.replace("prefix = \"b:\"", "prefix = \"B:\""));
+    assert_eq!(built(&project.build()), ["echo:b", "echo:c"]);
 }
 
 #[test]
@@ -478,4 +536,53 @@ fn a_damaged_state_file_means_starting_over() {
     bytes[middle] ^= 0x40;
     std::fs::write(&state, bytes).expect("damage");
     assert_eq!(project.build().built, 4);
+}
+
+#[test]
+fn a_saved_graph_loads_back_equal_to_the_parsed_one_and_only_under_its_key() {
+    let project = TestProject::new(
+        "[defaults.echo]\nprefix = \"p:\"\n[echo.a]\nsources = [\"a.txt\"]\n[echo.b]\nuses = [\"a\"]\nfirst-bytes = true\n",
+    );
+    project.write("a.txt", "a\n");
+    project.write("deep/sprig.toml", "[heavy-echo.c]\nsources = [\"../a.txt\"]\nuses = [\"b\"]\n");
+    let opened = Project::open(project.root()).expect("project");
+    let parsed = super::plan::Graph::load(&opened, kinds_v1()).expect("graph");
+    let state_dir = project.root().join("build-out/.sprig");
+    let key = [7u8; 32];
+    super::snapshot::save(&state_dir, &key, &parsed).expect("save");
+    let loaded = super::snapshot::load(&state_dir, &key, kinds_v1()).expect("load");
+    let everything = vec![true; parsed.nodes.len()];
+    assert_eq!(super::export::to_json(&loaded, &everything), super::export::to_json(&parsed, &everything));
+    assert_eq!(loaded.order, parsed.order);
+    for (a, b) in loaded.nodes.iter().zip(&parsed.nodes) {
+        assert_eq!((&a.id, &a.folder, &a.deps, &a.dependents), (&b.id, &b.folder, &b.deps, &b.dependents));
+        assert_eq!(
+            a.inputs.iter().map(|input| &input.location).collect::<Vec<_>>(),
+            b.inputs.iter().map(|input| &input.location).collect::<Vec<_>>()
+        );
+        assert!(std::ptr::eq(a.stage, b.stage), "{}", a.id);
+    }
+    let mut names: Vec<_> = loaded.by_name.iter().collect();
+    names.sort();
+    let mut expected: Vec<_> = parsed.by_name.iter().collect();
+    expected.sort();
+    assert_eq!(names, expected);
+    // Another key (other manifests, another sprig) or a damaged file: parse again.
+    assert!(super::snapshot::load(&state_dir, &[8u8; 32], kinds_v1()).is_none());
+    let file = state_dir.join(super::snapshot::FILE_NAME);
+    let mut bytes = std::fs::read(&file).expect("read");
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 1;
+    std::fs::write(&file, bytes).expect("damage");
+    assert!(super::snapshot::load(&state_dir, &key, kinds_v1()).is_none());
+}
+
+#[test]
+fn a_build_after_a_damaged_graph_snapshot_parses_the_manifest_again() {
+    let project = chain();
+    project.build();
+    std::fs::write(project.root().join("build-out/.sprig/graph"), "not a snapshot").expect("damage");
+    project.write("lone.txt", "changed\n");
+    assert_eq!(built(&project.build()), ["echo:lone"]);
+    assert_eq!(project.output("echo/lone.txt"), "changed\n");
 }
