@@ -38,6 +38,11 @@ fn disc_dds(header_dx10: bool) -> (Vec<u8>, Vec<Vec<u8>>) {
 #[test]
 fn openimageio_decodes_every_mip_level_of_sprigs_a8_dds_exactly() {
     if !tool_available("oiiotool") || !tool_available("iinfo") {
+        // `.ci/run` installs the tools and sets this, so that CI cannot pass by skipping.
+        assert!(
+            std::env::var_os("SPRIG_REQUIRE_PEER_TOOLS").is_none(),
+            "openimageio-tools is not installed but SPRIG_REQUIRE_PEER_TOOLS is set"
+        );
         eprintln!(
             "SKIPPED: openimageio-tools (iinfo, oiiotool) is not installed, so sprig's DDS files were NOT \
              checked by an independent reader; install it with `apt-get install openimageio-tools`"

@@ -447,6 +447,11 @@ fn graph_exports_dot_and_json_with_every_node_and_edge() {
 #[test]
 fn a_generated_build_ninja_builds_the_same_bytes_and_restat_prunes() {
     let Ok(version) = std::process::Command::new("ninja").arg("--version").output() else {
+        // `.ci/run` installs ninja and sets this, so that CI cannot pass by skipping.
+        assert!(
+            std::env::var_os("SPRIG_REQUIRE_PEER_TOOLS").is_none(),
+            "ninja is not installed but SPRIG_REQUIRE_PEER_TOOLS is set (apt-get install ninja-build)"
+        );
         eprintln!(
             "SKIPPED: ninja is not installed (apt-get install ninja-build); the build.ninja export is untested here"
         );
