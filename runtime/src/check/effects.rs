@@ -8,7 +8,7 @@ use super::Metric;
 use crate::sim::cases::{CaseReport, particles as particle_cases, silk as silk_cases};
 use crate::sim::effects::{AnchorSource, Silk};
 use crate::sim::field::SignedDistance;
-use crate::sim::query::{Aabb, resolve_reference};
+use crate::sim::query::resolve_reference;
 use crate::sim::terrain::Terrain;
 use crate::world::{Plants, World};
 
@@ -68,14 +68,7 @@ impl EffectsWatch {
                 .count() as u64;
             // The prefetch answer against brute force on the same (post-update) positions.
             let time = world.time() - world.settings.step.step;
-            let regions: Vec<Aabb> = particles
-                .queries
-                .iter()
-                .map(|query| {
-                    let offset = Vec2::from(query.velocity) * time as f32;
-                    Aabb::new(Vec2::from(query.min) + offset, Vec2::from(query.max) + offset)
-                })
-                .collect();
+            let regions = particles.query_regions(time);
             self.query_mismatches += u64::from(resolve_reference(&regions, front) != particles.answers);
             self.queried_coins += particles.answers.iter().map(|answer| answer.len() as u64).sum::<u64>();
         }

@@ -280,17 +280,21 @@ impl Particles {
         Ok(Self { system, emitters, queries: desc.queries.clone(), answers: Vec::new(), last: StepStats::default() })
     }
 
-    /// One fixed step (digest §8.2): the queries are declared for this step, the particles move,
-    /// the answers come from the trees on the new positions.
-    pub fn step(&mut self, environment: &Environment, wind: Vec2, time: f64, terrain: Option<&Terrain>) {
-        let regions: Vec<Aabb> = self
-            .queries
+    /// The declared query boxes at `time`, each moved by its velocity.
+    pub fn query_regions(&self, time: f64) -> Vec<Aabb> {
+        self.queries
             .iter()
             .map(|query| {
                 let offset = Vec2::from(query.velocity) * time as f32;
                 Aabb::new(Vec2::from(query.min) + offset, Vec2::from(query.max) + offset)
             })
-            .collect();
+            .collect()
+    }
+
+    /// One fixed step (digest §8.2): the queries are declared for this step, the particles move,
+    /// the answers come from the trees on the new positions.
+    pub fn step(&mut self, environment: &Environment, wind: Vec2, time: f64, terrain: Option<&Terrain>) {
+        let regions = self.query_regions(time);
         let prefetch = QueryPrefetch::declare(&regions);
         let frame = ParticleFrame { gravity: environment.gravity, wind };
         self.last = match terrain {
