@@ -1,0 +1,261 @@
+//! Particles (docs/techniques.md §8): position Verlet with gravity, wind and mutual repulsion on
+//! a uniform grid, a speed clamp, lifetimes, swept collision against the terrain's distance
+//! field, and the frame of §8.7: (1) append new particles, (2) bin, (3)-(4) repulsion per cell
+//! and per particle, (5) terrain collision and integration, (6) compaction with the deletion flags
+//! in a separate array. The particle array is double-buffered: [`ParticleSystem::front`] is the
+//! last finished frame, which a reader (the preview) can use while the next one is computed in
+//! the back buffer.
+//!
+//! Units: world units (metres in the samples), seconds, kilograms. Layout: structure of arrays,
+//! f32, reordered into cell order every frame by the default binning so that the pair phase
+//! reads neighbours from contiguous memory.
+//!
+//! Determinism: every parallel phase writes disjoint outputs in fixed chunks and sums in a fixed
+//! order, so the state is bit-identical at any thread count.
+//!
+//! This file holds the system and its frame; the parts live beside it: `settings` (inputs and
+//! validation), `buffer` (the state), `emit` (1), `repulsion` (3)-(4), `collision` (the terrain
+//! sweep) and `integrate` (5)-(6).
+
+mod buffer;
+mod collision;
+mod emit;
+mod integrate;
+mod repulsion;
+mod settings;
+
+use glam::Vec2;
+
+pub use buffer::{ParticleBuffer, compact_reference};
+pub use collision::{MAX_MARCH_STEPS, Sweep, project_once, sweep};
+use emit::Spawner;
+use integrate::integrate;
+use repulsion::Repulsion;
+pub use repulsion::{COINCIDENT_DISTANCE, tie_break_direction};
+pub use settings::{
+    Binning, EmitterSpec, MAX_CONTACT_DAMPING_BETA, MAX_REPULSION_KAPPA, ParticleError, ParticleFrame,
+    ParticleSettings, TerrainCollision, repulsion_kappa,
+};
+
+use super::field::SignedDistance;
+use super::grid::{GridSpec, counting_sort};
+
+/// A particle system.
+#[derive(Debug, Clone)]
+pub struct ParticleSystem {
+    settings: ParticleSettings,
+    grid: GridSpec,
+    /// The last finished frame; untouched while the next one is computed.
+    front: ParticleBuffer,
+    /// This frame's particles in cell order (the sort's output, the pair phase's input).
+    sorted: ParticleBuffer,
+    /// The integration's output, which becomes the front.
+    next: ParticleBuffer,
+    spawned: ParticleBuffer,
+    spawner: Spawner,
+    time: f64,
+    /// `cell_start[c]..cell_start[c + 1]` are cell `c`'s slots in `sorted`.
+    cell_start: Vec<u32>,
+    repulsion: Repulsion,
+    /// The deletion flags of this frame (docs/techniques.md §8.7 step 6), per sorted particle.
+    dead: Vec<bool>,
+    last: StepStats,
+}
+
+/// What one frame did, for the check.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct StepStats {
+    pub spawned: usize,
+    pub died: usize,
+    pub alive: usize,
+    /// Particles in contact with the terrain at the end of the step.
+    pub terrain_contacts: usize,
+    /// Deepest penetration of any particle into the terrain after the step, world units.
+    pub max_penetration: f32,
+    /// Sweeps that ran out of march steps (they stop short, never inside).
+    pub truncated_sweeps: usize,
+    /// Distance-field samples taken.
+    pub field_samples: usize,
+    /// Particles whose position or previous position was not finite (and were removed).
+    pub non_finite: usize,
+    /// Largest speed after the step, world units per second.
+    pub max_speed: f32,
+}
+
+impl ParticleSystem {
+    /// Validates the settings and emitters.
+    pub fn new(settings: ParticleSettings, emitters: Vec<EmitterSpec>) -> Result<Self, ParticleError> {
+        settings::validate(&settings, &emitters)?;
+        let grid = GridSpec::covering(settings.domain_min, settings.domain_max, settings.cell_size);
+        Ok(Self {
+            settings,
+            grid,
+            front: ParticleBuffer::default(),
+            sorted: ParticleBuffer::default(),
+            next: ParticleBuffer::default(),
+            spawned: ParticleBuffer::default(),
+            spawner: Spawner::new(emitters),
+            time: 0.0,
+            cell_start: Vec::new(),
+            repulsion: Repulsion::new(&grid),
+            dead: Vec::new(),
+            last: StepStats::default(),
+        })
+    }
+
+    pub fn settings(&self) -> &ParticleSettings {
+        &self.settings
+    }
+
+    pub fn grid(&self) -> &GridSpec {
+        &self.grid
+    }
+
+    /// The last finished frame (the front buffer).
+    pub fn front(&self) -> &ParticleBuffer {
+        &self.front
+    }
+
+    /// Statistics of the last step.
+    pub fn last_stats(&self) -> StepStats {
+        self.last
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Adds particles directly (tests, scripted placements); they join at the next step. A
+    /// particle outside the validated ranges is still simulated: callers own their values.
+    pub fn insert(&mut self, position: Vec2, velocity: Vec2, radius: f32, mass: f32, coin: bool) -> u32 {
+        let id = self.spawner.take_id();
+        self.spawned.push(position, velocity * self.settings.frame_dt, radius, mass, f32::INFINITY, id, coin);
+        id
+    }
+
+    /// Advances one fixed frame. Never fails.
+    ///
+    /// The passes (docs/techniques.md §8.7): (1) the emitters append to a small spawn buffer; (2) a stable
+    /// counting sort by the cell each particle ended the last step in moves the front and the
+    /// spawned particles into cell order in one scatter; (3)-(4) each particle meets the forward
+    /// half of its 3x3 neighbourhood as two contiguous ranges of the sorted arrays, each pair
+    /// once, the push added to one side and subtracted from the other; (5)-(6) integration,
+    /// terrain and compaction in one pass that writes the survivors, in order, into the next
+    /// front and computes their cells for the next sort.
+    ///
+    /// `field` must be the same every step (the terrain is static): a particle keeps a lower
+    /// bound on its clearance from the last sample and skips sampling while it moves less.
+    pub fn step(&mut self, frame: &ParticleFrame, field: &(impl SignedDistance + ?Sized)) -> StepStats {
+        let spawned = self.spawner.emit(&self.settings, self.time, self.front.len(), &mut self.spawned);
+        self.sort();
+        let push = self.repulsion.compute(&self.settings, &self.grid, &self.sorted, &self.cell_start);
+        let totals =
+            integrate(&self.settings, &self.grid, frame, field, &self.sorted, push, &mut self.dead, &mut self.next);
+        std::mem::swap(&mut self.front, &mut self.next);
+        let stats = StepStats {
+            spawned,
+            died: totals.died,
+            alive: self.front.len(),
+            terrain_contacts: totals.contacts,
+            max_penetration: totals.penetration,
+            truncated_sweeps: totals.truncated,
+            field_samples: totals.samples,
+            non_finite: totals.non_finite,
+            max_speed: totals.speed,
+        };
+        self.time += f64::from(self.settings.frame_dt);
+        self.last = stats;
+        stats
+    }
+
+    /// Step (2): the front and the newly spawned particles into `sorted`: in cell order by a
+    /// stable counting sort on the cells the last integration stored (sort and gather), or as
+    /// they are (multi-cell).
+    fn sort(&mut self) {
+        let grid = self.grid;
+        let Self { front, spawned, sorted, cell_start, .. } = self;
+        for index in 0..spawned.len() {
+            let (column, row) = grid.cell_of(spawned.position(index));
+            spawned.cell[index] = grid.index(column, row) as u32;
+        }
+        sorted.set_len(front.len() + spawned.len());
+        let mut out = sorted.slices();
+        match self.settings.binning {
+            Binning::SortGather => {
+                counting_sort(grid.cell_count(), &[&front.cell, &spawned.cell], cell_start, |part, index, slot| {
+                    out.copy_from(slot, if part == 0 { front } else { spawned }, index);
+                });
+            }
+            Binning::MultiCell => {
+                let (mut into_front, mut into_spawned) = out.split_at(front.len());
+                into_front.copy_all_from(front);
+                into_spawned.copy_all_from(spawned);
+            }
+        }
+        spawned.clear();
+    }
+
+    /// Feeds the front buffer's exact state to a hasher.
+    pub fn hash_state<H: std::hash::Hasher>(&self, hasher: &mut H) {
+        self.front.hash_state(hasher);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::cases::CaseReport;
+    use crate::sim::cases::particles as cases;
+    use crate::sim::field::HalfPlane;
+
+    fn assert_passes(report: &CaseReport) {
+        assert!(report.passed, "{report}");
+    }
+
+    fn settings() -> ParticleSettings {
+        ParticleSettings { domain_max: Vec2::new(128.0, 64.0), ..ParticleSettings::default() }
+    }
+
+    #[test]
+    fn a_million_particles_stay_finite_and_inside_the_domain() {
+        assert_passes(&cases::stress(&ParticleSettings::default(), 1_000_000, 2));
+    }
+
+    #[test]
+    fn the_state_hash_is_the_same_at_one_and_two_threads() {
+        let settings = ParticleSettings {
+            repulsion_stiffness: cases::stiffness_for_kappa(0.3, 1.0, 1.0 / 60.0),
+            contact_damping: 6.0,
+            ..settings()
+        };
+        let emitters = vec![EmitterSpec {
+            position: Vec2::new(64.0, 10.0),
+            spread: 5.0,
+            rate: 3000.0,
+            velocity: Vec2::new(3.0, 0.0),
+            velocity_spread: 5.0,
+            radius: [0.5, 1.0],
+            lifetime: [1.0, 3.0],
+            ..EmitterSpec::default()
+        }];
+        let floor = HalfPlane { point: Vec2::new(0.0, 50.0), outward: Vec2::new(0.0, -1.0) };
+        assert_passes(&cases::same_hash_at_one_and_two_threads(&settings, &emitters, &floor, 90));
+    }
+
+    #[test]
+    fn bad_parameters_are_refused_with_a_named_error() {
+        let nan = ParticleSettings { max_speed: f32::NAN, ..settings() };
+        assert!(matches!(
+            ParticleSystem::new(nan, Vec::new()),
+            Err(ParticleError::BadParameter { what: "max_speed", .. })
+        ));
+        let big = EmitterSpec { radius: [0.5, 1.5], ..EmitterSpec::default() };
+        assert!(matches!(ParticleSystem::new(settings(), vec![big]), Err(ParticleError::CellTooSmall { .. })));
+        let negative = EmitterSpec { mass: -1.0, ..EmitterSpec::default() };
+        assert!(matches!(
+            ParticleSystem::new(settings(), vec![negative]),
+            Err(ParticleError::BadEmitter { emitter: 0, what: "mass", .. })
+        ));
+    }
+}

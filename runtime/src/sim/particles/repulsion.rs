@@ -1,0 +1,311 @@
+//! The pair phase (steps (3) and (4) of the frame): the repulsion and contact damping between
+//! touching particles, by either binning, and the brute-force sum it is tested against.
+
+use glam::Vec2;
+use rayon::prelude::*;
+
+use super::buffer::ParticleBuffer;
+use super::settings::{Binning, ParticleSettings};
+use crate::sim::grid::{GridSpec, MultiCellBins, forward_ranges};
+use crate::sim::rng::mix;
+
+/// Centres closer than this (world units) have no direction: the pair pushes apart along a
+/// direction drawn from the two particles' ids instead.
+pub const COINCIDENT_DISTANCE: f32 = 1e-6;
+
+/// Bands the pair phase splits the grid rows into.
+const PAIR_BANDS: u32 = 32;
+
+/// The pair phase's schedule and scratch.
+#[derive(Debug, Clone)]
+pub(super) struct Repulsion {
+    /// Grid rows per band of the pair phase (fixed by the grid, so the schedule and therefore
+    /// every sum are the same at any thread count).
+    band_rows: u32,
+    bins: MultiCellBins,
+    /// Repulsion displacement per sorted particle before its inverse mass, world units.
+    push_x: Vec<f32>,
+    push_y: Vec<f32>,
+}
+
+impl Repulsion {
+    pub(super) fn new(grid: &GridSpec) -> Self {
+        Self {
+            band_rows: grid.rows.div_ceil(PAIR_BANDS).max(1),
+            bins: MultiCellBins::default(),
+            push_x: Vec::new(),
+            push_y: Vec::new(),
+        }
+    }
+
+    /// Steps (3) and (4): the repulsion displacement of every particle of `sorted` (in cell order
+    /// for the sort and gather, `cell_start[c]..cell_start[c + 1]` being cell `c`'s slots) before
+    /// its inverse mass; `None` when there is no repulsion at all.
+    pub(super) fn compute(
+        &mut self,
+        settings: &ParticleSettings,
+        grid: &GridSpec,
+        sorted: &ParticleBuffer,
+        cell_start: &[u32],
+    ) -> Option<(&[f32], &[f32])> {
+        let count = sorted.len();
+        let stiffness = settings.repulsion_stiffness;
+        let damping = settings.contact_damping;
+        if (stiffness == 0.0 && damping == 0.0) || count < 2 {
+            return None;
+        }
+        for sums in [&mut self.push_x, &mut self.push_y] {
+            sums.clear();
+            sums.resize(count, 0.0);
+        }
+        let h = settings.frame_dt;
+        let gains = ContactGains { stiffness: stiffness * h * h, damping: damping * h };
+        let Self { bins, push_x, push_y, band_rows } = self;
+        let band_rows = *band_rows;
+        match settings.binning {
+            Binning::SortGather => {
+                // Bands of rows: a band writes its own particles and the row below it, so bands
+                // of one parity never overlap. Even bands run first, then odd ones; the order
+                // of every sum is fixed by the bands alone, whatever runs them.
+                let columns = grid.columns as usize;
+                let bands = grid.rows.div_ceil(band_rows);
+                for parity in 0..2 {
+                    let mut jobs = Vec::new();
+                    let (mut rest_x, mut rest_y) = (&mut push_x[..], &mut push_y[..]);
+                    let mut consumed = 0;
+                    for band in (parity..bands).step_by(2) {
+                        let rows = band * band_rows..((band + 1) * band_rows).min(grid.rows);
+                        let low = cell_start[rows.start as usize * columns] as usize;
+                        let high = cell_start[(rows.end + 1).min(grid.rows) as usize * columns] as usize;
+                        let (_, tail_x) = std::mem::take(&mut rest_x).split_at_mut(low - consumed);
+                        let (_, tail_y) = std::mem::take(&mut rest_y).split_at_mut(low - consumed);
+                        let (out_x, tail_x) = tail_x.split_at_mut(high - low);
+                        let (out_y, tail_y) = tail_y.split_at_mut(high - low);
+                        (rest_x, rest_y, consumed) = (tail_x, tail_y, high);
+                        jobs.push((rows, low, out_x, out_y));
+                    }
+                    jobs.into_par_iter().for_each(|(rows, base, out_x, out_y)| {
+                        band_pairs(grid, cell_start, sorted, rows, base, out_x, out_y, gains);
+                    });
+                }
+            }
+            Binning::MultiCell => {
+                bins.build(grid, &sorted.x, &sorted.y, &sorted.radius);
+                let bins = &*bins;
+                let contributions: Vec<Vec<(u32, Vec2)>> = bins
+                    .busy_cells
+                    .par_chunks(256)
+                    .map(|cells| {
+                        let mut out = Vec::new();
+                        for &cell in cells {
+                            bins.for_each_owned_pair(grid, cell, &sorted.x, &sorted.y, &sorted.radius, |a, b| {
+                                if let Some((push, damp)) = pair_push(sorted, a, b) {
+                                    let total = push * gains.stiffness + damp * gains.damping;
+                                    out.push((a as u32, total));
+                                    out.push((b as u32, -total));
+                                }
+                            });
+                        }
+                        out
+                    })
+                    .collect();
+                for (index, total) in contributions.iter().flatten() {
+                    push_x[*index as usize] += total.x;
+                    push_y[*index as usize] += total.y;
+                }
+            }
+        }
+        Some((&self.push_x, &self.push_y))
+    }
+}
+
+/// The gains that turn a contact's push and damping terms into a displacement (before the
+/// inverse mass): `k h^2` and `c h`.
+#[derive(Debug, Clone, Copy)]
+struct ContactGains {
+    stiffness: f32,
+    damping: f32,
+}
+
+/// The pair phase of one band of grid rows: every sorted particle of the band against the
+/// forward half of its neighbourhood (see [`forward_ranges`]). `out_x`, `out_y` cover the
+/// band's particles and the row below it, from sorted slot `base`.
+#[allow(clippy::too_many_arguments)]
+fn band_pairs(
+    grid: &GridSpec,
+    cell_start: &[u32],
+    sorted: &ParticleBuffer,
+    rows: std::ops::Range<u32>,
+    base: usize,
+    out_x: &mut [f32],
+    out_y: &mut [f32],
+    gains: ContactGains,
+) {
+    let columns = grid.columns;
+    for row in rows {
+        let row_base = row * columns;
+        let first = cell_start[row_base as usize] as usize;
+        let last = cell_start[(row_base + columns) as usize] as usize;
+        for index in first..last {
+            let column = sorted.cell[index] - row_base;
+            let (xi, yi, ri) = (sorted.x[index], sorted.y[index], sorted.radius[index]);
+            let (sxi, syi) = (xi - sorted.previous_x[index], yi - sorted.previous_y[index]);
+            let (mut sum_x, mut sum_y) = (0.0_f32, 0.0_f32);
+            for range in forward_ranges(grid, cell_start, column, row, index) {
+                let start = range.start;
+                let candidates =
+                    sorted.x[range.clone()].iter().zip(&sorted.y[range.clone()]).zip(&sorted.radius[range]);
+                for (offset, ((&xj, &yj), &rj)) in candidates.enumerate() {
+                    let (dx, dy) = (xi - xj, yi - yj);
+                    let distance_squared = dx * dx + dy * dy;
+                    let reach = ri + rj;
+                    if distance_squared < reach * reach {
+                        let other = start + offset;
+                        let (tx, ty) = if distance_squared > COINCIDENT_DISTANCE * COINCIDENT_DISTANCE {
+                            // The push `(reach - d) / d * delta` and the damping of the relative
+                            // normal step `((s_j - s_i) . delta) / d^2 * delta`.
+                            let inverse = 1.0 / distance_squared.sqrt();
+                            let relative = ((xj - sorted.previous_x[other] - sxi) * dx
+                                + (yj - sorted.previous_y[other] - syi) * dy)
+                                * (inverse * inverse);
+                            let factor = (reach * inverse - 1.0) * gains.stiffness + relative * gains.damping;
+                            (dx * factor, dy * factor)
+                        } else {
+                            let push =
+                                tie_break_direction(sorted.id[index], sorted.id[other]) * (reach * gains.stiffness);
+                            (push.x, push.y)
+                        };
+                        sum_x += tx;
+                        sum_y += ty;
+                        out_x[other - base] -= tx;
+                        out_y[other - base] -= ty;
+                    }
+                }
+            }
+            out_x[index - base] += sum_x;
+            out_y[index - base] += sum_y;
+        }
+    }
+}
+
+/// A unit direction for a coincident pair, the same for `(a, b)` and `(b, a)`, pointing from
+/// the lower id to the higher.
+#[inline]
+pub fn tie_break_direction(id_a: u32, id_b: u32) -> Vec2 {
+    let (low, high) = (id_a.min(id_b), id_a.max(id_b));
+    let angle =
+        (mix((u64::from(low) << 32) | u64::from(high)) >> 40) as f32 * (std::f32::consts::TAU / (1u64 << 24) as f32);
+    let direction = Vec2::from_angle(angle);
+    if id_a <= id_b { -direction } else { direction }
+}
+
+/// The push on `a` from `b`, `(r_a + r_b - d) n` with `n` from `b` to `a`, and the projection of
+/// their relative step on `n` (`((s_b - s_a) . n) n`, for the damping); `None` when apart.
+#[inline]
+fn pair_push(buffer: &ParticleBuffer, a: usize, b: usize) -> Option<(Vec2, Vec2)> {
+    let delta = buffer.position(a) - buffer.position(b);
+    let reach = buffer.radius[a] + buffer.radius[b];
+    let distance_squared = delta.length_squared();
+    if distance_squared >= reach * reach {
+        return None;
+    }
+    if distance_squared <= COINCIDENT_DISTANCE * COINCIDENT_DISTANCE {
+        return Some((tie_break_direction(buffer.id[a], buffer.id[b]) * reach, Vec2::ZERO));
+    }
+    let distance = distance_squared.sqrt();
+    let step_a = Vec2::new(buffer.x[a] - buffer.previous_x[a], buffer.y[a] - buffer.previous_y[a]);
+    let step_b = Vec2::new(buffer.x[b] - buffer.previous_x[b], buffer.y[b] - buffer.previous_y[b]);
+    let relative = (step_b - step_a).dot(delta) / distance_squared;
+    Some((delta * ((reach - distance) / distance), delta * relative))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::cases::CaseReport;
+    use crate::sim::cases::particles as cases;
+    use crate::sim::field::NoTerrain;
+    use crate::sim::particles::{ParticleFrame, ParticleSystem, TerrainCollision};
+    use crate::sim::rng::SplitMix64;
+
+    fn assert_passes(report: &CaseReport) {
+        assert!(report.passed, "{report}");
+    }
+
+    fn settings() -> ParticleSettings {
+        ParticleSettings { domain_max: Vec2::new(128.0, 64.0), ..ParticleSettings::default() }
+    }
+
+    /// The repulsion displacement of every particle by testing all pairs: the reference.
+    fn repulsion_reference(buffer: &ParticleBuffer, settings: &ParticleSettings) -> Vec<Vec2> {
+        let h = settings.frame_dt;
+        (0..buffer.len())
+            .map(|a| {
+                let mut total = Vec2::ZERO;
+                for b in (0..buffer.len()).filter(|&b| b != a) {
+                    if let Some((push, damp)) = pair_push(buffer, a, b) {
+                        total += push * (settings.repulsion_stiffness * h * h) + damp * (settings.contact_damping * h);
+                    }
+                }
+                total * buffer.inverse_mass[a]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn both_binnings_push_every_particle_as_the_brute_force_sum_does() {
+        let mut rng = SplitMix64::new(5);
+        for binning in [Binning::SortGather, Binning::MultiCell] {
+            let settings = ParticleSettings {
+                binning,
+                repulsion_stiffness: cases::stiffness_for_kappa(0.3, 1.0, 1.0 / 60.0),
+                contact_damping: 0.1 * 60.0,
+                terrain: TerrainCollision::Off,
+                max_speed: 1e6,
+                domain_min: Vec2::splat(-10.0),
+                domain_max: Vec2::new(50.0, 40.0),
+                ..settings()
+            };
+            let mut system = ParticleSystem::new(settings.clone(), Vec::new()).expect("valid settings");
+            let mut start = ParticleBuffer::default();
+            for id in 0..600 {
+                let position = Vec2::new(1.0 + rng.next_f32() * 38.0, 1.0 + rng.next_f32() * 28.0);
+                let velocity = Vec2::new(rng.next_f32() - 0.5, rng.next_f32() - 0.5) * 3.0;
+                let radius = 0.3 + 0.7 * rng.next_f32();
+                let mass = 1.0 + rng.next_f32();
+                system.insert(position, velocity, radius, mass, false);
+                start.push(position, velocity * settings.frame_dt, radius, mass, f32::INFINITY, id, false);
+            }
+            let expected = repulsion_reference(&start, &settings);
+            system.step(&ParticleFrame { gravity: Vec2::ZERO, wind: Vec2::ZERO }, &NoTerrain);
+            let front = system.front();
+            let mut worst = 0.0_f32;
+            for index in 0..front.len() {
+                let id = front.id[index] as usize;
+                let inertial = start.position(id) * 2.0 - Vec2::new(start.previous_x[id], start.previous_y[id]);
+                let pushed = front.position(index) - inertial;
+                worst = worst.max((pushed - expected[id]).length());
+            }
+            assert!(worst < 1e-5, "{binning:?}: largest difference {worst}");
+        }
+    }
+
+    #[test]
+    fn a_hundred_coincident_particles_separate_within_sixty_frames() {
+        assert_passes(&cases::coincident_particles_separate(&settings()));
+    }
+
+    #[test]
+    fn the_tie_break_direction_is_antisymmetric_and_unit() {
+        for (a, b) in [(0, 1), (7, 3), (100, 1_000_000)] {
+            let forward = tie_break_direction(a, b);
+            assert_eq!(forward, -tie_break_direction(b, a));
+            assert!((forward.length() - 1.0).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn a_pile_at_the_largest_accepted_kappa_settles() {
+        assert_passes(&cases::pile_settles(&settings()));
+    }
+}
