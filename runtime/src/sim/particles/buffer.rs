@@ -193,10 +193,10 @@ pub fn compact_reference(buffer: &ParticleBuffer, dead: &[bool]) -> ParticleBuff
 #[cfg(test)]
 mod tests {
     use crate::sim::cases::particles as cases;
+    use crate::sim::particles::fixtures::assert_passes;
 
     #[test]
     fn compaction_keeps_the_live_particles_in_order_at_zero_and_full_death() {
-        let report = cases::compaction_extremes();
-        assert!(report.passed, "{report}");
+        assert_passes(&cases::compaction_extremes());
     }
 }

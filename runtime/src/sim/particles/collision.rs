@@ -168,12 +168,8 @@ mod tests {
     use super::*;
     use crate::sim::cases::particles as cases;
     use crate::sim::field::{Disc, HalfPlane, SolidBox, Union};
-    use crate::sim::particles::ParticleSettings;
+    use crate::sim::particles::fixtures::{assert_passes, settings};
     use crate::sim::rng::SplitMix64;
-
-    fn settings() -> ParticleSettings {
-        ParticleSettings { domain_max: Vec2::new(128.0, 64.0), ..ParticleSettings::default() }
-    }
 
     #[test]
     fn swept_collision_never_ends_inside_an_exact_field() {
@@ -214,7 +210,7 @@ mod tests {
     fn ten_thousand_shots_at_the_speed_limit_never_cross_a_thin_wall() {
         for wall in [0.25, 0.5, 1.0] {
             let report = cases::thin_wall_shots(&settings(), wall, 10_000);
-            assert!(report.passed, "{report}");
+            assert_passes(&report);
             assert!(report.get("tunnelled_plain_projection").expect("measured") > 0.0 || wall >= 1.0);
         }
     }

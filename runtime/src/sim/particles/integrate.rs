@@ -232,11 +232,8 @@ mod tests {
 
     use crate::sim::cases::particles as cases;
     use crate::sim::field::NoTerrain;
+    use crate::sim::particles::fixtures::{assert_passes, settings};
     use crate::sim::particles::{EmitterSpec, ParticleFrame, ParticleSettings, ParticleSystem};
-
-    fn settings() -> ParticleSettings {
-        ParticleSettings { domain_max: Vec2::new(128.0, 64.0), ..ParticleSettings::default() }
-    }
 
     #[test]
     fn no_particle_exceeds_the_speed_limit_or_leaves_the_domain() {
@@ -262,7 +259,6 @@ mod tests {
 
     #[test]
     fn dense_packing_stays_finite_and_inside() {
-        let report = cases::dense_packing(&settings(), 3000);
-        assert!(report.passed, "{report}");
+        assert_passes(&cases::dense_packing(&settings(), 3000));
     }
 }

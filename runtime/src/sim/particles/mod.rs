@@ -202,20 +202,30 @@ impl ParticleSystem {
     }
 }
 
+/// What the unit tests of every part start from.
 #[cfg(test)]
-mod tests {
-    use super::*;
+mod fixtures {
+    use glam::Vec2;
+
+    use super::ParticleSettings;
     use crate::sim::cases::CaseReport;
-    use crate::sim::cases::particles as cases;
-    use crate::sim::field::HalfPlane;
 
-    fn assert_passes(report: &CaseReport) {
-        assert!(report.passed, "{report}");
-    }
-
-    fn settings() -> ParticleSettings {
+    /// The default settings on a 128 x 64 domain.
+    pub(super) fn settings() -> ParticleSettings {
         ParticleSettings { domain_max: Vec2::new(128.0, 64.0), ..ParticleSettings::default() }
     }
+
+    pub(super) fn assert_passes(report: &CaseReport) {
+        assert!(report.passed, "{report}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fixtures::{assert_passes, settings};
+    use super::*;
+    use crate::sim::cases::particles as cases;
+    use crate::sim::field::HalfPlane;
 
     #[test]
     fn a_million_particles_stay_finite_and_inside_the_domain() {
@@ -241,21 +251,5 @@ mod tests {
         }];
         let floor = HalfPlane { point: Vec2::new(0.0, 50.0), outward: Vec2::new(0.0, -1.0) };
         assert_passes(&cases::same_hash_at_one_and_two_threads(&settings, &emitters, &floor, 90));
-    }
-
-    #[test]
-    fn bad_parameters_are_refused_with_a_named_error() {
-        let nan = ParticleSettings { max_speed: f32::NAN, ..settings() };
-        assert!(matches!(
-            ParticleSystem::new(nan, Vec::new()),
-            Err(ParticleError::BadParameter { what: "max_speed", .. })
-        ));
-        let big = EmitterSpec { radius: [0.5, 1.5], ..EmitterSpec::default() };
-        assert!(matches!(ParticleSystem::new(settings(), vec![big]), Err(ParticleError::CellTooSmall { .. })));
-        let negative = EmitterSpec { mass: -1.0, ..EmitterSpec::default() };
-        assert!(matches!(
-            ParticleSystem::new(settings(), vec![negative]),
-            Err(ParticleError::BadEmitter { emitter: 0, what: "mass", .. })
-        ));
     }
 }

@@ -222,19 +222,11 @@ fn pair_push(buffer: &ParticleBuffer, a: usize, b: usize) -> Option<(Vec2, Vec2)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::cases::CaseReport;
     use crate::sim::cases::particles as cases;
     use crate::sim::field::NoTerrain;
+    use crate::sim::particles::fixtures::{assert_passes, settings};
     use crate::sim::particles::{ParticleFrame, ParticleSystem, TerrainCollision};
     use crate::sim::rng::SplitMix64;
-
-    fn assert_passes(report: &CaseReport) {
-        assert!(report.passed, "{report}");
-    }
-
-    fn settings() -> ParticleSettings {
-        ParticleSettings { domain_max: Vec2::new(128.0, 64.0), ..ParticleSettings::default() }
-    }
 
     /// The repulsion displacement of every particle by testing all pairs: the reference.
     fn repulsion_reference(buffer: &ParticleBuffer, settings: &ParticleSettings) -> Vec<Vec2> {

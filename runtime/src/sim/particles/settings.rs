@@ -258,10 +258,7 @@ mod tests {
     use super::*;
     use crate::sim::cases::particles as cases;
     use crate::sim::particles::ParticleSystem;
-
-    fn settings() -> ParticleSettings {
-        ParticleSettings { domain_max: Vec2::new(128.0, 64.0), ..ParticleSettings::default() }
-    }
+    use crate::sim::particles::fixtures::settings;
 
     #[test]
     fn repulsion_beyond_kappa_point_three_is_refused_by_name() {

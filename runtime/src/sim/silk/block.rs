@@ -2,7 +2,7 @@
 //! substep: Verlet, the XPBD links (Gauss-Seidel sweep or the direct solve) or the spring form,
 //! the maximum node distance and speed, and the fused sweep of the shipped path.
 
-// The lane kernels index several arrays by the same lane on purpose.
+// The lane loops index several arrays by the same lane on purpose.
 #![allow(clippy::needless_range_loop)]
 
 use glam::DVec2;
@@ -435,10 +435,6 @@ mod tests {
     use crate::sim::cases::silk as cases;
     use crate::sim::silk::{SilkSystem, spring_omega_h};
 
-    fn shipped() -> SolverSettings {
-        SolverSettings::DEFAULT
-    }
-
     #[test]
     fn the_spring_form_runs_inside_its_stability_limit_and_matches_xpbd() {
         // k = 100 N/m on 1 kg nodes is well inside the limit at 16 substeps.
@@ -446,9 +442,9 @@ mod tests {
         chain.masses = vec![1.0; 5];
         chain.compliance = 0.01;
         chain.max_stretch = f64::INFINITY;
-        let spring = SolverSettings { model: LinkModel::Spring, substeps: 64, ..shipped() };
+        let spring = SolverSettings { model: LinkModel::Spring, substeps: 64, ..SolverSettings::DEFAULT };
         assert!(spring_omega_h(&chain, spring.substep_dt()) < 2.0);
-        let xpbd = SolverSettings { model: LinkModel::Xpbd, substeps: 64, ..shipped() };
+        let xpbd = SolverSettings { model: LinkModel::Xpbd, substeps: 64, ..SolverSettings::DEFAULT };
         let mut a = SilkSystem::new(spring, std::slice::from_ref(&chain), &[DVec2::ZERO]).expect("valid test chain");
         let mut b = SilkSystem::new(xpbd, std::slice::from_ref(&chain), &[DVec2::ZERO]).expect("valid test chain");
         let frame = SilkFrame { gravity: cases::GRAVITY, wind: DVec2::ZERO, anchors: &[DVec2::ZERO] };
@@ -480,7 +476,7 @@ mod tests {
         }
         let mut anchors: Vec<DVec2> = (0..40).map(|index| DVec2::new(index as f64, 0.0)).collect();
         anchors.extend(chains.iter().map(|chain| *chain.positions.last().expect("nodes")));
-        let settings = SolverSettings { substeps: 8, solver: LinkSolver::GaussSeidel, ..shipped() };
+        let settings = SolverSettings { substeps: 8, solver: LinkSolver::GaussSeidel, ..SolverSettings::DEFAULT };
         let mut fused = SilkSystem::new(settings, &chains, &anchors).expect("valid test chains");
         let mut separate = fused.clone();
         for frame_index in 0..240 {

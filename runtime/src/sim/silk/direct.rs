@@ -1,9 +1,6 @@
 //! The direct solve of a block's XPBD links: one Newton step on whole chains, the tridiagonal
 //! system solved exactly by the Thomas algorithm (after Han and Harada 2013), with its scratch.
 
-// The lane kernels index several arrays by the same lane on purpose.
-#![allow(clippy::needless_range_loop)]
-
 use super::kernels::{DEGENERATE_LENGTH, LANES, Lanes, ZERO};
 
 /// Scratch of the direct solve: link directions and the Thomas algorithm's sweep values.
@@ -111,17 +108,13 @@ mod tests {
     use crate::sim::cases::silk as cases;
     use crate::sim::silk::{LinkSolver, SilkFrame, SilkSystem, SolverSettings};
 
-    fn shipped() -> SolverSettings {
-        SolverSettings::DEFAULT
-    }
-
     #[test]
     fn the_direct_solve_equals_gauss_seidel_on_a_single_link() {
         // One link has a 1x1 system: both solvers take the identical step.
         let chain = cases::laid_out(&cases::canonical_chain(1), DVec2::X);
         let frame = SilkFrame { gravity: cases::GRAVITY, wind: DVec2::ZERO, anchors: &[DVec2::ZERO] };
         let run = |solver| {
-            let settings = SolverSettings { solver, ..shipped() };
+            let settings = SolverSettings { solver, ..SolverSettings::DEFAULT };
             let mut system =
                 SilkSystem::new(settings, std::slice::from_ref(&chain), &[DVec2::ZERO]).expect("valid test chain");
             for _ in 0..30 {

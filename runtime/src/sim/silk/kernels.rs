@@ -1,9 +1,6 @@
 //! The row kernels of the lane layout: one node (or link) row of every lane of a block, written
 //! to vectorise, and the lane arrays they work on.
 
-// The lane kernels index several arrays by the same lane on purpose.
-#![allow(clippy::needless_range_loop)]
-
 /// Chains per block: the width of the lane arrays every kernel loops over.
 pub const LANES: usize = 16;
 pub(super) type Lanes = [f64; LANES];

@@ -220,16 +220,16 @@ impl SilkSystem {
     /// gravitational (`-m g . x`) and, for a compliant chain, the links' elastic energy.
     pub fn energy(&self, chain: usize, gravity: DVec2) -> f64 {
         let (block, lane) = self.lane(chain);
-        let masses = &self.masses[chain];
         let h = self.settings.substep_dt();
         let mut energy = 0.0;
-        for i in 0..block.nodes {
+        // One mass per node of the chain.
+        for (i, &mass) in self.masses[chain].iter().enumerate() {
             if block.inverse_mass(i, lane) == 0.0 {
                 continue;
             }
             let position = block.position(i, lane);
             let velocity = block.node_step(i, lane) / h;
-            energy += masses[i] * (0.5 * velocity.length_squared() - gravity.dot(position));
+            energy += mass * (0.5 * velocity.length_squared() - gravity.dot(position));
         }
         let compliance = block.compliance(lane);
         if compliance > 0.0 {
@@ -261,10 +261,6 @@ mod tests {
     use crate::sim::cases::CaseReport;
     use crate::sim::cases::silk as cases;
 
-    fn shipped() -> SolverSettings {
-        SolverSettings::DEFAULT
-    }
-
     fn one_centimetre_links(links: usize) -> ChainSpec {
         ChainSpec::straight(DVec2::ZERO, DVec2::new(0.0, 0.01 * links as f64), links, 0.01, Some(0))
     }
@@ -275,21 +271,23 @@ mod tests {
 
     #[test]
     fn twenty_links_released_horizontally_stay_close_to_the_fine_reference() {
-        let report = cases::horizontal_release(&cases::canonical_chain(20), shipped());
+        let report = cases::horizontal_release(&cases::canonical_chain(20), SolverSettings::DEFAULT);
         assert_passes(&report);
         // Without the node-distance clamp the solver alone must still meet the budget.
         let mut unclamped = cases::canonical_chain(20);
         unclamped.max_stretch = f64::INFINITY;
-        assert_passes(&cases::horizontal_release(&unclamped, shipped()));
+        assert_passes(&cases::horizontal_release(&unclamped, SolverSettings::DEFAULT));
     }
 
     #[test]
     fn substeps_beat_iterations_at_equal_cost() {
         let mut chain = cases::laid_out(&cases::canonical_chain(20), DVec2::X);
         chain.max_stretch = f64::INFINITY;
-        let reference = SolverSettings { substeps: 1024, solver: LinkSolver::GaussSeidel, ..shipped() };
-        let substeps = SolverSettings { substeps: 16, iterations: 1, solver: LinkSolver::GaussSeidel, ..shipped() };
-        let iterations = SolverSettings { substeps: 1, iterations: 16, solver: LinkSolver::GaussSeidel, ..shipped() };
+        let reference = SolverSettings { substeps: 1024, solver: LinkSolver::GaussSeidel, ..SolverSettings::DEFAULT };
+        let substeps =
+            SolverSettings { substeps: 16, iterations: 1, solver: LinkSolver::GaussSeidel, ..SolverSettings::DEFAULT };
+        let iterations =
+            SolverSettings { substeps: 1, iterations: 16, solver: LinkSolver::GaussSeidel, ..SolverSettings::DEFAULT };
         let by_substeps =
             cases::error_against_reference(&chain, substeps, reference, 60, DVec2::ZERO).expect("valid test chain");
         let by_iterations =
@@ -301,23 +299,23 @@ mod tests {
 
     #[test]
     fn a_heavy_tip_stretches_at_most_fifteen_percent() {
-        assert_passes(&cases::heavy_tip(&cases::canonical_chain(20), shipped()));
+        assert_passes(&cases::heavy_tip(&cases::canonical_chain(20), SolverSettings::DEFAULT));
         // The raw solver needs 32 substeps for the same bound.
         let mut unclamped = cases::canonical_chain(20);
         unclamped.max_stretch = f64::INFINITY;
-        let settings = SolverSettings { substeps: 32, ..shipped() };
+        let settings = SolverSettings { substeps: 32, ..SolverSettings::DEFAULT };
         assert_passes(&cases::heavy_tip(&unclamped, settings));
     }
 
     #[test]
     fn long_chains_hanging_at_rest_stretch_under_one_percent() {
-        assert_passes(&cases::hanging_at_rest(&one_centimetre_links(100), shipped(), "100 links"));
-        assert_passes(&cases::hanging_at_rest(&one_centimetre_links(1000), shipped(), "1000 links"));
+        assert_passes(&cases::hanging_at_rest(&one_centimetre_links(100), SolverSettings::DEFAULT, "100 links"));
+        assert_passes(&cases::hanging_at_rest(&one_centimetre_links(1000), SolverSettings::DEFAULT, "1000 links"));
     }
 
     #[test]
     fn the_node_distance_clamp_holds_a_gauss_seidel_chain_at_rest_without_hidden_velocity() {
-        let settings = SolverSettings { solver: LinkSolver::GaussSeidel, ..shipped() };
+        let settings = SolverSettings { solver: LinkSolver::GaussSeidel, ..SolverSettings::DEFAULT };
         let report = cases::hanging_at_rest(&one_centimetre_links(100), settings, "100 links, Gauss-Seidel");
         assert_passes(&report);
         assert!(report.get("final_max_node_speed").expect("valid test chain") < 1e-6, "{report}");
@@ -325,28 +323,28 @@ mod tests {
 
     #[test]
     fn a_gale_of_fifty_g_keeps_the_stretch_within_the_clamp() {
-        assert_passes(&cases::gale(&cases::canonical_chain(20), shipped()));
+        assert_passes(&cases::gale(&cases::canonical_chain(20), SolverSettings::DEFAULT));
     }
 
     #[test]
     fn energy_never_grows_over_a_hundred_thousand_undamped_frames() {
-        assert_passes(&cases::energy_without_damping(&cases::canonical_chain(20), shipped(), 100_000));
+        assert_passes(&cases::energy_without_damping(&cases::canonical_chain(20), SolverSettings::DEFAULT, 100_000));
     }
 
     #[test]
     fn coincident_nodes_recover_their_rest_length_within_a_second() {
-        assert_passes(&cases::all_nodes_coincident(&cases::canonical_chain(20), shipped()));
+        assert_passes(&cases::all_nodes_coincident(&cases::canonical_chain(20), SolverSettings::DEFAULT));
     }
 
     #[test]
     fn an_anchor_teleported_a_hundred_metres_never_drives_a_node_past_the_speed_limit() {
-        assert_passes(&cases::anchor_teleport(&cases::canonical_chain(20), shipped()));
+        assert_passes(&cases::anchor_teleport(&cases::canonical_chain(20), SolverSettings::DEFAULT));
     }
 
     #[test]
     fn radial_damping_keeps_the_pendulum_period_and_damps_the_bounce() {
         for damping in [5.0, 50.0] {
-            assert_passes(&cases::radial_damping_keeps_the_period(shipped(), damping));
+            assert_passes(&cases::radial_damping_keeps_the_period(SolverSettings::DEFAULT, damping));
         }
     }
 
@@ -362,7 +360,7 @@ mod tests {
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("valid test chain");
             pool.install(|| {
-                let mut system = SilkSystem::new(shipped(), &chains, &anchors).expect("valid test chain");
+                let mut system = SilkSystem::new(SolverSettings::DEFAULT, &chains, &anchors).expect("valid test chain");
                 for frame in 0..120 {
                     let moved: Vec<DVec2> =
                         anchors.iter().map(|a| *a + DVec2::new((frame as f64 * 0.1).sin(), 0.0)).collect();

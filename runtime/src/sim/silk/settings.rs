@@ -331,18 +331,14 @@ mod tests {
     use crate::sim::cases::silk as cases;
     use crate::sim::silk::SilkSystem;
 
-    fn shipped() -> SolverSettings {
-        SolverSettings::DEFAULT
-    }
-
     #[test]
     fn a_large_adjacent_mass_ratio_with_few_substeps_is_warned_about() {
         let mut chain = cases::canonical_chain(20);
         chain.masses[20] = 1000.0 * chain.masses[19];
-        let system =
-            SilkSystem::new(shipped(), std::slice::from_ref(&chain), &[DVec2::ZERO]).expect("valid test chain");
+        let system = SilkSystem::new(SolverSettings::DEFAULT, std::slice::from_ref(&chain), &[DVec2::ZERO])
+            .expect("valid test chain");
         assert!(matches!(system.warnings(), [SilkWarning::MassRatio { link: 19, .. }]), "{:?}", system.warnings());
-        let many = SolverSettings { substeps: 32, ..shipped() };
+        let many = SolverSettings { substeps: 32, ..SolverSettings::DEFAULT };
         assert!(
             SilkSystem::new(many, std::slice::from_ref(&chain), &[DVec2::ZERO])
                 .expect("valid test chain")
@@ -353,14 +349,15 @@ mod tests {
 
     #[test]
     fn a_stiffness_of_1e9_stays_finite_and_the_spring_form_is_refused() {
-        let report = cases::very_stiff(&cases::canonical_chain(20), shipped());
+        let report = cases::very_stiff(&cases::canonical_chain(20), SolverSettings::DEFAULT);
         assert!(report.passed, "{report}");
     }
 
     #[test]
     fn bad_parameters_are_refused_with_a_named_error() {
         let good = cases::canonical_chain(4);
-        let build = |chain: &ChainSpec| SilkSystem::new(shipped(), std::slice::from_ref(chain), &[DVec2::ZERO]);
+        let build =
+            |chain: &ChainSpec| SilkSystem::new(SolverSettings::DEFAULT, std::slice::from_ref(chain), &[DVec2::ZERO]);
         let mut chain = good.clone();
         chain.masses[2] = f64::NAN;
         assert!(matches!(build(&chain), Err(SilkError::BadParameter { what: "a free node's mass", .. })));
@@ -376,7 +373,7 @@ mod tests {
         let mut chain = good.clone();
         chain.root = Some(3);
         assert!(matches!(build(&chain), Err(SilkError::NoSuchAnchor { slot: 3, .. })));
-        let zero = SolverSettings { substeps: 0, ..shipped() };
+        let zero = SolverSettings { substeps: 0, ..SolverSettings::DEFAULT };
         assert!(matches!(
             SilkSystem::new(zero, std::slice::from_ref(&good), &[DVec2::ZERO]),
             Err(SilkError::BadSettings { what: "substeps", .. })
