@@ -1,7 +1,9 @@
 # Thin wrapper: the asset graph lives in sprig, not in make.
 MAKEFLAGS += -rR
 CARGO ?= cargo
-SPRIG := target/release/sprig
+# Where cargo puts its binaries: CARGO_TARGET_DIR, a config's build.target-dir, or target/.
+TARGET_DIR := $(shell $(CARGO) metadata --format-version 1 --no-deps 2>/dev/null | sed -n 's/.*"target_directory":"\([^"]*\)".*/\1/p')
+SPRIG := $(or $(TARGET_DIR),target)/release/sprig
 OUT := build-out
 
 .PHONY: assets test check bench samples clean
@@ -14,11 +16,12 @@ assets:
 	+$(SPRIG) build
 	$(SPRIG) check
 
-# Everything CI checks: formatting, lints, every test of the workspace.
+# Everything CI checks: formatting, lints, every test of the workspace, the API docs.
 test:
 	$(CARGO) fmt --all --check
 	$(CARGO) clippy --workspace --all-targets -- -D warnings
 	$(CARGO) test --workspace
+	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --workspace --no-deps
 
 check: test
 

@@ -1,6 +1,7 @@
-//! Every file of the shared TGA conformance set (`shared/conformance/tga/`, beside the
-//! repository) decodes to its golden image through sprig's decoder, or is refused with an error
-//! naming the file: the expected failures, and the one documented gap of the `image` crate.
+//! Every file of the TGA conformance set (`tests/data/tga/`: the TrueVision TGA 2.0 samples and
+//! Pillow's test images, sources and licences in its README.md and NOTICE) decodes to its golden
+//! image through sprig's decoder, or is refused with an error naming the file: the expected
+//! failures, and the one documented gap of the `image` crate.
 
 use std::path::{Path, PathBuf};
 
@@ -9,11 +10,7 @@ use std::path::{Path, PathBuf};
 const KNOWN_GAPS: [&str; 1] = ["pillow-misc/rgba16.tga"];
 
 fn conformance_folder() -> PathBuf {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    root.ancestors()
-        .map(|folder| folder.join("shared/conformance/tga"))
-        .find(|folder| folder.join("manifest.json").is_file())
-        .unwrap_or_else(|| panic!("shared/conformance/tga/manifest.json not found above {}", root.display()))
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/tga")
 }
 
 #[test]
