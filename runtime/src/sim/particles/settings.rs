@@ -17,7 +17,7 @@ pub const MAX_CONTACT_DAMPING_BETA: f32 = 0.15;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Binning {
     /// Counting sort by centre cell, state reordered into cell order, 3x3 gather. The default:
-    /// measured faster (see the README).
+    /// measured faster (see docs/perf/effects.md).
     #[default]
     SortGather,
     /// The talk's insert into every overlapped cell, pairs computed in their owner cell, the

@@ -54,9 +54,9 @@ pub enum LinkSolver {
 pub const AUTO_DIRECT_LINKS: usize = 32;
 
 impl SolverSettings {
-    /// What sprig ships: 16 substeps of one iteration at 60 Hz (see the README: 20 links released
+    /// What sprig ships: 16 substeps of one iteration at 60 Hz (measured: 20 links released
     /// horizontally stretch 1.7% and stay within 2.4 cm of the fine reference; 8 substeps sit at the
-    /// edge of the 5 cm budget).
+    /// edge of the 5 cm budget; see docs/perf/effects.md).
     pub const DEFAULT: Self =
         Self { frame_dt: 1.0 / 60.0, substeps: 16, iterations: 1, model: LinkModel::Xpbd, solver: LinkSolver::Auto };
 
