@@ -6,65 +6,17 @@
 //! another process counts that process's time in wall time, not in its own CPU time). The explicit
 //! (symplectic) step of the same model runs beside the implicit one as the in-run baseline.
 
+mod common;
+
 use std::sync::Arc;
 use std::time::Duration;
 
+use common::{PLANT_SEGMENTS, plant_environment as environment, plant_garden as garden, plant_spec as spec};
 use cpu_time::ThreadTime;
 use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use glam::Vec2;
 use sprig_runtime::sim::plant::{ChainSpec, Plant, PlantModel, SymplecticStepper};
-use sprig_runtime::sim::terrain::{DistanceField, Terrain};
-use sprig_runtime::sim::{Environment, WindField};
-use sprig_runtime::world::{World, WorldSettings};
-
-const GROUND: f32 = 200.0;
-
-fn ground() -> Terrain {
-    let (width, height) = (2048u32, 256u32);
-    let distances = (0..width * height).map(|k| ((k / width) as f32 + 0.5 - GROUND).clamp(-8.0, 8.0)).collect();
-    Terrain::new(DistanceField::from_distances(width, height, distances).expect("field"), 1.0, Vec2::ZERO)
-}
-
-fn environment() -> Environment {
-    Environment {
-        gravity: Vec2::new(0.0, 98.1),
-        wind: Some(WindField { velocity: Vec2::new(30.0, 0.0), gust: 0.7, gust_period: 2.5, drag: 0.8 }),
-    }
-}
-
-fn spec() -> ChainSpec {
-    ChainSpec {
-        count: 50,
-        length: 60.0,
-        mass: 0.5,
-        root_stiffness: 4e4,
-        tip_stiffness: 40.0,
-        zeta: 0.3,
-        curl: 0.01,
-        thickness: 3.0,
-    }
-}
-
-fn garden(plants: usize) -> World {
-    let spacing = 2000.0 / plants as f32;
-    let models = (0..plants)
-        .map(|k| {
-            Arc::new(PlantModel::chain(
-                "p",
-                Vec2::new(20.0 + spacing * k as f32, GROUND),
-                -1.5 + 0.001 * k as f32,
-                &spec(),
-            ))
-        })
-        .collect();
-    let mut world = World::new(WorldSettings::default(), environment()).with_terrain(ground()).with_plants(models);
-    // Into the swaying regime before timing.
-    for _ in 0..120 {
-        world.step();
-    }
-    world
-}
 
 fn step_and_skin(c: &mut Criterion) {
     let mut group = c.benchmark_group("plants_step_and_skin");
@@ -73,8 +25,8 @@ fn step_and_skin(c: &mut Criterion) {
         for threads in [1usize, 2] {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
             let mut world = garden(plants);
-            group.throughput(Throughput::Elements((plants * 50) as u64));
-            group.bench_function(BenchmarkId::new(format!("{threads}_thread"), plants * 50), |b| {
+            group.throughput(Throughput::Elements((plants * PLANT_SEGMENTS) as u64));
+            group.bench_function(BenchmarkId::new(format!("{threads}_thread"), plants * PLANT_SEGMENTS), |b| {
                 pool.install(|| b.iter(|| world.step()))
             });
         }
@@ -88,8 +40,8 @@ fn step_and_skin_cpu(c: &mut Criterion<ThreadCpuTime>) {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
     for plants in [200usize, 2000] {
         let mut world = garden(plants);
-        group.throughput(Throughput::Elements((plants * 50) as u64));
-        group.bench_function(BenchmarkId::new("1_thread", plants * 50), |b| pool.install(|| b.iter(|| world.step())));
+        group.throughput(Throughput::Elements((plants * PLANT_SEGMENTS) as u64));
+        group.bench_function(BenchmarkId::new("1_thread", plants * PLANT_SEGMENTS), |b| pool.install(|| b.iter(|| world.step())));
     }
     group.finish();
 }

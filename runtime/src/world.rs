@@ -16,12 +16,12 @@
 use std::sync::Arc;
 
 use glam::Vec2;
-use rayon::prelude::*;
 
 use crate::load::LoadedScene;
+pub use crate::sim::StepContext;
 use crate::sim::effects::{Particles, Picking, Silk};
-use crate::sim::plant::{Plant, PlantModel};
-use crate::sim::skin::{SkinMesh, skin_plant};
+use crate::sim::plant::PlantModel;
+use crate::sim::plants::Plants;
 use crate::sim::terrain::Terrain;
 use crate::sim::{Environment, StateHasher, WindField};
 
@@ -52,66 +52,6 @@ pub struct FrameSteps {
     pub steps: u32,
     /// Seconds dropped because the frame needed more than the cap.
     pub dropped: f64,
-}
-
-/// What every subsystem sees during one step.
-#[derive(Debug, Clone, Copy)]
-pub struct StepContext<'a> {
-    /// Step size in seconds.
-    pub h: f32,
-    /// Scene time at the start of the step.
-    pub time: f64,
-    /// Index of this step since the world started.
-    pub step_index: u64,
-    pub environment: &'a Environment,
-    pub terrain: Option<&'a Terrain>,
-}
-
-/// The plant subsystem: every plant of the scene and, when skinning is on, its skin.
-#[derive(Debug, Clone)]
-pub struct Plants {
-    pub plants: Vec<Plant>,
-    /// One mesh per plant, rebuilt every step; empty when skinning is off.
-    pub skins: Vec<SkinMesh>,
-    skinning: bool,
-}
-
-impl Plants {
-    pub fn new(models: Vec<Arc<PlantModel>>, time: f64, skinning: bool) -> Self {
-        let plants: Vec<Plant> = models.into_iter().map(|model| Plant::new(model, time)).collect();
-        let mut skins = Vec::new();
-        if skinning {
-            skins = vec![SkinMesh::default(); plants.len()];
-            for (plant, skin) in plants.iter().zip(&mut skins) {
-                skin_plant(plant, skin);
-            }
-        }
-        Self { plants, skins, skinning }
-    }
-
-    /// Steps every plant, in parallel over plants; each plant's work touches only that plant.
-    pub fn step(&mut self, context: &StepContext<'_>) {
-        let step_one = |plant: &mut Plant| plant.step(context.h, context.time, context.environment, context.terrain);
-        if self.skinning {
-            self.plants.par_iter_mut().zip(self.skins.par_iter_mut()).for_each(|(plant, skin)| {
-                step_one(plant);
-                skin_plant(plant, skin);
-            });
-        } else {
-            self.plants.par_iter_mut().for_each(step_one);
-        }
-    }
-
-    pub fn segment_count(&self) -> usize {
-        self.plants.iter().map(|plant| plant.model.segments.len()).sum()
-    }
-
-    pub fn hash_state(&self, hasher: &mut StateHasher) {
-        hasher.write_u64(self.plants.len() as u64);
-        for plant in &self.plants {
-            plant.hash_state(hasher);
-        }
-    }
 }
 
 /// Which optional work a world does beyond what the scene needs to move.
@@ -182,7 +122,7 @@ impl World {
                 .plants
                 .iter()
                 .zip(&scene.instance_plants)
-                .map(|(instance, &index)| Arc::new(PlantModel::from_loaded(&scene.plants[index], instance)))
+                .map(|(instance, &index)| Arc::new(scene.plants[index].model(instance)))
                 .collect();
             world.plants = Some(Plants::new(models, 0.0, settings.skinning));
         }

@@ -331,7 +331,6 @@ fn scene_values_are_validated() {
 #[test]
 fn a_part_preset_scales_the_mass_stiffness_and_damping_of_its_segments_only() {
     use sprig_runtime::format::plant::{PartPreset, Plant};
-    use sprig_runtime::sim::plant::PlantModel;
     let out = BuildOut::new();
     let (stem, frond) = (stem_part("fern-stem", 8), stem_part("fern-frond", 5));
     let relative = out.plant("fern", &[&stem, &frond], 4);
@@ -342,7 +341,7 @@ fn a_part_preset_scales_the_mass_stiffness_and_damping_of_its_segments_only() {
     let mut scene = scene("garden");
     scene.plants = vec![instance(&relative, 10.0, 100.0)];
     let loaded = load::load_scene(&out.scene(&scene), Some(out.dir.path()), LoadOptions::default()).expect("load");
-    let model = PlantModel::from_loaded(&loaded.plants[0], &scene.plants[0]);
+    let model = loaded.plants[0].model(&scene.plants[0]);
     let traced = |list: &sprig_runtime::format::plant::SegmentList| {
         list.branches.iter().flat_map(|b| b.segments.clone()).collect::<Vec<_>>()
     };

@@ -12,7 +12,7 @@ use glam::{DVec2, Vec2};
 use plotters::prelude::*;
 use serde::Serialize;
 use sprig_runtime::format::sdf::encode_a8;
-use sprig_runtime::sim::cases::silk::{ErrorAgainstReference, canonical_chain, error_against_reference, laid_out};
+use sprig_runtime::check::cases::silk::{ErrorAgainstReference, canonical_chain, error_against_reference, laid_out};
 use sprig_runtime::sim::particles::sweep;
 use sprig_runtime::sim::rng::SplitMix64;
 use sprig_runtime::sim::silk::{LinkSolver, SolverSettings};

@@ -1,13 +1,19 @@
-//! The benchmark workloads, shared by the criterion benches and the `sim_steps` example (which
-//! runs them under callgrind for instruction counts).
+//! The benchmark workloads, shared by the criterion benches and the `sim_steps` and
+//! `plants_profile` examples (which run them under callgrind for instruction counts).
 
 #![allow(dead_code)]
+
+use std::sync::Arc;
 
 use glam::{DVec2, Vec2};
 use sprig_runtime::sim::field::HalfPlane;
 use sprig_runtime::sim::particles::{Binning, EmitterSpec, ParticleFrame, ParticleSettings, ParticleSystem};
+use sprig_runtime::sim::plant::{self, PlantModel};
 use sprig_runtime::sim::rng::SplitMix64;
 use sprig_runtime::sim::silk::{ChainSpec, LinkSolver, SilkFrame, SilkSystem, SolverSettings};
+use sprig_runtime::sim::terrain::{DistanceField, Terrain};
+use sprig_runtime::sim::{Environment, WindField};
+use sprig_runtime::world::{World, WorldSettings};
 
 /// Area fraction of the dense and sparse particle workloads (sim-anchors §4).
 pub const DENSE: f32 = 0.7;
@@ -82,4 +88,65 @@ pub fn silk_step(system: &mut SilkSystem, anchors: &[DVec2], frame_index: u32) {
     let moved: Vec<DVec2> = anchors.iter().map(|a| *a + DVec2::new(sway, 0.0)).collect();
     let frame = SilkFrame { gravity: DVec2::new(0.0, 9.81), wind: DVec2::new(2.0, 0.0), anchors: &moved };
     system.step(&frame);
+}
+
+/// Height of the plant garden's ground: solid below it, the distances clamped to 8 texels.
+pub const PLANT_GROUND: f32 = 200.0;
+
+/// Segments per plant of the garden.
+pub const PLANT_SEGMENTS: usize = 50;
+
+/// Steps the garden runs before it is timed, into the swaying regime.
+pub const PLANT_WARM_UP: usize = 120;
+
+/// Flat ground 2048 units wide under the garden, one unit per texel.
+pub fn plant_ground() -> Terrain {
+    let (width, height) = (2048u32, 256u32);
+    let distances =
+        (0..width * height).map(|k| ((k / width) as f32 + 0.5 - PLANT_GROUND).clamp(-8.0, 8.0)).collect();
+    Terrain::new(DistanceField::from_distances(width, height, distances).expect("field"), 1.0, Vec2::ZERO)
+}
+
+/// Gravity and a gusty wind strong enough to bend every plant into the ground.
+pub fn plant_environment() -> Environment {
+    Environment {
+        gravity: Vec2::new(0.0, 98.1),
+        wind: Some(WindField { velocity: Vec2::new(30.0, 0.0), gust: 0.7, gust_period: 2.5, drag: 0.8 }),
+    }
+}
+
+/// One plant of the garden: 50 segments, 60 units tall, stiff at the root and soft at the tip.
+pub fn plant_spec() -> plant::ChainSpec {
+    plant::ChainSpec {
+        count: PLANT_SEGMENTS,
+        length: 60.0,
+        mass: 0.5,
+        root_stiffness: 4e4,
+        tip_stiffness: 40.0,
+        zeta: 0.3,
+        curl: 0.01,
+        thickness: 3.0,
+    }
+}
+
+/// `plants` plants spread over 2000 units of the ground, in the plant environment, after
+/// [`PLANT_WARM_UP`] steps.
+pub fn plant_garden(plants: usize) -> World {
+    let spacing = 2000.0 / plants as f32;
+    let models = (0..plants)
+        .map(|k| {
+            Arc::new(PlantModel::chain(
+                "p",
+                Vec2::new(20.0 + spacing * k as f32, PLANT_GROUND),
+                -1.5 + 0.001 * k as f32,
+                &plant_spec(),
+            ))
+        })
+        .collect();
+    let mut world =
+        World::new(WorldSettings::default(), plant_environment()).with_terrain(plant_ground()).with_plants(models);
+    for _ in 0..PLANT_WARM_UP {
+        world.step();
+    }
+    world
 }

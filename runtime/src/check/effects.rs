@@ -4,13 +4,14 @@
 
 use glam::Vec2;
 
-use super::Metric;
-use crate::sim::cases::{CaseReport, particles as particle_cases, silk as silk_cases};
+use super::cases::{CaseReport, particles as particle_cases, silk as silk_cases};
+use super::metric::Metric;
 use crate::sim::effects::{AnchorSource, Silk};
 use crate::sim::field::SignedDistance;
+use crate::sim::plants::Plants;
 use crate::sim::query::resolve_reference;
 use crate::sim::terrain::Terrain;
-use crate::world::{Plants, World};
+use crate::world::World;
 
 /// What the scene run saw, step by step.
 #[derive(Debug, Clone, Default)]

@@ -1,6 +1,6 @@
-//! Silk, particles and picking as members of the [`crate::world::World`]: built from a scene's
-//! descriptions ([`crate::format::effects`]), validated when the scene loads, and stepped after
-//! the plants so that silk follows this step's segments and picking sees everything.
+//! Silk, particles and picking as members of the world: built from a scene's descriptions
+//! ([`crate::format::effects`]), validated when the scene loads, and stepped after the plants so
+//! that silk follows this step's segments and picking sees everything.
 
 use glam::{DVec2, Vec2};
 
@@ -8,6 +8,7 @@ use super::field::SignedDistance;
 use super::particles::{
     Binning, EmitterSpec, ParticleFrame, ParticleSettings, ParticleSystem, StepStats, TerrainCollision,
 };
+use super::plants::Plants;
 use super::picking::{Coverage, IdImage, PickScene, PickShape, PickingLayout};
 use super::query::{Aabb, QueryAnswers, QueryPrefetch};
 use super::silk::{ChainSpec, LinkSolver, SilkFrame, SilkSystem, SilkWarning, SolverSettings};
@@ -17,7 +18,6 @@ use crate::format::effects::{
     BinningKind, CoverageKind, ParticlesDesc, PickingDesc, SilkAttachment, SilkDesc, SilkSolverKind,
     TerrainCollisionKind,
 };
-use crate::world::Plants;
 
 /// Where a silk anchor slot gets its position each step.
 #[derive(Debug, Clone, Copy, PartialEq)]

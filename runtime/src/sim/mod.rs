@@ -1,7 +1,8 @@
-//! The simulation: pure functions and state that cannot fail once the loader has validated the
-//! inputs. One file per subsystem; [`crate::world::World`] owns them and steps them in a fixed order.
+//! The simulation: the subsystems and the state they step, built from the format's types (never
+//! from files). Construction validates: a subsystem asked for with parameters it cannot simulate
+//! returns an error naming them. A step cannot fail. One file or folder per subsystem; the world
+//! owns them and steps them in a fixed order.
 
-pub mod cases;
 pub mod effects;
 pub mod field;
 pub mod grid;
@@ -9,6 +10,7 @@ pub mod growth;
 pub mod particles;
 pub mod picking;
 pub mod plant;
+pub mod plants;
 pub mod query;
 pub mod rng;
 pub mod silk;
@@ -18,6 +20,7 @@ pub mod terrain;
 use glam::Vec2;
 
 use crate::format::scene::Wind;
+use terrain::Terrain;
 
 /// What acts on everything in the world: gravity and the wind.
 #[derive(Debug, Clone, PartialEq)]
@@ -63,6 +66,19 @@ impl WindField {
         let gust = 0.6 * phase.sin() + 0.4 * phase2.sin();
         self.velocity * (1.0 + self.gust * gust)
     }
+}
+
+/// What every subsystem sees during one step.
+#[derive(Debug, Clone, Copy)]
+pub struct StepContext<'a> {
+    /// Step size in seconds.
+    pub h: f32,
+    /// Scene time at the start of the step.
+    pub time: f64,
+    /// Index of this step since the world started.
+    pub step_index: u64,
+    pub environment: &'a Environment,
+    pub terrain: Option<&'a Terrain>,
 }
 
 /// FNV-1a over the raw bits of the state: a state hash that is the same on every machine, every

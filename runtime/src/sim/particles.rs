@@ -1322,8 +1322,8 @@ fn pair_push(buffer: &ParticleBuffer, a: usize, b: usize) -> Option<(Vec2, Vec2)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::cases::CaseReport;
-    use crate::sim::cases::particles as cases;
+    use crate::check::cases::CaseReport;
+    use crate::check::cases::particles as cases;
     use crate::sim::field::{Disc, HalfPlane, NoTerrain, SolidBox, Union};
 
     fn assert_passes(report: &CaseReport) {

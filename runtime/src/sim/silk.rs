@@ -1183,8 +1183,8 @@ fn clamp_speed_row(x: &Lanes, y: &Lanes, px: &mut Lanes, py: &mut Lanes, w: &Lan
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::cases::CaseReport;
-    use crate::sim::cases::silk as cases;
+    use crate::check::cases::CaseReport;
+    use crate::check::cases::silk as cases;
 
     fn shipped() -> SolverSettings {
         SolverSettings::DEFAULT

@@ -1,4 +1,4 @@
-//! Skinning: the intermediate polygons between segments, built at run time (digest §3.2). Each
+//! Skinning: the intermediate polygons between segments, built at run time (docs/techniques.md §3.2). Each
 //! branch becomes one triangle strip, two vertices per joint, its width from the segment thickness
 //! and its UVs into the straightened strip texture. This is what the preview draws.
 //!
@@ -401,18 +401,30 @@ mod tests {
         assert_eq!(fresh.positions().len(), 10);
     }
 
+    /// Chains of 2 to 7 segments at least `min_length` long, bent anyhow, of any widths: lengths,
+    /// and enough bends and joint widths for the longest (the chain uses the first ones).
+    fn chain_shapes(min_length: f32) -> impl Strategy<Value = (Vec<f32>, Vec<f32>, Vec<f32>)> {
+        (
+            prop::collection::vec(min_length..3.0, 2..8),
+            prop::collection::vec(-3.1f32..3.1, 7),
+            prop::collection::vec(0.0f32..2.0, 9),
+        )
+    }
+
+    /// A bent chain of the shape and its skin.
+    fn skinned((lengths, bends, widths): &(Vec<f32>, Vec<f32>, Vec<f32>)) -> (Plant, SkinMesh) {
+        let n = lengths.len();
+        let plant = bent_chain(lengths, &bends[..n - 1], &widths[..n + 1]);
+        let mut mesh = SkinMesh::default();
+        skin_plant(&plant, &mut mesh);
+        (plant, mesh)
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(512))]
         #[test]
-        fn positions_match_the_direct_construction(
-            lengths in prop::collection::vec(0.05f32..3.0, 2..8),
-            bends in prop::collection::vec(-3.1f32..3.1, 7),
-            widths in prop::collection::vec(0.0f32..2.0, 9),
-        ) {
-            let n = lengths.len();
-            let plant = bent_chain(&lengths, &bends[..n - 1], &widths[..n + 1]);
-            let mut mesh = SkinMesh::default();
-            skin_plant(&plant, &mut mesh);
+        fn positions_match_the_direct_construction(shape in chain_shapes(0.05)) {
+            let (plant, mesh) = skinned(&shape);
             let expected = skin_reference(&plant);
             prop_assert_eq!(mesh.positions().len(), expected.len());
             // Rounding is amplified along with the mitre at a hairpin, so the offsets are compared
@@ -425,20 +437,10 @@ mod tests {
                 }
             }
         }
-    }
 
-    proptest! {
-        #![proptest_config(ProptestConfig::with_cases(512))]
         #[test]
-        fn no_triangle_ever_flips(
-            lengths in prop::collection::vec(0.0f32..3.0, 2..8),
-            bends in prop::collection::vec(-3.1f32..3.1, 7),
-            widths in prop::collection::vec(0.0f32..2.0, 9),
-        ) {
-            let n = lengths.len();
-            let plant = bent_chain(&lengths, &bends[..n - 1], &widths[..n + 1]);
-            let mut mesh = SkinMesh::default();
-            skin_plant(&plant, &mut mesh);
+        fn no_triangle_ever_flips(shape in chain_shapes(0.0)) {
+            let (_, mesh) = skinned(&shape);
             prop_assert!(mesh.is_finite());
             prop_assert!(mesh.worst_fold() <= 1e-6, "fold {}", mesh.worst_fold());
         }

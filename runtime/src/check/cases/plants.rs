@@ -1,12 +1,12 @@
-//! The built-in extreme cases, run on a scene's own plants (issue 5; the extreme-case catalogue's
-//! P1-P6 and G3). Each returns metrics with their limits.
+//! The plant extreme cases (P1-P6) and the bad-parameter gate (G3), run on a scene's own plants.
+//! Each returns metrics with their limits.
 
 use std::path::Path;
 use std::sync::Arc;
 
 use glam::Vec2;
 
-use super::Metric;
+use crate::check::metric::Metric;
 use crate::format::plant::SegmentList;
 use crate::load::{LoadError, validate_segment_list};
 use crate::sim::plant::{NO_PARENT, Plant, PlantModel, SegmentModel, rest_inertia};
@@ -62,6 +62,24 @@ pub fn weight_torque(model: &PlantModel, gravity: Vec2) -> f32 {
         moment += f64::from(segment.mass) * f64::from(centre.length());
     }
     (moment * f64::from(case_gravity(gravity).length())) as f32
+}
+
+/// Largest relative error of the joint distances against the current lengths: every segment's
+/// base must sit at `attach * length` along its parent.
+pub fn length_error(plant: &Plant) -> f64 {
+    let state = &plant.state;
+    let mut worst = 0f64;
+    for (i, segment) in plant.model.segments.iter().enumerate() {
+        if segment.parent == NO_PARENT {
+            continue;
+        }
+        let p = segment.parent as usize;
+        let expected = f64::from(segment.attach) * state.length[p];
+        let actual = f64::from((state.base[i] - state.base[p]).length());
+        let scale = f64::from(plant.model.segments[p].length).max(1e-6);
+        worst = worst.max((actual - expected).abs() / scale);
+    }
+    worst
 }
 
 /// P1: root stiffness 1 to 1e4 with root:tip 1000:1 (geometric in depth), gravity and gusty wind,
@@ -269,7 +287,7 @@ pub fn strong_wind(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metri
     let mut previous = plant.state.absolute.clone();
     run(&mut plant, &environment, 60.0, seconds, |plant| {
         finite &= plant.is_finite();
-        length_error = length_error.max(super::length_error(plant));
+        length_error = length_error.max(self::length_error(plant));
         for (before, now) in previous.iter_mut().zip(&plant.state.absolute) {
             jump = jump.max((now - *before).abs());
             *before = *now;

@@ -1,7 +1,8 @@
-//! The stiff and extreme cases of silk and particles, as functions: the tests assert them on the
-//! canonical parameters, and `sprig check` runs them on each scene's own parameters.
+//! The stiff and extreme cases of plants, silk and particles, as functions: the tests assert them
+//! on canonical parameters, and `sprig check` runs them on each scene's own.
 
 pub mod particles;
+pub mod plants;
 pub mod silk;
 
 /// One extreme case's outcome: what was measured, the criterion, and whether it held.

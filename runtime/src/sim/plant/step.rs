@@ -1,0 +1,330 @@
+//! A plant, its model and its state, and its fixed step: growth, loads, the implicit update of
+//! every joint's rate and angle, and the pose.
+
+use std::sync::Arc;
+
+use glam::Vec2;
+
+use super::contact::Ground;
+use super::loads::{Loads, RestPose};
+use super::model::{LOCK_FRACTION, PlantModel};
+use super::pose::pose;
+use super::state::{Constants, PlantState, reach_of};
+use super::topology::Topology;
+use crate::sim::terrain::Terrain;
+use crate::sim::{Environment, StateHasher, growth};
+
+/// How the spring-damper part is integrated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Integrator {
+    BackwardEuler,
+    /// Symplectic Euler, only reachable through [`SymplecticStepper`](super::SymplecticStepper),
+    /// which checks its limit.
+    Symplectic,
+}
+
+/// A plant: its model and its state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plant {
+    pub model: Arc<PlantModel>,
+    pub state: PlantState,
+    /// The rest pose and its inertia at the current lengths; recomputed only while growing.
+    rest: RestPose,
+    constants: Constants,
+    topology: Topology,
+    reach: f32,
+    pub(super) loads: Loads,
+    /// Scratch: the bound on the terrain depth at each segment's end from the last pose pass.
+    end_depths: Vec<f32>,
+    terrain_samples: u32,
+}
+
+impl Plant {
+    /// A plant at rest in its rest pose at time `time`: segments already past their growth start
+    /// have the length the growth curve gives them then.
+    pub fn new(model: Arc<PlantModel>, time: f64) -> Self {
+        let n = model.segments.len();
+        let length = model
+            .segments
+            .iter()
+            .map(|s| {
+                if s.growth_start == f64::NEG_INFINITY {
+                    f64::from(s.length)
+                } else {
+                    growth::length_at(f64::from(s.length), s.growth_start, s.growth_tau, time)
+                }
+            })
+            .collect();
+        let state = PlantState {
+            angle: model.segments.iter().map(|s| s.rest_angle).collect(),
+            omega: vec![0.0; n],
+            length,
+            base: vec![Vec2::ZERO; n],
+            direction: vec![Vec2::X; n],
+            absolute: vec![0.0; n],
+            spin: vec![0.0; n],
+            base_velocity: vec![Vec2::ZERO; n],
+        };
+        let topology = Topology::of(&model);
+        let loads = Loads::new(n, topology.chains.len());
+        let mut plant = Self {
+            state,
+            rest: RestPose::new(&model),
+            constants: Constants::of(&model),
+            topology,
+            reach: reach_of(&model),
+            loads,
+            end_depths: vec![f32::INFINITY; n],
+            terrain_samples: 0,
+            model,
+        };
+        plant.refresh_inertia();
+        plant.update_pose();
+        plant
+    }
+
+    /// Recomputes absolute angles, directions, bases and their velocities from the relative
+    /// angles, rates and lengths.
+    pub fn update_pose(&mut self) {
+        self.pose(None);
+    }
+
+    /// End of segment `i`, relative to the root.
+    pub fn end(&self, i: usize) -> Vec2 {
+        self.state.base[i] + self.state.direction[i] * self.state.length[i] as f32
+    }
+
+    /// World position of the base of segment `i`.
+    pub fn world_base(&self, i: usize) -> Vec2 {
+        self.model.root + self.state.base[i]
+    }
+
+    /// World position of the end of segment `i`.
+    pub fn world_end(&self, i: usize) -> Vec2 {
+        self.model.root + self.end(i)
+    }
+
+    /// One step of `h` seconds starting at scene time `time` (backward Euler; cannot fail).
+    pub fn step(&mut self, h: f32, time: f64, environment: &Environment, terrain: Option<&Terrain>) {
+        self.step_with(Integrator::BackwardEuler, h, time, environment, terrain);
+    }
+
+    pub(super) fn step_with(
+        &mut self,
+        integrator: Integrator,
+        h: f32,
+        time: f64,
+        environment: &Environment,
+        terrain: Option<&Terrain>,
+    ) {
+        let ground = terrain.map(|terrain| Ground::new(terrain, self.model.root, self.reach));
+        self.step_on(integrator, h, time, environment, ground);
+    }
+
+    pub(super) fn step_on(
+        &mut self,
+        integrator: Integrator,
+        h: f32,
+        time: f64,
+        environment: &Environment,
+        ground: Option<Ground>,
+    ) {
+        self.grow(time, f64::from(h));
+        self.gather_loads(time, environment);
+        let drag_rate = environment.wind.as_ref().map_or(0.0, |wind| wind.drag);
+        self.update_rates(integrator, h, drag_rate);
+        self.pose(ground);
+    }
+
+    /// How many joints the last step sampled the terrain at; the slope bound ruled out the others.
+    pub fn terrain_samples(&self) -> u32 {
+        self.terrain_samples
+    }
+
+    fn grow(&mut self, time: f64, h: f64) {
+        let c = &self.constants;
+        let mut changed = false;
+        let lengths = self.state.length.iter_mut().zip(&c.full_length).zip(&c.growth_start).zip(&c.growth_tau);
+        for (((length, &target), &start), &tau) in lengths {
+            if *length < target {
+                let next = growth::advance(*length, target, start, tau, time, h);
+                changed |= next != *length;
+                *length = next;
+            }
+        }
+        if changed {
+            self.refresh_inertia();
+        }
+    }
+
+    /// The inertia each joint currently moves (see the module documentation).
+    pub fn inertia(&self) -> &[f32] {
+        &self.rest.inertia
+    }
+
+    /// [`rest_inertia`](super::rest_inertia) at the current lengths, chain by chain into the
+    /// plant's own buffers.
+    fn refresh_inertia(&mut self) {
+        let totals = &mut self.loads.chain_totals;
+        self.rest.refresh(&self.model, &self.topology, &self.constants, &self.state.length, totals);
+    }
+
+    /// The load on every joint from the pose at the start of the step.
+    pub(super) fn gather_loads(&mut self, time: f64, environment: &Environment) {
+        self.loads.gather(&self.model, &self.topology, &self.constants, &self.state, time, environment);
+    }
+
+    /// The pose from the angles, rates and lengths, pushed out of `ground` when there is one.
+    fn pose(&mut self, ground: Option<Ground<'_>>) {
+        let (model, attach) = (&*self.model, &self.constants.attach);
+        self.terrain_samples = pose(model, &self.topology, attach, &mut self.state, &mut self.end_depths, ground);
+    }
+
+    /// Every joint's new rate and angle, independently of the others: each needs only its own
+    /// state and the load gathered from the pose at the start of the step.
+    fn update_rates(&mut self, integrator: Integrator, h: f32, drag_rate: f32) {
+        let c = &self.constants;
+        let n = c.rest_angle.len();
+        let (rest_angle, stiffness, damping, lock_length) =
+            (&c.rest_angle[..n], &c.stiffness[..n], &c.damping[..n], &c.lock_length[..n]);
+        let (torque, along, second_moment) =
+            (&self.loads.torque[..n], &self.loads.along[..n], &self.loads.second_moment[..n]);
+        let (angle, omega, length, inertia) =
+            (&mut self.state.angle[..n], &mut self.state.omega[..n], &self.state.length[..n], &self.rest.inertia[..n]);
+        for i in 0..n {
+            let length = length[i] as f32;
+            let locked = length <= lock_length[i] || length == 0.0;
+            let deflection = angle[i] - rest_angle[i];
+            let next = match integrator {
+                Integrator::BackwardEuler => {
+                    // omega+ = (I omega + h (tau + C omega - k (theta - theta0)))
+                    //        / (I + h (c + C) + h^2 (k + K)),
+                    // backward Euler with the restoring load K and the drag C folded in.
+                    let restoring = along[i].max(0.0);
+                    let drag = drag_rate * second_moment[i];
+                    (inertia[i] * omega[i] + h * (torque[i] + drag * omega[i] - stiffness[i] * deflection))
+                        / (inertia[i] + h * (damping[i] + drag) + h * h * (stiffness[i] + restoring))
+                }
+                Integrator::Symplectic => {
+                    omega[i] + h * (torque[i] - stiffness[i] * deflection - damping[i] * omega[i]) / inertia[i]
+                }
+            };
+            // A locked segment holds its rest angle; what `next` computed for it is discarded.
+            (omega[i], angle[i]) = if locked { (0.0, rest_angle[i]) } else { (next, angle[i] + h * next) };
+        }
+    }
+
+    /// Model energy: sum of 1/2 I theta'^2 + 1/2 k (theta - theta_rest)^2 over the segments that
+    /// are free to move. With no load it is the Lyapunov function of the scheme: backward Euler
+    /// never lets it grow.
+    pub fn energy(&self) -> f64 {
+        let mut energy = 0.0;
+        for (i, segment) in self.model.segments.iter().enumerate() {
+            let length = self.state.length[i] as f32;
+            if length <= LOCK_FRACTION * segment.length || length == 0.0 {
+                continue;
+            }
+            let omega = f64::from(self.state.omega[i]);
+            let deflection = f64::from(self.state.angle[i] - segment.rest_angle);
+            energy += 0.5 * f64::from(self.rest.inertia[i]) * omega * omega
+                + 0.5 * f64::from(segment.stiffness) * deflection * deflection;
+        }
+        energy
+    }
+
+    /// Folds the state into `hasher` (angles, rates and lengths determine everything else).
+    pub fn hash_state(&self, hasher: &mut StateHasher) {
+        hasher.write_f32s(&self.state.angle);
+        hasher.write_f32s(&self.state.omega);
+        hasher.write_f64s(&self.state.length);
+    }
+
+    /// True when every number of the state is finite.
+    pub fn is_finite(&self) -> bool {
+        let state = &self.state;
+        state.angle.iter().chain(&state.omega).chain(&state.absolute).chain(&state.spin).all(|v| v.is_finite())
+            && state.length.iter().all(|v| v.is_finite())
+            && state.base.iter().chain(&state.direction).chain(&state.base_velocity).all(|v| v.is_finite())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::plant::model::ChainSpec;
+    use crate::sim::plant::testing::run;
+
+    #[test]
+    fn joint_distances_equal_segment_lengths() {
+        let model =
+            Arc::new(PlantModel::chain("c", Vec2::ZERO, -1.2, &ChainSpec { curl: 0.2, ..ChainSpec::default() }));
+        let mut plant = Plant::new(model, 0.0);
+        let environment = Environment::still(Vec2::new(0.0, 9.81));
+        run(&mut plant, &environment, 1.0 / 60.0, 2.0, |plant| {
+            for i in 1..plant.model.segments.len() {
+                let joint = (plant.state.base[i] - plant.state.base[i - 1]).length();
+                assert!((joint - plant.state.length[i - 1] as f32).abs() < 1e-5);
+            }
+        });
+    }
+
+    #[test]
+    fn unforced_damped_energy_never_grows() {
+        let spec = ChainSpec { count: 12, root_stiffness: 1e3, tip_stiffness: 1.0, ..ChainSpec::default() };
+        let model = Arc::new(PlantModel::chain("c", Vec2::ZERO, 0.0, &spec));
+        let mut plant = Plant::new(model, 0.0);
+        for (i, omega) in plant.state.omega.iter_mut().enumerate() {
+            *omega = if i % 2 == 0 { 3.0 } else { -2.0 };
+        }
+        let environment = Environment::still(Vec2::ZERO);
+        let mut previous = plant.energy();
+        assert!(previous > 0.0);
+        run(&mut plant, &environment, 1.0 / 60.0, 10.0, |plant| {
+            let energy = plant.energy();
+            assert!(energy <= previous * (1.0 + 1e-6), "{previous} -> {energy}");
+            previous = energy;
+        });
+        assert!(previous < 1e-3 * 3.0);
+    }
+
+    #[test]
+    fn one_segment_settles_where_the_spring_balances_gravity() {
+        // k (theta* - theta0) = (l/2) u(theta*) x m g, solved by Newton for the reference.
+        let (k, m, l, g, rest) = (2.0f64, 0.5f64, 1.2f64, 9.81f64, -0.3f64);
+        let mut expected = rest;
+        for _ in 0..50 {
+            let residual = k * (expected - rest) - 0.5 * l * m * g * expected.cos();
+            let slope = k + 0.5 * l * m * g * expected.sin();
+            expected -= residual / slope;
+        }
+        let spec = ChainSpec {
+            count: 1,
+            length: l as f32,
+            mass: m as f32,
+            root_stiffness: k as f32,
+            tip_stiffness: k as f32,
+            zeta: 0.7,
+            ..ChainSpec::default()
+        };
+        let model = Arc::new(PlantModel::chain("one", Vec2::ZERO, rest as f32, &spec));
+        let mut plant = Plant::new(model, 0.0);
+        run(&mut plant, &Environment::still(Vec2::new(0.0, g as f32)), 1.0 / 60.0, 20.0, |_| {});
+        let settled = f64::from(plant.state.angle[0]);
+        assert!((settled - expected).abs() <= 1e-4, "settled {settled}, expected {expected}");
+    }
+
+    #[test]
+    fn zero_length_segments_are_locked_not_divided_by() {
+        let mut model = PlantModel::chain("c", Vec2::ZERO, -1.5, &ChainSpec::default());
+        model.segments[3].length = 0.0;
+        for segment in &mut model.segments {
+            segment.growth_start = 0.5;
+        }
+        let mut plant = Plant::new(Arc::new(model), 0.0);
+        assert!(plant.state.length.iter().all(|&l| l == 0.0));
+        run(&mut plant, &Environment::still(Vec2::new(0.0, 9.81)), 1.0 / 60.0, 3.0, |plant| {
+            assert!(plant.is_finite());
+            assert_eq!(plant.state.angle[3], plant.model.segments[3].rest_angle);
+        });
+    }
+}
