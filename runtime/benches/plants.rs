@@ -41,7 +41,9 @@ fn step_and_skin_cpu(c: &mut Criterion<ThreadCpuTime>) {
     for plants in [200usize, 2000] {
         let mut world = garden(plants);
         group.throughput(Throughput::Elements((plants * PLANT_SEGMENTS) as u64));
-        group.bench_function(BenchmarkId::new("1_thread", plants * PLANT_SEGMENTS), |b| pool.install(|| b.iter(|| world.step())));
+        group.bench_function(BenchmarkId::new("1_thread", plants * PLANT_SEGMENTS), |b| {
+            pool.install(|| b.iter(|| world.step()))
+        });
     }
     group.finish();
 }

@@ -102,8 +102,7 @@ pub const PLANT_WARM_UP: usize = 120;
 /// Flat ground 2048 units wide under the garden, one unit per texel.
 pub fn plant_ground() -> Terrain {
     let (width, height) = (2048u32, 256u32);
-    let distances =
-        (0..width * height).map(|k| ((k / width) as f32 + 0.5 - PLANT_GROUND).clamp(-8.0, 8.0)).collect();
+    let distances = (0..width * height).map(|k| ((k / width) as f32 + 0.5 - PLANT_GROUND).clamp(-8.0, 8.0)).collect();
     Terrain::new(DistanceField::from_distances(width, height, distances).expect("field"), 1.0, Vec2::ZERO)
 }
 

@@ -31,7 +31,7 @@ impl DdsLayout {
         }
     }
 
-    fn describe(self) -> &'static str {
+    pub(super) fn describe(self) -> &'static str {
         match self {
             Self::A8Legacy => "A8 (legacy header)",
             Self::A8Dx10 => "A8_UNORM (DX10 header)",

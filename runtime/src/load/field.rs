@@ -43,7 +43,8 @@ pub fn load_field_in(resolver: &Resolver, sidecar_path: &Path) -> Result<LoadedF
     };
     let payload_path = resolver.resolve(sidecar_path, &sidecar.file)?;
     let texture = read_dds(&payload_path)?;
-    let mismatch = |what, sidecar_value, found| LoadError::mismatch(sidecar_path, what, sidecar_value, &payload_path, found);
+    let mismatch =
+        |what, sidecar_value, found| LoadError::mismatch(sidecar_path, what, sidecar_value, &payload_path, found);
     if texture.layout != expected_layout {
         return Err(mismatch("the texel layout", expected_layout.describe().into(), texture.layout.describe().into()));
     }
@@ -71,7 +72,11 @@ pub fn load_field_in(resolver: &Resolver, sidecar_path: &Path) -> Result<LoadedF
                 if let Some(index) = values.iter().position(|v| v.is_nan() || v.abs() > bound) {
                     return Err(LoadError::out_of_range(
                         &payload_path,
-                        format!("the distance at texel ({}, {}) of level {level}", index % w as usize, index / w as usize),
+                        format!(
+                            "the distance at texel ({}, {}) of level {level}",
+                            index % w as usize,
+                            index / w as usize
+                        ),
                         values[index].to_string(),
                         "a finite distance no larger than the level's width + height",
                     ));
@@ -90,23 +95,48 @@ fn validate_sidecar(path: &Path, sidecar: &SdfSidecar) -> Result<(), LoadError> 
         return Err(LoadError::out_of_range(path, "spread", sidecar.spread.to_string(), "a positive number of texels"));
     }
     if sidecar.width == 0 || sidecar.height == 0 {
-        return Err(LoadError::out_of_range(path, "the size", format!("{}x{}", sidecar.width, sidecar.height), "at least 1x1"));
+        return Err(LoadError::out_of_range(
+            path,
+            "the size",
+            format!("{}x{}", sidecar.width, sidecar.height),
+            "at least 1x1",
+        ));
     }
     let full = sdf_format::full_mip_count(sidecar.width, sidecar.height);
     if sidecar.mip_count == 0 || sidecar.mip_count > full {
-        return Err(LoadError::out_of_range(path, "mip_count", sidecar.mip_count.to_string(), "1 up to the full chain"));
+        return Err(LoadError::out_of_range(
+            path,
+            "mip_count",
+            sidecar.mip_count.to_string(),
+            "1 up to the full chain",
+        ));
     }
     if !sidecar.scale.iter().all(|s| *s > 0.0 && s.is_finite()) {
         return Err(LoadError::out_of_range(path, "scale", format!("{:?}", sidecar.scale), "positive factors"));
     }
     if !(0.0..=1.0).contains(&sidecar.threshold) {
-        return Err(LoadError::out_of_range(path, "threshold", sidecar.threshold.to_string(), "a coverage from 0 to 1"));
+        return Err(LoadError::out_of_range(
+            path,
+            "threshold",
+            sidecar.threshold.to_string(),
+            "a coverage from 0 to 1",
+        ));
     }
     if !sidecar.empty_mask_value.is_finite() {
-        return Err(LoadError::out_of_range(path, "empty_mask_value", sidecar.empty_mask_value.to_string(), "a finite distance"));
+        return Err(LoadError::out_of_range(
+            path,
+            "empty_mask_value",
+            sidecar.empty_mask_value.to_string(),
+            "a finite distance",
+        ));
     }
     if !sidecar.source_hash.is_well_formed() {
-        return Err(LoadError::out_of_range(path, "source_hash", sidecar.source_hash.0.clone(), "blake3: and 64 lowercase hex digits"));
+        return Err(LoadError::out_of_range(
+            path,
+            "source_hash",
+            sidecar.source_hash.0.clone(),
+            "blake3: and 64 lowercase hex digits",
+        ));
     }
     Ok(())
 }

@@ -34,7 +34,12 @@ pub fn validate_segment_list(path: &Path, list: &SegmentList) -> Result<(), Load
                 }
                 let parent_segments = list.branches[parent as usize].segments.len();
                 if segment as usize >= parent_segments {
-                    return Err(LoadError::out_of_range(path, name("parent_segment"), segment.to_string(), "a segment of the parent"));
+                    return Err(LoadError::out_of_range(
+                        path,
+                        name("parent_segment"),
+                        segment.to_string(),
+                        "a segment of the parent",
+                    ));
                 }
             }
             _ => {
@@ -44,7 +49,12 @@ pub fn validate_segment_list(path: &Path, list: &SegmentList) -> Result<(), Load
         let [x, y, w, h] = branch.strip_rect;
         if u64::from(x) + u64::from(w) > u64::from(strip.width) || u64::from(y) + u64::from(h) > u64::from(strip.height)
         {
-            return Err(LoadError::out_of_range(path, name("strip_rect"), format!("{:?}", branch.strip_rect), "inside the strip"));
+            return Err(LoadError::out_of_range(
+                path,
+                name("strip_rect"),
+                format!("{:?}", branch.strip_rect),
+                "inside the strip",
+            ));
         }
         for (segment_index, segment) in branch.segments.iter().enumerate() {
             let field =
@@ -79,10 +89,20 @@ pub fn validate_segment_list(path: &Path, list: &SegmentList) -> Result<(), Load
                 }
             }
             if !(segment.mass > 0.0 && segment.mass.is_finite()) {
-                return Err(LoadError::out_of_range(path, field("mass"), segment.mass.to_string(), "a finite number > 0"));
+                return Err(LoadError::out_of_range(
+                    path,
+                    field("mass"),
+                    segment.mass.to_string(),
+                    "a finite number > 0",
+                ));
             }
             if !(segment.growth_tau > 0.0 && segment.growth_tau.is_finite()) {
-                return Err(LoadError::out_of_range(path, field("growth_tau"), segment.growth_tau.to_string(), "a finite time > 0"));
+                return Err(LoadError::out_of_range(
+                    path,
+                    field("growth_tau"),
+                    segment.growth_tau.to_string(),
+                    "a finite time > 0",
+                ));
             }
         }
     }
@@ -131,7 +151,12 @@ pub fn validate_plant(path: &Path, plant: &Plant, parts: &[SegmentList]) -> Resu
     }
     for (index, part) in plant.parts.iter().enumerate() {
         if !(part.scale > 0.0 && part.scale.is_finite()) {
-            return Err(LoadError::out_of_range(path, format!("part {index} scale"), part.scale.to_string(), "a finite number > 0"));
+            return Err(LoadError::out_of_range(
+                path,
+                format!("part {index} scale"),
+                part.scale.to_string(),
+                "a finite number > 0",
+            ));
         }
         let preset = &part.preset;
         for (name, value) in [
@@ -141,7 +166,8 @@ pub fn validate_plant(path: &Path, plant: &Plant, parts: &[SegmentList]) -> Resu
         ] {
             if !(value > 0.0 && value.is_finite()) {
                 return Err(LoadError::out_of_range(
-                    path, format!("part {index} preset.{name}"),
+                    path,
+                    format!("part {index} preset.{name}"),
                     value.to_string(),
                     "a finite number > 0",
                 ));
@@ -159,7 +185,8 @@ pub fn validate_plant(path: &Path, plant: &Plant, parts: &[SegmentList]) -> Resu
             (Some(attach), _) => {
                 if attach.part as usize >= index {
                     return Err(LoadError::out_of_range(
-                        path, format!("part {index} attach.part"),
+                        path,
+                        format!("part {index} attach.part"),
                         attach.part.to_string(),
                         "an earlier part",
                     ));
@@ -167,24 +194,32 @@ pub fn validate_plant(path: &Path, plant: &Plant, parts: &[SegmentList]) -> Resu
                 let parent = &parts[attach.part as usize];
                 let Some(branch) = parent.branches.get(attach.branch as usize) else {
                     return Err(LoadError::out_of_range(
-                        path, format!("part {index} attach.branch"),
+                        path,
+                        format!("part {index} attach.branch"),
                         attach.branch.to_string(),
                         "a branch of that part",
                     ));
                 };
                 if attach.segment as usize >= branch.segments.len() {
                     return Err(LoadError::out_of_range(
-                        path, format!("part {index} attach.segment"),
+                        path,
+                        format!("part {index} attach.segment"),
                         attach.segment.to_string(),
                         "a segment of that branch",
                     ));
                 }
                 if !(0.0..=1.0).contains(&attach.at) {
-                    return Err(LoadError::out_of_range(path, format!("part {index} attach.at"), attach.at.to_string(), "0 to 1"));
+                    return Err(LoadError::out_of_range(
+                        path,
+                        format!("part {index} attach.at"),
+                        attach.at.to_string(),
+                        "0 to 1",
+                    ));
                 }
                 if !attach.angle.is_finite() {
                     return Err(LoadError::out_of_range(
-                        path, format!("part {index} attach.angle"),
+                        path,
+                        format!("part {index} attach.angle"),
                         attach.angle.to_string(),
                         "a finite angle",
                     ));

@@ -130,16 +130,27 @@ fn validate_scene(path: &Path, scene: &Scene) -> Result<(), LoadError> {
             return Err(LoadError::out_of_range(path, "wind.gust", wind.gust.to_string(), "a finite fraction >= 0"));
         }
         if !(wind.gust_period > 0.0 && wind.gust_period.is_finite()) {
-            return Err(LoadError::out_of_range(path, "wind.gust_period", wind.gust_period.to_string(), "a finite time > 0"));
+            return Err(LoadError::out_of_range(
+                path,
+                "wind.gust_period",
+                wind.gust_period.to_string(),
+                "a finite time > 0",
+            ));
         }
         if !(wind.drag >= 0.0 && wind.drag.is_finite()) {
-            return Err(LoadError::out_of_range(path, "wind.drag", wind.drag.to_string(), "a finite rate >= 0 per second"));
+            return Err(LoadError::out_of_range(
+                path,
+                "wind.drag",
+                wind.drag.to_string(),
+                "a finite rate >= 0 per second",
+            ));
         }
     }
     if let Some(terrain) = &scene.terrain {
         if !(terrain.texel_size > 0.0 && terrain.texel_size.is_finite()) {
             return Err(LoadError::out_of_range(
-                path, "terrain.texel_size",
+                path,
+                "terrain.texel_size",
                 terrain.texel_size.to_string(),
                 "a finite number > 0",
             ));
@@ -151,21 +162,24 @@ fn validate_scene(path: &Path, scene: &Scene) -> Result<(), LoadError> {
     for (index, instance) in scene.plants.iter().enumerate() {
         if !instance.position.iter().all(|v| v.is_finite()) {
             return Err(LoadError::out_of_range(
-                path, format!("plants[{index}].position"),
+                path,
+                format!("plants[{index}].position"),
                 format!("{:?}", instance.position),
                 "finite",
             ));
         }
         if !(instance.scale > 0.0 && instance.scale.is_finite()) {
             return Err(LoadError::out_of_range(
-                path, format!("plants[{index}].scale"),
+                path,
+                format!("plants[{index}].scale"),
                 instance.scale.to_string(),
                 "a finite number > 0",
             ));
         }
         if !(instance.planted_at >= 0.0 && instance.planted_at.is_finite()) {
             return Err(LoadError::out_of_range(
-                path, format!("plants[{index}].planted_at"),
+                path,
+                format!("plants[{index}].planted_at"),
                 instance.planted_at.to_string(),
                 "a finite time >= 0",
             ));

@@ -8,8 +8,8 @@ use super::field::SignedDistance;
 use super::particles::{
     Binning, EmitterSpec, ParticleFrame, ParticleSettings, ParticleSystem, StepStats, TerrainCollision,
 };
-use super::plants::Plants;
 use super::picking::{Coverage, IdImage, PickScene, PickShape, PickingLayout};
+use super::plants::Plants;
 use super::query::{Aabb, QueryAnswers, QueryPrefetch};
 use super::silk::{ChainSpec, LinkSolver, SilkFrame, SilkSystem, SilkWarning, SolverSettings};
 use super::terrain::Terrain;

@@ -101,8 +101,7 @@ pub(super) fn pose(
                 };
                 let turned = push_out(ground.terrain, model.root + frame.base, segment_length, turned);
                 (angle[j], omega[j]) = (turned.angle, turned.omega);
-                (frame.absolute, frame.direction, frame.end_depth) =
-                    (turned.absolute, turned.direction, turned.depth);
+                (frame.absolute, frame.direction, frame.end_depth) = (turned.absolute, turned.direction, turned.depth);
                 samples += 1;
             }
             frame.spin = parent.spin + omega[j];

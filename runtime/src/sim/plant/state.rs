@@ -2,7 +2,7 @@
 
 use glam::Vec2;
 
-use super::model::{LOCK_FRACTION, PlantModel, SegmentModel};
+use super::model::{LOCK_FRACTION, NO_PARENT, PlantModel, SegmentModel};
 
 /// The moving state of a plant, one entry per segment.
 #[derive(Debug, Clone, PartialEq)]
