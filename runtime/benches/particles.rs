@@ -1,6 +1,6 @@
-//! The full particle step (emit, bin, repulsion, terrain, integration, compaction) at the sizes the
-//! issue names: 50,000 dense on one thread, 100,000 sparse on two, the talk's 10,240, and the
-//! 1,000,000 stress case; plus the two binnings side by side.
+//! The full particle step (emit, bin, repulsion, terrain, integration, compaction) at the sizes of
+//! the goals in docs/perf/effects.md: 50,000 dense on one thread, 100,000 sparse on two, the talk's
+//! 10,240, and the 1,000,000 stress case; plus the two binnings side by side.
 
 mod common;
 

@@ -1,5 +1,5 @@
-//! Silk: 1,000 chains of 20 links per 60 Hz frame at 8 substeps (the goal) and at the
-//! shipped 16, on one and two threads.
+//! Silk: 1,000 chains of 20 links per 60 Hz frame at 8 substeps (the goal in docs/perf/effects.md)
+//! and at the shipped 16, on one and two threads.
 
 mod common;
 

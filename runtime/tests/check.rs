@@ -1,5 +1,5 @@
-//! The check on synthetic built scenes: a sound scene passes every metric, and the measurements
-//! the issue asks for come out within their bounds.
+//! The check on synthetic built scenes: a sound scene passes every metric, and the terrain
+//! measurements come out within their bounds.
 
 mod support;
 

@@ -15,7 +15,7 @@ use sprig_runtime::sim::terrain::{DistanceField, Terrain};
 use sprig_runtime::sim::{Environment, WindField};
 use sprig_runtime::world::{World, WorldSettings};
 
-/// Area fraction of the dense and sparse particle workloads (sim-anchors §4).
+/// Area fraction of the dense and sparse particle workloads.
 pub const DENSE: f32 = 0.7;
 pub const SPARSE: f32 = 0.35;
 

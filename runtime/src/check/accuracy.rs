@@ -1,5 +1,6 @@
-//! What a distance-field encoding and resolution cost in collision accuracy (digest §1.4, §8.6):
-//! residual penetration after one projection, normal error, and the resolution trade-off.
+//! What a distance-field encoding and resolution cost in collision accuracy (docs/techniques.md
+//! §1.4, §8.6): residual penetration after one projection, normal error, and the resolution
+//! trade-off.
 
 use glam::Vec2;
 use serde::Serialize;
@@ -60,7 +61,7 @@ pub fn percentile(values: &mut [f32], fraction: f64) -> f32 {
     values[rank - 1]
 }
 
-/// The issue's smooth-terrain measurement, built in so that every check reports it: a disc of
+/// The smooth-terrain measurement, built in so that every check reports it: a disc of
 /// radius 64 texels sampled exactly at texel centres (the float field) and its A8 encoding at
 /// `spread`, probed from 0.1 to 1 texel inside all round.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -212,7 +213,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn smooth_terrain_meets_the_issue_bounds() {
+    fn smooth_terrain_meets_its_bounds() {
         let accuracy = smooth_terrain_accuracy(8.0);
         assert_eq!(accuracy.float.probes, 3600);
         assert!(accuracy.float.residual_max <= 0.01, "{:?}", accuracy.float);

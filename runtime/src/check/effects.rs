@@ -1,4 +1,4 @@
-//! The check of silk, particles and picking (issue 6): invariants watched at every step of the
+//! The check of silk, particles and picking: invariants watched at every step of the
 //! scene run, then the extreme cases on the scene's own threads and particles. Only the
 //! subsystems a scene has are checked.
 

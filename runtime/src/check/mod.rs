@@ -45,10 +45,10 @@ pub struct TerrainReport {
     /// One projection with the A8 field, and with the float field, against the float field.
     pub a8_against_float: Option<ProjectionStats>,
     pub float_against_float: Option<ProjectionStats>,
-    /// The smooth-terrain case at this scene's spread.
+    /// The built-in smooth-terrain case at this scene's spread.
     pub smooth: SmoothTerrainAccuracy,
-    /// Resolution against accuracy (digest §8.6), against the float field (or the A8 one when
-    /// the scene names no float field).
+    /// Resolution against accuracy (docs/techniques.md §8.6), against the float field (or the A8
+    /// one when the scene names no float field).
     pub resolution: Vec<ResolutionRow>,
 }
 
@@ -111,7 +111,7 @@ pub fn check_scene(scene: &LoadedScene, settings: &CheckSettings, progress: &mut
     if let Some(report) = &terrain {
         // The scene's own terrain need not be smooth (a rasterised mask has corners), so its A8
         // cost is judged against the collision bound of one texel and otherwise reported; the
-        // issue's smooth-terrain bounds are judged on the built-in smooth case below.
+        // smooth-terrain bounds are judged on the built-in smooth case below.
         if let Some(stats) = &report.a8_against_float {
             metrics.push(Metric::at_most("terrain.a8_residual_max", f64::from(stats.residual_max), 1.0, "texel"));
             metrics.push(Metric::info("terrain.a8_residual_p99", f64::from(stats.residual_p99), "texel"));
@@ -137,7 +137,7 @@ pub fn check_scene(scene: &LoadedScene, settings: &CheckSettings, progress: &mut
             0.1,
             "deg",
         ));
-        // The 3 degrees hold for spread 8; the error grows with the spread (one step is
+        // The bound of 3 degrees holds for spread 8; the error grows with the spread (one step is
         // 2 spread / 255 texels).
         let a8_normal_limit = 3.0 * f64::from(smooth.spread / 8.0).max(1.0);
         metrics.push(Metric::at_most(

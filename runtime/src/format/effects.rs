@@ -1,5 +1,5 @@
-//! Scene content for silk, particles and picking (digest §5, §7, §8), written inline in the scene
-//! file (`silk`, `particles`, `picking`); a scene without them instantiates none of these
+//! Scene content for silk, particles and picking (docs/techniques.md §5, §7, §8), written inline in
+//! the scene file (`silk`, `particles`, `picking`); a scene without them instantiates none of these
 //! subsystems.
 //!
 //! Units: world units (the scene's; metres in the samples), seconds, kilograms. Positions are
@@ -64,13 +64,14 @@ pub struct SilkThread {
     /// Compliance of each link (1 / stiffness), world units per newton; 0 is inextensible.
     #[serde(default)]
     pub compliance: f32,
-    /// Maximum node distance as a ratio of the link's rest length (digest §7.4), >= 1.
+    /// Maximum node distance as a ratio of the link's rest length (docs/techniques.md §7.4), >= 1.
     #[serde(default = "default_max_stretch")]
     pub max_stretch: f32,
-    /// Maximum node speed, world units per second (digest §7.4).
+    /// Maximum node speed, world units per second (docs/techniques.md §7.4).
     #[serde(default = "default_silk_speed")]
     pub max_speed: f32,
-    /// Rate (1/s) at which radial motion relative to the holding point decays (digest §7.4).
+    /// Rate (1/s) at which radial motion relative to the holding point decays (docs/techniques.md
+    /// §7.4).
     #[serde(default)]
     pub radial_damping: f32,
 }
@@ -133,7 +134,7 @@ pub struct ParticlesDesc {
     /// Most particles alive at once.
     pub capacity: u32,
     pub emitters: Vec<EmitterDesc>,
-    /// Regions queried against the coins every frame (digest §8.2).
+    /// Regions queried against the coins every frame (docs/techniques.md §8.2).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub queries: Vec<QueryDesc>,
 }
@@ -210,7 +211,7 @@ pub struct QueryDesc {
     pub velocity: [f32; 2],
 }
 
-/// The picking buffer (digest §5) and the points picked every frame.
+/// The picking buffer (docs/techniques.md §5) and the points picked every frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PickingDesc {

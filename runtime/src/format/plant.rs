@@ -1,5 +1,5 @@
 //! Plant formats: the segment list of one traced branch part, and the plant assembly that puts
-//! parts together (digest §3.1-§3.5, §4.1).
+//! parts together (docs/techniques.md §3.1-§3.5, §4.1).
 //!
 //! Units: positions and lengths in part pixels (image space, y down, see [`crate::format`]); angles
 //! in radians from +x towards +y (clockwise on screen); times in seconds; mass in kilograms per
@@ -78,7 +78,7 @@ pub struct Branch {
     pub segments: Vec<Segment>,
 }
 
-/// One rigid simulation segment (digest §3.1).
+/// One rigid simulation segment (docs/techniques.md §3.1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Segment {
@@ -107,13 +107,14 @@ pub struct Segment {
     pub mass: f32,
     pub stiffness: f32,
     pub damping: f32,
-    /// Time after the plant is planted at which this segment starts growing (digest §3.5).
+    /// Time after the plant is planted at which this segment starts growing (docs/techniques.md
+    /// §3.5).
     pub growth_start: f32,
-    /// Time constant of the exponential chase towards `length` (digest §3.4).
+    /// Time constant of the exponential chase towards `length` (docs/techniques.md §3.4).
     pub growth_tau: f32,
 }
 
-/// A plant: parts assembled by declarative data (digest §4.1).
+/// A plant: parts assembled by declarative data (docs/techniques.md §4.1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Plant {

@@ -291,8 +291,8 @@ impl Particles {
             .collect()
     }
 
-    /// One fixed step (digest §8.2): the queries are declared for this step, the particles move,
-    /// the answers come from the trees on the new positions.
+    /// One fixed step (docs/techniques.md §8.2): the queries are declared for this step, the
+    /// particles move, the answers come from the trees on the new positions.
     pub fn step(&mut self, environment: &Environment, wind: Vec2, time: f64, terrain: Option<&Terrain>) {
         let regions = self.query_regions(time);
         let prefetch = QueryPrefetch::declare(&regions);
@@ -402,7 +402,7 @@ impl Picking {
             .collect()
     }
 
-    /// Local picking of every point (digest §5.2); returns the windows rendered.
+    /// Local picking of every point (docs/techniques.md §5.2); returns the windows rendered.
     pub fn step(&mut self, scene: &PickScene, terrain: Option<&Terrain>, time: f64) -> Vec<IdImage> {
         let field = terrain.map(|terrain| terrain as &dyn SignedDistance);
         let mut windows = Vec::new();

@@ -1,6 +1,6 @@
 //! The narrow view of terrain that particles, silk attachments and picking need: a signed distance
-//! in world units (digest §1.4, §8.6). The scene's terrain sampler implements it; the analytic
-//! shapes here are exact fields for tests and for the error reports.
+//! in world units (docs/techniques.md §1.4, §8.6). The scene's terrain sampler implements it; the
+//! analytic shapes here are exact fields for tests and for the error reports.
 //!
 //! Sign: positive inside the solid, negative in free space (the sidecar's convention, where the
 //! mask's inside is the terrain).
@@ -22,8 +22,8 @@ pub trait SignedDistance: Sync {
     }
 }
 
-/// The unit normal pointing out of the solid at `point`, from 4 samples (digest §1.4); `None` where
-/// the field is flat (no direction).
+/// The unit normal pointing out of the solid at `point`, from 4 samples (docs/techniques.md §1.4);
+/// `None` where the field is flat (no direction).
 pub fn outward_normal(field: &(impl SignedDistance + ?Sized), point: Vec2) -> Option<Vec2> {
     let step = field.normal_step();
     let gradient = Vec2::new(

@@ -1,4 +1,5 @@
-//! The uniform grid of particle repulsion (digest §8.4, §8.5) and its two binning schemes:
+//! The uniform grid of particle repulsion (docs/techniques.md §8.4, §8.5) and its two binning
+//! schemes:
 //!
 //! - [`counting_sort`] and [`forward_ranges`] (sort and gather, after Green 2010): every particle
 //!   in the cell of its centre by a stable counting sort, its state reordered into cell order; a
@@ -350,7 +351,8 @@ mod tests {
     #[test]
     fn coincident_and_exactly_touching_discs_are_handled_like_the_reference() {
         let grid = GridSpec::covering(Vec2::ZERO, Vec2::new(8.0, 8.0), 2.0);
-        // Coincident at a corner, touching exactly (not overlapping), and overlapping across an edge.
+        // Coincident at a corner, touching exactly (not overlapping), and overlapping across an
+        // edge.
         let x = vec![2.0, 2.0, 4.0, 6.0, 6.0];
         let y = vec![2.0, 2.0, 2.0, 2.0, 2.9];
         let r = vec![1.0; 5];

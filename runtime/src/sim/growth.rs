@@ -1,5 +1,6 @@
-//! Growth: each segment chases its full length exponentially from its start time (digest §3.4),
-//! and the start times come from a depth map, bright parts first (digest §3.5).
+//! Growth: each segment chases its full length exponentially from its start time
+//! (docs/techniques.md §3.4), and the start times come from a depth map, bright parts first
+//! (docs/techniques.md §3.5).
 
 /// A segment counts as fully grown, and snaps to its full length, once it is within this fraction
 /// of it. Far below what f32 lengths resolve, so the snap is invisible and the growth curve stays

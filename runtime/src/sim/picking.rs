@@ -1,7 +1,7 @@
-//! Collision by picking (digest §5): objects (terrain, plant segments, silk links, particles) are
-//! rasterised at low resolution into a buffer whose value is the object's id (0 = none), with
-//! nearest sampling and no blending; local picking (§5.2) renders only a window around each query
-//! point and equals the same crop of a full render bit for bit, borders included.
+//! Collision by picking (docs/techniques.md §5): objects (terrain, plant segments, silk links,
+//! particles) are rasterised at low resolution into a buffer whose value is the object's id (0 =
+//! none), with nearest sampling and no blending; local picking (§5.2) renders only a window around
+//! each query point and equals the same crop of a full render bit for bit, borders included.
 //!
 //! Coverage rule ([`Coverage::Centre`], the default): a texel belongs to a shape when the texel's
 //! centre lies inside the closed shape; later objects overwrite earlier ones (the order of the

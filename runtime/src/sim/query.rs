@@ -1,7 +1,7 @@
-//! Query prefetch (digest §8.2): the regions a frame will ask about are declared as AABBs at its
-//! start and put in an AABB tree; the particles are updated; a kd-tree is built over the few
-//! queryable particles (the coins); the AABB tree is tested against the kd-tree. The answer equals
-//! a brute-force test of every coin against every box on the post-update positions
+//! Query prefetch (docs/techniques.md §8.2): the regions a frame will ask about are declared as
+//! AABBs at its start and put in an AABB tree; the particles are updated; a kd-tree is built over
+//! the few queryable particles (the coins); the AABB tree is tested against the kd-tree. The answer
+//! equals a brute-force test of every coin against every box on the post-update positions
 //! ([`resolve_reference`]).
 //!
 //! A coin matches a box when its disc overlaps the closed box (the disc's distance to the box is

@@ -1,6 +1,7 @@
-//! Skinning: the intermediate polygons between segments, built at run time (docs/techniques.md §3.2). Each
-//! branch becomes one triangle strip, two vertices per joint, its width from the segment thickness
-//! and its UVs into the straightened strip texture. This is what the preview draws.
+//! Skinning: the intermediate polygons between segments, built at run time (docs/techniques.md
+//! §3.2). Each branch becomes one triangle strip, two vertices per joint, its width from the
+//! segment thickness and its UVs into the straightened strip texture. This is what the preview
+//! draws.
 //!
 //! Joints are mitred: the two vertices of a joint lie on the bisector of the adjacent segments'
 //! normals, so neighbouring quads share an edge (no cracks). At a tight bend a full mitre would
@@ -169,12 +170,13 @@ fn mitre_scale(sum: Vec2, half_width: f32) -> f32 {
 /// Shortens the mitres at the two ends of one segment so that neither triangle of its quad flips.
 ///
 /// In the frame of the segment (x along `direction`, y to its left), let the joint at its base have
-/// offset `scale_j * s_j` with `s_j = (A, Y)` and the joint at its end `scale_k * s_k` with
-/// `s_k = (B, Z)`; Y, Z > 0 for any bend below 180 degrees. Both triangles of the quad keep the
+/// offset `scale_j * s_j` with `s_j = (A, Y)` and the joint at its end `scale_k * s_k` with `s_k =
+/// (B, Z)`; Y, Z > 0 for any bend below 180 degrees. Both triangles of the quad keep the
 /// orientation of a straight strip exactly when `scale_k * D / Y < l` and `scale_j * (-D) / Z < l`,
-/// with `D = A Z - Y B`. The conditions are invariant under rescaling either `s`, so the unnormalised
-/// sums serve as well as the unit bisectors. At most one of the two binds, and each bounds a single
-/// mitre with a coefficient that no other mitre changes, so shortening one never breaks another.
+/// with `D = A Z - Y B`. The conditions are invariant under rescaling either `s`, so the
+/// unnormalised sums serve as well as the unit bisectors. At most one of the two binds, and each
+/// bounds a single mitre with a coefficient that no other mitre changes, so shortening one never
+/// breaks another.
 fn limit_mitres(start: (Vec2, &mut f32), end: (Vec2, &mut f32), direction: Vec2, length: f32) {
     let left = left_of(direction);
     let (a, y) = (start.0.dot(direction), start.0.dot(left));

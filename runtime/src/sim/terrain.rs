@@ -1,14 +1,14 @@
 //! Distance-field terrain: bilinear sampling, the 4-sample normal, push-out, and the drawing
-//! helpers the preview uses (digest §1.2-§1.4, §8.6).
+//! helpers the preview uses (docs/techniques.md §1.2-§1.4, §8.6).
 //!
 //! A field stores signed distances in texels of its own level, positive inside the terrain (see
 //! [`crate::format::sdf`]). Texel (i, j) holds the distance at its centre (i + 0.5, j + 0.5).
 
 use glam::Vec2;
 
-/// Offset, in texels, of the 4 samples the normal is computed from (digest §1.4). One texel keeps
-/// the A8 quantisation error of the difference at step / 2 per component while staying local
-/// enough for curved terrain; see the resolution and accuracy measurements in the check.
+/// Offset, in texels, of the 4 samples the normal is computed from (docs/techniques.md §1.4). One
+/// texel keeps the A8 quantisation error of the difference at step / 2 per component while staying
+/// local enough for curved terrain; see the resolution and accuracy measurements in the check.
 pub const NORMAL_SAMPLE_OFFSET: f32 = 1.0;
 
 /// A signed distance field in texel units, decoded from whatever the file stored.
@@ -86,7 +86,7 @@ impl DistanceField {
     }
 
     /// Central-difference gradient from 4 samples at `offset` texels around the point
-    /// (digest §1.4). Points into the terrain (distances grow inwards).
+    /// (docs/techniques.md §1.4). Points into the terrain (distances grow inwards).
     pub fn gradient(&self, point: Vec2, offset: f32) -> Vec2 {
         let dx = Vec2::new(offset, 0.0);
         let dy = Vec2::new(0.0, offset);
@@ -111,7 +111,8 @@ impl DistanceField {
     }
 
     /// The same distance function sampled `factor` times more coarsely, in coarse texels: what a
-    /// field of lower resolution would store (digest §8.6). A factor of 1 returns a copy.
+    /// field of lower resolution would store (docs/techniques.md §8.6). A factor of 1 returns a
+    /// copy.
     pub fn decimate(&self, factor: u32) -> DistanceField {
         let factor = factor.max(1);
         let width = self.width.div_ceil(factor);
@@ -218,8 +219,8 @@ impl Terrain {
 }
 
 /// Half-width, in texels, of the anti-aliasing ramp for a field drawn at `zoom` screen pixels per
-/// texel (digest §1.3): one screen pixel of ramp, so magnified edges stay one pixel soft and
-/// minified ones do not shimmer.
+/// texel (docs/techniques.md §1.3): one screen pixel of ramp, so magnified edges stay one pixel
+/// soft and minified ones do not shimmer.
 pub fn antialias_half_width(zoom: f32) -> f32 {
     0.5 / zoom.max(1e-6)
 }
@@ -238,9 +239,9 @@ pub fn coverage(distance: f32, zoom: f32) -> f32 {
     t * t * (3.0 - 2.0 * t)
 }
 
-/// Alpha-tested magnification (digest §1.2, Green 2007): sample the field bilinearly at the centre
-/// of each pixel of an image `factor` times larger and keep the pixels whose distance is at least 0.
-/// Returns one byte per magnified pixel, 255 inside, 0 outside, top row first.
+/// Alpha-tested magnification (docs/techniques.md §1.2, Green 2007): sample the field bilinearly at
+/// the centre of each pixel of an image `factor` times larger and keep the pixels whose distance is
+/// at least 0. Returns one byte per magnified pixel, 255 inside, 0 outside, top row first.
 pub fn magnify_alpha_tested(field: &DistanceField, factor: u32) -> Vec<u8> {
     let factor = factor.max(1);
     let width = field.width() * factor;

@@ -1,4 +1,4 @@
-//! Particles' extreme cases (issue 6, sim-anchors §2.4), each on a given system's settings so that
+//! Particles' extreme cases, each on a given system's settings so that
 //! `sprig check` runs them on a scene's own particles.
 
 use glam::Vec2;

@@ -1,4 +1,4 @@
-//! Silk's extreme cases (issue 6, sim-anchors §2.2) and its error against a fine reference.
+//! Silk's extreme cases and its error against a fine reference.
 //!
 //! Every case takes the chain and solver settings to test, so the tests run them on canonical
 //! chains and `sprig check` on each scene's own threads.

@@ -1,5 +1,6 @@
 //! Plants as chains of rigid segments with relative angles, after Anjyo, Usami and Kurihara, "A
-//! Simple Method for Extracting the Natural Beauty of Hair", SIGGRAPH 1992 (docs/techniques.md §3.1-§3.5).
+//! Simple Method for Extracting the Natural Beauty of Hair", SIGGRAPH 1992 (docs/techniques.md
+//! §3.1-§3.5).
 //!
 //! Each segment i has a relative angle theta_i to its parent segment and obeys
 //! `I theta'' = tau_ext - k (theta - theta_rest) - c theta'`. Segments are solved root to tip,
