@@ -29,6 +29,27 @@ pub enum LoadError {
     Invalid { path: PathBuf, message: String },
 }
 
+/// `Ok` when `holds`; otherwise the error that `what` is `value`, and what is allowed.
+pub(super) fn ensure(
+    path: &Path,
+    holds: bool,
+    what: impl Into<String>,
+    value: impl ToString,
+    allowed: &'static str,
+) -> Result<(), LoadError> {
+    if holds { Ok(()) } else { Err(LoadError::out_of_range(path, what, value.to_string(), allowed)) }
+}
+
+/// A finite number above zero.
+pub(super) fn positive(value: f32) -> bool {
+    value > 0.0 && value.is_finite()
+}
+
+/// A finite number of at least zero.
+pub(super) fn non_negative(value: f32) -> bool {
+    value >= 0.0 && value.is_finite()
+}
+
 impl LoadError {
     pub fn invalid(path: &Path, message: impl Into<String>) -> Self {
         Self::Invalid { path: path.to_path_buf(), message: message.into() }

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use super::dds::{DdsLayout, DdsTexels, read_dds};
-use super::error::LoadError;
+use super::error::{LoadError, ensure, positive};
 use super::json::read_json;
 use super::resolver::{Resolver, folder_of};
 use crate::format::sdf::{self as sdf_format, SdfPayload, SdfSidecar};
@@ -91,52 +91,18 @@ pub fn load_field_in(resolver: &Resolver, sidecar_path: &Path) -> Result<LoadedF
 }
 
 fn validate_sidecar(path: &Path, sidecar: &SdfSidecar) -> Result<(), LoadError> {
-    if !(sidecar.spread > 0.0 && sidecar.spread.is_finite()) {
-        return Err(LoadError::out_of_range(path, "spread", sidecar.spread.to_string(), "a positive number of texels"));
-    }
-    if sidecar.width == 0 || sidecar.height == 0 {
-        return Err(LoadError::out_of_range(
-            path,
-            "the size",
-            format!("{}x{}", sidecar.width, sidecar.height),
-            "at least 1x1",
-        ));
-    }
+    ensure(path, positive(sidecar.spread), "spread", sidecar.spread, "a positive number of texels")?;
+    let size = format!("{}x{}", sidecar.width, sidecar.height);
+    ensure(path, sidecar.width != 0 && sidecar.height != 0, "the size", size, "at least 1x1")?;
     let full = sdf_format::full_mip_count(sidecar.width, sidecar.height);
-    if sidecar.mip_count == 0 || sidecar.mip_count > full {
-        return Err(LoadError::out_of_range(
-            path,
-            "mip_count",
-            sidecar.mip_count.to_string(),
-            "1 up to the full chain",
-        ));
-    }
-    if !sidecar.scale.iter().all(|s| *s > 0.0 && s.is_finite()) {
-        return Err(LoadError::out_of_range(path, "scale", format!("{:?}", sidecar.scale), "positive factors"));
-    }
-    if !(0.0..=1.0).contains(&sidecar.threshold) {
-        return Err(LoadError::out_of_range(
-            path,
-            "threshold",
-            sidecar.threshold.to_string(),
-            "a coverage from 0 to 1",
-        ));
-    }
-    if !sidecar.empty_mask_value.is_finite() {
-        return Err(LoadError::out_of_range(
-            path,
-            "empty_mask_value",
-            sidecar.empty_mask_value.to_string(),
-            "a finite distance",
-        ));
-    }
-    if !sidecar.source_hash.is_well_formed() {
-        return Err(LoadError::out_of_range(
-            path,
-            "source_hash",
-            sidecar.source_hash.0.clone(),
-            "blake3: and 64 lowercase hex digits",
-        ));
-    }
-    Ok(())
+    let mips = sidecar.mip_count;
+    ensure(path, mips != 0 && mips <= full, "mip_count", mips, "1 up to the full chain")?;
+    let scale = &sidecar.scale;
+    ensure(path, scale.iter().all(|s| *s > 0.0 && s.is_finite()), "scale", format!("{scale:?}"), "positive factors")?;
+    let threshold = sidecar.threshold;
+    ensure(path, (0.0..=1.0).contains(&threshold), "threshold", threshold, "a coverage from 0 to 1")?;
+    let empty = sidecar.empty_mask_value;
+    ensure(path, empty.is_finite(), "empty_mask_value", empty, "a finite distance")?;
+    let hash = &sidecar.source_hash;
+    ensure(path, hash.is_well_formed(), "source_hash", &hash.0, "blake3: and 64 lowercase hex digits")
 }

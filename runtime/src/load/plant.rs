@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use super::dds::{DdsLayout, DdsTexture, read_dds};
-use super::error::LoadError;
+use super::error::{LoadError, ensure, non_negative, positive};
 use super::json::read_json;
 use super::options::LoadOptions;
 use super::resolver::{Resolver, absolute, folder_of};
@@ -75,7 +75,7 @@ pub fn validate_segment_list(path: &Path, list: &SegmentList) -> Result<(), Load
                     return Err(LoadError::out_of_range(path, field(label), value.to_string(), "a finite number"));
                 }
             }
-            let non_negative = [
+            let at_least_zero = [
                 ("length", segment.length),
                 ("thickness_start", segment.thickness_start),
                 ("thickness_end", segment.thickness_end),
@@ -83,12 +83,12 @@ pub fn validate_segment_list(path: &Path, list: &SegmentList) -> Result<(), Load
                 ("damping", segment.damping),
                 ("growth_start", segment.growth_start),
             ];
-            for (label, value) in non_negative {
-                if !(value >= 0.0 && value.is_finite()) {
+            for (label, value) in at_least_zero {
+                if !non_negative(value) {
                     return Err(LoadError::out_of_range(path, field(label), value.to_string(), "a finite number >= 0"));
                 }
             }
-            if !(segment.mass > 0.0 && segment.mass.is_finite()) {
+            if !positive(segment.mass) {
                 return Err(LoadError::out_of_range(
                     path,
                     field("mass"),
@@ -96,7 +96,7 @@ pub fn validate_segment_list(path: &Path, list: &SegmentList) -> Result<(), Load
                     "a finite number > 0",
                 ));
             }
-            if !(segment.growth_tau > 0.0 && segment.growth_tau.is_finite()) {
+            if !positive(segment.growth_tau) {
                 return Err(LoadError::out_of_range(
                     path,
                     field("growth_tau"),
@@ -150,28 +150,14 @@ pub fn validate_plant(path: &Path, plant: &Plant, parts: &[SegmentList]) -> Resu
         return Err(LoadError::invalid(path, "no parts"));
     }
     for (index, part) in plant.parts.iter().enumerate() {
-        if !(part.scale > 0.0 && part.scale.is_finite()) {
-            return Err(LoadError::out_of_range(
-                path,
-                format!("part {index} scale"),
-                part.scale.to_string(),
-                "a finite number > 0",
-            ));
-        }
+        ensure(path, positive(part.scale), format!("part {index} scale"), part.scale, "a finite number > 0")?;
         let preset = &part.preset;
         for (name, value) in [
             ("mass_scale", preset.mass_scale),
             ("stiffness_scale", preset.stiffness_scale),
             ("damping_scale", preset.damping_scale),
         ] {
-            if !(value > 0.0 && value.is_finite()) {
-                return Err(LoadError::out_of_range(
-                    path,
-                    format!("part {index} preset.{name}"),
-                    value.to_string(),
-                    "a finite number > 0",
-                ));
-            }
+            ensure(path, positive(value), format!("part {index} preset.{name}"), value, "a finite number > 0")?;
         }
         match (&part.attach, index) {
             (None, 0) => {}

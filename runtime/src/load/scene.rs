@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use super::error::LoadError;
+use super::error::{LoadError, ensure, non_negative, positive};
 use super::field::{LoadedField, load_field_in};
 use super::json::read_json;
 use super::options::LoadOptions;
@@ -119,71 +119,23 @@ pub fn load_scene(path: &Path, root: Option<&Path>, options: LoadOptions) -> Res
 }
 
 fn validate_scene(path: &Path, scene: &Scene) -> Result<(), LoadError> {
-    if !scene.gravity.iter().all(|g| g.is_finite()) {
-        return Err(LoadError::out_of_range(path, "gravity", format!("{:?}", scene.gravity), "finite"));
-    }
+    let finite = |values: &[f32; 2]| values.iter().all(|v| v.is_finite());
+    ensure(path, finite(&scene.gravity), "gravity", format!("{:?}", scene.gravity), "finite")?;
     if let Some(wind) = &scene.wind {
-        if !wind.velocity.iter().all(|v| v.is_finite()) {
-            return Err(LoadError::out_of_range(path, "wind.velocity", format!("{:?}", wind.velocity), "finite"));
-        }
-        if !(wind.gust >= 0.0 && wind.gust.is_finite()) {
-            return Err(LoadError::out_of_range(path, "wind.gust", wind.gust.to_string(), "a finite fraction >= 0"));
-        }
-        if !(wind.gust_period > 0.0 && wind.gust_period.is_finite()) {
-            return Err(LoadError::out_of_range(
-                path,
-                "wind.gust_period",
-                wind.gust_period.to_string(),
-                "a finite time > 0",
-            ));
-        }
-        if !(wind.drag >= 0.0 && wind.drag.is_finite()) {
-            return Err(LoadError::out_of_range(
-                path,
-                "wind.drag",
-                wind.drag.to_string(),
-                "a finite rate >= 0 per second",
-            ));
-        }
+        ensure(path, finite(&wind.velocity), "wind.velocity", format!("{:?}", wind.velocity), "finite")?;
+        ensure(path, non_negative(wind.gust), "wind.gust", wind.gust, "a finite fraction >= 0")?;
+        ensure(path, positive(wind.gust_period), "wind.gust_period", wind.gust_period, "a finite time > 0")?;
+        ensure(path, non_negative(wind.drag), "wind.drag", wind.drag, "a finite rate >= 0 per second")?;
     }
     if let Some(terrain) = &scene.terrain {
-        if !(terrain.texel_size > 0.0 && terrain.texel_size.is_finite()) {
-            return Err(LoadError::out_of_range(
-                path,
-                "terrain.texel_size",
-                terrain.texel_size.to_string(),
-                "a finite number > 0",
-            ));
-        }
-        if !terrain.origin.iter().all(|v| v.is_finite()) {
-            return Err(LoadError::out_of_range(path, "terrain.origin", format!("{:?}", terrain.origin), "finite"));
-        }
+        ensure(path, positive(terrain.texel_size), "terrain.texel_size", terrain.texel_size, "a finite number > 0")?;
+        ensure(path, finite(&terrain.origin), "terrain.origin", format!("{:?}", terrain.origin), "finite")?;
     }
     for (index, instance) in scene.plants.iter().enumerate() {
-        if !instance.position.iter().all(|v| v.is_finite()) {
-            return Err(LoadError::out_of_range(
-                path,
-                format!("plants[{index}].position"),
-                format!("{:?}", instance.position),
-                "finite",
-            ));
-        }
-        if !(instance.scale > 0.0 && instance.scale.is_finite()) {
-            return Err(LoadError::out_of_range(
-                path,
-                format!("plants[{index}].scale"),
-                instance.scale.to_string(),
-                "a finite number > 0",
-            ));
-        }
-        if !(instance.planted_at >= 0.0 && instance.planted_at.is_finite()) {
-            return Err(LoadError::out_of_range(
-                path,
-                format!("plants[{index}].planted_at"),
-                instance.planted_at.to_string(),
-                "a finite time >= 0",
-            ));
-        }
+        let what = |field: &str| format!("plants[{index}].{field}");
+        ensure(path, finite(&instance.position), what("position"), format!("{:?}", instance.position), "finite")?;
+        ensure(path, positive(instance.scale), what("scale"), instance.scale, "a finite number > 0")?;
+        ensure(path, non_negative(instance.planted_at), what("planted_at"), instance.planted_at, "a finite time >= 0")?;
     }
     Ok(())
 }

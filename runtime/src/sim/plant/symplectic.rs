@@ -106,25 +106,33 @@ mod tests {
     use crate::sim::plant::model::{ChainSpec, PlantModel};
     use crate::sim::plant::testing::run;
 
-    #[test]
-    fn implicit_step_stays_bounded_where_symplectic_diverges() {
-        // 10 segments, root:tip stiffness 1000:1, 60 Hz, picked so the stiffest has omega h near 2.
-        let h = 1.0 / 60.0;
+    const H: f32 = 1.0 / 60.0;
+
+    /// 10 segments with root:tip stiffness 1000:1, leaning over.
+    fn chain(root_stiffness: f32) -> Arc<PlantModel> {
         let base = ChainSpec { count: 10, length: 1.0, mass: 0.1, zeta: 0.1, ..ChainSpec::default() };
-        let unit = PlantModel::chain(
-            "c",
-            Vec2::ZERO,
-            -1.5,
-            &ChainSpec { root_stiffness: 1.0, tip_stiffness: 1e-3, ..base.clone() },
-        );
-        let root_stiffness = (2.04 / unit.max_explicit_stability(h)).powi(2);
         let spec = ChainSpec { root_stiffness, tip_stiffness: root_stiffness * 1e-3, ..base };
-        let model = Arc::new(PlantModel::chain("c", Vec2::ZERO, -1.5, &spec));
-        assert!((model.max_explicit_stability(h) - 2.04).abs() < 1e-3);
-        let environment = Environment {
+        Arc::new(PlantModel::chain("c", Vec2::ZERO, -1.5, &spec))
+    }
+
+    /// The root stiffness at which the stiffest joint of [`chain`] has sqrt(k / I) h = `omega_h`.
+    fn stiffness_for(omega_h: f32) -> f32 {
+        (omega_h / chain(1.0).max_explicit_stability(H)).powi(2)
+    }
+
+    fn windy() -> Environment {
+        Environment {
             gravity: Vec2::new(0.0, 9.81),
             wind: Some(WindField { velocity: Vec2::new(2.0, 0.0), gust: 0.8, gust_period: 1.7, drag: 0.5 }),
-        };
+        }
+    }
+
+    #[test]
+    fn implicit_step_stays_bounded_where_symplectic_diverges() {
+        // The stiffest joint just past omega h = 2.
+        let (h, environment) = (H, windy());
+        let model = chain(stiffness_for(2.04));
+        assert!((model.max_explicit_stability(h) - 2.04).abs() < 1e-3);
         let mut symplectic = Plant::new(model.clone(), 0.0);
         assert!(matches!(
             SymplecticStepper::new(&symplectic, h, &environment),
@@ -148,23 +156,9 @@ mod tests {
 
     #[test]
     fn implicit_step_stays_bounded_at_any_stiffness_and_symplectic_below_its_limit() {
-        let h = 1.0 / 60.0;
-        let base = ChainSpec { count: 10, length: 1.0, mass: 0.1, zeta: 0.1, ..ChainSpec::default() };
-        let unit = PlantModel::chain(
-            "c",
-            Vec2::ZERO,
-            -1.5,
-            &ChainSpec { root_stiffness: 1.0, tip_stiffness: 1e-3, ..base.clone() },
-        );
-        let environment = Environment {
-            gravity: Vec2::new(0.0, 9.81),
-            wind: Some(WindField { velocity: Vec2::new(2.0, 0.0), gust: 0.8, gust_period: 1.7, drag: 0.5 }),
-        };
+        let (h, environment) = (H, windy());
         for omega_h in [1.9f32, 10.0, 100.0, 1000.0] {
-            let root_stiffness = (omega_h / unit.max_explicit_stability(h)).powi(2);
-            let spec = ChainSpec { root_stiffness, tip_stiffness: root_stiffness * 1e-3, ..base.clone() };
-            let model = Arc::new(PlantModel::chain("c", Vec2::ZERO, -1.5, &spec));
-            let mut implicit = Plant::new(model.clone(), 0.0);
+            let mut implicit = Plant::new(chain(stiffness_for(omega_h)), 0.0);
             run(&mut implicit, &environment, h, 10.0, |plant| {
                 assert!(plant.is_finite() && plant.state.omega.iter().all(|w| w.abs() * h < 1.0), "omega h {omega_h}");
             });
@@ -172,8 +166,7 @@ mod tests {
         // Whatever the explicit stepper accepts stays bounded; it must accept something.
         let mut accepted = 0;
         for root_stiffness in [1e-4f32, 1e-3, 1e-2, 0.1, 1.0, 10.0] {
-            let spec = ChainSpec { root_stiffness, tip_stiffness: root_stiffness * 1e-3, ..base.clone() };
-            let mut symplectic = Plant::new(Arc::new(PlantModel::chain("c", Vec2::ZERO, -1.5, &spec)), 0.0);
+            let mut symplectic = Plant::new(chain(root_stiffness), 0.0);
             let Ok(stepper) = SymplecticStepper::new(&symplectic, h, &environment) else { continue };
             accepted += 1;
             for n in 0..600 {
