@@ -6,6 +6,7 @@
 pub mod accuracy;
 pub mod cases;
 pub mod effects;
+mod metric;
 
 use std::collections::BTreeSet;
 
@@ -17,33 +18,8 @@ use crate::sim::plant::{NO_PARENT, Plant, PlantModel};
 use crate::sim::{growth, terrain::Terrain};
 use crate::world::{StepSettings, World, WorldSettings};
 use accuracy::{ProjectionStats, ResolutionRow, SmoothTerrainAccuracy};
-
-/// One measured number, with its limit when it has one.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Metric {
-    pub name: String,
-    pub value: f64,
-    /// Passing means `value <= limit`; `None` is reported, not judged.
-    pub limit: Option<f64>,
-    pub unit: &'static str,
-    pub passed: bool,
-}
-
-impl Metric {
-    pub fn at_most(name: &str, value: f64, limit: f64, unit: &'static str) -> Self {
-        // NaN never passes.
-        Self { name: name.into(), value, limit: Some(limit), unit, passed: value <= limit }
-    }
-
-    pub fn info(name: &str, value: f64, unit: &'static str) -> Self {
-        Self { name: name.into(), value, limit: None, unit, passed: true }
-    }
-
-    fn prefixed(mut self, prefix: &str) -> Self {
-        self.name = format!("{prefix}{}", self.name);
-        self
-    }
-}
+use cases::plants::{self as plant_cases, length_error};
+pub use metric::Metric;
 
 /// What to run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -69,10 +45,10 @@ pub struct TerrainReport {
     /// One projection with the A8 field, and with the float field, against the float field.
     pub a8_against_float: Option<ProjectionStats>,
     pub float_against_float: Option<ProjectionStats>,
-    /// The smooth-terrain case at this scene's spread.
+    /// The built-in smooth-terrain case at this scene's spread.
     pub smooth: SmoothTerrainAccuracy,
-    /// Resolution against accuracy (digest §8.6), against the float field (or the A8 one when
-    /// the scene names no float field).
+    /// Resolution against accuracy (docs/techniques.md §8.6), against the float field (or the A8
+    /// one when the scene names no float field).
     pub resolution: Vec<ResolutionRow>,
 }
 
@@ -116,15 +92,15 @@ pub fn check_scene(scene: &LoadedScene, settings: &CheckSettings, progress: &mut
             progress(&format!("extreme cases of {}", model.name));
             let loaded = &scene.plants[loaded_index];
             let mut plant_metrics = vec![rest_pose_error(loaded, model, instance.scale)];
-            plant_metrics.extend(cases::unforced_energy(model, settings.seconds));
-            plant_metrics.extend(cases::stiffness_sweep(model, gravity, settings.seconds));
-            plant_metrics.extend(cases::static_equilibrium(model, gravity));
-            plant_metrics.extend(cases::cantilever(model));
-            plant_metrics.extend(cases::strong_wind(model, gravity, settings.seconds));
-            plant_metrics.extend(cases::growth_from_zero(model, gravity));
-            plant_metrics.extend(cases::depth_maps(model, gravity));
+            plant_metrics.extend(plant_cases::unforced_energy(model, settings.seconds));
+            plant_metrics.extend(plant_cases::stiffness_sweep(model, gravity, settings.seconds));
+            plant_metrics.extend(plant_cases::static_equilibrium(model, gravity));
+            plant_metrics.extend(plant_cases::cantilever(model));
+            plant_metrics.extend(plant_cases::strong_wind(model, gravity, settings.seconds));
+            plant_metrics.extend(plant_cases::growth_from_zero(model, gravity));
+            plant_metrics.extend(plant_cases::depth_maps(model, gravity));
             let part = &loaded.parts[0];
-            plant_metrics.extend(cases::bad_parameters(&part.segments, &part.path));
+            plant_metrics.extend(plant_cases::bad_parameters(&part.segments, &part.path));
             metrics.extend(plant_metrics.into_iter().map(|metric| metric.prefixed(&prefix)));
         }
     }
@@ -135,7 +111,7 @@ pub fn check_scene(scene: &LoadedScene, settings: &CheckSettings, progress: &mut
     if let Some(report) = &terrain {
         // The scene's own terrain need not be smooth (a rasterised mask has corners), so its A8
         // cost is judged against the collision bound of one texel and otherwise reported; the
-        // issue's smooth-terrain bounds are judged on the built-in smooth case below.
+        // smooth-terrain bounds are judged on the built-in smooth case below.
         if let Some(stats) = &report.a8_against_float {
             metrics.push(Metric::at_most("terrain.a8_residual_max", f64::from(stats.residual_max), 1.0, "texel"));
             metrics.push(Metric::info("terrain.a8_residual_p99", f64::from(stats.residual_p99), "texel"));
@@ -161,7 +137,7 @@ pub fn check_scene(scene: &LoadedScene, settings: &CheckSettings, progress: &mut
             0.1,
             "deg",
         ));
-        // The 3 degrees hold for spread 8; the error grows with the spread (one step is
+        // The bound of 3 degrees holds for spread 8; the error grows with the spread (one step is
         // 2 spread / 255 texels).
         let a8_normal_limit = 3.0 * f64::from(smooth.spread / 8.0).max(1.0);
         metrics.push(Metric::at_most(
@@ -184,24 +160,6 @@ pub fn check_scene(scene: &LoadedScene, settings: &CheckSettings, progress: &mut
         metrics,
         terrain,
     }
-}
-
-/// Largest relative error of the joint distances against the current lengths: every segment's
-/// base must sit at `attach * length` along its parent.
-pub fn length_error(plant: &Plant) -> f64 {
-    let state = &plant.state;
-    let mut worst = 0f64;
-    for (i, segment) in plant.model.segments.iter().enumerate() {
-        if segment.parent == NO_PARENT {
-            continue;
-        }
-        let p = segment.parent as usize;
-        let expected = f64::from(segment.attach) * state.length[p];
-        let actual = f64::from((state.base[i] - state.base[p]).length());
-        let scale = f64::from(plant.model.segments[p].length).max(1e-6);
-        worst = worst.max((actual - expected).abs() / scale);
-    }
-    worst
 }
 
 /// The scene itself for `seconds`, invariants checked after every step.

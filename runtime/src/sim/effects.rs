@@ -1,6 +1,6 @@
-//! Silk, particles and picking as members of the [`crate::world::World`]: built from a scene's
-//! descriptions ([`crate::format::effects`]), validated when the scene loads, and stepped after
-//! the plants so that silk follows this step's segments and picking sees everything.
+//! Silk, particles and picking as members of the world: built from a scene's descriptions
+//! ([`crate::format::effects`]), validated when the scene loads, and stepped after the plants so
+//! that silk follows this step's segments and picking sees everything.
 
 use glam::{DVec2, Vec2};
 
@@ -9,6 +9,7 @@ use super::particles::{
     Binning, EmitterSpec, ParticleFrame, ParticleSettings, ParticleSystem, StepStats, TerrainCollision,
 };
 use super::picking::{Coverage, IdImage, PickScene, PickShape, PickingLayout};
+use super::plants::Plants;
 use super::query::{Aabb, QueryAnswers, QueryPrefetch};
 use super::silk::{ChainSpec, LinkSolver, SilkFrame, SilkSystem, SilkWarning, SolverSettings};
 use super::terrain::Terrain;
@@ -17,7 +18,6 @@ use crate::format::effects::{
     BinningKind, CoverageKind, ParticlesDesc, PickingDesc, SilkAttachment, SilkDesc, SilkSolverKind,
     TerrainCollisionKind,
 };
-use crate::world::Plants;
 
 /// Where a silk anchor slot gets its position each step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -291,8 +291,8 @@ impl Particles {
             .collect()
     }
 
-    /// One fixed step (digest §8.2): the queries are declared for this step, the particles move,
-    /// the answers come from the trees on the new positions.
+    /// One fixed step (docs/techniques.md §8.2): the queries are declared for this step, the
+    /// particles move, the answers come from the trees on the new positions.
     pub fn step(&mut self, environment: &Environment, wind: Vec2, time: f64, terrain: Option<&Terrain>) {
         let regions = self.query_regions(time);
         let prefetch = QueryPrefetch::declare(&regions);
@@ -402,7 +402,7 @@ impl Picking {
             .collect()
     }
 
-    /// Local picking of every point (digest §5.2); returns the windows rendered.
+    /// Local picking of every point (docs/techniques.md §5.2); returns the windows rendered.
     pub fn step(&mut self, scene: &PickScene, terrain: Option<&Terrain>, time: f64) -> Vec<IdImage> {
         let field = terrain.map(|terrain| terrain as &dyn SignedDistance);
         let mut windows = Vec::new();

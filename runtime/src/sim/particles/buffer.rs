@@ -192,7 +192,7 @@ pub fn compact_reference(buffer: &ParticleBuffer, dead: &[bool]) -> ParticleBuff
 
 #[cfg(test)]
 mod tests {
-    use crate::sim::cases::particles as cases;
+    use crate::check::cases::particles as cases;
     use crate::sim::particles::fixtures::assert_passes;
 
     #[test]

@@ -166,7 +166,7 @@ pub(super) fn free_move(target: Vec2, clearance: f32) -> Sweep {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::cases::particles as cases;
+    use crate::check::cases::particles as cases;
     use crate::sim::field::{Disc, HalfPlane, SolidBox, Union};
     use crate::sim::particles::fixtures::{assert_passes, settings};
     use crate::sim::rng::SplitMix64;

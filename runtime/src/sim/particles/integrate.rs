@@ -230,7 +230,7 @@ fn integrate_one(
 mod tests {
     use glam::Vec2;
 
-    use crate::sim::cases::particles as cases;
+    use crate::check::cases::particles as cases;
     use crate::sim::field::NoTerrain;
     use crate::sim::particles::fixtures::{assert_passes, settings};
     use crate::sim::particles::{EmitterSpec, ParticleFrame, ParticleSettings, ParticleSystem};

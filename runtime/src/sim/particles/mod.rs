@@ -208,7 +208,7 @@ mod fixtures {
     use glam::Vec2;
 
     use super::ParticleSettings;
-    use crate::sim::cases::CaseReport;
+    use crate::check::cases::CaseReport;
 
     /// The default settings on a 128 x 64 domain.
     pub(super) fn settings() -> ParticleSettings {
@@ -224,7 +224,7 @@ mod fixtures {
 mod tests {
     use super::fixtures::{assert_passes, settings};
     use super::*;
-    use crate::sim::cases::particles as cases;
+    use crate::check::cases::particles as cases;
     use crate::sim::field::HalfPlane;
 
     #[test]

@@ -222,7 +222,7 @@ fn pair_push(buffer: &ParticleBuffer, a: usize, b: usize) -> Option<(Vec2, Vec2)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::cases::particles as cases;
+    use crate::check::cases::particles as cases;
     use crate::sim::field::NoTerrain;
     use crate::sim::particles::fixtures::{assert_passes, settings};
     use crate::sim::particles::{ParticleFrame, ParticleSystem, TerrainCollision};

@@ -256,7 +256,7 @@ fn check(condition: bool, what: &'static str, rule: &'static str, value: f32) ->
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::cases::particles as cases;
+    use crate::check::cases::particles as cases;
     use crate::sim::particles::ParticleSystem;
     use crate::sim::particles::fixtures::settings;
 

@@ -432,7 +432,7 @@ impl ChainBlock {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::cases::silk as cases;
+    use crate::check::cases::silk as cases;
     use crate::sim::silk::{SilkSystem, spring_omega_h};
 
     #[test]

@@ -105,7 +105,7 @@ impl DirectSolve {
 mod tests {
     use glam::DVec2;
 
-    use crate::sim::cases::silk as cases;
+    use crate::check::cases::silk as cases;
     use crate::sim::silk::{LinkSolver, SilkFrame, SilkSystem, SolverSettings};
 
     #[test]

@@ -258,8 +258,8 @@ impl SilkSystem {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::cases::CaseReport;
-    use crate::sim::cases::silk as cases;
+    use crate::check::cases::CaseReport;
+    use crate::check::cases::silk as cases;
 
     fn one_centimetre_links(links: usize) -> ChainSpec {
         ChainSpec::straight(DVec2::ZERO, DVec2::new(0.0, 0.01 * links as f64), links, 0.01, Some(0))

@@ -328,7 +328,7 @@ pub(super) fn validate_settings(settings: &SolverSettings) -> Result<(), SilkErr
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::cases::silk as cases;
+    use crate::check::cases::silk as cases;
     use crate::sim::silk::SilkSystem;
 
     #[test]

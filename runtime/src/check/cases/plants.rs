@@ -1,12 +1,12 @@
-//! The built-in extreme cases, run on a scene's own plants (issue 5; the extreme-case catalogue's
-//! P1-P6 and G3). Each returns metrics with their limits.
+//! The plant extreme cases (P1-P6) and the bad-parameter gate (G3), run on a scene's own plants.
+//! Each returns metrics with their limits.
 
 use std::path::Path;
 use std::sync::Arc;
 
 use glam::Vec2;
 
-use super::Metric;
+use crate::check::metric::Metric;
 use crate::format::plant::SegmentList;
 use crate::load::{LoadError, validate_segment_list};
 use crate::sim::plant::{NO_PARENT, Plant, PlantModel, SegmentModel, rest_inertia};
@@ -64,13 +64,31 @@ pub fn weight_torque(model: &PlantModel, gravity: Vec2) -> f32 {
     (moment * f64::from(case_gravity(gravity).length())) as f32
 }
 
+/// Largest relative error of the joint distances against the current lengths: every segment's
+/// base must sit at `attach * length` along its parent.
+pub fn length_error(plant: &Plant) -> f64 {
+    let state = &plant.state;
+    let mut worst = 0f64;
+    for (i, segment) in plant.model.segments.iter().enumerate() {
+        if segment.parent == NO_PARENT {
+            continue;
+        }
+        let p = segment.parent as usize;
+        let expected = f64::from(segment.attach) * state.length[p];
+        let actual = f64::from((state.base[i] - state.base[p]).length());
+        let scale = f64::from(plant.model.segments[p].length).max(1e-6);
+        worst = worst.max((actual - expected).abs() / scale);
+    }
+    worst
+}
+
 /// P1: root stiffness 1 to 1e4 with root:tip 1000:1 (geometric in depth), gravity and gusty wind,
 /// 10 s at 60 and at 30 Hz: every value finite, no joint turning half a turn in one step, no
 /// deflection beyond two turns. Also reports the largest sqrt(k/I) h, what an explicit step would
 /// have had to stay below 2.
 ///
-/// The stiffness is counted in units of the plant's [`weight_torque`]: the sweep's numbers are the
-/// issue's for its reference chain (1 m, 0.1 kg, 9.81 m/s^2: a weight torque of 0.49 N m, so
+/// The stiffness is counted in units of the plant's [`weight_torque`]: the sweep's numbers are
+/// absolute for a reference chain (1 m, 0.1 kg, 9.81 m/s^2: a weight torque of 0.49 N m, so
 /// 1 to 1e4 spans a chain folding under its own weight to one far beyond the explicit limit), and
 /// in absolute units its verdict would depend on the unit of mass. A traced plant in texels
 /// weighs 1e8 in those units: absolute stiffnesses of 1 to 1e4 left every run the same limp
@@ -269,7 +287,7 @@ pub fn strong_wind(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metri
     let mut previous = plant.state.absolute.clone();
     run(&mut plant, &environment, 60.0, seconds, |plant| {
         finite &= plant.is_finite();
-        length_error = length_error.max(super::length_error(plant));
+        length_error = length_error.max(self::length_error(plant));
         for (before, now) in previous.iter_mut().zip(&plant.state.absolute) {
             jump = jump.max((now - *before).abs());
             *before = *now;
