@@ -7,6 +7,15 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
+/// Temporary files are named `.NAME.RANDOM.tmp~`: hidden, and never a name sprig gives an output.
+const TEMPORARY_SUFFIX: &str = ".tmp~";
+
+/// Whether `name` is one of the temporary files [`StagedOutputs`] writes (a killed build may
+/// leave some behind).
+pub fn is_temporary(name: &str) -> bool {
+    name.starts_with('.') && name.ends_with(TEMPORARY_SUFFIX)
+}
+
 /// A set of outputs written to temporary files first and renamed into place together by
 /// [`StagedOutputs::commit`]. Dropping it without committing deletes the temporary files.
 #[derive(Debug, Default)]
@@ -26,7 +35,7 @@ impl StagedOutputs {
         let file_name = destination.file_name().map(|name| name.to_string_lossy().into_owned()).unwrap_or_default();
         let prefix = format!(".{file_name}.");
         let mut builder = tempfile::Builder::new();
-        builder.prefix(&prefix).suffix(".tmp~");
+        builder.prefix(&prefix).suffix(TEMPORARY_SUFFIX);
         #[cfg(unix)]
         builder.permissions(output_permissions());
         let mut file = builder
@@ -40,13 +49,19 @@ impl StagedOutputs {
     /// Renames every staged file into place, in the order they were staged.
     pub fn commit(self) -> Result<Vec<PathBuf>> {
         let mut written = Vec::with_capacity(self.staged.len());
+        self.commit_each(|destination| written.push(destination.to_path_buf()))?;
+        Ok(written)
+    }
+
+    /// [`Self::commit`], calling `renamed` after each file is in place.
+    pub fn commit_each(self, mut renamed: impl FnMut(&Path)) -> Result<()> {
         for (temporary, destination) in self.staged {
             temporary
                 .persist(&destination)
                 .with_context(|| format!("{}: cannot move the finished file into place", destination.display()))?;
-            written.push(destination);
+            renamed(&destination);
         }
-        Ok(written)
+        Ok(())
     }
 }
 

@@ -6,12 +6,11 @@
 //! parsing a manifest or loading the state: same manifests and binary mean the same graph and
 //! keys, same signatures mean the same bytes. Any difference takes the ordinary path.
 
-use std::path::Path;
-
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::files::{FileSig, Hash};
+use super::disk::{Disk, FileKind, FileSig};
+use super::files::Hash;
 use super::kind::DynKind;
 use super::paths::{Project, ProjectPath};
 use super::plan::Targets;
@@ -49,8 +48,13 @@ pub struct Hit {
 }
 
 /// The key of a build: everything that decides the graph besides the files' bytes.
-pub fn key(kinds: &[&'static dyn DynKind], manifests: &[(ProjectPath, Vec<u8>)], targets: &Targets) -> Hash {
-    let mut hasher = graph_hasher("sprig asset graph fast path, version 1", kinds, manifests);
+pub fn key(
+    disk: &dyn Disk,
+    kinds: &[&'static dyn DynKind],
+    manifests: &[(ProjectPath, Vec<u8>)],
+    targets: &Targets,
+) -> Hash {
+    let mut hasher = graph_hasher(disk, "sprig asset graph fast path, version 1", kinds, manifests);
     let targets = format!("{:?} {:?} {}", targets.scenes, targets.assets, targets.all);
     hasher.update(&(targets.len() as u64).to_le_bytes());
     hasher.update(targets.as_bytes());
@@ -58,12 +62,17 @@ pub fn key(kinds: &[&'static dyn DynKind], manifests: &[(ProjectPath, Vec<u8>)],
 }
 
 /// The key of a planned graph (see [`super::snapshot`]): the fast path's key without the targets.
-pub fn graph_key(kinds: &[&'static dyn DynKind], manifests: &[(ProjectPath, Vec<u8>)]) -> Hash {
-    *graph_hasher("sprig asset graph snapshot, version 1", kinds, manifests).finalize().as_bytes()
+pub fn graph_key(disk: &dyn Disk, kinds: &[&'static dyn DynKind], manifests: &[(ProjectPath, Vec<u8>)]) -> Hash {
+    *graph_hasher(disk, "sprig asset graph snapshot, version 1", kinds, manifests).finalize().as_bytes()
 }
 
 /// Hashes what decides the graph: this sprig, its kinds and stage versions, every manifest.
-fn graph_hasher(context: &str, kinds: &[&'static dyn DynKind], manifests: &[(ProjectPath, Vec<u8>)]) -> blake3::Hasher {
+fn graph_hasher(
+    disk: &dyn Disk,
+    context: &str,
+    kinds: &[&'static dyn DynKind],
+    manifests: &[(ProjectPath, Vec<u8>)],
+) -> blake3::Hasher {
     let mut hasher = blake3::Hasher::new_derive_key(context);
     let mut text = |text: &str| {
         hasher.update(&(text.len() as u64).to_le_bytes());
@@ -72,8 +81,8 @@ fn graph_hasher(context: &str, kinds: &[&'static dyn DynKind], manifests: &[(Pro
     text(env!("CARGO_PKG_VERSION"));
     text(&super::state::VERSION.to_string());
     // The binary itself: another build of sprig may parse or convert differently.
-    match std::env::current_exe().and_then(std::fs::metadata) {
-        Ok(metadata) => text(&format!("{:?}", FileSig::of(&metadata))),
+    match std::env::current_exe().and_then(|binary| disk.stat(&binary)) {
+        Ok(stat) => text(&format!("{:?}", stat.sig)),
         Err(_) => text(&format!("unknown binary {}", std::process::id())),
     }
     for kind in kinds {
@@ -91,7 +100,8 @@ fn graph_hasher(context: &str, kinds: &[&'static dyn DynKind], manifests: &[(Pro
 
 /// `Some` when the last build had this key and no file it looked at changed since.
 pub fn check(project: &Project, key: &Hash, pool: &rayon::ThreadPool) -> Option<Hit> {
-    let bytes = std::fs::read(project.state_dir().join(FILE_NAME)).ok()?;
+    let disk = project.disk();
+    let bytes = disk.read(&project.state_dir().join(FILE_NAME)).ok()?;
     let stored: Reading<'_> = store::decode_borrowed(&bytes, MAGIC, VERSION).ok()?;
     if stored.key != *key {
         return None;
@@ -99,8 +109,7 @@ pub fn check(project: &Project, key: &Hash, pool: &rayon::ThreadPool) -> Option<
     let root = &project.root;
     let unchanged = pool.install(|| {
         stored.files.par_iter().all(|(path, sig)| {
-            std::fs::symlink_metadata(root.join(path))
-                .is_ok_and(|metadata| metadata.is_file() && FileSig::of(&metadata) == *sig)
+            disk.lstat(&root.join(path)).is_ok_and(|stat| stat.kind == FileKind::File && stat.sig == *sig)
         })
     });
     unchanged.then_some(Hit { nodes: stored.nodes as usize, selected: stored.selected as usize, unused: stored.unused })
@@ -117,13 +126,13 @@ pub fn write(
     let mut files = files.to_vec();
     for own in [super::state::FILE_NAME, super::files::CACHE_FILE_NAME] {
         let path = project.state_dir().join(own);
-        if let Ok(metadata) = std::fs::symlink_metadata(&path) {
-            files.push((own_path(own), FileSig::of(&metadata)));
+        if let Ok(stat) = project.disk().lstat(&path) {
+            files.push((own_path(own), stat.sig));
         }
     }
     files.sort_unstable_by(|a, b| a.0.cmp(b.0));
     let writing = Writing { key: *key, nodes: counts.0 as u64, selected: counts.1 as u64, unused, files };
-    store::save(&project.state_dir().join(FILE_NAME), &writing, MAGIC, VERSION)
+    store::save(project.disk(), &project.state_dir().join(FILE_NAME), &writing, MAGIC, VERSION)
 }
 
 fn own_path(name: &str) -> &'static str {
@@ -134,6 +143,6 @@ fn own_path(name: &str) -> &'static str {
 }
 
 /// Forgets the fast path (before a build that may change anything, and on clean).
-pub fn remove(state_dir: &Path) {
-    let _ = std::fs::remove_file(state_dir.join(FILE_NAME));
+pub fn remove(project: &Project) {
+    let _ = project.disk().remove_file(&project.state_dir().join(FILE_NAME));
 }

@@ -5,89 +5,28 @@
 //! a rebuild: keys are made of content hashes.
 
 use std::collections::HashMap;
-use std::fs::Metadata;
-use std::io::Read;
 use std::path::Path;
-use std::time::{Duration, SystemTime};
+use std::time::SystemTime;
 
 use serde::{Deserialize, Serialize};
 
-use super::paths::{Project, ProjectPath};
+use super::disk::{Disk, FileKind, FileSig};
+use super::paths::{ContainmentCheck, Project, ProjectPath};
 use super::store::{self, Unusable};
 
 /// A blake3 content hash.
 pub type Hash = [u8; 32];
-
-/// What identifies a file's content cheaply.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct FileSig {
-    pub size: u64,
-    pub mtime_ns: i64,
-    pub ctime_ns: i64,
-    pub inode: u64,
-}
-
-impl FileSig {
-    #[cfg(unix)]
-    pub fn of(metadata: &Metadata) -> Self {
-        use std::os::unix::fs::MetadataExt;
-        Self {
-            size: metadata.size(),
-            mtime_ns: metadata.mtime().saturating_mul(1_000_000_000).saturating_add(metadata.mtime_nsec()),
-            ctime_ns: metadata.ctime().saturating_mul(1_000_000_000).saturating_add(metadata.ctime_nsec()),
-            inode: metadata.ino(),
-        }
-    }
-
-    #[cfg(not(unix))]
-    pub fn of(metadata: &Metadata) -> Self {
-        let nanos = |time: std::io::Result<SystemTime>| {
-            time.ok()
-                .and_then(|time| time.duration_since(SystemTime::UNIX_EPOCH).ok())
-                .map_or(0, |d| d.as_nanos() as i64)
-        };
-        Self {
-            size: metadata.len(),
-            mtime_ns: nanos(metadata.modified()),
-            ctime_ns: nanos(metadata.created()),
-            inode: 0,
-        }
-    }
-
-    /// True when the file was changed so shortly before `seen` that another change within the
-    /// same timestamp tick would leave the signature as it is (git's "racy clean" problem). Such
-    /// signatures are not kept, so the next run hashes the file again. File systems with
-    /// sub-second timestamps stamp files from the kernel's coarse clock (a tick is at most 10 ms),
-    /// so 100 ms is a wide margin; timestamps in whole seconds (FAT keeps two) get three seconds.
-    /// A file stamped after `seen` (clock skew) is always racy.
-    pub fn is_racy(&self, seen: SystemTime) -> bool {
-        const FINE: Duration = Duration::from_millis(100);
-        const COARSE: Duration = Duration::from_secs(3);
-        let whole_seconds =
-            self.mtime_ns.rem_euclid(1_000_000_000) == 0 && self.ctime_ns.rem_euclid(1_000_000_000) == 0;
-        let margin = if whole_seconds { COARSE } else { FINE };
-        let seen_ns = seen.duration_since(SystemTime::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64);
-        let newest = self.mtime_ns.max(self.ctime_ns);
-        seen_ns.saturating_sub(newest) < margin.as_nanos() as i64
-    }
-}
 
 pub fn hash_bytes(bytes: &[u8]) -> Hash {
     *blake3::hash(bytes).as_bytes()
 }
 
 /// Hashes a file's content.
-pub fn hash_file(path: &Path) -> std::io::Result<Hash> {
-    let mut file = std::fs::File::open(path)?;
+pub fn hash_file(disk: &dyn Disk, path: &Path) -> std::io::Result<Hash> {
     let mut hasher = blake3::Hasher::new();
-    let mut buffer = [0u8; 64 * 1024];
-    loop {
-        let read = file.read(&mut buffer)?;
-        if read == 0 {
-            break;
-        }
-        hasher.update(&buffer[..read]);
-    }
+    disk.read_chunks(path, &mut |bytes| {
+        hasher.update(bytes);
+    })?;
     Ok(*hasher.finalize().as_bytes())
 }
 
@@ -116,7 +55,7 @@ pub struct StatCache {
 impl StatCache {
     /// Loads the cache; a missing or unusable one is an empty cache (and a note for the user).
     pub fn load(project: &Project) -> (Self, Option<String>) {
-        match store::load::<Stored>(&project.state_dir().join(CACHE_FILE_NAME), MAGIC, VERSION) {
+        match store::load::<Stored>(project.disk(), &project.state_dir().join(CACHE_FILE_NAME), MAGIC, VERSION) {
             Ok(stored) => {
                 let entries = stored
                     .entries
@@ -180,7 +119,7 @@ impl StatCache {
         let mut entries: Vec<(String, FileSig, Hash)> =
             self.entries.iter().map(|(path, (sig, hash))| (path.as_str().to_owned(), *sig, *hash)).collect();
         entries.sort_unstable_by(|a, b| a.0.cmp(&b.0));
-        store::save(&project.state_dir().join(CACHE_FILE_NAME), &Stored { entries }, MAGIC, VERSION)?;
+        store::save(project.disk(), &project.state_dir().join(CACHE_FILE_NAME), &Stored { entries }, MAGIC, VERSION)?;
         self.changed = false;
         Ok(())
     }
@@ -211,39 +150,35 @@ impl FileState {
 
 /// Looks at one file: lstat, follow a link only while it stays inside its tree, and hash the
 /// content unless the cached signature matches. Returns the state and whether it hashed.
-pub fn probe(
-    project: &Project,
-    links: &super::paths::ContainmentCheck,
-    path: &ProjectPath,
-    cache: &StatCache,
-) -> (FileState, bool) {
+pub fn probe(project: &Project, links: &ContainmentCheck, path: &ProjectPath, cache: &StatCache) -> (FileState, bool) {
+    let disk = project.disk();
     let on_disk = project.path(path);
-    let metadata = match std::fs::symlink_metadata(&on_disk) {
-        Ok(metadata) => metadata,
+    let stat = match disk.lstat(&on_disk) {
+        Ok(stat) => stat,
         Err(error) if error.kind() == std::io::ErrorKind::NotFound => return (FileState::Missing, false),
         Err(error) => return (FileState::Unusable(format!("{path}: cannot read its metadata ({error})")), false),
     };
-    let metadata = if metadata.file_type().is_symlink() {
+    let stat = if stat.kind == FileKind::Link {
         if let Err(problem) = links.link(path) {
             return (FileState::Unusable(problem), false);
         }
-        match std::fs::metadata(&on_disk) {
-            Ok(metadata) => metadata,
+        match disk.stat(&on_disk) {
+            Ok(stat) => stat,
             Err(error) => return (FileState::Unusable(format!("{path}: cannot follow the link ({error})")), false),
         }
     } else {
-        metadata
+        stat
     };
-    if !metadata.is_file() {
+    if stat.kind != FileKind::File {
         return (FileState::Unusable(format!("{path} is not a regular file")), false);
     }
-    let sig = FileSig::of(&metadata);
+    let sig = stat.sig;
     if let Some((cached_sig, hash)) = cache.get(path)
         && *cached_sig == sig
     {
         return (FileState::Present { sig, hash: *hash }, false);
     }
-    match hash_file(&on_disk) {
+    match hash_file(disk, &on_disk) {
         Ok(hash) => (FileState::Present { sig, hash }, true),
         Err(error) => (FileState::Unusable(format!("{path}: cannot read ({error})")), false),
     }
@@ -254,28 +189,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_signature_is_racy_only_within_the_margin() {
-        let at = |seconds: f64| SystemTime::UNIX_EPOCH + Duration::from_secs_f64(seconds);
-        // Whole-second timestamps: a coarse file system, three seconds of margin.
-        let coarse = FileSig { size: 1, mtime_ns: 10_000_000_000, ctime_ns: 10_000_000_000, inode: 1 };
-        assert!(coarse.is_racy(at(10.0)));
-        assert!(coarse.is_racy(at(12.9)));
-        assert!(!coarse.is_racy(at(13.1)));
-        // Nanosecond timestamps: a tick of the coarse clock is at most 10 ms; 100 ms of margin.
-        let fine = FileSig { size: 1, mtime_ns: 10_000_000_123, ctime_ns: 10_000_000_123, inode: 1 };
-        assert!(fine.is_racy(at(10.05)));
-        assert!(!fine.is_racy(at(10.2)));
-        // A clock behind the file (a file from the future) is racy, never trusted.
-        assert!(coarse.is_racy(at(5.0)));
-        assert!(fine.is_racy(at(5.0)));
-    }
-
-    #[test]
     fn hash_file_equals_hash_of_its_bytes() {
+        // On the real disk, which reads in pieces of 64 KiB.
         let folder = tempfile::tempdir().expect("temp dir");
         let path = folder.path().join("f");
         let bytes: Vec<u8> = (0..200_000u32).map(|i| (i * 7 % 251) as u8).collect();
         std::fs::write(&path, &bytes).expect("write");
-        assert_eq!(hash_file(&path).expect("hash"), hash_bytes(&bytes));
+        assert_eq!(hash_file(&crate::graph::disk::RealDisk, &path).expect("hash"), hash_bytes(&bytes));
     }
 }

@@ -282,7 +282,7 @@ mod tests {
     #[test]
     fn outputs_must_be_on_disk_with_their_recorded_hash() {
         let record = parts("{}", &[], &["build-out/x"]).record(vec![], vec![("build-out/x".into(), [5u8; 32])]);
-        let sig = super::super::files::FileSig { size: 1, mtime_ns: 0, ctime_ns: 0, inode: 1 };
+        let sig = super::super::disk::FileSig { size: 1, mtime_ns: 0, ctime_ns: 0, inode: 1 };
         let good = FileState::Present { sig, hash: [5u8; 32] };
         let edited = FileState::Present { sig, hash: [6u8; 32] };
         assert_eq!(check_files(&record, |_| Some(&good)), None);

@@ -10,7 +10,7 @@ use serde::de::{Deserialize, DeserializeOwned};
 use toml::Spanned;
 use toml::de::DeValue;
 
-use super::manifest::Diagnostic;
+use super::diagnostic::Diagnostic;
 use super::paths::{self, ProjectPath, Root};
 use super::stage::{self, Params, Stage, StageInfo};
 

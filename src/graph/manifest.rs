@@ -12,6 +12,8 @@ use anyhow::{Context, Result};
 use toml::Spanned;
 use toml::de::{DeArray, DeTable, DeValue};
 
+use super::diagnostic::Diagnostic;
+use super::disk::{Disk, FileKind};
 use super::kind::{DynKind, LoadUnit, LoadedAsset};
 use super::paths::{Project, ProjectPath, Root};
 
@@ -19,23 +21,6 @@ use super::paths::{Project, ProjectPath, Root};
 pub const MANIFEST_FILE_NAME: &str = "sprig.toml";
 /// The table of folder defaults.
 pub const DEFAULTS_TABLE: &str = "defaults";
-
-/// A problem found in a manifest, at a span of the combined text of all manifests.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Diagnostic {
-    pub span: Option<Range<usize>>,
-    pub message: String,
-}
-
-impl Diagnostic {
-    pub fn at(span: Range<usize>, message: impl Into<String>) -> Self {
-        Self { span: Some(span), message: message.into() }
-    }
-
-    pub fn general(message: impl Into<String>) -> Self {
-        Self { span: None, message: message.into() }
-    }
-}
 
 /// One manifest file's text; its spans are offset by `base` so that spans of all files share one
 /// address space and a span alone says which file it is in.
@@ -60,16 +45,18 @@ impl ManifestSources {
     /// with `.` and symbolic links to folders are not entered.
     pub fn discover(project: &Project) -> Result<Self> {
         let mut found = Vec::new();
-        walk(&project.source_dir(), "", &mut found)?;
+        walk(project.disk(), &project.source_dir(), "", &mut found)?;
         found.sort();
         let mut sources = Self::default();
         for relative in found {
             let path = ProjectPath::new(Root::Source, &relative);
             // A manifest may be a link, but only to a file inside assets-src/.
             project.check_inside(&path).map_err(crate::error::input_error)?;
-            let text = std::fs::read_to_string(project.path(&path))
+            let text = project
+                .disk()
+                .read_to_string(&project.path(&path))
                 .with_context(|| format!("{path}: cannot read"))
-                .map_err(|error| crate::error::input_error(format!("{error:#}")))?;
+                .map_err(as_input_error)?;
             let folder = path.relative_folder().to_owned();
             sources.add(path.as_str().to_owned(), folder, text);
         }
@@ -133,26 +120,27 @@ impl ManifestSources {
     }
 }
 
-fn walk(folder: &Path, relative: &str, found: &mut Vec<String>) -> Result<()> {
-    let entries = std::fs::read_dir(folder)
-        .with_context(|| format!("{}: cannot list", folder.display()))
-        .map_err(|error| crate::error::input_error(format!("{error:#}")))?;
+fn walk(disk: &dyn Disk, folder: &Path, relative: &str, found: &mut Vec<String>) -> Result<()> {
+    let entries =
+        disk.list(folder).with_context(|| format!("{}: cannot list", folder.display())).map_err(as_input_error)?;
     for entry in entries {
-        let entry = entry.with_context(|| format!("{}: cannot list", folder.display()))?;
-        let name = entry.file_name();
-        let Some(name) = name.to_str() else { continue };
+        let Some(name) = entry.name.to_str() else { continue };
         if name.starts_with('.') {
             continue;
         }
-        let file_type = entry.file_type()?;
         let child = if relative.is_empty() { name.to_owned() } else { format!("{relative}/{name}") };
-        if file_type.is_dir() {
-            walk(&entry.path(), &child, found)?;
-        } else if name == MANIFEST_FILE_NAME && (file_type.is_file() || file_type.is_symlink()) {
-            found.push(child);
+        match entry.kind {
+            FileKind::Folder => walk(disk, &folder.join(name), &child, found)?,
+            FileKind::File | FileKind::Link if name == MANIFEST_FILE_NAME => found.push(child),
+            _ => {}
         }
     }
     Ok(())
+}
+
+/// A manifest that cannot be read is bad input (exit code 2), whatever the reason.
+fn as_input_error(error: anyhow::Error) -> anyhow::Error {
+    crate::error::input_error(format!("{error:#}"))
 }
 
 /// An asset as declared, defaults merged and its kind's types checked.

@@ -1,20 +1,25 @@
-//! The asset graph (digest §2.1): every conversion runs from one dependency graph, incremental by
-//! content, parallel, pruned to the scenes asked for, and safe to interrupt at any moment.
+//! The asset graph (docs/techniques.md §2.1): every conversion runs from one dependency graph,
+//! incremental by content, parallel, pruned to the scenes asked for, and safe to interrupt at any
+//! moment.
 //!
-//! - [`manifest`] reads every `sprig.toml` in `assets-src/` with spans; [`kind`] turns entries into
-//!   nodes of a [`stage::Stage`]; [`plan`] links them into a checked, ordered [`plan::Graph`].
+//! - [`manifest`] reads every `sprig.toml` in `assets-src/` with spans, reporting [`diagnostic`]s;
+//!   [`kind`] turns entries into nodes of a [`stage::Stage`]; [`plan`] links them into a checked,
+//!   ordered [`plan::Graph`].
 //! - [`files`] keeps signatures and content hashes (the stat cache); [`key`] makes node keys and
 //!   explains what changed; [`state`] remembers each node's last build.
 //! - [`exec`] runs a build under the [`lock`], on rayon, within the limits of [`jobs`], reporting
 //!   through [`report`]; [`outputs`] writes `build-out/manifest.json` and cleans; [`export`]
 //!   writes the graph as DOT, JSON or `build.ninja`; [`fastpath`] and [`snapshot`] keep what the
 //!   next run can reuse (the no-op answer, the planned graph).
+//! - [`disk`] is the one seam to the file system: every file the graph reads, writes or locks
+//!   goes through the [`disk::Disk`] its [`paths::Project`] holds.
 //! - [`stages`] holds the built-in stages.
 
+pub mod diagnostic;
+pub mod disk;
 pub mod exec;
 pub mod export;
 pub mod fastpath;
-pub mod fault;
 pub mod files;
 pub mod jobs;
 pub mod key;

@@ -1,8 +1,9 @@
-//! The output tree as a whole: `build-out/manifest.json`, and `sprig clean` (everything, or with
-//! `--dead` the files no node produces any more, like ninja's `-t cleandead`).
+//! The output tree as a whole: `build-out/manifest.json`, the sweep of temporary files a killed
+//! build left, and `sprig clean` (everything, or with `--dead` the files no node produces any
+//! more, like ninja's `-t cleandead`).
 
 use std::collections::HashSet;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use sprig_runtime::format::ContentHash;
@@ -10,12 +11,14 @@ use sprig_runtime::format::build_manifest::{
     BUILD_MANIFEST_FORMAT, BUILD_MANIFEST_VERSION, BuildManifest, BuiltOutput,
 };
 
-use super::exec::is_temporary;
+use super::disk::{Disk, FileKind};
 use super::kind::DynKind;
 use super::lock::{self, Contention};
 use super::paths::{self, Project, ProjectPath, Root};
 use super::plan::Graph;
+use super::report::Reporter;
 use super::state::State;
+use crate::fsio;
 
 /// The bytes of `build-out/manifest.json` for the records of the graph's nodes.
 pub fn build_manifest(graph: &Graph, state: &State) -> Result<Vec<u8>> {
@@ -58,16 +61,16 @@ pub struct Cleaned {
 }
 
 /// Removes every output and sprig's state (the lock file stays: this run holds it).
-pub fn clean_all(project: &Project, contention: Contention, dry_run: bool) -> Result<Cleaned> {
+pub fn clean_all(project: &Project, contention: Contention, reporter: &Reporter, dry_run: bool) -> Result<Cleaned> {
     let output = project.output_dir();
-    if !output.exists() {
+    if !project.disk().exists(&output) {
         return Ok(Cleaned::default());
     }
-    let _lock = lock::exclusive(&project.state_dir(), contention, waiting)?;
-    super::fastpath::remove(&project.state_dir());
+    let _lock = lock::exclusive(project, contention, reporter)?;
+    super::fastpath::remove(project);
     let mut cleaned = Cleaned::default();
     let lock_file = project.state_dir().join("lock");
-    remove_tree(&output, &output, &mut |path| path != lock_file, dry_run, &mut cleaned)?;
+    remove_tree(project.disk(), &output, &output, &mut |path| path != lock_file, dry_run, &mut cleaned)?;
     Ok(cleaned)
 }
 
@@ -77,18 +80,19 @@ pub fn clean_dead(
     project: &Project,
     kinds: &[&'static dyn DynKind],
     contention: Contention,
+    reporter: &Reporter,
     dry_run: bool,
 ) -> Result<Cleaned> {
     let graph = Graph::load(project, kinds)?;
     let output = project.output_dir();
-    if !output.exists() {
+    if !project.disk().exists(&output) {
         return Ok(Cleaned::default());
     }
-    let _lock = lock::exclusive(&project.state_dir(), contention, waiting)?;
+    let _lock = lock::exclusive(project, contention, reporter)?;
     if !dry_run {
-        super::fastpath::remove(&project.state_dir());
+        super::fastpath::remove(project);
     }
-    let live: HashSet<std::path::PathBuf> = graph
+    let live: HashSet<PathBuf> = graph
         .nodes
         .iter()
         .flat_map(|node| node.outputs.iter())
@@ -98,6 +102,7 @@ pub fn clean_dead(
     let state_dir = project.state_dir();
     let mut cleaned = Cleaned::default();
     remove_tree(
+        project.disk(),
         &output,
         &output,
         &mut |path| !path.starts_with(&state_dir) && !live.contains(path),
@@ -107,40 +112,53 @@ pub fn clean_dead(
     Ok(cleaned)
 }
 
-fn waiting(pid: Option<u32>) {
-    let who = pid.map_or_else(|| "another sprig run".to_owned(), |pid| format!("another sprig run (pid {pid})"));
-    eprintln!("sprig: waiting for {who} to finish with build-out/ ...");
+/// Removes the temporary files a killed build left anywhere in `build-out/`; returns how many.
+pub fn sweep_temporary_files(project: &Project) -> Result<usize> {
+    let mut removed = 0;
+    sweep(project.disk(), &project.output_dir(), &mut removed)?;
+    Ok(removed)
+}
+
+fn sweep(disk: &dyn Disk, folder: &Path, removed: &mut usize) -> Result<()> {
+    let Ok(entries) = disk.list(folder) else { return Ok(()) };
+    for entry in entries {
+        let path = folder.join(&entry.name);
+        if entry.kind == FileKind::Folder {
+            sweep(disk, &path, removed)?;
+        } else if fsio::is_temporary(&entry.name.to_string_lossy()) {
+            disk.remove_file(&path).with_context(|| cannot_remove(&path))?;
+            *removed += 1;
+        }
+    }
+    Ok(())
 }
 
 /// Removes files under `folder` for which `remove` says yes, then the folders that became empty
 /// (never `top`). Symbolic links are removed as links, never followed.
 fn remove_tree(
+    disk: &dyn Disk,
     top: &Path,
     folder: &Path,
     remove: &mut dyn FnMut(&Path) -> bool,
     dry_run: bool,
     cleaned: &mut Cleaned,
 ) -> Result<bool> {
-    let mut entries: Vec<_> = std::fs::read_dir(folder)
-        .with_context(|| format!("{}: cannot list", folder.display()))?
-        .collect::<std::io::Result<_>>()
-        .with_context(|| format!("{}: cannot list", folder.display()))?;
-    entries.sort_by_key(|entry| entry.file_name());
+    let mut entries = disk.list(folder).with_context(|| format!("{}: cannot list", folder.display()))?;
+    entries.sort_by(|a, b| a.name.cmp(&b.name));
     let mut empty = true;
     for entry in entries {
-        let path = entry.path();
-        let file_type = entry.file_type()?;
-        if file_type.is_dir() {
-            if remove_tree(top, &path, remove, dry_run, cleaned)? && path != top {
+        let path = folder.join(&entry.name);
+        if entry.kind == FileKind::Folder {
+            if remove_tree(disk, top, &path, remove, dry_run, cleaned)? && path != top {
                 if !dry_run {
-                    std::fs::remove_dir(&path).with_context(|| format!("{}: cannot remove", path.display()))?;
+                    disk.remove_dir(&path).with_context(|| cannot_remove(&path))?;
                 }
             } else {
                 empty = false;
             }
-        } else if remove(&path) || is_temporary(&entry.file_name().to_string_lossy()) {
+        } else if remove(&path) || fsio::is_temporary(&entry.name.to_string_lossy()) {
             if !dry_run {
-                std::fs::remove_file(&path).with_context(|| format!("{}: cannot remove", path.display()))?;
+                disk.remove_file(&path).with_context(|| cannot_remove(&path))?;
             }
             let shown = path.strip_prefix(top.parent().unwrap_or(top)).unwrap_or(&path);
             cleaned.files.push(shown.to_string_lossy().replace('\\', "/"));
@@ -149,4 +167,8 @@ fn remove_tree(
         }
     }
     Ok(empty)
+}
+
+fn cannot_remove(path: &Path) -> String {
+    format!("{}: cannot remove", path.display())
 }

@@ -5,8 +5,11 @@
 use std::collections::HashMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
+
+use super::disk::{Disk, FileKind, RealDisk};
 
 /// Folder of the artist-authored sources, relative to the project root.
 pub const SOURCE_DIR: &str = "assets-src";
@@ -175,29 +178,36 @@ pub fn relative_from(from: &ProjectPath, to: &ProjectPath) -> String {
     parts.join("/")
 }
 
-/// The project: the folder holding `assets-src/` and `build-out/`.
+/// The project: the folder holding `assets-src/` and `build-out/`, on the disk every file of the
+/// run is read from and written to.
 #[derive(Debug, Clone)]
 pub struct Project {
     pub root: PathBuf,
     /// Canonical `assets-src/`: a file resolves inside the tree when its canonical path starts here.
     source_canonical: PathBuf,
+    disk: Arc<dyn Disk>,
 }
 
 impl Project {
-    /// Opens the project at `root`; `assets-src/` must exist. `build-out/` may not exist yet; when it
-    /// does, it must not lie inside `assets-src/` (sprig never writes there).
+    /// Opens the project at `root` on the machine's file system (see [`Project::open_on`]).
     pub fn open(root: &Path) -> Result<Self> {
+        Self::open_on(Arc::new(RealDisk), root)
+    }
+
+    /// Opens the project at `root` on `disk`; `assets-src/` must exist. `build-out/` may not exist
+    /// yet; when it does, it must not lie inside `assets-src/` (sprig never writes there).
+    pub fn open_on(disk: Arc<dyn Disk>, root: &Path) -> Result<Self> {
         let source = root.join(SOURCE_DIR);
-        let source_canonical = std::fs::canonicalize(&source).map_err(|error| {
+        let source_canonical = disk.canonicalize(&source).map_err(|error| {
             crate::error::input_error(format!(
                 "{}: cannot open the sources folder ({error}); run sprig in a project folder or pass -C DIR",
                 source.display()
             ))
         })?;
-        if !source_canonical.is_dir() {
+        if !disk.stat(&source_canonical).is_ok_and(|stat| stat.kind == FileKind::Folder) {
             return Err(crate::error::input_error(format!("{}: not a folder", source.display())));
         }
-        if let Ok(output) = std::fs::canonicalize(root.join(OUTPUT_DIR))
+        if let Ok(output) = disk.canonicalize(&root.join(OUTPUT_DIR))
             && output.starts_with(&source_canonical)
         {
             return Err(crate::error::input_error(format!(
@@ -205,7 +215,12 @@ impl Project {
                 output.display()
             )));
         }
-        Ok(Self { root: root.to_path_buf(), source_canonical })
+        Ok(Self { root: root.to_path_buf(), source_canonical, disk })
+    }
+
+    /// The disk the project is on.
+    pub fn disk(&self) -> &dyn Disk {
+        &*self.disk
     }
 
     pub fn source_dir(&self) -> PathBuf {
@@ -218,10 +233,10 @@ impl Project {
 
     /// `Ok` when `path` resolves (through any link) to a file inside its tree.
     pub fn check_inside(&self, path: &ProjectPath) -> Result<(), String> {
-        let canonical = std::fs::canonicalize(self.path(path)).map_err(|error| format!("{path}: {error}"))?;
+        let canonical = self.disk.canonicalize(&self.path(path)).map_err(|error| format!("{path}: {error}"))?;
         let inside = match path.root() {
             Root::Source => canonical.starts_with(&self.source_canonical),
-            Root::Output => std::fs::canonicalize(self.output_dir()).is_ok_and(|root| canonical.starts_with(root)),
+            Root::Output => self.disk.canonicalize(&self.output_dir()).is_ok_and(|root| canonical.starts_with(root)),
         };
         if inside {
             Ok(())
@@ -237,19 +252,13 @@ impl Project {
     pub fn path(&self, path: &ProjectPath) -> PathBuf {
         path.on_disk(&self.root)
     }
-
-    /// Creates `build-out/` and returns its canonical path (the root every output must stay under).
-    pub fn create_output_dir(&self) -> Result<PathBuf> {
-        let output = self.output_dir();
-        std::fs::create_dir_all(&output).with_context(|| format!("{}: cannot create", output.display()))?;
-        std::fs::canonicalize(&output).with_context(|| format!("{}: cannot resolve", output.display()))
-    }
 }
 
 /// Checks that folders resolve inside their tree, remembering each folder's answer: symbolic links
 /// are allowed only while they stay inside `assets-src/` (for sources) or `build-out/` (for outputs).
 #[derive(Debug)]
 pub struct ContainmentCheck {
+    disk: Arc<dyn Disk>,
     project_root: PathBuf,
     source_root: PathBuf,
     output_root: Option<PathBuf>,
@@ -258,8 +267,9 @@ pub struct ContainmentCheck {
 
 impl ContainmentCheck {
     pub fn new(project: &Project) -> Self {
-        let output_root = std::fs::canonicalize(project.output_dir()).ok();
+        let output_root = project.disk.canonicalize(&project.output_dir()).ok();
         Self {
+            disk: project.disk.clone(),
             project_root: project.root.clone(),
             source_root: project.source_canonical.clone(),
             output_root,
@@ -274,7 +284,7 @@ impl ContainmentCheck {
             return answer.clone();
         }
         let folder = self.project_root.join(path.root().dir_name()).join(&key.1);
-        let answer = match std::fs::canonicalize(&folder) {
+        let answer = match self.disk.canonicalize(&folder) {
             Ok(canonical) => self.inside(path.root(), &canonical).then_some(()).ok_or_else(|| {
                 format!(
                     "{}/{}/ resolves to {}, outside {}/",
@@ -294,7 +304,7 @@ impl ContainmentCheck {
     /// `Ok` when the symbolic link at `path` resolves to a file inside `path`'s tree.
     pub fn link(&self, path: &ProjectPath) -> Result<(), String> {
         let on_disk = path.on_disk(&self.project_root);
-        match std::fs::canonicalize(&on_disk) {
+        match self.disk.canonicalize(&on_disk) {
             Ok(target) if self.inside(path.root(), &target) => Ok(()),
             Ok(target) => Err(format!(
                 "{path} is a symbolic link to {}, outside {}/; sprig reads and writes only inside its two folders",

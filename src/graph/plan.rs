@@ -5,8 +5,9 @@ use std::collections::HashMap;
 
 use anyhow::Result;
 
+use super::diagnostic::Diagnostic;
 use super::kind::{DynKind, InputUse, LinkedAsset, Links};
-use super::manifest::{self, DeclaredAsset, Diagnostic, ManifestSources};
+use super::manifest::{self, DeclaredAsset, ManifestSources};
 use super::paths::{self, Project, ProjectPath, Root};
 use super::stage::{Params, StageInfo};
 

@@ -81,6 +81,11 @@ pub enum Event<'a> {
         node: &'a str,
         reason: &'a str,
     },
+    /// Another run holds `build-out/` (its pid when known); this one waits for it.
+    Waiting {
+        pid: Option<u32>,
+        message: &'a str,
+    },
     /// Something the user should know that is not a node's business (an ignored state file).
     Note {
         message: &'a str,
@@ -177,7 +182,7 @@ impl Reporter {
             }
             Event::Skipped { node, because } if self.explain => self.println(&format!("{node}: skipped: {because}")),
             Event::Stale { node, reason } => self.println(&format!("stale: {node}: {reason}")),
-            Event::Note { message } => self.eprintln(&format!("sprig: {message}")),
+            Event::Waiting { message, .. } | Event::Note { message } => self.eprintln(&format!("sprig: {message}")),
             Event::Summary { summary, mode, .. } => self.println(&summary_line(summary, mode)),
             _ => {}
         }
@@ -254,5 +259,7 @@ mod tests {
         let text = serde_json::to_string(&Event::Planned { node: "sdf:a", reason: "never built", certain: true })
             .expect("json");
         assert_eq!(text, r#"{"event":"planned","node":"sdf:a","reason":"never built","certain":true}"#);
+        let text = serde_json::to_string(&Event::Waiting { pid: Some(7), message: "waiting" }).expect("json");
+        assert_eq!(text, r#"{"event":"waiting","pid":7,"message":"waiting"}"#);
     }
 }

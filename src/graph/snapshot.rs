@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::files::Hash;
 use super::kind::{DynKind, InputUse};
-use super::paths::ProjectPath;
+use super::paths::{Project, ProjectPath};
 use super::plan::{Graph, Node, NodeInput};
 use super::store;
 
@@ -56,8 +56,8 @@ struct Stored<'a> {
 }
 
 /// The graph saved under `key`, if the file holds exactly that.
-pub fn load(state_dir: &std::path::Path, key: &Hash, kinds: &[&'static dyn DynKind]) -> Option<Graph> {
-    let bytes = std::fs::read(state_dir.join(FILE_NAME)).ok()?;
+pub fn load(project: &Project, key: &Hash, kinds: &[&'static dyn DynKind]) -> Option<Graph> {
+    let bytes = project.disk().read(&project.state_dir().join(FILE_NAME)).ok()?;
     let stored: Stored<'_> = store::decode_borrowed(&bytes, MAGIC, VERSION).ok()?;
     if stored.key != *key {
         return None;
@@ -118,7 +118,7 @@ pub fn load(state_dir: &std::path::Path, key: &Hash, kinds: &[&'static dyn DynKi
 }
 
 /// Saves `graph` under `key`, replacing the file atomically.
-pub fn save(state_dir: &std::path::Path, key: &Hash, graph: &Graph) -> anyhow::Result<()> {
+pub fn save(project: &Project, key: &Hash, graph: &Graph) -> anyhow::Result<()> {
     let nodes = graph
         .nodes
         .iter()
@@ -149,8 +149,9 @@ pub fn save(state_dir: &std::path::Path, key: &Hash, graph: &Graph) -> anyhow::R
         order: graph.order.iter().map(|&index| index as u32).collect(),
         manifests: graph.manifests.iter().map(ProjectPath::as_str).collect(),
     };
-    std::fs::create_dir_all(state_dir)?;
-    store::save(&state_dir.join(FILE_NAME), &stored, MAGIC, VERSION)
+    let state_dir = project.state_dir();
+    project.disk().create_dir_all(&state_dir)?;
+    store::save(project.disk(), &state_dir.join(FILE_NAME), &stored, MAGIC, VERSION)
 }
 
 /// Output roles are `&'static str` declared by the kinds; a loaded graph gets them from here, one

@@ -55,7 +55,7 @@ pub struct State {
 impl State {
     /// Loads the state. Missing means a first build; unusable means starting over, with a note.
     pub fn load(project: &Project) -> (Self, Option<String>) {
-        match store::load::<Stored>(&project.state_dir().join(FILE_NAME), MAGIC, VERSION) {
+        match store::load::<Stored>(project.disk(), &project.state_dir().join(FILE_NAME), MAGIC, VERSION) {
             Ok(stored) => (Self { nodes: stored.nodes.into_iter().collect(), changed: false }, None),
             Err(Unusable::Missing) => (Self::default(), None),
             Err(Unusable::Invalid(why)) => (
@@ -108,7 +108,7 @@ impl State {
     pub fn save(&mut self, project: &Project) -> anyhow::Result<()> {
         let mut nodes: Vec<(&String, &NodeRecord)> = self.nodes.iter().collect();
         nodes.sort_unstable_by(|a, b| a.0.cmp(b.0));
-        store::save(&project.state_dir().join(FILE_NAME), &StoredRef { nodes }, MAGIC, VERSION)?;
+        store::save(project.disk(), &project.state_dir().join(FILE_NAME), &StoredRef { nodes }, MAGIC, VERSION)?;
         self.changed = false;
         Ok(())
     }

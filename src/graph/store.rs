@@ -7,9 +7,7 @@ use std::path::Path;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-use crate::fsio;
-
-use super::fault;
+use super::disk::Disk;
 
 /// Why a stored file could not be used.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -20,8 +18,8 @@ pub enum Unusable {
 }
 
 /// Reads a framed file; `magic` names the file type, `version` the payload layout.
-pub fn load<T: DeserializeOwned>(path: &Path, magic: &[u8], version: u32) -> Result<T, Unusable> {
-    let bytes = match std::fs::read(path) {
+pub fn load<T: DeserializeOwned>(disk: &dyn Disk, path: &Path, magic: &[u8], version: u32) -> Result<T, Unusable> {
+    let bytes = match disk.read(path) {
         Ok(bytes) => bytes,
         Err(error) if error.kind() == std::io::ErrorKind::NotFound => return Err(Unusable::Missing),
         Err(error) => return Err(Unusable::Invalid(format!("cannot read it ({error})"))),
@@ -72,11 +70,8 @@ pub fn encode<T: Serialize>(value: &T, magic: &[u8], version: u32) -> anyhow::Re
 }
 
 /// Replaces a framed file atomically.
-pub fn save<T: Serialize>(path: &Path, value: &T, magic: &[u8], version: u32) -> anyhow::Result<()> {
-    let bytes = encode(value, magic, version)?;
-    fsio::write_atomic(path, &bytes)?;
-    fault::step("store saved");
-    Ok(())
+pub fn save<T: Serialize>(disk: &dyn Disk, path: &Path, value: &T, magic: &[u8], version: u32) -> anyhow::Result<()> {
+    disk.write_atomic(path, &encode(value, magic, version)?)
 }
 
 #[cfg(test)]

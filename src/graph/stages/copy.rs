@@ -5,8 +5,8 @@
 use serde::{Deserialize, Serialize};
 use toml::Spanned;
 
+use crate::graph::diagnostic::Diagnostic;
 use crate::graph::kind::{AssetDecl, Kind, Links, NodePlan, Output};
-use crate::graph::manifest::Diagnostic;
 use crate::graph::stage::{ExtraReads, Stage, StageInputs, StageOutput};
 
 #[derive(Debug, Deserialize)]

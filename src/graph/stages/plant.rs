@@ -16,8 +16,8 @@ use sprig_runtime::format::plant::{PLANT_VERSION, SegmentList};
 use toml::Spanned;
 
 use super::trace::SEGMENTS_ROLE;
+use crate::graph::diagnostic::Diagnostic;
 use crate::graph::kind::{AssetDecl, InputDecl, InputUse, Kind, Links, NodePlan, Output};
-use crate::graph::manifest::Diagnostic;
 use crate::graph::paths::relative_from;
 use crate::graph::stage::{ExtraReads, Stage, StageInputs, StageOutput};
 use crate::trace::plant::{PartDescription, PartRef, PlantDescription, assemble_plant, plant_json};

@@ -16,8 +16,8 @@ use sprig_runtime::format::scene::{
 };
 use toml::Spanned;
 
+use crate::graph::diagnostic::Diagnostic;
 use crate::graph::kind::{AssetDecl, InputDecl, InputUse, Kind, Links, NodePlan, Output};
-use crate::graph::manifest::Diagnostic;
 use crate::graph::paths::relative_from;
 use crate::graph::stage::{ExtraReads, Stage, StageInputs, StageOutput};
 

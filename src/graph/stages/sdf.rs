@@ -15,8 +15,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use toml::Spanned;
 
+use crate::graph::diagnostic::Diagnostic;
 use crate::graph::kind::{AssetDecl, Kind, Links, NodePlan, Output};
-use crate::graph::manifest::Diagnostic;
 use crate::graph::stage::{ExtraReads, Stage, StageInputs, StageOutput};
 use crate::sdf::{OutputKind, OutputRequest, SDF_STAGE_VERSION, SdfSettings};
 

@@ -1,16 +1,17 @@
 //! Fault injection for the crash tests: with `SPRIG_FAULT_ABORT_AT=N` in the environment, the
 //! process aborts (no destructors, no clean-up: as abrupt as `kill -9`) at the N-th durable step of
-//! a build (an output staged or renamed, a state file saved). The tests walk N over every step and
-//! check that the next build still ends equal to a clean one. `SPRIG_FAULT_STALL_AT=N` sleeps at
-//! that step instead (holding the build lock), for the tests of concurrent builds. Without the
-//! variables this is a relaxed atomic increment.
+//! a run (the build lock taken, an output staged or renamed, a file saved). The tests walk N over
+//! every step and check that the next build still ends equal to a clean one.
+//! `SPRIG_FAULT_STALL_AT=N` sleeps at that step instead (holding the build lock), for the tests of
+//! concurrent builds. [`super::RealDisk`] marks the steps; without the variables a step is a
+//! relaxed atomic increment.
 
+use std::fmt;
 use std::sync::OnceLock;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-/// The variable's name.
-pub const ABORT_AT_VARIABLE: &str = "SPRIG_FAULT_ABORT_AT";
-pub const STALL_AT_VARIABLE: &str = "SPRIG_FAULT_STALL_AT";
+const ABORT_AT_VARIABLE: &str = "SPRIG_FAULT_ABORT_AT";
+const STALL_AT_VARIABLE: &str = "SPRIG_FAULT_STALL_AT";
 
 static STEPS: AtomicU64 = AtomicU64::new(0);
 
@@ -28,8 +29,9 @@ fn stall_at() -> Option<u64> {
     *STALL_AT.get_or_init(|| read(STALL_AT_VARIABLE))
 }
 
-/// Marks a durable step; aborts here when this is the step the environment asked for.
-pub fn step(what: &str) {
+/// Marks a durable step; aborts (or stalls) here when this is the step the environment asked for.
+/// `what` is formatted only then.
+pub fn step(what: fmt::Arguments<'_>) {
     let count = STEPS.fetch_add(1, Ordering::Relaxed) + 1;
     if abort_at() == Some(count) {
         eprintln!("sprig: fault injection: aborting at step {count} ({what})");

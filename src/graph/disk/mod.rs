@@ -1,0 +1,155 @@
+//! The graph's file system behind one seam, as ninja keeps its own behind `DiskInterface`: every
+//! read, stat, listing, write, rename, removal and lock a build makes goes through a [`Disk`].
+//! [`RealDisk`] is the machine's file system (outputs are written atomically through
+//! [`crate::fsio`], and the crash tests' fault injection counts its durable steps); [`MemoryDisk`]
+//! is a tree in memory, so the engine's unit tests run without temporary folders. The disk knows
+//! nothing of projects: it takes and gives plain paths, and [`super::paths::Project`] holds the one
+//! a run uses.
+
+mod fault;
+mod memory;
+mod real;
+
+use std::ffi::OsString;
+use std::fmt;
+use std::io;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime};
+
+use serde::{Deserialize, Serialize};
+
+pub use memory::MemoryDisk;
+pub use real::RealDisk;
+
+/// The file system a run reads and writes.
+pub trait Disk: Send + Sync + fmt::Debug {
+    /// A file's bytes.
+    fn read(&self, path: &Path) -> io::Result<Vec<u8>>;
+
+    /// A file's bytes, handed to `each` in pieces (for hashing large files without holding them).
+    fn read_chunks(&self, path: &Path, each: &mut dyn FnMut(&[u8])) -> io::Result<()>;
+
+    /// What `path` is, following symbolic links.
+    fn stat(&self, path: &Path) -> io::Result<Stat>;
+
+    /// What `path` is, a symbolic link itself included (lstat).
+    fn lstat(&self, path: &Path) -> io::Result<Stat>;
+
+    /// The absolute path with every link and `.`/`..` resolved; the file must exist.
+    fn canonicalize(&self, path: &Path) -> io::Result<PathBuf>;
+
+    /// The entries of a folder, in no particular order; links are listed as links.
+    fn list(&self, folder: &Path) -> io::Result<Vec<DirEntry>>;
+
+    fn create_dir_all(&self, folder: &Path) -> io::Result<()>;
+
+    /// Replaces one file atomically (a temporary file beside it, renamed into place), creating its
+    /// folder. One durable step.
+    fn write_atomic(&self, path: &Path, bytes: &[u8]) -> anyhow::Result<()>;
+
+    /// Writes every file to a temporary file beside it before renaming any into place, in order,
+    /// so a failure while writing leaves every old file as it was. A durable step per file
+    /// written and per file renamed.
+    fn write_together(&self, files: &[(PathBuf, &[u8])]) -> anyhow::Result<()>;
+
+    fn remove_file(&self, path: &Path) -> io::Result<()>;
+
+    /// Removes an empty folder.
+    fn remove_dir(&self, path: &Path) -> io::Result<()>;
+
+    /// Takes the exclusive advisory lock on the file `path` (created if needed; its folder must
+    /// exist) and writes this process's id into it. When another process holds the lock, `wait`
+    /// gets that holder's pid (when the file says it) before this blocks; an error from `wait`
+    /// is returned instead of blocking. A durable step.
+    fn lock_exclusive(
+        &self,
+        path: &Path,
+        wait: &mut dyn FnMut(Option<u32>) -> anyhow::Result<()>,
+    ) -> anyhow::Result<Held>;
+
+    /// Takes a shared lock on `path` like [`Disk::lock_exclusive`], if the file exists (`None`
+    /// when it does not: nothing is created).
+    fn lock_shared(
+        &self,
+        path: &Path,
+        wait: &mut dyn FnMut(Option<u32>) -> anyhow::Result<()>,
+    ) -> anyhow::Result<Option<Held>>;
+
+    /// Whether something is at `path` (following links, as [`Path::exists`] does).
+    fn exists(&self, path: &Path) -> bool {
+        self.stat(path).is_ok()
+    }
+
+    /// A file's bytes as UTF-8 text.
+    fn read_to_string(&self, path: &Path) -> io::Result<String> {
+        String::from_utf8(self.read(path)?)
+            .map_err(|_| io::Error::new(io::ErrorKind::InvalidData, "stream did not contain valid UTF-8"))
+    }
+}
+
+/// A lock a [`Disk`] gave; dropping it releases the lock.
+pub struct Held {
+    _lock: Box<dyn Send + Sync>,
+}
+
+impl fmt::Debug for Held {
+    fn fmt(&self, formatter: &mut fmt::Formatter<'_>) -> fmt::Result {
+        formatter.write_str("Held")
+    }
+}
+
+/// What is at a path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FileKind {
+    File,
+    Folder,
+    /// Only from [`Disk::lstat`] and [`Disk::list`].
+    Link,
+    /// A device, a socket, a pipe.
+    Other,
+}
+
+/// What [`Disk::stat`] and [`Disk::lstat`] say about a path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Stat {
+    pub kind: FileKind,
+    pub sig: FileSig,
+}
+
+/// One entry of [`Disk::list`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DirEntry {
+    pub name: OsString,
+    pub kind: FileKind,
+}
+
+/// What identifies a file's content cheaply.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FileSig {
+    pub size: u64,
+    pub mtime_ns: i64,
+    pub ctime_ns: i64,
+    pub inode: u64,
+}
+
+impl FileSig {
+    /// True when the file was changed so shortly before `seen` that another change within the
+    /// same timestamp tick would leave the signature as it is (git's "racy clean" problem). Such
+    /// signatures are not kept, so the next run hashes the file again. File systems with
+    /// sub-second timestamps stamp files from the kernel's coarse clock (a tick is at most 10 ms),
+    /// so 100 ms is a wide margin; timestamps in whole seconds (FAT keeps two) get three seconds.
+    /// A file stamped after `seen` (clock skew) is always racy.
+    pub fn is_racy(&self, seen: SystemTime) -> bool {
+        const FINE: Duration = Duration::from_millis(100);
+        const COARSE: Duration = Duration::from_secs(3);
+        let whole_seconds =
+            self.mtime_ns.rem_euclid(1_000_000_000) == 0 && self.ctime_ns.rem_euclid(1_000_000_000) == 0;
+        let margin = if whole_seconds { COARSE } else { FINE };
+        let seen_ns = seen.duration_since(SystemTime::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64);
+        let newest = self.mtime_ns.max(self.ctime_ns);
+        seen_ns.saturating_sub(newest) < margin.as_nanos() as i64
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,172 @@
+//! The machine's file system: `std::fs`, atomic writes through [`crate::fsio`], advisory locks on
+//! files, and the durable steps that fault injection counts.
+
+use std::fs::{File, Metadata, OpenOptions, TryLockError};
+use std::io::{self, Read, Seek, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+use super::{DirEntry, Disk, FileKind, FileSig, Held, Stat, fault};
+use crate::fsio::{self, StagedOutputs};
+
+/// The machine's file system.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RealDisk;
+
+impl Disk for RealDisk {
+    fn read(&self, path: &Path) -> io::Result<Vec<u8>> {
+        std::fs::read(path)
+    }
+
+    fn read_chunks(&self, path: &Path, each: &mut dyn FnMut(&[u8])) -> io::Result<()> {
+        let mut file = File::open(path)?;
+        let mut buffer = [0u8; 64 * 1024];
+        loop {
+            let read = file.read(&mut buffer)?;
+            if read == 0 {
+                return Ok(());
+            }
+            each(&buffer[..read]);
+        }
+    }
+
+    fn stat(&self, path: &Path) -> io::Result<Stat> {
+        std::fs::metadata(path).map(|metadata| stat(&metadata))
+    }
+
+    fn lstat(&self, path: &Path) -> io::Result<Stat> {
+        std::fs::symlink_metadata(path).map(|metadata| stat(&metadata))
+    }
+
+    fn canonicalize(&self, path: &Path) -> io::Result<PathBuf> {
+        std::fs::canonicalize(path)
+    }
+
+    fn list(&self, folder: &Path) -> io::Result<Vec<DirEntry>> {
+        let mut entries = Vec::new();
+        for entry in std::fs::read_dir(folder)? {
+            let entry = entry?;
+            let file_type = entry.file_type()?;
+            entries.push(DirEntry { name: entry.file_name(), kind: kind(&file_type) });
+        }
+        Ok(entries)
+    }
+
+    fn create_dir_all(&self, folder: &Path) -> io::Result<()> {
+        std::fs::create_dir_all(folder)
+    }
+
+    fn write_atomic(&self, path: &Path, bytes: &[u8]) -> Result<()> {
+        fsio::write_atomic(path, bytes)?;
+        fault::step(format_args!("saved {}", path.display()));
+        Ok(())
+    }
+
+    fn write_together(&self, files: &[(PathBuf, &[u8])]) -> Result<()> {
+        let mut staged = StagedOutputs::new();
+        for (path, bytes) in files {
+            staged.stage(path, bytes)?;
+            fault::step(format_args!("staged {}", path.display()));
+        }
+        staged.commit_each(|path| fault::step(format_args!("renamed {}", path.display())))
+    }
+
+    fn remove_file(&self, path: &Path) -> io::Result<()> {
+        std::fs::remove_file(path)
+    }
+
+    fn remove_dir(&self, path: &Path) -> io::Result<()> {
+        std::fs::remove_dir(path)
+    }
+
+    fn lock_exclusive(&self, path: &Path, wait: &mut dyn FnMut(Option<u32>) -> Result<()>) -> Result<Held> {
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)
+            .with_context(|| format!("{}: cannot open the build lock", path.display()))?;
+        take(&file, path, true, wait)?;
+        file.set_len(0)?;
+        file.rewind()?;
+        writeln!(file, "{}", std::process::id())?;
+        fault::step(format_args!("lock taken"));
+        Ok(Held { _lock: Box::new(file) })
+    }
+
+    fn lock_shared(&self, path: &Path, wait: &mut dyn FnMut(Option<u32>) -> Result<()>) -> Result<Option<Held>> {
+        let file = match File::open(path) {
+            Ok(file) => file,
+            Err(error) if error.kind() == io::ErrorKind::NotFound => return Ok(None),
+            Err(error) => return Err(error).with_context(|| format!("{}: cannot open the build lock", path.display())),
+        };
+        take(&file, path, false, wait)?;
+        Ok(Some(Held { _lock: Box::new(file) }))
+    }
+}
+
+/// Takes the lock on an open lock file; when another process holds it, asks `wait` first.
+fn take(file: &File, path: &Path, exclusive: bool, wait: &mut dyn FnMut(Option<u32>) -> Result<()>) -> Result<()> {
+    let attempt = if exclusive { file.try_lock() } else { file.try_lock_shared() };
+    match attempt {
+        Ok(()) => Ok(()),
+        Err(TryLockError::WouldBlock) => {
+            wait(holder_pid(path))?;
+            let locked = if exclusive { file.lock() } else { file.lock_shared() };
+            locked.with_context(|| format!("{}: cannot take the build lock", path.display()))
+        }
+        Err(TryLockError::Error(error)) => {
+            Err(error).with_context(|| format!("{}: cannot take the build lock", path.display()))
+        }
+    }
+}
+
+/// The pid the current holder wrote, if it is readable.
+fn holder_pid(path: &Path) -> Option<u32> {
+    let mut text = String::new();
+    File::open(path).ok()?.read_to_string(&mut text).ok()?;
+    text.trim().parse().ok()
+}
+
+fn stat(metadata: &Metadata) -> Stat {
+    Stat { kind: kind(&metadata.file_type()), sig: signature(metadata) }
+}
+
+fn kind(file_type: &std::fs::FileType) -> FileKind {
+    if file_type.is_symlink() {
+        FileKind::Link
+    } else if file_type.is_dir() {
+        FileKind::Folder
+    } else if file_type.is_file() {
+        FileKind::File
+    } else {
+        FileKind::Other
+    }
+}
+
+#[cfg(unix)]
+fn signature(metadata: &Metadata) -> FileSig {
+    use std::os::unix::fs::MetadataExt;
+    FileSig {
+        size: metadata.size(),
+        mtime_ns: metadata.mtime().saturating_mul(1_000_000_000).saturating_add(metadata.mtime_nsec()),
+        ctime_ns: metadata.ctime().saturating_mul(1_000_000_000).saturating_add(metadata.ctime_nsec()),
+        inode: metadata.ino(),
+    }
+}
+
+#[cfg(not(unix))]
+fn signature(metadata: &Metadata) -> FileSig {
+    use std::time::SystemTime;
+    let nanos = |time: io::Result<SystemTime>| {
+        time.ok().and_then(|time| time.duration_since(SystemTime::UNIX_EPOCH).ok()).map_or(0, |d| d.as_nanos() as i64)
+    };
+    FileSig {
+        size: metadata.len(),
+        mtime_ns: nanos(metadata.modified()),
+        ctime_ns: nanos(metadata.created()),
+        inode: 0,
+    }
+}

@@ -1,0 +1,114 @@
+//! The two disks answer alike: the same script of writes, reads, listings and removals runs on
+//! the real one (in a temporary folder) and on the one in memory.
+
+use std::io::ErrorKind;
+use std::path::Path;
+use std::time::{Duration, SystemTime};
+
+use super::*;
+
+fn behaves_like_a_disk(disk: &dyn Disk, root: &Path) {
+    let folder = root.join("a/b");
+    disk.create_dir_all(&folder).expect("create");
+    let file = folder.join("f.txt");
+    assert_eq!(disk.read(&file).expect_err("missing").kind(), ErrorKind::NotFound);
+    assert!(!disk.exists(&file));
+
+    disk.write_atomic(&file, b"one").expect("write");
+    assert_eq!(disk.read(&file).expect("read"), b"one");
+    let first = disk.stat(&file).expect("stat");
+    assert_eq!((first.kind, first.sig.size), (FileKind::File, 3));
+    assert_eq!(disk.lstat(&file).expect("lstat"), first);
+    assert_eq!(disk.stat(&folder).expect("stat").kind, FileKind::Folder);
+    let mut pieces = Vec::new();
+    disk.read_chunks(&file, &mut |bytes| pieces.extend_from_slice(bytes)).expect("chunks");
+    assert_eq!(pieces, b"one");
+
+    // A replaced file is another file: its signature changes even at the same size.
+    disk.write_atomic(&file, b"two").expect("rewrite");
+    assert_ne!(disk.stat(&file).expect("stat").sig, first.sig);
+
+    let other = root.join("a/c/g.txt");
+    disk.write_together(&[(file.clone(), b"three".as_slice()), (other.clone(), b"four".as_slice())]).expect("both");
+    assert_eq!(disk.read_to_string(&file).expect("read"), "three");
+    assert_eq!(disk.read_to_string(&other).expect("read"), "four");
+
+    let mut entries = disk.list(&root.join("a")).expect("list");
+    entries.sort_by(|x, y| x.name.cmp(&y.name));
+    let listed: Vec<(&str, FileKind)> =
+        entries.iter().map(|entry| (entry.name.to_str().expect("utf-8"), entry.kind)).collect();
+    assert_eq!(listed, [("b", FileKind::Folder), ("c", FileKind::Folder)]);
+
+    let canonical_root = disk.canonicalize(root).expect("root");
+    assert_eq!(disk.canonicalize(&root.join("a/c/../b/./f.txt")).expect("canonical"), canonical_root.join("a/b/f.txt"));
+    assert!(disk.canonicalize(&root.join("a/nothing")).is_err());
+
+    assert!(disk.remove_dir(&root.join("a/c")).is_err(), "a folder with a file in it stays");
+    disk.remove_file(&other).expect("remove");
+    disk.remove_dir(&root.join("a/c")).expect("remove the empty folder");
+    assert!(!disk.exists(&root.join("a/c")));
+    assert_eq!(disk.remove_file(&other).expect_err("gone").kind(), ErrorKind::NotFound);
+
+    // Locks: a shared lock needs the file; the exclusive one creates it and writes the pid.
+    let lock = root.join("lock");
+    assert!(disk.lock_shared(&lock, &mut |_| panic!("nobody holds it")).expect("shared").is_none());
+    let held = disk.lock_exclusive(&lock, &mut |_| panic!("nobody holds it")).expect("exclusive");
+    assert_eq!(disk.read_to_string(&lock).expect("pid"), format!("{}\n", std::process::id()));
+    drop(held);
+    assert!(disk.lock_shared(&lock, &mut |_| panic!("nobody holds it")).expect("shared").is_some());
+}
+
+#[test]
+fn the_real_disk_behaves_like_a_disk() {
+    let folder = tempfile::tempdir().expect("temp dir");
+    behaves_like_a_disk(&RealDisk, folder.path());
+}
+
+#[test]
+fn the_memory_disk_behaves_like_a_disk() {
+    behaves_like_a_disk(&MemoryDisk::new(), Path::new("/project"));
+}
+
+#[test]
+fn the_real_disk_asks_before_waiting_for_a_lock() {
+    let folder = tempfile::tempdir().expect("temp dir");
+    let lock = folder.path().join("lock");
+    let _held = RealDisk.lock_exclusive(&lock, &mut |_| panic!("nobody holds it")).expect("exclusive");
+    let mut asked = None;
+    let refused = RealDisk.lock_shared(&lock, &mut |pid| {
+        asked = Some(pid);
+        anyhow::bail!("not waiting")
+    });
+    assert_eq!(refused.expect_err("refused").to_string(), "not waiting");
+    assert_eq!(asked, Some(Some(std::process::id())));
+}
+
+#[test]
+fn a_signature_is_racy_only_within_the_margin() {
+    let at = |seconds: f64| SystemTime::UNIX_EPOCH + Duration::from_secs_f64(seconds);
+    // Whole-second timestamps: a coarse file system, three seconds of margin.
+    let coarse = FileSig { size: 1, mtime_ns: 10_000_000_000, ctime_ns: 10_000_000_000, inode: 1 };
+    assert!(coarse.is_racy(at(10.0)));
+    assert!(coarse.is_racy(at(12.9)));
+    assert!(!coarse.is_racy(at(13.1)));
+    // Nanosecond timestamps: a tick of the coarse clock is at most 10 ms; 100 ms of margin.
+    let fine = FileSig { size: 1, mtime_ns: 10_000_000_123, ctime_ns: 10_000_000_123, inode: 1 };
+    assert!(fine.is_racy(at(10.05)));
+    assert!(!fine.is_racy(at(10.2)));
+    // A clock behind the file (a file from the future) is racy, never trusted.
+    assert!(coarse.is_racy(at(5.0)));
+    assert!(fine.is_racy(at(5.0)));
+}
+
+#[test]
+fn memory_signatures_are_never_racy_and_edits_keep_the_inode() {
+    let disk = MemoryDisk::new();
+    let path = Path::new("/f");
+    disk.write(path, b"a");
+    let first = disk.stat(path).expect("stat").sig;
+    assert!(!first.is_racy(SystemTime::now()));
+    disk.write(path, b"b");
+    let edited = disk.stat(path).expect("stat").sig;
+    assert_ne!(edited, first);
+    assert_eq!(edited.inode, first.inode);
+}

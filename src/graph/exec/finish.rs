@@ -1,0 +1,134 @@
+//! What a build leaves behind it. While a build may have files in flight, a marker says so in
+//! `build-out/.sprig/`; a build that finds it sweeps the temporary files a killed one left. After
+//! the last node: forget what no node refers to any more, write `build-out/manifest.json`, save the
+//! state and the stat cache, drop the marker, and (when everything is up to date) write the fast
+//! path for the next no-op.
+
+use std::collections::HashSet;
+use std::time::SystemTime;
+
+use anyhow::{Context, Result};
+
+use super::session::Session;
+use crate::graph::disk::{FileKind, FileSig};
+use crate::graph::fastpath;
+use crate::graph::files::{self, FileState, Hash};
+use crate::graph::outputs;
+use crate::graph::paths::{self, Project, ProjectPath, Root};
+use crate::graph::report::{Event, Reporter};
+
+/// Name of the marker that exists while a build may have files in flight.
+const RUNNING_MARKER: &str = "running";
+
+/// Removes temporary files a killed build left in `build-out/` (only when the previous build did
+/// not finish: its marker is still there). Safe because this run holds the exclusive lock.
+pub(super) fn sweep_if_interrupted(project: &Project, reporter: &Reporter) -> Result<()> {
+    if !project.disk().exists(&project.state_dir().join(RUNNING_MARKER)) {
+        return Ok(());
+    }
+    let removed = outputs::sweep_temporary_files(project)?;
+    reporter.event(&Event::Note {
+        message: &format!("the previous build was interrupted; removed {removed} temporary files it left"),
+    });
+    Ok(())
+}
+
+impl Session<'_> {
+    /// Marks the build as having files in flight (before its first job starts).
+    pub(super) fn mark_running(&mut self) -> Result<()> {
+        let disk = self.project.disk();
+        disk.create_dir_all(&self.project.state_dir())?;
+        disk.write_atomic(
+            &self.project.state_dir().join(RUNNING_MARKER),
+            format!("{}\n", std::process::id()).as_bytes(),
+        )?;
+        self.running_marker = true;
+        Ok(())
+    }
+
+    /// Saves the state and the stat cache, each only if it changed.
+    pub(super) fn save(&mut self) -> Result<()> {
+        if self.state.is_changed() {
+            self.state.save(self.project)?;
+        }
+        if self.cache.is_changed() {
+            self.cache.save(self.project)?;
+        }
+        Ok(())
+    }
+
+    /// After the last node: forget what no node refers to any more, write `build-out/manifest.json`,
+    /// save, and drop the marker.
+    pub(super) fn finish(&mut self) -> Result<()> {
+        let graph = self.graph;
+        let disk = self.project.disk();
+        let manifest_path = ProjectPath::new(Root::Output, paths::BUILD_MANIFEST);
+        // Forgetting nodes and files the graph no longer has only matters once there are more of
+        // them than the graph holds; checking the counts first keeps the common case cheap.
+        if self.state.len() > graph.nodes.len() {
+            let ids: HashSet<&str> = graph.nodes.iter().map(|node| node.id.as_str()).collect();
+            self.state.retain(|id| ids.contains(id));
+        }
+        let file_count: usize = graph.nodes.iter().map(|node| node.inputs.len() + node.outputs.len()).sum();
+        if self.cache.len() > file_count + 1 {
+            let mut known: HashSet<&str> = HashSet::new();
+            for node in &graph.nodes {
+                known.extend(node.inputs.iter().map(|input| input.path.as_str()));
+                known.extend(node.outputs.iter().map(ProjectPath::as_str));
+            }
+            let extra: Vec<String> = self
+                .state
+                .records()
+                .flat_map(|(_, record)| record.extra_inputs.iter().map(|(path, _)| path.clone()))
+                .collect();
+            known.extend(extra.iter().map(String::as_str));
+            known.insert(manifest_path.as_str());
+            self.cache.retain(|path| known.contains(path.as_str()));
+        }
+
+        let needs_manifest = self.state.is_changed() || !self.manifest_is_current(&manifest_path);
+        if needs_manifest && (disk.exists(&self.project.output_dir()) || self.state.records().next().is_some()) {
+            let bytes = outputs::build_manifest(graph, &self.state)?;
+            let on_disk = self.project.path(&manifest_path);
+            if disk.read(&on_disk).ok().as_deref() != Some(bytes.as_slice()) {
+                disk.create_dir_all(&self.project.output_dir())?;
+                disk.write_atomic(&on_disk, &bytes)?;
+            }
+            if let Ok(stat) = disk.stat(&on_disk) {
+                self.cache.record(&manifest_path, stat.sig, files::hash_bytes(&bytes), SystemTime::now(), true);
+            }
+        }
+        self.save()?;
+        if self.running_marker {
+            disk.remove_file(&self.project.state_dir().join(RUNNING_MARKER))
+                .context("cannot remove the running marker")?;
+            self.running_marker = false;
+        }
+        Ok(())
+    }
+
+    /// Writes the fast path when every file the build looked at is present and none is a source
+    /// changed so recently that its signature could hide a second change.
+    pub(super) fn write_fast_path(&self, key: &Hash, unused: &[String]) -> Result<()> {
+        let now = SystemTime::now();
+        let manifest_path = ProjectPath::new(Root::Output, paths::BUILD_MANIFEST);
+        let manifest_sig = self.project.disk().lstat(&self.project.path(&manifest_path)).ok().map(|stat| stat.sig);
+        let mut files: Vec<(&str, FileSig)> = Vec::with_capacity(self.files.len() + 1);
+        for (path, state) in &self.files {
+            match state {
+                FileState::Present { sig, .. } if path.root() == Root::Output || !sig.is_racy(now) => {
+                    files.push((path.as_str(), *sig))
+                }
+                _ => return Ok(()),
+            }
+        }
+        let Some(manifest_sig) = manifest_sig else { return Ok(()) };
+        files.push((manifest_path.as_str(), manifest_sig));
+        fastpath::write(self.project, key, &files, (self.graph.nodes.len(), self.selected), unused)
+    }
+
+    fn manifest_is_current(&self, path: &ProjectPath) -> bool {
+        let Ok(stat) = self.project.disk().lstat(&self.project.path(path)) else { return false };
+        stat.kind == FileKind::File && self.cache.get(path).is_some_and(|(sig, _)| *sig == stat.sig)
+    }
+}

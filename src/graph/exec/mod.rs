@@ -1,0 +1,205 @@
+//! Running a build: lock, plan, look at every file the selection touches (in parallel, hashing
+//! only what changed), then decide and run nodes as their inputs become known, on a rayon pool.
+//!
+//! A node is decided when everything it needs is done: its key is computed from its inputs' hashes
+//! (a rebuilt input contributes its new output hashes, so identical bytes cut the rebuild off
+//! there), compared with its record, and its outputs are checked on disk. Stale nodes run on the
+//! pool, at most `-j` at a time, at most `--heavy-jobs` of the memory-heavy ones, and with a token
+//! from make's jobserver for every job beyond the first when there is one. Outputs are staged to
+//! temporary files and renamed into place; the node's record enters the state only after the last
+//! rename, and the state is saved atomically (at the end, and every second during long builds).
+//!
+//! - [`session`]: what one run knows and changes, and the look at every file before any work.
+//! - [`decide`]: whether a node is up to date; the dry run and the check, which only decide.
+//! - [`schedule`]: stale nodes on the pool within the limits, and what their runs leave.
+//! - [`node`]: one node's run: read its inputs, run its stage, write its outputs.
+//! - [`finish`]: what a build leaves behind it: the running marker, the build manifest, the
+//!   state, the fast path.
+
+mod decide;
+mod finish;
+mod node;
+mod schedule;
+mod session;
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+
+use super::fastpath;
+use super::files::StatCache;
+use super::kind::DynKind;
+use super::lock::{self, Contention};
+use super::manifest::ManifestSources;
+use super::paths::{ContainmentCheck, Project};
+use super::plan::{Graph, Targets};
+use super::report::{Event, Reporter, Summary};
+use super::snapshot;
+use super::state::State;
+use session::Session;
+
+pub use node::WriteMode;
+
+/// What a run does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Build what is stale.
+    Build,
+    /// Plan and explain; execute and write nothing.
+    DryRun,
+    /// For CI: report stale, missing and edited outputs; write nothing.
+    Check,
+}
+
+impl Mode {
+    fn name(self) -> &'static str {
+        match self {
+            Mode::Build => "build",
+            Mode::DryRun => "dry-run",
+            Mode::Check => "check",
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct BuildOptions {
+    pub targets: Targets,
+    pub jobs: usize,
+    pub heavy_jobs: usize,
+    pub mode: Mode,
+    pub contention: Contention,
+    /// Make's jobserver (see [`super::jobs::inherited`]): every job beyond the first needs a token.
+    pub jobserver: Option<jobserver::Client>,
+}
+
+/// Runs a build (or a dry run, or a check) and returns its summary. Problems with the manifest or
+/// the sources are errors (exit 2) raised before any work; a failing node is counted, not raised.
+pub fn run(
+    project: &Project,
+    kinds: &[&'static dyn DynKind],
+    options: &BuildOptions,
+    reporter: &mut Reporter,
+) -> Result<Summary> {
+    let started = Instant::now();
+    let _lock = match options.mode {
+        Mode::Build => Some(lock::exclusive(project, options.contention, reporter)?),
+        Mode::DryRun | Mode::Check => lock::shared(project, options.contention, reporter)?,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.jobs.max(1))
+        .thread_name(|index| format!("sprig-job-{index}"))
+        .build()
+        .context("cannot start the worker threads")?;
+    let sources = ManifestSources::discover(project)?;
+    let texts = sources.texts();
+    let fast_key = fastpath::key(project.disk(), kinds, &texts, &options.targets);
+    if let Some(hit) = fastpath::check(project, &fast_key, &pool) {
+        let summary = Summary { up_to_date: hit.selected, unused: hit.unused.len(), ..Summary::default() };
+        reporter.event(&Event::Plan { nodes: hit.nodes, selected: hit.selected, unused: &hit.unused });
+        report_unused(reporter, options.mode, &hit.unused);
+        reporter.event(&Event::Summary {
+            summary: &summary,
+            duration_ms: millis(started.elapsed()),
+            mode: options.mode.name(),
+        });
+        return Ok(summary);
+    }
+    if options.mode == Mode::Build {
+        fastpath::remove(project);
+    }
+    let graph_key = fastpath::graph_key(project.disk(), kinds, &texts);
+    drop(texts);
+    let graph = match snapshot::load(project, &graph_key, kinds) {
+        Some(graph) => graph,
+        None => {
+            let graph = Graph::load_from(sources, kinds)?;
+            if options.mode == Mode::Build {
+                snapshot::save(project, &graph_key, &graph)?;
+            }
+            graph
+        }
+    };
+    let selection = graph.select(&options.targets)?;
+    let (state, state_note) = State::load(project);
+    let (cache, cache_note) = StatCache::load(project);
+    for note in [state_note, cache_note].into_iter().flatten() {
+        reporter.event(&Event::Note { message: &note });
+    }
+    if options.mode == Mode::Build {
+        finish::sweep_if_interrupted(project, reporter)?;
+    }
+    let mut session = Session::new(project, &graph, &selection, state, cache, options, &pool)?;
+    let unused: Vec<String> = selection.unused.iter().map(|&index| graph.nodes[index].name.clone()).collect();
+    session.summary.unused = unused.len();
+    reporter.event(&Event::Plan { nodes: graph.nodes.len(), selected: session.selected, unused: &unused });
+    report_unused(reporter, options.mode, &unused);
+    if options.mode == Mode::Build {
+        reporter.start_bar(session.selected);
+    }
+    let result = match options.mode {
+        Mode::Build => session.build(reporter),
+        Mode::DryRun | Mode::Check => {
+            session.plan_only(reporter);
+            Ok(())
+        }
+    };
+    reporter.finish_bar();
+    result?;
+    if options.mode == Mode::Build {
+        session.finish()?;
+        if session.summary.failed == 0 && session.summary.skipped == 0 {
+            session.write_fast_path(&fast_key, &unused)?;
+        }
+    }
+    let summary = session.summary.clone();
+    // The process ends right after: freeing tens of thousands of small allocations one by one
+    // would cost more than the whole no-op decision.
+    std::mem::forget(session);
+    std::mem::forget(graph);
+    reporter.event(&Event::Summary {
+        summary: &summary,
+        duration_ms: millis(started.elapsed()),
+        mode: options.mode.name(),
+    });
+    Ok(summary)
+}
+
+fn report_unused(reporter: &Reporter, mode: Mode, unused: &[String]) {
+    if !unused.is_empty() && mode == Mode::Build {
+        let shown: Vec<&str> = unused.iter().take(10).map(String::as_str).collect();
+        let more = if unused.len() > shown.len() {
+            format!(" and {} more", unused.len() - shown.len())
+        } else {
+            String::new()
+        };
+        reporter.event(&Event::Note { message: &format!("unused, not built: {}{more}", shown.join(", ")) });
+    }
+}
+
+fn millis(duration: Duration) -> f64 {
+    (duration.as_secs_f64() * 1e6).round() / 1e3
+}
+
+/// `sprig build-node ID`: runs exactly one node, without state or lock, for ninja (see
+/// `sprig graph --format ninja`): its inputs must already be built, and outputs whose bytes do
+/// not change are left untouched so that ninja's `restat` prunes what depends on them.
+pub fn run_single(project: &Project, kinds: &[&'static dyn DynKind], id: &str) -> Result<()> {
+    let graph = Graph::load(project, kinds)?;
+    let node = graph.nodes.iter().find(|node| node.id == id).ok_or_else(|| {
+        crate::error::input_error(format!(
+            "no node is named {id:?} (node ids are KIND:NAME, as `sprig graph` lists them)"
+        ))
+    })?;
+    let mut containment = ContainmentCheck::new(project);
+    for input in &node.inputs {
+        if input.producer.is_none() {
+            containment.folder_of(&input.path).map_err(crate::error::input_error)?;
+            project.check_inside(&input.path).map_err(crate::error::input_error)?;
+        }
+    }
+    for output in &node.outputs {
+        containment.folder_of(output).map_err(crate::error::input_error)?;
+    }
+    node::execute(project, node, WriteMode::OnlyChanged).with_context(|| format!("{} ({})", node.id, node.location))?;
+    Ok(())
+}

@@ -1,0 +1,221 @@
+//! Running stale nodes on the pool: at most `-j` at a time, at most `--heavy-jobs` of the
+//! memory-heavy ones, a jobserver token for every job beyond the first; then recording what each
+//! job did, and saving the state every second so a kill loses little finished work.
+
+use std::collections::VecDeque;
+use std::sync::mpsc;
+use std::time::{Duration, Instant, SystemTime};
+
+use anyhow::{Context, Result, anyhow};
+
+use super::millis;
+use super::node::{self, Executed, WriteMode};
+use super::session::{Session, Status, key_files, key_parts};
+use crate::graph::files::{self, FileState, Hash};
+use crate::graph::report::{Event, OutputHash, Reporter};
+
+/// How often a long build saves its state, so a kill loses at most this much finished work.
+const SNAPSHOT_EVERY: Duration = Duration::from_secs(1);
+
+/// What the main loop hears.
+enum Message {
+    Finished(usize, Result<Executed>),
+    Token(std::io::Result<jobserver::Acquired>),
+}
+
+impl Session<'_> {
+    /// Decides and runs every selected node.
+    pub(super) fn build(&mut self, reporter: &Reporter) -> Result<()> {
+        let graph = self.graph;
+        let project = self.project;
+        let pool = self.pool;
+        let jobs = self.options.jobs.max(1);
+        let heavy_jobs = self.options.heavy_jobs.max(1);
+        let (sender, receiver) = mpsc::channel::<Message>();
+        let helper = match self.options.jobserver.clone() {
+            Some(client) => {
+                let sender = sender.clone();
+                Some(
+                    client
+                        .into_helper_thread(move |token| drop(sender.send(Message::Token(token))))
+                        .context("cannot talk to make's jobserver")?,
+                )
+            }
+            None => None,
+        };
+        let mut ready: VecDeque<usize> =
+            graph.order.iter().copied().filter(|&index| self.status[index] == Status::Waiting(0)).collect();
+        let mut queued: VecDeque<usize> = VecDeque::new();
+        let mut running = 0usize;
+        let mut heavy_running = 0usize;
+        let mut tokens: Vec<jobserver::Acquired> = Vec::new();
+        let mut tokens_requested = 0usize;
+        let mut last_snapshot = Instant::now();
+        let mut failure: Option<anyhow::Error> = None;
+
+        pool.in_place_scope(|scope| {
+            loop {
+                while let Some(index) = ready.pop_front() {
+                    self.decide(index, reporter, &mut ready, &mut queued);
+                }
+                // Start what fits: -j, the heavy pool, and a jobserver token per extra job.
+                while running < jobs && failure.is_none() {
+                    let Some(position) =
+                        queued.iter().position(|&index| !graph.nodes[index].stage.heavy || heavy_running < heavy_jobs)
+                    else {
+                        break;
+                    };
+                    if let Some(helper) = &helper
+                        && running > tokens.len()
+                    {
+                        if tokens_requested == 0 {
+                            helper.request_token();
+                            tokens_requested += 1;
+                        }
+                        break;
+                    }
+                    let Some(index) = queued.remove(position) else { break };
+                    if !self.running_marker
+                        && let Err(error) = self.mark_running()
+                    {
+                        failure = Some(error);
+                        break;
+                    }
+                    let node = &graph.nodes[index];
+                    self.status[index] = Status::Running;
+                    running += 1;
+                    if node.stage.heavy {
+                        heavy_running += 1;
+                    }
+                    reporter.event(&Event::Started { node: &node.id });
+                    let sender = sender.clone();
+                    scope.spawn(move |_| {
+                        let result = node::execute(project, node, WriteMode::Always);
+                        drop(sender.send(Message::Finished(index, result)));
+                    });
+                }
+                if running == 0 && ready.is_empty() && (queued.is_empty() || failure.is_some()) {
+                    break;
+                }
+                let Ok(message) = receiver.recv() else { break };
+                match message {
+                    Message::Token(token) => {
+                        tokens_requested = tokens_requested.saturating_sub(1);
+                        match token {
+                            // Keep it only while there is something to start with it.
+                            Ok(token) if !queued.is_empty() => tokens.push(token),
+                            Ok(_) => {}
+                            Err(error) => failure = Some(anyhow!("make's jobserver failed: {error}")),
+                        }
+                    }
+                    Message::Finished(index, result) => {
+                        running -= 1;
+                        if graph.nodes[index].stage.heavy {
+                            heavy_running -= 1;
+                        }
+                        // Give back tokens beyond what the jobs still running hold, once nothing waits.
+                        if queued.is_empty() {
+                            tokens.truncate(running.saturating_sub(1));
+                        }
+                        self.complete(index, result, reporter, &mut ready);
+                        if last_snapshot.elapsed() >= SNAPSHOT_EVERY {
+                            if let Err(error) = self.save() {
+                                failure = Some(error);
+                            }
+                            last_snapshot = Instant::now();
+                        }
+                    }
+                }
+            }
+        });
+        drop(tokens);
+        drop(helper);
+        match failure {
+            Some(error) => Err(error),
+            None => Ok(()),
+        }
+    }
+
+    /// Records what a job did: a built node enters the state (after its last rename), a failed one
+    /// blocks its dependents.
+    fn complete(&mut self, index: usize, result: Result<Executed>, reporter: &Reporter, ready: &mut VecDeque<usize>) {
+        let node = &self.graph.nodes[index];
+        match result {
+            Ok(executed) => {
+                // The bytes the job read, or (for inputs it did not read) what the run knew.
+                let hashes: Vec<Hash> = node
+                    .inputs
+                    .iter()
+                    .zip(&executed.read_hashes)
+                    .map(|(input, read)| read.or_else(|| self.input_hash(input)).unwrap_or([0; 32]))
+                    .collect();
+                let (inputs, output_paths) = key_files(node, &hashes);
+                let now = SystemTime::now();
+                let mut outputs = Vec::with_capacity(node.outputs.len());
+                for (path, (sig, hash)) in node.outputs.iter().zip(&executed.outputs) {
+                    outputs.push((path.as_str().to_owned(), *hash));
+                    // Trusted at once: sprig wrote these bytes itself a moment ago.
+                    self.cache.record(path, *sig, *hash, now, true);
+                    self.files.insert(path.clone(), FileState::Present { sig: *sig, hash: *hash });
+                }
+                // Discovered dependencies join the files this run looked at, so that the fast path
+                // a build leaves checks them too (a change to one must not pass for a no-op).
+                let mut extra_inputs = Vec::with_capacity(executed.extra_inputs.len());
+                for (path, sig, hash) in executed.extra_inputs {
+                    extra_inputs.push((path.as_str().to_owned(), hash));
+                    let seen = match (sig, self.files.get(&path)) {
+                        (Some(sig), None) => {
+                            self.cache.record(&path, sig, hash, now, false);
+                            FileState::Present { sig, hash }
+                        }
+                        (Some(sig), Some(FileState::Present { sig: earlier, hash: known }))
+                            if *earlier == sig && *known == hash =>
+                        {
+                            continue;
+                        }
+                        // Read while it changed, or other bytes than this run saw before: no
+                        // signature of it may vouch for the next run.
+                        _ => FileState::Unusable(format!("{path} changed while the build ran")),
+                    };
+                    self.files.insert(path, seen);
+                }
+                let record = key_parts(node, &inputs, &output_paths).record(extra_inputs, outputs);
+                self.state.insert(&node.id, record);
+                self.output_hashes[index] = Some(executed.outputs.iter().map(|(_, hash)| *hash).collect());
+                self.status[index] = Status::Built;
+                self.summary.built += 1;
+                self.summary.built_nodes.push(node.id.clone());
+                let outputs = node
+                    .outputs
+                    .iter()
+                    .zip(&executed.outputs)
+                    .map(|(path, (_, hash))| OutputHash {
+                        path: path.as_str().to_owned(),
+                        hash: files::hash_text(hash),
+                    })
+                    .collect();
+                reporter.event(&Event::Finished {
+                    node: &node.id,
+                    duration_ms: millis(executed.duration),
+                    outputs,
+                    warnings: &executed.warnings,
+                });
+                reporter.advance(&node.id);
+                self.release_dependents(index, None, ready);
+            }
+            Err(error) => {
+                self.status[index] = Status::Failed;
+                self.summary.failed += 1;
+                let message = format!("{error:#}");
+                reporter.event(&Event::Failed {
+                    node: &node.id,
+                    stage: node.stage.name,
+                    asset: &node.location,
+                    error: &message,
+                });
+                reporter.advance(&node.id);
+                self.release_dependents(index, Some(index), ready);
+            }
+        }
+    }
+}
