@@ -130,10 +130,18 @@ fn a_build_killed_by_sigkill_at_many_moments_then_rebuilt_equals_a_clean_build()
 
 /// Lines of a child's stderr, as they come.
 fn stderr_lines(child: &mut Child) -> mpsc::Receiver<String> {
+    lines_of(child.stderr.take().expect("stderr"))
+}
+
+/// Lines of a child's stdout, as they come.
+fn stdout_lines(child: &mut Child) -> mpsc::Receiver<String> {
+    lines_of(child.stdout.take().expect("stdout"))
+}
+
+fn lines_of(stream: impl std::io::Read + Send + 'static) -> mpsc::Receiver<String> {
     let (sender, receiver) = mpsc::channel();
-    let stderr = child.stderr.take().expect("stderr");
     std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+        for line in BufReader::new(stream).lines().map_while(Result::ok) {
             if sender.send(line).is_err() {
                 break;
             }
@@ -187,10 +195,32 @@ fn a_second_build_waits_for_the_first_or_fails_at_once_with_no_wait() {
     let second_lines = stderr_lines(&mut second);
     wait_for_line(&second_lines, &format!("waiting for another sprig run (pid {pid}) to finish with build-out/"));
     assert!(second.try_wait().expect("try_wait").is_none(), "the second build did not wait");
+    // With JSON messages, the wait is a JSON event like any other, and stderr stays empty.
+    let mut third = project
+        .command(&["build", "--all", "--message-format", "json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let third_lines = stdout_lines(&mut third);
+    let waiting = wait_for_line(&third_lines, "\"event\":\"waiting\"");
+    let event: serde_json::Value = serde_json::from_str(&waiting).expect("a JSON event");
+    assert_eq!(event["pid"], pid, "{waiting}");
+    assert_eq!(
+        event["message"],
+        format!("waiting for another sprig run (pid {pid}) to finish with build-out/ ..."),
+        "{waiting}"
+    );
     first.kill().expect("kill the first build");
     first.wait().expect("reap");
     let status = second.wait().expect("second");
     assert!(status.success());
+    let third = third.wait_with_output().expect("third");
+    assert!(third.status.success());
+    assert_eq!(String::from_utf8_lossy(&third.stderr), "", "the JSON build wrote to stderr");
+    for line in third_lines.iter() {
+        serde_json::from_str::<serde_json::Value>(&line).unwrap_or_else(|_| panic!("not JSON: {line}"));
+    }
 
     let clean = Project::sample();
     clean.ok(&["build", "--all"]);
