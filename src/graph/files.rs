@@ -195,6 +195,6 @@ mod tests {
         let path = folder.path().join("f");
         let bytes: Vec<u8> = (0..200_000u32).map(|i| (i * 7 % 251) as u8).collect();
         std::fs::write(&path, &bytes).expect("write");
-        assert_eq!(hash_file(&crate::graph::disk::RealDisk, &path).expect("hash"), hash_bytes(&bytes));
+        assert_eq!(hash_file(&crate::graph::disk::real::RealDisk, &path).expect("hash"), hash_bytes(&bytes));
     }
 }

@@ -10,7 +10,7 @@ use serde::de::{Deserialize, DeserializeOwned};
 use toml::Spanned;
 use toml::de::DeValue;
 
-use super::diagnostic::Diagnostic;
+use super::diagnostic::{AssetLabel, Diagnostic};
 use super::paths::{self, ProjectPath, Root};
 use super::stage::{self, Params, Stage, StageInfo};
 
@@ -59,14 +59,19 @@ pub struct AssetDecl<'a, K: Kind> {
 }
 
 impl<K: Kind> AssetDecl<'_, K> {
+    /// `kind 'name'`, as messages name the asset.
+    pub fn label(&self) -> AssetLabel<'_> {
+        AssetLabel { kind: K::TABLE, name: self.name }
+    }
+
     /// A problem with the whole asset.
     pub fn error(&self, message: impl Into<String>) -> Diagnostic {
-        Diagnostic::at(self.header.clone(), format!("{} '{}': {}", K::TABLE, self.name, message.into()))
+        Diagnostic::of_asset(self.header.clone(), self.label(), message.into())
     }
 
     /// A problem with one value of the asset.
     pub fn error_at<T>(&self, value: &Spanned<T>, message: impl Into<String>) -> Diagnostic {
-        Diagnostic::at(value.span(), format!("{} '{}': {}", K::TABLE, self.name, message.into()))
+        Diagnostic::of_asset(value.span(), self.label(), message.into())
     }
 }
 
@@ -306,7 +311,8 @@ impl<K: Kind> DynKind for KindImpl<K> {
     fn load(&self, unit: LoadUnit<'_, '_>) -> Result<Box<dyn LoadedAsset>, Diagnostic> {
         let located = |error: toml::de::Error| {
             let span = error.span().unwrap_or(unit.header.clone());
-            let mut message = format!("{} '{}': {}", K::TABLE, unit.name, error.message().trim_end());
+            let asset = AssetLabel { kind: K::TABLE, name: unit.name };
+            let mut message = format!("{asset}: {}", error.message().trim_end());
             if message.contains("unknown field") {
                 message.push_str(&format!(" ({} assets also take: {})", K::TABLE, K::ENTRY_KEYS.join(", ")));
             }

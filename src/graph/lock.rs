@@ -6,7 +6,7 @@
 
 use anyhow::{Context, Result, bail};
 
-use super::disk::Held;
+use super::disk::{Held, cannot};
 use super::paths::Project;
 use super::report::{Event, Reporter};
 
@@ -29,7 +29,7 @@ pub enum Contention {
 /// run holds it, says so through `reporter` before waiting.
 pub fn exclusive(project: &Project, contention: Contention, reporter: &Reporter) -> Result<BuildLock> {
     let state_dir = project.state_dir();
-    project.disk().create_dir_all(&state_dir).with_context(|| format!("{}: cannot create", state_dir.display()))?;
+    project.disk().create_dir_all(&state_dir).with_context(cannot("create", &state_dir))?;
     let held = project.disk().lock_exclusive(&state_dir.join(FILE_NAME), &mut waiter(contention, reporter))?;
     Ok(BuildLock { _held: held })
 }

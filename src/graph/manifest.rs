@@ -12,8 +12,8 @@ use anyhow::{Context, Result};
 use toml::Spanned;
 use toml::de::{DeArray, DeTable, DeValue};
 
-use super::diagnostic::Diagnostic;
-use super::disk::{Disk, FileKind};
+use super::diagnostic::{AssetLabel, Diagnostic};
+use super::disk::{Disk, FileKind, cannot};
 use super::kind::{DynKind, LoadUnit, LoadedAsset};
 use super::paths::{Project, ProjectPath, Root};
 
@@ -121,8 +121,7 @@ impl ManifestSources {
 }
 
 fn walk(disk: &dyn Disk, folder: &Path, relative: &str, found: &mut Vec<String>) -> Result<()> {
-    let entries =
-        disk.list(folder).with_context(|| format!("{}: cannot list", folder.display())).map_err(as_input_error)?;
+    let entries = disk.list(folder).with_context(cannot("list", folder)).map_err(as_input_error)?;
     for entry in entries {
         let Some(name) = entry.name.to_str() else { continue };
         if name.starts_with('.') {
@@ -152,6 +151,13 @@ pub struct DeclaredAsset {
     /// Span of the name in `[kind.name]`.
     pub header: Range<usize>,
     pub loaded: Box<dyn LoadedAsset>,
+}
+
+impl DeclaredAsset {
+    /// `kind 'name'`, as messages name the asset.
+    pub fn label(&self) -> AssetLabel<'_> {
+        AssetLabel { kind: self.kind.table(), name: &self.name }
+    }
 }
 
 impl fmt::Debug for DeclaredAsset {
@@ -270,15 +276,10 @@ pub fn declare(
         let folded = (asset.kind.table(), asset.name.to_ascii_lowercase());
         if let Some(first) = by_name.get(&folded) {
             let what = if first.name == asset.name { "is declared twice" } else { "differs only in case from another" };
+            let label = AssetLabel { kind: asset.kind.table(), name: &asset.name };
             diagnostics.push(Diagnostic::at(
                 asset.header.clone(),
-                format!(
-                    "{} '{}' {what}; the other is '{}' at {}",
-                    asset.kind.table(),
-                    asset.name,
-                    first.name,
-                    sources.locate(&first.header)
-                ),
+                format!("{label} {what}; the other is '{}' at {}", first.name, sources.locate(&first.header)),
             ));
         } else {
             by_name.insert(folded, asset);

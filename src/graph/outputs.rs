@@ -11,7 +11,7 @@ use sprig_runtime::format::build_manifest::{
     BUILD_MANIFEST_FORMAT, BUILD_MANIFEST_VERSION, BuildManifest, BuiltOutput,
 };
 
-use super::disk::{Disk, FileKind};
+use super::disk::{Disk, FileKind, cannot};
 use super::kind::DynKind;
 use super::lock::{self, Contention};
 use super::paths::{self, Project, ProjectPath, Root};
@@ -126,7 +126,7 @@ fn sweep(disk: &dyn Disk, folder: &Path, removed: &mut usize) -> Result<()> {
         if entry.kind == FileKind::Folder {
             sweep(disk, &path, removed)?;
         } else if fsio::is_temporary(&entry.name.to_string_lossy()) {
-            disk.remove_file(&path).with_context(|| cannot_remove(&path))?;
+            disk.remove_file(&path).with_context(cannot("remove", &path))?;
             *removed += 1;
         }
     }
@@ -143,7 +143,7 @@ fn remove_tree(
     dry_run: bool,
     cleaned: &mut Cleaned,
 ) -> Result<bool> {
-    let mut entries = disk.list(folder).with_context(|| format!("{}: cannot list", folder.display()))?;
+    let mut entries = disk.list(folder).with_context(cannot("list", folder))?;
     entries.sort_by(|a, b| a.name.cmp(&b.name));
     let mut empty = true;
     for entry in entries {
@@ -151,14 +151,14 @@ fn remove_tree(
         if entry.kind == FileKind::Folder {
             if remove_tree(disk, top, &path, remove, dry_run, cleaned)? && path != top {
                 if !dry_run {
-                    disk.remove_dir(&path).with_context(|| cannot_remove(&path))?;
+                    disk.remove_dir(&path).with_context(cannot("remove", &path))?;
                 }
             } else {
                 empty = false;
             }
         } else if remove(&path) || fsio::is_temporary(&entry.name.to_string_lossy()) {
             if !dry_run {
-                disk.remove_file(&path).with_context(|| cannot_remove(&path))?;
+                disk.remove_file(&path).with_context(cannot("remove", &path))?;
             }
             let shown = path.strip_prefix(top.parent().unwrap_or(top)).unwrap_or(&path);
             cleaned.files.push(shown.to_string_lossy().replace('\\', "/"));
@@ -167,8 +167,4 @@ fn remove_tree(
         }
     }
     Ok(empty)
-}
-
-fn cannot_remove(path: &Path) -> String {
-    format!("{}: cannot remove", path.display())
 }

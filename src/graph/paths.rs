@@ -9,7 +9,8 @@ use std::sync::Arc;
 
 use anyhow::Result;
 
-use super::disk::{Disk, FileKind, RealDisk};
+use super::disk::real::RealDisk;
+use super::disk::{Disk, FileKind};
 
 /// Folder of the artist-authored sources, relative to the project root.
 pub const SOURCE_DIR: &str = "assets-src";

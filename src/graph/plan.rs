@@ -92,14 +92,10 @@ impl Graph {
                 let reserved =
                     output.path.split('/').next() == Some(paths::STATE_DIR) || output.path == paths::BUILD_MANIFEST;
                 if normalised.as_deref() != Ok(output.path.as_str()) || reserved {
-                    diagnostics.push(Diagnostic::at(
+                    diagnostics.push(Diagnostic::of_asset(
                         asset.header.clone(),
-                        format!(
-                            "{} '{}': sprig bug: output path {:?} is not a plain path inside build-out/",
-                            asset.kind.table(),
-                            asset.name,
-                            output.path
-                        ),
+                        asset.label(),
+                        format!("sprig bug: output path {:?} is not a plain path inside build-out/", output.path),
                     ));
                     continue;
                 }
@@ -107,13 +103,7 @@ impl Graph {
                 if let Some(&other) = producers.get(&path) {
                     diagnostics.push(Diagnostic::at(
                         asset.header.clone(),
-                        format!(
-                            "{} '{}' and {} '{}' both build {path}",
-                            asset.kind.table(),
-                            asset.name,
-                            declared[other].kind.table(),
-                            declared[other].name
-                        ),
+                        format!("{} and {} both build {path}", asset.label(), declared[other].label()),
                     ));
                     continue;
                 }
@@ -146,7 +136,7 @@ impl Graph {
         let mut nodes = Vec::with_capacity(declared.len());
         for (index, asset) in declared.iter().enumerate() {
             let links = Links {
-                owner: format!("{} '{}'", asset.kind.table(), asset.name),
+                owner: asset.label().to_string(),
                 folder: &asset.folder,
                 lookup: &lookup,
                 kinds_named: &kinds_named,
@@ -170,12 +160,7 @@ impl Graph {
                         None => {
                             diagnostics.push(Diagnostic {
                                 span: input.span.clone().or(Some(asset.header.clone())),
-                                message: format!(
-                                    "{} '{}' needs {}, which no asset builds",
-                                    asset.kind.table(),
-                                    asset.name,
-                                    input.path
-                                ),
+                                message: format!("{} needs {}, which no asset builds", asset.label(), input.path),
                             });
                             continue;
                         }

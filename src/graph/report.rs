@@ -203,6 +203,11 @@ impl Reporter {
     }
 }
 
+/// A duration as events give it: milliseconds, to the microsecond.
+pub fn millis(duration: Duration) -> f64 {
+    (duration.as_secs_f64() * 1e6).round() / 1e3
+}
+
 /// `12 built, 40 up to date, 1 failed`, plus what else there is to say.
 pub fn summary_line(summary: &Summary, mode: &str) -> String {
     let mut parts = Vec::new();

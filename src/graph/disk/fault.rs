@@ -3,7 +3,7 @@
 //! a run (the build lock taken, an output staged or renamed, a file saved). The tests walk N over
 //! every step and check that the next build still ends equal to a clean one.
 //! `SPRIG_FAULT_STALL_AT=N` sleeps at that step instead (holding the build lock), for the tests of
-//! concurrent builds. [`super::RealDisk`] marks the steps; without the variables a step is a
+//! concurrent builds. [`super::real::RealDisk`] marks the steps; without the variables a step is a
 //! relaxed atomic increment.
 
 use std::fmt;

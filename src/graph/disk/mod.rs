@@ -1,14 +1,14 @@
 //! The graph's file system behind one seam, as ninja keeps its own behind `DiskInterface`: every
 //! read, stat, listing, write, rename, removal and lock a build makes goes through a [`Disk`].
-//! [`RealDisk`] is the machine's file system (outputs are written atomically through
-//! [`crate::fsio`], and the crash tests' fault injection counts its durable steps); [`MemoryDisk`]
-//! is a tree in memory, so the engine's unit tests run without temporary folders. The disk knows
+//! [`real::RealDisk`] is the machine's file system (outputs are written atomically through
+//! [`crate::fsio`], and the crash tests' fault injection counts its durable steps);
+//! [`memory::MemoryDisk`] is a tree in memory, so the engine's unit tests run without temporary folders. The disk knows
 //! nothing of projects: it takes and gives plain paths, and [`super::paths::Project`] holds the one
 //! a run uses.
 
 mod fault;
-mod memory;
-mod real;
+pub mod memory;
+pub mod real;
 
 use std::ffi::OsString;
 use std::fmt;
@@ -17,9 +17,6 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
 use serde::{Deserialize, Serialize};
-
-pub use memory::MemoryDisk;
-pub use real::RealDisk;
 
 /// The file system a run reads and writes.
 pub trait Disk: Send + Sync + fmt::Debug {
@@ -85,6 +82,12 @@ pub trait Disk: Send + Sync + fmt::Debug {
         String::from_utf8(self.read(path)?)
             .map_err(|_| io::Error::new(io::ErrorKind::InvalidData, "stream did not contain valid UTF-8"))
     }
+}
+
+/// The context of a failed operation on `path`: `cannot("list", folder)` says
+/// `build-out/x: cannot list`.
+pub fn cannot<'a>(what: &'a str, path: &'a Path) -> impl FnOnce() -> String + 'a {
+    move || format!("{}: cannot {what}", path.display())
 }
 
 /// A lock a [`Disk`] gave; dropping it releases the lock.

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use super::{DirEntry, Disk, FileKind, FileSig, Held, Stat, fault};
+use super::{DirEntry, Disk, FileKind, FileSig, Held, Stat, cannot, fault};
 use crate::fsio::{self, StagedOutputs};
 
 /// The machine's file system.
@@ -87,7 +87,7 @@ impl Disk for RealDisk {
             .create(true)
             .truncate(false)
             .open(path)
-            .with_context(|| format!("{}: cannot open the build lock", path.display()))?;
+            .with_context(cannot("open the build lock", path))?;
         take(&file, path, true, wait)?;
         file.set_len(0)?;
         file.rewind()?;
@@ -100,7 +100,7 @@ impl Disk for RealDisk {
         let file = match File::open(path) {
             Ok(file) => file,
             Err(error) if error.kind() == io::ErrorKind::NotFound => return Ok(None),
-            Err(error) => return Err(error).with_context(|| format!("{}: cannot open the build lock", path.display())),
+            Err(error) => return Err(error).with_context(cannot("open the build lock", path)),
         };
         take(&file, path, false, wait)?;
         Ok(Some(Held { _lock: Box::new(file) }))
@@ -115,11 +115,9 @@ fn take(file: &File, path: &Path, exclusive: bool, wait: &mut dyn FnMut(Option<u
         Err(TryLockError::WouldBlock) => {
             wait(holder_pid(path))?;
             let locked = if exclusive { file.lock() } else { file.lock_shared() };
-            locked.with_context(|| format!("{}: cannot take the build lock", path.display()))
+            locked.with_context(cannot("take the build lock", path))
         }
-        Err(TryLockError::Error(error)) => {
-            Err(error).with_context(|| format!("{}: cannot take the build lock", path.display()))
-        }
+        Err(TryLockError::Error(error)) => Err(error).with_context(cannot("take the build lock", path)),
     }
 }
 

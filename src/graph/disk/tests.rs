@@ -5,6 +5,8 @@ use std::io::ErrorKind;
 use std::path::Path;
 use std::time::{Duration, SystemTime};
 
+use super::memory::MemoryDisk;
+use super::real::RealDisk;
 use super::*;
 
 fn behaves_like_a_disk(disk: &dyn Disk, root: &Path) {

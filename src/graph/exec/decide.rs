@@ -4,7 +4,7 @@
 
 use std::collections::VecDeque;
 
-use super::Mode;
+use super::options::Mode;
 use super::session::{Session, Status, key_files, key_parts};
 use crate::graph::files::Hash;
 use crate::graph::key::{self, Reason};

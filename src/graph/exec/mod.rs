@@ -9,68 +9,39 @@
 //! temporary files and renamed into place; the node's record enters the state only after the last
 //! rename, and the state is saved atomically (at the end, and every second during long builds).
 //!
-//! - [`session`]: what one run knows and changes, and the look at every file before any work.
-//! - [`decide`]: whether a node is up to date; the dry run and the check, which only decide.
-//! - [`schedule`]: stale nodes on the pool within the limits, and what their runs leave.
-//! - [`node`]: one node's run: read its inputs, run its stage, write its outputs.
-//! - [`finish`]: what a build leaves behind it: the running marker, the build manifest, the
+//! - `options`: what a run is asked to do.
+//! - `session`: what one run knows and changes, and the look at every file before any work.
+//! - `decide`: whether a node is up to date; the dry run and the check, which only decide.
+//! - `schedule`: stale nodes on the pool within the limits, and what their runs leave.
+//! - `node`: one node's run: read its inputs, run its stage, write its outputs.
+//! - `finish`: what a build leaves behind it: the running marker, the build manifest, the
 //!   state, the fast path.
 
 mod decide;
 mod finish;
 mod node;
+mod options;
 mod schedule;
 mod session;
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::{Context, Result};
 
 use super::fastpath;
 use super::files::StatCache;
 use super::kind::DynKind;
-use super::lock::{self, Contention};
+use super::lock;
 use super::manifest::ManifestSources;
 use super::paths::{ContainmentCheck, Project};
-use super::plan::{Graph, Targets};
-use super::report::{Event, Reporter, Summary};
+use super::plan::Graph;
+use super::report::{Event, Reporter, Summary, millis};
 use super::snapshot;
 use super::state::State;
 use session::Session;
 
 pub use node::WriteMode;
-
-/// What a run does.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    /// Build what is stale.
-    Build,
-    /// Plan and explain; execute and write nothing.
-    DryRun,
-    /// For CI: report stale, missing and edited outputs; write nothing.
-    Check,
-}
-
-impl Mode {
-    fn name(self) -> &'static str {
-        match self {
-            Mode::Build => "build",
-            Mode::DryRun => "dry-run",
-            Mode::Check => "check",
-        }
-    }
-}
-
-#[derive(Debug, Clone)]
-pub struct BuildOptions {
-    pub targets: Targets,
-    pub jobs: usize,
-    pub heavy_jobs: usize,
-    pub mode: Mode,
-    pub contention: Contention,
-    /// Make's jobserver (see [`super::jobs::inherited`]): every job beyond the first needs a token.
-    pub jobserver: Option<jobserver::Client>,
-}
+pub use options::{BuildOptions, Mode};
 
 /// Runs a build (or a dry run, or a check) and returns its summary. Problems with the manifest or
 /// the sources are errors (exit 2) raised before any work; a failing node is counted, not raised.
@@ -174,10 +145,6 @@ fn report_unused(reporter: &Reporter, mode: Mode, unused: &[String]) {
         };
         reporter.event(&Event::Note { message: &format!("unused, not built: {}{more}", shown.join(", ")) });
     }
-}
-
-fn millis(duration: Duration) -> f64 {
-    (duration.as_secs_f64() * 1e6).round() / 1e3
 }
 
 /// `sprig build-node ID`: runs exactly one node, without state or lock, for ninja (see

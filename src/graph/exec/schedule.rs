@@ -8,11 +8,10 @@ use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::{Context, Result, anyhow};
 
-use super::millis;
 use super::node::{self, Executed, WriteMode};
 use super::session::{Session, Status, key_files, key_parts};
 use crate::graph::files::{self, FileState, Hash};
-use crate::graph::report::{Event, OutputHash, Reporter};
+use crate::graph::report::{Event, OutputHash, Reporter, millis};
 
 /// How often a long build saves its state, so a kill loses at most this much finished work.
 const SNAPSHOT_EVERY: Duration = Duration::from_secs(1);

@@ -9,7 +9,7 @@ use std::time::SystemTime;
 use anyhow::Result;
 use rayon::prelude::*;
 
-use super::BuildOptions;
+use super::options::BuildOptions;
 use crate::graph::files::{self, FileState, Hash, StatCache};
 use crate::graph::key::{self, KeyParts};
 use crate::graph::paths::{ContainmentCheck, Project, ProjectPath};

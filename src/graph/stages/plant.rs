@@ -1,5 +1,5 @@
-//! `plant`: parts assembled into a plant (digest §4.1: what the game did by script, here
-//! declarative), built to `build-out/plants/NAME.plant.json` through
+//! `plant`: parts assembled into a plant (docs/techniques.md §4.1: what the game did by script,
+//! here declarative), built to `build-out/plants/NAME.plant.json` through
 //! [`crate::trace::plant::assemble_plant`]. The entry holds the tracer's plant description (its
 //! `parts` list; the name is the asset's), whose part names are `plant-part` assets:
 //!

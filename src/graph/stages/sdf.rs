@@ -1,4 +1,5 @@
-//! `sdf`: a mask to a signed distance field (digest §1, §2.1), through [`crate::sdf::convert`].
+//! `sdf`: a mask to a signed distance field (docs/techniques.md §1, §2.1), through
+//! [`crate::sdf::convert()`].
 //!
 //! ```toml
 //! [sdf.hills]

@@ -1,5 +1,6 @@
 //! `plant-part`: a painted branch part traced into a segment list, a straightened strip (TGA and
-//! DDS), the trace used and a report (digest §3.1, §3.5, §4.1), through [`crate::trace::trace_part`].
+//! DDS), the trace used and a report (docs/techniques.md §3.1, §3.5, §4.1), through
+//! [`crate::trace::trace_part`].
 //!
 //! ```toml
 //! [plant-part.fern-stem]

@@ -20,7 +20,8 @@ use serde::{Deserialize, Serialize};
 use toml::Spanned;
 
 use super::diagnostic::Diagnostic;
-use super::disk::{Disk, MemoryDisk};
+use super::disk::Disk;
+use super::disk::memory::MemoryDisk;
 use super::exec::{self, BuildOptions, Mode};
 use super::kind::{AssetDecl, DynKind, InputDecl, InputUse, Kind, KindImpl, Links, NodePlan, Output};
 use super::lock::Contention;

@@ -1,0 +1,36 @@
+//! What a run is asked to do: build, dry run or check, of which targets, within which limits.
+
+use crate::graph::lock::Contention;
+use crate::graph::plan::Targets;
+
+/// What a run does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Build what is stale.
+    Build,
+    /// Plan and explain; execute and write nothing.
+    DryRun,
+    /// For CI: report stale, missing and edited outputs; write nothing.
+    Check,
+}
+
+impl Mode {
+    pub(super) fn name(self) -> &'static str {
+        match self {
+            Mode::Build => "build",
+            Mode::DryRun => "dry-run",
+            Mode::Check => "check",
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct BuildOptions {
+    pub targets: Targets,
+    pub jobs: usize,
+    pub heavy_jobs: usize,
+    pub mode: Mode,
+    pub contention: Contention,
+    /// Make's jobserver (see [`crate::graph::jobs::inherited`]): every job beyond the first needs a token.
+    pub jobserver: Option<jobserver::Client>,
+}
