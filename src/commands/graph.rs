@@ -27,7 +27,7 @@ pub fn run(args: &GraphArgs) -> Result<u8> {
         }
     };
     match &args.output {
-        Some(path) => crate::fsio::write_atomic(path, text.as_bytes())?,
+        Some(path) => project.disk().write_atomic(path, text.as_bytes())?,
         None => print!("{text}"),
     }
     Ok(0)
