@@ -1,5 +1,5 @@
-//! `plant`: parts assembled into a plant (digest §4.1: what the game did by script, here
-//! declarative), built to `build-out/plants/NAME.plant.json` through
+//! `plant`: parts assembled into a plant (docs/techniques.md §4.1: what the game did by script,
+//! here declarative), built to `build-out/plants/NAME.plant.json` through
 //! [`crate::trace::plant::assemble_plant`]. The entry holds the tracer's plant description (its
 //! `parts` list; the name is the asset's), whose part names are `plant-part` assets:
 //!
@@ -16,8 +16,8 @@ use sprig_runtime::format::plant::{PLANT_VERSION, SegmentList};
 use toml::Spanned;
 
 use super::trace::SEGMENTS_ROLE;
+use crate::graph::diagnostic::Diagnostic;
 use crate::graph::kind::{AssetDecl, InputDecl, InputUse, Kind, Links, NodePlan, Output};
-use crate::graph::manifest::Diagnostic;
 use crate::graph::paths::relative_from;
 use crate::graph::stage::{ExtraReads, Stage, StageInputs, StageOutput};
 use crate::trace::plant::{PartDescription, PartRef, PlantDescription, assemble_plant, plant_json};

@@ -1,4 +1,5 @@
-//! `sdf`: a mask to a signed distance field (digest §1, §2.1), through [`crate::sdf::convert`].
+//! `sdf`: a mask to a signed distance field (docs/techniques.md §1, §2.1), through
+//! [`crate::sdf::convert()`].
 //!
 //! ```toml
 //! [sdf.hills]
@@ -15,8 +16,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use toml::Spanned;
 
+use crate::graph::diagnostic::Diagnostic;
 use crate::graph::kind::{AssetDecl, Kind, Links, NodePlan, Output};
-use crate::graph::manifest::Diagnostic;
 use crate::graph::stage::{ExtraReads, Stage, StageInputs, StageOutput};
 use crate::sdf::{OutputKind, OutputRequest, SDF_STAGE_VERSION, SdfSettings};
 
