@@ -250,8 +250,9 @@ pub struct SdfArgs {
 
 /// Parses `WxH`.
 fn parse_size(text: &str) -> Result<[u32; 2], String> {
-    let (width, height) = text.split_once(['x', 'X']).ok_or_else(|| format!("{text:?} is not WxH, e.g. 64x64"))?;
-    let side = |side: &str| side.trim().parse::<u32>().map_err(|_| format!("{text:?} is not WxH, e.g. 64x64"));
+    let not_a_size = || format!("{text:?} is not WxH, e.g. 64x64");
+    let (width, height) = text.split_once(['x', 'X']).ok_or_else(not_a_size)?;
+    let side = |side: &str| side.trim().parse::<u32>().map_err(|_| not_a_size());
     Ok([side(width)?, side(height)?])
 }
 

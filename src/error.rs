@@ -1,6 +1,7 @@
 //! Error kinds that decide the exit code: bad input is 2, a failed build or check is 1.
 
 use std::fmt;
+use std::path::Path;
 
 /// Exit code of a run whose work failed (a conversion, a check).
 pub const EXIT_FAILED: u8 = 1;
@@ -23,6 +24,12 @@ impl std::error::Error for InputError {}
 /// Builds an input error as an `anyhow::Error`.
 pub fn input_error(message: impl Into<String>) -> anyhow::Error {
     anyhow::Error::new(InputError(message.into()))
+}
+
+/// The error of a file the user named that cannot be read (bad input): "PATH: cannot read:
+/// ERROR". Made for `map_err`: `std::fs::read(path).map_err(cannot_read(path))`.
+pub fn cannot_read(path: &Path) -> impl FnOnce(std::io::Error) -> anyhow::Error {
+    move |error| input_error(format!("{}: cannot read: {error}", path.display()))
 }
 
 /// The exit code for an error that ended a command.

@@ -12,5 +12,6 @@ pub mod graph;
 pub mod image_io;
 pub mod mask;
 pub mod pfm;
+pub mod report;
 pub mod sdf;
 pub mod trace;

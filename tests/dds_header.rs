@@ -7,8 +7,8 @@ fn u32_at(bytes: &[u8], offset: usize) -> u32 {
     u32::from_le_bytes(bytes[offset..offset + 4].try_into().expect("4 bytes"))
 }
 
-/// The 128-byte legacy header (magic included), written out field by field from the table in
-/// `shared/research/dds-tga.md` §1a.
+/// The 128-byte legacy header (magic included), written out field by field from Microsoft's
+/// `DDS_HEADER` and `DDS_PIXELFORMAT` reference.
 #[allow(clippy::too_many_arguments)]
 fn documented_header(
     flags: u32,

@@ -73,7 +73,7 @@ fn openimageio_decodes_every_mip_level_of_sprigs_a8_dds_exactly() {
 
 #[test]
 fn the_dx10_file_carries_the_texels_openimageio_validated_in_the_legacy_file() {
-    // No reader here decodes A8 under a DX10 header (research note §3): its payload must be the
+    // No reader here decodes A8 under a DX10 header: its payload must be the
     // legacy file's byte for byte, and ddsfile must report the DXGI format.
     let (legacy, _) = disc_dds(false);
     let (dx10, _) = disc_dds(true);

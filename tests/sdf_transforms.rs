@@ -4,36 +4,26 @@ use sprig::mask::Mask;
 use sprig::sdf::reference::signed_field_reference;
 use sprig::sdf::{Field, Method, dead_reckoning, empty_mask_value, exact, signed_field};
 use sprig_runtime::format::sdf::encode_a8;
+use sprig_runtime::sim::rng::SplitMix64;
 
-/// xorshift64*: deterministic masks without a dependency.
-struct Random(u64);
-
-impl Random {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-
-    fn below(&mut self, bound: u64) -> u64 {
-        self.next() % bound
-    }
+/// A number in [0, bound) from the runtime's generator: the same masks on every machine.
+fn below(random: &mut SplitMix64, bound: u64) -> u64 {
+    random.next_u64() % bound
 }
 
 /// Random masks of many shapes: uniform noise of any density, blobs, and a few big pixels.
-fn random_mask(random: &mut Random, width: usize, height: usize) -> Mask {
-    match random.below(3) {
+fn random_mask(random: &mut SplitMix64, width: usize, height: usize) -> Mask {
+    match below(random, 3) {
         0 => {
-            let fill = random.below(101);
-            Mask::from_fn(width, height, |_, _| random.below(100) < fill)
+            let fill = below(random, 101);
+            Mask::from_fn(width, height, |_, _| below(random, 100) < fill)
         }
         1 => {
-            let blobs: Vec<(f64, f64, f64)> = (0..1 + random.below(4))
+            let blobs: Vec<(f64, f64, f64)> = (0..1 + below(random, 4))
                 .map(|_| {
-                    let cx = random.below(width as u64 * 10) as f64 / 10.0;
-                    let cy = random.below(height as u64 * 10) as f64 / 10.0;
-                    (cx, cy, 0.5 + random.below(width.max(height) as u64 * 5) as f64 / 10.0)
+                    let cx = below(random, width as u64 * 10) as f64 / 10.0;
+                    let cy = below(random, height as u64 * 10) as f64 / 10.0;
+                    (cx, cy, 0.5 + below(random, width.max(height) as u64 * 5) as f64 / 10.0)
                 })
                 .collect();
             Mask::from_fn(width, height, |x, y| {
@@ -41,8 +31,8 @@ fn random_mask(random: &mut Random, width: usize, height: usize) -> Mask {
             })
         }
         _ => {
-            let cell = 1 + random.below(4) as usize;
-            let cells: Vec<bool> = (0..width * height).map(|_| random.below(2) == 0).collect();
+            let cell = 1 + below(random, 4) as usize;
+            let cells: Vec<bool> = (0..width * height).map(|_| below(random, 2) == 0).collect();
             Mask::from_fn(width, height, |x, y| cells[(y / cell) * width + x / cell])
         }
     }
@@ -81,7 +71,7 @@ fn assert_close(got: &Field, want: &Field, tolerance: f32, what: &str) {
 
 #[test]
 fn exact_equals_brute_force_on_hundreds_of_random_masks() {
-    let mut random = Random(0x5eed_0001);
+    let mut random = SplitMix64::new(0x5eed_0001);
     let mut checked = 0;
     for &(width, height) in &ODD_SIZES {
         for _ in 0..30 {
@@ -95,7 +85,7 @@ fn exact_equals_brute_force_on_hundreds_of_random_masks() {
 
 #[test]
 fn dead_reckoning_is_within_a_tenth_of_a_pixel_and_exact_in_the_band_on_random_masks() {
-    let mut random = Random(0x5eed_0002);
+    let mut random = SplitMix64::new(0x5eed_0002);
     for &(width, height) in ODD_SIZES.iter().chain(&[(64, 64), (97, 41)]) {
         for _ in 0..25 {
             let mask = random_mask(&mut random, width, height);
@@ -113,7 +103,7 @@ fn dead_reckoning_is_within_a_tenth_of_a_pixel_and_exact_in_the_band_on_random_m
 
 #[test]
 fn every_pixel_has_the_sign_of_its_class_and_is_at_least_half_a_pixel_from_the_edge() {
-    let mut random = Random(0x5eed_0003);
+    let mut random = SplitMix64::new(0x5eed_0003);
     for method in [Method::DeadReckoning, Method::Exact] {
         for &(width, height) in &ODD_SIZES {
             let mask = random_mask(&mut random, width, height);
@@ -183,7 +173,7 @@ fn a_single_inside_pixel_gives_exact_euclidean_distances_around_it() {
 
 #[test]
 fn dead_reckoning_and_exact_agree_bit_for_bit_where_dead_reckoning_finds_the_nearest_pixel() {
-    let mut random = Random(0x5eed_0004);
+    let mut random = SplitMix64::new(0x5eed_0004);
     let mask = random_mask(&mut random, 200, 150);
     let (approximate, reference) = (dead_reckoning::signed_field(&mask), exact::signed_field(&mask));
     let same = approximate.values.iter().zip(&reference.values).filter(|(a, b)| a == b).count();
@@ -192,8 +182,8 @@ fn dead_reckoning_and_exact_agree_bit_for_bit_where_dead_reckoning_finds_the_nea
 
 #[test]
 fn the_exact_transform_gives_the_same_bits_on_any_thread_count() {
-    let mut random = Random(0x5eed_0005);
-    let mask = Mask::from_fn(700, 300, |_, _| random.below(1000) < 3);
+    let mut random = SplitMix64::new(0x5eed_0005);
+    let mask = Mask::from_fn(700, 300, |_, _| below(&mut random, 1000) < 3);
     let one =
         rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool").install(|| exact::signed_field(&mask));
     let three =

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 
 use crate::cli::SdfArgs;
-use crate::error::input_error;
+use crate::error::{cannot_read, input_error};
 use crate::fsio::StagedOutputs;
 use crate::sdf::{OutputRequest, SdfSettings};
 
@@ -20,8 +20,7 @@ pub fn run(args: &SdfArgs) -> Result<u8> {
             return Err(input_error(format!("{}: given twice as an output", path.display())));
         }
     }
-    let bytes = std::fs::read(&args.input)
-        .map_err(|error| input_error(format!("{}: cannot read: {error}", args.input.display())))?;
+    let bytes = std::fs::read(&args.input).map_err(cannot_read(&args.input))?;
     let conversion = crate::sdf::convert(&bytes, &args.input, &settings, &requests)?;
 
     let mut staged = StagedOutputs::new();

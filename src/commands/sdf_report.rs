@@ -1,14 +1,13 @@
-//! `sprig sdf-report`: runs [`crate::sdf::report`] over the standard masks (or the given ones)
-//! and writes its JSON, CSV, SVG plot, Markdown summary and the masks themselves (as TGA, so the
-//! peer tools can be timed on the very same images).
+//! `sprig sdf-report`: runs [`crate::report::sdf`] over the standard masks (or the given ones)
+//! and writes its JSON, CSV, SVG plot, Markdown summary and the masks themselves, all or none.
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use crate::cli::SdfReportArgs;
-use crate::error::input_error;
+use crate::error::{cannot_read, input_error};
 use crate::fsio::StagedOutputs;
-use crate::sdf::report::{self, Subject};
+use crate::report::sdf::{self, Subject};
 use crate::sdf::{SdfSettings, convert};
 
 pub fn run(args: &SdfReportArgs) -> Result<u8> {
@@ -21,8 +20,7 @@ pub fn run(args: &SdfReportArgs) -> Result<u8> {
     // Decode every given mask before measuring anything.
     let mut subjects: Vec<Subject> = Vec::new();
     for path in &args.masks {
-        let bytes =
-            std::fs::read(path).map_err(|error| input_error(format!("{}: cannot read: {error}", path.display())))?;
+        let bytes = std::fs::read(path).map_err(cannot_read(path))?;
         let source = convert::decode_source(&bytes, path, &SdfSettings::default())?;
         let name = path.file_stem().map(|stem| stem.to_string_lossy().into_owned()).unwrap_or_default();
         subjects.push(Subject { name, mask: source.mask, antialiased: None });
@@ -37,12 +35,10 @@ pub fn run(args: &SdfReportArgs) -> Result<u8> {
 
     let mut measurements = Vec::new();
     let mut staged = StagedOutputs::new();
-    let mut measure = |subject: &Subject, measurements: &mut Vec<report::Measurement>| -> Result<()> {
+    let mut measure = |subject: &Subject, measurements: &mut Vec<sdf::Measurement>| -> Result<()> {
         progress.set_message(format!("{} {}x{}", subject.name, subject.mask.width, subject.mask.height));
-        measurements.extend(report::measure(subject, args.runs, args.spread));
-        let pixels: Vec<u8> = subject.mask.inside.iter().map(|&inside| if inside { 255 } else { 0 }).collect();
-        let tga = crate::image_io::encode_tga_gray(subject.mask.width, subject.mask.height, &pixels)?;
-        let name = format!("masks/{}-{}.tga", subject.name, subject.mask.width);
+        measurements.extend(sdf::measure(subject, args.runs, args.spread));
+        let (name, tga) = sdf::mask_file(subject)?;
         staged.stage(&args.output.join(name), &tga)?;
         progress.inc(1);
         Ok(())
@@ -51,23 +47,16 @@ pub fn run(args: &SdfReportArgs) -> Result<u8> {
         measure(subject, &mut measurements)?;
     }
     for &size in &sizes {
-        for subject in report::default_subjects(size) {
+        for subject in sdf::default_subjects(size) {
             measure(&subject, &mut measurements)?;
         }
     }
     progress.finish_and_clear();
 
-    let json = serde_json::to_vec_pretty(&serde_json::json!({
-        "format": "sprig-sdf-report",
-        "spread": args.spread,
-        "runs": args.runs,
-        "threads": rayon::current_num_threads(),
-        "measurements": measurements,
-    }))?;
-    staged.stage(&args.output.join("report.json"), &json)?;
-    staged.stage(&args.output.join("report.csv"), report::csv(&measurements).as_bytes())?;
-    staged.stage(&args.output.join("error-vs-time.svg"), report::plot_svg(&measurements)?.as_bytes())?;
-    let summary = report::summary(&measurements);
+    let summary = sdf::summary(&measurements);
+    staged.stage(&args.output.join("report.json"), &sdf::json(&measurements, args.spread, args.runs)?)?;
+    staged.stage(&args.output.join("report.csv"), sdf::csv(&measurements).as_bytes())?;
+    staged.stage(&args.output.join("error-vs-time.svg"), sdf::plot_svg(&measurements)?.as_bytes())?;
     staged.stage(&args.output.join("summary.md"), summary.as_bytes())?;
     staged.commit().context("writing the report")?;
     print!("{summary}");

@@ -1,5 +1,6 @@
 //! Dead reckoning: G. Grevera, "The 'dead reckoning' signed distance transform", CVIU 95(3),
-//! 317-333, 2004 (digest §1.5), with two changes measured in `shared/research/sdf-anchors.md` §1:
+//! 317-333, 2004 (docs/techniques.md §1.5), with two changes, both checked against the exact
+//! transform in `tests/sdf_transforms.rs`:
 //!
 //! - every row also propagates right to left in the forward pass and left to right in the
 //!   backward pass (8SSEDT-style reverse row sweeps), which makes the 8-bit band exact;

@@ -1,4 +1,4 @@
-//! Signed distance fields from masks (digest §1): the transforms, resampling, mip chains, the
+//! Signed distance fields from masks (docs/techniques.md §1): the transforms, resampling, mip chains, the
 //! 8-bit encoding, and [`convert`], the one entry point `sprig sdf` and the asset graph call.
 //!
 //! Convention (also in the README and the sidecar, [`sprig_runtime::format::sdf`]): the edge lies
@@ -13,7 +13,6 @@ pub mod dead_reckoning;
 pub mod exact;
 pub mod quantize;
 pub mod reference;
-pub mod report;
 pub mod resample;
 pub mod settings;
 pub mod shapes;

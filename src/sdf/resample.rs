@@ -59,7 +59,7 @@ pub fn mip_levels(source: &Field, width: usize, height: usize, levels: usize) ->
         .collect()
 }
 
-/// How well a small field reproduces its source mask when magnified back (digest §1.2): every
+/// How well a small field reproduces its source mask when magnified back (docs/techniques.md §1.2): every
 /// source pixel centre sampled bilinearly from the small field, inside where the value is > 0.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct Fidelity {

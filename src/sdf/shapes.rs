@@ -63,12 +63,15 @@ fn circle_geometry(size: usize) -> (f64, f64, f64) {
     (n / 2.0 + 0.3, n / 2.0 - 0.2, 0.3 * n)
 }
 
-/// xorshift64*: the same masks on every machine without a dependency.
+/// xorshift64*, the generator the standard masks were first drawn with. Not the runtime's
+/// SplitMix64 (`sprig_runtime::sim::rng`), which everything else uses: another stream would
+/// change the blobs, the points and the silhouette's leaves, and with them the committed sample
+/// masks and every figure measured on these shapes.
 #[derive(Debug, Clone)]
-pub struct Random(pub u64);
+struct Random(u64);
 
 impl Random {
-    pub fn next_u64(&mut self) -> u64 {
+    fn next_u64(&mut self) -> u64 {
         self.0 ^= self.0 >> 12;
         self.0 ^= self.0 << 25;
         self.0 ^= self.0 >> 27;
@@ -76,11 +79,11 @@ impl Random {
     }
 
     /// Uniform in [0, 1).
-    pub fn unit(&mut self) -> f64 {
+    fn unit(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
     }
 
-    pub fn below(&mut self, bound: u64) -> u64 {
+    fn below(&mut self, bound: u64) -> u64 {
         self.next_u64() % bound
     }
 }
@@ -158,18 +161,10 @@ pub fn antialiased_circle(size: usize) -> Antialiased {
     let inside = |x: f64, y: f64| (x - cx).hypot(y - cy) <= r;
     let mut coverage = supersampled_coverage(size, size, 1, inside);
     // Only pixels within a pixel of the edge are partly covered: supersample just those.
-    let samples = 16usize;
-    let step = 1.0 / samples as f64;
     for (i, value) in coverage.values.iter_mut().enumerate() {
         let (x, y) = ((i % size) as f64, (i / size) as f64);
         if (r - (x + 0.5 - cx).hypot(y + 0.5 - cy)).abs() <= 1.0 {
-            let mut hits = 0;
-            for sy in 0..samples {
-                for sx in 0..samples {
-                    hits += usize::from(inside(x + (sx as f64 + 0.5) * step, y + (sy as f64 + 0.5) * step));
-                }
-            }
-            *value = (hits as f64 / (samples * samples) as f64) as f32;
+            *value = pixel_coverage(x, y, 16, inside);
         }
     }
     let true_distance = (0..size * size)
@@ -186,20 +181,22 @@ pub fn supersampled_coverage(
     samples: usize,
     inside: impl Fn(f64, f64) -> bool,
 ) -> Coverage {
-    let step = 1.0 / samples as f64;
-    let values = (0..width * height)
-        .map(|i| {
-            let (x, y) = ((i % width) as f64, (i / width) as f64);
-            let mut hits = 0;
-            for sy in 0..samples {
-                for sx in 0..samples {
-                    hits += usize::from(inside(x + (sx as f64 + 0.5) * step, y + (sy as f64 + 0.5) * step));
-                }
-            }
-            (hits as f64 / (samples * samples) as f64) as f32
-        })
-        .collect();
+    let values =
+        (0..width * height).map(|i| pixel_coverage((i % width) as f64, (i / width) as f64, samples, &inside)).collect();
     Coverage { width, height, values }
+}
+
+/// The covered fraction of pixel (x, y) (its top-left corner) by `samples x samples` point
+/// samples of `inside`.
+fn pixel_coverage(x: f64, y: f64, samples: usize, inside: impl Fn(f64, f64) -> bool) -> f32 {
+    let step = 1.0 / samples as f64;
+    let mut hits = 0;
+    for sy in 0..samples {
+        for sx in 0..samples {
+            hits += usize::from(inside(x + (sx as f64 + 0.5) * step, y + (sy as f64 + 0.5) * step));
+        }
+    }
+    (hits as f64 / (samples * samples) as f64) as f32
 }
 
 /// A procedural plant in the unit square (y down): a curved trunk, branches that thin to their
@@ -294,9 +291,6 @@ impl Plant {
     }
 }
 
-/// The plant, antialiased at `size x size`: coverage by `samples x samples` supersampling, and
-/// the reference distance from an exact transform of a mask `reference_factor` times finer,
-/// sampled at each pixel centre (its own error is about 0.5 / `reference_factor` px).
 /// The plant's coverage at `size x size` by `samples x samples` supersampling of the pixels near
 /// its edge, and the plant's distance (pixels) at every pixel centre.
 pub fn silhouette_coverage(size: usize, samples: usize) -> (Coverage, Vec<f64>) {
@@ -309,26 +303,22 @@ pub fn silhouette_coverage(size: usize, samples: usize) -> (Coverage, Vec<f64>) 
             plant.signed_distance(((i % size) as f64 + 0.5) * scale, ((i / size) as f64 + 0.5) * scale) * size as f64
         })
         .collect();
-    let step = 1.0 / samples as f64;
     let values = (0..size * size)
         .map(|i| {
             if centre[i].abs() > 1.0 {
                 return if centre[i] > 0.0 { 1.0 } else { 0.0 };
             }
-            let (x, y) = ((i % size) as f64, (i / size) as f64);
-            let mut hits = 0;
-            for sy in 0..samples {
-                for sx in 0..samples {
-                    let (u, v) = (x + (sx as f64 + 0.5) * step, y + (sy as f64 + 0.5) * step);
-                    hits += usize::from(plant.signed_distance(u * scale, v * scale) >= 0.0);
-                }
-            }
-            (hits as f64 / (samples * samples) as f64) as f32
+            pixel_coverage((i % size) as f64, (i / size) as f64, samples, |u, v| {
+                plant.signed_distance(u * scale, v * scale) >= 0.0
+            })
         })
         .collect();
     (Coverage { width: size, height: size, values }, centre)
 }
 
+/// The plant, antialiased at `size x size`: coverage by `samples x samples` supersampling, and
+/// the reference distance from an exact transform of a mask `reference_factor` times finer,
+/// sampled at each pixel centre (its own error is about 0.5 / `reference_factor` px).
 pub fn antialiased_silhouette(size: usize, samples: usize, reference_factor: usize) -> Antialiased {
     let plant = Plant::new();
     let (coverage, centre) = silhouette_coverage(size, samples);

@@ -5,34 +5,14 @@
 //! The painter is independent of the code it checks: it maps each subsample to (s, n) by its
 //! nearest point on a dense polyline of the analytic curve, not through [`super::spline`].
 
+use sprig_runtime::sim::rng::SplitMix64;
+
 use super::raster::Raster;
 use super::spline::Vec2;
 
-/// A small deterministic generator (SplitMix64), so synthetic content is the same everywhere.
-#[derive(Debug, Clone)]
-pub struct SplitMix(u64);
-
-impl SplitMix {
-    pub fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    pub fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    pub fn range(&mut self, low: f64, high: f64) -> f64 {
-        low + (high - low) * self.unit()
-    }
+/// Uniform in [low, high), from the runtime's generator: the same textures on every machine.
+fn uniform(random: &mut SplitMix64, low: f64, high: f64) -> f64 {
+    low + (high - low) * random.next_f64()
 }
 
 /// One plane wave of the texture: cos(2 pi (fs s + fn n) + phase), per channel amplitude.
@@ -57,17 +37,21 @@ pub struct StripTexture {
 impl StripTexture {
     /// 40 waves up to `max_frequency` cycles per pixel.
     pub fn waves(seed: u64, max_frequency: f64, base: [f64; 3], contrast: f64) -> Self {
-        let mut random = SplitMix::new(seed);
+        let mut random = SplitMix64::new(seed);
         let waves = (0..40)
             .map(|_| {
-                let frequency = random.range(0.01, max_frequency);
-                let direction = random.range(0.0, std::f64::consts::TAU);
+                let frequency = uniform(&mut random, 0.01, max_frequency);
+                let direction = uniform(&mut random, 0.0, std::f64::consts::TAU);
                 Wave {
                     frequency: [frequency * direction.cos(), frequency * direction.sin()],
-                    phase: random.range(0.0, std::f64::consts::TAU),
+                    phase: uniform(&mut random, 0.0, std::f64::consts::TAU),
                     // The sum of 40 waves then has a standard deviation near 0.5, where tanh only
                     // gently squashes it: soft content stays band-limited.
-                    amplitude: [random.range(-0.19, 0.19), random.range(-0.19, 0.19), random.range(-0.19, 0.19)],
+                    amplitude: [
+                        uniform(&mut random, -0.19, 0.19),
+                        uniform(&mut random, -0.19, 0.19),
+                        uniform(&mut random, -0.19, 0.19),
+                    ],
                 }
             })
             .collect();

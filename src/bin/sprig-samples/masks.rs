@@ -5,11 +5,12 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use sprig::image_io::encode_tga_gray;
 use sprig::sdf::shapes::{self, Plant};
 
 /// Writes the sample masks into `folder`.
 pub fn generate(folder: &Path) -> Result<()> {
-    std::fs::create_dir_all(folder).with_context(|| format!("{}: cannot create", folder.display()))?;
+    crate::create_folder(folder)?;
     let (width, height) = (2048u32, 1024u32);
     // Rolling hills with an overhang and a cave: inside below a sum of sines, minus an ellipse.
     let terrain = image::GrayImage::from_fn(width, height, |x, y| {
@@ -59,10 +60,8 @@ pub fn generate(folder: &Path) -> Result<()> {
 }
 
 fn save(image: &image::GrayImage, path: &Path) -> Result<()> {
-    let mut bytes = Vec::new();
-    image::codecs::tga::TgaEncoder::new(&mut bytes)
-        .disable_rle()
-        .encode(image.as_raw(), image.width(), image.height(), image::ExtendedColorType::L8)
-        .with_context(|| format!("{}: cannot encode", path.display()))?;
-    std::fs::write(path, bytes).with_context(|| format!("{}: cannot write", path.display()))
+    let (width, height) = (image.width() as usize, image.height() as usize);
+    let bytes =
+        encode_tga_gray(width, height, image.as_raw()).with_context(|| format!("{}: cannot encode", path.display()))?;
+    crate::write_file(path, bytes)
 }

@@ -24,7 +24,7 @@ struct Stroke {
 
 /// Writes the sample plants into `folder`.
 pub fn generate(folder: &Path) -> Result<()> {
-    std::fs::create_dir_all(folder).with_context(|| format!("{}: cannot create", folder.display()))?;
+    crate::create_folder(folder)?;
     let up = -FRAC_PI_2;
 
     // The fern: a curved stem with two side shoots (JSON trace and a depth map), a forked frond
@@ -45,24 +45,13 @@ pub fn generate(folder: &Path) -> Result<()> {
     })?;
 
     let frond_stem = KnownCurve::arc([100.0, 190.0], up, 300.0, 70.0, 1.0);
-    let top = frond_stem.point(frond_stem.length());
-    let strokes = vec![
+    let strokes = fork(
         Stroke { name: "frond", parent: None, curve: frond_stem, width: (10.0, 8.0), colour: GREEN },
-        Stroke {
-            name: "arm-left",
-            parent: Some("frond"),
-            curve: KnownCurve::arc(top, up - 0.6, 120.0, 100.0, -1.0),
-            width: (7.0, 3.0),
-            colour: GREEN,
-        },
-        Stroke {
-            name: "arm-right",
-            parent: Some("frond"),
-            curve: KnownCurve::arc(top, up + 0.6, 120.0, 100.0, 1.0),
-            width: (7.0, 3.0),
-            colour: GREEN,
-        },
-    ];
+        [
+            ("arm-left", up - 0.6, 120.0, 100.0, -1.0, (7.0, 3.0)),
+            ("arm-right", up + 0.6, 120.0, 100.0, 1.0, (7.0, 3.0)),
+        ],
+    );
     write_part(folder, "fern-frond", (200, 200), &strokes, Trace::Json)?;
 
     let strokes = vec![Stroke {
@@ -90,26 +79,15 @@ pub fn generate(folder: &Path) -> Result<()> {
     // The willow: a trunk that forks (SVG trace, group nesting), and a drooping twig with two
     // side twigs (SVG trace, one parent by data-parent).
     let trunk = KnownCurve::arc([140.0, 372.0], up - 0.05, 600.0, 220.0, 1.0);
-    let top = trunk.point(trunk.length());
     let tangent = trunk.tangent(trunk.length());
     let heading = tangent[1].atan2(tangent[0]);
-    let strokes = vec![
+    let strokes = fork(
         Stroke { name: "trunk", parent: None, curve: trunk, width: (24.0, 18.0), colour: BARK },
-        Stroke {
-            name: "bough-left",
-            parent: Some("trunk"),
-            curve: KnownCurve::arc(top, heading - 0.55, 150.0, 130.0, -1.0),
-            width: (15.0, 7.0),
-            colour: BARK,
-        },
-        Stroke {
-            name: "bough-right",
-            parent: Some("trunk"),
-            curve: KnownCurve::arc(top, heading + 0.5, 170.0, 120.0, 1.0),
-            width: (14.0, 6.0),
-            colour: BARK,
-        },
-    ];
+        [
+            ("bough-left", heading - 0.55, 150.0, 130.0, -1.0, (15.0, 7.0)),
+            ("bough-right", heading + 0.5, 170.0, 120.0, 1.0, (14.0, 6.0)),
+        ],
+    );
     write_part(folder, "willow-trunk", (300, 390), &strokes, Trace::Svg)?;
     let twig = KnownCurve::arc([12.0, 40.0], -0.2, 90.0, 230.0, 1.0);
     let (a, b) = (side(&twig, 70.0, 0.7, 80.0, 60.0, 1.0), side(&twig, 140.0, -0.9, 70.0, 50.0, 1.0));
@@ -136,6 +114,22 @@ pub fn generate(folder: &Path) -> Result<()> {
 fn side(parent: &KnownCurve, at: f64, turn: f64, radius: f64, length: f64, bend: f64) -> KnownCurve {
     let tangent = parent.tangent(at);
     KnownCurve::arc(parent.point(at), tangent[1].atan2(tangent[0]) + turn, radius, length, bend)
+}
+
+/// `root` and two arms of its colour leaving its tip, each given as (name, initial angle, radius,
+/// arc length, turn, widths at base and tip) of a circular arc ([`KnownCurve::arc`]).
+fn fork(root: Stroke, arms: [(&'static str, f64, f64, f64, f64, (f64, f64)); 2]) -> Vec<Stroke> {
+    let tip = root.curve.point(root.curve.length());
+    let (parent, colour) = (root.name, root.colour);
+    let mut strokes = vec![root];
+    strokes.extend(arms.map(|(name, angle, radius, length, turn, width)| Stroke {
+        name,
+        parent: Some(parent),
+        curve: KnownCurve::arc(tip, angle, radius, length, turn),
+        width,
+        colour,
+    }));
+    strokes
 }
 
 #[derive(Clone, Copy, PartialEq)]
@@ -257,5 +251,5 @@ fn write_depth(folder: &Path, name: &str, size: (usize, usize), brightness: impl
 }
 
 fn write_text(folder: &Path, name: &str, text: &str) -> Result<()> {
-    std::fs::write(folder.join(name), text).with_context(|| format!("{}: cannot write", folder.join(name).display()))
+    crate::write_file(&folder.join(name), text)
 }

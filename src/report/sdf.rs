@@ -1,15 +1,18 @@
 //! Error against run time (`sprig sdf-report`): every method on every mask and size, scored
 //! against the exact transform (and, where the true edge is known, against it), timed as the
-//! median of several runs. Pure measurement; the command writes the JSON, CSV, SVG and summary.
+//! median of several runs, and written as JSON, CSV, an SVG plot and a Markdown summary.
 
-use std::time::Instant;
-
+use anyhow::Result;
+use plotters::prelude::*;
 use serde::Serialize;
 use sprig_runtime::format::sdf::encode_a8;
 
-use super::shapes::{self, Shape};
-use super::{Field, Method, exact, signed_field, subpixel};
+use super::plot::{self, Frame};
+use super::table::{self, Column};
+use super::timing::{Timings, time};
 use crate::mask::{Coverage, Mask};
+use crate::sdf::shapes::{self, Shape};
+use crate::sdf::{Field, Method, exact, signed_field, subpixel};
 
 /// One measured point: a method on a mask at a size.
 #[derive(Debug, Clone, Serialize)]
@@ -64,6 +67,7 @@ pub fn score(field: &[f32], reference: &[f32], spread: f32) -> ErrorStats {
     }
 }
 
+/// What [`score`] finds: error statistics over all pixels and over the 8-bit band.
 #[derive(Debug, Clone, Copy)]
 pub struct ErrorStats {
     pub max: f64,
@@ -73,20 +77,6 @@ pub struct ErrorStats {
     pub band_pixels: u64,
     pub band_codes: u64,
     pub band_max: f64,
-}
-
-/// Runs `transform` `runs` times (after one warm-up) and returns its last result and the
-/// median, min and max wall time in milliseconds.
-pub fn time<T>(runs: usize, mut transform: impl FnMut() -> T) -> (T, f64, f64, f64) {
-    let mut result = transform();
-    let mut times = Vec::with_capacity(runs);
-    for _ in 0..runs.max(1) {
-        let started = Instant::now();
-        result = transform();
-        times.push(started.elapsed().as_secs_f64() * 1e3);
-    }
-    times.sort_by(f64::total_cmp);
-    (result, times[times.len() / 2], times[0], times[times.len() - 1])
 }
 
 /// A mask to measure and, when known, its true edge as an antialiased shape.
@@ -121,79 +111,93 @@ pub fn measure(subject: &Subject, runs: usize, spread: f32) -> Vec<Measurement> 
     let (width, height) = (mask.width, mask.height);
     let pixels = (width * height) as f64;
     let mut out = Vec::new();
-    let (reference, exact_ms, exact_min, exact_max) = time(runs, || exact::signed_field(mask));
-    let mut push =
-        |method: &str, reference_name: &'static str, field: &Field, truth: &[f32], timing: (f64, f64, f64)| {
-            let stats = score(&field.values, truth, spread);
-            out.push(Measurement {
-                mask: subject.name.clone(),
-                width,
-                height,
-                method: method.to_string(),
-                reference: reference_name,
-                max_error_px: stats.max,
-                mean_error_px: stats.mean,
-                rms_error_px: stats.rms,
-                p99_error_px: stats.p99,
-                band_pixels: stats.band_pixels,
-                band_codes_differing: stats.band_codes,
-                band_max_error_px: stats.band_max,
-                median_ms: timing.0,
-                min_ms: timing.1,
-                max_ms: timing.2,
-                ns_per_pixel: timing.0 * 1e6 / pixels,
-                runs,
-            });
-        };
-    let (dead_reckoning, dr_ms, dr_min, dr_max) = time(runs, || signed_field(mask, Method::DeadReckoning));
-    push("dead-reckoning", "exact", &dead_reckoning, &reference.values, (dr_ms, dr_min, dr_max));
-    push("exact", "exact", &reference, &reference.values, (exact_ms, exact_min, exact_max));
+    let (reference, exact_timings) = time(runs, || exact::signed_field(mask));
+    let mut push = |method: &str, reference_name: &'static str, field: &Field, truth: &[f32], timing: Timings| {
+        let stats = score(&field.values, truth, spread);
+        out.push(Measurement {
+            mask: subject.name.clone(),
+            width,
+            height,
+            method: method.to_string(),
+            reference: reference_name,
+            max_error_px: stats.max,
+            mean_error_px: stats.mean,
+            rms_error_px: stats.rms,
+            p99_error_px: stats.p99,
+            band_pixels: stats.band_pixels,
+            band_codes_differing: stats.band_codes,
+            band_max_error_px: stats.band_max,
+            median_ms: timing.median,
+            min_ms: timing.min,
+            max_ms: timing.max,
+            ns_per_pixel: timing.median * 1e6 / pixels,
+            runs,
+        });
+    };
+    let (dead_reckoning, dr_timings) = time(runs, || signed_field(mask, Method::DeadReckoning));
+    push("dead-reckoning", "exact", &dead_reckoning, &reference.values, dr_timings);
+    push("exact", "exact", &reference, &reference.values, exact_timings);
     if let Some(antialiased) = &subject.antialiased {
         let coverage: &Coverage = &antialiased.coverage;
         let binary = coverage.threshold(0.5);
         let truth = &antialiased.true_distance;
-        let (binary_dr, ..) = time(0, || signed_field(&binary, Method::DeadReckoning));
-        push("dead-reckoning (binary of antialiased)", "true-edge", &binary_dr, truth, (dr_ms, dr_min, dr_max));
-        let (binary_exact, ..) = time(0, || signed_field(&binary, Method::Exact));
-        push("exact (binary of antialiased)", "true-edge", &binary_exact, truth, (exact_ms, exact_min, exact_max));
-        let (coverage_aware, ms, min, max) = time(runs, || subpixel::signed_field(coverage));
-        push("subpixel (coverage)", "true-edge", &coverage_aware, truth, (ms, min, max));
+        let (binary_dr, _) = time(0, || signed_field(&binary, Method::DeadReckoning));
+        push("dead-reckoning (binary of antialiased)", "true-edge", &binary_dr, truth, dr_timings);
+        let (binary_exact, _) = time(0, || signed_field(&binary, Method::Exact));
+        push("exact (binary of antialiased)", "true-edge", &binary_exact, truth, exact_timings);
+        let (coverage_aware, timings) = time(runs, || subpixel::signed_field(coverage));
+        push("subpixel (coverage)", "true-edge", &coverage_aware, truth, timings);
     }
     out
 }
 
+/// The mask of `subject` as a file of the report: `masks/NAME-WIDTH.tga`, 8-bit gray (so the
+/// peer tools can be timed on the very same images).
+pub fn mask_file(subject: &Subject) -> Result<(String, Vec<u8>)> {
+    let mask = &subject.mask;
+    let pixels: Vec<u8> = mask.inside.iter().map(|&inside| if inside { 255 } else { 0 }).collect();
+    let tga = crate::image_io::encode_tga_gray(mask.width, mask.height, &pixels)?;
+    Ok((format!("masks/{}-{}.tga", subject.name, mask.width), tga))
+}
+
+/// The JSON report: the settings, the thread count and every measurement.
+pub fn json(measurements: &[Measurement], spread: f32, runs: usize) -> Result<Vec<u8>> {
+    Ok(serde_json::to_vec_pretty(&serde_json::json!({
+        "format": "sprig-sdf-report",
+        "spread": spread,
+        "runs": runs,
+        "threads": rayon::current_num_threads(),
+        "measurements": measurements,
+    }))?)
+}
+
 /// The SVG plot: error against run time, one point per method, mask and size; time on a log
-/// axis, max error (against the method's reference) on a symmetric-log-like axis.
-pub fn plot_svg(measurements: &[Measurement]) -> anyhow::Result<String> {
-    use plotters::prelude::*;
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (960, 600)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let max_ms = measurements.iter().map(|m| m.median_ms).fold(1.0, f64::max) * 2.0;
-        let min_ms = measurements.iter().map(|m| m.median_ms).fold(f64::INFINITY, f64::min).max(1e-3) / 2.0;
-        // Exact results (error 0) sit on the floor of the log axis.
-        let floor = 1e-4;
-        let max_error = measurements.iter().map(|m| m.max_error_px).fold(1.0, f64::max) * 2.0;
-        let mut chart = ChartBuilder::on(&root)
-            .caption("sprig sdf-report: max error against run time", ("sans-serif", 22))
-            .margin(16)
-            .x_label_area_size(48)
-            .y_label_area_size(64)
-            .build_cartesian_2d((min_ms..max_ms).log_scale(), (floor..max_error).log_scale())?;
-        chart
-            .configure_mesh()
-            .x_desc("median wall time, ms (log)")
-            .y_desc("max error, px (log; 1e-4 = exact)")
-            .draw()?;
-        let methods = [
-            "dead-reckoning",
-            "exact",
-            "dead-reckoning (binary of antialiased)",
-            "exact (binary of antialiased)",
-            "subpixel (coverage)",
-        ];
-        let colours = [RED, BLUE, MAGENTA, CYAN, GREEN];
+/// axis, max error (against the method's reference) on a log axis whose floor stands for exact.
+pub fn plot_svg(measurements: &[Measurement]) -> Result<String> {
+    let max_ms = measurements.iter().map(|m| m.median_ms).fold(1.0, f64::max) * 2.0;
+    let min_ms = measurements.iter().map(|m| m.median_ms).fold(f64::INFINITY, f64::min).max(1e-3) / 2.0;
+    // Exact results (error 0) sit on the floor of the log axis.
+    let floor = 1e-4;
+    let max_error = measurements.iter().map(|m| m.max_error_px).fold(1.0, f64::max) * 2.0;
+    let frame = Frame {
+        size: (960, 600),
+        title: "sprig sdf-report: max error against run time",
+        title_size: 22,
+        label_areas: (48, 64),
+        x_label: "median wall time, ms (log)",
+        y_label: "max error, px (log; 1e-4 = exact)",
+        x_range: min_ms..max_ms,
+        y_range: floor..max_error,
+    };
+    let methods = [
+        "dead-reckoning",
+        "exact",
+        "dead-reckoning (binary of antialiased)",
+        "exact (binary of antialiased)",
+        "subpixel (coverage)",
+    ];
+    let colours = [RED, BLUE, MAGENTA, CYAN, GREEN];
+    plot::svg(&frame, |chart| {
         for (method, colour) in methods.iter().zip(colours) {
             let points: Vec<(f64, f64, String)> = measurements
                 .iter()
@@ -211,67 +215,54 @@ pub fn plot_svg(measurements: &[Measurement]) -> anyhow::Result<String> {
                 points.iter().map(|(x, y, label)| Text::new(label.clone(), (*x, *y), ("sans-serif", 10).into_font())),
             )?;
         }
-        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
-        root.present()?;
-    }
-    Ok(svg)
+        Ok(())
+    })
 }
+
+/// The columns of the CSV table.
+const CSV: [Column<Measurement>; 17] = [
+    Column::new("mask", |m| m.mask.clone()),
+    Column::new("width", |m| m.width.to_string()),
+    Column::new("height", |m| m.height.to_string()),
+    Column::new("method", |m| format!("\"{}\"", m.method)),
+    Column::new("reference", |m| m.reference.to_string()),
+    Column::new("max_error_px", |m| format!("{:.6}", m.max_error_px)),
+    Column::new("mean_error_px", |m| format!("{:.8}", m.mean_error_px)),
+    Column::new("rms_error_px", |m| format!("{:.8}", m.rms_error_px)),
+    Column::new("p99_error_px", |m| format!("{:.6}", m.p99_error_px)),
+    Column::new("band_pixels", |m| m.band_pixels.to_string()),
+    Column::new("band_codes_differing", |m| m.band_codes_differing.to_string()),
+    Column::new("band_max_error_px", |m| format!("{:.6}", m.band_max_error_px)),
+    Column::new("median_ms", |m| format!("{:.3}", m.median_ms)),
+    Column::new("min_ms", |m| format!("{:.3}", m.min_ms)),
+    Column::new("max_ms", |m| format!("{:.3}", m.max_ms)),
+    Column::new("ns_per_pixel", |m| format!("{:.3}", m.ns_per_pixel)),
+    Column::new("runs", |m| m.runs.to_string()),
+];
+
+/// The columns of the summary's table.
+const SUMMARY: [Column<Measurement>; 11] = [
+    Column::new("mask", |m| m.mask.clone()),
+    Column::new("size", |m| format!("{}x{}", m.width, m.height)),
+    Column::new("method", |m| m.method.clone()),
+    Column::new("reference", |m| m.reference.to_string()),
+    Column::right("max px", |m| format!("{:.4}", m.max_error_px)),
+    Column::right("mean px", |m| format!("{:.5}", m.mean_error_px)),
+    Column::right("RMS px", |m| format!("{:.5}", m.rms_error_px)),
+    Column::right("p99 px", |m| format!("{:.4}", m.p99_error_px)),
+    Column::right("band codes differing", |m| format!("{} of {}", m.band_codes_differing, m.band_pixels)),
+    Column::right("median ms", |m| format!("{:.1}", m.median_ms)),
+    Column::right("ns/px", |m| format!("{:.1}", m.ns_per_pixel)),
+];
 
 /// The CSV table, one row per measurement.
 pub fn csv(measurements: &[Measurement]) -> String {
-    let mut out = String::from(
-        "mask,width,height,method,reference,max_error_px,mean_error_px,rms_error_px,p99_error_px,band_pixels,\
-         band_codes_differing,band_max_error_px,median_ms,min_ms,max_ms,ns_per_pixel,runs\n",
-    );
-    for m in measurements {
-        out.push_str(&format!(
-            "{},{},{},\"{}\",{},{:.6},{:.8},{:.8},{:.6},{},{},{:.6},{:.3},{:.3},{:.3},{:.3},{}\n",
-            m.mask,
-            m.width,
-            m.height,
-            m.method,
-            m.reference,
-            m.max_error_px,
-            m.mean_error_px,
-            m.rms_error_px,
-            m.p99_error_px,
-            m.band_pixels,
-            m.band_codes_differing,
-            m.band_max_error_px,
-            m.median_ms,
-            m.min_ms,
-            m.max_ms,
-            m.ns_per_pixel,
-            m.runs
-        ));
-    }
-    out
+    table::csv(&CSV, measurements)
 }
 
 /// A short human summary: the table as Markdown plus the worst figures per method.
 pub fn summary(measurements: &[Measurement]) -> String {
-    let mut out = String::from(
-        "| mask | size | method | reference | max px | mean px | RMS px | p99 px | band codes differing | median ms | ns/px |\n\
-         |---|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
-    );
-    for m in measurements {
-        out.push_str(&format!(
-            "| {} | {}x{} | {} | {} | {:.4} | {:.5} | {:.5} | {:.4} | {} of {} | {:.1} | {:.1} |\n",
-            m.mask,
-            m.width,
-            m.height,
-            m.method,
-            m.reference,
-            m.max_error_px,
-            m.mean_error_px,
-            m.rms_error_px,
-            m.p99_error_px,
-            m.band_codes_differing,
-            m.band_pixels,
-            m.median_ms,
-            m.ns_per_pixel
-        ));
-    }
+    let mut out = table::markdown(&SUMMARY, measurements);
     let mut methods: Vec<&str> = measurements.iter().map(|m| m.method.as_str()).collect();
     methods.dedup();
     methods.sort();
