@@ -58,15 +58,7 @@ impl EffectsWatch {
             self.penetration = self.penetration.max(f64::from(stats.max_penetration / texel));
             let front = particles.system.front();
             let settings = particles.system.settings();
-            self.outside_domain += (0..front.len())
-                .filter(|&index| {
-                    let p = front.position(index);
-                    !(p.x >= settings.domain_min.x
-                        && p.y >= settings.domain_min.y
-                        && p.x <= settings.domain_max.x
-                        && p.y <= settings.domain_max.y)
-                })
-                .count() as u64;
+            self.outside_domain += particle_cases::count_outside(front, settings) as u64;
             // The prefetch answer against brute force on the same (post-update) positions.
             let time = world.time() - world.settings.step.step;
             let regions = particles.query_regions(time);

@@ -6,7 +6,7 @@
 //! Joints are mitred: the two vertices of a joint lie on the bisector of the adjacent segments'
 //! normals, so neighbouring quads share an edge (no cracks). At a tight bend a full mitre would
 //! push the inner vertex past the next joint and fold the strip over; each mitre is shortened
-//! just enough to keep every triangle's orientation (see [`limit_mitres`]).
+//! just enough to keep every triangle's orientation (see `limit_mitres`).
 //!
 //! The mesh's layout (strips, vertex count) and its UVs depend only on the plant's model, so they
 //! are written once; every step rewrites only the positions, in place.

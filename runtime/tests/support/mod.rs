@@ -40,26 +40,27 @@ pub fn a8_legacy_dds(width: u32, height: u32, mips: u32, texels: &[u8]) -> Vec<u
     dds.header.spf.b_bit_mask = None;
     dds.header.spf.a_bit_mask = Some(0xFF);
     dds.data = texels.to_vec();
+    written(&dds)
+}
+
+/// The bytes of a DDS file.
+fn written(dds: &Dds) -> Vec<u8> {
     let mut out = Vec::new();
     dds.write(&mut out).expect("write dds");
     out
 }
 
+/// A legacy-header texture of one level, as `ddsfile` writes it.
+fn d3d_dds(width: u32, height: u32, format: D3DFormat, data: &[u8]) -> Vec<u8> {
+    let mut dds = Dds::new_d3d(NewD3dParams { height, width, depth: None, format, mipmap_levels: None, caps2: None })
+        .expect("dds");
+    dds.data = data.to_vec();
+    written(&dds)
+}
+
 /// What `ddsfile` writes for A8 when not patched: `DDPF_RGB | DDPF_ALPHAPIXELS`.
 pub fn a8_unpatched_dds(width: u32, height: u32, texels: &[u8]) -> Vec<u8> {
-    let mut dds = Dds::new_d3d(NewD3dParams {
-        height,
-        width,
-        depth: None,
-        format: D3DFormat::A8,
-        mipmap_levels: None,
-        caps2: None,
-    })
-    .expect("dds");
-    dds.data = texels.to_vec();
-    let mut out = Vec::new();
-    dds.write(&mut out).expect("write dds");
-    out
+    d3d_dds(width, height, D3DFormat::A8, texels)
 }
 
 fn dxgi_dds(width: u32, height: u32, mips: u32, format: DxgiFormat, data: Vec<u8>) -> Vec<u8> {
@@ -79,9 +80,7 @@ fn dxgi_dds(width: u32, height: u32, mips: u32, format: DxgiFormat, data: Vec<u8
     dds.header.spf.flags = PixelFormatFlags::FOURCC;
     dds.header.spf.rgb_bit_count = None;
     dds.data = data;
-    let mut out = Vec::new();
-    dds.write(&mut out).expect("write dds");
-    out
+    written(&dds)
 }
 
 pub fn a8_dx10_dds(width: u32, height: u32, mips: u32, texels: &[u8]) -> Vec<u8> {
@@ -94,19 +93,7 @@ pub fn r32f_dds(width: u32, height: u32, mips: u32, values: &[f32]) -> Vec<u8> {
 
 /// A legacy `A8B8G8R8` texture (bytes R, G, B, A).
 pub fn rgba_dds(width: u32, height: u32, pixels: &[u8]) -> Vec<u8> {
-    let mut dds = Dds::new_d3d(NewD3dParams {
-        height,
-        width,
-        depth: None,
-        format: D3DFormat::A8B8G8R8,
-        mipmap_levels: None,
-        caps2: None,
-    })
-    .expect("dds");
-    dds.data = pixels.to_vec();
-    let mut out = Vec::new();
-    dds.write(&mut out).expect("write dds");
-    out
+    d3d_dds(width, height, D3DFormat::A8B8G8R8, pixels)
 }
 
 pub fn sidecar(file: &str, payload: SdfPayload, width: u32, height: u32, spread: f32, mips: u32) -> SdfSidecar {

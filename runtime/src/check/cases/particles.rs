@@ -270,7 +270,8 @@ pub fn dense_packing(settings: &ParticleSettings, count: usize) -> CaseReport {
     report
 }
 
-fn count_outside(buffer: &ParticleBuffer, settings: &ParticleSettings) -> usize {
+/// How many particles of `buffer` are outside the domain of `settings`.
+pub fn count_outside(buffer: &ParticleBuffer, settings: &ParticleSettings) -> usize {
     (0..buffer.len())
         .filter(|&index| {
             let p = buffer.position(index);
