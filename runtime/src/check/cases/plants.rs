@@ -88,7 +88,7 @@ pub fn length_error(plant: &Plant) -> f64 {
 /// have had to stay below 2.
 ///
 /// The stiffness is counted in units of the plant's [`weight_torque`]: the sweep's numbers are
-/// absolute for a reference chain (1 m, 0.1 kg, 9.81 m/s^2: a weight torque of 0.49 N m, so
+/// the ones chosen for a reference chain (1 m, 0.1 kg, 9.81 m/s^2: a weight torque of 0.49 N m, so
 /// 1 to 1e4 spans a chain folding under its own weight to one far beyond the explicit limit), and
 /// in absolute units its verdict would depend on the unit of mass. A traced plant in texels
 /// weighs 1e8 in those units: absolute stiffnesses of 1 to 1e4 left every run the same limp

@@ -20,6 +20,7 @@
 //! segment could make diverge.
 //!
 //! Positions are kept relative to the plant's root so that f32 keeps its precision far from the
+//! world origin.
 //!
 //! The parts, each using only those before it: `model` (what does not move, built from the
 //! format's plant and segment lists), `topology` (the segments as chains), `state` (what moves, and
