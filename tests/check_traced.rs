@@ -4,38 +4,16 @@
 
 mod support;
 
-use std::process::Command;
-
-use sprig::trace::synthetic::{KnownCurve, StripTexture};
 use sprig_runtime::format::plant::{PLANT_FORMAT, PLANT_VERSION, Plant, PlantPart};
 use sprig_runtime::format::scene::{PlantInstance, SCENE_FORMAT, SCENE_VERSION, Scene, Wind};
-use support::{paint_case, tga_bytes};
+use support::{sprig, sprig_trace, write_twig};
 
 #[test]
 fn a_traced_plant_passes_the_check() {
     let folder = tempfile::tempdir().expect("temp dir");
     let build = folder.path().join("build-out");
-    let case = paint_case(
-        vec![(KnownCurve::arc([0.0, 0.0], 0.2, 80.0, 120.0, 1.0), 14.0, 8.0, StripTexture::bark(5, [0.4, 0.3, 0.2]))],
-        6.0,
-    );
-    let part = folder.path().join("twig.tga");
-    std::fs::write(&part, tga_bytes(&case.painting)).expect("write part");
-    let points: Vec<String> =
-        case.branches[0].curve.control_points(8.0).iter().map(|p| format!("[{:.3}, {:.3}]", p[0], p[1])).collect();
-    let trace = folder.path().join("twig.json");
-    std::fs::write(&trace, format!(r#"{{"branches": [{{"name": "twig", "points": [{}]}}]}}"#, points.join(", ")))
-        .expect("write trace");
-    let sprig = || Command::new(env!("CARGO_BIN_EXE_sprig"));
-    let traced = sprig()
-        .arg("trace")
-        .arg(&part)
-        .arg("--trace")
-        .arg(&trace)
-        .arg("-o")
-        .arg(build.join("parts"))
-        .output()
-        .expect("run");
+    let (part, trace, _) = write_twig(folder.path());
+    let traced = sprig_trace(&part, &trace, &build.join("parts")).output().expect("run");
     assert!(traced.status.success(), "{}", String::from_utf8_lossy(&traced.stderr));
     let plant = Plant {
         format: PLANT_FORMAT.into(),

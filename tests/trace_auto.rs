@@ -1,25 +1,18 @@
-//! Quality gates of the automatic trace (issue 4) on synthetic parts with a known spine: interior
+//! Quality gates of the automatic trace on synthetic parts with a known spine: interior
 //! centreline error, width error, end points, thin branches, forks, curls, clipped tips.
 
 mod support;
 
 use sprig::trace::spline::{Spine, SplineKind};
 use sprig::trace::synthetic::{KnownCurve, StripTexture};
-use sprig::trace::{PartInput, Source, TraceSettings, TracedPart, trace_part};
-use support::{Case, distance_to_curve, paint_case, tga_bytes};
+use sprig::trace::{Source, TraceSettings, TracedPart, trace_part};
+use support::{Case, distance_to_curve, paint_case, part_input, tga_bytes, y_fork_curves};
 
 const WIDTH: f64 = 24.0;
 
 fn auto(case: &Case) -> anyhow::Result<TracedPart> {
     let painting = tga_bytes(&case.painting);
-    let input = PartInput {
-        name: "auto",
-        painting: Source { name: "auto.tga", bytes: &painting },
-        trace: None,
-        depth: None,
-        preview: false,
-    };
-    trace_part(&input, &TraceSettings::default())
+    trace_part(&part_input("auto", Source { name: "auto.tga", bytes: &painting }, None), &TraceSettings::default())
 }
 
 /// The traced spine of branch `index`, rebuilt from the trace the stage wrote.
@@ -40,6 +33,13 @@ fn sine(amplitude: f64, wavelength: f64, length_x: f64) -> KnownCurve {
         let x = t * length_x;
         [x, amplitude * (std::f64::consts::TAU * x / wavelength).sin()]
     })
+}
+
+/// A stem splitting into two arms at +-30 degrees: no arm is clearly the continuation.
+fn y_fork() -> Case {
+    let [stem, left, right] = y_fork_curves(0.52, 300.0, 120.0);
+    let texture = || StripTexture::soft(5);
+    paint_case(vec![(stem, 24.0, 20.0, texture()), (left, 16.0, 10.0, texture()), (right, 16.0, 10.0, texture())], 8.0)
 }
 
 struct Measured {
@@ -152,7 +152,7 @@ fn skeleton_pixel_path_length(case: &Case) -> f64 {
     skeleton_longest_path(case).2
 }
 
-/// The peer's figures on a one-branch case, as the research note measured skimage + skan: the
+/// The peer's figures on a one-branch case, as `benches/trace_peers.py` measures skimage + skan: the
 /// raw skeleton path's interior mean / max distance to the true spine, its worse end's distance
 /// to the true end, and the worst error of twice the distance transform as the width.
 fn skeleton_peer(case: &Case) -> (f64, f64, f64, f64) {
@@ -212,16 +212,7 @@ fn a_thin_antialiased_branch_gives_exactly_one_branch_with_its_smooth_length() {
 
 #[test]
 fn a_y_fork_gives_three_branches_and_one_junction() {
-    // A stem splitting into two arms at +-30 degrees: no arm is clearly the continuation.
-    let stem = KnownCurve::line([0.0, 200.0], -std::f64::consts::FRAC_PI_2, 100.0);
-    let top = stem.point(stem.length());
-    let left = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 - 0.52, 300.0, 120.0, -1.0);
-    let right = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 + 0.52, 300.0, 120.0, 1.0);
-    let texture = || StripTexture::soft(5);
-    let case = paint_case(
-        vec![(stem, 24.0, 20.0, texture()), (left, 16.0, 10.0, texture()), (right, 16.0, 10.0, texture())],
-        8.0,
-    );
+    let case = y_fork();
     let traced = auto(&case).expect("traces");
     let info = traced.auto.as_ref().expect("auto info");
     eprintln!(
@@ -342,28 +333,15 @@ fn writes_the_peer_cases() {
 
 #[test]
 fn the_automatic_trace_written_out_reads_back_as_a_hand_trace_of_the_same_part() {
-    let stem = KnownCurve::line([0.0, 200.0], -std::f64::consts::FRAC_PI_2, 100.0);
-    let top = stem.point(stem.length());
-    let left = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 - 0.52, 300.0, 120.0, -1.0);
-    let right = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 + 0.52, 300.0, 120.0, 1.0);
-    let case = paint_case(
-        vec![
-            (stem, 24.0, 20.0, StripTexture::soft(5)),
-            (left, 16.0, 10.0, StripTexture::soft(5)),
-            (right, 16.0, 10.0, StripTexture::soft(5)),
-        ],
-        8.0,
-    );
+    let case = y_fork();
     let automatic = auto(&case).expect("traces");
     let written = &automatic.files.iter().find(|f| f.name == "auto.trace.json").expect("trace").bytes;
     let painting = tga_bytes(&case.painting);
-    let input = PartInput {
-        name: "auto",
-        painting: Source { name: "auto.tga", bytes: &painting },
-        trace: Some(Source { name: "auto.trace.json", bytes: written }),
-        depth: None,
-        preview: false,
-    };
+    let input = part_input(
+        "auto",
+        Source { name: "auto.tga", bytes: &painting },
+        Some(Source { name: "auto.trace.json", bytes: written }),
+    );
     let by_hand = trace_part(&input, &TraceSettings::default()).expect("the written trace is valid input");
     assert!(!by_hand.report.warnings.iter().any(|w| w.code == "auto-trace"));
     assert_eq!(by_hand.segments.branches.len(), automatic.segments.branches.len());

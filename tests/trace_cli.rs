@@ -2,10 +2,8 @@
 
 mod support;
 
-use std::process::Command;
-
-use sprig::trace::synthetic::{KnownCurve, StripTexture};
-use support::{paint_case, tga_bytes};
+use sprig::trace::synthetic::KnownCurve;
+use support::{sprig_trace, write_twig};
 
 fn project() -> (tempfile::TempDir, std::path::PathBuf, std::path::PathBuf) {
     let (folder, part, trace, _) = project_with_curve();
@@ -14,30 +12,15 @@ fn project() -> (tempfile::TempDir, std::path::PathBuf, std::path::PathBuf) {
 
 fn project_with_curve() -> (tempfile::TempDir, std::path::PathBuf, std::path::PathBuf, KnownCurve) {
     let folder = tempfile::tempdir().expect("temp dir");
-    let case = paint_case(
-        vec![(KnownCurve::arc([0.0, 0.0], 0.2, 80.0, 120.0, 1.0), 14.0, 8.0, StripTexture::bark(5, [0.4, 0.3, 0.2]))],
-        6.0,
-    );
-    let part = folder.path().join("twig.tga");
-    std::fs::write(&part, tga_bytes(&case.painting)).expect("write part");
-    let points: Vec<String> =
-        case.branches[0].curve.control_points(8.0).iter().map(|p| format!("[{:.3}, {:.3}]", p[0], p[1])).collect();
-    let trace = folder.path().join("twig.json");
-    std::fs::write(&trace, format!(r#"{{"branches": [{{"name": "twig", "points": [{}]}}]}}"#, points.join(", ")))
-        .expect("write trace");
-    let curve = case.branches[0].curve.clone();
+    let (part, trace, curve) = write_twig(folder.path());
     (folder, part, trace, curve)
-}
-
-fn sprig() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_sprig"))
 }
 
 #[test]
 fn trace_writes_every_output_and_exits_zero() {
     let (folder, part, trace) = project();
     let out = folder.path().join("out");
-    let status = sprig().arg("trace").arg(&part).arg("--trace").arg(&trace).arg("-o").arg(&out).status().expect("run");
+    let status = sprig_trace(&part, &trace, &out).status().expect("run");
     assert!(status.success());
     for name in ["twig.segments.json", "twig.strip.tga", "twig.strip.dds", "twig.trace.json", "twig.report.json"] {
         assert!(out.join(name).is_file(), "{name} missing");
@@ -82,13 +65,7 @@ fn trace_writes_every_output_and_exits_zero() {
 fn a_failed_gate_exits_one_and_reports_json() {
     let (folder, part, trace) = project();
     let out = folder.path().join("out");
-    let output = sprig()
-        .arg("trace")
-        .arg(&part)
-        .arg("--trace")
-        .arg(&trace)
-        .arg("-o")
-        .arg(&out)
+    let output = sprig_trace(&part, &trace, &out)
         .args(["--min-reskin-psnr", "99", "--message-format", "json"])
         .output()
         .expect("run");
@@ -104,7 +81,7 @@ fn bad_input_exits_two_and_writes_nothing() {
     let bad = folder.path().join("bad.json");
     std::fs::write(&bad, r#"{"branches": [{"name": "x", "points": [[3, 3]]}]}"#).expect("write");
     let out = folder.path().join("out");
-    let output = sprig().arg("trace").arg(&part).arg("--trace").arg(&bad).arg("-o").arg(&out).output().expect("run");
+    let output = sprig_trace(&part, &bad, &out).output().expect("run");
     assert_eq!(output.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("bad.json") && stderr.contains("\"x\""), "{stderr}");
@@ -115,16 +92,7 @@ fn bad_input_exits_two_and_writes_nothing() {
 fn preview_writes_a_png_with_the_painting_reskin_and_heat_map_side_by_side() {
     let (folder, part, trace, curve) = project_with_curve();
     let out = folder.path().join("out");
-    let status = sprig()
-        .arg("trace")
-        .arg(&part)
-        .arg("--trace")
-        .arg(&trace)
-        .arg("-o")
-        .arg(&out)
-        .arg("--preview")
-        .status()
-        .expect("run");
+    let status = sprig_trace(&part, &trace, &out).arg("--preview").status().expect("run");
     assert!(status.success());
     let painting = image::open(&part).expect("painting");
     let preview = image::open(out.join("twig.preview.png")).expect("preview png");
@@ -163,17 +131,6 @@ fn preview_writes_a_png_with_the_painting_reskin_and_heat_map_side_by_side() {
     assert!(heat / count < 0.3, "difference panel is bright inside the branch: {}", heat / count);
     // Without --preview no PNG is written.
     let plain = folder.path().join("plain");
-    assert!(
-        sprig()
-            .arg("trace")
-            .arg(&part)
-            .arg("--trace")
-            .arg(&trace)
-            .arg("-o")
-            .arg(&plain)
-            .status()
-            .expect("run")
-            .success()
-    );
+    assert!(sprig_trace(&part, &trace, &plain).status().expect("run").success());
     assert!(!plain.join("twig.preview.png").exists());
 }

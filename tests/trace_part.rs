@@ -5,7 +5,7 @@ mod support;
 
 use sprig::trace::synthetic::{KnownCurve, StripTexture};
 use sprig::trace::{PartInput, Source, TraceSettings, trace_part};
-use support::{Case, paint_case, tga_bytes};
+use support::{Case, json_points, one_branch_trace, paint_case, part_input, tga_bytes, y_fork_curves};
 
 /// A curved main branch with a side branch leaving it at 50 degrees.
 fn forked_case() -> Case {
@@ -23,16 +23,9 @@ fn forked_case() -> Case {
     )
 }
 
+/// The fork's hand trace, as a JSON trace drawn on `fork.tga`.
 fn json_trace(case: &Case, spacing: f64) -> String {
-    let points = |index: usize| {
-        case.branches[index]
-            .curve
-            .control_points(spacing)
-            .iter()
-            .map(|p| format!("[{:.3}, {:.3}]", p[0], p[1]))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
+    let points = |index: usize| json_points(&case.branches[index].curve.control_points(spacing));
     format!(
         r#"{{"image": "fork.tga", "origin": "top-left", "pixel_center": 0.5, "branches": [
             {{"name": "main", "points": [{}]}},
@@ -42,18 +35,17 @@ fn json_trace(case: &Case, spacing: f64) -> String {
     )
 }
 
+/// The fork part, from its TGA painting and the hand trace `trace`.
+fn fork_input<'a>(painting: &'a [u8], trace: Source<'a>) -> PartInput<'a> {
+    part_input("fork", Source { name: "fork.tga", bytes: painting }, Some(trace))
+}
+
 #[test]
 fn a_json_traced_fork_gives_faithful_segments_and_a_reskin_that_reproduces_the_painting() {
     let case = forked_case();
     let painting = tga_bytes(&case.painting);
     let trace = json_trace(&case, 8.0);
-    let input = PartInput {
-        name: "fork",
-        painting: Source { name: "fork.tga", bytes: &painting },
-        trace: Some(Source { name: "fork.trace.json", bytes: trace.as_bytes() }),
-        depth: None,
-        preview: false,
-    };
+    let input = fork_input(&painting, Source { name: "fork.trace.json", bytes: trace.as_bytes() });
     let settings = TraceSettings::default();
     let traced = trace_part(&input, &settings).expect("trace");
     let list = &traced.segments;
@@ -115,13 +107,7 @@ fn tracing_twice_gives_identical_bytes() {
     let case = forked_case();
     let painting = tga_bytes(&case.painting);
     let trace = json_trace(&case, 8.0);
-    let input = PartInput {
-        name: "fork",
-        painting: Source { name: "fork.tga", bytes: &painting },
-        trace: Some(Source { name: "fork.trace.json", bytes: trace.as_bytes() }),
-        depth: None,
-        preview: false,
-    };
+    let input = fork_input(&painting, Source { name: "fork.trace.json", bytes: trace.as_bytes() });
     let first = trace_part(&input, &TraceSettings::default()).expect("trace");
     let second = trace_part(&input, &TraceSettings::default()).expect("trace");
     assert_eq!(first.files, second.files);
@@ -133,14 +119,8 @@ fn the_written_trace_reads_back_to_the_same_segments() {
     let painting = tga_bytes(&case.painting);
     let trace = json_trace(&case, 8.0);
     let run = |trace: &[u8]| {
-        let input = PartInput {
-            name: "fork",
-            painting: Source { name: "fork.tga", bytes: &painting },
-            trace: Some(Source { name: "fork.trace.json", bytes: trace }),
-            depth: None,
-            preview: false,
-        };
-        trace_part(&input, &TraceSettings::default()).expect("trace")
+        trace_part(&fork_input(&painting, Source { name: "fork.trace.json", bytes: trace }), &TraceSettings::default())
+            .expect("trace")
     };
     let first = run(trace.as_bytes());
     let written = &first.files.iter().find(|file| file.name == "fork.trace.json").expect("trace file").bytes;
@@ -168,13 +148,7 @@ fn bad_traces_are_refused_with_the_file_and_branch_named() {
         (r#"{"branches": [{"name": "a", "points": [[1, 1], [5, 5]], "wobble": 1}]}"#, "wobble"),
         ("not json", "not a valid trace"),
     ] {
-        let input = PartInput {
-            name: "fork",
-            painting: Source { name: "fork.tga", bytes: &painting },
-            trace: Some(Source { name: "bad.json", bytes: trace.as_bytes() }),
-            depth: None,
-            preview: false,
-        };
+        let input = fork_input(&painting, Source { name: "bad.json", bytes: trace.as_bytes() });
         let error = trace_part(&input, &TraceSettings::default()).expect_err(trace);
         let message = format!("{error:#}");
         assert!(message.contains("bad.json") && message.contains(expected), "{trace}: {message}");
@@ -189,13 +163,11 @@ fn a_painting_without_alpha_is_refused() {
     image::DynamicImage::ImageRgb8(rgb)
         .write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Tga)
         .expect("encode");
-    let input = PartInput {
-        name: "flat",
-        painting: Source { name: "flat.tga", bytes: &bytes },
-        trace: Some(Source { name: "t.json", bytes: br#"{"branches": [{"name": "a", "points": [[1, 1], [5, 5]]}]}"# }),
-        depth: None,
-        preview: false,
-    };
+    let input = part_input(
+        "flat",
+        Source { name: "flat.tga", bytes: &bytes },
+        Some(Source { name: "t.json", bytes: br#"{"branches": [{"name": "a", "points": [[1, 1], [5, 5]]}]}"# }),
+    );
     let message = format!("{:#}", trace_part(&input, &TraceSettings::default()).expect_err("no alpha"));
     assert!(message.contains("flat.tga") && message.contains("no alpha"), "{message}");
 }
@@ -223,13 +195,11 @@ fn a_grid_aligned_branch_reskins_exactly_so_the_pixel_conventions_agree() {
         r#"{{"branches": [{{"name": "main", "points": [{}]}}]}}"#,
         points.iter().map(|p| format!("[{}, {}]", p[0], p[1])).collect::<Vec<_>>().join(", ")
     );
-    let input = PartInput {
-        name: "line",
-        painting: Source { name: "line.tga", bytes: &painting },
-        trace: Some(Source { name: "line.json", bytes: trace.as_bytes() }),
-        depth: None,
-        preview: false,
-    };
+    let input = part_input(
+        "line",
+        Source { name: "line.tga", bytes: &painting },
+        Some(Source { name: "line.json", bytes: trace.as_bytes() }),
+    );
     let traced = trace_part(&input, &TraceSettings::default()).expect("trace");
     eprintln!("grid-aligned re-skin {:.2} dB", traced.report.reskin_psnr_db);
     assert!(traced.report.reskin_psnr_db >= 55.0, "{:.2} dB", traced.report.reskin_psnr_db);
@@ -267,14 +237,7 @@ fn an_svg_trace_with_curves_groups_and_transforms_matches_the_json_trace() {
              </g></svg>"#
     );
     let run = |name: &str, bytes: &[u8]| {
-        let input = PartInput {
-            name: "fork",
-            painting: Source { name: "fork.tga", bytes: &painting },
-            trace: Some(Source { name, bytes }),
-            depth: None,
-            preview: false,
-        };
-        trace_part(&input, &TraceSettings::default()).expect("trace")
+        trace_part(&fork_input(&painting, Source { name, bytes }), &TraceSettings::default()).expect("trace")
     };
     let from_svg = run("fork.svg", svg.as_bytes());
     let json = json_trace(&case, 8.0);
@@ -302,10 +265,7 @@ fn an_svg_trace_with_curves_groups_and_transforms_matches_the_json_trace() {
 }
 
 fn y_fork_with_trace() -> (Case, String) {
-    let stem = KnownCurve::line([0.0, 200.0], -std::f64::consts::FRAC_PI_2, 100.0);
-    let top = stem.point(stem.length());
-    let left = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 - 0.6, 200.0, 100.0, -1.0);
-    let right = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 + 0.6, 200.0, 100.0, 1.0);
+    let [stem, left, right] = y_fork_curves(0.6, 200.0, 100.0);
     let case = paint_case(
         vec![
             (stem, 20.0, 16.0, StripTexture::soft(1)),
@@ -314,15 +274,7 @@ fn y_fork_with_trace() -> (Case, String) {
         ],
         8.0,
     );
-    let points = |index: usize| {
-        case.branches[index]
-            .curve
-            .control_points(8.0)
-            .iter()
-            .map(|p| format!("[{:.3}, {:.3}]", p[0], p[1]))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
+    let points = |index: usize| json_points(&case.branches[index].curve.control_points(8.0));
     let trace = format!(
         r#"{{"branches": [{{"name": "stem", "points": [{}]}}, {{"name": "left", "parent": "stem", "points": [{}]}}, {{"name": "right", "parent": "stem", "points": [{}]}}]}}"#,
         points(0),
@@ -330,6 +282,11 @@ fn y_fork_with_trace() -> (Case, String) {
         points(2)
     );
     (case, trace)
+}
+
+/// The Y fork part, from its TGA painting and its JSON trace.
+fn y_input<'a>(painting: &'a [u8], trace: &'a str) -> PartInput<'a> {
+    part_input("y", Source { name: "y.tga", bytes: painting }, Some(Source { name: "y.json", bytes: trace.as_bytes() }))
 }
 
 fn gray_tga(width: usize, height: usize, value: impl Fn(usize, usize) -> u8) -> Vec<u8> {
@@ -350,13 +307,8 @@ fn a_depth_map_orders_growth_from_bright_to_dark_and_never_before_the_parent() {
     // Bright on the left, dark on the right: the left arm grows first.
     let depth = gray_tga(width, height, |x, _| (255 - 255 * x / width) as u8);
     let run = |depth: &[u8]| {
-        let input = PartInput {
-            name: "y",
-            painting: Source { name: "y.tga", bytes: &painting },
-            trace: Some(Source { name: "y.json", bytes: trace.as_bytes() }),
-            depth: Some(Source { name: "y.depth.tga", bytes: depth }),
-            preview: false,
-        };
+        let input =
+            PartInput { depth: Some(Source { name: "y.depth.tga", bytes: depth }), ..y_input(&painting, &trace) };
         trace_part(&input, &TraceSettings::default())
     };
     let traced = run(&depth).expect("trace");
@@ -392,14 +344,7 @@ fn a_depth_map_orders_growth_from_bright_to_dark_and_never_before_the_parent() {
 fn without_a_depth_map_growth_follows_the_distance_from_the_root() {
     let (case, trace) = y_fork_with_trace();
     let painting = tga_bytes(&case.painting);
-    let input = PartInput {
-        name: "y",
-        painting: Source { name: "y.tga", bytes: &painting },
-        trace: Some(Source { name: "y.json", bytes: trace.as_bytes() }),
-        depth: None,
-        preview: false,
-    };
-    let traced = trace_part(&input, &TraceSettings::default()).expect("trace");
+    let traced = trace_part(&y_input(&painting, &trace), &TraceSettings::default()).expect("trace");
     let all: Vec<f32> =
         traced.segments.branches.iter().flat_map(|b| b.segments.iter().map(|s| s.growth_start)).collect();
     assert_eq!(all[0], 0.0);
@@ -412,16 +357,12 @@ fn without_a_depth_map_growth_follows_the_distance_from_the_root() {
 fn arc_trace_report(bend: f64, spacing: f64) -> sprig::trace::TraceReport {
     let case = support::arc_case(bend, 24.0, 320.0, StripTexture::soft(7));
     let painting = tga_bytes(&case.painting);
-    let points: Vec<String> =
-        case.branches[0].curve.control_points(spacing).iter().map(|p| format!("[{:.3}, {:.3}]", p[0], p[1])).collect();
-    let trace = format!(r#"{{"branches": [{{"name": "bend", "points": [{}]}}]}}"#, points.join(", "));
-    let input = PartInput {
-        name: "bend",
-        painting: Source { name: "bend.tga", bytes: &painting },
-        trace: Some(Source { name: "bend.json", bytes: trace.as_bytes() }),
-        depth: None,
-        preview: false,
-    };
+    let trace = one_branch_trace("bend", &case.branches[0].curve.control_points(spacing));
+    let input = part_input(
+        "bend",
+        Source { name: "bend.tga", bytes: &painting },
+        Some(Source { name: "bend.json", bytes: trace.as_bytes() }),
+    );
     trace_part(&input, &TraceSettings::default()).expect("trace").report
 }
 
@@ -459,13 +400,8 @@ fn a_depth_map_of_the_whole_plant_is_read_at_the_parts_origin() {
         }
     });
     let run = |depth: &[u8], depth_origin: [u32; 2]| {
-        let input = PartInput {
-            name: "y",
-            painting: Source { name: "y.tga", bytes: &painting },
-            trace: Some(Source { name: "y.json", bytes: trace.as_bytes() }),
-            depth: Some(Source { name: "plant.depth.tga", bytes: depth }),
-            preview: false,
-        };
+        let input =
+            PartInput { depth: Some(Source { name: "plant.depth.tga", bytes: depth }), ..y_input(&painting, &trace) };
         let mut settings = TraceSettings::default();
         settings.growth.depth_origin = depth_origin;
         trace_part(&input, &settings).expect("trace").segments
@@ -484,13 +420,7 @@ fn a_depth_map_of_the_whole_plant_is_read_at_the_parts_origin() {
 fn automatic_traces_and_previews_are_byte_identical_across_runs() {
     let (case, _) = y_fork_with_trace();
     let painting = tga_bytes(&case.painting);
-    let input = PartInput {
-        name: "y",
-        painting: Source { name: "y.tga", bytes: &painting },
-        trace: None,
-        depth: None,
-        preview: true,
-    };
+    let input = PartInput { preview: true, ..part_input("y", Source { name: "y.tga", bytes: &painting }, None) };
     let first = trace_part(&input, &TraceSettings::default()).expect("trace");
     let second = trace_part(&input, &TraceSettings::default()).expect("trace");
     assert_eq!(first.files.len(), 6, "segments, strip tga, strip dds, trace, report, preview");
@@ -508,13 +438,7 @@ fn a_branch_preset_in_the_trace_overrides_the_thickness_defaults_of_that_branch_
     );
     assert_ne!(plain, overridden);
     let run = |trace: &str| {
-        let input = PartInput {
-            name: "fork",
-            painting: Source { name: "fork.tga", bytes: &painting },
-            trace: Some(Source { name: "fork.json", bytes: trace.as_bytes() }),
-            depth: None,
-            preview: false,
-        };
+        let input = fork_input(&painting, Source { name: "fork.json", bytes: trace.as_bytes() });
         trace_part(&input, &TraceSettings::default()).expect("trace").segments
     };
     let (before, after) = (run(&plain), run(&overridden));
@@ -528,13 +452,7 @@ fn a_branch_preset_in_the_trace_overrides_the_thickness_defaults_of_that_branch_
         assert!((f64::from(y.mass) - expected_mass).abs() < 1e-4 * expected_mass);
     }
     // The override is kept in the trace sprig writes back.
-    let input = PartInput {
-        name: "fork",
-        painting: Source { name: "fork.tga", bytes: &painting },
-        trace: Some(Source { name: "fork.json", bytes: overridden.as_bytes() }),
-        depth: None,
-        preview: false,
-    };
+    let input = fork_input(&painting, Source { name: "fork.json", bytes: overridden.as_bytes() });
     let traced = trace_part(&input, &settings).expect("trace");
     let written = &traced.files.iter().find(|f| f.name == "fork.trace.json").expect("trace").bytes;
     let document: serde_json::Value = serde_json::from_slice(written).expect("json");
@@ -550,13 +468,8 @@ fn a_png_painting_traces_exactly_like_the_same_painting_as_tga() {
     decoded.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).expect("png");
     let trace = json_trace(&case, 8.0);
     let run = |name: &str, bytes: &[u8]| {
-        let input = PartInput {
-            name: "fork",
-            painting: Source { name, bytes },
-            trace: Some(Source { name: "fork.json", bytes: trace.as_bytes() }),
-            depth: None,
-            preview: false,
-        };
+        let input =
+            part_input("fork", Source { name, bytes }, Some(Source { name: "fork.json", bytes: trace.as_bytes() }));
         trace_part(&input, &TraceSettings::default()).expect("trace")
     };
     let (from_tga, from_png) = (run("fork.tga", &tga), run("fork.png", &png));
@@ -570,13 +483,11 @@ fn a_trace_that_names_another_painting_is_warned_about() {
     let painting = tga_bytes(&case.painting);
     let trace = json_trace(&case, 8.0); // says "image": "fork.tga"
     let warnings = |painting_name: &str| {
-        let input = PartInput {
-            name: "fork",
-            painting: Source { name: painting_name, bytes: &painting },
-            trace: Some(Source { name: "fork.json", bytes: trace.as_bytes() }),
-            depth: None,
-            preview: false,
-        };
+        let input = part_input(
+            "fork",
+            Source { name: painting_name, bytes: &painting },
+            Some(Source { name: "fork.json", bytes: trace.as_bytes() }),
+        );
         trace_part(&input, &TraceSettings::default()).expect("trace").report.warnings
     };
     let wrong = warnings("leaf.tga");

@@ -4,9 +4,9 @@ mod support;
 
 use sprig::trace::plant::{PartRef, PlantDescription, assemble_plant, plant_json};
 use sprig::trace::synthetic::{KnownCurve, StripTexture};
-use sprig::trace::{PartInput, Source, TraceSettings, trace_part};
+use sprig::trace::{Source, TraceSettings, trace_part};
 use sprig_runtime::format::plant::SegmentList;
-use support::{paint_case, tga_bytes};
+use support::{one_branch_trace, paint_case, part_input, tga_bytes};
 
 fn traced(name: &str, length: f64, width: f64) -> SegmentList {
     let case = paint_case(
@@ -14,17 +14,26 @@ fn traced(name: &str, length: f64, width: f64) -> SegmentList {
         6.0,
     );
     let painting = tga_bytes(&case.painting);
-    let points: Vec<String> =
-        case.branches[0].curve.control_points(8.0).iter().map(|p| format!("[{:.3}, {:.3}]", p[0], p[1])).collect();
-    let trace = format!(r#"{{"branches": [{{"name": "main", "points": [{}]}}]}}"#, points.join(", "));
-    let input = PartInput {
+    let trace = one_branch_trace("main", &case.branches[0].curve.control_points(8.0));
+    let input = part_input(
         name,
-        painting: Source { name: "p.tga", bytes: &painting },
-        trace: Some(Source { name: "p.json", bytes: trace.as_bytes() }),
-        depth: None,
-        preview: false,
-    };
+        Source { name: "p.tga", bytes: &painting },
+        Some(Source { name: "p.json", bytes: trace.as_bytes() }),
+    );
     trace_part(&input, &TraceSettings::default()).expect("trace").segments
+}
+
+/// The fern's two traced parts: a 160 px trunk and an 80 px frond.
+fn trunk_and_frond() -> (SegmentList, SegmentList) {
+    (traced("trunk", 160.0, 16.0), traced("frond", 80.0, 8.0))
+}
+
+/// The two parts as the assembly sees them, with their segment list files.
+fn part_refs<'a>(trunk: &'a SegmentList, frond: &'a SegmentList, files: [&'a str; 2]) -> [PartRef<'a>; 2] {
+    [
+        PartRef { name: "trunk", segments_file: files[0], segments: trunk },
+        PartRef { name: "frond", segments_file: files[1], segments: frond },
+    ]
 }
 
 const DESCRIPTION: &str = r#"
@@ -40,11 +49,8 @@ name = "trunk"
 
 #[test]
 fn a_described_plant_assembles_parents_first_and_passes_the_runtime_validator() {
-    let (trunk, frond) = (traced("trunk", 160.0, 16.0), traced("frond", 80.0, 8.0));
-    let parts = [
-        PartRef { name: "trunk", segments_file: "trunk.segments.json", segments: &trunk },
-        PartRef { name: "frond", segments_file: "frond.segments.json", segments: &frond },
-    ];
+    let (trunk, frond) = trunk_and_frond();
+    let parts = part_refs(&trunk, &frond, ["trunk.segments.json", "frond.segments.json"]);
     let description = PlantDescription::parse(DESCRIPTION, "fern.plant.toml").expect("parse");
     let plant = assemble_plant(&description, &parts, "fern.plant.toml").expect("assemble");
     assert_eq!(plant.parts[0].segments, "trunk.segments.json");
@@ -74,11 +80,8 @@ fn a_described_plant_assembles_parents_first_and_passes_the_runtime_validator() 
 
 #[test]
 fn bad_descriptions_are_refused_naming_the_part() {
-    let (trunk, frond) = (traced("trunk", 160.0, 16.0), traced("frond", 80.0, 8.0));
-    let parts = [
-        PartRef { name: "trunk", segments_file: "t.json", segments: &trunk },
-        PartRef { name: "frond", segments_file: "f.json", segments: &frond },
-    ];
+    let (trunk, frond) = trunk_and_frond();
+    let parts = part_refs(&trunk, &frond, ["t.json", "f.json"]);
     for (text, expected) in [
         ("name = \"x\"\n[[parts]]\nname = \"trunk\"\n[[parts]]\nname = \"frond\"\n", "exactly one part"),
         ("name = \"x\"\n[[parts]]\nname = \"ghost\"\n", "\"ghost\" has no traced segment list"),

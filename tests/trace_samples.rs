@@ -2,40 +2,25 @@
 //! automatically) without warnings beyond the automatic trace's, and both plants assemble into
 //! what the runtime accepts.
 
-use std::path::{Path, PathBuf};
+mod support;
+
+use std::path::Path;
 
 use sprig::trace::plant::{PartRef, PlantDescription, assemble_plant};
-use sprig::trace::{PartInput, Source, TraceSettings, trace_part};
+use sprig::trace::{TraceSettings, trace_part};
 use sprig_runtime::format::plant::SegmentList;
-
-fn samples() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets-src/plants")
-}
+use support::{SAMPLE_PARTS, SamplePart, samples_folder};
 
 fn trace(name: &str) -> (SegmentList, sprig::trace::TraceReport) {
-    let folder = samples();
-    let read = |file: &str| std::fs::read(folder.join(file)).ok();
-    let painting = read(&format!("{name}.tga")).expect("painting");
-    let (trace_name, trace) = [format!("{name}.trace.json"), format!("{name}.svg")]
-        .into_iter()
-        .find_map(|file| read(&file).map(|bytes| (file, bytes)))
-        .map_or((None, None), |(file, bytes)| (Some(file), Some(bytes)));
-    let depth = read(&format!("{name}.depth.tga"));
-    let painting_name = format!("{name}.tga");
-    let input = PartInput {
-        name,
-        painting: Source { name: &painting_name, bytes: &painting },
-        trace: trace.as_deref().zip(trace_name.as_deref()).map(|(bytes, name)| Source { name, bytes }),
-        depth: depth.as_deref().map(|bytes| Source { name: "depth.tga", bytes }),
-        preview: false,
-    };
-    let traced = trace_part(&input, &TraceSettings::default()).unwrap_or_else(|error| panic!("{name}: {error:#}"));
+    let part = SamplePart::read(name);
+    let traced =
+        trace_part(&part.input(), &TraceSettings::default()).unwrap_or_else(|error| panic!("{name}: {error:#}"));
     (traced.segments, traced.report)
 }
 
 #[test]
 fn every_sample_part_traces_and_both_plants_assemble() {
-    let names = ["fern-stem", "fern-frond", "fern-leaf", "willow-trunk", "willow-twig"];
+    let names = SAMPLE_PARTS;
     let traced: Vec<(SegmentList, sprig::trace::TraceReport)> = names.iter().map(|name| trace(name)).collect();
     for (name, (_, report)) in names.iter().zip(&traced) {
         let unexpected: Vec<&str> =
@@ -54,7 +39,7 @@ fn every_sample_part_traces_and_both_plants_assemble() {
         .map(|((name, (segments, _)), file)| PartRef { name, segments_file: file, segments })
         .collect();
     for plant_file in ["fern.plant.toml", "willow.plant.toml"] {
-        let text = std::fs::read_to_string(samples().join(plant_file)).expect("plant description");
+        let text = std::fs::read_to_string(samples_folder().join(plant_file)).expect("plant description");
         let description = PlantDescription::parse(&text, plant_file).expect("parses");
         let plant = assemble_plant(&description, &parts, plant_file).expect("assembles");
         assert!(plant.parts.len() >= 3, "{plant_file}");

@@ -1,4 +1,4 @@
-//! Quality gates of straightening (issue 4): bend a known straight texture along a known curve,
+//! Quality gates of straightening: bend a known straight texture along a known curve,
 //! straighten it back, compare the interior with the ground truth.
 
 mod support;
@@ -10,7 +10,7 @@ use support::{arc_case, imagej_straighten, round_trip_psnr, strip_psnr, true_spi
 
 const WIDTH: f64 = 24.0;
 
-/// Floors per bend (curvature * width / 2). The issue asks for 50 dB up to 0.5 and 38 dB at 0.9.
+/// Floors per bend (curvature * width / 2). The goals are 50 dB up to 0.5 and 38 dB at 0.9.
 /// Measured here (soft texture, B-spline): 65.2 / 64.6 / 62.1 / 57.3 dB at 0 / 0.1 / 0.3 / 0.5,
 /// 51.2 at 0.67, 43.7 at 0.8 and 35.6 at 0.9. At 0.9 the 38 dB goal is NOT met: the two rows
 /// nearest the inner edge (28.9 and 23.1 dB) hold almost all the error, because there the

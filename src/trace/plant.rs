@@ -1,6 +1,7 @@
-//! Plant assembly (digest §4.1: what the game did by script, here declarative data): which part
-//! hangs from which segment of which parent branch, at what angle, with what preset, turned into
-//! the runtime's [`Plant`] format. Pure: descriptions and segment lists in, a plant out.
+//! Plant assembly (docs/techniques.md §4.1: what the game did by script, here declarative data):
+//! which part hangs from which segment of which parent branch, at what angle, with what preset,
+//! turned into the runtime's [`Plant`] format. Pure: descriptions and segment lists in, a plant
+//! out.
 //!
 //! The description (TOML or JSON; unknown keys are errors):
 //!
@@ -118,6 +119,11 @@ impl PlantDescription {
         Ok(description)
     }
 
+    /// The index of the part named `name`.
+    fn index_of(&self, name: &str) -> Option<usize> {
+        self.parts.iter().position(|p| p.name == name)
+    }
+
     /// Names of the traced parts this plant needs, sorted, without repeats.
     pub fn part_names(&self) -> Vec<&str> {
         let mut names: Vec<&str> = self.parts.iter().map(PartDescription::traced_part).collect();
@@ -129,6 +135,43 @@ impl PlantDescription {
 
 /// Assembles a plant; every problem names the file, the part and what is wrong.
 pub fn assemble_plant(description: &PlantDescription, parts: &[PartRef], file: &str) -> Result<Plant, String> {
+    check_parts(description, parts, file)?;
+    let order = parents_first(description, file)?;
+    let mut out = Vec::with_capacity(order.len());
+    for &index in &order {
+        let part = &description.parts[index];
+        let reference = traced_part(parts, part.traced_part(), file)?;
+        let attach = match &part.attach {
+            None => None,
+            Some(attach) => Some(attachment(description, parts, &order, part, attach, file)?),
+        };
+        out.push(PlantPart {
+            segments: reference.segments_file.to_string(),
+            attach,
+            scale: part.scale as f32,
+            preset: part_preset(part.preset.as_ref()).map_err(|problem| part_error(file, part, problem))?,
+        });
+    }
+    Ok(Plant {
+        format: format::PLANT_FORMAT.into(),
+        format_version: format::PLANT_VERSION,
+        name: description.name.clone(),
+        parts: out,
+    })
+}
+
+/// A problem with one part of the description.
+fn part_error(file: &str, part: &PartDescription, problem: impl std::fmt::Display) -> String {
+    format!("{file}: part {:?}: {problem}", part.name)
+}
+
+/// The traced part `name`'s segment list.
+fn traced_part<'p, 'a>(parts: &'p [PartRef<'a>], name: &str, file: &str) -> Result<&'p PartRef<'a>, String> {
+    parts.iter().find(|p| p.name == name).ok_or_else(|| format!("{file}: part {name:?} missing"))
+}
+
+/// Every part once, with a positive scale and a traced segment list, and exactly one root.
+fn check_parts(description: &PlantDescription, parts: &[PartRef], file: &str) -> Result<(), String> {
     if description.parts.is_empty() {
         return Err(format!("{file}: the plant has no parts"));
     }
@@ -138,7 +181,7 @@ pub fn assemble_plant(description: &PlantDescription, parts: &[PartRef], file: &
             return Err(format!("{file}: part {:?} is listed twice", part.name));
         }
         if !(part.scale.is_finite() && part.scale > 0.0) {
-            return Err(format!("{file}: part {:?}: scale {} must be a positive number", part.name, part.scale));
+            return Err(part_error(file, part, format!("scale {} must be a positive number", part.scale)));
         }
         if !parts.iter().any(|p| p.name == part.traced_part()) {
             return Err(format!("{file}: part {:?} has no traced segment list", part.traced_part()));
@@ -152,9 +195,13 @@ pub fn assemble_plant(description: &PlantDescription, parts: &[PartRef], file: &
             roots
         ));
     }
-    // Parents first, root at index 0; a cycle or a missing parent is an error.
+    Ok(())
+}
+
+/// The parts' indices, parents first (so the root is at 0); a cycle or a missing parent is an
+/// error.
+fn parents_first(description: &PlantDescription, file: &str) -> Result<Vec<usize>, String> {
     let mut order: Vec<usize> = Vec::with_capacity(description.parts.len());
-    let index_of = |name: &str| description.parts.iter().position(|p| p.name == name);
     let mut placed = vec![false; description.parts.len()];
     while order.len() < description.parts.len() {
         let before = order.len();
@@ -165,7 +212,7 @@ pub fn assemble_plant(description: &PlantDescription, parts: &[PartRef], file: &
             let ready = match &part.attach {
                 None => true,
                 Some(attach) => {
-                    let parent = index_of(&attach.part).ok_or_else(|| {
+                    let parent = description.index_of(&attach.part).ok_or_else(|| {
                         format!(
                             "{file}: part {:?} attaches to {:?}, which is not a part of this plant",
                             part.name, attach.part
@@ -185,99 +232,78 @@ pub fn assemble_plant(description: &PlantDescription, parts: &[PartRef], file: &
             return Err(format!("{file}: the parts {} attach to each other in a cycle", stuck.join(", ")));
         }
     }
-    let position_in_order = |index: usize| order.iter().position(|&o| o == index).unwrap_or(0) as u32;
-    let mut out = Vec::with_capacity(order.len());
-    for &index in &order {
-        let part = &description.parts[index];
-        let reference = parts
-            .iter()
-            .find(|p| p.name == part.traced_part())
-            .ok_or_else(|| format!("{file}: part {:?} missing", part.traced_part()))?;
-        let attach = match &part.attach {
-            None => None,
-            Some(attach) => {
-                let parent_index = index_of(&attach.part).unwrap_or(0);
-                let parent_traced = description.parts[parent_index].traced_part();
-                let parent = parts
-                    .iter()
-                    .find(|p| p.name == parent_traced)
-                    .ok_or_else(|| format!("{file}: part {parent_traced:?} missing"))?;
-                let list = parent.segments;
-                let branch_index = match &attach.branch {
-                    None => 0,
-                    Some(name) => list.branches.iter().position(|b| &b.name == name).ok_or_else(|| {
-                        format!(
-                            "{file}: part {:?} attaches to branch {name:?}, which part {:?} does not have",
-                            part.name, attach.part
-                        )
-                    })?,
-                };
-                let branch = &list.branches[branch_index];
-                let (segment, at) = match (attach.at_s, attach.segment, attach.at) {
-                    (Some(at_s), None, None) => {
-                        if !(at_s.is_finite() && at_s >= 0.0 && at_s <= f64::from(branch.length) + 1e-3) {
-                            return Err(format!(
-                                "{file}: part {:?}: at_s {at_s} is outside branch {:?} (0 to {:.1} px)",
-                                part.name, branch.name, branch.length
-                            ));
-                        }
-                        let at_s = at_s as f32;
-                        let segment = branch
-                            .segments
-                            .iter()
-                            .position(|s| at_s <= s.s_range[1])
-                            .unwrap_or(branch.segments.len() - 1);
-                        let range = branch.segments[segment].s_range;
-                        let span = range[1] - range[0];
-                        (segment as u32, if span > 0.0 { ((at_s - range[0]) / span).clamp(0.0, 1.0) } else { 1.0 })
-                    }
-                    (None, Some(segment), at) => {
-                        if segment as usize >= branch.segments.len() {
-                            return Err(format!(
-                                "{file}: part {:?}: segment {segment} is beyond branch {:?}'s {} segments",
-                                part.name,
-                                branch.name,
-                                branch.segments.len()
-                            ));
-                        }
-                        let at = at.unwrap_or(1.0);
-                        if !(0.0..=1.0).contains(&at) {
-                            return Err(format!("{file}: part {:?}: at {at} must be in [0, 1]", part.name));
-                        }
-                        (segment, at as f32)
-                    }
-                    _ => {
-                        return Err(format!(
-                            "{file}: part {:?}: attach needs either at_s, or segment (with an optional at)",
-                            part.name
-                        ));
-                    }
-                };
-                if !attach.angle_degrees.is_finite() {
-                    return Err(format!("{file}: part {:?}: angle_degrees is not finite", part.name));
-                }
-                Some(Attachment {
-                    part: position_in_order(parent_index),
-                    branch: branch_index as u32,
-                    segment,
-                    at,
-                    angle: attach.angle_degrees.to_radians() as f32,
-                })
+    Ok(order)
+}
+
+/// Where `part` hangs: its parent's place in `order`, the parent branch, the segment and the
+/// position along it, and the angle.
+fn attachment(
+    description: &PlantDescription,
+    parts: &[PartRef],
+    order: &[usize],
+    part: &PartDescription,
+    attach: &AttachDescription,
+    file: &str,
+) -> Result<Attachment, String> {
+    let parent_index = description.index_of(&attach.part).unwrap_or(0);
+    let parent = traced_part(parts, description.parts[parent_index].traced_part(), file)?;
+    let list = parent.segments;
+    let branch_index = match &attach.branch {
+        None => 0,
+        Some(name) => list.branches.iter().position(|b| &b.name == name).ok_or_else(|| {
+            format!(
+                "{file}: part {:?} attaches to branch {name:?}, which part {:?} does not have",
+                part.name, attach.part
+            )
+        })?,
+    };
+    let branch = &list.branches[branch_index];
+    let (segment, at) = match (attach.at_s, attach.segment, attach.at) {
+        (Some(at_s), None, None) => {
+            if !(at_s.is_finite() && at_s >= 0.0 && at_s <= f64::from(branch.length) + 1e-3) {
+                return Err(part_error(
+                    file,
+                    part,
+                    format!("at_s {at_s} is outside branch {:?} (0 to {:.1} px)", branch.name, branch.length),
+                ));
             }
-        };
-        out.push(PlantPart {
-            segments: reference.segments_file.to_string(),
-            attach,
-            scale: part.scale as f32,
-            preset: part_preset(part.preset.as_ref())
-                .map_err(|problem| format!("{file}: part {:?}: {problem}", part.name))?,
-        });
+            let at_s = at_s as f32;
+            let segment =
+                branch.segments.iter().position(|s| at_s <= s.s_range[1]).unwrap_or(branch.segments.len() - 1);
+            let range = branch.segments[segment].s_range;
+            let span = range[1] - range[0];
+            (segment as u32, if span > 0.0 { ((at_s - range[0]) / span).clamp(0.0, 1.0) } else { 1.0 })
+        }
+        (None, Some(segment), at) => {
+            if segment as usize >= branch.segments.len() {
+                return Err(part_error(
+                    file,
+                    part,
+                    format!(
+                        "segment {segment} is beyond branch {:?}'s {} segments",
+                        branch.name,
+                        branch.segments.len()
+                    ),
+                ));
+            }
+            let at = at.unwrap_or(1.0);
+            if !(0.0..=1.0).contains(&at) {
+                return Err(part_error(file, part, format!("at {at} must be in [0, 1]")));
+            }
+            (segment, at as f32)
+        }
+        _ => return Err(part_error(file, part, "attach needs either at_s, or segment (with an optional at)")),
+    };
+    if !attach.angle_degrees.is_finite() {
+        return Err(part_error(file, part, "angle_degrees is not finite"));
     }
-    Ok(Plant {
-        format: format::PLANT_FORMAT.into(),
-        format_version: format::PLANT_VERSION,
-        name: description.name.clone(),
-        parts: out,
+    let position_in_order = order.iter().position(|&o| o == parent_index).unwrap_or(0) as u32;
+    Ok(Attachment {
+        part: position_in_order,
+        branch: branch_index as u32,
+        segment,
+        at,
+        angle: attach.angle_degrees.to_radians() as f32,
     })
 }
 

@@ -6,9 +6,9 @@
 use image::{Rgba, RgbaImage};
 use sprig_runtime::format::plant::SegmentList;
 
-use super::Warning;
 use super::auto::AutoTraceInfo;
 use super::raster::Raster;
+use super::report::Warning;
 use super::spline::{Spine, Vec2};
 use super::thickness::ThicknessProfile;
 

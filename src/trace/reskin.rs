@@ -60,7 +60,7 @@ pub fn rest_pose(segments: &SegmentList, strip: StripTexels) -> Raster {
 
 /// Vertices along a branch: (position, half-extent vector to the +n side, u). Each segment is
 /// drawn as the circular arc through its two joints that turns by its rest curvature times its
-/// arc length (the "intermediate polygons" of digest §3.2), subdivided every 2 px or so; at a
+/// arc length (the "intermediate polygons" of docs/techniques.md §3.2), subdivided every 2 px or so; at a
 /// joint the two segments' normals are averaged (mitred) so neighbouring quads share an edge.
 fn vertices(branch: &Branch) -> Vec<(Vec2, Vec2, f64)> {
     let half = f64::from(branch.strip_rect[3]) / 2.0;

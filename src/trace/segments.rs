@@ -1,5 +1,5 @@
-//! Splitting a spine into rigid simulation segments (digest §3.1) and giving each its physical
-//! presets (digest §3.3: stiff at the root, soft at the tip).
+//! Splitting a spine into rigid simulation segments (docs/techniques.md §3.1) and giving each its
+//! physical presets (docs/techniques.md §3.3: stiff at the root, soft at the tip).
 //!
 //! Cuts: the cost density c(s) = max(1 / max_length, |curvature(s)| / max_bend) is integrated
 //! along the spine and the branch is cut into n = ceil(total) pieces of equal cost, so no segment

@@ -103,13 +103,10 @@ pub fn edge_extend(premultiplied: &Raster, min_alpha: f32) -> Vec<[f32; 4]> {
     // The 8 neighbours inside the image, always in the same order (so the sums are too).
     let neighbours = |index: usize| {
         let (x, y) = ((index % width) as i64, (index / width) as i64);
-        [(-1i64, 0i64), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)].into_iter().filter_map(
-            move |(dx, dy)| {
-                let (nx, ny) = (x + dx, y + dy);
-                (nx >= 0 && ny >= 0 && nx < width as i64 && ny < height as i64)
-                    .then(|| ny as usize * width + nx as usize)
-            },
-        )
+        NEIGHBOURS.into_iter().filter_map(move |(dx, dy)| {
+            let (nx, ny) = (x + dx, y + dy);
+            (nx >= 0 && ny >= 0 && nx < width as i64 && ny < height as i64).then(|| ny as usize * width + nx as usize)
+        })
     };
     // Ring by ring: each ring is the uncoloured pixels next to a coloured one, all filled from
     // the colours before the ring. Only the frontier is visited, so this is linear in pixels.
@@ -121,22 +118,11 @@ pub fn edge_extend(premultiplied: &Raster, min_alpha: f32) -> Vec<[f32; 4]> {
         queued[index] = true;
     }
     while !frontier.is_empty() {
-        let fills: Vec<[f32; 3]> = frontier
-            .iter()
-            .map(|&index| {
-                let mut sum = [0.0f32; 3];
-                let mut count = 0.0f32;
-                for value in neighbours(index).filter_map(|next| colour[next]) {
-                    for channel in 0..3 {
-                        sum[channel] += value[channel];
-                    }
-                    count += 1.0;
-                }
-                [sum[0] / count, sum[1] / count, sum[2] / count]
-            })
-            .collect();
+        // Every ring pixel has a coloured neighbour, so every fill is some colour.
+        let fills: Vec<Option<[f32; 3]>> =
+            frontier.iter().map(|&index| mean_colour(neighbours(index).filter_map(|next| colour[next]))).collect();
         for (&index, fill) in frontier.iter().zip(fills) {
-            colour[index] = Some(fill);
+            colour[index] = fill;
         }
         let mut next_ring = Vec::new();
         for &index in &frontier {
@@ -149,6 +135,27 @@ pub fn edge_extend(premultiplied: &Raster, min_alpha: f32) -> Vec<[f32; 4]> {
         }
         frontier = next_ring;
     }
+    with_alpha(&colour, premultiplied)
+}
+
+/// Offsets of the 8 neighbours, in the order their colours are summed.
+const NEIGHBOURS: [(i64, i64); 8] = [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)];
+
+/// The mean of `colours` (summed in the order given); `None` for no colours.
+fn mean_colour(colours: impl Iterator<Item = [f32; 3]>) -> Option<[f32; 3]> {
+    let mut sum = [0.0f32; 3];
+    let mut count = 0.0f32;
+    for value in colours {
+        for channel in 0..3 {
+            sum[channel] += value[channel];
+        }
+        count += 1.0;
+    }
+    (count > 0.0).then(|| [sum[0] / count, sum[1] / count, sum[2] / count])
+}
+
+/// Straight colours (black where there is none) with the alpha of `premultiplied`.
+fn with_alpha(colour: &[Option<[f32; 3]>], premultiplied: &Raster) -> Vec<[f32; 4]> {
     colour
         .iter()
         .zip(&premultiplied.pixels)
@@ -197,34 +204,19 @@ mod tests {
                     if previous[y * width + x].is_some() {
                         continue;
                     }
-                    let (mut sum, mut count) = ([0.0f32; 3], 0.0f32);
-                    for (dx, dy) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)] {
-                        let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-                        if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
-                            continue;
-                        }
-                        if let Some(value) = previous[ny as usize * width + nx as usize] {
-                            for channel in 0..3 {
-                                sum[channel] += value[channel];
-                            }
-                            count += 1.0;
-                        }
-                    }
-                    if count > 0.0 {
-                        colour[y * width + x] = Some([sum[0] / count, sum[1] / count, sum[2] / count]);
+                    let inside = NEIGHBOURS
+                        .into_iter()
+                        .map(|(dx, dy)| (x as i64 + dx, y as i64 + dy))
+                        .filter(|&(nx, ny)| nx >= 0 && ny >= 0 && nx < width as i64 && ny < height as i64);
+                    let fill = mean_colour(inside.filter_map(|(nx, ny)| previous[ny as usize * width + nx as usize]));
+                    if fill.is_some() {
+                        colour[y * width + x] = fill;
                         changed = true;
                     }
                 }
             }
         }
-        colour
-            .iter()
-            .zip(&premultiplied.pixels)
-            .map(|(v, t)| {
-                let [r, g, b] = v.unwrap_or([0.0; 3]);
-                [r, g, b, t[3]]
-            })
-            .collect()
+        with_alpha(&colour, premultiplied)
     }
 
     #[test]

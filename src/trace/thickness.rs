@@ -1,7 +1,7 @@
 //! Branch thickness from coverage: the integral of alpha across the branch along the spine's
 //! normal, width(s) = sum of alpha(s, n) dn. On antialiased paintings this is accurate to about
 //! 0.1 px, where twice the distance-transform radius of the thresholded mask is biased by up to
-//! 0.45 px (see the research note on tracing, section 1.8).
+//! 0.45 px (measured by `skeleton_peer` in tests/trace_auto.rs).
 
 use super::raster::Raster;
 use super::spline::{Spine, SpinePoint};

@@ -1,14 +1,21 @@
-//! Shared helpers of the tracing tests: synthetic bent strips with a known answer, and metrics.
+//! Shared helpers of the tracing tests (and the trace bench): synthetic bent strips with a known
+//! answer, the stage's inputs and hand traces built from them, the committed sample parts, the
+//! `sprig` binary, and metrics.
 #![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 use sprig::trace::raster::{Raster, psnr};
 use sprig::trace::spline::Spine;
 use sprig::trace::straighten::{self, Sampler};
 use sprig::trace::synthetic::{KnownCurve, PaintedBranch, StripTexture, paint, truth_strip};
+use sprig::trace::{PartInput, Source};
 
 /// Supersampling of every synthetic painting (per axis).
 pub const SUPERSAMPLE: usize = 4;
-/// Pixels trimmed at each end of a strip before comparing (the research note's convention).
+/// Pixels trimmed at each end of a strip before comparing (there the strip samples past the
+/// painted branch).
 pub const END_TRIM: usize = 6;
 
 /// A painted case: the branches, the painting, its size.
@@ -54,6 +61,102 @@ pub fn arc_case(bend: f64, width: f64, max_length: f64, texture: StripTexture) -
         KnownCurve::arc([0.0, 0.0], 0.3, radius, length, 1.0)
     };
     paint_case(vec![(curve, width, width, texture)], 6.0)
+}
+
+/// A stem 100 px long growing straight up from (0, 200) that splits at its top into two arcs of
+/// `radius` and `arm_length`, turned `spread` radians to either side: stem, left arm, right arm.
+pub fn y_fork_curves(spread: f64, radius: f64, arm_length: f64) -> [KnownCurve; 3] {
+    let stem = KnownCurve::line([0.0, 200.0], -std::f64::consts::FRAC_PI_2, 100.0);
+    let top = stem.point(stem.length());
+    let left = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 - spread, radius, arm_length, -1.0);
+    let right = KnownCurve::arc(top, -std::f64::consts::FRAC_PI_2 + spread, radius, arm_length, 1.0);
+    [stem, left, right]
+}
+
+/// The stage's input for part `name`: its painting and, if given, a hand trace; no depth map and
+/// no preview.
+pub fn part_input<'a>(name: &'a str, painting: Source<'a>, trace: Option<Source<'a>>) -> PartInput<'a> {
+    PartInput { name, painting, trace, depth: None, preview: false }
+}
+
+/// Points as a JSON trace lists them: `[x, y]` pairs to three decimals, comma separated.
+pub fn json_points(points: &[[f64; 2]]) -> String {
+    points.iter().map(|p| format!("[{:.3}, {:.3}]", p[0], p[1])).collect::<Vec<_>>().join(", ")
+}
+
+/// A JSON hand trace of one branch `name` through `points`.
+pub fn one_branch_trace(name: &str, points: &[[f64; 2]]) -> String {
+    format!(r#"{{"branches": [{{"name": "{name}", "points": [{}]}}]}}"#, json_points(points))
+}
+
+/// The hand-traced twig of the command-line tests, written into `folder` as `twig.tga` and
+/// `twig.json` (control points every 8 px); returns both paths and the twig's true curve.
+pub fn write_twig(folder: &Path) -> (PathBuf, PathBuf, KnownCurve) {
+    let case = paint_case(
+        vec![(KnownCurve::arc([0.0, 0.0], 0.2, 80.0, 120.0, 1.0), 14.0, 8.0, StripTexture::bark(5, [0.4, 0.3, 0.2]))],
+        6.0,
+    );
+    let part = folder.join("twig.tga");
+    std::fs::write(&part, tga_bytes(&case.painting)).expect("write part");
+    let curve = case.branches[0].curve.clone();
+    let trace = folder.join("twig.json");
+    std::fs::write(&trace, one_branch_trace("twig", &curve.control_points(8.0))).expect("write trace");
+    (part, trace, curve)
+}
+
+/// The `sprig` binary under test.
+pub fn sprig() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_sprig"))
+}
+
+/// `sprig trace PART --trace TRACE -o OUT`.
+pub fn sprig_trace(part: &Path, trace: &Path, out: &Path) -> Command {
+    let mut command = sprig();
+    command.arg("trace").arg(part).arg("--trace").arg(trace).arg("-o").arg(out);
+    command
+}
+
+/// The committed sample parts in `assets-src/plants/`.
+pub const SAMPLE_PARTS: [&str; 5] = ["fern-stem", "fern-frond", "fern-leaf", "willow-trunk", "willow-twig"];
+
+/// The folder of the committed sample plants.
+pub fn samples_folder() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets-src/plants")
+}
+
+/// A sample part's files as `sprig trace` is given them: `NAME.tga`, its hand trace
+/// (`NAME.trace.json` or `NAME.svg`) when it has one, and its depth map `NAME.depth.tga` when it
+/// has one.
+pub struct SamplePart {
+    pub name: String,
+    painting_name: String,
+    painting: Vec<u8>,
+    trace: Option<(String, Vec<u8>)>,
+    depth: Option<Vec<u8>>,
+}
+
+impl SamplePart {
+    pub fn read(name: &str) -> Self {
+        let folder = samples_folder();
+        let read = |file: &str| std::fs::read(folder.join(file)).ok();
+        let painting_name = format!("{name}.tga");
+        let painting = read(&painting_name).expect("sample painting");
+        let trace = [format!("{name}.trace.json"), format!("{name}.svg")]
+            .into_iter()
+            .find_map(|file| read(&file).map(|bytes| (file, bytes)));
+        let depth = read(&format!("{name}.depth.tga"));
+        Self { name: name.to_string(), painting_name, painting, trace, depth }
+    }
+
+    pub fn input(&self) -> PartInput<'_> {
+        PartInput {
+            name: &self.name,
+            painting: Source { name: &self.painting_name, bytes: &self.painting },
+            trace: self.trace.as_ref().map(|(name, bytes)| Source { name, bytes }),
+            depth: self.depth.as_deref().map(|bytes| Source { name: "depth.tga", bytes }),
+            preview: false,
+        }
+    }
 }
 
 /// Straightens `case`'s first branch along `spine` into a strip of the branch's exact width and
