@@ -134,7 +134,7 @@ mod tests {
     fn random_mask(rng: &mut SplitMix64) -> Mask {
         let width = 1 + (rng.next_u64() % 14) as usize;
         let height = 1 + (rng.next_u64() % 14) as usize;
-        if rng.next_u64() % 2 == 0 {
+        if rng.next_u64().is_multiple_of(2) {
             let density = 0.2 + 0.7 * rng.next_f64();
             let inside: Vec<bool> = (0..width * height).map(|_| rng.next_f64() < density).collect();
             Mask::from_fn(width, height, |x, y| inside[y * width + x])
