@@ -6,7 +6,7 @@ mod support;
 use sprig::trace::spline::{Spine, SplineKind};
 use sprig::trace::synthetic::{KnownCurve, StripTexture};
 use sprig::trace::{Source, TraceSettings, TracedPart, trace_part};
-use support::{Case, distance_to_curve, paint_case, part_input, tga_bytes, y_fork_curves};
+use support::{Case, distance_to_curve, has_warning, paint_case, part_input, tga_bytes, y_fork_curves};
 
 const WIDTH: f64 = 24.0;
 
@@ -94,7 +94,7 @@ fn the_automatic_trace_of_bent_strips_meets_the_centreline_width_and_end_gates()
         assert!(m.mean <= 0.6 && m.max <= 2.0, "{}", lines.join("\n"));
         assert!(m.width_error <= 0.25, "{}", lines.join("\n"));
         assert!(m.end_error <= 1.5, "{}", lines.join("\n"));
-        assert!(traced.report.warnings.iter().any(|w| w.code == "auto-trace"));
+        assert!(has_warning(&traced.report, "auto-trace"));
     }
     eprintln!("{}", lines.join("\n"));
 }
@@ -281,8 +281,8 @@ fn a_tip_cut_by_the_image_border_is_flagged_clipped() {
     case.painting = cropped;
     let traced = auto(&case).expect("traces");
     assert_eq!(traced.segments.branches.len(), 1);
-    assert!(traced.segments.branches[0].clipped_tip || traced.report.warnings.iter().any(|w| w.code == "clipped-tip"));
-    assert!(traced.report.warnings.iter().any(|w| w.code == "clipped-tip"), "{:?}", traced.report.warnings);
+    assert!(traced.segments.branches[0].clipped_tip || has_warning(&traced.report, "clipped-tip"));
+    assert!(has_warning(&traced.report, "clipped-tip"), "{:?}", traced.report.warnings);
 }
 
 #[test]
@@ -298,7 +298,7 @@ fn a_knob_shorter_than_the_radius_is_pruned_as_a_spur_and_warned_about() {
     let traced = auto(&case).expect("traces");
     let info = traced.auto.as_ref().expect("auto info");
     assert_eq!(traced.segments.branches.len(), 1, "{info:?}");
-    assert!(traced.report.warnings.iter().any(|w| w.code == "pruned-spurs"), "{:?}", traced.report.warnings);
+    assert!(has_warning(&traced.report, "pruned-spurs"), "{:?}", traced.report.warnings);
     let near_knob =
         info.pruned_spurs.iter().any(|spur| spur.iter().any(|p| (p[0] - knob_tip[0]).hypot(p[1] - knob_tip[1]) < 8.0));
     assert!(near_knob, "the knob's spur was not pruned: {:?}", info.pruned_spurs);
@@ -343,7 +343,7 @@ fn the_automatic_trace_written_out_reads_back_as_a_hand_trace_of_the_same_part()
         Some(Source { name: "auto.trace.json", bytes: written }),
     );
     let by_hand = trace_part(&input, &TraceSettings::default()).expect("the written trace is valid input");
-    assert!(!by_hand.report.warnings.iter().any(|w| w.code == "auto-trace"));
+    assert!(!has_warning(&by_hand.report, "auto-trace"));
     assert_eq!(by_hand.segments.branches.len(), automatic.segments.branches.len());
     for (a, b) in automatic.segments.branches.iter().zip(&by_hand.segments.branches) {
         assert_eq!((&a.name, a.parent), (&b.name, b.parent));

@@ -5,7 +5,7 @@ mod support;
 
 use sprig::trace::synthetic::{KnownCurve, StripTexture};
 use sprig::trace::{PartInput, Source, TraceSettings, trace_part};
-use support::{Case, json_points, one_branch_trace, paint_case, part_input, tga_bytes, y_fork_curves};
+use support::{Case, has_warning, json_points, one_branch_trace, paint_case, part_input, tga_bytes, y_fork_curves};
 
 /// A curved main branch with a side branch leaving it at 50 degrees.
 fn forked_case() -> Case {
@@ -370,17 +370,17 @@ fn arc_trace_report(bend: f64, spacing: f64) -> sprig::trace::TraceReport {
 fn a_hand_trace_coarser_than_half_the_bend_radius_is_warned_about() {
     // Radius 24 px: points 20 px apart are coarser than R / 2 = 12 px, points 10 px apart are not.
     let coarse = arc_trace_report(0.5, 20.0);
-    assert!(coarse.warnings.iter().any(|w| w.code == "coarse-trace"), "{:?}", coarse.warnings);
+    assert!(has_warning(&coarse, "coarse-trace"), "{:?}", coarse.warnings);
     let fine = arc_trace_report(0.5, 10.0);
-    assert!(!fine.warnings.iter().any(|w| w.code == "coarse-trace"), "{:?}", fine.warnings);
+    assert!(!has_warning(&fine, "coarse-trace"), "{:?}", fine.warnings);
 }
 
 #[test]
 fn a_bend_near_half_the_width_is_warned_about_as_fold_over() {
     let tight = arc_trace_report(0.9, 4.0);
-    assert!(tight.warnings.iter().any(|w| w.code == "fold-over"), "{:?}", tight.warnings);
+    assert!(has_warning(&tight, "fold-over"), "{:?}", tight.warnings);
     let gentle = arc_trace_report(0.3, 4.0);
-    assert!(!gentle.warnings.iter().any(|w| w.code == "fold-over"), "{:?}", gentle.warnings);
+    assert!(!has_warning(&gentle, "fold-over"), "{:?}", gentle.warnings);
 }
 
 #[test]

@@ -14,7 +14,7 @@ const GONE: f64 = 0.01;
 const GONE_RUN: usize = 4;
 
 /// Width across the branch at one spine point, walking out from the spine on both sides until
-/// alpha stays below [`GONE`] for a pixel or `max_half_width` is reached. A neighbouring branch
+/// alpha stays below `GONE` for a pixel or `max_half_width` is reached. A neighbouring branch
 /// separated by a gap is not counted.
 pub fn width_across(painting: &Raster, point: SpinePoint, max_half_width: f64) -> f64 {
     let sample = |n: f64| {

@@ -79,6 +79,11 @@ pub fn part_input<'a>(name: &'a str, painting: Source<'a>, trace: Option<Source<
     PartInput { name, painting, trace, depth: None, preview: false }
 }
 
+/// Whether `report` carries a warning with `code`.
+pub fn has_warning(report: &sprig::trace::TraceReport, code: &str) -> bool {
+    report.warnings.iter().any(|warning| warning.code == code)
+}
+
 /// Points as a JSON trace lists them: `[x, y]` pairs to three decimals, comma separated.
 pub fn json_points(points: &[[f64; 2]]) -> String {
     points.iter().map(|p| format!("[{:.3}, {:.3}]", p[0], p[1])).collect::<Vec<_>>().join(", ")
