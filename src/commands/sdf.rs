@@ -1,5 +1,5 @@
 //! `sprig sdf`: one mask to one or more field files, each with its sidecar, through
-//! [`crate::sdf::convert`]. Every output is staged and renamed into place only when all succeeded.
+//! [`crate::sdf::convert()`]. Every output is staged and renamed into place only when all succeeded.
 
 use std::path::{Path, PathBuf};
 

@@ -1,5 +1,5 @@
 //! Signed distance fields from masks (docs/techniques.md §1): the transforms, resampling, mip chains, the
-//! 8-bit encoding, and [`convert`], the one entry point `sprig sdf` and the asset graph call.
+//! 8-bit encoding, and [`convert()`], the one entry point `sprig sdf` and the asset graph call.
 //!
 //! Convention (also in the README and the sidecar, [`sprig_runtime::format::sdf`]): the edge lies
 //! halfway between the centres of pixels of different classes. An inside pixel holds its Euclidean

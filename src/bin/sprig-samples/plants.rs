@@ -116,9 +116,12 @@ fn side(parent: &KnownCurve, at: f64, turn: f64, radius: f64, length: f64, bend:
     KnownCurve::arc(parent.point(at), tangent[1].atan2(tangent[0]) + turn, radius, length, bend)
 }
 
-/// `root` and two arms of its colour leaving its tip, each given as (name, initial angle, radius,
-/// arc length, turn, widths at base and tip) of a circular arc ([`KnownCurve::arc`]).
-fn fork(root: Stroke, arms: [(&'static str, f64, f64, f64, f64, (f64, f64)); 2]) -> Vec<Stroke> {
+/// An arm of a [`fork`]: name, initial angle, radius, arc length and turn of a circular arc
+/// ([`KnownCurve::arc`]), and the widths at base and tip.
+type Arm = (&'static str, f64, f64, f64, f64, (f64, f64));
+
+/// `root` and two arms of its colour leaving its tip.
+fn fork(root: Stroke, arms: [Arm; 2]) -> Vec<Stroke> {
     let tip = root.curve.point(root.curve.length());
     let (parent, colour) = (root.name, root.colour);
     let mut strokes = vec![root];
