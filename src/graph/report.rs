@@ -249,7 +249,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_summary_line_reads_like_the_issue_says() {
+    fn the_summary_line_reads_as_documented() {
         let summary = Summary { built: 12, up_to_date: 40, failed: 1, ..Summary::default() };
         assert_eq!(summary_line(&summary, "build"), "12 built, 40 up to date, 1 failed");
         let summary = Summary { built: 1, skipped: 2, unused: 3, ..Summary::default() };

@@ -1,9 +1,9 @@
 //! The standard masks the distance-field stage is measured on (`sprig sdf-report`, the benches,
-//! the tests), defined as in `shared/bench/sdf_peers.py` so that peers and sprig see the same
-//! shapes: a filled circle off-centre by a fraction of a pixel, smooth noise blobs thresholded at
-//! their median, 0.1 % isolated points, a 1 px line at 23.7 degrees, and a plant silhouette with
-//! thin branches, leaves and holes. Each also exists as antialiased coverage with a reference
-//! field against the true edge, for the coverage-aware transform.
+//! the tests), defined as the peer timing script defines them (docs/perf/sdf.md), so that peers
+//! and sprig see the same shapes: a filled circle off-centre by a fraction of a pixel, smooth
+//! noise blobs thresholded at their median, 0.1 % isolated points, a 1 px line at 23.7 degrees,
+//! and a plant silhouette with thin branches, leaves and holes. Each also exists as antialiased
+//! coverage with a reference field against the true edge, for the coverage-aware transform.
 
 use crate::mask::{Coverage, Mask};
 
