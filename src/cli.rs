@@ -158,9 +158,13 @@ pub struct CheckArgs {
     /// Simulated seconds per scene and per timed extreme case.
     #[arg(long, default_value_t = 10.0)]
     pub seconds: f64,
-    /// `human` prints a table per scene; `json` prints one JSON object per scene per line.
+    /// `human` prints one line per scene (verdict, run time, the metric with the least margin) and
+    /// the full table of a failing scene; `json` prints one JSON object per scene per line.
     #[arg(long, value_enum, default_value_t = MessageFormat::Human)]
     pub message_format: MessageFormat,
+    /// Print the full table of every scene, passing or not (human format).
+    #[arg(short, long)]
+    pub verbose: bool,
     /// The build folder: scenes are looked up in it and may not reference anything outside it.
     #[arg(long, default_value = "build-out")]
     pub build_out: PathBuf,

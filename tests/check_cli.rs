@@ -1,7 +1,8 @@
 //! `sprig check` end to end on built scenes in a temporary build folder: a sound scene passes
-//! (exit 0), a broken asset fails (exit 1), an unreadable one is bad input (exit 2), and the JSON
-//! form carries every metric. One scene uses fields written by `sprig sdf` itself, so the
-//! runtime's DDS reader is checked against the pipeline's writer.
+//! (exit 0) with one verdict line, or its table with --verbose; a broken asset fails (exit 1) and
+//! shows its table; an unreadable one is bad input (exit 2); and the JSON form carries every
+//! metric. One scene uses fields written by `sprig sdf` itself, so the runtime's DDS reader is
+//! checked against the pipeline's writer.
 
 #[path = "../runtime/tests/support/mod.rs"]
 mod support;
@@ -35,8 +36,13 @@ fn two_scenes() -> BuildOut {
     out
 }
 
+/// Lines of the full metric table: its header and its judged rows.
+fn table_rows(stdout: &str) -> usize {
+    stdout.lines().filter(|line| line.trim_start().starts_with("metric ") || line.contains(" ok ")).count()
+}
+
 #[test]
-fn sound_scenes_pass_with_a_table_each() {
+fn sound_scenes_pass_with_one_line_each() {
     let out = two_scenes();
     let output = sprig(&["check", "--seconds", "2", "--build-out", "."], out.dir.path());
     let stdout = text(&output.stdout);
@@ -44,11 +50,26 @@ fn sound_scenes_pass_with_a_table_each() {
         println!("{stdout}");
     }
     assert_eq!(output.status.code(), Some(0), "{stdout}{}", text(&output.stderr));
-    assert!(stdout.contains("bare  PASS"), "{stdout}");
-    assert!(stdout.contains("garden  PASS"), "{stdout}");
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines.len(), 3, "{stdout}");
+    assert!(lines[0].starts_with("pass  bare  ") && lines[0].contains("least margin: "), "{stdout}");
+    assert!(lines[1].starts_with("pass  garden  ") && lines[1].contains("least margin: "), "{stdout}");
+    assert_eq!(table_rows(&stdout), 0, "{stdout}");
+    assert!(!stdout.contains("resolution against accuracy"), "{stdout}");
+    assert_eq!(lines[2], "checked 2 scene(s): 2 passed, 0 failed");
+}
+
+#[test]
+fn verbose_prints_the_table_of_a_passing_scene() {
+    let out = two_scenes();
+    let output =
+        sprig(&["check", "--seconds", "1", "--scene", "garden", "--verbose", "--build-out", "."], out.dir.path());
+    let stdout = text(&output.stdout);
+    assert_eq!(output.status.code(), Some(0), "{stdout}{}", text(&output.stderr));
+    assert!(stdout.starts_with("pass  garden  "), "{stdout}");
+    assert!(table_rows(&stdout) > 10, "{stdout}");
     assert!(stdout.contains("plant fern.cantilever.error_8_segments"), "{stdout}");
     assert!(stdout.contains("resolution against accuracy"), "{stdout}");
-    assert!(stdout.contains("checked 2 scene(s): 2 passed, 0 failed"), "{stdout}");
 }
 
 #[test]
@@ -86,6 +107,7 @@ fn json_has_one_object_per_scene_with_every_metric() {
     assert_eq!(lines[0]["scene"], "garden");
     assert_eq!(lines[0]["passed"], true);
     assert_eq!(lines[0]["steps"], 60);
+    assert!(lines[0]["check_seconds"].as_f64().is_some_and(|s| s > 0.0), "{}", lines[0]);
     let metrics = lines[0]["metrics"].as_array().expect("metrics");
     for name in ["run.max_joint_depth", "plant fern.static_equilibrium.error", "terrain.smooth.a8_normal_max"] {
         assert!(metrics.iter().any(|m| m["name"] == name), "missing {name}");
@@ -104,7 +126,11 @@ fn a_plant_buried_in_the_terrain_fails_the_check() {
     let output = sprig(&["check", "--seconds", "1", "--scene", "buried", "--build-out", "."], out.dir.path());
     let stdout = text(&output.stdout);
     assert_eq!(output.status.code(), Some(1), "{stdout}");
-    assert!(stdout.contains("buried  FAIL"), "{stdout}");
+    assert!(stdout.starts_with("FAIL  buried  "), "{stdout}");
+    // The worst failure is the buried root, named on the verdict line.
+    let verdict = stdout.lines().next().unwrap_or_default();
+    assert!(verdict.contains("metric(s) failed  least margin: run.max_root_depth = "), "{stdout}");
+    assert!(table_rows(&stdout) > 0, "{stdout}");
     let failing: Vec<&str> = stdout.lines().filter(|line| line.contains("FAILED")).collect();
     assert!(failing.iter().any(|line| line.contains("run.max_root_depth")), "{stdout}");
 }

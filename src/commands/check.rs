@@ -1,8 +1,10 @@
-//! `sprig check`: load each built scene, run the runtime's check on it, print a table per scene
-//! (or one JSON object per scene), and exit 1 when any check fails, 2 when a scene cannot load.
+//! `sprig check`: load each built scene, run the runtime's check on it, print one verdict line per
+//! scene (with its table when it fails or with --verbose) or one JSON object per scene, and exit 1
+//! when any check fails, 2 when a scene cannot load.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use anyhow::{Context, Result};
 use serde::Serialize;
@@ -15,8 +17,21 @@ use crate::error::{EXIT_BAD_INPUT, EXIT_FAILED, input_error};
 
 /// What one scene came to.
 enum Outcome {
-    Checked(Box<SceneReport>),
-    Unloadable { scene: String, path: PathBuf, error: String },
+    /// With the wall seconds loading and checking took.
+    Checked(Box<SceneReport>, f64),
+    Unloadable {
+        scene: String,
+        path: PathBuf,
+        error: String,
+    },
+}
+
+/// The JSON line of a checked scene: the runtime's report as it is, plus the run time.
+#[derive(Serialize)]
+struct CheckedLine<'a> {
+    #[serde(flatten)]
+    report: &'a SceneReport,
+    check_seconds: f64,
 }
 
 /// The JSON line of a scene that could not be loaded.
@@ -44,21 +59,22 @@ pub fn run(args: &CheckArgs) -> Result<u8> {
     for (name, path) in &scenes {
         progress.set_message(format!("{name}: loading"));
         let root = root_for(path, &args.build_out);
+        let start = Instant::now();
         let outcome = match load::load_scene(path, Some(&root), LoadOptions::ALL) {
             Err(error) => Outcome::Unloadable { scene: name.clone(), path: path.clone(), error: error.to_string() },
             Ok(loaded) => {
                 let report =
                     check_scene(&loaded, &settings, &mut |phase| progress.set_message(format!("{name}: {phase}")));
-                Outcome::Checked(Box::new(report))
+                Outcome::Checked(Box::new(report), start.elapsed().as_secs_f64())
             }
         };
         progress.inc(1);
-        progress.suspend(|| print_outcome(&outcome, args.message_format));
+        progress.suspend(|| print_outcome(&outcome, args.message_format, args.verbose));
         outcomes.push(outcome);
     }
     progress.finish_and_clear();
     let unloadable = outcomes.iter().filter(|o| matches!(o, Outcome::Unloadable { .. })).count();
-    let failed = outcomes.iter().filter(|o| matches!(o, Outcome::Checked(r) if !r.passed)).count();
+    let failed = outcomes.iter().filter(|o| matches!(o, Outcome::Checked(r, _) if !r.passed)).count();
     if args.message_format == MessageFormat::Human {
         let passed = outcomes.len() - unloadable - failed;
         let mut summary = format!("checked {} scene(s): {passed} passed, {failed} failed", outcomes.len());
@@ -129,18 +145,22 @@ fn root_for(scene: &Path, build_out: &Path) -> PathBuf {
     }
 }
 
-fn print_outcome(outcome: &Outcome, format: MessageFormat) {
+fn print_outcome(outcome: &Outcome, format: MessageFormat, verbose: bool) {
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     let written = match (outcome, format) {
-        (Outcome::Checked(report), MessageFormat::Json) => {
-            serde_json::to_string(report).map_err(std::io::Error::other).and_then(|line| writeln!(out, "{line}"))
+        (Outcome::Checked(report, check_seconds), MessageFormat::Json) => {
+            let line = CheckedLine { report, check_seconds: *check_seconds };
+            serde_json::to_string(&line).map_err(std::io::Error::other).and_then(|line| writeln!(out, "{line}"))
         }
         (Outcome::Unloadable { scene, path, error }, MessageFormat::Json) => {
             let failure = LoadFailure { scene, path: path.display().to_string(), passed: false, error };
             serde_json::to_string(&failure).map_err(std::io::Error::other).and_then(|line| writeln!(out, "{line}"))
         }
-        (Outcome::Checked(report), MessageFormat::Human) => write_table(&mut out, report),
+        (Outcome::Checked(report, check_seconds), MessageFormat::Human) => {
+            write_verdict(&mut out, report, *check_seconds)
+                .and_then(|()| if verbose || !report.passed { write_table(&mut out, report) } else { Ok(()) })
+        }
         (Outcome::Unloadable { scene, error, .. }, MessageFormat::Human) => {
             writeln!(out, "{scene}  CANNOT LOAD\n  {error}\n")
         }
@@ -149,17 +169,28 @@ fn print_outcome(outcome: &Outcome, format: MessageFormat) {
     drop(written);
 }
 
+/// One line per scene, so that a run over many scenes ends readable: the verdict first, then how
+/// long it took and how close the scene came to failing.
+fn write_verdict(out: &mut impl Write, report: &SceneReport, check_seconds: f64) -> std::io::Result<()> {
+    let verdict = if report.passed { "pass" } else { "FAIL" };
+    write!(out, "{verdict}  {}  {check_seconds:.2} s", report.scene)?;
+    let failed = report.metrics.iter().filter(|metric| !metric.passed).count();
+    if failed > 0 {
+        write!(out, "  {failed} of {} metric(s) failed", report.metrics.len())?;
+    }
+    if let Some(metric) = report.tightest_metric() {
+        let unit = if metric.unit.is_empty() { String::new() } else { format!(" {}", metric.unit) };
+        let limit = metric.limit.map_or(String::new(), number);
+        write!(out, "  least margin: {} = {}{unit} (limit {limit})", metric.name, number(metric.value))?;
+    }
+    writeln!(out)
+}
+
 fn write_table(out: &mut impl Write, report: &SceneReport) -> std::io::Result<()> {
     writeln!(
         out,
-        "{}  {}  {:.1} s, {} steps, {} plant(s), {} segment(s), state {}",
-        report.scene,
-        if report.passed { "PASS" } else { "FAIL" },
-        report.seconds,
-        report.steps,
-        report.plants,
-        report.segments,
-        report.state_hash
+        "  {:.1} s simulated, {} steps, {} plant(s), {} segment(s), state {}",
+        report.seconds, report.steps, report.plants, report.segments, report.state_hash
     )?;
     writeln!(out, "  {:<52} {:>12} {:>12}", "metric", "value", "limit")?;
     for metric in &report.metrics {

@@ -23,6 +23,19 @@ impl Metric {
         Self { name: name.into(), value, limit: None, unit, passed: true }
     }
 
+    /// How far the value is inside its limit, relative to the limit: 1 at zero, 0 at the limit,
+    /// negative when failed; `None` without a limit. A zero limit has no scale, so meeting it
+    /// counts as infinitely far and missing it as infinitely over; NaN counts as infinitely over.
+    pub fn margin(&self) -> Option<f64> {
+        let limit = self.limit?;
+        let margin = if limit == 0.0 {
+            if self.value <= 0.0 { f64::INFINITY } else { f64::NEG_INFINITY }
+        } else {
+            (limit - self.value) / limit.abs()
+        };
+        Some(if margin.is_nan() { f64::NEG_INFINITY } else { margin })
+    }
+
     pub(super) fn prefixed(mut self, prefix: &str) -> Self {
         self.name = format!("{prefix}{}", self.name);
         self

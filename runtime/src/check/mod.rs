@@ -68,6 +68,21 @@ pub struct SceneReport {
     pub terrain: Option<TerrainReport>,
 }
 
+impl SceneReport {
+    /// The judged metric with the least margin (the worst one when any failed); the first of
+    /// equals, so the pick follows the report's order.
+    pub fn tightest_metric(&self) -> Option<&Metric> {
+        let mut best: Option<(&Metric, f64)> = None;
+        for metric in &self.metrics {
+            let Some(margin) = metric.margin() else { continue };
+            if best.is_none_or(|(_, least)| margin < least) {
+                best = Some((metric, margin));
+            }
+        }
+        best.map(|(metric, _)| metric)
+    }
+}
+
 /// Runs the whole check on a loaded scene. `progress` hears the name of each phase as it starts.
 pub fn check_scene(scene: &LoadedScene, settings: &CheckSettings, progress: &mut dyn FnMut(&str)) -> SceneReport {
     let world_settings = WorldSettings { step: settings.step, skinning: true };
@@ -280,5 +295,57 @@ fn terrain_report(terrain: &crate::load::LoadedTerrain) -> TerrainReport {
         float_against_float,
         smooth: accuracy::smooth_terrain_accuracy(spread),
         resolution: accuracy::resolution_tradeoff(truth_field, &mips, &[1, 2, 4, 8]),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(metrics: Vec<Metric>) -> SceneReport {
+        SceneReport {
+            scene: "s".into(),
+            path: "s.scene.json".into(),
+            passed: metrics.iter().all(|m| m.passed),
+            seconds: 1.0,
+            steps: 60,
+            plants: 0,
+            segments: 0,
+            state_hash: String::new(),
+            metrics,
+            terrain: None,
+        }
+    }
+
+    #[test]
+    fn margins_are_relative_to_the_limit() {
+        assert_eq!(Metric::at_most("a", 0.25, 1.0, "").margin(), Some(0.75));
+        assert_eq!(Metric::at_most("a", 3.0, 2.0, "").margin(), Some(-0.5));
+        assert_eq!(Metric::at_most("a", -3.0, -2.0, "").margin(), Some(0.5));
+        assert_eq!(Metric::at_most("a", 0.0, 0.0, "").margin(), Some(f64::INFINITY));
+        assert_eq!(Metric::at_most("a", 1.0, 0.0, "").margin(), Some(f64::NEG_INFINITY));
+        assert_eq!(Metric::at_most("a", f64::NAN, 1.0, "").margin(), Some(f64::NEG_INFINITY));
+        assert_eq!(Metric::info("a", 5.0, "").margin(), None);
+    }
+
+    #[test]
+    fn the_tightest_metric_is_the_one_closest_to_its_limit() {
+        let metrics = vec![
+            Metric::info("unjudged", 1e9, "m"),
+            Metric::at_most("count", 0.0, 0.0, "steps"),
+            // 0.9 of 1 is closer in absolute terms, 95 of 100 relative to the limit.
+            Metric::at_most("depth", 0.9, 1.0, "texel"),
+            Metric::at_most("angle", 95.0, 100.0, "deg"),
+            Metric::at_most("angle again", 95.0, 100.0, "deg"),
+            Metric::at_most("error", 1e-5, 1e-4, "relative"),
+        ];
+        assert_eq!(report(metrics.clone()).tightest_metric().map(|m| m.name.as_str()), Some("angle"));
+        let mut failing = metrics;
+        failing.push(Metric::at_most("over", 1.5, 1.0, "texel"));
+        failing.push(Metric::at_most("far over", 30.0, 10.0, "texel"));
+        assert_eq!(report(failing).tightest_metric().map(|m| m.name.as_str()), Some("far over"));
+        assert_eq!(report(vec![Metric::info("unjudged", 1.0, "")]).tightest_metric(), None);
+        let zeros = vec![Metric::at_most("first", 0.0, 0.0, ""), Metric::at_most("second", 0.0, 0.0, "")];
+        assert_eq!(report(zeros).tightest_metric().map(|m| m.name.as_str()), Some("first"));
     }
 }
