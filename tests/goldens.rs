@@ -9,6 +9,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod graph_support;
+use graph_support::copy_tree;
+
 use sprig_runtime::load::{LoadOptions, load_scene};
 use sprig_runtime::world::{World, WorldSettings};
 
@@ -50,19 +53,6 @@ fn assert_golden(name: &str, actual: &BTreeMap<String, String>) {
         path.display(),
         differences.join("\n")
     );
-}
-
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).expect("create folder");
-    for entry in std::fs::read_dir(from).expect("read folder") {
-        let entry = entry.expect("entry");
-        let target = to.join(entry.file_name());
-        if entry.file_type().expect("file type").is_dir() {
-            copy_tree(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), &target).expect("copy");
-        }
-    }
 }
 
 /// The committed samples, built into a temporary project with every asset.
