@@ -67,6 +67,25 @@ pub fn pairs_match_brute_force(settings: &ParticleSettings, seeds: u64) -> CaseR
     report
 }
 
+/// A square domain at `settings.domain_min` sized so that `count` particles of a quarter cell's
+/// radius cover `area_fraction` of it, with repulsion at the stiffest stable setting.
+struct Patch {
+    settings: ParticleSettings,
+    radius: f32,
+    side: f32,
+}
+
+fn square_patch(settings: &ParticleSettings, count: usize, area_fraction: f32, mass: f32) -> Patch {
+    let radius = settings.cell_size * 0.25;
+    let side = ((count as f32) * std::f32::consts::PI * radius * radius / area_fraction).sqrt();
+    let settings = ParticleSettings {
+        domain_max: settings.domain_min + Vec2::splat(side),
+        capacity: count,
+        ..with_repulsion(settings, mass, MAX_REPULSION_KAPPA)
+    };
+    Patch { settings, radius, side }
+}
+
 fn with_repulsion(settings: &ParticleSettings, mass: f32, kappa: f32) -> ParticleSettings {
     ParticleSettings {
         repulsion_stiffness: stiffness_for_kappa(kappa, mass, settings.frame_dt),
@@ -229,15 +248,8 @@ pub fn dense_packing(settings: &ParticleSettings, count: usize) -> CaseReport {
         "finite; all inside the domain; max overlap non-increasing after 1 s (within 2% of the contact distance)",
     );
     let mass = 1.0;
-    let radius = settings.cell_size * 0.25;
-    // A square patch whose area gives the packing fraction.
-    let side = ((count as f32) * std::f32::consts::PI * radius * radius / 0.7).sqrt();
-    let min = settings.domain_min;
-    let dense = ParticleSettings {
-        domain_max: min + Vec2::splat(side),
-        capacity: count,
-        ..with_repulsion(settings, mass, MAX_REPULSION_KAPPA)
-    };
+    let Patch { settings: dense, radius, side } = square_patch(settings, count, 0.7, mass);
+    let min = dense.domain_min;
     let Ok(mut system) = ParticleSystem::new(dense.clone(), Vec::new()) else {
         report.require("built", 0.0, false);
         return report;
@@ -302,13 +314,7 @@ fn max_overlap_grid(system: &ParticleSystem) -> f64 {
 pub fn stress(settings: &ParticleSettings, count: usize, frames: usize) -> CaseReport {
     let mut report = CaseReport::new(format!("particles.stress_{count}"), "finite; nothing leaves the domain");
     let mass = 1.0;
-    let radius = settings.cell_size * 0.25;
-    let side = ((count as f32) * std::f32::consts::PI * radius * radius / 0.35).sqrt();
-    let stress = ParticleSettings {
-        domain_max: settings.domain_min + Vec2::splat(side),
-        capacity: count,
-        ..with_repulsion(settings, mass, MAX_REPULSION_KAPPA)
-    };
+    let Patch { settings: stress, radius, side } = square_patch(settings, count, 0.35, mass);
     let Ok(mut system) = ParticleSystem::new(stress.clone(), Vec::new()) else {
         report.require("built", 0.0, false);
         return report;
