@@ -6,7 +6,7 @@ TARGET_DIR := $(shell $(CARGO) metadata --format-version 1 --no-deps 2>/dev/null
 SPRIG := $(or $(TARGET_DIR),target)/release/sprig
 OUT := build-out
 
-.PHONY: assets test check bench samples clean
+.PHONY: assets preview test check bench samples clean
 
 # Build sprig, let its graph bring build-out/ up to date (every scene's closure), then load and
 # simulate every built scene. The `+` hands make's jobserver to sprig, so `make -jN assets` never
@@ -15,6 +15,13 @@ assets:
 	$(CARGO) build --release --bin sprig
 	+$(SPRIG) build
 	$(SPRIG) check
+
+# Every scene and plant (and their parts) drawn into a gallery: preview/index.html (docs/preview.md).
+# `make preview WATCH=1` keeps it fresh while you edit assets-src/.
+PREVIEW_OUT ?= preview
+preview:
+	$(CARGO) build --release --bin sprig
+	+$(SPRIG) preview -o $(PREVIEW_OUT) $(if $(WATCH),--watch)
 
 # Everything CI checks: formatting, lints, every test of the workspace, the API docs.
 test:

@@ -36,6 +36,31 @@ pub enum Command {
     /// Measure the simulation's error against a 64x finer reference while sweeping its cost knobs;
     /// write JSON, CSV, log-log SVG plots and a summary.
     SimReport(SimReportArgs),
+    /// Draw plants and scenes as the game will show them (stills, animations, trace overlays, the
+    /// check verdict) into a gallery page, rebuilding stale assets first; --watch keeps it fresh.
+    Preview(PreviewArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct PreviewArgs {
+    #[command(flatten)]
+    pub project: ProjectArgs,
+    /// Plants and scenes to preview (`plant:NAME` or `scene:NAME` when a name is both)
+    /// [default: every plant and scene].
+    #[arg(value_name = "PLANT|SCENE")]
+    pub names: Vec<String>,
+    /// The preview folder: index.html, the images, status.json.
+    #[arg(short = 'o', long = "output", value_name = "DIR")]
+    pub output: std::path::PathBuf,
+    /// Keep watching assets-src/ and refresh what changed; the open page reloads itself.
+    #[arg(long)]
+    pub watch: bool,
+    /// Do not build: fail naming what is stale instead.
+    #[arg(long)]
+    pub no_build: bool,
+    /// Print how long each phase of the refresh took.
+    #[arg(long)]
+    pub timings: bool,
 }
 
 #[derive(Debug, Args)]

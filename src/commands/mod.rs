@@ -4,6 +4,7 @@ mod build;
 mod check;
 mod clean;
 mod graph;
+mod preview;
 mod sdf;
 mod sdf_report;
 mod sim_report;
@@ -25,5 +26,6 @@ pub fn run(cli: Cli) -> Result<u8> {
         Command::Check(args) => check::run(&args),
         Command::Trace(args) => trace::run(&args),
         Command::SimReport(args) => sim_report::run(&args),
+        Command::Preview(args) => preview::run(&args),
     }
 }
