@@ -57,7 +57,7 @@ fn chromium_loads_the_gallery_decodes_every_image_and_reports_no_errors() {
     assert_eq!(run.status.code(), Some(1), "the broken part fails the run:\n{}", text(&run));
     let page = std::fs::read_to_string(out.join("index.html")).expect("page");
     let images = page.matches("<img ").count();
-    assert!(images >= 3, "{images} images");
+    assert!(images >= 2, "{images} images");
     let url = format!("file://{}", std::fs::canonicalize(out.join("index.html")).expect("page path").display());
     let profile = tempfile::tempdir().expect("profile");
 

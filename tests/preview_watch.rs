@@ -81,7 +81,9 @@ fn editing_a_trace_advances_the_generation_with_the_new_image_and_a_broken_one_k
     // A new painting and trace of the leaf: more bent.
     arc_part(&project, "leaf", 0.8, 40.0);
     let after_edit = wait_for(&out, "the leaf to be redrawn", |status| {
-        status["generation"].as_u64() > Some(generation) && names(status, "refreshed").contains(&"plant-part:leaf".into())
+        status["generation"].as_u64() > Some(generation)
+            && names(status, "refreshed").contains(&"plant-part:leaf".into())
+            && names(status, "pending").is_empty()
     });
     assert!(names(&after_edit, "rebuilt").contains(&"plant-part:leaf".to_owned()), "{after_edit}");
     assert!(!names(&after_edit, "refreshed").contains(&"plant-part:twig".to_owned()), "only what changed: {after_edit}");

@@ -128,9 +128,9 @@ impl Session {
                 .collect();
             if self.request.watching && !refreshed.is_empty() && !pending.is_empty() {
                 let status = Status {
-                    refreshed: std::mem::take(&mut refreshed),
+                    refreshed: refreshed.clone(),
                     pending,
-                    timings: std::mem::take(&mut timings),
+                    timings: timings.clone(),
                     ..base.clone()
                 };
                 self.publish(status, since)?;

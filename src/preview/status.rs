@@ -7,7 +7,8 @@ use std::path::Path;
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
-/// Milliseconds spent in each phase of a refresh.
+/// Milliseconds spent in each phase of a refresh, so far (a refresh may publish several
+/// generations: parts, then plants, then scenes).
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct Timings {
     /// From the first file-system event to the start of the rebuild (the debounce included).
@@ -36,7 +37,7 @@ pub struct Status {
     pub time: String,
     /// Graph nodes rebuilt by this refresh (`KIND:NAME`).
     pub rebuilt: Vec<String>,
-    /// Cards redone by this refresh (`KIND:NAME`); the others kept their images.
+    /// Cards redone by this refresh so far (`KIND:NAME`); the others kept their images.
     pub refreshed: Vec<String>,
     /// Cards still to be redone by the next generation (scenes follow their plants).
     pub pending: Vec<String>,
