@@ -12,6 +12,7 @@ pub mod graph;
 pub mod image_io;
 pub mod mask;
 pub mod pfm;
+pub mod preview;
 pub mod report;
 pub mod sdf;
 pub mod trace;

@@ -66,7 +66,7 @@ pub fn render(input: &PreviewInput) -> anyhow::Result<Vec<u8>> {
     let columns_of_text = ((canvas_w_guess - 2 * GAP) / 8).max(20) as usize;
     let mut lines: Vec<(String, [u8; 3])> = Vec::new();
     let summary = format!(
-        "{} branches, {} segments, {} warnings. Red: spine; yellow: thickness; blue: segment ticks; green: base; \
+        "{} branches, {} segments, {} warnings. Red: spine; yellow: thickness; blue: segment ticks, every few numbered; green: base; \
          orange: tip (red: clipped); magenta: junction; grey: pruned spur.",
         input.segments.branches.len(),
         input.segments.branches.iter().map(|b| b.segments.len()).sum::<usize>(),
@@ -76,6 +76,14 @@ pub fn render(input: &PreviewInput) -> anyhow::Result<Vec<u8>> {
     for warning in input.warnings {
         let message = format!("! {}: {}", warning.code, warning.message);
         lines.extend(wrap(&message, columns_of_text).into_iter().map(|line| (line, [255, 200, 120])));
+    }
+    let names: Vec<&str> = input.segments.branches.iter().map(|branch| branch.name.as_str()).collect();
+    let junctions = input.auto.map_or(&[][..], |info| &info.junctions[..]);
+    let labels = place_labels([width, height], input.branches, &names, junctions, panels[0], zoom);
+    if !labels.unplaced_names.is_empty() {
+        let names = labels.unplaced_names.join(", ");
+        let message = format!("Branches without room for a name on the painting: {names}.");
+        lines.extend(wrap(&message, columns_of_text).into_iter().map(|line| (line, TEXT)));
     }
     let text_lines = lines.len() as u32;
     let canvas_w = (3 * panel_w + 4 * GAP).max(strip.0 + 2 * GAP).max(360);
@@ -124,30 +132,33 @@ pub fn render(input: &PreviewInput) -> anyhow::Result<Vec<u8>> {
                 1.0,
             );
         }
-        // Ticks at every cut, the segment index beside every few.
-        let label_every =
-            ((branch.cuts.len() as f64 * 12.0 / (length * f64::from(zoom)).max(1.0)).ceil() as usize).max(1);
-        for (index, &s) in branch.cuts.iter().enumerate() {
+        // A tick across the branch body at every cut: kept inside the thickness so that ticks at
+        // a tight bend do not cross each other outside it.
+        for &s in branch.cuts {
             let point = branch.spine.at(s);
-            let half = branch.profile.at(s) / 2.0 + 3.0;
+            let half = branch.profile.at(s) / 2.0 + 1.0;
             let a = [point.position[0] - half * point.normal[0], point.position[1] - half * point.normal[1]];
             let b = [point.position[0] + half * point.normal[0], point.position[1] + half * point.normal[1]];
             line(&mut canvas, to_canvas(a), to_canvas(b), TICK, 1.0);
-            if index + 1 < branch.cuts.len() && index % label_every == 0 {
-                let at = to_canvas(b);
-                text(&mut canvas, at[0] as u32 + 1, at[1] as u32, &index.to_string(), TICK);
-            }
         }
         let base = to_canvas(branch.spine.at(0.0).position);
         let tip = to_canvas(branch.spine.at(length).position);
         disc(&mut canvas, base, 3.0, BASE);
         disc(&mut canvas, tip, 3.0, if out.clipped_tip { [255, 0, 0] } else { TIP });
-        text(&mut canvas, base[0] as u32 + 4, base[1] as u32 + 2, &out.name, TEXT);
     }
     if let Some(info) = input.auto {
         for &junction in &info.junctions {
             disc(&mut canvas, to_canvas(junction), 4.0, JUNCTION);
         }
+    }
+    for label in &labels.placed {
+        let LabelRect { x, y, width, height } = label.rect;
+        for py in y..y + height {
+            for px in x..x + width {
+                blend_pixel(&mut canvas, px, py, [0, 0, 0], 0.55);
+            }
+        }
+        text(&mut canvas, (x + LABEL_PADDING) as u32, (y + LABEL_PADDING) as u32, &label.text, label.colour);
     }
 
     // The strip, with each branch's segment boundaries.
@@ -282,5 +293,264 @@ fn text(canvas: &mut RgbaImage, x: u32, y: u32, string: &str, colour: [u8; 3]) {
                 }
             }
         }
+    }
+}
+
+/// Padding, in canvas pixels, between a label's text and the edge of its dark backing.
+const LABEL_PADDING: i64 = 1;
+/// Least distance along a branch, in canvas pixels, between two numbered ticks.
+const LABEL_SPACING: f64 = 40.0;
+
+/// A rectangle of canvas pixels: columns `x..x + width`, rows `y..y + height`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LabelRect {
+    pub x: i64,
+    pub y: i64,
+    pub width: i64,
+    pub height: i64,
+}
+
+impl LabelRect {
+    pub fn overlaps(&self, other: &LabelRect) -> bool {
+        self.x < other.x + other.width
+            && other.x < self.x + self.width
+            && self.y < other.y + other.height
+            && other.y < self.y + self.height
+    }
+
+    pub fn contains(&self, other: &LabelRect) -> bool {
+        other.x >= self.x
+            && other.y >= self.y
+            && other.x + other.width <= self.x + self.width
+            && other.y + other.height <= self.y + self.height
+    }
+
+    /// The square of side `2 radius + 1` around a point.
+    fn around(point: Vec2, radius: f64) -> Self {
+        let r = radius.ceil() as i64;
+        Self { x: point[0] as i64 - r, y: point[1] as i64 - r, width: 2 * r + 1, height: 2 * r + 1 }
+    }
+}
+
+/// What a label names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LabelKind {
+    Branch,
+    /// A segment's index, beside the tick where it starts.
+    Segment,
+}
+
+/// A label the overlay draws: its text on a dark backing that covers `rect`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlacedLabel {
+    pub text: String,
+    pub kind: LabelKind,
+    pub rect: LabelRect,
+    pub colour: [u8; 3],
+}
+
+/// Where the overlay's labels went.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelLayout {
+    /// No two overlap, none covers a marker, all lie on the painting's panel.
+    pub placed: Vec<PlacedLabel>,
+    /// The base, tip and junction markers the labels keep clear of.
+    pub markers: Vec<LabelRect>,
+    /// Branches whose name found no free place (listed in the text below instead).
+    pub unplaced_names: Vec<String>,
+}
+
+/// Greedy placement against occupied rectangles: each label in turn takes the first of its
+/// candidate places that stays on the panel and overlaps neither a marker nor a label placed
+/// before it. Branch names go first (each tried around its base, then further along its spine),
+/// then segment indices, at most one every [`LABEL_SPACING`] canvas pixels along a branch, each
+/// tried beside either end of its tick, and dropped when there is no room.
+pub fn place_labels(
+    painting_size: [u32; 2],
+    branches: &[PreviewBranch],
+    names: &[&str],
+    junctions: &[Vec2],
+    panel: [u32; 2],
+    zoom: u32,
+) -> LabelLayout {
+    let (width, height) = (i64::from(painting_size[0]), i64::from(painting_size[1]));
+    let zoom_f = f64::from(zoom);
+    let bounds = LabelRect {
+        x: i64::from(panel[0]),
+        y: i64::from(panel[1]),
+        width: width * zoom as i64,
+        height: height * zoom as i64,
+    };
+    let to_canvas = |p: Vec2| [f64::from(panel[0]) + p[0] * zoom_f, f64::from(panel[1]) + p[1] * zoom_f];
+    let mut markers = Vec::new();
+    for branch in branches {
+        markers.push(LabelRect::around(to_canvas(branch.spine.at(0.0).position), 3.0));
+        markers.push(LabelRect::around(to_canvas(branch.spine.at(branch.spine.length()).position), 3.0));
+    }
+    markers.extend(junctions.iter().map(|&junction| LabelRect::around(to_canvas(junction), 4.0)));
+    let mut occupied = markers.clone();
+    let mut placed = Vec::new();
+    let mut unplaced_names = Vec::new();
+    let mut try_place =
+        |text: String, kind: LabelKind, colour: [u8; 3], candidates: &mut dyn Iterator<Item = LabelRect>| {
+            let free = |rect: &LabelRect| bounds.contains(rect) && !occupied.iter().any(|other| other.overlaps(rect));
+            let found = Iterator::find(&mut &mut *candidates, free);
+            if let Some(rect) = found {
+                occupied.push(rect);
+                placed.push(PlacedLabel { text, kind, rect, colour });
+            }
+            found.is_some()
+        };
+    for (branch, &name) in branches.iter().zip(names) {
+        let size = label_size(name);
+        let length = branch.spine.length();
+        // Around the base first, then at points further along the spine, on either side.
+        let stations = [0.0, 0.15, 0.3, 0.45, 0.6, 0.75, 0.9].map(|fraction| fraction * length);
+        let mut candidates = stations.into_iter().flat_map(|s| {
+            let point = branch.spine.at(s);
+            let centre = to_canvas(point.position);
+            let reach = branch.profile.at(s) * zoom_f / 2.0;
+            let tangent = point.tangent;
+            let directions = [
+                point.normal,
+                [-point.normal[0], -point.normal[1]],
+                [-tangent[0], -tangent[1]],
+                [0.0, 1.0],
+                [0.0, -1.0],
+                [1.0, 0.0],
+                [-1.0, 0.0],
+            ];
+            [4.0, 12.0, 24.0].into_iter().flat_map(move |distance| {
+                directions.into_iter().map(move |direction| beside(centre, direction, reach + distance, size))
+            })
+        });
+        if !try_place(name.to_string(), LabelKind::Branch, TEXT, &mut candidates) {
+            unplaced_names.push(name.to_string());
+        }
+    }
+    for branch in branches {
+        let mut last_labelled = f64::NEG_INFINITY;
+        // The last cut is the tip: it starts no segment.
+        for (index, &s) in branch.cuts.iter().enumerate().take(branch.cuts.len().saturating_sub(1)) {
+            if (s - last_labelled) * zoom_f < LABEL_SPACING {
+                continue;
+            }
+            let text = index.to_string();
+            let size = label_size(&text);
+            let point = branch.spine.at(s);
+            let centre = to_canvas(point.position);
+            let reach = (branch.profile.at(s) / 2.0 + 1.0) * zoom_f;
+            let sides = [point.normal, [-point.normal[0], -point.normal[1]]];
+            let mut candidates = [2.0, 8.0].into_iter().flat_map(|distance| {
+                sides.into_iter().map(move |direction| beside(centre, direction, reach + distance, size))
+            });
+            if try_place(text, LabelKind::Segment, TICK, &mut candidates) {
+                last_labelled = s;
+            }
+        }
+    }
+    LabelLayout { placed, markers, unplaced_names }
+}
+
+/// A label's backing size for `text` in the 8x8 font.
+fn label_size(text: &str) -> [i64; 2] {
+    [8 * text.chars().count() as i64 + 2 * LABEL_PADDING, 8 + 2 * LABEL_PADDING]
+}
+
+/// The rectangle of `size` whose nearest side lies `distance` from `point` along the unit
+/// `direction`: centred on the ray at `distance` plus its own half extent along it.
+fn beside(point: Vec2, direction: Vec2, distance: f64, size: [i64; 2]) -> LabelRect {
+    let (w, h) = (size[0] as f64, size[1] as f64);
+    let extent = 0.5 * (direction[0].abs() * w + direction[1].abs() * h);
+    let centre = [point[0] + direction[0] * (distance + extent), point[1] + direction[1] * (distance + extent)];
+    LabelRect {
+        x: (centre[0] - w / 2.0).round() as i64,
+        y: (centre[1] - h / 2.0).round() as i64,
+        width: size[0],
+        height: size[1],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trace::spline::SplineKind;
+
+    /// A tight spiral (radius shrinking from 40 to 6 px) cut every 3 px, and two more branches
+    /// with long names starting at the same point as it: dense ticks, a hairpin-tight centre and
+    /// colliding names.
+    fn dense_trace() -> (Vec<Spine>, Vec<ThicknessProfile>, Vec<Vec<f64>>) {
+        let centre = [60.0, 60.0];
+        let spiral: Vec<Vec2> = (0..=120)
+            .map(|k| {
+                let t = f64::from(k) / 120.0;
+                let (angle, radius) = (t * 3.0 * std::f64::consts::TAU, 40.0 - 34.0 * t);
+                [centre[0] + radius * angle.cos(), centre[1] + radius * angle.sin()]
+            })
+            .collect();
+        let start = spiral[0];
+        let others = [
+            vec![start, [start[0] + 10.0, start[1] + 30.0], [start[0] + 5.0, start[1] + 55.0]],
+            vec![start, [start[0] - 40.0, start[1] + 10.0], [start[0] - 90.0, start[1] + 15.0]],
+        ];
+        let spines: Vec<Spine> = std::iter::once(spiral)
+            .chain(others)
+            .map(|points| Spine::through(&points, SplineKind::Natural).expect("spine"))
+            .collect();
+        let profiles = spines
+            .iter()
+            .map(|spine| ThicknessProfile { values: vec![5.0; spine.length().ceil() as usize + 1] })
+            .collect();
+        let cuts = spines
+            .iter()
+            .map(|spine| {
+                let count = (spine.length() / 3.0).ceil() as usize;
+                (0..=count).map(|k| spine.length() * k as f64 / count as f64).collect()
+            })
+            .collect();
+        (spines, profiles, cuts)
+    }
+
+    #[test]
+    fn labels_on_a_dense_trace_never_overlap_each_other_or_the_markers() {
+        let (spines, profiles, cuts) = dense_trace();
+        let branches: Vec<PreviewBranch> = (0..spines.len())
+            .map(|k| PreviewBranch { spine: &spines[k], profile: &profiles[k], cuts: &cuts[k] })
+            .collect();
+        let names = ["a-long-spiral-branch", "second-branch-name", "third-branch-here"];
+        for zoom in [1, 2, 3] {
+            let panel = [8, 18];
+            let layout = place_labels([140, 140], &branches, &names, &[[60.0, 60.0]], panel, zoom);
+            let bounds = LabelRect { x: 8, y: 18, width: 140 * i64::from(zoom), height: 140 * i64::from(zoom) };
+            for (k, label) in layout.placed.iter().enumerate() {
+                assert!(bounds.contains(&label.rect), "zoom {zoom}: {label:?} leaves the panel");
+                for other in &layout.placed[k + 1..] {
+                    assert!(!label.rect.overlaps(&other.rect), "zoom {zoom}: {label:?} overlaps {other:?}");
+                }
+                for marker in &layout.markers {
+                    assert!(!label.rect.overlaps(marker), "zoom {zoom}: {label:?} covers the marker {marker:?}");
+                }
+            }
+            // Every name is either on the painting or listed, never both.
+            let named: Vec<&str> =
+                layout.placed.iter().filter(|l| l.kind == LabelKind::Branch).map(|l| l.text.as_str()).collect();
+            for name in names {
+                assert_ne!(named.contains(&name), layout.unplaced_names.iter().any(|n| n == name), "zoom {zoom}");
+            }
+            // Sparse: well under one index per tick (the spiral alone has about 175), but some.
+            let indices = layout.placed.iter().filter(|l| l.kind == LabelKind::Segment).count();
+            let ticks: usize = cuts.iter().map(Vec::len).sum();
+            assert!(indices > 0 && indices * 6 < ticks, "zoom {zoom}: {indices} labels for {ticks} ticks");
+        }
+    }
+
+    #[test]
+    fn rectangles_overlap_only_when_they_share_a_pixel() {
+        let a = LabelRect { x: 0, y: 0, width: 10, height: 10 };
+        assert!(a.overlaps(&LabelRect { x: 9, y: 9, width: 5, height: 5 }));
+        assert!(!a.overlaps(&LabelRect { x: 10, y: 0, width: 5, height: 5 }));
+        assert!(!a.overlaps(&LabelRect { x: 0, y: 10, width: 5, height: 5 }));
+        assert!(a.contains(&LabelRect { x: 0, y: 0, width: 10, height: 10 }));
+        assert!(!a.contains(&LabelRect { x: 1, y: 0, width: 10, height: 10 }));
     }
 }

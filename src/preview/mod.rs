@@ -1,0 +1,3 @@
+//! `sprig preview`: what the game will show, rendered as stills and animations for artists.
+
+pub mod render;

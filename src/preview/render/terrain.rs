@@ -1,0 +1,160 @@
+//! Terrain from its distance field (docs/techniques.md §1.2-§1.3): every pixel samples the field
+//! bilinearly at its centre and takes the runtime's coverage, a smoothstep one screen pixel wide
+//! in field units, so edges stay crisp and one pixel soft at any zoom. The still of several zooms
+//! puts this beside the binary image magnified the plain way.
+
+use glam::Vec2;
+use sprig_runtime::sim::terrain::{DistanceField, Terrain, coverage};
+
+use super::canvas::{Band, Camera, Canvas, over, rgb};
+use super::raster;
+
+const GRASS: [f32; 4] = rgb(96, 160, 72);
+const SOIL: [f32; 4] = rgb(120, 92, 60);
+const DEEP_SOIL: [f32; 4] = rgb(62, 46, 34);
+/// Depth, in screen pixels, of the grass rim along the surface.
+const RIM_PIXELS: f32 = 3.0;
+/// Depth, in texels, over which the soil darkens.
+const DARKENING_TEXELS: f32 = 24.0;
+
+fn mix(a: [f32; 4], b: [f32; 4], t: f32) -> [f32; 4] {
+    [0, 1, 2, 3].map(|c| a[c] + (b[c] - a[c]) * t)
+}
+
+/// The terrain's colour at `depth` texels inside, seen at `zoom` pixels per texel.
+fn colour_at(depth: f32, zoom: f32) -> [f32; 4] {
+    let rim = ((depth * zoom) / RIM_PIXELS).clamp(0.0, 1.0);
+    let soil = mix(SOIL, DEEP_SOIL, (depth / DARKENING_TEXELS).clamp(0.0, 1.0));
+    mix(GRASS, soil, rim * rim)
+}
+
+/// Draws the terrain over the band.
+pub fn draw(band: &mut Band, terrain: &Terrain, camera: &Camera) {
+    // Pixel centre (x + 0.5, y + 0.5) lands at texel `start + (x, y) * step`.
+    let step = 1.0 / (camera.zoom * terrain.texel_size);
+    let start = terrain.to_texels(camera.to_world(Vec2::splat(0.5)));
+    let zoom = 1.0 / step;
+    let width = band.width as usize;
+    for row in 0..band.rows() as usize {
+        let y = start.y + (band.top as usize + row) as f32 * step;
+        let pixels = &mut band.pixels[row * width..][..width];
+        for (x, pixel) in pixels.iter_mut().enumerate() {
+            let point = Vec2::new(start.x + x as f32 * step, y);
+            let depth = terrain.field.sample(point);
+            let alpha = coverage(depth, zoom);
+            if alpha > 0.0 {
+                over(pixel, colour_at(depth.max(0.0), zoom), alpha);
+            }
+        }
+    }
+}
+
+/// The binary image the field was made from, magnified by nearest neighbour: what the talk's
+/// slide compares the field against.
+fn draw_binary(band: &mut Band, terrain: &Terrain, camera: &Camera) {
+    let field = &terrain.field;
+    let width = band.width as usize;
+    let zoom = camera.zoom * terrain.texel_size;
+    for row in 0..band.rows() as usize {
+        for x in 0..width {
+            let centre = Vec2::new(x as f32 + 0.5, (band.top as usize + row) as f32 + 0.5);
+            let texel = terrain.to_texels(camera.to_world(centre)).floor();
+            let inside = texel.x >= 0.0
+                && texel.y >= 0.0
+                && (texel.x as u32) < field.width()
+                && (texel.y as u32) < field.height()
+                && field.distances()[texel.y as usize * field.width() as usize + texel.x as usize] >= 0.0;
+            if inside {
+                let depth = field.distances()[texel.y as usize * field.width() as usize + texel.x as usize];
+                over(&mut band.pixels[row * width + x], colour_at(depth, zoom), 1.0);
+            }
+        }
+    }
+}
+
+/// A point on the terrain's surface near the middle of the field: the first texel, going down the
+/// centre column, whose centre is inside. `None` for a field with no inside there.
+pub fn surface_point(field: &DistanceField) -> Option<Vec2> {
+    let (width, height) = (field.width() as usize, field.height() as usize);
+    let distances = field.distances();
+    for offset in 0..width / 2 + 1 {
+        for column in [width / 2 + offset, (width / 2).saturating_sub(offset)] {
+            if column >= width {
+                continue;
+            }
+            if let Some(row) = (0..height).find(|&row| distances[row * width + column] >= 0.0) {
+                return Some(Vec2::new(column as f32 + 0.5, row as f32));
+            }
+        }
+    }
+    None
+}
+
+/// Zooms of the still, in screen pixels per texel.
+pub const ZOOMS: [f32; 4] = [1.0, 4.0, 16.0, 64.0];
+
+const SKY_TOP: [f32; 4] = rgb(150, 196, 232);
+const LABEL: [f32; 4] = rgb(20, 24, 32);
+
+/// The terrain around a surface point at each of [`ZOOMS`], `panel` pixels square each: the
+/// field's alpha-tested magnification on the top row, the binary image magnified by nearest
+/// neighbour below it.
+pub fn zoom_still(terrain: &Terrain, panel: u32) -> Canvas {
+    let gap = 4;
+    let label_height = 12;
+    let columns = ZOOMS.len() as u32;
+    let width = columns * panel + (columns + 1) * gap;
+    let height = 2 * (panel + label_height) + 3 * gap;
+    let mut canvas = Canvas::new(width, height);
+    let focus = terrain.to_world(surface_point(&terrain.field).unwrap_or(Vec2::ZERO));
+    let panels: Vec<(u32, u32, f32, bool)> = [false, true]
+        .into_iter()
+        .enumerate()
+        .flat_map(|(row, binary)| {
+            ZOOMS.iter().enumerate().map(move |(column, &zoom)| {
+                let left = gap + column as u32 * (panel + gap);
+                let top = gap + row as u32 * (panel + label_height + gap) + label_height;
+                (left, top, zoom, binary)
+            })
+        })
+        .collect();
+    use rayon::prelude::*;
+    canvas.par_bands().for_each(|mut band| {
+        band.pixels.fill([0.93, 0.93, 0.93, 1.0]);
+        for &(left, top, zoom, binary) in &panels {
+            let name = format!("{} x{}", if binary { "binary" } else { "field" }, zoom as u32);
+            raster::text(&mut band, i64::from(left), i64::from(top - label_height + 2), &name, 1, LABEL);
+            let camera = Camera {
+                origin: focus - Vec2::splat(0.5 * panel as f32) / (zoom / terrain.texel_size),
+                zoom: zoom / terrain.texel_size,
+                width: panel,
+                height: panel,
+            };
+            draw_panel(&mut band, terrain, &camera, left, top, binary);
+        }
+    });
+    canvas
+}
+
+/// One panel of the zoom still: sky, then the terrain, inside the panel's rectangle only.
+fn draw_panel(band: &mut Band, terrain: &Terrain, camera: &Camera, left: u32, top: u32, binary: bool) {
+    let (first, last) = (top.max(band.top), (top + camera.height).min(band.top + band.rows()));
+    if first >= last {
+        return;
+    }
+    // A band of the panel's own, so the drawing functions see panel coordinates.
+    let mut panel = Canvas::new(camera.width, last - first);
+    let mut sub = Band { width: camera.width, top: first - top, pixels: &mut panel.pixels };
+    sub.pixels.fill(SKY_TOP);
+    if binary {
+        draw_binary(&mut sub, terrain, camera);
+    } else {
+        draw(&mut sub, terrain, camera);
+    }
+    let width = band.width as usize;
+    for row in 0..(last - first) as usize {
+        let target = (first - band.top) as usize + row;
+        let source = &panel.pixels[row * camera.width as usize..][..camera.width as usize];
+        band.pixels[target * width + left as usize..][..camera.width as usize].copy_from_slice(source);
+    }
+}
