@@ -537,10 +537,13 @@ mod tests {
             for name in names {
                 assert_ne!(named.contains(&name), layout.unplaced_names.iter().any(|n| n == name), "zoom {zoom}");
             }
-            // Sparse: well under one index per tick (the spiral alone has about 175), but some.
+            // Sparse: at most one index per LABEL_SPACING canvas pixels along each branch, but some.
             let indices = layout.placed.iter().filter(|l| l.kind == LabelKind::Segment).count();
-            let ticks: usize = cuts.iter().map(Vec::len).sum();
-            assert!(indices > 0 && indices * 6 < ticks, "zoom {zoom}: {indices} labels for {ticks} ticks");
+            let most: usize = spines
+                .iter()
+                .map(|spine| (spine.length() * f64::from(zoom) / LABEL_SPACING).floor() as usize + 1)
+                .sum();
+            assert!(indices > 0 && indices <= most, "zoom {zoom}: {indices} labels, at most {most}");
         }
     }
 

@@ -224,3 +224,102 @@ pub fn text(band: &mut Band, x: i64, y: i64, string: &str, scale: u32, colour: [
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::preview::render::canvas::Canvas;
+    use rayon::prelude::*;
+
+    fn flat(alpha: f32) -> Texture {
+        Texture { width: 1, height: 1, texels: vec![[alpha, alpha, alpha, alpha]] }
+    }
+
+    /// Draws triangles at half opacity: a pixel covered once has alpha 0.5, twice 0.75, never 0.
+    fn coverage_of(triangles: &[[Vec2; 3]], size: u32) -> Canvas {
+        let mut canvas = Canvas::new(size, size);
+        let texture = flat(0.5);
+        canvas.par_bands().for_each(|mut band| {
+            for triangle in triangles {
+                let vertices = triangle.map(|position| Vertex { position, uv: Vec2::splat(0.5) });
+                textured_triangle(&mut band, vertices, &texture);
+            }
+        });
+        canvas
+    }
+
+    #[test]
+    fn a_fan_of_triangles_covers_every_pixel_of_its_polygon_exactly_once() {
+        // A fan around an off-grid centre, with vertices on pixel centres, edges and corners (the
+        // cases the fill rule decides), wound both ways.
+        let centre = Vec2::new(20.5, 19.25);
+        let rim: Vec<Vec2> = [
+            (4.5, 4.5),
+            (20.0, 2.0),
+            (36.5, 4.0),
+            (38.0, 20.5),
+            (36.0, 36.0),
+            (20.5, 38.5),
+            (3.0, 36.5),
+            (2.0, 20.0),
+        ]
+        .iter()
+        .map(|&(x, y)| Vec2::new(x, y))
+        .collect();
+        let triangles: Vec<[Vec2; 3]> = (0..rim.len())
+            .map(|k| {
+                let (a, b) = (rim[k], rim[(k + 1) % rim.len()]);
+                if k % 2 == 0 { [centre, a, b] } else { [b, a, centre] }
+            })
+            .collect();
+        let canvas = coverage_of(&triangles, 40);
+        let inside = |p: Vec2| {
+            (0..rim.len()).all(|k| {
+                let (a, b) = (rim[k], rim[(k + 1) % rim.len()]);
+                (b - a).perp_dot(p - a) > 1e-3
+            })
+        };
+        let mut interior = 0;
+        for y in 0..40 {
+            for x in 0..40 {
+                let alpha = canvas.get(x, y)[3];
+                assert!(alpha == 0.0 || alpha == 0.5, "pixel ({x}, {y}) blended twice: {alpha}");
+                if inside(Vec2::new(x as f32 + 0.5, y as f32 + 0.5)) {
+                    assert_eq!(alpha, 0.5, "pixel ({x}, {y}) inside the polygon is a crack");
+                    interior += 1;
+                }
+            }
+        }
+        assert!(interior > 900, "{interior}");
+    }
+
+    #[test]
+    fn a_quad_split_along_a_diagonal_through_pixel_centres_has_no_seam() {
+        // The diagonal passes exactly through the centres of the pixels (k, k).
+        let (a, b, c, d) = (Vec2::new(0.0, 0.0), Vec2::new(16.0, 0.0), Vec2::new(16.0, 16.0), Vec2::new(0.0, 16.0));
+        let canvas = coverage_of(&[[a, b, c], [a, c, d]], 16);
+        assert!(canvas.pixels.iter().all(|pixel| pixel[3] == 0.5));
+    }
+
+    #[test]
+    fn bilinear_sampling_hits_texel_centres_and_interpolates_between_them() {
+        let texture = Texture { width: 2, height: 1, texels: vec![[0.0; 4], [1.0; 4]] };
+        assert_eq!(texture.sample(0.5, 0.5), [0.0; 4]);
+        assert_eq!(texture.sample(1.5, 0.5), [1.0; 4]);
+        assert_eq!(texture.sample(1.0, 0.5), [0.5; 4]);
+        // Clamped beyond the outer centres.
+        assert_eq!(texture.sample(-3.0, 0.5), [0.0; 4]);
+        let straight = Texture::from_rgba8(1, 1, &[255, 0, 0, 128], false);
+        let alpha = 128.0 / 255.0;
+        assert_eq!(straight.texels[0], [alpha, 0.0, 0.0, alpha]);
+    }
+
+    #[test]
+    fn an_antialiased_disc_covers_its_area() {
+        let mut canvas = Canvas::new(32, 32);
+        canvas.par_bands().for_each(|mut band| disc(&mut band, Vec2::new(16.3, 15.8), 7.0, [1.0; 4]));
+        let area: f32 = canvas.pixels.iter().map(|pixel| pixel[3]).sum();
+        let exact = std::f32::consts::PI * 49.0;
+        assert!((area - exact).abs() < 0.01 * exact, "{area} vs {exact}");
+    }
+}

@@ -158,3 +158,80 @@ fn draw_panel(band: &mut Band, terrain: &Terrain, camera: &Camera, left: u32, to
         band.pixels[target * width + left as usize..][..camera.width as usize].copy_from_slice(source);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rayon::prelude::*;
+
+    /// A disc of radius 10 texels in a 32-texel field, stored as exact distances at texel centres.
+    fn disc() -> (Terrain, Vec2, f32) {
+        let (size, radius, centre) = (32u32, 10.0f32, Vec2::splat(16.0));
+        let distances = (0..size * size)
+            .map(|k| radius - (Vec2::new((k % size) as f32 + 0.5, (k / size) as f32 + 0.5) - centre).length())
+            .collect();
+        let field = DistanceField::from_distances(size, size, distances).expect("field");
+        (Terrain::new(field, 1.0, Vec2::ZERO), centre, radius)
+    }
+
+    /// Coverage of each pixel of a `size` square canvas at `zoom` pixels per texel, and the
+    /// true signed distance of its centre from the circle in pixels.
+    fn drawn(binary: bool, zoom: f32) -> Vec<(f32, f32)> {
+        let (terrain, centre, radius) = disc();
+        let size = (32.0 * zoom) as u32;
+        let camera = Camera { origin: Vec2::ZERO, zoom, width: size, height: size };
+        let mut canvas = Canvas::new(size, size);
+        canvas.par_bands().for_each(|mut band| {
+            if binary {
+                draw_binary(&mut band, &terrain, &camera);
+            } else {
+                draw(&mut band, &terrain, &camera);
+            }
+        });
+        (0..size * size)
+            .map(|k| {
+                let pixel = Vec2::new((k % size) as f32 + 0.5, (k / size) as f32 + 0.5);
+                let distance = (radius - (camera.to_world(pixel) - centre).length()) * zoom;
+                (canvas.pixels[k as usize][3], distance)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_magnified_field_is_exact_beyond_one_pixel_of_the_edge_at_every_zoom() {
+        for zoom in [1.0, 4.0, 16.0] {
+            let wrong = drawn(false, zoom)
+                .into_iter()
+                .filter(|&(alpha, distance)| distance.abs() > 1.0 && alpha != f32::from(u8::from(distance > 0.0)))
+                .count();
+            assert_eq!(wrong, 0, "zoom {zoom}");
+        }
+    }
+
+    #[test]
+    fn the_binary_image_magnified_is_off_by_whole_texels() {
+        // What the field avoids (docs/techniques.md §1.2): the staircase of the binary image puts
+        // pixels several pixels from the true edge on the wrong side.
+        let wrong = drawn(true, 16.0)
+            .into_iter()
+            .filter(|&(alpha, distance)| distance.abs() > 3.0 && (alpha > 0.5) != (distance > 0.0))
+            .count();
+        assert!(wrong > 100, "{wrong}");
+    }
+
+    #[test]
+    fn the_antialiased_edge_is_one_pixel_wide_at_any_zoom() {
+        for zoom in [1.0, 4.0, 16.0] {
+            let soft = drawn(false, zoom).into_iter().filter(|&(alpha, _)| alpha > 0.0 && alpha < 1.0).count();
+            // The ramp is one pixel wide around a circle of 2 pi r zoom pixels.
+            let perimeter = std::f32::consts::TAU * 10.0 * zoom;
+            assert!((soft as f32) < 1.6 * perimeter && (soft as f32) > 0.6 * perimeter, "zoom {zoom}: {soft}");
+        }
+    }
+
+    #[test]
+    fn the_surface_point_is_the_first_inside_texel_down_the_middle() {
+        let (terrain, _, _) = disc();
+        assert_eq!(surface_point(&terrain.field), Some(Vec2::new(16.5, 6.0)));
+    }
+}
