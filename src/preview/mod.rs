@@ -13,6 +13,7 @@ pub mod build;
 pub mod cards;
 pub mod catalog;
 pub mod gallery;
+pub mod render;
 pub mod session;
 pub mod status;
 pub mod visuals;
