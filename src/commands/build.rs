@@ -31,7 +31,7 @@ pub fn run(args: &BuildArgs) -> Result<u8> {
         jobserver: jobs::inherited(),
     };
     let mut reporter = Reporter::new(args.message_format, args.explain || mode == Mode::DryRun);
-    let summary = exec::run(&project, stages::builtin(), &options, &mut reporter)?;
+    let summary = exec::run_then_exit(&project, stages::builtin(), &options, &mut reporter)?;
     let clean = match mode {
         Mode::Build => summary.failed == 0,
         Mode::DryRun | Mode::Check => summary.pending == 0 && summary.maybe == 0,

@@ -45,11 +45,60 @@ pub use options::{BuildOptions, Mode};
 
 /// Runs a build (or a dry run, or a check) and returns its summary. Problems with the manifest or
 /// the sources are errors (exit 2) raised before any work; a failing node is counted, not raised.
+/// Frees everything it loaded: callers that live on (the preview's watcher, tests) may call it
+/// again and again.
 pub fn run(
     project: &Project,
     kinds: &[&'static dyn DynKind],
     options: &BuildOptions,
     reporter: &mut Reporter,
+) -> Result<Summary> {
+    run_with(project, kinds, options, reporter, Afterwards::Free)
+}
+
+/// [`run`] for a process that exits right after it (the command line): it leaves the graph and
+/// the state allocated, since freeing tens of thousands of small allocations one by one costs
+/// more than a whole no-op decision.
+pub fn run_then_exit(
+    project: &Project,
+    kinds: &[&'static dyn DynKind],
+    options: &BuildOptions,
+    reporter: &mut Reporter,
+) -> Result<Summary> {
+    run_with(project, kinds, options, reporter, Afterwards::Exit)
+}
+
+/// What the preview's `--watch` calls when a watcher saw files change: brings the selected
+/// targets up to date, with exactly the result [`run`] gives. `changed` (absolute paths, or paths
+/// relative to the project root) is a hint and never trusted: every file the build depends on is
+/// still looked at (one stat each; hashing only what changed), so a missed or spurious event
+/// cannot leave anything stale. [`Summary::built_nodes`] lists the node ids rebuilt; with
+/// [`Reporter::silent`] nothing is written to the terminal.
+pub fn run_changed(
+    project: &Project,
+    kinds: &[&'static dyn DynKind],
+    options: &BuildOptions,
+    changed: &[std::path::PathBuf],
+    reporter: &mut Reporter,
+) -> Result<Summary> {
+    // The stat pass finds every change on its own; the hint only matters to what is reported.
+    let _ = changed;
+    run_with(project, kinds, options, reporter, Afterwards::Free)
+}
+
+/// Whether the process ends right after a run.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Afterwards {
+    Free,
+    Exit,
+}
+
+fn run_with(
+    project: &Project,
+    kinds: &[&'static dyn DynKind],
+    options: &BuildOptions,
+    reporter: &mut Reporter,
+    afterwards: Afterwards,
 ) -> Result<Summary> {
     let started = Instant::now();
     let _lock = match options.mode {
@@ -123,10 +172,10 @@ pub fn run(
         }
     }
     let summary = session.summary.clone();
-    // The process ends right after: freeing tens of thousands of small allocations one by one
-    // would cost more than the whole no-op decision.
-    std::mem::forget(session);
-    std::mem::forget(graph);
+    if afterwards == Afterwards::Exit {
+        std::mem::forget(session);
+        std::mem::forget(graph);
+    }
     reporter.event(&Event::Summary {
         summary: &summary,
         duration_ms: millis(started.elapsed()),

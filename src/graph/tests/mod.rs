@@ -228,6 +228,22 @@ impl TestProject {
         self.run(kinds_v1(), Mode::Build, 2).expect("build")
     }
 
+    /// A build through the watcher's entry point, told that `hint` (paths relative to the project
+    /// root) changed.
+    fn build_changed(&self, hint: &[&str]) -> Summary {
+        let project = self.open().expect("open");
+        let options = BuildOptions {
+            targets: Targets { all: true, ..Targets::default() },
+            jobs: 2,
+            heavy_jobs: 2,
+            mode: Mode::Build,
+            contention: Contention::Fail,
+            jobserver: None,
+        };
+        let hint: Vec<PathBuf> = hint.iter().map(|path| self.at(path)).collect();
+        exec::run_changed(&project, kinds_v1(), &options, &hint, &mut Reporter::silent()).expect("build")
+    }
+
     fn has_fast_path(&self) -> bool {
         self.exists("build-out/.sprig/fastpath")
     }
