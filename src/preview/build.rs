@@ -46,11 +46,10 @@ fn options(items: &[Item], mode: Mode) -> BuildOptions {
 /// Builds what `items` need. `changed` are the watcher's hints (the graph still looks at every
 /// file). A manifest problem is an error; a failing node is reported in the result.
 pub fn build(project: &Project, items: &[Item], changed: &[PathBuf]) -> Result<BuildResult> {
-    let _ = changed;
     let options = options(items, Mode::Build);
     // Errors of failing nodes also go to stderr, as `sprig build` prints them.
     let mut reporter = Reporter::new(crate::graph::report::MessageFormat::Human, false);
-    let summary = exec::run(project, stages::builtin(), &options, &mut reporter)?;
+    let summary = exec::run_changed(project, stages::builtin(), &options, changed, &mut reporter)?;
     let mut result = BuildResult { rebuilt: summary.built_nodes.clone(), ..BuildResult::default() };
     if summary.failed > 0 || summary.skipped > 0 {
         find_failures(project, items, &mut result)?;
