@@ -57,7 +57,11 @@ fn chromium_loads_the_gallery_decodes_every_image_and_reports_no_errors() {
     assert_eq!(run.status.code(), Some(1), "the broken part fails the run:\n{}", text(&run));
     let page = std::fs::read_to_string(out.join("index.html")).expect("page");
     let images = page.matches("<img ").count();
-    assert!(images >= 2, "{images} images");
+    // Two trace overlays, the plant's still and animation, the scene's animation and terrain zooms.
+    assert_eq!(images, 6, "{page}");
+    for animation in ["plants/bush.animation.png", "scenes/garden.animation.png"] {
+        assert!(page.contains(&format!("src=\"{animation}?v=")), "{animation}");
+    }
     let url = format!("file://{}", std::fs::canonicalize(out.join("index.html")).expect("page path").display());
     let profile = tempfile::tempdir().expect("profile");
 
