@@ -6,7 +6,7 @@ use std::process::Command;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use sprig::preview::render::{PlantOptions, SceneArt, render_plant, scene_camera, scene_frame};
-use sprig_runtime::load::{LoadOptions, load_plant, load_scene};
+use sprig_runtime::load::{LoadOptions, load_plant_under, load_scene};
 use sprig_runtime::world::{World, WorldSettings};
 
 /// The committed samples built into a temporary project.
@@ -48,7 +48,8 @@ fn bench(c: &mut Criterion) {
     let mut plants = c.benchmark_group("preview_plant");
     plants.sample_size(10);
     for name in ["fern", "willow"] {
-        let plant = load_plant(&build_out.join(format!("plants/{name}.plant.json")), options).expect("plant");
+        let path = build_out.join(format!("plants/{name}.plant.json"));
+        let plant = load_plant_under(&path, &build_out, options).expect("plant");
         plants.bench_function(format!("{name}_preview_set"), |b| {
             b.iter(|| render_plant(&plant, &PlantOptions::default()).expect("render"))
         });

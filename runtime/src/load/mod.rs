@@ -22,6 +22,8 @@ pub use error::LoadError;
 pub use field::{LoadedField, load_field, load_field_in};
 pub use json::{parse_json, read_bytes, read_json};
 pub use options::LoadOptions;
-pub use plant::{LoadedPart, LoadedPlant, load_plant, load_segment_list, validate_plant, validate_segment_list};
+pub use plant::{
+    LoadedPart, LoadedPlant, load_plant, load_plant_under, load_segment_list, validate_plant, validate_segment_list,
+};
 pub use resolver::Resolver;
 pub use scene::{LoadedScene, LoadedTerrain, load_scene};

@@ -223,6 +223,14 @@ pub fn load_plant(path: &Path, options: LoadOptions) -> Result<LoadedPlant, Load
     load_plant_in(&Resolver::new(folder)?, path, options, &mut Vec::new())
 }
 
+/// [`load_plant`] with every reference kept below `root` instead of the plant's own folder: a
+/// built plant (`build-out/plants/NAME.plant.json`) names its parts as `../parts/...`, so it loads
+/// with the build folder as the root.
+pub fn load_plant_under(path: &Path, root: &Path, options: LoadOptions) -> Result<LoadedPlant, LoadError> {
+    let path = &absolute(path)?;
+    load_plant_in(&Resolver::new(root)?, path, options, &mut Vec::new())
+}
+
 pub(super) fn load_plant_in(
     resolver: &Resolver,
     path: &Path,

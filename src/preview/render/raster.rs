@@ -253,19 +253,11 @@ mod tests {
         // A fan around an off-grid centre, with vertices on pixel centres, edges and corners (the
         // cases the fill rule decides), wound both ways.
         let centre = Vec2::new(20.5, 19.25);
-        let rim: Vec<Vec2> = [
-            (4.5, 4.5),
-            (20.0, 2.0),
-            (36.5, 4.0),
-            (38.0, 20.5),
-            (36.0, 36.0),
-            (20.5, 38.5),
-            (3.0, 36.5),
-            (2.0, 20.0),
-        ]
-        .iter()
-        .map(|&(x, y)| Vec2::new(x, y))
-        .collect();
+        let rim: Vec<Vec2> =
+            [(4.5, 4.5), (20.0, 2.0), (36.5, 4.0), (38.0, 20.5), (36.0, 36.0), (20.5, 38.5), (3.0, 36.5), (2.0, 20.0)]
+                .iter()
+                .map(|&(x, y)| Vec2::new(x, y))
+                .collect();
         let triangles: Vec<[Vec2; 3]> = (0..rim.len())
             .map(|k| {
                 let (a, b) = (rim[k], rim[(k + 1) % rim.len()]);
