@@ -48,7 +48,9 @@ fn chromium_loads_the_gallery_decodes_every_image_and_reports_no_errors() {
             std::env::var_os("SPRIG_REQUIRE_PEER_TOOLS").is_none(),
             "chromium is not installed but SPRIG_REQUIRE_PEER_TOOLS is set"
         );
-        eprintln!("SKIPPED: chromium is not installed, so the gallery was NOT loaded in a browser; `apt-get install chromium`");
+        eprintln!(
+            "SKIPPED: chromium is not installed, so the gallery was NOT loaded in a browser; `apt-get install chromium`"
+        );
         return;
     };
     let project = garden(true);

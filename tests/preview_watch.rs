@@ -41,7 +41,10 @@ fn wait_for(folder: &Path, what: &str, done: impl Fn(&serde_json::Value) -> bool
 }
 
 fn names(status: &serde_json::Value, key: &str) -> Vec<String> {
-    status[key].as_array().map(|list| list.iter().filter_map(|v| v.as_str().map(str::to_owned)).collect()).unwrap_or_default()
+    status[key]
+        .as_array()
+        .map(|list| list.iter().filter_map(|v| v.as_str().map(str::to_owned)).collect())
+        .unwrap_or_default()
 }
 
 #[test]
@@ -86,7 +89,10 @@ fn editing_a_trace_advances_the_generation_with_the_new_image_and_a_broken_one_k
             && names(status, "pending").is_empty()
     });
     assert!(names(&after_edit, "rebuilt").contains(&"plant-part:leaf".to_owned()), "{after_edit}");
-    assert!(!names(&after_edit, "refreshed").contains(&"plant-part:twig".to_owned()), "only what changed: {after_edit}");
+    assert!(
+        !names(&after_edit, "refreshed").contains(&"plant-part:twig".to_owned()),
+        "only what changed: {after_edit}"
+    );
     let good = std::fs::read(&image).expect("the new overlay");
     assert_ne!(good, before, "the overlay shows the new trace");
     assert_eq!(good, std::fs::read(project.out("parts/leaf.preview.png")).expect("built overlay"));

@@ -30,7 +30,10 @@ pub fn run(args: &PreviewArgs) -> Result<u8> {
         eprintln!("sprig: {} card(s) failed to build; their errors are on the page", outcome.failed_cards);
     }
     if outcome.failed_checks > 0 {
-        eprintln!("sprig: {} scene(s) failed `sprig check`; the failing metrics are on the page", outcome.failed_checks);
+        eprintln!(
+            "sprig: {} scene(s) failed `sprig check`; the failing metrics are on the page",
+            outcome.failed_checks
+        );
     }
     println!("{}", index.display());
     if args.watch {

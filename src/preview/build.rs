@@ -69,9 +69,11 @@ fn find_failures(project: &Project, items: &[Item], result: &mut BuildResult) ->
         if !selection.included[index] || rebuilt.contains(node.id.as_str()) {
             continue;
         }
-        let broken_dep = node.deps.iter().map(|&dep| &graph.nodes[dep].id).find(|dep| {
-            result.failed.contains_key(dep.as_str()) || result.skipped.contains_key(dep.as_str())
-        });
+        let broken_dep = node
+            .deps
+            .iter()
+            .map(|&dep| &graph.nodes[dep].id)
+            .find(|dep| result.failed.contains_key(dep.as_str()) || result.skipped.contains_key(dep.as_str()));
         if let Some(dep) = broken_dep {
             let cause = result.skipped.get(dep).cloned().unwrap_or_else(|| dep.clone());
             result.skipped.insert(node.id.clone(), cause);

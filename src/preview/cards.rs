@@ -53,7 +53,10 @@ pub struct Verdict {
 pub enum Health {
     Built,
     /// This asset or one it needs failed; the images (if any) are the last good ones.
-    Failed { node: String, error: String },
+    Failed {
+        node: String,
+        error: String,
+    },
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -148,10 +151,10 @@ impl Folders {
     }
 
     fn link(&self, label: &str, output: &str) -> Option<OutputLink> {
-        self.build_out.join(output).is_file().then(|| OutputLink {
-            label: label.to_owned(),
-            href: format!("{}/{output}", self.build_out_from_preview),
-        })
+        self.build_out
+            .join(output)
+            .is_file()
+            .then(|| OutputLink { label: label.to_owned(), href: format!("{}/{output}", self.build_out_from_preview) })
     }
 }
 
@@ -230,6 +233,7 @@ pub fn part_card(folders: &Folders, item: &Item, card: &mut Card) -> Result<()> 
     let overlay = format!("parts/{name}.preview.png");
     match copy_picture(folders, &overlay, &format!("parts/{name}.trace.png"), "trace overlay, re-skin, difference")? {
         Some(picture) => card.pictures.push(picture),
+        None if card.health != Health::Built => {}
         None => card.warnings.push(format!(
             "no trace overlay: the graph built no {overlay}; set `preview = true` in [plant-part.{name}] \
              (or [defaults.plant-part])"

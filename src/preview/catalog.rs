@@ -153,7 +153,8 @@ impl Catalog {
             match found.as_slice() {
                 [item] => roots.push(item),
                 [] => problems.push(format!("{written:?} is neither a plant nor a scene of this project")),
-                _ => problems.push(format!("{written:?} is both a plant and a scene; write plant:{name} or scene:{name}")),
+                _ => problems
+                    .push(format!("{written:?} is both a plant and a scene; write plant:{name} or scene:{name}")),
             }
         }
         if !problems.is_empty() {

@@ -127,12 +127,7 @@ impl Session {
                 .map(|(item, ..)| item.id.clone())
                 .collect();
             if self.request.watching && !refreshed.is_empty() && !pending.is_empty() {
-                let status = Status {
-                    refreshed: refreshed.clone(),
-                    pending,
-                    timings: timings.clone(),
-                    ..base.clone()
-                };
+                let status = Status { refreshed: refreshed.clone(), pending, timings: timings.clone(), ..base.clone() };
                 self.publish(status, since)?;
             }
         }

@@ -35,10 +35,16 @@ pub fn draw(folders: &Folders, item: &Item, card: &mut Card) -> Result<Spent> {
             if !path.is_file() {
                 return Ok(Spent::default());
             }
-            let plant = load::load_plant(&path, OPTIONS)?;
+            let plant = load::load_plant_under(&path, &folders.build_out, OPTIONS)?;
             let images = render::render_plant(&plant, &PlantOptions::default())?;
             let name = &item.name;
-            card.pictures.push(picture_from_bytes(folders, &images.rest_png, &format!("plants/{name}.rest.png"), "rest pose", false)?);
+            card.pictures.push(picture_from_bytes(
+                folders,
+                &images.rest_png,
+                &format!("plants/{name}.rest.png"),
+                "rest pose",
+                false,
+            )?);
             let label = format!(
                 "grows ({:.1} s), then sways in the wind: {} frames at {:.0} fps",
                 images.growth_seconds,
