@@ -118,9 +118,9 @@ pub fn render_page(cards: &[Card], status: &Status, watching: bool) -> String {
     }
     page.push_str("</head>\n<body>\n<header>\n<h1>sprig preview</h1>");
     let failed = cards.iter().filter(|card| matches!(card.health, Health::Failed { .. })).count();
-    let _ = write!(
+    let _ = writeln!(
         page,
-        "<span class=\"meta\" id=\"generation\" data-generation=\"{}\">generation {} &middot; {} &middot; {} card(s), {failed} failed{}</span>\n",
+        "<span class=\"meta\" id=\"generation\" data-generation=\"{}\">generation {} &middot; {} &middot; {} card(s), {failed} failed{}</span>",
         status.generation,
         status.generation,
         escape(&status.time),

@@ -9,10 +9,8 @@ use std::process::{Command, Output};
 
 use sprig::trace::synthetic::{KnownCurve, StripTexture};
 
-#[allow(dead_code)]
 #[path = "../graph_support/mod.rs"]
 mod graph_support;
-#[allow(dead_code)]
 #[path = "../support/mod.rs"]
 mod support;
 
