@@ -284,8 +284,8 @@ pub fn scene_card(folders: &Folders, item: &Item, card: &mut Card) -> Result<()>
             card.numbers.push(("plants".into(), report.plants.to_string()));
             card.numbers.push(("segments".into(), report.segments.to_string()));
             let describe = |metric: &sprig_runtime::check::Metric| {
-                let limit = metric.limit.map_or(String::new(), |limit| format!(" (limit {limit})"));
-                format!("{} = {:.4} {}{limit}", metric.name, metric.value, metric.unit).replace("  ", " ")
+                let limit = metric.limit.map_or(String::new(), |limit| format!(" (limit {})", short(limit)));
+                format!("{} = {} {}{limit}", metric.name, short(metric.value), metric.unit).replace("  ", " ")
             };
             card.verdict = Some(Verdict {
                 passed: report.passed,
@@ -296,6 +296,11 @@ pub fn scene_card(folders: &Folders, item: &Item, card: &mut Card) -> Result<()>
         }
     }
     Ok(())
+}
+
+/// Integers as integers, the rest with 4 decimals (`sprig check` prints the same way).
+fn short(value: f64) -> String {
+    if value == value.trunc() && value.abs() < 1e9 { format!("{value}") } else { format!("{value:.4}") }
 }
 
 fn unloadable(error: &str) -> Verdict {
