@@ -142,3 +142,20 @@ fn no_build_names_what_is_stale_instead_of_building() {
     assert!(run.status.success(), "{}", text(&run));
     assert_eq!(page(&out).matches("<article").count(), 3, "bush and its two parts");
 }
+
+#[test]
+fn a_scene_that_fails_its_check_shows_the_failing_metrics_and_the_run_exits_1() {
+    let project = garden(false);
+    // The bush rooted 20 texels inside the ground: its joints stay in the terrain.
+    let manifest = std::fs::read_to_string(project.source("sprig.toml")).expect("manifest");
+    let buried = "\n[scene.buried]\nterrain = { field = \"ground\" }\nplants = [{ plant = \"bush\", position = [48.0, 60.0] }]\n";
+    project.write("sprig.toml", format!("{manifest}{buried}").as_bytes());
+    let out = project.root().join("gallery");
+    let run = preview(&project, &["garden", "buried", "-o"]).arg(&out).output().expect("run");
+    assert_eq!(run.status.code(), Some(1), "{}", text(&run));
+    assert!(text(&run).contains("1 scene(s) failed `sprig check`"), "{}", text(&run));
+    let page = page(&out);
+    let failing = card(&page, "scene-buried");
+    assert!(failing.contains("check FAILED") && failing.contains("run.max_joint_depth"), "{failing}");
+    assert!(card(&page, "scene-garden").contains("check passed"));
+}
