@@ -29,23 +29,86 @@ fn colour_at(depth: f32, zoom: f32) -> [f32; 4] {
 }
 
 /// Draws the terrain over the band.
+///
+/// Every pixel takes `DistanceField::sample` at its centre. Along a row inside the field the
+/// texel row and its weight are the same for every pixel and each column's texel pair is the
+/// same for every row, so those are computed once and the sample is finished with the same
+/// operations in the same order (bit for bit the runtime's value); rows further outside the field
+/// than its border's largest distance are empty and skipped.
 pub fn draw(band: &mut Band, terrain: &Terrain, camera: &Camera) {
     // Pixel centre (x + 0.5, y + 0.5) lands at texel `start + (x, y) * step`.
     let step = 1.0 / (camera.zoom * terrain.texel_size);
     let start = terrain.to_texels(camera.to_world(Vec2::splat(0.5)));
     let zoom = 1.0 / step;
+    let field = &terrain.field;
+    let (field_width, field_height) = (field.width() as usize, field.height() as usize);
+    let distances = field.distances();
+    let high_y = field_height as f32 - 0.5;
     let width = band.width as usize;
+    let columns: Vec<Column> = (0..width).map(|x| Column::of(start.x + x as f32 * step, field_width)).collect();
+    let border_max =
+        |row: usize| distances[row * field_width..][..field_width].iter().copied().fold(f32::MIN, f32::max);
+    let (top_max, bottom_max) = (border_max(0), border_max(field_height - 1));
+    let ramp = sprig_runtime::sim::terrain::antialias_half_width(zoom);
     for row in 0..band.rows() as usize {
         let y = start.y + (band.top as usize + row) as f32 * step;
         let pixels = &mut band.pixels[row * width..][..width];
-        for (x, pixel) in pixels.iter_mut().enumerate() {
-            let point = Vec2::new(start.x + x as f32 * step, y);
-            let depth = terrain.field.sample(point);
-            let alpha = coverage(depth, zoom);
-            if alpha > 0.0 {
-                over(pixel, colour_at(depth.max(0.0), zoom), alpha);
+        if !(0.5..=high_y).contains(&y) {
+            // Outside the rows of texel centres every sample is at most the border row's largest
+            // value minus the distance past it.
+            let past = if y < 0.5 { (0.5 - y, top_max) } else { (y - high_y, bottom_max) };
+            if past.1 - past.0 + ramp <= 0.0 {
+                continue;
             }
+            for (x, pixel) in pixels.iter_mut().enumerate() {
+                let depth = field.sample(Vec2::new(start.x + x as f32 * step, y));
+                shade(pixel, depth, zoom);
+            }
+            continue;
         }
+        let texel_y = y - 0.5;
+        let j = (texel_y as u32).min(field_height as u32 - 1);
+        let fy = texel_y - j as f32;
+        let j1 = (j as usize + 1).min(field_height - 1);
+        let (upper, lower) =
+            (&distances[j as usize * field_width..][..field_width], &distances[j1 * field_width..][..field_width]);
+        for (pixel, column) in pixels.iter_mut().zip(&columns) {
+            let (i, i1, fx) = (column.i, column.i1, column.fx);
+            let top = upper[i] * (1.0 - fx) + upper[i1] * fx;
+            let bottom = lower[i] * (1.0 - fx) + lower[i1] * fx;
+            let depth = top * (1.0 - fy) + bottom * fy - column.outside;
+            shade(pixel, depth, zoom);
+        }
+    }
+}
+
+/// One column's part of a bilinear sample: its texel pair and weight, and how far it lies past
+/// the outermost texel centres (0 inside).
+#[derive(Debug, Clone, Copy)]
+struct Column {
+    i: usize,
+    i1: usize,
+    fx: f32,
+    outside: f32,
+}
+
+impl Column {
+    /// As `DistanceField::sample` computes them for a point at texel x `x`.
+    fn of(x: f32, width: usize) -> Self {
+        let clamped = x.clamp(0.5, width as f32 - 0.5);
+        let outside = (x - clamped).abs();
+        let texel = clamped - 0.5;
+        let i = (texel as u32).min(width as u32 - 1);
+        let fx = texel - i as f32;
+        Self { i: i as usize, i1: (i as usize + 1).min(width - 1), fx, outside }
+    }
+}
+
+#[inline]
+fn shade(pixel: &mut [f32; 4], depth: f32, zoom: f32) {
+    let alpha = coverage(depth, zoom);
+    if alpha > 0.0 {
+        over(pixel, colour_at(depth.max(0.0), zoom), alpha);
     }
 }
 
@@ -226,6 +289,26 @@ mod tests {
             // The ramp is one pixel wide around a circle of 2 pi r zoom pixels.
             let perimeter = std::f32::consts::TAU * 10.0 * zoom;
             assert!((soft as f32) < 1.6 * perimeter && (soft as f32) > 0.6 * perimeter, "zoom {zoom}: {soft}");
+        }
+    }
+
+    #[test]
+    fn the_row_by_row_sampling_is_the_runtime_sample_bit_for_bit() {
+        let (terrain, _, _) = disc();
+        // Off-grid, zoomed, and reaching past every side of the field.
+        let camera = Camera { origin: Vec2::new(-7.3, -5.1), zoom: 2.7, width: 131, height: 127 };
+        let mut fast = Canvas::new(camera.width, camera.height);
+        fast.par_bands().for_each(|mut band| draw(&mut band, &terrain, &camera));
+        let zoom = camera.zoom * terrain.texel_size;
+        let step = 1.0 / zoom;
+        let start = terrain.to_texels(camera.to_world(Vec2::splat(0.5)));
+        for y in 0..camera.height {
+            for x in 0..camera.width {
+                let mut expected = [0.0; 4];
+                let point = Vec2::new(start.x + x as f32 * step, start.y + y as f32 * step);
+                shade(&mut expected, terrain.field.sample(point), zoom);
+                assert_eq!(fast.get(x, y), expected, "pixel ({x}, {y})");
+            }
         }
     }
 
