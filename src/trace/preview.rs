@@ -299,7 +299,7 @@ fn text(canvas: &mut RgbaImage, x: u32, y: u32, string: &str, colour: [u8; 3]) {
 /// Padding, in canvas pixels, between a label's text and the edge of its dark backing.
 const LABEL_PADDING: i64 = 1;
 /// Least distance along a branch, in canvas pixels, between two numbered ticks.
-const LABEL_SPACING: f64 = 40.0;
+pub const LABEL_SPACING: f64 = 40.0;
 
 /// A rectangle of canvas pixels: columns `x..x + width`, rows `y..y + height`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -26,7 +26,7 @@ impl Canvas {
         self.pixels[(y * self.width + x) as usize]
     }
 
-    /// The canvas cut into bands of [`BAND_ROWS`] rows, each with its first row, in parallel.
+    /// The canvas cut into bands of `BAND_ROWS` rows, each with its first row, in parallel.
     pub fn par_bands(&mut self) -> impl IndexedParallelIterator<Item = Band<'_>> {
         let width = self.width;
         self.pixels.par_chunks_mut((width * BAND_ROWS) as usize).enumerate().map(move |(index, pixels)| Band {
