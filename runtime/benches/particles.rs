@@ -1,6 +1,7 @@
 //! The full particle step (emit, bin, repulsion, terrain, integration, compaction) at the sizes of
 //! the goals in docs/perf/effects.md: 50,000 dense on one thread, 100,000 sparse on two, the talk's
-//! 10,240, and the 1,000,000 stress case; plus the two binnings side by side.
+//! 10,240, and the 1,000,000 stress case; plus the two binnings side by side, and radii
+//! 0.05-60 with a concentrated emitter (size classes).
 
 mod common;
 
@@ -65,5 +66,18 @@ fn bench_million(criterion: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_step, bench_binning, bench_million);
+fn bench_mixed_radii(criterion: &mut Criterion) {
+    let mut group = criterion.benchmark_group("particle_mixed_radii");
+    group.sample_size(20);
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
+        let mut system = pool.install(|| common::mixed_radii_system(120));
+        group.bench_function(BenchmarkId::new("radii_0.05_to_60", format!("{threads}t")), |bencher| {
+            bencher.iter(|| pool.install(|| system.step(&common::mixed_frame(), &sprig_runtime::sim::field::NoTerrain)))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_step, bench_binning, bench_million, bench_mixed_radii);
 criterion_main!(benches);

@@ -6,7 +6,9 @@
 //! valgrind --tool=callgrind --toggle-collect='*ParticleSystem*step*' \
 //!     target/release/examples/sim_steps particles dense 50000 1 10
 //! ```
-//! Arguments: `particles dense|sparse COUNT THREADS STEPS` or `silk CHAINS SUBSTEPS THREADS STEPS`.
+//! Arguments: `particles dense|sparse COUNT THREADS STEPS` (prints the state hash and the median
+//! and minimum wall time of each phase), `mixed FRAMES` (radii 0.05-60 with a concentrated
+//! emitter: the check case and the pair phase's time) or `silk CHAINS SUBSTEPS THREADS STEPS`.
 
 #[path = "../benches/common/mod.rs"]
 mod common;
@@ -39,19 +41,81 @@ fn main() {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
             let (mut system, floor) =
                 common::particle_system(count, fraction, sprig_runtime::sim::particles::Binning::SortGather);
-            pool.install(|| {
+            // Per timed step: emit and sort, pairs, integrate, total (wall, ms).
+            let mut phases: Vec<[f64; 4]> = Vec::with_capacity(steps);
+            let cpu_start = pool.install(|| {
                 let mut last = cpu_time();
+                let mut cpu_start = last;
                 for step in 0..30 + steps {
+                    if step == 30 {
+                        cpu_start = cpu_time();
+                    }
+                    let started = std::time::Instant::now();
                     system.step(&common::particle_frame(), &floor);
+                    let total = started.elapsed().as_secs_f64();
+                    if step >= 30 {
+                        let times = system.last_phase_times();
+                        phases.push([times.emit_and_sort, times.pairs, times.integrate, total].map(|s| s * 1e3));
+                    }
                     if verbose && (step + 1) % 100 == 0 {
                         let now = cpu_time();
                         eprintln!("steps {:5}: {:.2} ms CPU per step", step + 1, (now - last) * 1e3 / 100.0);
                         last = now;
                     }
                 }
+                cpu_start
             });
+            let cpu_per_step = (cpu_time() - cpu_start) * 1e3 / steps.max(1) as f64;
             system.hash_state(&mut hasher);
             println!("alive {} hash {:016x}", system.front().len(), hasher.finish());
+            let stats = system.last_stats();
+            let column = |index: usize| {
+                let mut values: Vec<f64> = phases.iter().map(|phase| phase[index]).collect();
+                values.sort_by(f64::total_cmp);
+                (values.first().copied().unwrap_or(0.0), values.get(values.len() / 2).copied().unwrap_or(0.0))
+            };
+            let [sort, pairs, integrate, total] = [0, 1, 2, 3].map(column);
+            println!(
+                "median (min) ms: emit+sort {:.3} ({:.3}) pairs {:.3} ({:.3}) integrate {:.3} ({:.3}) | TOTAL {:.3} ({:.3}) | CPU {:.3} ms/step | contacts/particle {:.2}",
+                sort.1,
+                sort.0,
+                pairs.1,
+                pairs.0,
+                integrate.1,
+                integrate.0,
+                total.1,
+                total.0,
+                cpu_per_step,
+                stats.particle_contacts as f64 / stats.alive.max(1) as f64
+            );
+        }
+        Some("mixed") => {
+            // The check's mixed-radii case (radii 0.05-60, a concentrated emitter), timed.
+            let frames: usize = arg(&args, 2, "frames");
+            let started = std::time::Instant::now();
+            let report = sprig_runtime::check::cases::particles::mixed_radii(
+                &sprig_runtime::sim::particles::ParticleSettings::default(),
+                [0.05, 60.0],
+                3000.0,
+                frames,
+            );
+            println!("{report}");
+            println!("{frames} frames with brute-force checks in {:.2} s", started.elapsed().as_secs_f64());
+            let mut system = common::mixed_radii_system(120);
+            let mut times = Vec::new();
+            for _ in 0..frames {
+                system.step(&common::mixed_frame(), &sprig_runtime::sim::field::NoTerrain);
+                times.push(system.last_phase_times().pairs * 1e3);
+            }
+            times.sort_by(f64::total_cmp);
+            let stats = system.last_stats();
+            println!(
+                "alive {} contacts {} pair tests {} | pair phase median {:.3} ms",
+                stats.alive,
+                stats.particle_contacts,
+                stats.pair_candidates,
+                times[times.len() / 2]
+            );
         }
         Some("silk") => {
             let chains: usize = arg(&args, 2, "chain count");
@@ -68,6 +132,8 @@ fn main() {
             system.hash_state(&mut hasher);
             println!("hash {:016x}", hasher.finish());
         }
-        _ => panic!("usage: sim_steps particles dense|sparse COUNT THREADS STEPS | silk CHAINS SUBSTEPS THREADS STEPS"),
+        _ => panic!(
+            "usage: sim_steps particles dense|sparse COUNT THREADS STEPS | mixed FRAMES | silk CHAINS SUBSTEPS THREADS STEPS"
+        ),
     }
 }

@@ -60,6 +60,25 @@ pub fn particle_system(count: usize, fraction: f32, binning: Binning) -> (Partic
     (system, floor)
 }
 
+/// The mixed-radii workload: radii 0.05-60 with a concentrated emitter of the smallest (the
+/// check's `particles.mixed_radii` case), after `warm_up` frames.
+pub fn mixed_radii_system(warm_up: usize) -> ParticleSystem {
+    let mixed = sprig_runtime::check::cases::particles::mixed_radii_emitters(
+        &ParticleSettings::default(),
+        [0.05, 60.0],
+        3000.0,
+    );
+    let mut system = ParticleSystem::new(mixed.settings, mixed.emitters).expect("valid settings");
+    for _ in 0..warm_up {
+        system.step(&mixed_frame(), &sprig_runtime::sim::field::NoTerrain);
+    }
+    system
+}
+
+pub fn mixed_frame() -> ParticleFrame {
+    ParticleFrame { gravity: Vec2::new(0.0, 9.81), wind: Vec2::ZERO }
+}
+
 pub fn particle_frame() -> ParticleFrame {
     ParticleFrame { gravity: Vec2::ZERO, wind: Vec2::new(1.0, 0.0) }
 }

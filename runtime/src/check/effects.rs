@@ -222,6 +222,9 @@ pub fn extreme_cases(world: &World, progress: &mut dyn FnMut(&str)) -> Vec<Metri
             particle_cases::pile_settles(&settings),
             particle_cases::dense_packing(&settings, 3000),
             particle_cases::compaction_extremes(),
+            // Radii three orders of magnitude apart with a concentrated emitter: the step stays
+            // linear in particles and contacts (size classes), at the scene's frame step.
+            particle_cases::mixed_radii(&settings, [0.05, 60.0], 3000.0, 120),
         ];
         match &world.terrain {
             Some(terrain) => reports.push(particle_cases::same_hash_at_one_and_two_threads(

@@ -9,9 +9,15 @@
 //!   (at most 2x2 with cells at least one diameter wide); a pair met in several cells is computed
 //!   only in its owner, the top-left-most shared cell `cell(max(min_a, min_b))` (y down).
 //!
-//! Both are exact: they find the same pair sets as the brute-force [`contact_pairs_reference`].
+//! Both need cells at least as wide as the largest diameter, so with radii far apart the small
+//! particles crowd into few cells and the pairs tested grow with the square of the crowd. For
+//! such mixes, [`ClassGrid`] keeps one level of cells per size class.
+//!
+//! All three are exact: they find the same pair sets as the brute-force [`contact_pairs_reference`].
 
 use glam::Vec2;
+
+use crate::sim::rng::mix;
 
 /// The grid: `columns x rows` square cells from `origin`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -306,6 +312,229 @@ pub fn contact_pairs_multi_cell(grid: &GridSpec, x: &[f32], y: &[f32], radius: &
     (pairs, computed)
 }
 
+/// Most size classes a [`ClassGrid`] keeps (radii over a range of `2^15` : 1; smaller radii share
+/// the finest class, where they only cost extra candidates).
+pub const MAX_CLASSES: u32 = 16;
+
+/// The grid of mixed radii: one level of cells per size class, class `k` with cells of
+/// `finest * 2^k`, each particle in the finest class whose cell is at least its diameter. A pair
+/// of one class is found in the 3x3 cells around either particle; a pair across classes is found
+/// from the finer particle's side in the 3x3 cells of the coarser class around it (their reach,
+/// at most half of each cell, is at most the coarser cell). So a particle's candidates are the
+/// particles of its own size near it and the larger ones near it, never a crowd of much smaller
+/// ones: the work stays proportional to the particles and their contacts, whatever the mix.
+///
+/// The cells are hashed into a fixed table of buckets (a dense grid of the finest cells over the
+/// whole domain would not fit in memory): a bucket holds the cells of one row hash plus a
+/// column, so a row's neighbouring cells are neighbouring buckets, and a cell's members are
+/// told from the other cells of its bucket by their packed [`ClassGrid::cell_id`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClassGrid {
+    pub origin: Vec2,
+    /// Cell size of class 0.
+    pub finest: f32,
+    pub classes: u32,
+    /// Columns and rows of each class (points beyond the domain are clamped into its edge cells).
+    columns: [u32; MAX_CLASSES as usize],
+    rows: [u32; MAX_CLASSES as usize],
+    /// Buckets minus one (their count is a power of two).
+    mask: u32,
+}
+
+/// Bits of a packed cell coordinate in [`ClassGrid::cell_id`].
+const CELL_BITS: u32 = 28;
+
+impl ClassGrid {
+    /// Classes from cells of `largest_cell` down to the first at most `smallest_diameter`, over
+    /// `[min, max]`, with at least `buckets_at_least` hash buckets (rounded up to a power of two).
+    pub fn covering(min: Vec2, max: Vec2, largest_cell: f32, smallest_diameter: f32, buckets_at_least: usize) -> Self {
+        let ratio = (largest_cell / smallest_diameter.max(f32::MIN_POSITIVE)).max(1.0);
+        let classes = (ratio.log2().ceil() as u32 + 1).clamp(1, MAX_CLASSES);
+        // Powers of two scale exactly, so the coarsest cell is exactly `largest_cell`.
+        let finest = largest_cell / (1u32 << (classes - 1)) as f32;
+        let extent = (max - min).max(Vec2::splat(finest));
+        let limit = ((1u32 << CELL_BITS) - 1) as f32;
+        let mut columns = [1; MAX_CLASSES as usize];
+        let mut rows = [1; MAX_CLASSES as usize];
+        for class in 0..classes as usize {
+            let cell = finest * (1u32 << class) as f32;
+            columns[class] = (extent.x / cell).ceil().clamp(1.0, limit) as u32;
+            rows[class] = (extent.y / cell).ceil().clamp(1.0, limit) as u32;
+        }
+        let buckets = buckets_at_least.clamp(1024, 1 << 24).next_power_of_two() as u32;
+        Self { origin: min, finest, classes, columns, rows, mask: buckets - 1 }
+    }
+
+    pub fn bucket_count(&self) -> usize {
+        self.mask as usize + 1
+    }
+
+    pub fn cell_size(&self, class: u32) -> f32 {
+        self.finest * (1u32 << class) as f32
+    }
+
+    /// The finest class whose cell holds a disc of `radius` (the coarsest for larger ones).
+    #[inline]
+    pub fn class_of(&self, radius: f32) -> u32 {
+        let diameter = 2.0 * radius;
+        let mut class = 0;
+        while class + 1 < self.classes && self.cell_size(class) < diameter {
+            class += 1;
+        }
+        class
+    }
+
+    /// Column and row of a point in `class`, clamped into the grid (as [`GridSpec::cell_of`]).
+    #[inline]
+    pub fn cell_of(&self, class: u32, point: Vec2) -> (u32, u32) {
+        let relative = (point - self.origin) / self.cell_size(class);
+        let column = (relative.x.max(0.0) as u32).min(self.columns[class as usize] - 1);
+        let row = (relative.y.max(0.0) as u32).min(self.rows[class as usize] - 1);
+        (column, row)
+    }
+
+    /// Class, row and column packed into one comparable value.
+    #[inline]
+    pub fn cell_id(class: u32, column: u32, row: u32) -> u64 {
+        (u64::from(class) << (2 * CELL_BITS)) | (u64::from(row) << CELL_BITS) | u64::from(column)
+    }
+
+    #[inline]
+    pub fn bucket(&self, class: u32, column: u32, row: u32) -> u32 {
+        let row_hash = mix((u64::from(class) << 32) | u64::from(row)) as u32;
+        row_hash.wrapping_add(column) & self.mask
+    }
+
+    /// The bucket (sort key) and the cell id of a disc.
+    #[inline]
+    pub fn place(&self, point: Vec2, radius: f32) -> (u32, u64) {
+        let class = self.class_of(radius);
+        let (column, row) = self.cell_of(class, point);
+        (self.bucket(class, column, row), Self::cell_id(class, column, row))
+    }
+}
+
+/// Where a particle's grid cell comes from: the sort key of the next frame, computed where the
+/// integration writes the particle.
+pub trait CellKey: Sync {
+    fn key(&self, point: Vec2, radius: f32) -> u32;
+}
+
+impl CellKey for GridSpec {
+    #[inline(always)]
+    fn key(&self, point: Vec2, _radius: f32) -> u32 {
+        let (column, row) = self.cell_of(point);
+        self.index(column, row) as u32
+    }
+}
+
+impl CellKey for ClassGrid {
+    #[inline(always)]
+    fn key(&self, point: Vec2, radius: f32) -> u32 {
+        self.place(point, radius).0
+    }
+}
+
+/// The per-frame index of particles sorted by their [`ClassGrid`] buckets: each sorted slot's
+/// class and cell, and which classes hold anyone.
+#[derive(Debug, Clone, Default)]
+pub struct ClassBins {
+    class: Vec<u8>,
+    /// Packed cell id of each sorted slot ([`ClassGrid::cell_id`]).
+    cell: Vec<u64>,
+    populated: [bool; MAX_CLASSES as usize],
+}
+
+impl ClassBins {
+    /// Indexes the discs sorted by bucket.
+    pub fn index(&mut self, grid: &ClassGrid, x: &[f32], y: &[f32], radius: &[f32]) {
+        self.class.clear();
+        self.cell.clear();
+        self.populated = [false; MAX_CLASSES as usize];
+        for ((&x, &y), &radius) in x.iter().zip(y).zip(radius) {
+            let class = grid.class_of(radius);
+            let (column, row) = grid.cell_of(class, Vec2::new(x, y));
+            self.class.push(class as u8);
+            self.cell.push(ClassGrid::cell_id(class, column, row));
+            self.populated[class as usize] = true;
+        }
+    }
+
+    /// Calls `visit(other, coarser)` for every candidate neighbour of sorted slot `slot`
+    /// (`cell_start[b]..cell_start[b + 1]` being bucket `b`'s slots): the
+    /// particles of its own class in the 3x3 cells around it (so a pair of one class is visited
+    /// from both sides) and those of every coarser class in the 3x3 cells of that class around
+    /// it (`coarser`, visited from this side only). Candidates include every disc that touches.
+    #[inline]
+    pub fn visit_candidates(
+        &self,
+        grid: &ClassGrid,
+        cell_start: &[u32],
+        x: &[f32],
+        y: &[f32],
+        slot: usize,
+        mut visit: impl FnMut(usize, bool),
+    ) {
+        let own = u32::from(self.class[slot]);
+        let point = Vec2::new(x[slot], y[slot]);
+        for class in own..grid.classes {
+            if !self.populated[class as usize] {
+                continue;
+            }
+            let coarser = class != own;
+            let (column, row) = if coarser { grid.cell_of(class, point) } else { self.unpack(slot) };
+            let columns = grid.columns[class as usize];
+            let rows = grid.rows[class as usize];
+            for near_row in row.saturating_sub(1)..=(row + 1).min(rows - 1) {
+                for near_column in column.saturating_sub(1)..=(column + 1).min(columns - 1) {
+                    let id = ClassGrid::cell_id(class, near_column, near_row);
+                    let bucket = grid.bucket(class, near_column, near_row) as usize;
+                    let members = cell_start[bucket] as usize..cell_start[bucket + 1] as usize;
+                    for other in members {
+                        if self.cell[other] == id && other != slot {
+                            visit(other, coarser);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn unpack(&self, slot: usize) -> (u32, u32) {
+        let id = self.cell[slot];
+        let mask = (1u64 << CELL_BITS) - 1;
+        ((id & mask) as u32, ((id >> CELL_BITS) & mask) as u32)
+    }
+}
+
+/// Every overlapping pair found by the size classes (indices of the input order), sorted; also
+/// how many times pairs were found (each exactly once when the traversal is right: a pair of one
+/// class counted from its lower slot, a pair across classes from the finer side).
+pub fn contact_pairs_classes(grid: &ClassGrid, x: &[f32], y: &[f32], radius: &[f32]) -> (Vec<(u32, u32)>, usize) {
+    let keys: Vec<u32> = (0..x.len()).map(|index| grid.key(Vec2::new(x[index], y[index]), radius[index])).collect();
+    let mut order = vec![0u32; x.len()];
+    let mut bins = ClassBins::default();
+    let mut cell_start = Vec::new();
+    counting_sort(grid.bucket_count(), &[&keys], &mut cell_start, |_, index, slot| order[slot] = index as u32);
+    let gather = |values: &[f32]| order.iter().map(|&index| values[index as usize]).collect::<Vec<f32>>();
+    let (sx, sy, sr) = (gather(x), gather(y), gather(radius));
+    bins.index(grid, &sx, &sy, &sr);
+    let mut pairs = Vec::new();
+    let mut found = 0;
+    for slot in 0..sx.len() {
+        bins.visit_candidates(grid, &cell_start, &sx, &sy, slot, |other, coarser| {
+            if (coarser || other > slot) && discs_overlap(sx[slot], sy[slot], sr[slot], sx[other], sy[other], sr[other])
+            {
+                found += 1;
+                let (a, b) = (order[slot], order[other]);
+                pairs.push((a.min(b), a.max(b)));
+            }
+        });
+    }
+    pairs.sort_unstable();
+    (pairs, found)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -376,5 +605,56 @@ mod tests {
             (grid.index(column, row), index)
         };
         assert!(sort.order.windows(2).all(|pair| key(pair[0]) < key(pair[1])));
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+        /// Random mixes of radii up to 2000:1 with part of the discs crowded into a small spot:
+        /// the size classes find exactly the brute-force pairs, each once.
+        #[test]
+        fn size_classes_find_every_pair_once(
+            seed in 0u64..1_000_000,
+            count in 2usize..400,
+            smallest in 0.01f32..1.0,
+            spread_exponent in 0.0f32..11.0,
+            crowded_share in 0.0f32..1.0,
+            crowd_size in 0.01f32..10.0,
+        ) {
+            let largest = smallest * spread_exponent.exp2();
+            let side = 30.0 * largest;
+            let grid = ClassGrid::covering(Vec2::ZERO, Vec2::splat(side), 2.0 * largest, 2.0 * smallest, 2 * count);
+            let mut rng = SplitMix64::new(seed);
+            let crowd = Vec2::new(rng.next_f32(), rng.next_f32()) * side;
+            let (mut x, mut y, mut r) = (Vec::new(), Vec::new(), Vec::new());
+            for _ in 0..count {
+                // Radii spread evenly in log over the range, some exactly at either end.
+                let radius = match rng.next_u64() % 8 {
+                    0 => smallest,
+                    1 => largest,
+                    _ => smallest * (spread_exponent * rng.next_f32()).exp2(),
+                };
+                let point = if rng.next_f32() < crowded_share {
+                    crowd + (Vec2::new(rng.next_f32(), rng.next_f32()) - 0.5) * crowd_size * smallest
+                } else {
+                    Vec2::new(rng.next_f32(), rng.next_f32()) * side
+                };
+                x.push(point.x);
+                y.push(point.y);
+                r.push(radius);
+            }
+            let reference = contact_pairs_reference(&x, &y, &r);
+            let (pairs, found) = contact_pairs_classes(&grid, &x, &y, &r);
+            proptest::prop_assert_eq!(found, reference.len());
+            proptest::prop_assert_eq!(pairs, reference);
+        }
+    }
+
+    #[test]
+    fn each_radius_lands_in_the_finest_class_that_holds_it() {
+        let grid = ClassGrid::covering(Vec2::ZERO, Vec2::splat(100.0), 8.0, 1.0, 64);
+        assert_eq!((grid.classes, grid.finest), (4, 1.0));
+        assert_eq!([0.25, 0.5, 0.51, 1.0, 2.0, 3.9, 4.0, 9.0].map(|r| grid.class_of(r)), [0, 0, 1, 1, 2, 3, 3, 3]);
+        let single = ClassGrid::covering(Vec2::ZERO, Vec2::splat(100.0), 2.0, 2.0, 64);
+        assert_eq!(single.classes, 1);
     }
 }

@@ -5,10 +5,13 @@ use glam::Vec2;
 
 use super::CaseReport;
 use crate::sim::field::{HalfPlane, NoTerrain, SignedDistance, SolidBox};
-use crate::sim::grid::{GridSpec, contact_pairs_multi_cell, contact_pairs_reference, contact_pairs_sort_gather};
+use crate::sim::grid::{
+    CellSort, GridSpec, contact_pairs_classes, contact_pairs_multi_cell, contact_pairs_reference,
+    contact_pairs_sort_gather, forward_ranges,
+};
 use crate::sim::particles::{
-    Binning, MAX_REPULSION_KAPPA, ParticleBuffer, ParticleFrame, ParticleSettings, ParticleSystem, TerrainCollision,
-    compact_reference, project_once, sweep,
+    Binning, EmitterSpec, MAX_REPULSION_KAPPA, ParticleBuffer, ParticleFrame, ParticleSettings, ParticleSystem,
+    TerrainCollision, compact_reference, project_once, sweep,
 };
 use crate::sim::rng::SplitMix64;
 
@@ -390,4 +393,121 @@ pub fn same_hash_at_one_and_two_threads(
         report.require(format!("{binning:?}_same"), f64::from(u8::from(same)), same);
     }
     report
+}
+
+/// Pair tests per particle-or-contact the size classes may make (the measured worst of the mixes
+/// in the tests is about a tenth of it; one cell size for radii 0.05-60 makes thousands).
+pub const MAX_CANDIDATES_PER_PARTICLE_OR_CONTACT: f64 = 40.0;
+
+/// What [`mixed_radii_emitters`] builds: the settings and the emitters.
+#[derive(Debug, Clone)]
+pub struct MixedRadii {
+    pub settings: ParticleSettings,
+    pub emitters: Vec<EmitterSpec>,
+}
+
+/// Radii from `radii[0]` to `radii[1]` in three emitters: a concentrated one of the smallest
+/// (`fine_rate` per second into a disc of 30 of their radii), a spread one of the middle sizes
+/// and a few of the largest, in a square domain 40 largest radii wide.
+pub fn mixed_radii_emitters(settings: &ParticleSettings, radii: [f32; 2], fine_rate: f32) -> MixedRadii {
+    let [small, large] = radii;
+    let middle = (small * large).sqrt();
+    let side = 40.0 * large;
+    let mass = 1.0;
+    let settings = ParticleSettings {
+        domain_max: settings.domain_min + Vec2::splat(side),
+        cell_size: 2.0 * large,
+        binning: Binning::SortGather,
+        contact_damping: 0.1 * mass / settings.frame_dt,
+        max_speed: settings.max_speed.max(20.0 * large),
+        capacity: 20_000,
+        ..with_repulsion(settings, mass, MAX_REPULSION_KAPPA)
+    };
+    let centre = settings.domain_min + Vec2::splat(side * 0.5);
+    let emitter = |position: Vec2, spread: f32, rate: f32, radius: [f32; 2], speed: f32, seed: u64| EmitterSpec {
+        position,
+        spread,
+        rate,
+        velocity_spread: speed,
+        radius,
+        mass,
+        lifetime: [1.0, 2.0],
+        seed,
+        ..EmitterSpec::default()
+    };
+    let emitters = vec![
+        emitter(centre, 30.0 * small, fine_rate, [small, 4.0 * small], 10.0 * small, 1),
+        emitter(centre, 0.4 * side, 1000.0, [middle * 0.5, middle * 2.0], 2.0 * middle, 2),
+        EmitterSpec {
+            burst: 300,
+            lifetime: [f32::INFINITY; 2],
+            ..emitter(centre, 0.45 * side, 0.0, [large / 3.0, large], 0.0, 3)
+        },
+    ];
+    MixedRadii { settings, emitters }
+}
+
+/// The extreme mix of issue "a step can become quadratic": radii `radii[0]..radii[1]` (three
+/// orders of magnitude in `sprig check`) with a concentrated emitter, for `frames` frames.
+/// Every frame, the pair phase's tests stay under [`MAX_CANDIDATES_PER_PARTICLE_OR_CONTACT`]
+/// times particles plus contacts; every 30 frames, the pairs the size classes find equal the
+/// brute-force set, each found once; the state stays finite and inside the domain.
+pub fn mixed_radii(settings: &ParticleSettings, radii: [f32; 2], fine_rate: f32, frames: usize) -> CaseReport {
+    let mut report = CaseReport::new(
+        "particles.mixed_radii",
+        "radii far apart, concentrated emitter: pair tests <= 40 (particles + contacts); pairs equal brute force",
+    );
+    let MixedRadii { settings, emitters } = mixed_radii_emitters(settings, radii, fine_rate);
+    let Ok(mut system) = ParticleSystem::new(settings.clone(), emitters) else {
+        report.require("built", 0.0, false);
+        return report;
+    };
+    let Some(classes) = system.classes().copied() else {
+        report.require("size_classes_used", 0.0, false);
+        return report;
+    };
+    let (mut worst_ratio, mut most_alive, mut most_contacts, mut mismatches, mut outside) = (0.0_f64, 0, 0, 0, 0);
+    let mut single_grid_ratio = 0.0_f64;
+    for frame in 0..frames {
+        let stats = system.step(&still(GRAVITY), &NoTerrain);
+        let ratio = stats.pair_candidates as f64 / (stats.alive + stats.particle_contacts).max(1) as f64;
+        worst_ratio = worst_ratio.max(ratio);
+        most_alive = most_alive.max(stats.alive);
+        most_contacts = most_contacts.max(stats.particle_contacts);
+        let front = system.front();
+        outside = outside.max(count_outside(front, &settings));
+        if (frame + 1) % 30 == 0 || frame + 1 == frames {
+            let (pairs, found) = contact_pairs_classes(&classes, &front.x, &front.y, &front.radius);
+            let reference = contact_pairs_reference(&front.x, &front.y, &front.radius);
+            mismatches += usize::from(pairs != reference || found != reference.len());
+            let single = single_grid_candidates(system.grid(), front);
+            single_grid_ratio = single_grid_ratio.max(single as f64 / (front.len() + reference.len()).max(1) as f64);
+        }
+    }
+    report.metric("size_classes", f64::from(classes.classes));
+    report.metric("most_alive", most_alive as f64);
+    report.metric("most_contacts", most_contacts as f64);
+    report.require(
+        "pair_tests_per_particle_or_contact",
+        worst_ratio,
+        worst_ratio <= MAX_CANDIDATES_PER_PARTICLE_OR_CONTACT,
+    );
+    report.metric("one_cell_size_pair_tests_per_particle_or_contact", single_grid_ratio);
+    report.require("pair_sets_differing_from_brute_force", mismatches as f64, mismatches == 0);
+    report.require("outside_domain", outside as f64, outside == 0 && all_finite(system.front()));
+    report
+}
+
+/// The pair tests one cell size (the largest diameter) would make on `buffer`: the lengths of
+/// every particle's forward ranges.
+fn single_grid_candidates(grid: &GridSpec, buffer: &ParticleBuffer) -> usize {
+    let mut sort = CellSort::default();
+    sort.build(grid, &buffer.x, &buffer.y);
+    (0..sort.order.len())
+        .map(|slot| {
+            let cell = sort.sorted_cells[slot];
+            let ranges = forward_ranges(grid, &sort.cell_start, cell % grid.columns, cell / grid.columns, slot);
+            ranges.iter().map(|range| range.len()).sum::<usize>()
+        })
+        .sum()
 }

@@ -9,7 +9,7 @@ use super::buffer::{BufferSlices, ParticleBuffer};
 use super::collision::{free_move, project_once, sweep};
 use super::settings::{ParticleFrame, ParticleSettings, TerrainCollision};
 use crate::sim::field::SignedDistance;
-use crate::sim::grid::GridSpec;
+use crate::sim::grid::CellKey;
 
 /// Particles per parallel job.
 const CHUNK: usize = 4096;
@@ -22,7 +22,7 @@ const CHUNK: usize = 4096;
 #[allow(clippy::too_many_arguments)]
 pub(super) fn integrate(
     settings: &ParticleSettings,
-    grid: &GridSpec,
+    grid: &impl CellKey,
     frame: &ParticleFrame,
     field: &(impl SignedDistance + ?Sized),
     sorted: &ParticleBuffer,
@@ -141,7 +141,7 @@ impl StepTotals {
 #[allow(clippy::too_many_arguments)]
 fn integrate_one(
     settings: &ParticleSettings,
-    grid: &GridSpec,
+    grid: &impl CellKey,
     motion: &Motion,
     field: &(impl SignedDistance + ?Sized),
     sorted: &ParticleBuffer,
@@ -211,7 +211,6 @@ fn integrate_one(
     if finite {
         totals.speed = totals.speed.max(velocity.length() / h);
     }
-    let (column, row) = grid.cell_of(next);
     out.x[slot] = next.x;
     out.y[slot] = next.y;
     out.previous_x[slot] = previous.x;
@@ -222,7 +221,7 @@ fn integrate_one(
     out.lifetime[slot] = sorted.lifetime[index];
     out.id[slot] = sorted.id[index];
     out.coin[slot] = sorted.coin[index];
-    out.cell[slot] = grid.index(column, row) as u32;
+    out.cell[slot] = grid.key(next, radius);
     out.clearance[slot] = clearance.max(0.0);
 }
 

@@ -38,13 +38,21 @@ pub use settings::{
 };
 
 use super::field::SignedDistance;
-use super::grid::{GridSpec, counting_sort};
+use super::grid::{CellKey, ClassGrid, GridSpec, counting_sort};
+
+/// How many times the smallest emitted diameter the cell may be before the system bins by size
+/// class: below it one cell size serves (a cell then holds a bounded number of the smallest
+/// particles), above it the smallest would crowd the cells sized for the largest.
+pub const SIZE_CLASS_SPREAD: f32 = 4.0;
 
 /// A particle system.
 #[derive(Debug, Clone)]
 pub struct ParticleSystem {
     settings: ParticleSettings,
     grid: GridSpec,
+    /// One level of cells per size class, when the emitters' radii are too far apart for one
+    /// cell size (see [`SIZE_CLASS_SPREAD`]); replaces `grid` in the sort and the pair phase.
+    classes: Option<ClassGrid>,
     /// The last finished frame; untouched while the next one is computed.
     front: ParticleBuffer,
     /// This frame's particles in cell order (the sort's output, the pair phase's input).
@@ -60,6 +68,19 @@ pub struct ParticleSystem {
     /// The deletion flags of this frame (docs/techniques.md §8.7 step 6), per sorted particle.
     dead: Vec<bool>,
     last: StepStats,
+    last_times: PhaseTimes,
+}
+
+/// Wall time of each phase of the last step, seconds (for the benchmarks' breakdown; not part of
+/// the state).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PhaseTimes {
+    /// (1)-(2): emitting and the sort into cell order.
+    pub emit_and_sort: f64,
+    /// (3)-(4): the pair phase.
+    pub pairs: f64,
+    /// (5)-(6): integration, terrain and compaction.
+    pub integrate: f64,
 }
 
 /// What one frame did, for the check.
@@ -76,6 +97,10 @@ pub struct StepStats {
     pub truncated_sweeps: usize,
     /// Distance-field samples taken.
     pub field_samples: usize,
+    /// Particle pairs the pair phase tested, and those that touched: the test count stays
+    /// within a constant of particles plus contacts whatever the radii (the mixed-radii case).
+    pub pair_candidates: usize,
+    pub particle_contacts: usize,
     /// Particles whose position or previous position was not finite (and were removed).
     pub non_finite: usize,
     /// Largest speed after the step, world units per second.
@@ -87,9 +112,22 @@ impl ParticleSystem {
     pub fn new(settings: ParticleSettings, emitters: Vec<EmitterSpec>) -> Result<Self, ParticleError> {
         settings::validate(&settings, &emitters)?;
         let grid = GridSpec::covering(settings.domain_min, settings.domain_max, settings.cell_size);
+        let smallest_radius = emitters.iter().map(|emitter| emitter.radius[0]).fold(f32::INFINITY, f32::min);
+        let classes = (settings.binning == Binning::SortGather
+            && settings.cell_size > SIZE_CLASS_SPREAD * 2.0 * smallest_radius)
+            .then(|| {
+                ClassGrid::covering(
+                    settings.domain_min,
+                    settings.domain_max,
+                    settings.cell_size,
+                    2.0 * smallest_radius,
+                    2 * settings.capacity,
+                )
+            });
         Ok(Self {
             settings,
             grid,
+            classes,
             front: ParticleBuffer::default(),
             sorted: ParticleBuffer::default(),
             next: ParticleBuffer::default(),
@@ -100,6 +138,7 @@ impl ParticleSystem {
             repulsion: Repulsion::new(&grid),
             dead: Vec::new(),
             last: StepStats::default(),
+            last_times: PhaseTimes::default(),
         })
     }
 
@@ -111,6 +150,11 @@ impl ParticleSystem {
         &self.grid
     }
 
+    /// The size classes, when the radii need them.
+    pub fn classes(&self) -> Option<&ClassGrid> {
+        self.classes.as_ref()
+    }
+
     /// The last finished frame (the front buffer).
     pub fn front(&self) -> &ParticleBuffer {
         &self.front
@@ -119,6 +163,11 @@ impl ParticleSystem {
     /// Statistics of the last step.
     pub fn last_stats(&self) -> StepStats {
         self.last
+    }
+
+    /// Wall time of each phase of the last step.
+    pub fn last_phase_times(&self) -> PhaseTimes {
+        self.last_times
     }
 
     /// Simulated time, s.
@@ -147,12 +196,28 @@ impl ParticleSystem {
     /// `field` must be the same every step (the terrain is static): a particle keeps a lower
     /// bound on its clearance from the last sample and skips sampling while it moves less.
     pub fn step(&mut self, frame: &ParticleFrame, field: &(impl SignedDistance + ?Sized)) -> StepStats {
+        let started = std::time::Instant::now();
         let spawned = self.spawner.emit(&self.settings, self.time, self.front.len(), &mut self.spawned);
         self.sort();
-        let push = self.repulsion.compute(&self.settings, &self.grid, &self.sorted, &self.cell_start);
-        let totals =
-            integrate(&self.settings, &self.grid, frame, field, &self.sorted, push, &mut self.dead, &mut self.next);
+        let sorted = std::time::Instant::now();
+        let (push, work) =
+            self.repulsion.compute(&self.settings, &self.grid, self.classes.as_ref(), &self.sorted, &self.cell_start);
+        let paired = std::time::Instant::now();
+        let totals = match &self.classes {
+            Some(classes) => {
+                integrate(&self.settings, classes, frame, field, &self.sorted, push, &mut self.dead, &mut self.next)
+            }
+            None => {
+                integrate(&self.settings, &self.grid, frame, field, &self.sorted, push, &mut self.dead, &mut self.next)
+            }
+        };
         std::mem::swap(&mut self.front, &mut self.next);
+        let integrated = std::time::Instant::now();
+        self.last_times = PhaseTimes {
+            emit_and_sort: (sorted - started).as_secs_f64(),
+            pairs: (paired - sorted).as_secs_f64(),
+            integrate: (integrated - paired).as_secs_f64(),
+        };
         let stats = StepStats {
             spawned,
             died: totals.died,
@@ -161,6 +226,8 @@ impl ParticleSystem {
             max_penetration: totals.penetration,
             truncated_sweeps: totals.truncated,
             field_samples: totals.samples,
+            pair_candidates: work.candidates,
+            particle_contacts: work.contacts,
             non_finite: totals.non_finite,
             max_speed: totals.speed,
         };
@@ -169,21 +236,23 @@ impl ParticleSystem {
         stats
     }
 
-    /// Step (2): the front and the newly spawned particles into `sorted`: in cell order by a
-    /// stable counting sort on the cells the last integration stored (sort and gather), or as
-    /// they are (multi-cell).
+    /// Step (2): the front and the newly spawned particles into `sorted`: in cell order (bucket
+    /// order with size classes) by a stable counting sort on the keys the last integration
+    /// stored (sort and gather), or as they are (multi-cell).
     fn sort(&mut self) {
-        let grid = self.grid;
-        let Self { front, spawned, sorted, cell_start, .. } = self;
+        let Self { grid, classes, front, spawned, sorted, cell_start, .. } = self;
+        let (keys, key_count): (&dyn CellKey, usize) = match classes {
+            Some(classes) => (classes, classes.bucket_count()),
+            None => (grid, grid.cell_count()),
+        };
         for index in 0..spawned.len() {
-            let (column, row) = grid.cell_of(spawned.position(index));
-            spawned.cell[index] = grid.index(column, row) as u32;
+            spawned.cell[index] = keys.key(spawned.position(index), spawned.radius[index]);
         }
         sorted.set_len(front.len() + spawned.len());
         let mut out = sorted.slices();
         match self.settings.binning {
             Binning::SortGather => {
-                counting_sort(grid.cell_count(), &[&front.cell, &spawned.cell], cell_start, |part, index, slot| {
+                counting_sort(key_count, &[&front.cell, &spawned.cell], cell_start, |part, index, slot| {
                     out.copy_from(slot, if part == 0 { front } else { spawned }, index);
                 });
             }
@@ -251,5 +320,23 @@ mod tests {
         }];
         let floor = HalfPlane { point: Vec2::new(0.0, 50.0), outward: Vec2::new(0.0, -1.0) };
         assert_passes(&cases::same_hash_at_one_and_two_threads(&settings, &emitters, &floor, 90));
+    }
+
+    #[test]
+    fn the_size_classes_give_the_same_state_hash_at_one_and_two_threads() {
+        let mixed = cases::mixed_radii_emitters(&settings(), [0.1, 20.0], 1500.0);
+        let floor = HalfPlane { point: Vec2::new(0.0, 700.0), outward: Vec2::new(0.0, -1.0) };
+        let system = ParticleSystem::new(mixed.settings.clone(), mixed.emitters.clone()).expect("valid");
+        assert!(system.classes().is_some());
+        assert_passes(&cases::same_hash_at_one_and_two_threads(&mixed.settings, &mixed.emitters, &floor, 60));
+    }
+
+    #[test]
+    fn mixed_radii_with_a_concentrated_emitter_stay_linear_and_exact() {
+        for (radii, rate) in [([0.05, 60.0], 3000.0), ([0.5, 200.0], 1000.0), ([0.02, 1.0], 4000.0)] {
+            let report = cases::mixed_radii(&settings(), radii, rate, 90);
+            assert_passes(&report);
+            assert!(report.get("most_contacts").expect("measured") > 0.0, "{report}");
+        }
     }
 }

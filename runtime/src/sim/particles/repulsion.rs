@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use super::buffer::ParticleBuffer;
 use super::settings::{Binning, ParticleSettings};
-use crate::sim::grid::{GridSpec, MultiCellBins, forward_ranges};
+use crate::sim::grid::{ClassBins, ClassGrid, GridSpec, MultiCellBins, forward_ranges};
 use crate::sim::rng::mix;
 
 /// Centres closer than this (world units) have no direction: the pair pushes apart along a
@@ -23,36 +23,59 @@ pub(super) struct Repulsion {
     /// every sum are the same at any thread count).
     band_rows: u32,
     bins: MultiCellBins,
+    /// The size classes' index of the sorted particles, when the radii need them.
+    classes: ClassBins,
     /// Repulsion displacement per sorted particle before its inverse mass, world units.
     push_x: Vec<f32>,
     push_y: Vec<f32>,
 }
+
+/// What the pair phase did: the pairs it tested and the contacts it found (the work bound is
+/// `candidates <= C (particles + contacts)`, checked by the mixed-radii case).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(super) struct PairWork {
+    pub(super) candidates: usize,
+    pub(super) contacts: usize,
+}
+
+impl PairWork {
+    fn merge(self, other: Self) -> Self {
+        Self { candidates: self.candidates + other.candidates, contacts: self.contacts + other.contacts }
+    }
+}
+
+/// Sorted particles per job of the size-class pair phase (fixed, so sums do not depend on the
+/// thread count).
+const CLASS_CHUNK: usize = 2048;
 
 impl Repulsion {
     pub(super) fn new(grid: &GridSpec) -> Self {
         Self {
             band_rows: grid.rows.div_ceil(PAIR_BANDS).max(1),
             bins: MultiCellBins::default(),
+            classes: ClassBins::default(),
             push_x: Vec::new(),
             push_y: Vec::new(),
         }
     }
 
     /// Steps (3) and (4): the repulsion displacement of every particle of `sorted` (in cell order
-    /// for the sort and gather, `cell_start[c]..cell_start[c + 1]` being cell `c`'s slots) before
-    /// its inverse mass; `None` when there is no repulsion at all.
+    /// for the sort and gather, `cell_start[c]..cell_start[c + 1]` being cell `c`'s slots; in
+    /// bucket order with `classes`, whose bins then hold the sort) before its inverse mass;
+    /// `None` when there is no repulsion at all.
     pub(super) fn compute(
         &mut self,
         settings: &ParticleSettings,
         grid: &GridSpec,
+        classes: Option<&ClassGrid>,
         sorted: &ParticleBuffer,
         cell_start: &[u32],
-    ) -> Option<(&[f32], &[f32])> {
+    ) -> (Option<(&[f32], &[f32])>, PairWork) {
         let count = sorted.len();
         let stiffness = settings.repulsion_stiffness;
         let damping = settings.contact_damping;
         if (stiffness == 0.0 && damping == 0.0) || count < 2 {
-            return None;
+            return (None, PairWork::default());
         }
         for sums in [&mut self.push_x, &mut self.push_y] {
             sums.clear();
@@ -60,10 +83,14 @@ impl Repulsion {
         }
         let h = settings.frame_dt;
         let gains = ContactGains { stiffness: stiffness * h * h, damping: damping * h };
-        let Self { bins, push_x, push_y, band_rows } = self;
+        let Self { bins, classes: class_bins, push_x, push_y, band_rows } = self;
         let band_rows = *band_rows;
-        match settings.binning {
-            Binning::SortGather => {
+        let mut work = PairWork::default();
+        match (settings.binning, classes) {
+            (Binning::SortGather, Some(classes)) => {
+                work = class_pairs(classes, class_bins, cell_start, sorted, gains, push_x, push_y);
+            }
+            (Binning::SortGather, None) => {
                 // Bands of rows: a band writes its own particles and the row below it, so bands
                 // of one parity never overlap. Even bands run first, then odd ones; the order
                 // of every sum is fixed by the bands alone, whatever runs them.
@@ -84,12 +111,16 @@ impl Repulsion {
                         (rest_x, rest_y, consumed) = (tail_x, tail_y, high);
                         jobs.push((rows, low, out_x, out_y));
                     }
-                    jobs.into_par_iter().for_each(|(rows, base, out_x, out_y)| {
-                        band_pairs(grid, cell_start, sorted, rows, base, out_x, out_y, gains);
-                    });
+                    work = jobs
+                        .into_par_iter()
+                        .map(|(rows, base, out_x, out_y)| {
+                            band_pairs(grid, cell_start, sorted, rows, base, out_x, out_y, gains)
+                        })
+                        .reduce(PairWork::default, PairWork::merge)
+                        .merge(work);
                 }
             }
-            Binning::MultiCell => {
+            (Binning::MultiCell, _) => {
                 bins.build(grid, &sorted.x, &sorted.y, &sorted.radius);
                 let bins = &*bins;
                 let contributions: Vec<Vec<(u32, Vec2)>> = bins
@@ -109,13 +140,106 @@ impl Repulsion {
                         out
                     })
                     .collect();
+                work.contacts = contributions.iter().map(|list| list.len() / 2).sum();
                 for (index, total) in contributions.iter().flatten() {
                     push_x[*index as usize] += total.x;
                     push_y[*index as usize] += total.y;
                 }
             }
         }
-        Some((&self.push_x, &self.push_y))
+        (Some((&self.push_x, &self.push_y)), work)
+    }
+}
+
+/// The pair phase over size classes: each sorted particle gathers the pushes of its own class's
+/// neighbours (each such pair is met from both sides) and of the coarser classes' (met from this
+/// side only), in jobs of fixed slots; the coarser particles' halves of those cross pairs are
+/// added afterwards, job by job in slot order, so every sum has one order at any thread count.
+fn class_pairs(
+    grid: &ClassGrid,
+    bins: &mut ClassBins,
+    cell_start: &[u32],
+    sorted: &ParticleBuffer,
+    gains: ContactGains,
+    push_x: &mut [f32],
+    push_y: &mut [f32],
+) -> PairWork {
+    bins.index(grid, &sorted.x, &sorted.y, &sorted.radius);
+    let bins = &*bins;
+    let jobs: Vec<(Vec<(u32, f32, f32)>, PairWork)> = push_x
+        .par_chunks_mut(CLASS_CHUNK)
+        .zip(push_y.par_chunks_mut(CLASS_CHUNK))
+        .enumerate()
+        .map(|(chunk, (out_x, out_y))| {
+            let mut cross = Vec::new();
+            let mut work = PairWork::default();
+            for (offset, (out_x, out_y)) in out_x.iter_mut().zip(out_y.iter_mut()).enumerate() {
+                let index = chunk * CLASS_CHUNK + offset;
+                let (xi, yi, ri) = (sorted.x[index], sorted.y[index], sorted.radius[index]);
+                let (sxi, syi) = (xi - sorted.previous_x[index], yi - sorted.previous_y[index]);
+                let (mut sum_x, mut sum_y) = (0.0_f32, 0.0_f32);
+                bins.visit_candidates(grid, cell_start, &sorted.x, &sorted.y, index, |other, coarser| {
+                    work.candidates += 1;
+                    let (dx, dy) = (xi - sorted.x[other], yi - sorted.y[other]);
+                    let distance_squared = dx * dx + dy * dy;
+                    let reach = ri + sorted.radius[other];
+                    if distance_squared < reach * reach {
+                        let (tx, ty) =
+                            contact_term(sorted, index, other, dx, dy, distance_squared, reach, sxi, syi, gains);
+                        sum_x += tx;
+                        sum_y += ty;
+                        if coarser {
+                            cross.push((other as u32, -tx, -ty));
+                        }
+                        work.contacts += usize::from(coarser || other > index);
+                    }
+                });
+                *out_x = sum_x;
+                *out_y = sum_y;
+            }
+            (cross, work)
+        })
+        .collect();
+    let mut work = PairWork::default();
+    for (cross, job) in jobs {
+        work = work.merge(job);
+        for (other, tx, ty) in cross {
+            push_x[other as usize] += tx;
+            push_y[other as usize] += ty;
+        }
+    }
+    work
+}
+
+/// The push of one touching pair on sorted particle `index` from `other` (`delta = x_index -
+/// x_other`, `sxi, syi` the step of `index`), after the gains: the repulsion
+/// `(reach - d) / d * delta` and the damping of the relative normal step
+/// `((s_other - s_index) . delta) / d^2 * delta`; a coincident pair pushes along the ids'
+/// tie-break direction.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn contact_term(
+    sorted: &ParticleBuffer,
+    index: usize,
+    other: usize,
+    dx: f32,
+    dy: f32,
+    distance_squared: f32,
+    reach: f32,
+    sxi: f32,
+    syi: f32,
+    gains: ContactGains,
+) -> (f32, f32) {
+    if distance_squared > COINCIDENT_DISTANCE * COINCIDENT_DISTANCE {
+        let inverse = 1.0 / distance_squared.sqrt();
+        let relative = ((sorted.x[other] - sorted.previous_x[other] - sxi) * dx
+            + (sorted.y[other] - sorted.previous_y[other] - syi) * dy)
+            * (inverse * inverse);
+        let factor = (reach * inverse - 1.0) * gains.stiffness + relative * gains.damping;
+        (dx * factor, dy * factor)
+    } else {
+        let push = tie_break_direction(sorted.id[index], sorted.id[other]) * (reach * gains.stiffness);
+        (push.x, push.y)
     }
 }
 
@@ -140,7 +264,8 @@ fn band_pairs(
     out_x: &mut [f32],
     out_y: &mut [f32],
     gains: ContactGains,
-) {
+) -> PairWork {
+    let mut work = PairWork::default();
     let columns = grid.columns;
     for row in rows {
         let row_base = row * columns;
@@ -153,6 +278,7 @@ fn band_pairs(
             let (mut sum_x, mut sum_y) = (0.0_f32, 0.0_f32);
             for range in forward_ranges(grid, cell_start, column, row, index) {
                 let start = range.start;
+                work.candidates += range.len();
                 let candidates =
                     sorted.x[range.clone()].iter().zip(&sorted.y[range.clone()]).zip(&sorted.radius[range]);
                 for (offset, ((&xj, &yj), &rj)) in candidates.enumerate() {
@@ -161,20 +287,9 @@ fn band_pairs(
                     let reach = ri + rj;
                     if distance_squared < reach * reach {
                         let other = start + offset;
-                        let (tx, ty) = if distance_squared > COINCIDENT_DISTANCE * COINCIDENT_DISTANCE {
-                            // The push `(reach - d) / d * delta` and the damping of the relative
-                            // normal step `((s_j - s_i) . delta) / d^2 * delta`.
-                            let inverse = 1.0 / distance_squared.sqrt();
-                            let relative = ((xj - sorted.previous_x[other] - sxi) * dx
-                                + (yj - sorted.previous_y[other] - syi) * dy)
-                                * (inverse * inverse);
-                            let factor = (reach * inverse - 1.0) * gains.stiffness + relative * gains.damping;
-                            (dx * factor, dy * factor)
-                        } else {
-                            let push =
-                                tie_break_direction(sorted.id[index], sorted.id[other]) * (reach * gains.stiffness);
-                            (push.x, push.y)
-                        };
+                        work.contacts += 1;
+                        let (tx, ty) =
+                            contact_term(sorted, index, other, dx, dy, distance_squared, reach, sxi, syi, gains);
                         sum_x += tx;
                         sum_y += ty;
                         out_x[other - base] -= tx;
@@ -186,6 +301,7 @@ fn band_pairs(
             out_y[index - base] += sum_y;
         }
     }
+    work
 }
 
 /// A unit direction for a coincident pair, the same for `(a, b)` and `(b, a)`, pointing from
@@ -225,7 +341,7 @@ mod tests {
     use crate::check::cases::particles as cases;
     use crate::sim::field::NoTerrain;
     use crate::sim::particles::fixtures::{assert_passes, settings};
-    use crate::sim::particles::{ParticleFrame, ParticleSystem, TerrainCollision};
+    use crate::sim::particles::{EmitterSpec, ParticleFrame, ParticleSystem, TerrainCollision};
     use crate::sim::rng::SplitMix64;
 
     /// The repulsion displacement of every particle by testing all pairs: the reference.
@@ -245,11 +361,15 @@ mod tests {
     }
 
     #[test]
-    fn both_binnings_push_every_particle_as_the_brute_force_sum_does() {
+    fn every_binning_pushes_every_particle_as_the_brute_force_sum_does() {
         let mut rng = SplitMix64::new(5);
-        for binning in [Binning::SortGather, Binning::MultiCell] {
+        // The last: radii 0.05-3 (size classes, which an emitter's radius range turns on).
+        for (binning, largest) in [(Binning::SortGather, 1.0), (Binning::MultiCell, 1.0), (Binning::SortGather, 3.0)] {
+            let smallest = if largest > 1.0 { 0.05 } else { 0.3 };
+            let range = EmitterSpec { radius: [smallest, largest], ..EmitterSpec::default() };
             let settings = ParticleSettings {
                 binning,
+                cell_size: 2.0 * largest,
                 repulsion_stiffness: cases::stiffness_for_kappa(0.3, 1.0, 1.0 / 60.0),
                 contact_damping: 0.1 * 60.0,
                 terrain: TerrainCollision::Off,
@@ -258,12 +378,13 @@ mod tests {
                 domain_max: Vec2::new(50.0, 40.0),
                 ..settings()
             };
-            let mut system = ParticleSystem::new(settings.clone(), Vec::new()).expect("valid settings");
+            let mut system = ParticleSystem::new(settings.clone(), vec![range]).expect("valid settings");
+            assert_eq!(system.classes().is_some(), largest > 1.0);
             let mut start = ParticleBuffer::default();
             for id in 0..600 {
                 let position = Vec2::new(1.0 + rng.next_f32() * 38.0, 1.0 + rng.next_f32() * 28.0);
                 let velocity = Vec2::new(rng.next_f32() - 0.5, rng.next_f32() - 0.5) * 3.0;
-                let radius = 0.3 + 0.7 * rng.next_f32();
+                let radius = smallest * (largest / smallest).powf(rng.next_f32());
                 let mass = 1.0 + rng.next_f32();
                 system.insert(position, velocity, radius, mass, false);
                 start.push(position, velocity * settings.frame_dt, radius, mass, f32::INFINITY, id, false);
@@ -278,7 +399,7 @@ mod tests {
                 let pushed = front.position(index) - inertial;
                 worst = worst.max((pushed - expected[id]).length());
             }
-            assert!(worst < 1e-5, "{binning:?}: largest difference {worst}");
+            assert!(worst < 1e-5, "{binning:?}, radii up to {largest}: largest difference {worst}");
         }
     }
 
