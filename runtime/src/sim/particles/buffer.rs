@@ -48,15 +48,19 @@ macro_rules! every_array {
                 (Self { $($array: $array.0,)* }, Self { $($array: $array.1,)* })
             }
 
-            /// Copies particle `index` of `source` into `slot`.
-            #[inline(always)]
-            pub(super) fn copy_from(&mut self, slot: usize, source: &ParticleBuffer, index: usize) {
-                $(self.$array[slot] = source.$array[index];)*
-            }
-
             /// Copies every particle of `source`, which has exactly as many.
             pub(super) fn copy_all_from(&mut self, source: &ParticleBuffer) {
                 $(self.$array.copy_from_slice(&source.$array);)*
+            }
+
+            /// Copies particle `index` of `source` into `slots[index]`, one array at a time (a
+            /// tight loop per array rather than one loop juggling every array's pointers).
+            pub(super) fn scatter_from(&mut self, source: &ParticleBuffer, slots: &[u32]) {
+                $(
+                    for (value, &slot) in source.$array.iter().zip(slots) {
+                        self.$array[slot as usize] = *value;
+                    }
+                )*
             }
         }
 

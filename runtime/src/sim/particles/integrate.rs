@@ -68,7 +68,19 @@ pub(super) fn integrate(
         .map(|(chunk, mut out)| {
             let mut totals = StepTotals::default();
             let mut slot = 0;
-            for index in chunk * CHUNK..((chunk + 1) * CHUNK).min(count) {
+            let range = chunk * CHUNK..((chunk + 1) * CHUNK).min(count);
+            let flags = &dead[range.clone()];
+            // What the step does not change, copied array by array, run by run of survivors.
+            copy_survivors(out.radius, &sorted.radius[range.clone()], flags);
+            copy_survivors(out.inverse_mass, &sorted.inverse_mass[range.clone()], flags);
+            copy_survivors(out.lifetime, &sorted.lifetime[range.clone()], flags);
+            copy_survivors(out.id, &sorted.id[range.clone()], flags);
+            copy_survivors(out.coin, &sorted.coin[range.clone()], flags);
+            copy_survivors(out.age, &sorted.age[range.clone()], flags);
+            for age in out.age.iter_mut() {
+                *age += h;
+            }
+            for index in range {
                 if dead[index] {
                     totals.died += 1;
                     continue;
@@ -95,7 +107,20 @@ pub(super) fn integrate(
             .collect();
         next.compact(&broken);
     }
-    StepTotals { died: totals.died + totals.non_finite, ..totals }
+    StepTotals { died: totals.died + totals.non_finite, speed: totals.speed.sqrt() / h, ..totals }
+}
+
+/// `source` without the entries flagged dead, into `target` (exactly as long as the survivors).
+fn copy_survivors<T: Copy>(target: &mut [T], source: &[T], dead: &[bool]) {
+    let mut written = 0;
+    let mut start = 0;
+    for (index, _) in dead.iter().enumerate().filter(|(_, dead)| **dead) {
+        let length = index - start;
+        target[written..written + length].copy_from_slice(&source[start..index]);
+        written += length;
+        start = index + 1;
+    }
+    target[written..].copy_from_slice(&source[start..]);
 }
 
 /// The per-frame constants of the integration.
@@ -136,7 +161,8 @@ impl StepTotals {
     }
 }
 
-/// Integrates sorted particle `index` and writes it to `slot` of `out`.
+/// Integrates sorted particle `index` and writes what moves (position, previous position, cell,
+/// clearance) to `slot` of `out`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn integrate_one(
@@ -151,7 +177,6 @@ fn integrate_one(
     slot: usize,
     totals: &mut StepTotals,
 ) {
-    let h = settings.frame_dt;
     let radius = sorted.radius[index];
     let inverse_mass = sorted.inverse_mass[index];
     let position = Vec2::new(sorted.x[index], sorted.y[index]);
@@ -209,18 +234,13 @@ fn integrate_one(
     let finite = next.is_finite() && previous.is_finite();
     totals.non_finite += usize::from(!finite);
     if finite {
-        totals.speed = totals.speed.max(velocity.length() / h);
+        // The squared step: one square root and division for the frame, not one per particle.
+        totals.speed = totals.speed.max(velocity.length_squared());
     }
     out.x[slot] = next.x;
     out.y[slot] = next.y;
     out.previous_x[slot] = previous.x;
     out.previous_y[slot] = previous.y;
-    out.radius[slot] = radius;
-    out.inverse_mass[slot] = inverse_mass;
-    out.age[slot] = sorted.age[index] + h;
-    out.lifetime[slot] = sorted.lifetime[index];
-    out.id[slot] = sorted.id[index];
-    out.coin[slot] = sorted.coin[index];
     out.cell[slot] = grid.key(next, radius);
     out.clearance[slot] = clearance.max(0.0);
 }

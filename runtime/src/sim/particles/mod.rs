@@ -64,6 +64,9 @@ pub struct ParticleSystem {
     time: f64,
     /// `cell_start[c]..cell_start[c + 1]` are cell `c`'s slots in `sorted`.
     cell_start: Vec<u32>,
+    /// The sorted slot of each front and each spawned particle.
+    front_slots: Vec<u32>,
+    spawned_slots: Vec<u32>,
     repulsion: Repulsion,
     /// The deletion flags of this frame (docs/techniques.md §8.7 step 6), per sorted particle.
     dead: Vec<bool>,
@@ -135,6 +138,8 @@ impl ParticleSystem {
             spawner: Spawner::new(emitters),
             time: 0.0,
             cell_start: Vec::new(),
+            front_slots: Vec::new(),
+            spawned_slots: Vec::new(),
             repulsion: Repulsion::new(&grid),
             dead: Vec::new(),
             last: StepStats::default(),
@@ -240,7 +245,7 @@ impl ParticleSystem {
     /// order with size classes) by a stable counting sort on the keys the last integration
     /// stored (sort and gather), or as they are (multi-cell).
     fn sort(&mut self) {
-        let Self { grid, classes, front, spawned, sorted, cell_start, .. } = self;
+        let Self { grid, classes, front, spawned, sorted, cell_start, front_slots, spawned_slots, .. } = self;
         let (keys, key_count): (&dyn CellKey, usize) = match classes {
             Some(classes) => (classes, classes.bucket_count()),
             None => (grid, grid.cell_count()),
@@ -252,9 +257,14 @@ impl ParticleSystem {
         let mut out = sorted.slices();
         match self.settings.binning {
             Binning::SortGather => {
+                front_slots.resize(front.len(), 0);
+                spawned_slots.resize(spawned.len(), 0);
                 counting_sort(key_count, &[&front.cell, &spawned.cell], cell_start, |part, index, slot| {
-                    out.copy_from(slot, if part == 0 { front } else { spawned }, index);
+                    let slots = if part == 0 { &mut *front_slots } else { &mut *spawned_slots };
+                    slots[index] = slot as u32;
                 });
+                out.scatter_from(front, front_slots);
+                out.scatter_from(spawned, spawned_slots);
             }
             Binning::MultiCell => {
                 let (mut into_front, mut into_spawned) = out.split_at(front.len());

@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use super::buffer::ParticleBuffer;
 use super::settings::{Binning, ParticleSettings};
-use crate::sim::grid::{ClassBins, ClassGrid, GridSpec, MultiCellBins, forward_ranges};
+use crate::sim::grid::{ClassBins, ClassGrid, GridSpec, MultiCellBins};
 use crate::sim::rng::mix;
 
 /// Centres closer than this (world units) have no direction: the pair pushes apart along a
@@ -252,7 +252,7 @@ struct ContactGains {
 }
 
 /// The pair phase of one band of grid rows: every sorted particle of the band against the
-/// forward half of its neighbourhood (see [`forward_ranges`]). `out_x`, `out_y` cover the
+/// forward half of its neighbourhood (see [`crate::sim::grid::forward_ranges`]). `out_x`, `out_y` cover the
 /// band's particles and the row below it, from sorted slot `base`.
 #[allow(clippy::too_many_arguments)]
 fn band_pairs(
@@ -266,41 +266,71 @@ fn band_pairs(
     gains: ContactGains,
 ) -> PairWork {
     let mut work = PairWork::default();
-    let columns = grid.columns;
+    let columns = grid.columns as usize;
     for row in rows {
-        let row_base = row * columns;
-        let first = cell_start[row_base as usize] as usize;
-        let last = cell_start[(row_base + columns) as usize] as usize;
-        for index in first..last {
-            let column = sorted.cell[index] - row_base;
-            let (xi, yi, ri) = (sorted.x[index], sorted.y[index], sorted.radius[index]);
-            let (sxi, syi) = (xi - sorted.previous_x[index], yi - sorted.previous_y[index]);
-            let (mut sum_x, mut sum_y) = (0.0_f32, 0.0_f32);
-            for range in forward_ranges(grid, cell_start, column, row, index) {
-                let start = range.start;
-                work.candidates += range.len();
-                let candidates =
-                    sorted.x[range.clone()].iter().zip(&sorted.y[range.clone()]).zip(&sorted.radius[range]);
-                for (offset, ((&xj, &yj), &rj)) in candidates.enumerate() {
-                    let (dx, dy) = (xi - xj, yi - yj);
-                    let distance_squared = dx * dx + dy * dy;
-                    let reach = ri + rj;
-                    if distance_squared < reach * reach {
-                        let other = start + offset;
-                        work.contacts += 1;
-                        let (tx, ty) =
-                            contact_term(sorted, index, other, dx, dy, distance_squared, reach, sxi, syi, gains);
-                        sum_x += tx;
-                        sum_y += ty;
-                        out_x[other - base] -= tx;
-                        out_y[other - base] -= ty;
-                    }
-                }
+        let row_base = row as usize * columns;
+        for column in 0..columns {
+            let cell = row_base + column;
+            let members = cell_start[cell] as usize..cell_start[cell + 1] as usize;
+            if members.is_empty() {
+                continue;
             }
-            out_x[index - base] += sum_x;
-            out_y[index - base] += sum_y;
+            // The ranges of `grid::forward_ranges`, which all members of a cell share but their start.
+            let right = (column + 1).min(columns - 1);
+            let row_end = cell_start[row_base + right + 1] as usize;
+            let below = if row + 1 < grid.rows {
+                let below_base = row_base + columns;
+                cell_start[below_base + column.saturating_sub(1)] as usize..cell_start[below_base + right + 1] as usize
+            } else {
+                0..0
+            };
+            for index in members {
+                work =
+                    particle_pairs(sorted, index, [index + 1..row_end, below.clone()], base, out_x, out_y, gains, work);
+            }
         }
     }
+    work
+}
+
+/// Particle `index` against the candidates in `ranges` (see [`band_pairs`]): each touching pair
+/// pushed onto both.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn particle_pairs(
+    sorted: &ParticleBuffer,
+    index: usize,
+    ranges: [std::ops::Range<usize>; 2],
+    base: usize,
+    out_x: &mut [f32],
+    out_y: &mut [f32],
+    gains: ContactGains,
+    mut work: PairWork,
+) -> PairWork {
+    let (xi, yi, ri) = (sorted.x[index], sorted.y[index], sorted.radius[index]);
+    let (sxi, syi) = (xi - sorted.previous_x[index], yi - sorted.previous_y[index]);
+    let (mut sum_x, mut sum_y) = (0.0_f32, 0.0_f32);
+    for range in ranges {
+        let start = range.start;
+        work.candidates += range.len();
+        let candidates = sorted.x[range.clone()].iter().zip(&sorted.y[range.clone()]).zip(&sorted.radius[range]);
+        for (offset, ((&xj, &yj), &rj)) in candidates.enumerate() {
+            let (dx, dy) = (xi - xj, yi - yj);
+            let distance_squared = dx * dx + dy * dy;
+            let reach = ri + rj;
+            if distance_squared < reach * reach {
+                let other = start + offset;
+                work.contacts += 1;
+                let (tx, ty) = contact_term(sorted, index, other, dx, dy, distance_squared, reach, sxi, syi, gains);
+                sum_x += tx;
+                sum_y += ty;
+                out_x[other - base] -= tx;
+                out_y[other - base] -= ty;
+            }
+        }
+    }
+    out_x[index - base] += sum_x;
+    out_y[index - base] += sum_y;
     work
 }
 
