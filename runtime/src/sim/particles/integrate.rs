@@ -69,14 +69,14 @@ pub(super) fn integrate(
             let mut totals = StepTotals::default();
             let mut slot = 0;
             let range = chunk * CHUNK..((chunk + 1) * CHUNK).min(count);
-            let flags = &dead[range.clone()];
             // What the step does not change, copied array by array, run by run of survivors.
-            copy_survivors(out.radius, &sorted.radius[range.clone()], flags);
-            copy_survivors(out.inverse_mass, &sorted.inverse_mass[range.clone()], flags);
-            copy_survivors(out.lifetime, &sorted.lifetime[range.clone()], flags);
-            copy_survivors(out.id, &sorted.id[range.clone()], flags);
-            copy_survivors(out.coin, &sorted.coin[range.clone()], flags);
-            copy_survivors(out.age, &sorted.age[range.clone()], flags);
+            let runs = survivor_runs(range.start, &dead[range.clone()]);
+            copy_survivors(out.radius, &sorted.radius, &runs);
+            copy_survivors(out.inverse_mass, &sorted.inverse_mass, &runs);
+            copy_survivors(out.lifetime, &sorted.lifetime, &runs);
+            copy_survivors(out.id, &sorted.id, &runs);
+            copy_survivors(out.coin, &sorted.coin, &runs);
+            copy_survivors(out.age, &sorted.age, &runs);
             for age in out.age.iter_mut() {
                 *age += h;
             }
@@ -110,17 +110,29 @@ pub(super) fn integrate(
     StepTotals { died: totals.died + totals.non_finite, speed: totals.speed.sqrt() / h, ..totals }
 }
 
-/// `source` without the entries flagged dead, into `target` (exactly as long as the survivors).
-fn copy_survivors<T: Copy>(target: &mut [T], source: &[T], dead: &[bool]) {
-    let mut written = 0;
+/// The index ranges of the survivors among particles `first..` flagged by `dead`.
+fn survivor_runs(first: usize, dead: &[bool]) -> Vec<std::ops::Range<usize>> {
+    let mut runs = Vec::new();
     let mut start = 0;
     for (index, _) in dead.iter().enumerate().filter(|(_, dead)| **dead) {
-        let length = index - start;
-        target[written..written + length].copy_from_slice(&source[start..index]);
-        written += length;
+        if index > start {
+            runs.push(first + start..first + index);
+        }
         start = index + 1;
     }
-    target[written..].copy_from_slice(&source[start..]);
+    if dead.len() > start {
+        runs.push(first + start..first + dead.len());
+    }
+    runs
+}
+
+/// The `runs` of `source`, one after another, into `target` (exactly as long as they are).
+fn copy_survivors<T: Copy>(target: &mut [T], source: &[T], runs: &[std::ops::Range<usize>]) {
+    let mut written = 0;
+    for run in runs {
+        target[written..written + run.len()].copy_from_slice(&source[run.clone()]);
+        written += run.len();
+    }
 }
 
 /// The per-frame constants of the integration.
