@@ -44,6 +44,12 @@ impl PairWork {
     }
 }
 
+/// The repulsion displacement of every sorted particle, x and y.
+pub(super) type Pushes<'a> = (&'a [f32], &'a [f32]);
+
+/// The coarser particle's half of a pair across size classes: its sorted slot and push.
+type CrossPush = (u32, f32, f32);
+
 /// Sorted particles per job of the size-class pair phase (fixed, so sums do not depend on the
 /// thread count).
 const CLASS_CHUNK: usize = 2048;
@@ -70,7 +76,7 @@ impl Repulsion {
         classes: Option<&ClassGrid>,
         sorted: &ParticleBuffer,
         cell_start: &[u32],
-    ) -> (Option<(&[f32], &[f32])>, PairWork) {
+    ) -> (Option<Pushes<'_>>, PairWork) {
         let count = sorted.len();
         let stiffness = settings.repulsion_stiffness;
         let damping = settings.contact_damping;
@@ -166,7 +172,7 @@ fn class_pairs(
 ) -> PairWork {
     bins.index(grid, &sorted.x, &sorted.y, &sorted.radius);
     let bins = &*bins;
-    let jobs: Vec<(Vec<(u32, f32, f32)>, PairWork)> = push_x
+    let jobs: Vec<(Vec<CrossPush>, PairWork)> = push_x
         .par_chunks_mut(CLASS_CHUNK)
         .zip(push_y.par_chunks_mut(CLASS_CHUNK))
         .enumerate()
