@@ -9,7 +9,7 @@ use super::buffer::{BufferSlices, ParticleBuffer};
 use super::collision::{free_move, project_once, sweep};
 use super::settings::{ParticleFrame, ParticleSettings, TerrainCollision};
 use crate::sim::field::SignedDistance;
-use crate::sim::grid::GridSpec;
+use crate::sim::grid::CellKey;
 
 /// Particles per parallel job.
 const CHUNK: usize = 4096;
@@ -22,7 +22,7 @@ const CHUNK: usize = 4096;
 #[allow(clippy::too_many_arguments)]
 pub(super) fn integrate(
     settings: &ParticleSettings,
-    grid: &GridSpec,
+    grid: &impl CellKey,
     frame: &ParticleFrame,
     field: &(impl SignedDistance + ?Sized),
     sorted: &ParticleBuffer,
@@ -68,7 +68,19 @@ pub(super) fn integrate(
         .map(|(chunk, mut out)| {
             let mut totals = StepTotals::default();
             let mut slot = 0;
-            for index in chunk * CHUNK..((chunk + 1) * CHUNK).min(count) {
+            let range = chunk * CHUNK..((chunk + 1) * CHUNK).min(count);
+            // What the step does not change, copied array by array, run by run of survivors.
+            let runs = survivor_runs(range.start, &dead[range.clone()]);
+            copy_survivors(out.radius, &sorted.radius, &runs);
+            copy_survivors(out.inverse_mass, &sorted.inverse_mass, &runs);
+            copy_survivors(out.lifetime, &sorted.lifetime, &runs);
+            copy_survivors(out.id, &sorted.id, &runs);
+            copy_survivors(out.coin, &sorted.coin, &runs);
+            copy_survivors(out.age, &sorted.age, &runs);
+            for age in out.age.iter_mut() {
+                *age += h;
+            }
+            for index in range {
                 if dead[index] {
                     totals.died += 1;
                     continue;
@@ -95,7 +107,32 @@ pub(super) fn integrate(
             .collect();
         next.compact(&broken);
     }
-    StepTotals { died: totals.died + totals.non_finite, ..totals }
+    StepTotals { died: totals.died + totals.non_finite, speed: totals.speed.sqrt() / h, ..totals }
+}
+
+/// The index ranges of the survivors among particles `first..` flagged by `dead`.
+fn survivor_runs(first: usize, dead: &[bool]) -> Vec<std::ops::Range<usize>> {
+    let mut runs = Vec::new();
+    let mut start = 0;
+    for (index, _) in dead.iter().enumerate().filter(|(_, dead)| **dead) {
+        if index > start {
+            runs.push(first + start..first + index);
+        }
+        start = index + 1;
+    }
+    if dead.len() > start {
+        runs.push(first + start..first + dead.len());
+    }
+    runs
+}
+
+/// The `runs` of `source`, one after another, into `target` (exactly as long as they are).
+fn copy_survivors<T: Copy>(target: &mut [T], source: &[T], runs: &[std::ops::Range<usize>]) {
+    let mut written = 0;
+    for run in runs {
+        target[written..written + run.len()].copy_from_slice(&source[run.clone()]);
+        written += run.len();
+    }
 }
 
 /// The per-frame constants of the integration.
@@ -136,12 +173,13 @@ impl StepTotals {
     }
 }
 
-/// Integrates sorted particle `index` and writes it to `slot` of `out`.
+/// Integrates sorted particle `index` and writes what moves (position, previous position, cell,
+/// clearance) to `slot` of `out`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn integrate_one(
     settings: &ParticleSettings,
-    grid: &GridSpec,
+    grid: &impl CellKey,
     motion: &Motion,
     field: &(impl SignedDistance + ?Sized),
     sorted: &ParticleBuffer,
@@ -151,7 +189,6 @@ fn integrate_one(
     slot: usize,
     totals: &mut StepTotals,
 ) {
-    let h = settings.frame_dt;
     let radius = sorted.radius[index];
     let inverse_mass = sorted.inverse_mass[index];
     let position = Vec2::new(sorted.x[index], sorted.y[index]);
@@ -209,20 +246,14 @@ fn integrate_one(
     let finite = next.is_finite() && previous.is_finite();
     totals.non_finite += usize::from(!finite);
     if finite {
-        totals.speed = totals.speed.max(velocity.length() / h);
+        // The squared step: one square root and division for the frame, not one per particle.
+        totals.speed = totals.speed.max(velocity.length_squared());
     }
-    let (column, row) = grid.cell_of(next);
     out.x[slot] = next.x;
     out.y[slot] = next.y;
     out.previous_x[slot] = previous.x;
     out.previous_y[slot] = previous.y;
-    out.radius[slot] = radius;
-    out.inverse_mass[slot] = inverse_mass;
-    out.age[slot] = sorted.age[index] + h;
-    out.lifetime[slot] = sorted.lifetime[index];
-    out.id[slot] = sorted.id[index];
-    out.coin[slot] = sorted.coin[index];
-    out.cell[slot] = grid.index(column, row) as u32;
+    out.cell[slot] = grid.key(next, radius);
     out.clearance[slot] = clearance.max(0.0);
 }
 
