@@ -158,6 +158,10 @@ pub struct CheckArgs {
     /// Simulated seconds per scene and per timed extreme case.
     #[arg(long, default_value_t = 10.0)]
     pub seconds: f64,
+    /// Wall seconds one scene's check may take (`inf`: no limit). A case still running when it
+    /// runs out is cut and the rest skipped; each fails by name (exit 1).
+    #[arg(long, value_name = "SECONDS", default_value_t = sprig_runtime::check::DEFAULT_TIME_BUDGET)]
+    pub time_budget: f64,
     /// `human` prints one line per scene (verdict, run time, the metric with the least margin) and
     /// the full table of a failing scene; `json` prints one JSON object per scene per line.
     #[arg(long, value_enum, default_value_t = MessageFormat::Human)]

@@ -47,8 +47,12 @@ pub fn run(args: &CheckArgs) -> Result<u8> {
     if !(args.seconds > 0.0 && args.seconds <= 1e5) {
         return Err(input_error(format!("--seconds {} must be more than 0 and at most 100000", args.seconds)));
     }
+    if !(args.time_budget > 0.0) {
+        return Err(input_error(format!("--time-budget {} must be more than 0 seconds (or inf)", args.time_budget)));
+    }
     let scenes = scene_paths(args)?;
-    let settings = CheckSettings { seconds: args.seconds, ..CheckSettings::default() };
+    let time_budget = Some(args.time_budget).filter(|budget| budget.is_finite());
+    let settings = CheckSettings { seconds: args.seconds, time_budget, ..CheckSettings::default() };
     let progress =
         indicatif::ProgressBar::with_draw_target(Some(scenes.len() as u64), indicatif::ProgressDrawTarget::stderr());
     progress.set_style(
@@ -177,6 +181,13 @@ fn write_verdict(out: &mut impl Write, report: &SceneReport, check_seconds: f64)
     let failed = report.metrics.iter().filter(|metric| !metric.passed).count();
     if failed > 0 {
         write!(out, "  {failed} of {} metric(s) failed", report.metrics.len())?;
+    }
+    // A cut case is the loudest failure: name the first and why, whatever the margins say.
+    let mut cuts = report.timings.iter().filter_map(|timing| Some((&timing.name, timing.cut.as_ref()?)));
+    if let Some((name, why)) = cuts.next() {
+        let more = cuts.count();
+        let more = if more > 0 { format!(" (and {more} more case(s) cut)") } else { String::new() };
+        return writeln!(out, "  CUT {name}: {why}{more}");
     }
     if let Some(metric) = report.tightest_metric() {
         let unit = if metric.unit.is_empty() { String::new() } else { format!(" {}", metric.unit) };

@@ -4,6 +4,7 @@
 
 use glam::Vec2;
 
+use super::budget::Budget;
 use super::cases::{CaseReport, particles as particle_cases, silk as silk_cases};
 use super::metric::Metric;
 use crate::sim::effects::{AnchorSource, Silk};
@@ -189,8 +190,8 @@ pub fn thinnest_wall_texels(terrain: &Terrain) -> Option<f32> {
     thinnest
 }
 
-/// The extreme cases on the scene's own subsystems.
-pub fn extreme_cases(world: &World, progress: &mut dyn FnMut(&str)) -> Vec<Metric> {
+/// The extreme cases on the scene's own subsystems, each through `budget`.
+pub fn extreme_cases(world: &World, budget: &mut Budget, progress: &mut dyn FnMut(&str)) -> Vec<Metric> {
     let mut metrics = Vec::new();
     if let Some(silk) = &world.silk {
         let settings = *silk.system.settings();
@@ -202,7 +203,8 @@ pub fn extreme_cases(world: &World, progress: &mut dyn FnMut(&str)) -> Vec<Metri
             }
             seen.push(key);
             progress(&format!("silk cases of {name}"));
-            for report in silk_cases::all_cases(chain, settings) {
+            for (case_name, case) in silk_cases::named_cases(chain, settings) {
+                let Some(report) = budget.run(&format!("thread {name}.silk.{case_name}"), case) else { continue };
                 metrics.extend(case_metrics(&report).into_iter().map(|mut metric| {
                     metric.name = format!("thread {name}.{}", metric.name);
                     metric
@@ -216,27 +218,24 @@ pub fn extreme_cases(world: &World, progress: &mut dyn FnMut(&str)) -> Vec<Metri
     if let Some(particles) = &world.particles {
         progress("particle cases");
         let settings = particles.system.settings().clone();
-        let mut reports = vec![
-            particle_cases::pairs_match_brute_force(&settings, 20),
-            particle_cases::coincident_particles_separate(&settings),
-            particle_cases::pile_settles(&settings),
-            particle_cases::dense_packing(&settings, 3000),
-            particle_cases::compaction_extremes(),
+        let settings = &settings;
+        let terrain: &dyn SignedDistance = match &world.terrain {
+            Some(terrain) => terrain,
+            None => &crate::sim::field::NoTerrain,
+        };
+        let mut cases: Vec<(&str, Box<dyn FnOnce() -> CaseReport + '_>)> = vec![
+            ("pairs_match_brute_force", Box::new(|| particle_cases::pairs_match_brute_force(settings, 20))),
+            ("coincident_particles", Box::new(|| particle_cases::coincident_particles_separate(settings))),
+            ("pile_settles", Box::new(|| particle_cases::pile_settles(settings))),
+            ("dense_packing", Box::new(|| particle_cases::dense_packing(settings, 3000))),
+            ("compaction_extremes", Box::new(particle_cases::compaction_extremes)),
+            (
+                "same_hash_at_one_and_two_threads",
+                Box::new(|| {
+                    particle_cases::same_hash_at_one_and_two_threads(settings, &particles.emitters, terrain, 90)
+                }),
+            ),
         ];
-        match &world.terrain {
-            Some(terrain) => reports.push(particle_cases::same_hash_at_one_and_two_threads(
-                &settings,
-                &particles.emitters,
-                terrain as &dyn SignedDistance,
-                90,
-            )),
-            None => reports.push(particle_cases::same_hash_at_one_and_two_threads(
-                &settings,
-                &particles.emitters,
-                &crate::sim::field::NoTerrain,
-                90,
-            )),
-        }
         // Thin walls: the scene's thinnest wall against its fastest particle.
         let wall = world
             .terrain
@@ -253,35 +252,41 @@ pub fn extreme_cases(world: &World, progress: &mut dyn FnMut(&str)) -> Vec<Metri
                 f64::from(u8::from(step >= wall / 2.0 + smallest_radius)),
                 "bool",
             ));
-            reports.push(particle_cases::thin_wall_shots(&settings, wall, 10_000));
+            cases.push(("thin_wall_shots", Box::new(move || particle_cases::thin_wall_shots(settings, wall, 10_000))));
         }
-        progress("particle stress (1,000,000)");
-        reports.push(particle_cases::stress(&settings, 1_000_000, 2));
-        for report in &reports {
-            metrics.extend(case_metrics(report));
+        cases.push(("stress_1000000", Box::new(|| particle_cases::stress(settings, 1_000_000, 2))));
+        for (name, case) in cases {
+            progress(&format!("particles: {name}"));
+            if let Some(report) = budget.run(&format!("particles.{name}"), case) {
+                metrics.extend(case_metrics(&report));
+            }
         }
     }
     if let Some(picking) = &world.picking {
         progress("picking: local against full");
-        let scene = picking.scene(
-            world.plants.as_ref(),
-            world.silk.as_ref(),
-            world.particles.as_ref(),
-            world.terrain.is_some(),
-        );
-        let field = world.terrain.as_ref().map(|terrain| terrain as &dyn SignedDistance);
-        let full = scene.render_full(field);
-        let mut mismatches = 0;
-        for point in picking.points_at(world.time()) {
-            for radius in [0, picking.desc.window_radius, 2 * picking.desc.window_radius + 1] {
-                if let Some(local) = scene.render_local(point, radius, field) {
-                    mismatches += usize::from(local != full.crop(local.rect));
-                }
+        let picked = budget.run("picking.local_against_full", || picking_metrics(world, picking));
+        metrics.extend(picked.unwrap_or_default());
+    }
+    metrics
+}
+
+/// The picking buffer's local windows against the full render.
+fn picking_metrics(world: &World, picking: &crate::sim::effects::Picking) -> Vec<Metric> {
+    let mut metrics = Vec::new();
+    let scene =
+        picking.scene(world.plants.as_ref(), world.silk.as_ref(), world.particles.as_ref(), world.terrain.is_some());
+    let field = world.terrain.as_ref().map(|terrain| terrain as &dyn SignedDistance);
+    let full = scene.render_full(field);
+    let mut mismatches = 0;
+    for point in picking.points_at(world.time()) {
+        for radius in [0, picking.desc.window_radius, 2 * picking.desc.window_radius + 1] {
+            if let Some(local) = scene.render_local(point, radius, field) {
+                mismatches += usize::from(local != full.crop(local.rect));
             }
         }
-        metrics.push(Metric::at_most("picking.local_differs_from_full", mismatches as f64, 0.0, "windows"));
-        metrics.push(Metric::info("picking.objects", scene.objects().len() as f64, "objects"));
-        metrics.push(Metric::info("picking.lost_objects", scene.lost_objects(&full).len() as f64, "objects"));
     }
+    metrics.push(Metric::at_most("picking.local_differs_from_full", mismatches as f64, 0.0, "windows"));
+    metrics.push(Metric::info("picking.objects", scene.objects().len() as f64, "objects"));
+    metrics.push(Metric::info("picking.lost_objects", scene.lost_objects(&full).len() as f64, "objects"));
     metrics
 }

@@ -4,6 +4,7 @@
 //! code.
 
 pub mod accuracy;
+pub mod budget;
 pub mod cases;
 pub mod effects;
 mod metric;
@@ -18,6 +19,7 @@ use crate::sim::plant::{NO_PARENT, Plant, PlantModel};
 use crate::sim::{growth, terrain::Terrain};
 use crate::world::{StepSettings, World, WorldSettings};
 use accuracy::{ProjectionStats, ResolutionRow, SmoothTerrainAccuracy};
+pub use budget::{Budget, CaseTiming};
 use cases::plants::{self as plant_cases, length_error};
 pub use metric::Metric;
 
@@ -27,11 +29,17 @@ pub struct CheckSettings {
     /// Simulated seconds of the scene run and of each timed extreme case.
     pub seconds: f64,
     pub step: StepSettings,
+    /// Wall seconds one scene's check may take; the cases still running or not yet started when it
+    /// runs out are cut and fail by name. `None` never cuts.
+    pub time_budget: Option<f64>,
 }
+
+/// The default [`CheckSettings::time_budget`], seconds per scene.
+pub const DEFAULT_TIME_BUDGET: f64 = 60.0;
 
 impl Default for CheckSettings {
     fn default() -> Self {
-        Self { seconds: 10.0, step: StepSettings::default() }
+        Self { seconds: 10.0, step: StepSettings::default(), time_budget: Some(DEFAULT_TIME_BUDGET) }
     }
 }
 
@@ -66,6 +74,10 @@ pub struct SceneReport {
     pub state_hash: String,
     pub metrics: Vec<Metric>,
     pub terrain: Option<TerrainReport>,
+    /// The time budget, wall seconds (`None`: unlimited).
+    pub time_budget: Option<f64>,
+    /// Every phase and extreme case in the order run, with its wall time and why it was cut.
+    pub timings: Vec<CaseTiming>,
 }
 
 impl SceneReport {
@@ -87,12 +99,17 @@ impl SceneReport {
 pub fn check_scene(scene: &LoadedScene, settings: &CheckSettings, progress: &mut dyn FnMut(&str)) -> SceneReport {
     let world_settings = WorldSettings { step: settings.step, skinning: true };
     let mut world = World::from_scene(scene, world_settings);
+    let mut budget = Budget::new(settings.time_budget);
     let mut metrics = Vec::new();
     progress("scene run");
     let mut watch = effects::EffectsWatch::default();
-    metrics.extend(run_scene(&mut world, settings.seconds, &mut watch));
-    metrics.extend(watch.metrics(&world));
-    metrics.extend(effects::extreme_cases(&world, progress));
+    let run = budget.run("scene run", || {
+        let mut run = run_scene(&mut world, settings.seconds, &mut watch);
+        run.extend(watch.metrics(&world));
+        run
+    });
+    metrics.extend(run.unwrap_or_default());
+    metrics.extend(effects::extreme_cases(&world, &mut budget, progress));
     let gravity = Vec2::from(scene.scene.gravity);
     let mut seen = BTreeSet::new();
     if let Some(plants) = &world.plants {
@@ -106,62 +123,43 @@ pub fn check_scene(scene: &LoadedScene, settings: &CheckSettings, progress: &mut
             let prefix = format!("plant {}.", model.name);
             progress(&format!("extreme cases of {}", model.name));
             let loaded = &scene.plants[loaded_index];
-            let mut plant_metrics = vec![rest_pose_error(loaded, model, instance.scale)];
-            plant_metrics.extend(plant_cases::unforced_energy(model, settings.seconds));
-            plant_metrics.extend(plant_cases::stiffness_sweep(model, gravity, settings.seconds));
-            plant_metrics.extend(plant_cases::static_equilibrium(model, gravity));
-            plant_metrics.extend(plant_cases::cantilever(model));
-            plant_metrics.extend(plant_cases::strong_wind(model, gravity, settings.seconds));
-            plant_metrics.extend(plant_cases::growth_from_zero(model, gravity));
-            plant_metrics.extend(plant_cases::depth_maps(model, gravity));
             let part = &loaded.parts[0];
-            plant_metrics.extend(plant_cases::bad_parameters(&part.segments, &part.path));
-            metrics.extend(plant_metrics.into_iter().map(|metric| metric.prefixed(&prefix)));
+            let seconds = settings.seconds;
+            let cases: [(&str, Box<dyn FnOnce() -> Vec<Metric> + '_>); 10] = [
+                ("rest_pose_error", Box::new(|| vec![rest_pose_error(loaded, model, instance.scale)])),
+                ("unforced_energy", Box::new(|| plant_cases::unforced_energy(model, seconds))),
+                ("stiffness_sweep", Box::new(|| plant_cases::stiffness_sweep(model, gravity, seconds))),
+                ("preset_sweep", Box::new(|| plant_cases::preset_sweep(model, gravity, seconds))),
+                ("static_equilibrium", Box::new(|| plant_cases::static_equilibrium(model, gravity))),
+                ("cantilever", Box::new(|| plant_cases::cantilever(model))),
+                ("wind_50g", Box::new(|| plant_cases::strong_wind(model, gravity, seconds))),
+                ("growth_from_zero", Box::new(|| plant_cases::growth_from_zero(model, gravity))),
+                ("depth_maps", Box::new(|| plant_cases::depth_maps(model, gravity))),
+                ("bad_parameters", Box::new(|| plant_cases::bad_parameters(&part.segments, &part.path))),
+            ];
+            for (name, case) in cases {
+                let case_metrics = budget.run(&format!("{prefix}{name}"), case).unwrap_or_default();
+                metrics.extend(case_metrics.into_iter().map(|metric| metric.prefixed(&prefix)));
+            }
+            if let Some(terrain) = &world.terrain {
+                // Where the scene plants it: the push-out must hold at any wind.
+                let wind = world.environment.wind.as_ref();
+                for factor in [10.0, 100.0] {
+                    let case = || plant_cases::ground_gale(model, terrain, gravity, wind, factor, seconds);
+                    let case_metrics = budget.run(&format!("{prefix}ground_gale_{factor}x"), case).unwrap_or_default();
+                    metrics.extend(case_metrics.into_iter().map(|metric| metric.prefixed(&prefix)));
+                }
+            }
         }
     }
-    let terrain = scene.terrain.as_ref().map(|terrain| {
+    let terrain = scene.terrain.as_ref().and_then(|terrain| {
         progress("terrain accuracy");
-        terrain_report(terrain)
+        budget.run("terrain accuracy", || terrain_report(terrain))
     });
     if let Some(report) = &terrain {
-        // The scene's own terrain need not be smooth (a rasterised mask has corners), so its A8
-        // cost is judged against the collision bound of one texel and otherwise reported; the
-        // smooth-terrain bounds are judged on the built-in smooth case below.
-        if let Some(stats) = &report.a8_against_float {
-            metrics.push(Metric::at_most("terrain.a8_residual_max", f64::from(stats.residual_max), 1.0, "texel"));
-            metrics.push(Metric::info("terrain.a8_residual_p99", f64::from(stats.residual_p99), "texel"));
-            metrics.push(Metric::info("terrain.a8_normal_max", f64::from(stats.normal_max_deg), "deg"));
-            metrics.push(Metric::info("terrain.a8_normal_p99", f64::from(stats.normal_p99_deg), "deg"));
-        }
-        let smooth = &report.smooth;
-        metrics.push(Metric::at_most(
-            "terrain.smooth.float_residual_max",
-            f64::from(smooth.float.residual_max),
-            0.01,
-            "texel",
-        ));
-        metrics.push(Metric::at_most(
-            "terrain.smooth.a8_residual_max",
-            f64::from(smooth.a8.residual_max),
-            f64::from(smooth.a8_step),
-            "texel",
-        ));
-        metrics.push(Metric::at_most(
-            "terrain.smooth.float_normal_max",
-            f64::from(smooth.float.normal_max_deg),
-            0.1,
-            "deg",
-        ));
-        // The bound of 3 degrees holds for spread 8; the error grows with the spread (one step is
-        // 2 spread / 255 texels).
-        let a8_normal_limit = 3.0 * f64::from(smooth.spread / 8.0).max(1.0);
-        metrics.push(Metric::at_most(
-            "terrain.smooth.a8_normal_max",
-            f64::from(smooth.a8.normal_max_deg),
-            a8_normal_limit,
-            "deg",
-        ));
+        metrics.extend(terrain_metrics(report));
     }
+    metrics.extend(budget.cut_metrics());
     let plants = world.plants.as_ref();
     SceneReport {
         scene: scene.scene.name.clone(),
@@ -174,7 +172,52 @@ pub fn check_scene(scene: &LoadedScene, settings: &CheckSettings, progress: &mut
         state_hash: format!("{:016x}", world.state_hash()),
         metrics,
         terrain,
+        time_budget: settings.time_budget.filter(|s| s.is_finite()),
+        timings: budget.timings,
     }
+}
+
+/// The judged terrain metrics of a scene's terrain report.
+fn terrain_metrics(report: &TerrainReport) -> Vec<Metric> {
+    let mut metrics = Vec::new();
+    // The scene's own terrain need not be smooth (a rasterised mask has corners), so its A8
+    // cost is judged against the collision bound of one texel and otherwise reported; the
+    // smooth-terrain bounds are judged on the built-in smooth case below.
+    if let Some(stats) = &report.a8_against_float {
+        metrics.push(Metric::at_most("terrain.a8_residual_max", f64::from(stats.residual_max), 1.0, "texel"));
+        metrics.push(Metric::info("terrain.a8_residual_p99", f64::from(stats.residual_p99), "texel"));
+        metrics.push(Metric::info("terrain.a8_normal_max", f64::from(stats.normal_max_deg), "deg"));
+        metrics.push(Metric::info("terrain.a8_normal_p99", f64::from(stats.normal_p99_deg), "deg"));
+    }
+    let smooth = &report.smooth;
+    metrics.push(Metric::at_most(
+        "terrain.smooth.float_residual_max",
+        f64::from(smooth.float.residual_max),
+        0.01,
+        "texel",
+    ));
+    metrics.push(Metric::at_most(
+        "terrain.smooth.a8_residual_max",
+        f64::from(smooth.a8.residual_max),
+        f64::from(smooth.a8_step),
+        "texel",
+    ));
+    metrics.push(Metric::at_most(
+        "terrain.smooth.float_normal_max",
+        f64::from(smooth.float.normal_max_deg),
+        0.1,
+        "deg",
+    ));
+    // The bound of 3 degrees holds for spread 8; the error grows with the spread (one step is
+    // 2 spread / 255 texels).
+    let a8_normal_limit = 3.0 * f64::from(smooth.spread / 8.0).max(1.0);
+    metrics.push(Metric::at_most(
+        "terrain.smooth.a8_normal_max",
+        f64::from(smooth.a8.normal_max_deg),
+        a8_normal_limit,
+        "deg",
+    ));
+    metrics
 }
 
 /// The scene itself for `seconds`, invariants checked after every step.
@@ -191,6 +234,9 @@ fn run_scene(world: &mut World, seconds: f64, watch: &mut effects::EffectsWatch)
         .map(|p| p.plants.iter().map(|plant| plant.state.length.clone()).collect())
         .unwrap_or_default();
     for _ in 0..steps {
+        if budget::expired() {
+            break;
+        }
         world.step();
         watch.observe(world);
         let time = world.time();
@@ -314,6 +360,8 @@ mod tests {
             state_hash: String::new(),
             metrics,
             terrain: None,
+            time_budget: None,
+            timings: Vec::new(),
         }
     }
 

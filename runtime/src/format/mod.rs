@@ -8,6 +8,7 @@
 
 pub mod build_manifest;
 pub mod effects;
+pub mod limits;
 pub mod plant;
 pub mod scene;
 pub mod sdf;

@@ -120,7 +120,7 @@ impl Silk {
         let mut resolved = Vec::new();
         for thread in &desc.threads {
             let name = &thread.name;
-            if thread.links == 0 || thread.links > 100_000 {
+            if thread.links == 0 || thread.links > crate::format::limits::MAX_SILK_LINKS {
                 return Err(format!("silk thread {name:?}: links = {} must be in 1..=100000", thread.links));
             }
             for (what, value) in [("length", thread.length), ("mass", thread.mass)] {
@@ -441,6 +441,7 @@ pub fn picking_area(scene: &crate::format::scene::Scene, terrain: Option<&Terrai
 /// Checks what can be checked of a scene's effects without its plants (the build graph calls this
 /// before writing a scene; the loader again with the plants' segment counts).
 pub fn validate(scene: &crate::format::scene::Scene, segment_counts: Option<&[usize]>) -> Result<(), EffectsError> {
+    crate::format::limits::check_work_ranges(scene)?;
     let step = 1.0 / 60.0;
     if let Some(desc) = &scene.silk {
         let unlimited: Vec<usize>;

@@ -6,10 +6,12 @@ use std::sync::Arc;
 
 use glam::Vec2;
 
+use crate::check::budget::expired;
 use crate::check::metric::Metric;
 use crate::format::plant::SegmentList;
 use crate::load::{LoadError, validate_segment_list};
 use crate::sim::plant::{NO_PARENT, Plant, PlantModel, SegmentModel, rest_inertia};
+use crate::sim::terrain::Terrain;
 use crate::sim::{Environment, WindField, growth};
 
 /// Gravity for cases on a scene without any: 9.81 world units / s^2, downwards.
@@ -32,6 +34,9 @@ fn run(plant: &mut Plant, environment: &Environment, rate: f64, seconds: f64, mu
     let h = 1.0 / rate;
     let steps = (seconds * rate).round() as u64;
     for n in 0..steps {
+        if expired() {
+            break;
+        }
         plant.step(h as f32, n as f64 * h, environment, None);
         each(plant);
     }
@@ -137,6 +142,126 @@ pub fn stiffness_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<M
         Metric::info("stiffness_sweep.max_deflection", f64::from(worst_deflection), "rad"),
         Metric::info("stiffness_sweep.max_explicit_omega_h", f64::from(worst_explicit), ""),
         Metric::info("stiffness_sweep.stiffness_unit", f64::from(unit), "torque"),
+    ]
+}
+
+/// The factors the preset sweep multiplies a plant's own stiffness and its mass by.
+pub const PRESET_SCALES: [f32; 5] = [1e-6, 1e-3, 1.0, 1e3, 1e6];
+
+/// P1 on the plant's own parameters: its stiffness times each of [`PRESET_SCALES`] (damping as
+/// the preset has it, as a user scaling one preset key gets), with its masses at 1e-6, 1 and 1e6,
+/// under gravity with the gusty wind of the sweep and with the 50 g gale of P4: every run finite,
+/// no joint turning more than `pi / 2` in one step, no deflection beyond two turns, and no segment's
+/// absolute angle jumping by more than `pi / 2` in one step (P4's gate).
+pub fn preset_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metric> {
+    let gravity = case_gravity(gravity);
+    let g = gravity.length();
+    let winds = [
+        WindField { velocity: Vec2::new(0.5 * g, 0.0), gust: 0.8, gust_period: 2.0, drag: 1.0 },
+        WindField { velocity: Vec2::new(50.0 * g, 0.0), gust: 0.5, gust_period: 1.3, drag: 1.0 },
+    ];
+    let (mut failures, mut runs) = (0u32, 0u32);
+    let (mut worst_turn, mut worst_jump, mut worst_deflection) = (0f32, 0f32, 0f32);
+    for stiffness_scale in PRESET_SCALES {
+        for mass_scale in [1e-6f32, 1.0, 1e6] {
+            let mut scaled = grown(model);
+            for segment in &mut scaled.segments {
+                segment.stiffness *= stiffness_scale;
+                segment.mass *= mass_scale;
+            }
+            let scaled = Arc::new(scaled);
+            for wind in &winds {
+                let environment = Environment { gravity, wind: Some(wind.clone()) };
+                let mut plant = Plant::new(scaled.clone(), 0.0);
+                let mut previous = plant.state.absolute.clone();
+                let mut failed = false;
+                run(&mut plant, &environment, 60.0, seconds, |plant| {
+                    let turn = plant.state.omega.iter().fold(0f32, |m, w| m.max(w.abs() / 60.0));
+                    let mut jump = 0f32;
+                    for (before, now) in previous.iter_mut().zip(&plant.state.absolute) {
+                        jump = jump.max((now - *before).abs());
+                        *before = *now;
+                    }
+                    let deflection = plant
+                        .state
+                        .angle
+                        .iter()
+                        .zip(&plant.model.segments)
+                        .fold(0f32, |m, (a, s)| m.max((a - s.rest_angle).abs()));
+                    worst_turn = worst_turn.max(turn);
+                    worst_jump = worst_jump.max(jump);
+                    worst_deflection = worst_deflection.max(deflection);
+                    let bounded = turn <= std::f32::consts::FRAC_PI_2
+                        && jump <= std::f32::consts::FRAC_PI_2
+                        && deflection < 4.0 * std::f32::consts::PI;
+                    failed |= !plant.is_finite() || !bounded;
+                });
+                failures += u32::from(failed);
+                runs += 1;
+            }
+        }
+    }
+    vec![
+        Metric::at_most("preset_sweep.failures", f64::from(failures), 0.0, "runs"),
+        Metric::info("preset_sweep.runs", f64::from(runs), "runs"),
+        Metric::at_most("preset_sweep.max_turn_per_step", f64::from(worst_turn), std::f64::consts::FRAC_PI_2, "rad"),
+        Metric::at_most("preset_sweep.max_angle_jump", f64::from(worst_jump), std::f64::consts::FRAC_PI_2, "rad/step"),
+        Metric::info("preset_sweep.max_deflection", f64::from(worst_deflection), "rad"),
+    ]
+}
+
+/// P7 in a gale: the plant where the scene plants it, fully grown, on the scene's terrain, under
+/// `factor` times the scene's wind (or half a g when it has none), gusting, for `seconds` at
+/// 60 Hz: no segment end more than one texel inside the terrain at any step, unless its base
+/// is itself buried (then no turn can free it; those are counted apart).
+pub fn ground_gale(
+    model: &PlantModel,
+    terrain: &Terrain,
+    gravity: Vec2,
+    wind: Option<&WindField>,
+    factor: f32,
+    seconds: f64,
+) -> Vec<Metric> {
+    let gravity = case_gravity(gravity);
+    let base_wind = wind.map_or(Vec2::new(0.5 * gravity.length(), 0.0), |wind| wind.velocity);
+    let environment = Environment {
+        gravity,
+        wind: Some(WindField {
+            velocity: base_wind * factor,
+            gust: wind.map_or(0.5, |wind| wind.gust.max(0.3)),
+            gust_period: wind.map_or(1.3, |wind| wind.gust_period),
+            drag: wind.map_or(1.0, |wind| wind.drag),
+        }),
+    };
+    let mut grown = grown(model);
+    grown.root = model.root;
+    let mut plant = Plant::new(Arc::new(grown), 0.0);
+    let h = 1.0 / 60.0;
+    let (mut deepest, mut buried, mut finite) = (f32::NEG_INFINITY, 0u64, true);
+    for n in 0..(seconds * 60.0).round() as u64 {
+        if expired() {
+            break;
+        }
+        plant.step(h as f32, n as f64 * h, &environment, Some(terrain));
+        finite &= plant.is_finite();
+        for i in 0..plant.model.segments.len() {
+            if plant.state.length[i] <= 0.0 {
+                continue;
+            }
+            let depth = terrain.depth(plant.world_end(i)) / terrain.texel_size;
+            let base_depth = terrain.depth(plant.world_base(i)) / terrain.texel_size;
+            if base_depth > 0.0 && depth > 1.0 {
+                buried += 1;
+            } else {
+                deepest = deepest.max(depth);
+            }
+        }
+    }
+    let name = |what: &str| format!("ground_gale_{factor}x.{what}");
+    vec![
+        Metric::at_most(&name("non_finite"), f64::from(u8::from(!finite)), 0.0, ""),
+        Metric::at_most(&name("max_joint_depth"), f64::from(deepest.max(0.0)), 1.0, "texel"),
+        Metric::info(&name("buried_base_joint_steps"), buried as f64, "joint-steps"),
     ]
 }
 

@@ -6,6 +6,7 @@
 use glam::DVec2;
 
 use super::CaseReport;
+use crate::check::budget::expired;
 use crate::sim::silk::{ChainSpec, LinkModel, SilkError, SilkFrame, SilkSystem, SolverSettings};
 
 /// The reference is the same model with this many times more substeps (one iteration each).
@@ -48,6 +49,9 @@ pub fn error_against_reference(
     let frame = SilkFrame { gravity: GRAVITY, wind, anchors: &anchors };
     let (mut error_sum, mut max_strain, mut max_gain, mut finite) = (0.0, 0.0_f64, f64::NEG_INFINITY, true);
     for _ in 0..frames {
+        if expired() {
+            break;
+        }
         system.step(&frame);
         let fine_steps = (reference.frame_dt / settings.frame_dt).round().max(1.0) as usize;
         for _ in 0..fine_steps {
@@ -266,6 +270,9 @@ pub fn anchor_teleport(chain: &ChainSpec, settings: SolverSettings) -> CaseRepor
     let mut max_speed = 0.0_f64;
     let mut stretch_after = 0.0;
     for frame in 0..240 {
+        if expired() {
+            break;
+        }
         let anchor = if frame < 60 { root } else { root + DVec2::new(100.0, 0.0) };
         system.step(&SilkFrame { gravity: GRAVITY, wind: DVec2::ZERO, anchors: &[anchor] });
         max_speed = max_speed.max(system.max_free_speed(0));
@@ -304,6 +311,9 @@ pub fn radial_damping_keeps_the_period(settings: SolverSettings, damping: f64) -
         let mut crossings = Vec::new();
         let mut last_x = system.positions(0)[1].x;
         for frame in 1..=(20.0 / settings.frame_dt) as usize {
+            if expired() {
+                break;
+            }
             system.step(&SilkFrame { gravity: GRAVITY, wind: DVec2::ZERO, anchors: &[DVec2::ZERO] });
             let x = system.positions(0)[1].x;
             if last_x > 0.0 && x <= 0.0 {
@@ -351,10 +361,14 @@ pub fn radial_damping_keeps_the_period(settings: SolverSettings, damping: f64) -
     report
 }
 
-/// Every silk case on one chain and its settings, as `sprig check` runs them.
-pub fn all_cases(chain: &ChainSpec, settings: SolverSettings) -> Vec<CaseReport> {
+/// A case to run later, by name.
+pub type NamedCase<'a> = (&'static str, Box<dyn FnOnce() -> CaseReport + 'a>);
+
+/// Every silk case on one chain and its settings, as `sprig check` runs them (each through the
+/// check's time budget).
+pub fn named_cases(chain: &ChainSpec, settings: SolverSettings) -> Vec<NamedCase<'_>> {
     let rest = chain.rest_length() / (chain.node_count() - 1) as f64;
-    let longer = |links: usize| {
+    let longer = move |links: usize| {
         let mut long = chain.clone();
         long.rest_lengths = vec![rest; links];
         long.masses = vec![chain.masses[chain.node_count() - 1]; links + 1];
@@ -362,17 +376,22 @@ pub fn all_cases(chain: &ChainSpec, settings: SolverSettings) -> Vec<CaseReport>
         long
     };
     vec![
-        horizontal_release(chain, settings),
-        heavy_tip(chain, settings),
-        very_stiff(chain, settings),
-        hanging_at_rest(&longer(100), settings, "silk.hanging_100_links"),
-        hanging_at_rest(&longer(1000), settings, "silk.hanging_1000_links"),
-        gale(chain, settings),
-        energy_without_damping(chain, settings, 100_000),
-        all_nodes_coincident(chain, settings),
-        anchor_teleport(chain, settings),
-        radial_damping_keeps_the_period(settings, chain.radial_damping.max(10.0)),
+        ("horizontal_release", Box::new(move || horizontal_release(chain, settings))),
+        ("mass_ratio_1000", Box::new(move || heavy_tip(chain, settings))),
+        ("stiffness_1e9", Box::new(move || very_stiff(chain, settings))),
+        ("hanging_100_links", Box::new(move || hanging_at_rest(&longer(100), settings, "silk.hanging_100_links"))),
+        ("hanging_1000_links", Box::new(move || hanging_at_rest(&longer(1000), settings, "silk.hanging_1000_links"))),
+        ("wind_50g", Box::new(move || gale(chain, settings))),
+        ("energy_1e5_frames", Box::new(move || energy_without_damping(chain, settings, 100_000))),
+        ("coincident_nodes", Box::new(move || all_nodes_coincident(chain, settings))),
+        ("anchor_teleport_100m", Box::new(move || anchor_teleport(chain, settings))),
+        ("radial_damping", Box::new(move || radial_damping_keeps_the_period(settings, chain.radial_damping.max(10.0)))),
     ]
+}
+
+/// Every silk case on one chain, run at once.
+pub fn all_cases(chain: &ChainSpec, settings: SolverSettings) -> Vec<CaseReport> {
+    named_cases(chain, settings).into_iter().map(|(_, case)| case()).collect()
 }
 
 /// Largest relative stretch (not compression) of any link.
@@ -400,6 +419,9 @@ fn run(
     let mut max_strain = 0.0_f64;
     let mut finite = true;
     for index in 0..frames {
+        if expired() {
+            break;
+        }
         system.step(&frame);
         max_strain = max_strain.max(system.max_strain(0));
         finite &= system.is_finite();

@@ -63,6 +63,7 @@ pub(super) struct Turned {
 #[inline(never)]
 fn turn_out(terrain: &Terrain, world_base: Vec2, length: f32, mut turned: Turned) -> Turned {
     const MAX_TURN: f32 = 0.5;
+    let start = turned;
     for iteration in 0..PUSH_OUT_ITERATIONS {
         if iteration > 0 {
             turned.depth = terrain.depth(world_base + turned.direction * length);
@@ -87,7 +88,59 @@ fn turn_out(terrain: &Terrain, world_base: Vec2, length: f32, mut turned: Turned
             turned.omega = 0.0;
         }
     }
-    Turned { depth: f32::INFINITY, ..turned }
+    turned.depth = terrain.depth(world_base + turned.direction * length);
+    if turned.depth <= 0.0 { turned } else { search_out(terrain, world_base, length, start, turned) }
+}
+
+/// Turns tried each way by [`search_out`], evenly over half a turn.
+pub const PUSH_OUT_SEARCH_TURNS: usize = 32;
+
+/// When Newton's method did not reach the surface (deep in a gale, where a clamped field has no
+/// gradient, or at a corner): the smallest turn from the segment's own orientation, either way in
+/// steps of `pi / 32`, that puts the end outside, refined by bisection against the last turn
+/// inside. If no orientation is outside (the base itself is buried), the shallowest one found.
+/// The joint stops turning: a contact that pushes this hard is not a bounce.
+#[cold]
+#[inline(never)]
+fn search_out(terrain: &Terrain, world_base: Vec2, length: f32, start: Turned, newton: Turned) -> Turned {
+    let depth_at = |turn: f32| terrain.depth(world_base + direction_of(start.absolute + turn) * length);
+    let step = std::f32::consts::PI / PUSH_OUT_SEARCH_TURNS as f32;
+    let (mut best_turn, mut best_depth) = (newton.angle - start.angle, newton.depth);
+    let mut found = None;
+    'search: for k in 1..=PUSH_OUT_SEARCH_TURNS {
+        for sign in [1.0f32, -1.0] {
+            let turn = sign * step * k as f32;
+            let depth = depth_at(turn);
+            if depth <= 0.0 {
+                found = Some((turn, sign * step * (k - 1) as f32, depth));
+                break 'search;
+            }
+            if depth < best_depth {
+                (best_turn, best_depth) = (turn, depth);
+            }
+        }
+    }
+    if let Some((mut outside, mut inside, mut depth)) = found {
+        // Bisection towards the surface, keeping the outside end.
+        for _ in 0..8 {
+            let middle = 0.5 * (outside + inside);
+            let middle_depth = depth_at(middle);
+            if middle_depth <= 0.0 {
+                (outside, depth) = (middle, middle_depth);
+            } else {
+                inside = middle;
+            }
+        }
+        (best_turn, best_depth) = (outside, depth);
+    }
+    let absolute = start.absolute + best_turn;
+    Turned {
+        angle: start.angle + best_turn,
+        absolute,
+        direction: direction_of(absolute),
+        omega: 0.0,
+        depth: best_depth,
+    }
 }
 
 #[cfg(test)]
@@ -142,6 +195,56 @@ mod tests {
             })
             .collect();
         Terrain::new(DistanceField::from_distances(width, height, distances).expect("field"), 0.5, Vec2::new(-4.0, 0.0))
+    }
+
+    #[test]
+    fn joints_stay_within_a_texel_of_the_surface_in_any_gale() {
+        // Plants standing on swelling ground (texels of 0.5 world units, the field clamped at 8
+        // texels as an A8 field is), limp and stiff, under winds from 1 to 300 times a breeze
+        // blowing down into the ground and along it. Measured before the search: a joint 2.25
+        // texels deep at 100 times the sample's wind.
+        let terrain = swelling_ground();
+        let texel = terrain.texel_size;
+        let mut deepest = f32::NEG_INFINITY;
+        for (root_stiffness, tip_stiffness) in [(300.0f32, 0.3f32), (3.0, 0.003), (3e5, 3e2)] {
+            let spec = ChainSpec {
+                count: 20,
+                length: 12.0,
+                mass: 0.5,
+                root_stiffness,
+                tip_stiffness,
+                zeta: 0.3,
+                ..ChainSpec::default()
+            };
+            for factor in [1.0f32, 10.0, 100.0, 300.0] {
+                for direction in [Vec2::new(1.0, 0.0), Vec2::new(-0.6, 0.8), Vec2::new(0.3, 1.0)] {
+                    let environment = Environment {
+                        gravity: Vec2::new(0.0, 60.0),
+                        wind: Some(WindField {
+                            velocity: direction * 30.0 * factor,
+                            gust: 0.9,
+                            gust_period: 0.7,
+                            drag: 1.5,
+                        }),
+                    };
+                    let model = Arc::new(PlantModel::chain("c", Vec2::new(20.0, 14.2), -1.4, &spec));
+                    let mut plant = Plant::new(model, 0.0);
+                    for n in 0..240 {
+                        plant.step(1.0 / 60.0, f64::from(n) / 60.0, &environment, Some(&terrain));
+                        assert!(plant.is_finite());
+                        for i in 0..plant.model.segments.len() {
+                            let depth = terrain.depth(plant.world_end(i)) / texel;
+                            assert!(
+                                depth <= 1.0,
+                                "joint {i} {depth} texels deep at step {n}, wind x{factor} {direction}, k {root_stiffness}"
+                            );
+                            deepest = deepest.max(depth);
+                        }
+                    }
+                }
+            }
+        }
+        assert!(deepest > -0.5, "the gale must press the plants onto the ground: {deepest}");
     }
 
     #[test]

@@ -27,6 +27,7 @@ pub struct PlantState {
 /// streams through only the arrays it needs (structure of arrays).
 #[derive(Debug, Clone, PartialEq)]
 pub(super) struct Constants {
+    pub(super) parent: Vec<u32>,
     pub(super) rest_angle: Vec<f32>,
     pub(super) stiffness: Vec<f32>,
     pub(super) damping: Vec<f32>,
@@ -44,6 +45,7 @@ impl Constants {
         let each = |f: fn(&SegmentModel) -> f32| model.segments.iter().map(f).collect();
         let each64 = |f: fn(&SegmentModel) -> f64| model.segments.iter().map(f).collect();
         Self {
+            parent: model.segments.iter().map(|s| s.parent).collect(),
             rest_angle: each(|s| s.rest_angle),
             stiffness: each(|s| s.stiffness),
             damping: each(|s| s.damping),

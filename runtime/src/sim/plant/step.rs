@@ -6,13 +6,63 @@ use std::sync::Arc;
 use glam::Vec2;
 
 use super::contact::Ground;
+use super::direction::direction_of;
 use super::loads::{Loads, RestPose};
-use super::model::{LOCK_FRACTION, PlantModel};
+use super::model::{LOCK_FRACTION, NO_PARENT, PlantModel};
 use super::pose::pose;
 use super::state::{Constants, PlantState, reach_of};
 use super::topology::Topology;
 use crate::sim::terrain::Terrain;
 use crate::sim::{Environment, StateHasher, growth};
+
+/// Largest turn (rad) a joint makes in one backward-Euler step before the step is split into
+/// substeps for it. The step is linearised about the pose at its start (the load's torque as the
+/// joint turns); past a fraction of a radian that linearisation no longer describes the load, and a
+/// limp or light joint under a gale or a heavy load turned by tens of radians in one step.
+pub const SUBSTEP_TURN: f32 = 0.25;
+
+/// Most any segment turns in one step, relative to its parent and absolutely (see
+/// [`Plant::limit_turns`]): 60 rad/s at 60 Hz.
+pub const MAX_TURN_PER_STEP: f32 = 1.0;
+
+/// Most substeps one joint takes in one step.
+pub const MAX_JOINT_SUBSTEPS: u32 = 256;
+
+/// One joint's implicit step, with the load gathered at the start pose: a rigid subtree under a
+/// fixed force, whose torque about the joint rotates exactly with the turn `d`:
+/// `tau(d) = tau0 cos d - A sin d`, `A(d) = A cos d + tau0 sin d` (`A = sum r . F`).
+#[derive(Debug, Clone, Copy)]
+struct Joint {
+    inertia: f32,
+    stiffness: f32,
+    /// Damping and drag, both implicit.
+    damping: f32,
+    /// The load's torque at the start pose without the drag of the joint's own rate.
+    torque: f32,
+    along: f32,
+}
+
+impl Joint {
+    /// Backward Euler in substeps of at most about [`SUBSTEP_TURN`] each, each linearised about
+    /// its own start: returns the turn over the whole step and the rate at its end. `predicted`
+    /// is the turn of the single linearised step, which sets the number of substeps.
+    #[cold]
+    #[inline(never)]
+    fn substepped(&self, h: f32, deflection: f32, omega: f32, predicted: f32) -> (f32, f32) {
+        let count = ((predicted / SUBSTEP_TURN).ceil() as u32).clamp(2, MAX_JOINT_SUBSTEPS);
+        let hs = h / count as f32;
+        let (mut turn, mut rate) = (0.0f32, omega);
+        for _ in 0..count {
+            let Vec2 { x: cos, y: sin } = direction_of(turn);
+            let torque = self.torque * cos - self.along * sin;
+            let restoring = (self.along * cos + self.torque * sin).max(0.0);
+            rate = (self.inertia * rate + hs * (torque - self.stiffness * (deflection + turn)))
+                / (self.inertia + hs * self.damping + hs * hs * (self.stiffness + restoring));
+            turn += hs * rate;
+        }
+        (turn, rate)
+    }
+}
 
 /// How the spring-damper part is integrated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -37,6 +87,9 @@ pub struct Plant {
     /// Scratch: the bound on the terrain depth at each segment's end from the last pose pass.
     end_depths: Vec<f32>,
     terrain_samples: u32,
+    /// Scratch: each joint's angle at the start of the step, then each segment's absolute turn.
+    start_angles: Vec<f32>,
+    absolute_turns: Vec<f32>,
 }
 
 impl Plant {
@@ -76,6 +129,8 @@ impl Plant {
             loads,
             end_depths: vec![f32::INFINITY; n],
             terrain_samples: 0,
+            start_angles: vec![0.0; n],
+            absolute_turns: vec![0.0; n],
             model,
         };
         plant.refresh_inertia();
@@ -132,7 +187,11 @@ impl Plant {
         self.grow(time, f64::from(h));
         self.gather_loads(time, environment);
         let drag_rate = environment.wind.as_ref().map_or(0.0, |wind| wind.drag);
+        self.start_angles.copy_from_slice(&self.state.angle);
         self.update_rates(integrator, h, drag_rate);
+        if integrator == Integrator::BackwardEuler {
+            self.limit_turns(h);
+        }
         self.pose(ground);
     }
 
@@ -202,8 +261,23 @@ impl Plant {
                     // backward Euler with the restoring load K and the drag C folded in.
                     let restoring = along[i].max(0.0);
                     let drag = drag_rate * second_moment[i];
-                    (inertia[i] * omega[i] + h * (torque[i] + drag * omega[i] - stiffness[i] * deflection))
-                        / (inertia[i] + h * (damping[i] + drag) + h * h * (stiffness[i] + restoring))
+                    let next = (inertia[i] * omega[i] + h * (torque[i] + drag * omega[i] - stiffness[i] * deflection))
+                        / (inertia[i] + h * (damping[i] + drag) + h * h * (stiffness[i] + restoring));
+                    if (h * next).abs() <= SUBSTEP_TURN || locked {
+                        next
+                    } else {
+                        let joint = Joint {
+                            inertia: inertia[i],
+                            stiffness: stiffness[i],
+                            damping: damping[i] + drag,
+                            torque: torque[i] + drag * omega[i],
+                            along: along[i],
+                        };
+                        // The substeps' own turn, not h times the end rate.
+                        let (turn, rate) = joint.substepped(h, deflection, omega[i], (h * next).abs());
+                        (omega[i], angle[i]) = (rate, angle[i] + turn);
+                        continue;
+                    }
                 }
                 Integrator::Symplectic => {
                     omega[i] + h * (torque[i] - stiffness[i] * deflection - damping[i] * omega[i]) / inertia[i]
@@ -211,6 +285,33 @@ impl Plant {
             };
             // A locked segment holds its rest angle; what `next` computed for it is discarded.
             (omega[i], angle[i]) = if locked { (0.0, rest_angle[i]) } else { (next, angle[i] + h * next) };
+        }
+    }
+
+    /// Bounds what any segment turns in one step, relative to its parent and absolutely, to
+    /// [`MAX_TURN_PER_STEP`], root to tip: the plants' counterpart of silk's maximum node speed
+    /// (docs/techniques.md §7.4). A limp chain under a gale is an undamped multiple pendulum whose
+    /// tip whips round: measured without it, 4.7 rad of turn at a joint and 8 rad of absolute
+    /// turn in one step, steps no picture can show. A limited joint keeps the rate of the motion it
+    /// made, so the limit only ever takes energy out. Joints within it are left bit for bit.
+    fn limit_turns(&mut self, h: f32) {
+        let n = self.start_angles.len();
+        let (angle, omega, start) = (&mut self.state.angle[..n], &mut self.state.omega[..n], &self.start_angles[..n]);
+        let (parents, absolute) = (&self.constants.parent[..n], &mut self.absolute_turns[..n]);
+        for i in 0..n {
+            let turn = angle[i] - start[i];
+            let parent_turn = match parents[i] {
+                NO_PARENT => 0.0,
+                p => absolute[p as usize],
+            };
+            let mut turned = parent_turn + turn;
+            if turn.abs() > MAX_TURN_PER_STEP || turned.abs() > MAX_TURN_PER_STEP {
+                let limited = turn.clamp(-MAX_TURN_PER_STEP, MAX_TURN_PER_STEP);
+                turned = (parent_turn + limited).clamp(-MAX_TURN_PER_STEP, MAX_TURN_PER_STEP);
+                let turn = turned - parent_turn;
+                (angle[i], omega[i]) = (start[i] + turn, turn / h);
+            }
+            absolute[i] = turned;
         }
     }
 
@@ -251,6 +352,7 @@ impl Plant {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::WindField;
     use crate::sim::plant::model::ChainSpec;
     use crate::sim::plant::testing::run;
 
@@ -311,6 +413,83 @@ mod tests {
         run(&mut plant, &Environment::still(Vec2::new(0.0, g as f32)), 1.0 / 60.0, 20.0, |_| {});
         let settled = f64::from(plant.state.angle[0]);
         assert!((settled - expected).abs() <= 1e-4, "settled {settled}, expected {expected}");
+    }
+
+    /// Largest turn of any joint in one step and largest jump of any absolute angle, over a run
+    /// of `plant` in `environment`; false when anything went non-finite.
+    fn worst_turns(plant: &mut Plant, environment: &Environment, seconds: f32) -> (f32, f32, bool) {
+        let h = 1.0 / 60.0;
+        let (mut turn, mut jump, mut finite) = (0f32, 0f32, true);
+        let mut previous = plant.state.absolute.clone();
+        let mut angles = plant.state.angle.clone();
+        run(plant, environment, h, seconds, |plant| {
+            for (before, now) in angles.iter_mut().zip(&plant.state.angle) {
+                turn = turn.max((now - *before).abs());
+                *before = *now;
+            }
+            for (before, now) in previous.iter_mut().zip(&plant.state.absolute) {
+                jump = jump.max((now - *before).abs());
+                *before = *now;
+            }
+            finite &= plant.is_finite();
+        });
+        (turn, jump, finite)
+    }
+
+    #[test]
+    fn no_segment_turns_more_than_a_radian_per_step_at_any_stiffness_mass_or_wind() {
+        // Plants of different sizes and units (a 1 m chain, a 300-texel one, a branched one), their
+        // stiffness scaled by 1e-6 to 1e6 and their mass by 1e-6 to 1e6, under gravity alone, a
+        // gusty half-g wind and a 50 g gale. Before the substeps a limp or heavy plant in the gale
+        // turned a joint by hundreds of radians in one step.
+        let texel = ChainSpec {
+            count: 20,
+            length: 300.0,
+            mass: 4000.0,
+            root_stiffness: 3e8,
+            tip_stiffness: 3e6,
+            zeta: 0.3,
+            curl: 0.02,
+            thickness: 10.0,
+        };
+        let models = [
+            (PlantModel::chain("metre", Vec2::ZERO, -1.3, &ChainSpec { count: 12, ..ChainSpec::default() }), 9.81),
+            (PlantModel::chain("texels", Vec2::ZERO, -1.5, &texel), 98.1),
+            (crate::sim::plant::testing::branched_model(), 9.81),
+        ];
+        let mut worst = (0f32, 0f32);
+        for (model, g) in models {
+            for stiffness_scale in [1e-6f32, 1e-3, 1.0, 1e3, 1e6] {
+                for mass_scale in [1e-6f32, 1.0, 1e6] {
+                    let mut scaled = model.clone();
+                    for segment in &mut scaled.segments {
+                        segment.stiffness *= stiffness_scale;
+                        segment.mass *= mass_scale;
+                    }
+                    let scaled = Arc::new(scaled);
+                    for wind in [0.0f32, 0.5, 50.0] {
+                        let environment = Environment {
+                            gravity: Vec2::new(0.0, g),
+                            wind: (wind > 0.0).then(|| WindField {
+                                velocity: Vec2::new(wind * g, 0.0),
+                                gust: 0.6,
+                                gust_period: 1.3,
+                                drag: 1.0,
+                            }),
+                        };
+                        let mut plant = Plant::new(scaled.clone(), 0.0);
+                        let (turn, jump, finite) = worst_turns(&mut plant, &environment, 3.0);
+                        let case = format!("{} x{stiffness_scale} stiffness x{mass_scale} mass, {wind} g", model.name);
+                        assert!(finite, "{case}: not finite");
+                        assert!(turn <= MAX_TURN_PER_STEP * 1.0001, "{case}: a joint turned {turn} rad in a step");
+                        assert!(jump <= std::f32::consts::FRAC_PI_2, "{case}: an angle jumped {jump} rad in a step");
+                        worst = (worst.0.max(turn), worst.1.max(jump));
+                    }
+                }
+            }
+        }
+        // The sweep must reach the regime the substeps and the limit are for.
+        assert!(worst.0 > SUBSTEP_TURN && worst.1 > 0.99 * MAX_TURN_PER_STEP, "{worst:?}");
     }
 
     #[test]

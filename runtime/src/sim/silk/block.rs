@@ -37,6 +37,9 @@ pub(super) struct ChainBlock {
     any_radial_damping: bool,
     any_max_distance: bool,
     any_max_speed: bool,
+    /// Whether any lane pins both ends with the node distance clamped (the clamp then needs the
+    /// second pass, [`Self::clamp_between_anchors`]).
+    any_clamped_between_anchors: bool,
 }
 
 impl ChainBlock {
@@ -63,6 +66,7 @@ impl ChainBlock {
             any_radial_damping: false,
             any_max_distance: false,
             any_max_speed: false,
+            any_clamped_between_anchors: false,
         }
     }
 
@@ -106,6 +110,7 @@ impl ChainBlock {
         self.any_radial_damping |= chain.radial_damping > 0.0;
         self.any_max_distance |= chain.max_stretch.is_finite();
         self.any_max_speed |= chain.max_speed.is_finite();
+        self.any_clamped_between_anchors |= chain.max_stretch.is_finite() && chain.tip.is_some();
         lane
     }
 
@@ -197,6 +202,9 @@ impl ChainBlock {
             self.move_pinned_nodes(t, anchor_at);
             if fused {
                 self.substep_fused(step_x, step_y, &damping_fraction, &max_step);
+                if self.any_clamped_between_anchors {
+                    self.clamp_between_anchors();
+                }
                 continue;
             }
             if spring {
@@ -215,6 +223,9 @@ impl ChainBlock {
             }
             if self.any_max_distance {
                 self.clamp_node_distance();
+            }
+            if self.any_clamped_between_anchors {
+                self.clamp_between_anchors();
             }
             if self.any_max_speed {
                 self.clamp_node_speed(&max_step);
@@ -414,6 +425,47 @@ impl ChainBlock {
         clamp_distance_row(xb, yb, pxb, pyb, xa, ya, pxa, pya, w, max_distance);
     }
 
+    /// The maximum node distance of a thread held at both ends. The root-to-tip sweep never moves
+    /// the pinned tip, so the link into it was left as long as the solver made it (measured: 277
+    /// times its rest length at one substep). Here, in every such lane with a link too long, each
+    /// free node root to tip goes to the nearest point that is within its link's maximum of its
+    /// (already placed) predecessor and within the maximum length of the rest of the chain of the
+    /// tip: both discs always meet while the anchors are no farther apart than the chain's maximum
+    /// length, so afterwards every link holds, the last one included. Anchors farther apart than
+    /// that cannot be held by any clamp: the nodes are put on the line towards the tip and the
+    /// last link takes the excess. The previous positions move with the nodes (no velocity
+    /// injected). Scalar: it acts only on lanes the sweep could not fix.
+    #[cold]
+    #[inline(never)]
+    fn clamp_between_anchors(&mut self) {
+        let last = self.nodes - 1;
+        for lane in 0..self.lanes_used {
+            if self.tip_anchor[lane].is_none() || !self.max_distance[0][lane].is_finite() {
+                continue;
+            }
+            let over = (0..last).any(|link| self.link_length(link, lane) > self.max_distance[link][lane]);
+            if !over {
+                continue;
+            }
+            let tip = self.position(last, lane);
+            let mut remaining: f64 = (0..last).map(|link| self.max_distance[link][lane]).sum();
+            for node in 1..last {
+                let reach = self.max_distance[node - 1][lane];
+                remaining -= reach;
+                if self.inverse_mass[node][lane] == 0.0 {
+                    continue;
+                }
+                let here = self.position(node, lane);
+                let placed = nearest_in_both_discs(here, self.position(node - 1, lane), reach, tip, remaining);
+                let shift = placed - here;
+                self.x[node][lane] = placed.x;
+                self.y[node][lane] = placed.y;
+                self.previous_x[node][lane] += shift.x;
+                self.previous_y[node][lane] += shift.y;
+            }
+        }
+    }
+
     /// Maximum node speed (docs/techniques.md §7.4): `|x - x-| <= v_max h`, by moving the previous position.
     fn clamp_node_speed(&mut self, max_step: &Lanes) {
         for node in 0..self.nodes {
@@ -427,6 +479,40 @@ impl ChainBlock {
         let (px, py) = (&mut self.previous_x[node], &mut self.previous_y[node]);
         clamp_speed_row(x, y, px, py, &self.inverse_mass[node], max_step);
     }
+}
+
+/// The point nearest `p` within `ra` of `a` and within `rb` of `b`; when the discs do not meet,
+/// the point `ra` from `a` towards `b`.
+fn nearest_in_both_discs(p: DVec2, a: DVec2, ra: f64, b: DVec2, rb: f64) -> DVec2 {
+    let inside = |q: DVec2, c: DVec2, r: f64| q.distance(c) <= r * (1.0 + 1e-12);
+    let onto = |q: DVec2, c: DVec2, r: f64| {
+        let d = q - c;
+        let length = d.length();
+        if length <= r || length <= DEGENERATE_LENGTH { q } else { c + d * (r / length) }
+    };
+    if inside(p, a, ra) && inside(p, b, rb) {
+        return p;
+    }
+    let on_a = onto(p, a, ra);
+    if inside(on_a, b, rb) {
+        return on_a;
+    }
+    let on_b = onto(p, b, rb);
+    if inside(on_b, a, ra) {
+        return on_b;
+    }
+    let between = b - a;
+    let d = between.length();
+    if d > ra + rb || d <= DEGENERATE_LENGTH {
+        return a + between.normalize_or_zero() * ra;
+    }
+    // The two points where the circles cross; the nearer one to `p`.
+    let along = (ra * ra - rb * rb + d * d) / (2.0 * d);
+    let half_chord = (ra * ra - along * along).max(0.0).sqrt();
+    let unit = between / d;
+    let middle = a + unit * along;
+    let (first, second) = (middle + unit.perp() * half_chord, middle - unit.perp() * half_chord);
+    if first.distance_squared(p) <= second.distance_squared(p) { first } else { second }
 }
 
 #[cfg(test)]

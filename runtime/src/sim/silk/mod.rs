@@ -33,8 +33,8 @@ use block::ChainBlock;
 pub use kernels::{DEGENERATE_LENGTH, LANES};
 use settings::validate_settings;
 pub use settings::{
-    AUTO_DIRECT_LINKS, ChainSpec, LinkModel, LinkSolver, MASS_RATIO_SAFE_SUBSTEPS, MASS_RATIO_WARNING, SilkError,
-    SilkFrame, SilkWarning, SolverSettings, spring_omega_h, validate_chain,
+    ACCURATE_SUBSTEPS, AUTO_DIRECT_LINKS, ChainSpec, LinkModel, LinkSolver, MASS_RATIO_SAFE_SUBSTEPS,
+    MASS_RATIO_WARNING, SilkError, SilkFrame, SilkWarning, SolverSettings, spring_omega_h, validate_chain,
 };
 
 /// Where one chain lives in the block layout.
@@ -62,6 +62,9 @@ impl SilkSystem {
     pub fn new(settings: SolverSettings, chains: &[ChainSpec], anchors: &[DVec2]) -> Result<Self, SilkError> {
         validate_settings(&settings)?;
         let mut warnings = Vec::new();
+        if settings.substeps < settings::ACCURATE_SUBSTEPS && !chains.is_empty() {
+            warnings.push(SilkWarning::FewSubsteps { substeps: settings.substeps });
+        }
         for (index, chain) in chains.iter().enumerate() {
             warnings.extend(validate_chain(index, chain, &settings, anchors.len())?);
         }

@@ -171,7 +171,14 @@ pub enum SilkWarning {
     /// Adjacent node masses differ by more than [`MASS_RATIO_WARNING`] with fewer than
     /// [`MASS_RATIO_SAFE_SUBSTEPS`] substeps: the light side will stretch.
     MassRatio { chain: usize, link: usize, ratio: f64, substeps: u32 },
+    /// Fewer than [`ACCURATE_SUBSTEPS`] substeps: the solver alone lets the links stretch (only the
+    /// maximum node distance holds them) and the thread moves visibly wrong.
+    FewSubsteps { substeps: u32 },
 }
+
+/// Substeps below which a system is warned about ([`SilkWarning::FewSubsteps`]): 8 substeps sit at
+/// the edge of the 5 cm error budget of 20 links released horizontally (docs/perf/effects.md).
+pub const ACCURATE_SUBSTEPS: u32 = 8;
 
 impl std::fmt::Display for SilkWarning {
     fn fmt(&self, formatter: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -180,6 +187,11 @@ impl std::fmt::Display for SilkWarning {
                 formatter,
                 "silk chain {chain}: link {link} joins masses 1:{ratio:.0} with only {substeps} substeps \
                  (use at least {MASS_RATIO_SAFE_SUBSTEPS} or even out the masses)"
+            ),
+            Self::FewSubsteps { substeps } => write!(
+                formatter,
+                "silk: {substeps} substep(s) per step: the links stretch until the maximum node distance \
+                 holds them (use at least {ACCURATE_SUBSTEPS})"
             ),
         }
     }
