@@ -116,6 +116,39 @@ fn json_has_one_object_per_scene_with_every_metric() {
 }
 
 #[test]
+fn a_check_cut_by_its_time_budget_names_the_case_and_fails() {
+    let out = two_scenes();
+    let output = sprig(
+        &["check", "--seconds", "5", "--scene", "garden", "--time-budget", "0.001", "--build-out", "."],
+        out.dir.path(),
+    );
+    let stdout = text(&output.stdout);
+    assert_eq!(output.status.code(), Some(1), "{stdout}{}", text(&output.stderr));
+    let verdict = stdout.lines().next().unwrap_or_default();
+    assert!(verdict.starts_with("FAIL  garden  ") && verdict.contains("  CUT scene run: cut after "), "{stdout}");
+    assert!(verdict.contains("time budget of 0.001 s"), "{stdout}");
+    let output = sprig(
+        &["check", "--scene", "garden", "--time-budget", "0.001", "--message-format", "json", "--build-out", "."],
+        out.dir.path(),
+    );
+    assert_eq!(output.status.code(), Some(1));
+    let line: serde_json::Value = serde_json::from_slice(&output.stdout).expect("one JSON object");
+    assert_eq!(line["passed"], false);
+    assert_eq!(line["time_budget"], 0.001);
+    let timings = line["timings"].as_array().expect("timings");
+    assert_eq!(timings[0]["name"], "scene run");
+    assert!(timings[0]["seconds"].as_f64().is_some(), "{}", timings[0]);
+    assert!(timings.iter().skip(1).all(|t| t["cut"].as_str().is_some_and(|why| why.starts_with("not started"))));
+    let metrics = line["metrics"].as_array().expect("metrics");
+    assert!(metrics.iter().any(|m| m["name"].as_str().is_some_and(|n| n.starts_with("budget.cut: scene run"))));
+    // A budget that cannot be met is refused, not run.
+    for budget in ["0", "-1", "NaN"] {
+        let output = sprig(&["check", "--time-budget", budget, "--build-out", "."], out.dir.path());
+        assert_eq!(output.status.code(), Some(2), "{budget}: {}", text(&output.stderr));
+    }
+}
+
+#[test]
 fn a_plant_buried_in_the_terrain_fails_the_check() {
     let out = two_scenes();
     let mut buried = scene("buried");

@@ -325,6 +325,54 @@ mod tests {
     }
 
     #[test]
+    fn the_node_distance_clamp_holds_at_one_substep_and_any_mass_ratio() {
+        // Threads held at one end or both, 3 to 200 links, tips 1 to 1000 times heavier than the
+        // links, one substep (and 4), both solvers, under gravity and a 50 g gale, the anchors
+        // swinging: no link ever longer than the clamp after a step. Measured before the second
+        // pass: a link into a held tip 277 times its rest length.
+        let mut worst = 0.0_f64;
+        for links in [3usize, 20, 40, 200] {
+            for tip_ratio in [1.0, 30.0, 1000.0] {
+                for held_tip in [false, true] {
+                    for (substeps, solver) in
+                        [(1, LinkSolver::Auto), (1, LinkSolver::GaussSeidel), (4, LinkSolver::Direct)]
+                    {
+                        let span = if held_tip { 0.8 } else { 1.0 };
+                        let mut chain = ChainSpec::straight(DVec2::ZERO, DVec2::new(span, 0.0), links, 0.01, Some(0));
+                        chain.rest_lengths = vec![1.0 / links as f64; links];
+                        chain.masses[links] *= tip_ratio;
+                        if held_tip {
+                            chain.tip = Some(1);
+                        }
+                        let settings = SolverSettings { substeps, solver, ..SolverSettings::DEFAULT };
+                        let anchors = [DVec2::ZERO, DVec2::new(span, 0.0)];
+                        let mut system =
+                            SilkSystem::new(settings, std::slice::from_ref(&chain), &anchors).expect("valid chain");
+                        for frame in 0..240 {
+                            let t = f64::from(frame) / 60.0;
+                            // The held ends swing towards and away from each other, never further
+                            // apart than the thread's maximum length.
+                            let sway = DVec2::new(0.05 * (t * 9.0).sin(), 0.05 * (t * 5.0).cos());
+                            let moved = [anchors[0] + sway, anchors[1] - sway];
+                            let wind = DVec2::new(if frame >= 120 { 50.0 * 9.81 } else { 0.0 }, 0.0);
+                            system.step(&SilkFrame { gravity: cases::GRAVITY, wind, anchors: &moved });
+                            let over = system.max_extension(0) - (chain.max_stretch - 1.0);
+                            assert!(system.is_finite());
+                            assert!(
+                                over <= 1e-9,
+                                "{links} links, tip x{tip_ratio}, held tip {held_tip}, {substeps} substeps {solver:?}: \
+                                 {over} beyond the clamp at frame {frame}"
+                            );
+                            worst = worst.max(over);
+                        }
+                    }
+                }
+            }
+        }
+        assert!(worst > -1e-3, "the clamp must be reached: {worst}");
+    }
+
+    #[test]
     fn a_gale_of_fifty_g_keeps_the_stretch_within_the_clamp() {
         assert_passes(&cases::gale(&cases::canonical_chain(20), SolverSettings::DEFAULT));
     }
