@@ -73,7 +73,7 @@ fn plants_in_gales_and_under_heavy_gravity_pass_every_plant_gate() {
         scene.wind = Some(Wind { velocity: [wind, 0.3 * wind.abs()], gust: 0.7, gust_period: 1.1, drag: 1.5 });
         let report = check(&out, &scene, &quick());
         let gates = [PLANT_RUN_GATES, &["unforced_energy"]].concat();
-        let failed = failed_among(&report, gates.as_ref());
+        let failed = failed_among(&report, &gates);
         assert!(failed.is_empty(), "wind {wind}, gravity {gravity}: {failed:?}");
         // The pushed-out joints are judged where the check can see them.
         assert!(report.metrics.iter().any(|m| m.name.ends_with("ground_gale_100x.max_joint_depth")));
@@ -98,7 +98,7 @@ fn plants_with_presets_scaled_from_1e_minus_6_to_1e6_pass_every_plant_gate() {
         scene.wind = Some(Wind { velocity: [300.0, 0.0], gust: 0.8, gust_period: 1.7, drag: 1.0 });
         let report = check(&out, &scene, &quick());
         let gates = PLANT_RUN_GATES;
-        let failed = failed_among(&report, gates.as_ref());
+        let failed = failed_among(&report, gates);
         assert!(failed.is_empty(), "stiffness x{stiffness} mass x{mass} damping x{damping}: {failed:?}");
     }
 }
@@ -176,7 +176,8 @@ fn a_check_over_its_time_budget_names_the_cut_cases_and_fails() {
 #[test]
 fn counts_that_multiply_work_are_refused_at_load_naming_the_key() {
     let out = BuildOut::new();
-    let cases: [(&str, fn(&mut SilkDesc)); 5] = [
+    type Edit = fn(&mut SilkDesc);
+    let cases: [(&str, Edit); 5] = [
         ("silk.substeps = 1000000000 must be in 1..=256", |desc| desc.substeps = 1_000_000_000),
         ("silk.substeps = 0 must be in 1..=256", |desc| desc.substeps = 0),
         ("silk.iterations = 65 must be in 1..=64", |desc| desc.iterations = 65),

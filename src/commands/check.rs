@@ -47,7 +47,7 @@ pub fn run(args: &CheckArgs) -> Result<u8> {
     if !(args.seconds > 0.0 && args.seconds <= 1e5) {
         return Err(input_error(format!("--seconds {} must be more than 0 and at most 100000", args.seconds)));
     }
-    if !(args.time_budget > 0.0) {
+    if args.time_budget.is_nan() || args.time_budget <= 0.0 {
         return Err(input_error(format!("--time-budget {} must be more than 0 seconds (or inf)", args.time_budget)));
     }
     let scenes = scene_paths(args)?;

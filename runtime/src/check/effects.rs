@@ -5,7 +5,7 @@
 use glam::Vec2;
 
 use super::budget::Budget;
-use super::cases::{CaseReport, particles as particle_cases, silk as silk_cases};
+use super::cases::{CaseReport, NamedCase, particles as particle_cases, silk as silk_cases};
 use super::metric::Metric;
 use crate::sim::effects::{AnchorSource, Silk};
 use crate::sim::field::SignedDistance;
@@ -223,7 +223,7 @@ pub fn extreme_cases(world: &World, budget: &mut Budget, progress: &mut dyn FnMu
             Some(terrain) => terrain,
             None => &crate::sim::field::NoTerrain,
         };
-        let mut cases: Vec<(&str, Box<dyn FnOnce() -> CaseReport + '_>)> = vec![
+        let mut cases: Vec<NamedCase<'_>> = vec![
             ("pairs_match_brute_force", Box::new(|| particle_cases::pairs_match_brute_force(settings, 20))),
             ("coincident_particles", Box::new(|| particle_cases::coincident_particles_separate(settings))),
             ("pile_settles", Box::new(|| particle_cases::pile_settles(settings))),

@@ -125,7 +125,7 @@ pub fn check_scene(scene: &LoadedScene, settings: &CheckSettings, progress: &mut
             let loaded = &scene.plants[loaded_index];
             let part = &loaded.parts[0];
             let seconds = settings.seconds;
-            let cases: [(&str, Box<dyn FnOnce() -> Vec<Metric> + '_>); 10] = [
+            let cases: [cases::NamedCase<'_, Vec<Metric>>; 10] = [
                 ("rest_pose_error", Box::new(|| vec![rest_pose_error(loaded, model, instance.scale)])),
                 ("unforced_energy", Box::new(|| plant_cases::unforced_energy(model, seconds))),
                 ("stiffness_sweep", Box::new(|| plant_cases::stiffness_sweep(model, gravity, seconds))),

@@ -5,6 +5,9 @@ pub mod particles;
 pub mod plants;
 pub mod silk;
 
+/// A case to run later (through the check's time budget), by name.
+pub type NamedCase<'a, T = CaseReport> = (&'static str, Box<dyn FnOnce() -> T + 'a>);
+
 /// One extreme case's outcome: what was measured, the criterion, and whether it held.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct CaseReport {

@@ -5,7 +5,7 @@
 
 use glam::DVec2;
 
-use super::CaseReport;
+use super::{CaseReport, NamedCase};
 use crate::check::budget::expired;
 use crate::sim::silk::{ChainSpec, LinkModel, SilkError, SilkFrame, SilkSystem, SolverSettings};
 
@@ -360,9 +360,6 @@ pub fn radial_damping_keeps_the_period(settings: SolverSettings, damping: f64) -
     report.require("bounce_amplitude_damped_m", damped_bounce, damped_bounce < 0.5 * free_bounce);
     report
 }
-
-/// A case to run later, by name.
-pub type NamedCase<'a> = (&'static str, Box<dyn FnOnce() -> CaseReport + 'a>);
 
 /// Every silk case on one chain and its settings, as `sprig check` runs them (each through the
 /// check's time budget).
