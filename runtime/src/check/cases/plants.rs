@@ -87,6 +87,21 @@ pub fn length_error(plant: &Plant) -> f64 {
     worst
 }
 
+/// Largest deflection of any joint from its rest angle.
+fn max_deflection(plant: &Plant) -> f32 {
+    plant.state.angle.iter().zip(&plant.model.segments).fold(0f32, |m, (a, s)| m.max((a - s.rest_angle).abs()))
+}
+
+/// Largest change from `previous` to `now`, entry by entry; `previous` becomes `now`.
+fn largest_jump(previous: &mut [f32], now: &[f32]) -> f32 {
+    let mut jump = 0f32;
+    for (before, now) in previous.iter_mut().zip(now) {
+        jump = jump.max((now - *before).abs());
+        *before = *now;
+    }
+    jump
+}
+
 /// P1: root stiffness 1 to 1e4 with root:tip 1000:1 (geometric in depth), gravity and gusty wind,
 /// 10 s at 60 and at 30 Hz: every value finite, no joint turning half a turn in one step, no
 /// deflection beyond two turns. Also reports the largest sqrt(k/I) h, what an explicit step would
@@ -122,12 +137,7 @@ pub fn stiffness_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<M
             run(&mut plant, &environment, rate, seconds, |plant| {
                 let h = (1.0 / rate) as f32;
                 let turn = plant.state.omega.iter().fold(0f32, |m, w| m.max(w.abs() * h));
-                let deflection = plant
-                    .state
-                    .angle
-                    .iter()
-                    .zip(&plant.model.segments)
-                    .fold(0f32, |m, (a, s)| m.max((a - s.rest_angle).abs()));
+                let deflection = max_deflection(plant);
                 worst_step_turn = worst_step_turn.max(turn);
                 worst_deflection = worst_deflection.max(deflection);
                 let bounded = turn < std::f32::consts::PI && deflection < 4.0 * std::f32::consts::PI;
@@ -177,17 +187,8 @@ pub fn preset_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metr
                 let mut failed = false;
                 run(&mut plant, &environment, 60.0, seconds, |plant| {
                     let turn = plant.state.omega.iter().fold(0f32, |m, w| m.max(w.abs() / 60.0));
-                    let mut jump = 0f32;
-                    for (before, now) in previous.iter_mut().zip(&plant.state.absolute) {
-                        jump = jump.max((now - *before).abs());
-                        *before = *now;
-                    }
-                    let deflection = plant
-                        .state
-                        .angle
-                        .iter()
-                        .zip(&plant.model.segments)
-                        .fold(0f32, |m, (a, s)| m.max((a - s.rest_angle).abs()));
+                    let jump = largest_jump(&mut previous, &plant.state.absolute);
+                    let deflection = max_deflection(plant);
                     worst_turn = worst_turn.max(turn);
                     worst_jump = worst_jump.max(jump);
                     worst_deflection = worst_deflection.max(deflection);
@@ -413,10 +414,7 @@ pub fn strong_wind(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metri
     run(&mut plant, &environment, 60.0, seconds, |plant| {
         finite &= plant.is_finite();
         length_error = length_error.max(self::length_error(plant));
-        for (before, now) in previous.iter_mut().zip(&plant.state.absolute) {
-            jump = jump.max((now - *before).abs());
-            *before = *now;
-        }
+        jump = jump.max(largest_jump(&mut previous, &plant.state.absolute));
     });
     vec![
         Metric::at_most("wind_50g.non_finite", f64::from(u8::from(!finite)), 0.0, ""),

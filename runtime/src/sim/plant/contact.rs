@@ -88,8 +88,10 @@ fn turn_out(terrain: &Terrain, world_base: Vec2, length: f32, mut turned: Turned
             turned.omega = 0.0;
         }
     }
+    // Newton did not reach the surface: search only when the end is more than a texel in (the
+    // check's bound), since the search's larger turn can fold a skin that a shallow contact keeps.
     turned.depth = terrain.depth(world_base + turned.direction * length);
-    if turned.depth <= 0.0 { turned } else { search_out(terrain, world_base, length, start, turned) }
+    if turned.depth <= terrain.texel_size { turned } else { search_out(terrain, world_base, length, start, turned) }
 }
 
 /// Turns tried each way by [`search_out`], evenly over half a turn.
