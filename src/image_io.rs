@@ -1,5 +1,8 @@
-//! Decoding source images (TGA and PNG through the `image` crate) and extracting one channel as
-//! coverage. Errors name the file and say what is wrong; nothing here panics on bad bytes.
+//! Decoding source images (TGA and PNG through the `image` crate, and the TGA flavours it cannot
+//! read through `tga.rs`) and extracting one channel as coverage. Errors name the file and say
+//! what is wrong; nothing here panics on bad bytes.
+
+mod tga;
 
 use std::io::Cursor;
 use std::path::Path;
@@ -18,15 +21,51 @@ pub const DEFAULT_MAX_PIXELS: u64 = 1 << 28;
 #[serde(rename_all = "kebab-case")]
 pub enum Channel {
     Alpha,
+    /// Rec. 709 luma: 0.2126 R + 0.7152 G + 0.0722 B (what the `image` crate uses).
     Luma,
+    /// Rec. 601 luma: 0.299 R + 0.587 G + 0.114 B (what Pillow, ImageMagick's Rec601Luma and
+    /// most paint programs' "grayscale" use).
+    Luma601,
     Red,
     Green,
     Blue,
 }
 
+/// Rec. 709 luma weights of R, G and B.
+pub const REC709_WEIGHTS: [f64; 3] = [0.2126, 0.7152, 0.0722];
+/// Rec. 601 luma weights of R, G and B.
+pub const REC601_WEIGHTS: [f64; 3] = [0.299, 0.587, 0.114];
+
+impl Channel {
+    /// How coverage is computed from the stored values, as text for the sidecar.
+    pub fn coverage_formula(self) -> &'static str {
+        match self {
+            Self::Alpha => "coverage = A / max",
+            Self::Luma => "coverage = (0.2126 R + 0.7152 G + 0.0722 B) / max (Rec. 709 luma of the stored values; gray: L / max)",
+            Self::Luma601 => "coverage = (0.299 R + 0.587 G + 0.114 B) / max (Rec. 601 luma of the stored values; gray: L / max)",
+            Self::Red => "coverage = R / max",
+            Self::Green => "coverage = G / max",
+            Self::Blue => "coverage = B / max",
+        }
+    }
+}
+
 /// Decodes TGA or PNG bytes. `path` is only used in messages and to pick the format by extension
 /// when the bytes do not say (TGA has no magic number).
 pub fn decode(bytes: &[u8], path: &Path, max_pixels: u64) -> Result<DynamicImage> {
+    decode_with_notes(bytes, path, max_pixels).map(|decoded| decoded.image)
+}
+
+/// A decoded image and notes on how it was read (a declared alpha bit that holds nothing, ...),
+/// each starting with the file's name: for the user, never fatal.
+#[derive(Debug)]
+pub struct DecodedImage {
+    pub image: DynamicImage,
+    pub notes: Vec<String>,
+}
+
+/// [`decode`], keeping the notes.
+pub fn decode_with_notes(bytes: &[u8], path: &Path, max_pixels: u64) -> Result<DecodedImage> {
     let name = path.display();
     if bytes.is_empty() {
         return Err(input_error(format!("{name}: the file is empty")));
@@ -38,11 +77,31 @@ pub fn decode(bytes: &[u8], path: &Path, max_pixels: u64) -> Result<DynamicImage
             .filter(|format| matches!(format, ImageFormat::Png))
             .ok_or_else(|| input_error(format!("{name}: not a TGA or PNG file (by extension or content)")))?,
     };
+    if format == ImageFormat::Tga
+        && let Some(header) = tga::Header::parse(bytes).filter(tga::Header::is_own_flavour)
+    {
+        check_size(header.width, header.height, path, max_pixels)?;
+        let decoded = tga::decode(bytes, &header)
+            .map_err(|problem| input_error(format!("{name}: cannot decode the pixels: {problem}")))?;
+        let image = if tga_alpha_is_undefined(bytes) { drop_alpha(decoded.image) } else { decoded.image };
+        let notes = decoded.notes.into_iter().map(|note| format!("{name}: {note}")).collect();
+        return Ok(DecodedImage { image, notes });
+    }
     let mut reader = ImageReader::new(Cursor::new(bytes));
     reader.set_format(format);
     let decoder =
         reader.into_decoder().map_err(|error| input_error(format!("{name}: cannot decode the header: {error}")))?;
     let (width, height) = decoder.dimensions();
+    check_size(width, height, path, max_pixels)?;
+    let image = DynamicImage::from_decoder(decoder)
+        .map_err(|error| input_error(format!("{name}: cannot decode the pixels: {error}")))?;
+    let image = if format == ImageFormat::Tga && tga_alpha_is_undefined(bytes) { drop_alpha(image) } else { image };
+    Ok(DecodedImage { image, notes: Vec::new() })
+}
+
+/// Refuses an image with no pixels or more than `max_pixels`, before its pixels are decoded.
+fn check_size(width: u32, height: u32, path: &Path, max_pixels: u64) -> Result<()> {
+    let name = path.display();
     if width == 0 || height == 0 {
         return Err(input_error(format!("{name}: the image is {width}x{height}, which has no pixels")));
     }
@@ -52,9 +111,7 @@ pub fn decode(bytes: &[u8], path: &Path, max_pixels: u64) -> Result<DynamicImage
             "{name}: the image is {width}x{height} ({pixels} pixels), over the limit of {max_pixels} pixels (--max-pixels)"
         )));
     }
-    let image = DynamicImage::from_decoder(decoder)
-        .map_err(|error| input_error(format!("{name}: cannot decode the pixels: {error}")))?;
-    Ok(if format == ImageFormat::Tga && tga_alpha_is_undefined(bytes) { drop_alpha(image) } else { image })
+    Ok(())
 }
 
 /// TGA 2.0 files carry an "attributes type" in their extension area; 0, 1 and 2 say the alpha bits
@@ -123,15 +180,19 @@ pub fn coverage(image: &DynamicImage, channel: Channel, path: &Path) -> Result<C
 }
 
 /// Reads `channel` out of interleaved samples with `stride` samples per pixel (1 = L, 2 = LA,
-/// 3 = RGB, 4 = RGBA), scaled by `1 / max`. Luma is Rec. 709 on the stored values, as `image` does.
+/// 3 = RGB, 4 = RGBA), scaled by `1 / max`. Luma is Rec. 709 (or Rec. 601) on the stored values,
+/// with no gamma conversion, as `image` does.
 fn channel_values<T: Copy + Into<f64>>(samples: &[T], stride: usize, channel: Channel, max: f64) -> Vec<f32> {
     let has_color = stride >= 3;
     let pick = |pixel: &[T]| -> f64 {
         let value = |i: usize| pixel[i].into();
         match channel {
             Channel::Alpha => value(stride - 1),
-            Channel::Luma if has_color => 0.2126 * value(0) + 0.7152 * value(1) + 0.0722 * value(2),
-            Channel::Luma => value(0),
+            Channel::Luma | Channel::Luma601 if has_color => {
+                let w = if channel == Channel::Luma { REC709_WEIGHTS } else { REC601_WEIGHTS };
+                w[0] * value(0) + w[1] * value(1) + w[2] * value(2)
+            }
+            Channel::Luma | Channel::Luma601 => value(0),
             Channel::Red => value(0),
             Channel::Green => value(1),
             Channel::Blue => value(2),
