@@ -212,3 +212,32 @@ pub fn encode_tga_gray(width: usize, height: usize, pixels: &[u8]) -> Result<Vec
     )?;
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Coverage of one RGB pixel through `channel`.
+    fn one_pixel(rgb: [u8; 3], channel: Channel) -> f32 {
+        let image = DynamicImage::ImageRgb8(image::RgbImage::from_raw(1, 1, rgb.to_vec()).expect("1x1"));
+        coverage(&image, channel, Path::new("t.png")).expect("coverage").values[0]
+    }
+
+    #[test]
+    fn luma_is_rec709_and_luma601_is_rec601_on_the_stored_values() {
+        for rgb in [[255, 0, 0], [0, 255, 0], [0, 0, 255], [10, 200, 30], [255, 255, 255], [17, 99, 241]] {
+            let [r, g, b] = rgb.map(f64::from);
+            let rec709 = ((0.2126 * r + 0.7152 * g + 0.0722 * b) / 255.0).clamp(0.0, 1.0) as f32;
+            let rec601 = ((0.299 * r + 0.587 * g + 0.114 * b) / 255.0).clamp(0.0, 1.0) as f32;
+            assert_eq!(one_pixel(rgb, Channel::Luma), rec709, "{rgb:?}");
+            assert_eq!(one_pixel(rgb, Channel::Luma601), rec601, "{rgb:?}");
+        }
+        // Pure red: 0.2126 under Rec. 709, 0.299 under Rec. 601, so a 0.25 threshold splits them.
+        assert!(one_pixel([255, 0, 0], Channel::Luma) < 0.25 && one_pixel([255, 0, 0], Channel::Luma601) > 0.25);
+        // Gray images read L under either weighting.
+        let gray = DynamicImage::ImageLuma8(image::GrayImage::from_raw(1, 1, vec![51]).expect("1x1"));
+        for channel in [Channel::Luma, Channel::Luma601] {
+            assert_eq!(coverage(&gray, channel, Path::new("g.png")).expect("gray").values, [0.2]);
+        }
+    }
+}

@@ -29,6 +29,9 @@ pub fn run(args: &SdfArgs) -> Result<u8> {
         staged.stage(&sidecar_path(path), &file.sidecar_json)?;
     }
     staged.commit().context("writing the outputs")?;
+    for note in &conversion.summary.notes {
+        eprintln!("sprig: note: {note}");
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&conversion.summary)?);
     } else if let Some(fidelity) = conversion.summary.fidelity {

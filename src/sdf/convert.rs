@@ -20,7 +20,7 @@ use crate::pfm;
 
 /// Bumped whenever [`convert`] may produce different bytes from the same source and settings, so
 /// the asset graph knows its outputs are stale.
-pub const SDF_STAGE_VERSION: u32 = 1;
+pub const SDF_STAGE_VERSION: u32 = 2;
 
 /// What one output file holds, chosen by its file name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -124,6 +124,8 @@ pub struct ConversionSummary {
     pub fidelity: Option<FidelityReport>,
     /// Wall time of the distance transform alone, in milliseconds.
     pub transform_ms: f64,
+    /// How the source was read where it matters (a declared alpha bit that holds nothing, ...).
+    pub notes: Vec<String>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -138,13 +140,15 @@ pub struct Source {
     pub coverage: Coverage,
     pub mask: Mask,
     pub channel: Channel,
+    /// Notes from decoding the source ([`image_io::DecodedImage::notes`]).
+    pub notes: Vec<String>,
 }
 
 /// Decodes `source` (TGA or PNG bytes; `source_name` names it in errors and gives the format when
 /// the bytes do not) into coverage and mask, with every input check of [`convert`].
 pub fn decode_source(source: &[u8], source_name: &Path, settings: &SdfSettings) -> Result<Source> {
     check_settings(settings)?;
-    let image = image_io::decode(source, source_name, settings.max_pixels)?;
+    let image_io::DecodedImage { image, notes } = image_io::decode_with_notes(source, source_name, settings.max_pixels)?;
     if image.width() > MAX_SIDE || image.height() > MAX_SIDE {
         return Err(input_error(format!(
             "{}: the image is {}x{}; sides over {MAX_SIDE} pixels are not supported",
@@ -157,7 +161,7 @@ pub fn decode_source(source: &[u8], source_name: &Path, settings: &SdfSettings) 
     let coverage = image_io::coverage(&image, channel, source_name)?;
     drop(image);
     let mask = coverage.threshold(settings.threshold);
-    Ok(Source { coverage, mask, channel })
+    Ok(Source { coverage, mask, channel, notes })
 }
 
 /// The field at source resolution, before any resampling: what the tests compare.
@@ -282,10 +286,13 @@ pub fn convert(
             method: settings.method.sidecar_method(),
             subpixel: settings.subpixel,
             channel: sidecar_channel(decoded.channel),
+            coverage: decoded.channel.coverage_formula().into(),
             threshold: settings.threshold,
             empty_mask_value,
             source_hash: source_hash.clone(),
             mip_count: file_mip_count as u32,
+            level_spreads: (0..file_mip_count as u32).map(|level| format::level_spread(settings.spread, level)).collect(),
+            level_spread_rule: format::LEVEL_SPREAD_RULE.into(),
         };
         let mut sidecar_json = serde_json::to_vec_pretty(&sidecar)?;
         sidecar_json.push(b'\n');
@@ -310,6 +317,7 @@ pub fn convert(
         mip_count: if wants_dds { mip_count } else { 1 },
         fidelity,
         transform_ms,
+        notes: decoded.notes.clone(),
     };
     Ok(Conversion { files, summary })
 }
@@ -318,6 +326,7 @@ fn sidecar_channel(channel: Channel) -> SdfChannel {
     match channel {
         Channel::Alpha => SdfChannel::Alpha,
         Channel::Luma => SdfChannel::Luma,
+        Channel::Luma601 => SdfChannel::Luma601,
         Channel::Red => SdfChannel::Red,
         Channel::Green => SdfChannel::Green,
         Channel::Blue => SdfChannel::Blue,

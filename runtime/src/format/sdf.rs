@@ -14,11 +14,16 @@ use super::ContentHash;
 /// The `format` tag of an SDF sidecar.
 pub const SDF_SIDECAR_FORMAT: &str = "sprig-sdf";
 /// Bumped whenever the meaning or layout of the sidecar or its payload changes.
-pub const SDF_SIDECAR_VERSION: u32 = 2;
+pub const SDF_SIDECAR_VERSION: u32 = 3;
 
 /// The 8-bit encoding, as text for humans; [`encode_a8`] and [`decode_a8`] are its definition.
 pub const A8_ENCODE_FORMULA: &str = "byte = clamp(floor(127.5 + 127.5 * d / spread + 0.5), 0, 255)";
 pub const A8_DECODE_FORMULA: &str = "d = (byte - 127.5) * spread / 127.5";
+/// How the mip levels of an A8 payload are encoded, as text for readers without this crate.
+pub const LEVEL_SPREAD_RULE: &str = "mip level k (level 0 = full size) holds distances in its own pixels \
+(level-0 pixels / 2^k) and is encoded with spread_k = spread / 2^k, listed in level_spreads: decode level k with \
+d_k = (byte - 127.5) * spread_k / 127.5; d_k * 2^k is the distance in level-0 pixels, so every level's bytes \
+encode the same level-0 distance scale";
 pub const SIGN_CONVENTION: &str = "positive inside, negative outside, in pixels of the stored level; \
 the edge lies halfway between the centres of pixels of different classes; beyond the image border is outside";
 
@@ -60,7 +65,10 @@ pub enum SdfMethod {
 #[serde(rename_all = "kebab-case")]
 pub enum SdfChannel {
     Alpha,
+    /// Rec. 709 luma.
     Luma,
+    /// Rec. 601 luma.
+    Luma601,
     Red,
     Green,
     Blue,
@@ -96,6 +104,8 @@ pub struct SdfSidecar {
     /// Channel of the source read as coverage, and the coverage at or above which a pixel is
     /// inside (always 0.5 with `subpixel`).
     pub channel: SdfChannel,
+    /// How coverage was computed from the source's stored values (the luma weights, for luma).
+    pub coverage: String,
     pub threshold: f32,
     /// Value stored everywhere (in level-0 pixels) when the mask has no inside pixel: minus the
     /// source's width plus height, rescaled like every distance. A full mask needs no special
@@ -109,6 +119,11 @@ pub struct SdfSidecar {
     /// [`level_spread`], so every level's bytes encode the same level-0 distance scale and
     /// trilinear filtering between levels stays consistent.
     pub mip_count: u32,
+    /// The spread each stored level is encoded with, in that level's pixels: `spread / 2^k` for
+    /// level k ([`level_spread`]), one entry per level.
+    pub level_spreads: Vec<f32>,
+    /// [`LEVEL_SPREAD_RULE`].
+    pub level_spread_rule: String,
 }
 
 /// Encodes a signed distance (level pixels) into the A8 byte. NaN maps to the edge value 128 so a

@@ -114,10 +114,13 @@ pub fn sidecar(file: &str, payload: SdfPayload, width: u32, height: u32, spread:
         method: SdfMethod::Exact,
         subpixel: false,
         channel: sdf::SdfChannel::Alpha,
+        coverage: "coverage = A / max".into(),
         threshold: 0.5,
         empty_mask_value: -((width + height) as f32),
         source_hash: ContentHash::from_bytes(&[7; 32]),
         mip_count: mips,
+        level_spreads: (0..mips).map(|level| sdf::level_spread(spread, level)).collect(),
+        level_spread_rule: sdf::LEVEL_SPREAD_RULE.into(),
     }
 }
 
