@@ -198,6 +198,9 @@ pub struct TraceArgs {
     /// Fail (exit 1) when there are more warnings than this.
     #[arg(long)]
     pub max_warnings: Option<usize>,
+    /// Skip closed paths, shapes and text in an SVG trace, with a warning listing them.
+    #[arg(long)]
+    pub ignore_closed: bool,
     /// Print the report as JSON on stdout instead of a summary.
     #[arg(long, value_enum, default_value = "human")]
     pub message_format: MessageFormat,

@@ -27,6 +27,7 @@ pub fn run(args: &TraceArgs) -> Result<u8> {
     if let Some(count) = args.max_warnings {
         settings.gates.max_warnings = Some(count);
     }
+    settings.ignore_closed |= args.ignore_closed;
     settings.validate().map_err(|problem| input_error(format!("settings: {problem}")))?;
     let name = match &args.name {
         Some(name) => name.clone(),

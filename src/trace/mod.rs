@@ -49,13 +49,13 @@ use anyhow::Result;
 use sprig_runtime::format::plant::SegmentList;
 
 use crate::error::input_error;
-use auto::{AutoTraceInfo, AutoTraceSettings};
+use auto::AutoTraceInfo;
 use document::Trace;
 use encode::json_bytes;
 use geometry::BuiltBranch;
 use raster::Raster;
 use strip::Strip;
-use warnings::{auto_warnings, geometry_warnings, image_mismatch_warning};
+use warnings::{auto_warnings, geometry_warnings, ignored_shapes_warning, image_mismatch_warning};
 
 /// Version of what [`trace_part`] writes; bumped whenever its output bytes change for the same
 /// input (the asset graph keys on it).
@@ -105,9 +105,10 @@ pub struct TracedPart {
 /// Traces one part. Pure: no IO, deterministic bytes.
 pub fn trace_part(input: &PartInput, settings: &TraceSettings) -> Result<TracedPart> {
     settings.validate().map_err(|problem| input_error(format!("trace settings: {problem}")))?;
-    let painting = read::painting(input.painting.name, input.painting.bytes, settings.max_pixels)?;
+    let (painting, notes) = read::painting(input.painting.name, input.painting.bytes, settings.max_pixels)?;
     let size = [painting.width as u32, painting.height as u32];
-    let TraceUsed { trace, auto, mut warnings } = trace_used(input, &painting, &settings.auto)?;
+    let TraceUsed { trace, auto, mut warnings } = trace_used(input, &painting, settings)?;
+    warnings.splice(0..0, notes.into_iter().map(|note| Warning::part("painting-read", note)));
     let trace_file = input.trace.map_or(input.painting.name, |source| source.name);
     let built = geometry::build_branches(&trace, &painting, trace_file, settings)?;
     warnings.extend(geometry_warnings(&trace, &built));
@@ -141,18 +142,22 @@ struct TraceUsed {
 }
 
 /// The hand trace when one is given, else the automatic trace of the painting's alpha.
-fn trace_used(input: &PartInput, painting: &Raster, settings: &AutoTraceSettings) -> Result<TraceUsed> {
+fn trace_used(input: &PartInput, painting: &Raster, settings: &TraceSettings) -> Result<TraceUsed> {
     let size = [painting.width as u32, painting.height as u32];
     match input.trace {
         Some(source) => {
-            let (trace, image) = read::hand_trace(source.name, source.bytes, size)?;
-            let warnings = image
+            let svg_options = svg::SvgOptions { ignore_closed: settings.ignore_closed };
+            let read::HandTrace { trace, image, ignored } =
+                read::hand_trace(source.name, source.bytes, size, svg_options)?;
+            let mut warnings: Vec<Warning> = image
                 .and_then(|image| image_mismatch_warning(source.name, &image, input.painting.name))
                 .into_iter()
                 .collect();
+            warnings.extend(ignored_shapes_warning(source.name, &ignored));
             Ok(TraceUsed { trace, auto: None, warnings })
         }
         None => {
+            let settings = &settings.auto;
             let (trace, info) = auto::auto_trace(painting, settings)
                 .map_err(|error| read::auto_trace_error(input.painting.name, settings.threshold, error))?;
             let warnings = auto_warnings(input.name, &trace, &info);

@@ -38,6 +38,9 @@ pub struct TraceSettings {
     pub gates: QualityGates,
     /// The automatic trace, used when no hand trace is given.
     pub auto: AutoTraceSettings,
+    /// Skip closed paths, shapes and text in an SVG trace (with a warning listing them) instead
+    /// of refusing the file.
+    pub ignore_closed: bool,
 }
 
 impl Default for TraceSettings {
@@ -57,6 +60,7 @@ impl Default for TraceSettings {
             growth: GrowthSettings::default(),
             gates: QualityGates::default(),
             auto: AutoTraceSettings::default(),
+            ignore_closed: false,
         }
     }
 }

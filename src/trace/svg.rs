@@ -4,18 +4,26 @@
 //! `usvg` resolves what an SVG can express (units, `viewBox`, nested transforms, CSS, `<use>`,
 //! relative and absolute commands, arcs) and `kurbo` flattens the curves (to 0.02 px). Names and
 //! parents come from the XML itself (through `roxmltree`, which `usvg` parses with):
-//! - the branch name is the path's `inkscape:label`, else its `id`;
+//! - the branch name is the path's `inkscape:label`, else its `id`, else its position: a path
+//!   without either (Illustrator leaves unnamed paths so) is named `path-N-line-L`, the N-th
+//!   branch element of the document, on line L;
 //! - the parent is the branch named by a `data-parent` attribute, else group nesting: the first
 //!   path directly inside the nearest enclosing `<g>` that does not start with this path;
 //!   top-level paths are roots.
+//!
+//! A DOCTYPE with an internal subset (entities, as Illustrator and old Inkscape write) is read;
+//! nothing external is ever fetched (an external entity stays undefined, and using it is an
+//! error). Documents nesting elements deeper than [`MAX_DEPTH`] are refused before parsing.
 //!
 //! Coordinates map to the painting's pixels through the `<image>` element when the document has
 //! exactly one (the painting placed in the drawing; its pixel grid is the painting's), else by
 //! scaling the document's size to the painting's. No file is read: an `<image>`'s link only
 //! stands for the painting.
 //!
-//! Not supported (an error names the branch): closed paths and shapes (`<rect>`, `<circle>`,
-//! `<ellipse>`, `<polygon>`, a `Z` command), paths with several subpaths, `<text>`.
+//! Closed paths and shapes (`<rect>`, `<circle>`, `<ellipse>`, `<polygon>`, a `Z` command) and
+//! `<text>` are not branches: an error names the element and its line, or, with
+//! [`SvgOptions::ignore_closed`], they are skipped and listed. Paths with several subpaths are
+//! refused.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -32,23 +40,54 @@ const SERIF_NAMESPACE: &str = "http://www.serif.com/";
 const TOLERANCE: f64 = 0.02;
 /// Spacing of the points taken from a flattened curve, pixels.
 const SPACING: f64 = 1.0;
+/// Deepest element nesting read. Drawing tools nest a few dozen levels at most; refusing deeper
+/// documents before parsing keeps the work linear in the file's size.
+pub const MAX_DEPTH: usize = 256;
+/// Prefix of the ids given to branch elements that have none.
+const POSITION_ID_PREFIX: &str = "sprig-position-";
+
+/// How an SVG trace is read.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SvgOptions {
+    /// Skip closed paths, shapes and text (listed in [`SvgTrace::ignored`]) instead of refusing.
+    pub ignore_closed: bool,
+}
+
+/// An SVG trace read: the document, and the elements skipped with `ignore_closed`, each
+/// described with its line (`<rect id="r"> on line 4`).
+#[derive(Debug, Clone)]
+pub struct SvgTrace {
+    pub document: TraceDocument,
+    pub ignored: Vec<String>,
+}
 
 /// Reads an SVG trace into a trace document (validated by the caller like a JSON one).
 pub fn read_svg(bytes: &[u8], file: &str, image_size: [u32; 2]) -> Result<TraceDocument, String> {
+    read_svg_with(bytes, file, image_size, SvgOptions::default()).map(|trace| trace.document)
+}
+
+/// [`read_svg`] with options, also listing what was ignored.
+pub fn read_svg_with(bytes: &[u8], file: &str, image_size: [u32; 2], options: SvgOptions) -> Result<SvgTrace, String> {
     let text = std::str::from_utf8(bytes)
         .map_err(|_| format!("{file}: not UTF-8 text (compressed .svgz is not supported)"))?;
-    let xml = usvg::roxmltree::Document::parse(text).map_err(|error| format!("{file}: not valid XML: {error}"))?;
-    let facts = xml_facts(&xml, file)?;
+    check_depth(text).map_err(|problem| format!("{file}: {problem}"))?;
+    // Branch elements without an id get one naming their position, so usvg's paths can be
+    // matched to them; the text is parsed again with those ids written in.
+    let positioned = with_position_ids(&parse_xml(text, file)?, text);
+    let text = positioned.as_deref().unwrap_or(text);
+    let xml = parse_xml(text, file)?;
+    let facts = xml_facts(&xml, file, options)?;
 
-    let mut options = usvg::Options::default();
+    let mut usvg_options = usvg::Options::default();
     let painting_header = Arc::new(png_header(image_size));
     let header = painting_header.clone();
-    options.image_href_resolver = usvg::ImageHrefResolver {
+    usvg_options.image_href_resolver = usvg::ImageHrefResolver {
         resolve_data: usvg::ImageHrefResolver::default_data_resolver(),
         // A linked file stands for the painting: same pixel grid, never read.
         resolve_string: Box::new(move |_, _| Some(usvg::ImageKind::PNG(header.clone()))),
     };
-    let tree = usvg::Tree::from_data(bytes, &options).map_err(|error| format!("{file}: not a valid SVG: {error}"))?;
+    let tree = usvg::Tree::from_xmltree(&xml, &usvg_options)
+        .map_err(|error| format!("{file}: not a valid SVG: {error}"))?;
 
     let mut images = Vec::new();
     let mut paths = Vec::new();
@@ -80,35 +119,39 @@ pub fn read_svg(bytes: &[u8], file: &str, image_size: [u32; 2]) -> Result<TraceD
     };
 
     let mut branches = Vec::new();
+    let mut ignored: Vec<(usize, String)> = facts.skipped.clone();
     let drawn: std::collections::BTreeSet<&str> = paths.iter().map(|path| path.id()).collect();
     // usvg drops paths with no length; a branch drawn that way is a mistake worth naming.
-    for (id, fact) in &facts {
+    for (id, fact) in &facts.branches {
         if !drawn.contains(id.as_str()) && fact.distinct_points < 2 {
-            let name = fact.label.as_deref().unwrap_or(id);
             return Err(format!(
-                "{file}: branch {name:?} is empty or a single point; a branch needs two distinct points, base to tip"
+                "{file}: branch {:?} ({}) is empty or a single point; a branch needs two distinct points, base to tip",
+                fact.name, fact.element
             ));
         }
     }
     for path in paths {
         let id = path.id();
-        if id.is_empty() {
-            return Err(format!("{file}: a path has no id; give every branch path an id or an inkscape:label"));
+        let Some(fact) = facts.branches.get(id) else { continue }; // a shape, or generated by usvg (markers)
+        match flatten(path, &frame) {
+            Ok(points) => branches.push((id.to_string(), fact.name.clone(), points)),
+            Err(Problem::Closed) if options.ignore_closed => {
+                ignored.push((fact.line, format!("{} (a closed path)", fact.element)));
+            }
+            Err(problem) => {
+                return Err(format!("{file}: branch {:?} ({}): {}", fact.name, fact.element, problem.message()));
+            }
         }
-        let Some(fact) = facts.get(id) else { continue }; // generated by usvg (markers), not drawn
-        let name = fact.label.clone().unwrap_or_else(|| id.to_string());
-        let points = flatten(path, &frame).map_err(|problem| format!("{file}: branch {name:?}: {problem}"))?;
-        branches.push((id.to_string(), name, points));
     }
     if branches.is_empty() {
-        return Err(format!("{file}: the drawing has no paths; draw one open path per branch, base to tip"));
+        return Err(format!("{file}: the drawing has no open paths; draw one open path per branch, base to tip"));
     }
     let name_of: BTreeMap<&str, &str> = branches.iter().map(|(id, name, _)| (id.as_str(), name.as_str())).collect();
     let names: Vec<&str> = branches.iter().map(|(_, name, _)| name.as_str()).collect();
     let document_branches = branches
         .iter()
         .map(|(id, name, points)| {
-            let fact = &facts[id.as_str()];
+            let fact = &facts.branches[id.as_str()];
             let parent = match &fact.data_parent {
                 // data-parent may name the parent by label or by id.
                 Some(parent) if names.contains(&parent.as_str()) => Some(parent.clone()),
@@ -126,7 +169,8 @@ pub fn read_svg(bytes: &[u8], file: &str, image_size: [u32; 2]) -> Result<TraceD
             }
         })
         .collect();
-    Ok(TraceDocument {
+    ignored.sort();
+    let document = TraceDocument {
         format: None,
         format_version: None,
         source: None,
@@ -136,6 +180,120 @@ pub fn read_svg(bytes: &[u8], file: &str, image_size: [u32; 2]) -> Result<TraceD
         pixel_center: 0.5,
         units: None,
         branches: document_branches,
+    };
+    Ok(SvgTrace { document, ignored: ignored.into_iter().map(|(_, what)| what).collect() })
+}
+
+fn parse_xml<'input>(text: &'input str, file: &str) -> Result<usvg::roxmltree::Document<'input>, String> {
+    // No entity resolver: an external entity is never fetched, only left undefined.
+    let options = usvg::roxmltree::ParsingOptions { allow_dtd: true, ..Default::default() };
+    usvg::roxmltree::Document::parse_with_options(text, options).map_err(|error| format!("{file}: not valid XML: {error}"))
+}
+
+/// Refuses a document nesting elements deeper than [`MAX_DEPTH`], by a linear scan of its tags
+/// (comments, CDATA, processing instructions and the DOCTYPE skipped), before any parsing.
+fn check_depth(text: &str) -> Result<(), String> {
+    let bytes = text.as_bytes();
+    let (mut depth, mut line, mut at) = (0usize, 1usize, 0usize);
+    let skip_to = |from: usize, end: &str| text[from..].find(end).map_or(bytes.len(), |i| from + i + end.len());
+    while at < bytes.len() {
+        match bytes[at] {
+            b'\n' => {
+                line += 1;
+                at += 1;
+            }
+            b'<' => {
+                let rest = &text[at..];
+                let end = if rest.starts_with("<!--") {
+                    skip_to(at, "-->")
+                } else if rest.starts_with("<![CDATA[") {
+                    skip_to(at, "]]>")
+                } else if rest.starts_with("<?") {
+                    skip_to(at, "?>")
+                } else if rest.starts_with("<!") {
+                    // A DOCTYPE: its internal subset may hold '>' inside brackets.
+                    let close = rest.find('[').filter(|&open| rest[..open].find('>').is_none());
+                    match close {
+                        Some(open) => text[at + open..].find("]").map_or(bytes.len(), |i| skip_to(at + open + i, ">")),
+                        None => skip_to(at, ">"),
+                    }
+                } else {
+                    // A tag: find its '>' outside quoted attribute values.
+                    let mut quote = None;
+                    let mut i = at + 1;
+                    while i < bytes.len() {
+                        match (quote, bytes[i]) {
+                            (None, b'"' | b'\'') => quote = Some(bytes[i]),
+                            (Some(q), c) if c == q => quote = None,
+                            (None, b'>') => break,
+                            _ => {}
+                        }
+                        i += 1;
+                    }
+                    if rest.starts_with("</") {
+                        depth = depth.saturating_sub(1);
+                    } else if bytes.get(i.saturating_sub(1)) != Some(&b'/') {
+                        depth += 1;
+                        if depth > MAX_DEPTH {
+                            return Err(format!(
+                                "elements are nested more than {MAX_DEPTH} deep (at line {line}); flatten the \
+                                 groups (no drawing tool nests that deep)"
+                            ));
+                        }
+                    }
+                    i + 1
+                };
+                line += text[at..end.min(bytes.len())].matches('\n').count();
+                at = end;
+            }
+            _ => at += 1,
+        }
+    }
+    Ok(())
+}
+
+/// The text with an id naming its position written into every branch element that has none, or
+/// `None` when every one has an id.
+fn with_position_ids(xml: &usvg::roxmltree::Document, text: &str) -> Option<String> {
+    let mut inserts: Vec<(usize, String)> = Vec::new();
+    for (index, node) in branch_elements(xml).enumerate() {
+        if node.attribute("id").is_some() {
+            continue;
+        }
+        let start = node.range().start;
+        let name_end = text[start + 1..]
+            .find(|c: char| c.is_whitespace() || c == '/' || c == '>')
+            .map_or(text.len(), |i| start + 1 + i);
+        let line = xml.text_pos_at(start).row;
+        inserts.push((name_end, format!(" id=\"{POSITION_ID_PREFIX}{}-line-{line}\"", index + 1)));
+    }
+    if inserts.is_empty() {
+        return None;
+    }
+    let mut out = String::with_capacity(text.len() + inserts.len() * 32);
+    let mut copied = 0;
+    for (at, insert) in inserts {
+        out.push_str(&text[copied..at]);
+        out.push_str(&insert);
+        copied = at;
+    }
+    out.push_str(&text[copied..]);
+    Some(out)
+}
+
+/// The SVG elements that can be branches, in document order, outside `<defs>`, clip paths and
+/// masks.
+fn branch_elements<'a, 'input>(
+    xml: &'a usvg::roxmltree::Document<'input>,
+) -> impl Iterator<Item = usvg::roxmltree::Node<'a, 'input>> {
+    drawn_elements(xml).filter(|node| BRANCH_ELEMENTS.contains(&node.tag_name().name()))
+}
+
+fn drawn_elements<'a, 'input>(
+    xml: &'a usvg::roxmltree::Document<'input>,
+) -> impl Iterator<Item = usvg::roxmltree::Node<'a, 'input>> {
+    xml.descendants().filter(|n| n.is_element() && n.tag_name().namespace() == Some(SVG_NAMESPACE)).filter(|node| {
+        !node.ancestors().any(|a| matches!(a.tag_name().name(), "defs" | "clipPath" | "mask"))
     })
 }
 
@@ -165,8 +323,25 @@ fn collect<'a>(group: &'a usvg::Group, images: &mut Vec<&'a usvg::Image>, paths:
     }
 }
 
+/// Why a path is not a branch.
+enum Problem {
+    Closed,
+    Subpaths(usize),
+}
+
+impl Problem {
+    fn message(&self) -> String {
+        match self {
+            Self::Closed => "the path is closed; a branch trace is an open path from base to tip (--ignore-closed \
+                             skips closed shapes)"
+                .into(),
+            Self::Subpaths(moves) => format!("the path has {moves} subpaths; draw one path per branch"),
+        }
+    }
+}
+
 /// The path in painting pixels, flattened and taken every [`SPACING`] px (both ends kept).
-fn flatten(path: &usvg::Path, frame: &Frame) -> Result<Vec<Vec2>, String> {
+fn flatten(path: &usvg::Path, frame: &Frame) -> Result<Vec<Vec2>, Problem> {
     use usvg::tiny_skia_path::PathSegment;
     let transform = path.abs_transform();
     let mut bez = kurbo::BezPath::new();
@@ -184,13 +359,11 @@ fn flatten(path: &usvg::Path, frame: &Frame) -> Result<Vec<Vec2>, String> {
                 frame.map(&transform, b.x, b.y),
                 frame.map(&transform, p.x, p.y),
             ),
-            PathSegment::Close => {
-                return Err("the path is closed; a branch trace is an open path from base to tip".into());
-            }
+            PathSegment::Close => return Err(Problem::Closed),
         }
     }
     if moves != 1 {
-        return Err(format!("the path has {moves} subpaths; draw one path per branch"));
+        return Err(Problem::Subpaths(moves));
     }
     let mut polyline: Vec<Vec2> = Vec::new();
     kurbo::flatten(bez, TOLERANCE, |element| match element {
@@ -227,9 +400,13 @@ fn resample(polyline: &[Vec2]) -> Vec<Vec2> {
     out
 }
 
-/// What the XML says about one drawn element.
+/// What the XML says about one branch element.
 struct Fact {
-    label: Option<String>,
+    /// The branch name: label, else id, else `path-N-line-L`.
+    name: String,
+    /// The element as a person finds it: `<path id="b"> on line 12`.
+    element: String,
+    line: usize,
     /// Distinct points of the element's own geometry (2 meaning "two or more").
     distinct_points: usize,
     data_parent: Option<String>,
@@ -237,41 +414,55 @@ struct Fact {
     group_parent: Option<String>,
 }
 
+/// The branch elements by id, and the shapes skipped with `ignore_closed` (line, description).
+struct Facts {
+    branches: BTreeMap<String, Fact>,
+    skipped: Vec<(usize, String)>,
+}
+
 const BRANCH_ELEMENTS: [&str; 3] = ["path", "line", "polyline"];
 const CLOSED_ELEMENTS: [&str; 4] = ["rect", "circle", "ellipse", "polygon"];
 
-fn xml_facts(xml: &usvg::roxmltree::Document, file: &str) -> Result<BTreeMap<String, Fact>, String> {
-    let mut facts = BTreeMap::new();
-    for node in xml.descendants().filter(|n| n.is_element() && n.tag_name().namespace() == Some(SVG_NAMESPACE)) {
+/// `<tag id="x"> on line L`, or `<tag> on line L` without an id of the file's own.
+fn describe(xml: &usvg::roxmltree::Document, node: &usvg::roxmltree::Node) -> (String, usize) {
+    let line = xml.text_pos_at(node.range().start).row as usize;
+    let tag = node.tag_name().name();
+    let element = match node.attribute("id").filter(|id| !id.starts_with(POSITION_ID_PREFIX)) {
+        Some(id) => format!("<{tag} id={id:?}> on line {line}"),
+        None => format!("<{tag}> on line {line}"),
+    };
+    (element, line)
+}
+
+fn xml_facts(xml: &usvg::roxmltree::Document, file: &str, options: SvgOptions) -> Result<Facts, String> {
+    let mut facts = Facts { branches: BTreeMap::new(), skipped: Vec::new() };
+    for node in drawn_elements(xml) {
         let tag = node.tag_name().name();
-        let in_defs = node.ancestors().any(|a| {
-            a.tag_name().name() == "defs" || a.tag_name().name() == "clipPath" || a.tag_name().name() == "mask"
-        });
-        if in_defs {
+        let (element, line) = describe(xml, &node);
+        if CLOSED_ELEMENTS.contains(&tag) || tag == "text" {
+            if options.ignore_closed {
+                facts.skipped.push((line, element));
+                continue;
+            }
+            let what = if tag == "text" { "text, not a branch" } else { "a closed shape" };
+            return Err(format!(
+                "{file}: {element} is {what}; draw each branch as an open path from base to tip, or pass \
+                 --ignore-closed (setting ignore_closed) to skip closed shapes and text"
+            ));
+        }
+        if !BRANCH_ELEMENTS.contains(&tag) {
             continue;
         }
+        let Some(id) = node.attribute("id") else {
+            return Err(format!("{file}: {element} has no id after naming by position (an internal error)"));
+        };
         // Inkscape's label, Affinity's layer name, Illustrator's original layer name, in that order.
         let label = node
             .attribute((INKSCAPE_NAMESPACE, "label"))
             .or_else(|| node.attribute((SERIF_NAMESPACE, "id")))
             .or_else(|| node.attribute("data-name"))
             .map(str::to_owned);
-        let name =
-            label.clone().or_else(|| node.attribute("id").map(str::to_owned)).unwrap_or_else(|| format!("<{tag}>"));
-        if CLOSED_ELEMENTS.contains(&tag) {
-            return Err(format!(
-                "{file}: branch {name:?} is a <{tag}>, a closed shape; draw each branch as an open path from base to tip"
-            ));
-        }
-        if tag == "text" {
-            return Err(format!("{file}: <text> is not supported in a trace; remove it"));
-        }
-        if !BRANCH_ELEMENTS.contains(&tag) {
-            continue;
-        }
-        let Some(id) = node.attribute("id") else {
-            return Err(format!("{file}: a <{tag}> has no id; give every branch path an id or an inkscape:label"));
-        };
+        let name = label.unwrap_or_else(|| id.strip_prefix(POSITION_ID_PREFIX).map_or(id.to_string(), |p| format!("{tag}-{p}")));
         // Group nesting: the first branch element directly inside the nearest enclosing group
         // that does not start with this one.
         let mut group_parent = None;
@@ -285,10 +476,12 @@ fn xml_facts(xml: &usvg::roxmltree::Document, file: &str) -> Result<BTreeMap<Str
                 _ => {}
             }
         }
-        facts.insert(
+        facts.branches.insert(
             id.to_string(),
             Fact {
-                label,
+                name,
+                element,
+                line,
                 distinct_points: distinct_points(&node),
                 data_parent: node.attribute("data-parent").map(str::to_owned),
                 group_parent,
@@ -460,31 +653,31 @@ mod tests {
     }
 
     #[test]
-    fn unsupported_shapes_are_refused_naming_the_branch() {
+    fn unsupported_shapes_are_refused_naming_the_element_and_its_line() {
         for (svg, expected) in [
             (
-                r#"<svg xmlns="http://www.w3.org/2000/svg" width="9" height="9"><rect id="r" width="3" height="3"/></svg>"#,
-                "\"r\" is a <rect>",
+                "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"9\" height=\"9\">\n<rect id=\"r\" width=\"3\" height=\"3\"/></svg>",
+                "<rect id=\"r\"> on line 2 is a closed shape",
             ),
             (
                 r#"<svg xmlns="http://www.w3.org/2000/svg" width="9" height="9"><path id="c" d="M 1 1 L 5 5 Z"/></svg>"#,
-                "\"c\": the path is closed",
+                "branch \"c\" (<path id=\"c\"> on line 1): the path is closed",
             ),
             (
                 r#"<svg xmlns="http://www.w3.org/2000/svg" width="9" height="9"><path id="m" d="M 1 1 L 5 5 M 6 6 L 7 7"/></svg>"#,
-                "2 subpaths",
+                "(<path id=\"m\"> on line 1): the path has 2 subpaths",
             ),
             (
-                r#"<svg xmlns="http://www.w3.org/2000/svg" width="9" height="9"><path d="M 1 1 L 5 5"/></svg>"#,
-                "has no id",
+                "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"9\" height=\"9\">\n\n<text>hi</text></svg>",
+                "<text> on line 3 is text, not a branch",
             ),
             (
                 r#"<svg xmlns="http://www.w3.org/2000/svg" width="9" height="9"><path id="e" d=""/><path id="ok" d="M 1 1 L 5 5"/></svg>"#,
-                "\"e\" is empty or a single point",
+                "\"e\" (<path id=\"e\"> on line 1) is empty or a single point",
             ),
             (
                 r#"<svg xmlns="http://www.w3.org/2000/svg" width="9" height="9"><path id="ok" d="M 1 1 L 5 5"/><path id="dot" d="m 3 3"/></svg>"#,
-                "\"dot\" is empty or a single point",
+                "\"dot\" (<path id=\"dot\"> on line 1) is empty or a single point",
             ),
             ("<svg", "not valid XML"),
         ] {
@@ -502,5 +695,106 @@ mod tests {
             super::super::document::Trace::validate(&line, super::super::document::TraceSource::Svg, "t.svg", [9, 9])
                 .expect_err("no length");
         assert!(error.contains("\"l\" has 1 point(s) but no length"), "{error}");
+    }
+
+    #[test]
+    fn a_path_without_an_id_is_named_by_its_position_and_line() {
+        let document = read(
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"200\" height=\"100\">\n\
+             <path id=\"trunk\" d=\"M 10 90 L 10 10\"/>\n\
+             <g><path d=\"M 10 50 L 60 20\"/>\n\
+             <polyline points=\"30 40 40 10\"/></g></svg>",
+        )
+        .expect("valid");
+        let names: Vec<(&str, Option<&str>)> =
+            document.branches.iter().map(|b| (b.name.as_str(), b.parent.as_deref())).collect();
+        assert_eq!(
+            names,
+            [("trunk", None), ("path-2-line-3", None), ("polyline-3-line-4", Some("path-2-line-3"))]
+        );
+        assert_eq!(document.branches[1].points[0], vec![10.0, 50.0]);
+    }
+
+    /// Illustrator's header: a DOCTYPE with an internal subset defining the namespace and style
+    /// entities used in the document.
+    const ILLUSTRATOR_HEAD: &str = r#"<?xml version="1.0" encoding="utf-8"?>
+<!-- Generator: Adobe Illustrator 27.0.0, SVG Export Plug-In . SVG Version: 6.00 Build 0)  -->
+<!DOCTYPE svg PUBLIC "-//W3C//DTD SVG 1.1//EN" "http://www.w3.org/Graphics/SVG/1.1/DTD/svg11.dtd" [
+	<!ENTITY ns_svg "http://www.w3.org/2000/svg">
+	<!ENTITY ns_xlink "http://www.w3.org/1999/xlink">
+	<!ENTITY st0 "fill:none;stroke:#000000;stroke-miterlimit:10;">
+]>"#;
+
+    #[test]
+    fn a_doctype_with_an_internal_subset_is_read_and_its_entities_expanded() {
+        let svg = format!(
+            r#"{ILLUSTRATOR_HEAD}
+<svg version="1.1" xmlns="&ns_svg;" xmlns:xlink="&ns_xlink;" width="200" height="100">
+<path style="&st0;" d="M 10 90 L 10 10"/>
+<path id="arm" style="&st0;" d="M 10 50 L 60 20"/>
+</svg>"#
+        );
+        let document = read(&svg).expect("Illustrator's DOCTYPE is accepted");
+        let names: Vec<&str> = document.branches.iter().map(|b| b.name.as_str()).collect();
+        assert_eq!(names, ["path-1-line-9", "arm"]);
+    }
+
+    #[test]
+    fn an_external_entity_is_never_fetched_and_using_it_is_an_error() {
+        // Nothing listens on port 9 of this machine's loopback; a fetch would be the only way
+        // for the entity to get a value, and the read must fail without one.
+        let svg = r#"<?xml version="1.0"?>
+<!DOCTYPE svg [ <!ENTITY outside SYSTEM "http://127.0.0.1:9/secret.txt"> ]>
+<svg xmlns="http://www.w3.org/2000/svg" width="9" height="9"><path id="p" data-name="&outside;" d="M 1 1 L 5 5"/></svg>"#;
+        let error = read(svg).expect_err("an undefined external entity");
+        assert!(error.contains("not valid XML") && error.contains("outside"), "{error}");
+    }
+
+    #[test]
+    fn closed_shapes_and_text_are_skipped_and_listed_with_ignore_closed() {
+        let svg = "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"200\" height=\"100\">\n\
+                   <rect id=\"frame\" width=\"200\" height=\"100\"/>\n\
+                   <path id=\"main\" d=\"M 10 90 L 10 10\"/>\n\
+                   <path id=\"leaf\" d=\"M 20 20 L 30 20 L 25 10 Z\"/>\n\
+                   <circle cx=\"50\" cy=\"50\" r=\"5\"/><text x=\"1\" y=\"9\">note</text></svg>";
+        assert!(read(svg).expect_err("refused by default").contains("--ignore-closed"));
+        let read = read_svg_with(svg.as_bytes(), "t.svg", [200, 100], SvgOptions { ignore_closed: true })
+            .expect("skipped");
+        let names: Vec<&str> = read.document.branches.iter().map(|b| b.name.as_str()).collect();
+        assert_eq!(names, ["main"]);
+        assert_eq!(
+            read.ignored,
+            [
+                "<rect id=\"frame\"> on line 2",
+                "<path id=\"leaf\"> on line 4 (a closed path)",
+                "<circle> on line 5",
+                "<text> on line 5"
+            ]
+        );
+    }
+
+    #[test]
+    fn nesting_deeper_than_the_limit_is_refused_before_parsing_saying_so() {
+        let nested = |depth: usize| {
+            format!(
+                "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"9\" height=\"9\">{}<path id=\"p\" d=\"M 1 1 L 5 5\"/>{}</svg>",
+                "<g>".repeat(depth),
+                "</g>".repeat(depth)
+            )
+        };
+        // The root counts as one level.
+        assert!(read(&nested(MAX_DEPTH - 1)).is_ok());
+        for depth in [MAX_DEPTH, 200_000] {
+            let error = read(&nested(depth)).expect_err("too deep");
+            assert!(error.contains(&format!("nested more than {MAX_DEPTH} deep")), "{error}");
+        }
+        // Comments and attribute values holding ">" or "/>" are not tags.
+        let tricky = format!(
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"9\" height=\"9\"><!-- {} --><path id=\"p\" data-x=\"a>b/>c\" d=\"M 1 1 L 5 5\"/></svg>",
+            "<g>".repeat(MAX_DEPTH + 5)
+        );
+        if let Err(error) = read(&tricky) {
+            panic!("{error}");
+        }
     }
 }

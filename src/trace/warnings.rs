@@ -31,6 +31,25 @@ pub(super) fn auto_warnings(part: &str, trace: &Trace, info: &AutoTraceInfo) -> 
             )
         });
     }
+    if !info.filled_holes.is_empty() {
+        let listed: Vec<String> = info
+            .filled_holes
+            .iter()
+            .map(|(centre, pixels)| format!("{pixels} px at ({:.1}, {:.1})", centre[0], centre[1]))
+            .collect();
+        warnings.push(Warning {
+            at: Some([info.filled_holes[0].0[0] as f32, info.filled_holes[0].0[1] as f32]),
+            ..Warning::part(
+                "filled-holes",
+                format!(
+                    "{} small hole(s) in the paint were filled before tracing: {}; paint them over if they are \
+                     mistakes",
+                    info.filled_holes.len(),
+                    listed.join(", ")
+                ),
+            )
+        });
+    }
     if info.specks > 0 {
         warnings.push(Warning::part(
             "specks",
@@ -56,6 +75,21 @@ pub(super) fn image_mismatch_warning(trace_file: &str, image: &str, painting: &s
             format!(
                 "{trace_file} says it traces {image:?}, but it was given with {:?}; check that it is this part's trace",
                 file_name(painting)
+            ),
+        )
+    })
+}
+
+/// Shapes an SVG trace held that are not branches, skipped with `ignore_closed`: one warning
+/// listing them all.
+pub(super) fn ignored_shapes_warning(trace_file: &str, ignored: &[String]) -> Option<Warning> {
+    (!ignored.is_empty()).then(|| {
+        Warning::part(
+            "ignored-shapes",
+            format!(
+                "{trace_file}: {} closed shape(s) or text ignored (--ignore-closed): {}",
+                ignored.len(),
+                ignored.join(", ")
             ),
         )
     })
