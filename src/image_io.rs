@@ -41,8 +41,12 @@ impl Channel {
     pub fn coverage_formula(self) -> &'static str {
         match self {
             Self::Alpha => "coverage = A / max",
-            Self::Luma => "coverage = (0.2126 R + 0.7152 G + 0.0722 B) / max (Rec. 709 luma of the stored values; gray: L / max)",
-            Self::Luma601 => "coverage = (0.299 R + 0.587 G + 0.114 B) / max (Rec. 601 luma of the stored values; gray: L / max)",
+            Self::Luma => {
+                "coverage = (0.2126 R + 0.7152 G + 0.0722 B) / max (Rec. 709 luma of the stored values; gray: L / max)"
+            }
+            Self::Luma601 => {
+                "coverage = (0.299 R + 0.587 G + 0.114 B) / max (Rec. 601 luma of the stored values; gray: L / max)"
+            }
             Self::Red => "coverage = R / max",
             Self::Green => "coverage = G / max",
             Self::Blue => "coverage = B / max",

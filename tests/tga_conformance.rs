@@ -232,7 +232,9 @@ fn made_files() -> Vec<MadeFile> {
     ];
     let mut files = Vec::new();
     for (index, flavour) in flavours.into_iter().enumerate() {
-        for (variant, (rle, top_left)) in [(false, false), (false, true), (true, false), (true, true)].into_iter().enumerate() {
+        for (variant, (rle, top_left)) in
+            [(false, false), (false, true), (true, false), (true, true)].into_iter().enumerate()
+        {
             let (width, height) = [(7, 5), (13, 3), (1, 9), (31, 17)][(index + variant) % 4];
             files.push(MadeFile { flavour, width, height, rle, top_left });
         }
@@ -266,8 +268,10 @@ fn the_sprig_made_files_decode_to_the_writers_pixels_with_notes_where_alpha_hold
         let path = made_folder().join(&name);
         let decoded = sprig::image_io::decode_with_notes(&write_tga(&file), &path, 1 << 28).expect(&name);
         let image = decoded.image;
-        let expected: Vec<[u8; 4]> =
-            (0..file.height).flat_map(|y| (0..file.width).map(move |x| (x, y))).map(|(x, y)| pixel(&file, x, y).1).collect();
+        let expected: Vec<[u8; 4]> = (0..file.height)
+            .flat_map(|y| (0..file.width).map(move |x| (x, y)))
+            .map(|(x, y)| pixel(&file, x, y).1)
+            .collect();
         let has_alpha = match file.flavour {
             Flavour::ColourMapped { entry_bits, .. } => entry_bits != 24,
             Flavour::Truecolour16 { attribute_zero } => !attribute_zero,
@@ -351,10 +355,9 @@ fn pillow_reads_the_same_alpha_up_to_the_attribute_bit_polarity() {
     // attribute bit of 1 as transparent, sprig as opaque (the specification's "alpha", Direct3D's
     // A1R5G5B5), so there Pillow's alpha must be exactly the inverse of sprig's; where every bit
     // is 0 both read the file as opaque.
-    let recorded: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(made_folder().join("pillow-alpha.json")).expect("pillow-alpha.json"),
-    )
-    .expect("json");
+    let recorded: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(made_folder().join("pillow-alpha.json")).expect("pillow-alpha.json"))
+            .expect("json");
     for file in made_files() {
         let name = file.name();
         let path = made_folder().join(&name);

@@ -122,7 +122,8 @@ pub(super) fn decode(bytes: &[u8], header: &Header) -> Result<Decoded, String> {
         if !colour_mapped {
             return Ok(colour(raw, value_bits));
         }
-        let index = if pixel_bytes == 1 { usize::from(raw[0]) } else { usize::from(u16::from_le_bytes([raw[0], raw[1]])) };
+        let index =
+            if pixel_bytes == 1 { usize::from(raw[0]) } else { usize::from(u16::from_le_bytes([raw[0], raw[1]])) };
         index
             .checked_sub(header.colormap_first)
             .and_then(|i| palette.get(i))

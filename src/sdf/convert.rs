@@ -148,7 +148,8 @@ pub struct Source {
 /// the bytes do not) into coverage and mask, with every input check of [`convert`].
 pub fn decode_source(source: &[u8], source_name: &Path, settings: &SdfSettings) -> Result<Source> {
     check_settings(settings)?;
-    let image_io::DecodedImage { image, notes } = image_io::decode_with_notes(source, source_name, settings.max_pixels)?;
+    let image_io::DecodedImage { image, notes } =
+        image_io::decode_with_notes(source, source_name, settings.max_pixels)?;
     if image.width() > MAX_SIDE || image.height() > MAX_SIDE {
         return Err(input_error(format!(
             "{}: the image is {}x{}; sides over {MAX_SIDE} pixels are not supported",
@@ -291,7 +292,9 @@ pub fn convert(
             empty_mask_value,
             source_hash: source_hash.clone(),
             mip_count: file_mip_count as u32,
-            level_spreads: (0..file_mip_count as u32).map(|level| format::level_spread(settings.spread, level)).collect(),
+            level_spreads: (0..file_mip_count as u32)
+                .map(|level| format::level_spread(settings.spread, level))
+                .collect(),
             level_spread_rule: format::LEVEL_SPREAD_RULE.into(),
         };
         let mut sidecar_json = serde_json::to_vec_pretty(&sidecar)?;

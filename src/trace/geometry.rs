@@ -69,7 +69,7 @@ pub(super) fn build_branches(
         let thickest = branch.profile.max().max(1.0);
         branch.rows = 2 * ((thickest / 2.0 + settings.strip_margin).ceil() as usize).max(1);
         branch.columns = (branch.spine.length().ceil() as usize).max(1);
-        branch.clipped_tip = tip_is_clipped(painting, &branch.spine);
+        branch.clipped_tip = tip_is_clipped(painting, &branch.spine, &branch.profile);
     }
     Ok(built)
 }
@@ -148,11 +148,35 @@ fn correct_thickness_at_junctions(trace: &Trace, built: &mut [BuiltBranch]) {
     }
 }
 
-/// The tip touches the border when the spine ends within 1.5 px of it and the painting is still
-/// covered there.
-fn tip_is_clipped(painting: &Raster, spine: &Spine) -> bool {
+/// The tip is cut by the image border: the spine ends within 1.5 px of a border and the paint
+/// touches that border across at least [`CUT_FRACTION`] of the branch's width (its longest run
+/// of pixels with alpha >= 0.5 along the border, within a width of the tip). A tightly cropped
+/// rounded tip, how most game art is stored, touches the border over a few pixels only.
+fn tip_is_clipped(painting: &Raster, spine: &Spine, profile: &ThicknessProfile) -> bool {
     let tip = spine.at(spine.length()).position;
     let (width, height) = (painting.width as f64, painting.height as f64);
-    let near = tip[0] < 1.5 || tip[1] < 1.5 || tip[0] > width - 1.5 || tip[1] > height - 1.5;
-    near && painting.alpha_bilinear(tip[0].clamp(0.5, width - 0.5), tip[1].clamp(0.5, height - 0.5)) > 0.25
+    // Distance to each border, and the border's pixel line as (fixed coordinate, along x?).
+    let borders = [
+        (tip[0], (0i64, false)),
+        (tip[1], (0, true)),
+        (width - tip[0], (painting.width as i64 - 1, false)),
+        (height - tip[1], (painting.height as i64 - 1, true)),
+    ];
+    let Some(&(distance, (fixed, along_x))) = borders.iter().min_by(|a, b| a.0.total_cmp(&b.0)) else { return false };
+    if distance > 1.5 {
+        return false;
+    }
+    let branch_width = profile.at(spine.length()).max(1.0);
+    let centre = if along_x { tip[0] } else { tip[1] };
+    let (from, to) = ((centre - branch_width).floor() as i64, (centre + branch_width).ceil() as i64);
+    let (mut run, mut longest) = (0usize, 0usize);
+    for along in from..=to {
+        let alpha = if along_x { painting.alpha(along, fixed) } else { painting.alpha(fixed, along) };
+        run = if alpha >= 0.5 { run + 1 } else { 0 };
+        longest = longest.max(run);
+    }
+    longest as f64 >= CUT_FRACTION * branch_width
 }
+
+/// Share of the branch's width that must touch the border for a tip to count as cut.
+const CUT_FRACTION: f64 = 0.7;

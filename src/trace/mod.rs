@@ -59,7 +59,7 @@ use warnings::{auto_warnings, geometry_warnings, ignored_shapes_warning, image_m
 
 /// Version of what [`trace_part`] writes; bumped whenever its output bytes change for the same
 /// input (the asset graph keys on it).
-pub const TRACE_STAGE_VERSION: u32 = 2;
+pub const TRACE_STAGE_VERSION: u32 = 3;
 
 /// One input file: its name (for messages and to pick the format) and its bytes.
 #[derive(Debug, Clone, Copy)]
@@ -111,7 +111,7 @@ pub fn trace_part(input: &PartInput, settings: &TraceSettings) -> Result<TracedP
     warnings.splice(0..0, notes.into_iter().map(|note| Warning::part("painting-read", note)));
     let trace_file = input.trace.map_or(input.painting.name, |source| source.name);
     let built = geometry::build_branches(&trace, &painting, trace_file, settings)?;
-    warnings.extend(geometry_warnings(&trace, &built));
+    warnings.extend(geometry_warnings(&trace, &built, &painting));
     let strip = strip::pack_strip(&painting, &built, settings);
     let depth = input
         .depth

@@ -56,8 +56,8 @@ pub(super) fn auto_trace_error(painting: &str, threshold: f64, error: AutoTraceE
         AutoTraceError::Cycle { at, around: Some(hole) } if hole.is_hole_in_the_paint() => input_error(format!(
             "{painting}: cannot trace automatically: the skeleton loops near ({:.0}, {:.0}) around a hole in the \
              paint ({} transparent px, {} px across, centred at ({:.1}, {:.1}), inside a branch {:.0} px wide), \
-             larger than the holes filled automatically (auto.max_hole_fraction x the branch width); paint the \
-             hole over, raise auto.max_hole_fraction, or give a hand trace with --trace FILE.svg or FILE.json",
+             larger than the holes filled automatically (auto.max_hole_pixels, auto.max_hole_fraction x the \
+             branch width); paint the hole over, raise those settings, or give a hand trace with --trace FILE.svg or FILE.json",
             at[0], at[1], hole.pixels, hole.extent, hole.centre[0], hole.centre[1], hole.branch_width
         )),
         AutoTraceError::Cycle { at, around } => input_error(format!(

@@ -86,8 +86,8 @@ pub fn read_svg_with(bytes: &[u8], file: &str, image_size: [u32; 2], options: Sv
         // A linked file stands for the painting: same pixel grid, never read.
         resolve_string: Box::new(move |_, _| Some(usvg::ImageKind::PNG(header.clone()))),
     };
-    let tree = usvg::Tree::from_xmltree(&xml, &usvg_options)
-        .map_err(|error| format!("{file}: not a valid SVG: {error}"))?;
+    let tree =
+        usvg::Tree::from_xmltree(&xml, &usvg_options).map_err(|error| format!("{file}: not a valid SVG: {error}"))?;
 
     let mut images = Vec::new();
     let mut paths = Vec::new();
@@ -187,7 +187,8 @@ pub fn read_svg_with(bytes: &[u8], file: &str, image_size: [u32; 2], options: Sv
 fn parse_xml<'input>(text: &'input str, file: &str) -> Result<usvg::roxmltree::Document<'input>, String> {
     // No entity resolver: an external entity is never fetched, only left undefined.
     let options = usvg::roxmltree::ParsingOptions { allow_dtd: true, ..Default::default() };
-    usvg::roxmltree::Document::parse_with_options(text, options).map_err(|error| format!("{file}: not valid XML: {error}"))
+    usvg::roxmltree::Document::parse_with_options(text, options)
+        .map_err(|error| format!("{file}: not valid XML: {error}"))
 }
 
 /// Refuses a document nesting elements deeper than [`MAX_DEPTH`], by a linear scan of its tags
@@ -292,9 +293,9 @@ fn branch_elements<'a, 'input>(
 fn drawn_elements<'a, 'input>(
     xml: &'a usvg::roxmltree::Document<'input>,
 ) -> impl Iterator<Item = usvg::roxmltree::Node<'a, 'input>> {
-    xml.descendants().filter(|n| n.is_element() && n.tag_name().namespace() == Some(SVG_NAMESPACE)).filter(|node| {
-        !node.ancestors().any(|a| matches!(a.tag_name().name(), "defs" | "clipPath" | "mask"))
-    })
+    xml.descendants()
+        .filter(|n| n.is_element() && n.tag_name().namespace() == Some(SVG_NAMESPACE))
+        .filter(|node| !node.ancestors().any(|a| matches!(a.tag_name().name(), "defs" | "clipPath" | "mask")))
 }
 
 /// Canvas to painting pixels: the inverse of the image's transform, then its pixel scale.
@@ -462,7 +463,8 @@ fn xml_facts(xml: &usvg::roxmltree::Document, file: &str, options: SvgOptions) -
             .or_else(|| node.attribute((SERIF_NAMESPACE, "id")))
             .or_else(|| node.attribute("data-name"))
             .map(str::to_owned);
-        let name = label.unwrap_or_else(|| id.strip_prefix(POSITION_ID_PREFIX).map_or(id.to_string(), |p| format!("{tag}-{p}")));
+        let name = label
+            .unwrap_or_else(|| id.strip_prefix(POSITION_ID_PREFIX).map_or(id.to_string(), |p| format!("{tag}-{p}")));
         // Group nesting: the first branch element directly inside the nearest enclosing group
         // that does not start with this one.
         let mut group_parent = None;
@@ -708,10 +710,7 @@ mod tests {
         .expect("valid");
         let names: Vec<(&str, Option<&str>)> =
             document.branches.iter().map(|b| (b.name.as_str(), b.parent.as_deref())).collect();
-        assert_eq!(
-            names,
-            [("trunk", None), ("path-2-line-3", None), ("polyline-3-line-4", Some("path-2-line-3"))]
-        );
+        assert_eq!(names, [("trunk", None), ("path-2-line-3", None), ("polyline-3-line-4", Some("path-2-line-3"))]);
         assert_eq!(document.branches[1].points[0], vec![10.0, 50.0]);
     }
 
@@ -758,8 +757,8 @@ mod tests {
                    <path id=\"leaf\" d=\"M 20 20 L 30 20 L 25 10 Z\"/>\n\
                    <circle cx=\"50\" cy=\"50\" r=\"5\"/><text x=\"1\" y=\"9\">note</text></svg>";
         assert!(read(svg).expect_err("refused by default").contains("--ignore-closed"));
-        let read = read_svg_with(svg.as_bytes(), "t.svg", [200, 100], SvgOptions { ignore_closed: true })
-            .expect("skipped");
+        let read =
+            read_svg_with(svg.as_bytes(), "t.svg", [200, 100], SvgOptions { ignore_closed: true }).expect("skipped");
         let names: Vec<&str> = read.document.branches.iter().map(|b| b.name.as_str()).collect();
         assert_eq!(names, ["main"]);
         assert_eq!(

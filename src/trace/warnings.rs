@@ -5,8 +5,10 @@
 use super::auto::AutoTraceInfo;
 use super::document::{Trace, TraceSource};
 use super::geometry::BuiltBranch;
+use super::raster::Raster;
 use super::report::Warning;
 use super::spline::{self, Spine};
+use super::thickness::{END_INSET, width_across};
 
 /// The automatic trace ran: say so, and what it dropped or split.
 pub(super) fn auto_warnings(part: &str, trace: &Trace, info: &AutoTraceInfo) -> Vec<Warning> {
@@ -95,9 +97,10 @@ pub(super) fn ignored_shapes_warning(trace_file: &str, ignored: &[String]) -> Op
     })
 }
 
-/// Warnings about the built branches, in a fixed order: fold-over and coarse hand traces branch
-/// by branch, then clipped tips.
-pub(super) fn geometry_warnings(trace: &Trace, built: &[BuiltBranch]) -> Vec<Warning> {
+/// Warnings about the built branches, in a fixed order: fold-over, coarse hand traces, hand
+/// traces over bare transparency and paint past a hand trace's tip, branch by branch, then
+/// clipped tips.
+pub(super) fn geometry_warnings(trace: &Trace, built: &[BuiltBranch], painting: &Raster) -> Vec<Warning> {
     let mut warnings = Vec::new();
     for (branch, built_branch) in trace.branches.iter().zip(built) {
         if let Some(warning) = fold_over_warning(&branch.name, built_branch) {
@@ -105,6 +108,12 @@ pub(super) fn geometry_warnings(trace: &Trace, built: &[BuiltBranch]) -> Vec<War
         }
         if trace.source == TraceSource::Json {
             warnings.extend(coarse_trace_warnings(&branch.name, &branch.points, &built_branch.spine));
+        }
+        if trace.source != TraceSource::Auto {
+            warnings.extend(bare_trace_warning(&branch.name, built_branch, painting));
+            if !built_branch.clipped_tip {
+                warnings.extend(paint_past_tip_warning(&branch.name, built_branch, painting));
+            }
         }
     }
     for (branch, built_branch) in trace.branches.iter().zip(built) {
@@ -114,11 +123,94 @@ pub(super) fn geometry_warnings(trace: &Trace, built: &[BuiltBranch]) -> Vec<War
                 "clipped-tip",
                 &branch.name,
                 tip.position,
-                format!("the tip of {:?} touches the image border: the painting may be cut off there", branch.name),
+                format!(
+                    "the tip of {:?} is cut by the image border (the paint touches the border across the branch's \
+                     width): the painting is cut off there",
+                    branch.name
+                ),
             ));
         }
     }
     warnings
+}
+
+/// Alpha under the spine below which the spine has left the paint.
+const BARE_ALPHA: f64 = 0.05;
+/// Width across below which the trace measures no paint, pixels.
+const BARE_WIDTH: f64 = 0.25;
+
+/// A hand trace (or a span of it) lying over bare transparency: the spine outside the painted
+/// alpha, or no paint measured across it, sampled every pixel of arc length away from the ends'
+/// antialiasing. One warning per branch, listing the arc-length ranges.
+fn bare_trace_warning(name: &str, branch: &BuiltBranch, painting: &Raster) -> Option<Warning> {
+    let length = branch.spine.length();
+    let mut spans: Vec<(f64, f64)> = Vec::new();
+    let mut open: Option<f64> = None;
+    let mut s = END_INSET.min(length / 2.0);
+    let last = (length - END_INSET).max(s);
+    while s <= last + 1e-9 {
+        let point = branch.spine.at(s);
+        let alpha = painting.alpha_bilinear(point.position[0], point.position[1]);
+        let bare = alpha < BARE_ALPHA || width_across(painting, point, 2.0) < BARE_WIDTH;
+        match (bare, open) {
+            (true, None) => open = Some(s),
+            (false, Some(start)) => {
+                spans.push((start, s - 1.0));
+                open = None;
+            }
+            _ => {}
+        }
+        s += 1.0;
+    }
+    if let Some(start) = open {
+        spans.push((start, s - 1.0));
+    }
+    let first = *spans.first()?;
+    let listed: Vec<String> = spans.iter().map(|(a, b)| format!("s = {a:.0} to {b:.0} px")).collect();
+    Some(Warning::branch(
+        "bare-trace",
+        name,
+        branch.spine.at(first.0).position,
+        format!(
+            "{name:?} lies over bare transparency at {} (of {length:.0} px): no paint measured across it or the spine \
+             outside the painted alpha; move the trace onto the painted branch",
+            listed.join(", ")
+        ),
+    ))
+}
+
+/// How far paint (alpha >= 0.5) goes on along the tip's tangent past a hand trace's last point;
+/// warned about when it is more than a rounded tip's cap would be (3 px, or 0.75 of the width).
+fn paint_past_tip_warning(name: &str, branch: &BuiltBranch, painting: &Raster) -> Option<Warning> {
+    let length = branch.spine.length();
+    let tip = branch.spine.at(length);
+    let width = branch.profile.at(length);
+    let limit = 4.0 * width + 16.0;
+    let mut extent = 0.0;
+    let mut t = 0.5;
+    while t <= limit {
+        let (x, y) = (tip.position[0] + t * tip.tangent[0], tip.position[1] + t * tip.tangent[1]);
+        if x < 0.0 || y < 0.0 || x > painting.width as f64 || y > painting.height as f64 {
+            break;
+        }
+        if painting.alpha_bilinear(x, y) < 0.5 {
+            break;
+        }
+        extent = t;
+        t += 0.5;
+    }
+    (extent > (0.75 * width).max(3.0)).then(|| {
+        Warning::branch(
+            "paint-past-tip",
+            name,
+            tip.position,
+            format!(
+                "{name:?}: the paint goes on about {extent:.0} px past the trace's last point ({:.0}, {:.0}); extend \
+                 the trace to the painted tip, or that paint is left out of the strip",
+                tip.position[0], tip.position[1]
+            ),
+        )
+    })
 }
 
 fn fold_over_warning(name: &str, branch: &BuiltBranch) -> Option<Warning> {

@@ -40,7 +40,7 @@ impl Graph {
                 .collect();
             if edge_ids.len() + 1 != members.len() {
                 let at = self.edges[edge_ids[0]].as_ref().map_or([0.0, 0.0], |e| e.path[e.path.len() / 2]);
-                return Err(AutoTraceError::Cycle { at });
+                return Err(AutoTraceError::Cycle { at, around: None });
             }
             let total: f64 = edge_ids.iter().map(|&i| self.edge_length(i)).sum();
             let radius = members.iter().map(|&n| self.nodes[n].radius).fold(0.5, f64::max);

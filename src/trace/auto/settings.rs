@@ -27,6 +27,11 @@ pub struct AutoTraceSettings {
     /// Spacing of the control points written into the trace, pixels (at least half the branch's
     /// radius, up to 8).
     pub control_spacing: f64,
+    /// Enclosed transparent holes of at most `max_hole_pixels` pixels and no wider than
+    /// `max_hole_fraction` of the branch's width around them are filled before thinning (with a
+    /// warning); larger ones are kept.
+    pub max_hole_pixels: usize,
+    pub max_hole_fraction: f64,
 }
 
 impl Default for AutoTraceSettings {
@@ -40,6 +45,8 @@ impl Default for AutoTraceSettings {
             min_component_pixels: 12,
             smoothing: 2.0,
             control_spacing: 4.0,
+            max_hole_pixels: 16,
+            max_hole_fraction: 0.5,
         }
     }
 }
@@ -54,11 +61,15 @@ impl AutoTraceSettings {
             ("auto.continue_margin_degrees", self.continue_margin_degrees, 0.0, 180.0),
             ("auto.smoothing", self.smoothing, 0.0, 64.0),
             ("auto.control_spacing", self.control_spacing, 1.0, 256.0),
+            ("auto.max_hole_fraction", self.max_hole_fraction, 0.0, 1.0),
         ];
         for (name, value, low, high) in checks {
             if !(value.is_finite() && value >= low && value <= high) {
                 return Err(format!("{name} = {value} is outside [{low}, {high}]"));
             }
+        }
+        if self.max_hole_pixels > 1 << 20 {
+            return Err(format!("auto.max_hole_pixels = {} is outside [0, {}]", self.max_hole_pixels, 1 << 20));
         }
         Ok(())
     }
@@ -79,6 +90,8 @@ pub struct AutoTraceInfo {
     pub specks: usize,
     /// Separate pieces traced (each one a root branch).
     pub components: usize,
+    /// Holes filled before thinning: centre (part pixels) and size in pixels.
+    pub filled_holes: Vec<(Vec2, usize)>,
 }
 
 /// Why the automatic trace cannot trace this part.
@@ -86,6 +99,25 @@ pub struct AutoTraceInfo {
 pub enum AutoTraceError {
     /// Nothing above the threshold.
     Empty,
-    /// The skeleton has a loop: a self-touching curl or a closed ring.
-    Cycle { at: Vec2 },
+    /// The skeleton has a loop: a self-touching curl or a closed ring, or a hole in the paint too
+    /// wide to fill; `around` is the enclosed transparent area nearest the loop.
+    Cycle { at: Vec2, around: Option<LoopHole> },
+}
+
+/// The transparent area a skeleton loop goes around.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopHole {
+    pub centre: Vec2,
+    pub pixels: usize,
+    pub extent: usize,
+    pub branch_width: f64,
+}
+
+impl LoopHole {
+    /// An area no wider than the branch and smaller than a quarter of its width squared is
+    /// missing paint inside it (a hole); a larger one lies between separate turns of paint (a
+    /// curl touching itself, or a ring).
+    pub fn is_hole_in_the_paint(&self) -> bool {
+        (self.extent as f64) <= self.branch_width && (self.pixels as f64) <= self.branch_width.powi(2) / 4.0
+    }
 }

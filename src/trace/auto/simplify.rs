@@ -57,7 +57,7 @@ impl Graph {
                     self.edges[index] = None;
                     changed = true;
                 } else {
-                    return Err(AutoTraceError::Cycle { at: edge.path[edge.path.len() / 2] });
+                    return Err(AutoTraceError::Cycle { at: edge.path[edge.path.len() / 2], around: None });
                 }
             }
         }
@@ -74,7 +74,7 @@ impl Graph {
                     self.edges[longer] = None;
                     changed = true;
                 } else {
-                    return Err(AutoTraceError::Cycle { at: a.path[a.path.len() / 2] });
+                    return Err(AutoTraceError::Cycle { at: a.path[a.path.len() / 2], around: None });
                 }
             }
         }

@@ -133,7 +133,7 @@ impl Graph {
         }
         // Degree-2 pixels never reached from a node form closed loops.
         if let Some(&pixel) = pixels.iter().find(|&&p| degree[&p] == 2 && node_of[p] == usize::MAX && !visited[p]) {
-            return Err(AutoTraceError::Cycle { at: centre(pixel) });
+            return Err(AutoTraceError::Cycle { at: centre(pixel), around: None });
         }
         Ok(Self { nodes, edges, field: field.to_vec(), width })
     }
