@@ -302,25 +302,37 @@ fn openimageio_decodes_every_mip_level_to_the_field_sampled_there_using_the_side
         assert!(pgm.starts_with(header.as_bytes()), "level {level}: {:?}", &pgm[..16.min(pgm.len())]);
         let texels = &pgm[header.len()..];
         let scale = f64::from(1u32 << level);
-        let mut compared = 0;
+        let (mut compared, mut wrong_spread_fails) = (0, level == 0);
         for y in 0..height {
             for x in 0..width {
-                // The level's texel centre in source pixels, and the disc's signed distance there
-                // in the level's pixels.
-                let p = [(x as f64 + 0.5) * scale, (y as f64 + 0.5) * scale];
+                // The level's texel centre in source pixels (its own grid: 112 rows make 3 at
+                // level 5), and the disc's signed distance there in the level's pixels.
+                let p = [(x as f64 + 0.5) * 128.0 / width as f64, (y as f64 + 0.5) * 112.0 / height as f64];
                 let expected = (radius - (p[0] - centre[0]).hypot(p[1] - centre[1])) / scale;
+                let byte = f64::from(texels[y * width + x]);
+                if expected.abs() > 1.1 * spread {
+                    // Beyond the band: clamped to the end of the range on the right side.
+                    assert_eq!(byte, if expected > 0.0 { 255.0 } else { 0.0 }, "level {level} ({x}, {y})");
+                    wrong_spread_fails |= (byte - 127.5).abs() * spreads[0] / 127.5 > expected.abs() + 1.0;
+                    compared += 1;
+                    continue;
+                }
                 if expected.abs() > 0.9 * spread {
-                    continue; // clamped
+                    continue; // near the clamp
                 }
                 // The sidecar's decode formula with this level's spread.
-                let got = (f64::from(texels[y * width + x]) - 127.5) * spread / 127.5;
+                let got = (byte - 127.5) * spread / 127.5;
                 // The pixelated disc's exact field is within about 0.75 source px of the round
                 // disc's; the 8-bit step adds half a step.
                 let tolerance = 0.8 / scale + spread / 127.5;
                 assert!((got - expected).abs() <= tolerance, "level {level} ({x}, {y}): {got} vs {expected}");
+                // A reader taking level 0's spread for every level would be caught here.
+                let with_level0_spread = (byte - 127.5) * spreads[0] / 127.5;
+                wrong_spread_fails |= (with_level0_spread - expected).abs() > tolerance;
                 compared += 1;
             }
         }
-        assert!(compared >= 1, "level {level}: no texel in the band");
+        assert!(wrong_spread_fails, "level {level}: the test cannot tell the level's spread from level 0's");
+        assert!(compared >= 1, "level {level}: no texel compared");
     }
 }

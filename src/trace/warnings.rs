@@ -102,7 +102,14 @@ pub(super) fn ignored_shapes_warning(trace_file: &str, ignored: &[String]) -> Op
 /// clipped tips.
 pub(super) fn geometry_warnings(trace: &Trace, built: &[BuiltBranch], painting: &Raster) -> Vec<Warning> {
     let mut warnings = Vec::new();
-    for (branch, built_branch) in trace.branches.iter().zip(built) {
+    for (index, (branch, built_branch)) in trace.branches.iter().zip(built).enumerate() {
+        // Children attached at the tip (a fork) carry on the paint past it.
+        let tip_reach = built_branch.spine.length() - built_branch.profile.at(built_branch.spine.length()).max(3.0);
+        let forks_at_tip = trace
+            .branches
+            .iter()
+            .zip(built)
+            .any(|(child, child_built)| child.parent == Some(index) && child_built.attach_s >= tip_reach);
         if let Some(warning) = fold_over_warning(&branch.name, built_branch) {
             warnings.push(warning);
         }
@@ -111,7 +118,7 @@ pub(super) fn geometry_warnings(trace: &Trace, built: &[BuiltBranch], painting: 
         }
         if trace.source != TraceSource::Auto {
             warnings.extend(bare_trace_warning(&branch.name, built_branch, painting));
-            if !built_branch.clipped_tip {
+            if !built_branch.clipped_tip && !forks_at_tip {
                 warnings.extend(paint_past_tip_warning(&branch.name, built_branch, painting));
             }
         }
@@ -181,6 +188,7 @@ fn bare_trace_warning(name: &str, branch: &BuiltBranch, painting: &Raster) -> Op
 
 /// How far paint (alpha >= 0.5) goes on along the tip's tangent past a hand trace's last point;
 /// warned about when it is more than a rounded tip's cap would be (3 px, or 0.75 of the width).
+/// Not asked for a branch whose children fork from its tip.
 fn paint_past_tip_warning(name: &str, branch: &BuiltBranch, painting: &Raster) -> Option<Warning> {
     let length = branch.spine.length();
     let tip = branch.spine.at(length);
