@@ -8,9 +8,8 @@ use std::path::Path;
 use std::process::Command;
 
 use sprig::trace::raster::Raster;
-use sprig::trace::synthetic::{KnownCurve, StripTexture};
 use sprig::trace::{Source, TraceSettings, TracedPart, trace_part};
-use support::{has_warning, one_branch_trace, paint_case, part_input, tga_bytes};
+use support::{has_warning, one_branch_trace, part_input, tga_bytes};
 
 fn sprig(folder: &Path, args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_sprig")).current_dir(folder).args(args).output().expect("sprig runs")
@@ -128,14 +127,7 @@ fn a_remaining_loop_says_whether_it_goes_around_a_hole_or_is_a_real_curl() {
         "{message}"
     );
     // A spiral whose turns merge: the loop is between turns, a real curl.
-    let width = 20.0;
-    let pitch = 0.9 * width;
-    let curve = KnownCurve::parametric(|t| {
-        let angle = 1.0 + t * 3.0 * std::f64::consts::TAU;
-        let radius = 30.0 + pitch * (angle - 1.0) / std::f64::consts::TAU;
-        [radius * angle.cos(), radius * angle.sin()]
-    });
-    let case = paint_case(vec![(curve, width, width, StripTexture::soft(4))], 8.0);
+    let case = support::touching_curl_case(20.0);
     let message = format!("{:#}", auto_trace(&case.painting).expect_err("a curl"));
     assert!(message.contains("touches itself") && message.contains("a real self-touching curl"), "{message}");
     assert!(!message.contains("a hole in the paint ("), "{message}");

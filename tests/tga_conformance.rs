@@ -106,7 +106,7 @@ fn palette_rgba(index: usize, entry_bits: u8) -> [u8; 4] {
         16 => {
             let (r, g, b) = ((i * 5) % 32, (31 - i * 2) % 32, (i * 3 + 1) % 32);
             let expand = |v: u8| (v << 3) | (v >> 2);
-            [expand(r), expand(g), expand(b), if i % 3 == 0 { 0 } else { 255 }]
+            [expand(r), expand(g), expand(b), if i.is_multiple_of(3) { 0 } else { 255 }]
         }
         _ => [i.wrapping_mul(21), 250 - i * 17, i * 7 + 3, i.wrapping_mul(23).wrapping_add(5)],
     }
@@ -143,7 +143,7 @@ fn pixel(file: &MadeFile, x: usize, y: usize) -> (Vec<u8>, [u8; 4]) {
         }
         Flavour::Truecolour16 { attribute_zero } => {
             let (r, g, b) = (((x / 2) * 5 + y) % 32, (y * 7 + 3) % 32, ((x / 3) * 9) % 32);
-            let alpha = !attribute_zero && (x / 2 + y) % 3 != 0;
+            let alpha = !attribute_zero && !(x / 2 + y).is_multiple_of(3);
             let v = (u16::from(alpha) << 15) | ((r as u16) << 10) | ((g as u16) << 5) | b as u16;
             let expand = |v: usize| ((v << 3) | (v >> 2)) as u8;
             let a = if attribute_zero || alpha { 255 } else { 0 };

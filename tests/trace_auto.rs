@@ -252,14 +252,7 @@ fn a_side_shoot_continues_the_main_branch_and_hangs_off_it() {
 #[test]
 fn a_self_touching_curl_is_refused_with_a_request_for_a_hand_trace() {
     // An Archimedean spiral whose turns are 0.9 widths apart: neighbouring turns merge.
-    let width = 20.0;
-    let pitch = 0.9 * width;
-    let curve = KnownCurve::parametric(|t| {
-        let angle = 1.0 + t * 3.0 * std::f64::consts::TAU;
-        let radius = 30.0 + pitch * (angle - 1.0) / std::f64::consts::TAU;
-        [radius * angle.cos(), radius * angle.sin()]
-    });
-    let case = paint_case(vec![(curve, width, width, StripTexture::soft(4))], 8.0);
+    let case = support::touching_curl_case(20.0);
     let error = auto(&case).expect_err("a curl cannot be traced from alpha");
     let message = format!("{error:#}");
     assert!(message.contains("touches itself") && message.contains("--trace"), "{message}");

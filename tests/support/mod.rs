@@ -259,3 +259,15 @@ pub fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     };
     (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy)
 }
+
+/// An Archimedean spiral of three turns 0.9 widths apart, `width` wide: neighbouring turns merge
+/// into a self-touching curl.
+pub fn touching_curl_case(width: f64) -> Case {
+    let pitch = 0.9 * width;
+    let curve = KnownCurve::parametric(move |t| {
+        let angle = 1.0 + t * 3.0 * std::f64::consts::TAU;
+        let radius = 30.0 + pitch * (angle - 1.0) / std::f64::consts::TAU;
+        [radius * angle.cos(), radius * angle.sin()]
+    });
+    paint_case(vec![(curve, width, width, StripTexture::soft(4))], 8.0)
+}
