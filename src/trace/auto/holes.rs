@@ -138,18 +138,18 @@ mod tests {
 
     #[test]
     fn only_areas_the_mask_encloses_are_holes_and_their_width_is_the_branchs() {
-        // A 40x14 bar (rows 3..17) with a one-pixel hole at (20, 10) and a 3x3 hole at (30, 9),
+        // A 40x14 bar (rows 3..17) with a one-pixel hole at (12, 10) and a 3x3 hole at (30, 9),
         // in a 60x20 image: the background around the bar reaches the border and is no hole.
         let mask = Mask::from_fn(60, 20, |x, y| {
             let in_bar = (5..45).contains(&x) && (3..17).contains(&y);
-            let speck = (x, y) == (20, 10);
+            let speck = (x, y) == (12, 10);
             let square = (30..33).contains(&x) && (9..12).contains(&y);
             in_bar && !speck && !square
         });
         let holes = enclosed_holes(&mask);
         assert_eq!(holes.len(), 2);
         assert_eq!((holes[0].centre, holes[0].pixels, holes[0].extent), ([31.5, 10.5], 9, 3));
-        assert_eq!((holes[1].centre, holes[1].pixels, holes[1].extent), ([20.5, 10.5], 1, 1));
+        assert_eq!((holes[1].centre, holes[1].pixels, holes[1].extent), ([12.5, 10.5], 1, 1));
         // The bar is 14 px tall (rows 3 to 16): at rows 9 and 10, away from the holes, the nearest
         // outside pixel centre is 7 px away, an inside distance of 6.5, so the width is
         // 2 x (6.5 + 0.5).
