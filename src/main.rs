@@ -11,7 +11,7 @@ fn main() -> ExitCode {
     match sprig::commands::run(cli) {
         Ok(code) => ExitCode::from(code),
         Err(error) => {
-            eprintln!("sprig: error: {error:#}");
+            eprintln!("sprig: error: {}", sprig::error::cut_long_values(&format!("{error:#}")));
             ExitCode::from(sprig::error::exit_code_for(&error))
         }
     }

@@ -23,6 +23,13 @@ pub fn run(args: &CleanArgs) -> Result<u8> {
             println!("{verb} {file}");
         }
     }
-    println!("{verb} {} files", cleaned.files.len());
+    for file in &cleaned.kept {
+        println!("kept {file} (sprig did not write it)");
+    }
+    if cleaned.kept.is_empty() {
+        println!("{verb} {} files", cleaned.files.len());
+    } else {
+        println!("{verb} {} files, kept {} files sprig did not write", cleaned.files.len(), cleaned.kept.len());
+    }
     Ok(0)
 }

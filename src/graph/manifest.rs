@@ -435,14 +435,14 @@ pub fn check_name(name: &str) -> Result<(), &'static str> {
     let mut chars = name.chars();
     match chars.next() {
         None => return Err("names cannot be empty"),
-        Some(first) if !first.is_ascii_alphanumeric() => return Err("names start with a letter or a digit"),
+        Some(first) if !first.is_ascii_alphanumeric() => return Err("names start with an ASCII letter or digit (a-z, A-Z, 0-9)"),
         _ => {}
     }
     if name.len() > MAX {
         return Err("names are at most 128 characters");
     }
     if !chars.all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.')) {
-        return Err("names use only letters, digits, '-', '_' and '.'");
+        return Err("names use only ASCII letters, digits, '-', '_' and '.' (they become file names)");
     }
     Ok(())
 }

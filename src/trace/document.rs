@@ -111,6 +111,71 @@ pub struct Trace {
 /// strokes a little past the edge of a branch that leaves the picture.
 pub const OUTSIDE_TOLERANCE: f64 = 1.0;
 
+/// How much work one trace may ask for, from the size of its painting. A trace's cost grows with
+/// its arc length and point count, not with its file size (a zigzag of points inside a small
+/// painting can be metres long), so both are bounded by what the painting can hold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TraceLimits {
+    /// Arc length of all branches together, pixels.
+    pub max_length: f64,
+    /// Points of all branches together.
+    pub max_points: usize,
+    /// Bytes of the trace file (JSON or SVG), checked before it is parsed.
+    pub max_file_bytes: usize,
+}
+
+/// Branches may wind back and forth across the painting this many times: total length at most
+/// this many times width + height.
+pub const LENGTH_PER_SIDE: f64 = 16.0;
+/// The longest trace of any painting, pixels (four strips of the widest texture, 16384): bounds
+/// the spine tables and the junction searches, which are quadratic in length at worst.
+pub const MAX_TRACE_LENGTH: f64 = 65_536.0;
+/// Points per pixel of the length limit (SVG traces carry one per pixel, JSON ones fewer).
+pub const POINTS_PER_PIXEL: f64 = 2.0;
+
+impl TraceLimits {
+    /// The limits of a trace drawn on a `size` painting.
+    pub fn for_painting(size: [u32; 2]) -> Self {
+        let max_length = (LENGTH_PER_SIDE * (f64::from(size[0]) + f64::from(size[1]))).min(MAX_TRACE_LENGTH);
+        let max_points = (POINTS_PER_PIXEL * max_length) as usize;
+        // Room for every point written out long-hand, plus an embedded painting and metadata.
+        let max_file_bytes = (1 << 20) + 128 * max_points + 8 * size[0] as usize * size[1] as usize;
+        Self { max_length, max_points, max_file_bytes }
+    }
+
+    /// `Err` naming `file` when a trace file of `bytes` bytes is over the limit.
+    pub fn check_file_size(&self, file: &str, bytes: usize, size: [u32; 2]) -> Result<(), String> {
+        if bytes > self.max_file_bytes {
+            return Err(format!(
+                "{file}: the trace is {bytes} bytes; a trace for a {}x{} painting is at most {} bytes",
+                size[0], size[1], self.max_file_bytes
+            ));
+        }
+        Ok(())
+    }
+
+    /// `Err` naming `file` and `branch` when the branches so far (`length` px and `points` points
+    /// in all) are over the limits.
+    pub fn check(&self, file: &str, branch: &str, length: f64, points: usize, size: [u32; 2]) -> Result<(), String> {
+        if points > self.max_points {
+            return Err(format!(
+                "{file}: branch {branch:?} brings the trace to {points} points; a trace on a {}x{} painting has at \
+                 most {} ({POINTS_PER_PIXEL} per pixel of its length limit)",
+                size[0], size[1], self.max_points
+            ));
+        }
+        if length > self.max_length {
+            return Err(format!(
+                "{file}: branch {branch:?} brings the trace to {length:.0} px of length; the branches of a {}x{} \
+                 painting are at most {:.0} px long in all ({LENGTH_PER_SIDE} x (width + height), at most \
+                 {MAX_TRACE_LENGTH})",
+                size[0], size[1], self.max_length
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Trace {
     /// Checks names, parents, cycles, point shapes and bounds; `file` names the trace in messages.
     /// Errors are complete sentences naming the file and the branch.
@@ -166,6 +231,8 @@ impl Trace {
             }
         }
         let (width, height) = (f64::from(image_size[0]), f64::from(image_size[1]));
+        let limits = TraceLimits::for_painting(image_size);
+        let (mut total_length, mut total_points) = (0.0, 0);
         let mut parsed = Vec::with_capacity(document.branches.len());
         for branch in &document.branches {
             let name = &branch.name;
@@ -181,6 +248,9 @@ impl Trace {
             if branch.points.is_empty() {
                 return Err(format!("{file}: branch {name:?} has no points"));
             }
+            // Refuse an over-long trace before anything is allocated for it.
+            total_points += branch.points.len();
+            limits.check(file, name, total_length, total_points, image_size)?;
             let mut points = Vec::with_capacity(branch.points.len());
             let mut radii = Vec::with_capacity(branch.points.len());
             for (index, point) in branch.points.iter().enumerate() {
@@ -230,10 +300,15 @@ impl Trace {
                 .count();
             if distinct == 0 {
                 return Err(format!(
-                    "{file}: branch {name:?} has {} point(s) but no length: a branch needs two distinct points, base to tip",
-                    points.len()
+                    "{file}: branch {name:?} has {} point(s) but no length: points closer than {} px merge into one, \
+                     and a branch needs two distinct points, base to tip",
+                    points.len(),
+                    super::spline::DUPLICATE_DISTANCE
                 ));
             }
+            // The spline through the points is at least as long as the polyline.
+            total_length += points.windows(2).map(|pair| super::spline::distance(pair[0], pair[1])).sum::<f64>();
+            limits.check(file, name, total_length, total_points, image_size)?;
             if let Some(attach_s) = branch.attach_s {
                 if parent.is_none() {
                     return Err(format!("{file}: branch {name:?} has \"attach_s\" but no parent"));
@@ -316,6 +391,8 @@ impl Trace {
 /// Parents first, otherwise in input order; a cycle is returned as the list of its members.
 fn topological_order(branches: &[BranchTrace]) -> Result<Vec<usize>, Vec<usize>> {
     let mut depth = vec![None; branches.len()];
+    // Marks the chain being walked: a deep chain costs its length once, not its square.
+    let mut on_chain = vec![false; branches.len()];
     for start in 0..branches.len() {
         let mut chain = Vec::new();
         let mut current = start;
@@ -323,9 +400,11 @@ fn topological_order(branches: &[BranchTrace]) -> Result<Vec<usize>, Vec<usize>>
             if depth[current].is_some() {
                 break;
             }
-            if let Some(position) = chain.iter().position(|&member| member == current) {
+            if on_chain[current] {
+                let position = chain.iter().position(|&member| member == current).unwrap_or(0);
                 return Err(chain[position..].to_vec());
             }
+            on_chain[current] = true;
             chain.push(current);
             match branches[current].parent {
                 Some(parent) => current = parent,
@@ -333,6 +412,7 @@ fn topological_order(branches: &[BranchTrace]) -> Result<Vec<usize>, Vec<usize>>
             }
         }
         for &member in chain.iter().rev() {
+            on_chain[member] = false;
             let parent_depth = branches[member].parent.and_then(|parent| depth[parent]).map_or(0, |d: usize| d + 1);
             depth[member] = Some(parent_depth);
         }

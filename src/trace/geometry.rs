@@ -4,7 +4,7 @@
 
 use anyhow::Result;
 
-use super::document::{BranchTrace, Trace};
+use super::document::{BranchTrace, Trace, TraceLimits};
 use super::raster::Raster;
 use super::segments;
 use super::settings::{ThicknessFrom, TraceSettings};
@@ -37,9 +37,11 @@ pub(super) fn build_branches(
 ) -> Result<Vec<BuiltBranch>> {
     let max_bend = settings.max_segment_bend_degrees.to_radians();
     let mut built: Vec<BuiltBranch> = Vec::with_capacity(trace.branches.len());
+    let mut length_left = TraceLimits::for_painting([painting.width as u32, painting.height as u32]).max_length;
     for branch in &trace.branches {
-        let spine = Spine::through(&branch.points, settings.spline)
+        let spine = Spine::through_within(&branch.points, settings.spline, length_left)
             .map_err(|problem| branch_error(trace_file, branch, problem))?;
+        length_left -= spine.length();
         if spine.length() < 1.0 {
             return Err(branch_error(
                 trace_file,

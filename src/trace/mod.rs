@@ -111,6 +111,8 @@ pub fn trace_part(input: &PartInput, settings: &TraceSettings) -> Result<TracedP
     let trace_file = input.trace.map_or(input.painting.name, |source| source.name);
     let built = geometry::build_branches(&trace, &painting, trace_file, settings)?;
     warnings.extend(geometry_warnings(&trace, &built));
+    let names: Vec<&str> = trace.branches.iter().map(|branch| branch.name.as_str()).collect();
+    strip::check_size(&painting, &built, &names, settings, trace_file).map_err(input_error)?;
     let strip = strip::pack_strip(&painting, &built, settings);
     let depth = input
         .depth

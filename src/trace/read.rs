@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::Result;
 
 use super::auto::AutoTraceError;
-use super::document::{Trace, TraceDocument, TraceSource};
+use super::document::{Trace, TraceDocument, TraceLimits, TraceSource};
 use super::raster::Raster;
 use super::svg;
 use crate::error::input_error;
@@ -26,6 +26,7 @@ pub(super) fn painting(name: &str, bytes: &[u8], max_pixels: u64) -> Result<Rast
 /// Parses a hand trace by its extension (`.svg` or `.json`), or by its first byte; also returns
 /// the painting a JSON trace says it was drawn on.
 pub(super) fn hand_trace(name: &str, bytes: &[u8], size: [u32; 2]) -> Result<(Trace, Option<String>)> {
+    TraceLimits::for_painting(size).check_file_size(name, bytes.len(), size).map_err(input_error)?;
     let lower = name.to_ascii_lowercase();
     let looks_json = bytes.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{');
     if lower.ends_with(".json") || (!lower.ends_with(".svg") && looks_json) {

@@ -115,6 +115,12 @@ impl Spine {
     /// Builds the spine through `points` (pixels). Duplicate consecutive points are merged; fewer
     /// than two distinct points is an error message for the caller to put in context.
     pub fn through(points: &[Vec2], kind: SplineKind) -> Result<Self, String> {
+        Self::through_within(points, kind, f64::INFINITY)
+    }
+
+    /// [`Spine::through`], refused before the arc-length table is allocated when the spine is
+    /// longer than `max_length` pixels (the table costs about 512 bytes per pixel of length).
+    pub fn through_within(points: &[Vec2], kind: SplineKind, max_length: f64) -> Result<Self, String> {
         let mut distinct: Vec<Vec2> = Vec::with_capacity(points.len());
         for &point in points {
             if !(point[0].is_finite() && point[1].is_finite()) {
@@ -131,10 +137,10 @@ impl Spine {
             SplineKind::Natural => natural_spans(&distinct),
             SplineKind::CatmullRom => catmull_rom_spans(&distinct),
         };
-        Ok(Self::tabulate(&spans))
+        Self::tabulate(&spans, max_length)
     }
 
-    fn tabulate(spans: &[HermiteSpan]) -> Self {
+    fn tabulate(spans: &[HermiteSpan], max_length: f64) -> Result<Self, String> {
         // Fine sub-intervals per span give a monotone (t, s) table to invert.
         const SUBDIVISIONS: usize = 32;
         let mut knots = Vec::with_capacity(spans.len() * SUBDIVISIONS + 1); // (span, t, s)
@@ -151,6 +157,9 @@ impl Spine {
             knot_arc_lengths.push(s);
         }
         let length = s;
+        if length.is_nan() || length > max_length {
+            return Err(format!("is {length:.0} px long along its spline, over the {max_length:.0} px left of the trace's length limit"));
+        }
         let count = (length / TABLE_STEP).floor() as usize;
         let mut table = Vec::with_capacity(count + 2);
         let mut cursor = 0;
@@ -182,7 +191,7 @@ impl Spine {
         if length - count as f64 * TABLE_STEP > 1e-9 {
             table.push(sample(length, &mut cursor));
         }
-        Self { length, table, knot_arc_lengths }
+        Ok(Self { length, table, knot_arc_lengths })
     }
 
     /// Total arc length in pixels.

@@ -24,6 +24,46 @@ impl Strip {
     }
 }
 
+/// The widest and tallest strip texture: the largest 2D texture every Direct3D 11 GPU loads.
+pub const MAX_STRIP_SIDE: usize = 16384;
+/// Strip texels allowed per painting pixel (with a floor of [`MIN_STRIP_TEXELS`]): filling the
+/// strip costs about 60 bytes per texel.
+pub const STRIP_TEXELS_PER_PIXEL: usize = 4;
+pub const MIN_STRIP_TEXELS: usize = 1 << 22;
+
+/// `Err` naming the trace when the strip of `built` would be wider or taller than a texture may
+/// be, or hold more texels than the painting justifies; checked before it is allocated.
+pub(super) fn check_size(
+    painting: &Raster,
+    built: &[BuiltBranch],
+    names: &[&str],
+    settings: &TraceSettings,
+    trace_file: &str,
+) -> Result<(), String> {
+    let bleed = settings.bleed as usize;
+    if let Some((index, branch)) = built.iter().enumerate().find(|(_, b)| b.columns + 2 * bleed > MAX_STRIP_SIDE) {
+        return Err(format!(
+            "{trace_file}: branch {:?} needs a strip {} texels wide; a strip texture is at most {MAX_STRIP_SIDE} wide \
+             (split the branch)",
+            names[index],
+            branch.columns + 2 * bleed
+        ));
+    }
+    let width = built.iter().map(|b| b.columns + 2 * bleed).max().unwrap_or(1);
+    let height: usize = built.iter().map(|b| b.rows + 2 * bleed).sum();
+    let allowed = (STRIP_TEXELS_PER_PIXEL * painting.width * painting.height).max(MIN_STRIP_TEXELS);
+    if height > MAX_STRIP_SIDE || width.saturating_mul(height) > allowed {
+        return Err(format!(
+            "{trace_file}: the strip of its {} branches would be {width}x{height} texels; at most {MAX_STRIP_SIDE} a \
+             side and {allowed} texels for a {}x{} painting",
+            built.len(),
+            painting.width,
+            painting.height
+        ));
+    }
+    Ok(())
+}
+
 /// Lays out and fills the strip of `built`.
 pub(super) fn pack_strip(painting: &Raster, built: &[BuiltBranch], settings: &TraceSettings) -> Strip {
     // Strip layout: one rectangle per branch, stacked, each with a bleed ring.

@@ -3,9 +3,8 @@
 
 use std::path::Path;
 
-use super::dds::{DdsLayout, DdsTexels, read_dds};
+use super::dds::{DdsLayout, DdsTexels, parse_dds};
 use super::error::{LoadError, ensure, positive};
-use super::json::read_json;
 use super::resolver::{Resolver, folder_of};
 use crate::format::sdf::{self as sdf_format, SdfPayload, SdfSidecar};
 use crate::sim::terrain::DistanceField;
@@ -26,7 +25,8 @@ pub fn load_field(sidecar_path: &Path) -> Result<LoadedField, LoadError> {
 
 /// [`load_field`] with the payload resolved under `resolver`'s root.
 pub fn load_field_in(resolver: &Resolver, sidecar_path: &Path) -> Result<LoadedField, LoadError> {
-    let sidecar: SdfSidecar = read_json(sidecar_path, sdf_format::SDF_SIDECAR_FORMAT, sdf_format::SDF_SIDECAR_VERSION)?;
+    let sidecar: SdfSidecar =
+        resolver.read_json(sidecar_path, sdf_format::SDF_SIDECAR_FORMAT, sdf_format::SDF_SIDECAR_VERSION)?;
     validate_sidecar(sidecar_path, &sidecar)?;
     let expected_layout = match sidecar.payload {
         SdfPayload::DdsA8 => DdsLayout::A8Legacy,
@@ -42,7 +42,7 @@ pub fn load_field_in(resolver: &Resolver, sidecar_path: &Path) -> Result<LoadedF
         }
     };
     let payload_path = resolver.resolve(sidecar_path, &sidecar.file)?;
-    let texture = read_dds(&payload_path)?;
+    let texture = parse_dds(&payload_path, &resolver.read(&payload_path)?)?;
     let mismatch =
         |what, sidecar_value, found| LoadError::mismatch(sidecar_path, what, sidecar_value, &payload_path, found);
     if texture.layout != expected_layout {

@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::dds::{DdsLayout, DdsTexture, read_dds};
+use super::dds::{DdsLayout, DdsTexture, parse_dds};
 use super::error::{LoadError, ensure, non_negative, positive};
 use super::json::read_json;
 use super::options::LoadOptions;
@@ -230,16 +230,21 @@ pub(super) fn load_plant_in(
     files_read: &mut Vec<PathBuf>,
 ) -> Result<LoadedPlant, LoadError> {
     files_read.push(path.to_path_buf());
-    let plant: Plant = read_json(path, plant_format::PLANT_FORMAT, plant_format::PLANT_VERSION)?;
+    let plant: Plant = resolver.read_json(path, plant_format::PLANT_FORMAT, plant_format::PLANT_VERSION)?;
     let mut parts = Vec::with_capacity(plant.parts.len());
     for part in &plant.parts {
         let part_path = resolver.resolve(path, &part.segments)?;
         files_read.push(part_path.clone());
-        let segments = load_segment_list(&part_path)?;
+        let segments: SegmentList = resolver.read_json(
+            &part_path,
+            plant_format::SEGMENT_LIST_FORMAT,
+            plant_format::SEGMENT_LIST_VERSION,
+        )?;
+        validate_segment_list(&part_path, &segments)?;
         let strip = if options.strip_textures {
             let strip_path = resolver.resolve(&part_path, &segments.strip.file)?;
             files_read.push(strip_path.clone());
-            let texture = read_dds(&strip_path)?;
+            let texture = parse_dds(&strip_path, &resolver.read(&strip_path)?)?;
             if !matches!(texture.layout, DdsLayout::Rgba8 | DdsLayout::Bgra8) {
                 let found = texture.layout.describe().into();
                 return Err(LoadError::mismatch(&part_path, "the strip layout", "RGBA8".into(), &strip_path, found));

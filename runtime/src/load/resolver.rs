@@ -7,17 +7,57 @@ use super::error::LoadError;
 /// Resolves references between build outputs. A reference is a relative path from the folder of
 /// the file that holds it; it may use `..` but must stay inside the root (the build folder), so
 /// that a scene can never make the runtime read outside what the pipeline wrote.
+///
+/// The check is made twice: lexically on the reference, and on the file actually opened
+/// ([`Resolver::read`]), so that a symbolic link inside the build folder cannot lead outside it.
 #[derive(Debug, Clone)]
 pub struct Resolver {
     root: PathBuf,
+    /// The root with every link resolved (the lexical root when it does not exist yet).
+    canonical_root: PathBuf,
 }
 
 impl Resolver {
     /// A resolver for files below `root`. The root is made absolute so that every resolved path
     /// can be compared with it lexically.
     pub fn new(root: &Path) -> Result<Self, LoadError> {
-        let root = absolute(root)?;
-        Ok(Self { root: normalise(&root) })
+        let root = normalise(&absolute(root)?);
+        let canonical_root = std::fs::canonicalize(&root).unwrap_or_else(|_| root.clone());
+        Ok(Self { root, canonical_root })
+    }
+
+    /// Reads the whole file `path`, refusing it unless the file opened lies inside the root once
+    /// every link is followed: the opened file's identity (device and inode) must be that of the
+    /// canonical path, so a link swapped between the check and the read is caught too.
+    pub fn read(&self, path: &Path) -> Result<Vec<u8>, LoadError> {
+        use std::io::Read;
+        let mut file = std::fs::File::open(path).map_err(LoadError::io(path))?;
+        let canonical = std::fs::canonicalize(path).map_err(LoadError::io(path))?;
+        let leaves = || {
+            LoadError::invalid(
+                path,
+                format!("resolves to {}, outside the build folder {}", canonical.display(), self.root.display()),
+            )
+        };
+        if !canonical.starts_with(&self.canonical_root) {
+            return Err(leaves());
+        }
+        if !same_file(&file.metadata().map_err(LoadError::io(path))?, &canonical) {
+            return Err(LoadError::invalid(path, "changed while it was opened; not read"));
+        }
+        let mut bytes = Vec::new();
+        file.read_to_end(&mut bytes).map_err(LoadError::io(path))?;
+        Ok(bytes)
+    }
+
+    /// [`Resolver::read`], then parsed as [`super::json::parse_json`] does.
+    pub fn read_json<T: serde::de::DeserializeOwned>(
+        &self,
+        path: &Path,
+        expected_format: &'static str,
+        supported_version: u32,
+    ) -> Result<T, LoadError> {
+        super::json::parse_json(path, &self.read(path)?, expected_format, supported_version)
     }
 
     pub fn root(&self) -> &Path {
@@ -42,6 +82,19 @@ impl Resolver {
         }
         Ok(resolved)
     }
+}
+
+/// Whether the open file `opened` is the file at `canonical` now.
+#[cfg(unix)]
+fn same_file(opened: &std::fs::Metadata, canonical: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata(canonical).is_ok_and(|now| (now.dev(), now.ino()) == (opened.dev(), opened.ino()))
+}
+
+/// Elsewhere only the canonical path is checked.
+#[cfg(not(unix))]
+fn same_file(_opened: &std::fs::Metadata, _canonical: &Path) -> bool {
+    true
 }
 
 /// Removes `.` and resolves `..` lexically (a `..` at the root stays at the root).
