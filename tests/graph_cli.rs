@@ -425,6 +425,42 @@ fn clean_dead_removes_only_what_no_asset_builds_any_more() {
 }
 
 #[test]
+fn clean_removes_only_what_sprig_recorded_and_says_what_it_kept() {
+    let project = Project::sample();
+    project.ok(&["build", "--all"]);
+    let built: Vec<String> = project.snapshot().into_keys().collect();
+    std::fs::write(project.out("notes-of-mine.txt"), b"mine").expect("user file");
+    std::fs::write(project.out("sdf/hand-made.tga"), b"mine too").expect("user file");
+    // A dead asset's output: recorded, so --dead removes it; the user's files stay in both cleans.
+    let without_spare = graph_support::MANIFEST.replace("[sdf.spare]\nsource = \"masks/spare.tga\"\n", "");
+    project.write("sprig.toml", without_spare.as_bytes());
+    let dead = project.ok(&["clean", "--dead"]);
+    assert!(dead.stdout().contains("removed build-out/sdf/spare.dds"), "{}", dead.all());
+    assert!(dead.stdout().contains("kept build-out/notes-of-mine.txt (sprig did not write it)"), "{}", dead.all());
+    assert!(dead.stdout().contains("kept build-out/sdf/hand-made.tga"), "{}", dead.all());
+    assert!(!dead.stdout().contains("kept build-out/sdf/hills.dds"), "live outputs are not news: {}", dead.all());
+    let all = project.ok(&["clean"]);
+    assert!(all.stdout().contains("kept 2 files sprig did not write"), "{}", all.all());
+    let left: Vec<String> = project.snapshot().into_keys().collect();
+    assert_eq!(left, ["notes-of-mine.txt", "sdf/hand-made.tga"], "built before: {built:?}");
+}
+
+#[test]
+fn clean_refuses_a_build_out_that_is_a_symbolic_link_and_deletes_nothing_through_it() {
+    let project = Project::sample();
+    let elsewhere = project.root().join("elsewhere");
+    std::fs::create_dir_all(elsewhere.join("sdf")).expect("elsewhere");
+    std::fs::write(elsewhere.join("sdf/hills.dds"), b"not sprig's").expect("file");
+    std::os::unix::fs::symlink(&elsewhere, project.root().join("build-out")).expect("link");
+    for args in [&["clean"][..], &["clean", "--dead"]] {
+        let run = project.sprig(args);
+        assert_eq!(run.code(), 2, "{}", run.all());
+        assert!(run.stderr().contains("is a symbolic link; sprig clean removes nothing through a link"), "{}", run.all());
+    }
+    assert_eq!(std::fs::read(elsewhere.join("sdf/hills.dds")).expect("kept"), b"not sprig's");
+}
+
+#[test]
 fn graph_exports_dot_and_json_with_every_node_and_edge() {
     let project = Project::sample();
     let dot = project.ok(&["graph", "--format", "dot"]).stdout();

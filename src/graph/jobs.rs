@@ -31,11 +31,32 @@ pub fn default_jobs() -> usize {
     std::thread::available_parallelism().map_or(1, |count| count.get())
 }
 
-/// The default bound on concurrent memory-heavy stages: one per GiB of available memory
-/// (a 4096x4096 distance field needs about 0.3 GiB), at least one, at most `jobs`.
-pub fn default_heavy_jobs(jobs: usize) -> usize {
-    const PER_JOB: u64 = 1 << 30;
-    available_memory().map_or(jobs, |bytes| ((bytes / PER_JOB) as usize).clamp(1, jobs.max(1)))
+/// Estimated peak memory of one memory-heavy stage per pixel of its largest input image, bytes.
+/// The trace stage is the heavier: it holds the painting as float RGBA four times over (painting,
+/// edge extension, re-skin, per-pixel errors) plus the decoded image; the distance field needs
+/// about a quarter of that. Measured peaks are in docs/reliability.md.
+pub const HEAVY_PEAK_BYTES_PER_PIXEL: u64 = 80;
+
+/// Share of the available memory the heavy pool may plan to use; the rest is headroom for the
+/// light stages, the page cache and estimates that run short.
+const HEAVY_MEMORY_SHARE: f64 = 0.75;
+
+/// Estimated peak memory of one heavy stage whose input has `pixels` pixels.
+pub fn heavy_peak_bytes(pixels: u64) -> u64 {
+    pixels.saturating_mul(HEAVY_PEAK_BYTES_PER_PIXEL)
+}
+
+/// The default bound on concurrent memory-heavy stages: as many stages at an input of
+/// `max_pixels` pixels (the pixel limit, so the bound holds for every input a stage accepts) as
+/// fit in three quarters of the available memory; at least one, at most `jobs`.
+pub fn default_heavy_jobs(jobs: usize, max_pixels: u64) -> usize {
+    available_memory().map_or(jobs.max(1), |bytes| heavy_jobs_within(bytes, heavy_peak_bytes(max_pixels), jobs))
+}
+
+/// How many stages of `peak_bytes` each fit in the share of `available_bytes`, within `1..=jobs`.
+pub fn heavy_jobs_within(available_bytes: u64, peak_bytes: u64, jobs: usize) -> usize {
+    let budget = available_bytes as f64 * HEAVY_MEMORY_SHARE;
+    ((budget / peak_bytes.max(1) as f64) as usize).clamp(1, jobs.max(1))
 }
 
 /// `MemAvailable` from `/proc/meminfo` on Linux; `None` elsewhere.
@@ -44,4 +65,19 @@ fn available_memory() -> Option<u64> {
     let line = text.lines().find(|line| line.starts_with("MemAvailable:"))?;
     let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib * 1024)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_heavy_pool_holds_as_many_peaks_as_three_quarters_of_memory() {
+        const GIB: u64 = 1 << 30;
+        // 24 GiB available, 4 GiB stages: 18 GiB hold 4 of them (the old rule allowed 21).
+        assert_eq!(heavy_jobs_within(24 * GIB, 4 * GIB, 32), 4);
+        assert_eq!(heavy_jobs_within(24 * GIB, 4 * GIB, 2), 2);
+        assert_eq!(heavy_jobs_within(GIB, 4 * GIB, 8), 1, "one heavy stage always runs");
+        assert_eq!(heavy_peak_bytes(1 << 28), (1 << 28) * HEAVY_PEAK_BYTES_PER_PIXEL);
+    }
 }

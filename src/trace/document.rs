@@ -464,7 +464,7 @@ mod tests {
     #[test]
     fn bad_branches_are_refused_with_the_branch_named() {
         for (json, expected) in [
-            (r#"{"branches": [{"name": "a", "points": [[1, 1]]}]}"#, "\"a\" has 1 point(s) but no length"),
+            (r#"{"branches": [{"name": "a", "points": [[1, 1]]}]}"#, "\"a\" has 1 point(s) but no length: points closer than 0.001 px"),
             (r#"{"branches": [{"name": "a", "points": []}]}"#, "\"a\" has no points"),
             (r#"{"branches": [{"name": "a", "points": [[1, 1], [300, 2]]}]}"#, "outside the 100x100 image"),
             (r#"{"branches": [{"name": "a", "parent": "zz", "points": [[1, 1], [3, 2]]}]}"#, "not a branch"),
@@ -476,6 +476,53 @@ mod tests {
             let error = validate(json).expect_err(json);
             assert!(error.contains(expected), "{json}: {error}");
         }
+    }
+
+    #[test]
+    fn the_limits_follow_the_painting_and_stop_at_the_caps() {
+        let small = TraceLimits::for_painting([230, 200]);
+        assert_eq!(small.max_length, 16.0 * 430.0);
+        assert_eq!(small.max_points, 2 * 6880);
+        assert_eq!(small.max_file_bytes, (1 << 20) + 128 * 13_760 + 8 * 46_000);
+        assert_eq!(TraceLimits::for_painting([16384, 16384]).max_length, MAX_TRACE_LENGTH);
+    }
+
+    #[test]
+    fn a_trace_longer_than_the_painting_holds_is_refused_naming_the_branch_at_the_limit() {
+        // 100x100: at most 3200 px in all. Two straight branches of 1600 px reach it exactly.
+        let zigzag = |name: &str, passes: usize| {
+            let points: Vec<String> =
+                (0..=passes).map(|pass| format!("[{}, {}]", if pass % 2 == 0 { 10 } else { 90 }, 50)).collect();
+            format!(r#"{{"name": "{name}", "points": [{}]}}"#, points.join(", "))
+        };
+        let at_limit = format!(r#"{{"branches": [{}, {}]}}"#, zigzag("a", 20), zigzag("b", 20));
+        assert!(validate(&at_limit).is_ok());
+        let over = format!(r#"{{"branches": [{}, {}]}}"#, zigzag("a", 20), zigzag("b", 21));
+        let error = validate(&over).expect_err("over the length limit");
+        assert!(error.starts_with("t.json: branch \"b\" brings the trace to 3280 px"), "{error}");
+        assert!(error.contains("at most 3200 px long in all"), "{error}");
+    }
+
+    #[test]
+    fn too_many_points_are_refused_before_their_length_is_measured() {
+        // 100x100: at most 6400 points, here all on one spot.
+        let points = vec!["[5, 5]"; 6401].join(", ");
+        let error = validate(&format!(r#"{{"branches": [{{"name": "a", "points": [{points}]}}]}}"#)).expect_err("points");
+        assert!(error.contains("branch \"a\" brings the trace to 6401 points"), "{error}");
+    }
+
+    #[test]
+    fn a_deep_chain_of_parents_is_ordered_in_linear_time() {
+        let branches: Vec<String> = (0..2000)
+            .map(|index| {
+                let parent = if index == 0 { String::new() } else { format!(r#""parent": "b{}", "#, index - 1) };
+                format!(r#"{{"name": "b{index}", {parent}"points": [[1, 1], [2, 1]]}}"#)
+            })
+            .rev()
+            .collect();
+        let trace = validate(&format!(r#"{{"branches": [{}]}}"#, branches.join(", "))).expect("valid");
+        let names: Vec<String> = trace.branches.iter().map(|branch| branch.name.clone()).collect();
+        assert_eq!(names, (0..2000).map(|index| format!("b{index}")).collect::<Vec<_>>());
     }
 
     #[test]

@@ -121,3 +121,37 @@ pub(super) fn folder_of(path: &Path) -> &Path {
 pub(super) fn absolute(path: &Path) -> Result<PathBuf, LoadError> {
     std::path::absolute(path).map_err(LoadError::io(path))
 }
+
+#[cfg(all(test, unix))]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_inside_reads_and_a_link_leading_outside_is_refused_though_its_name_is_inside() {
+        let folder = tempfile::tempdir().expect("folder");
+        let root = folder.path().join("build-out");
+        std::fs::create_dir_all(root.join("sdf")).expect("root");
+        std::fs::write(folder.path().join("secret.txt"), b"outside").expect("outside");
+        std::fs::write(root.join("sdf/inside.json"), b"inside").expect("inside");
+        std::os::unix::fs::symlink(folder.path().join("secret.txt"), root.join("sdf/leak.json")).expect("link");
+        std::os::unix::fs::symlink("inside.json", root.join("sdf/alias.json")).expect("link inside");
+        let resolver = Resolver::new(&root).expect("resolver");
+        let from = root.join("scenes/a.scene.json");
+        assert_eq!(resolver.read(&resolver.resolve(&from, "../sdf/inside.json").expect("inside")).expect("read"), b"inside");
+        assert_eq!(resolver.read(&resolver.resolve(&from, "../sdf/alias.json").expect("alias")).expect("read"), b"inside");
+        let leak = resolver.resolve(&from, "../sdf/leak.json").expect("lexically inside");
+        let error = resolver.read(&leak).expect_err("the link leads outside").to_string();
+        assert!(error.contains("outside the build folder"), "{error}");
+        assert!(error.contains("secret.txt"), "{error}");
+    }
+
+    #[test]
+    fn a_root_that_is_itself_a_link_still_reads_its_own_files() {
+        let folder = tempfile::tempdir().expect("folder");
+        std::fs::create_dir_all(folder.path().join("real")).expect("real");
+        std::fs::write(folder.path().join("real/a.json"), b"a").expect("file");
+        std::os::unix::fs::symlink(folder.path().join("real"), folder.path().join("build-out")).expect("link");
+        let resolver = Resolver::new(&folder.path().join("build-out")).expect("resolver");
+        assert_eq!(resolver.read(&folder.path().join("build-out/a.json")).expect("read"), b"a");
+    }
+}
