@@ -54,7 +54,11 @@ pub fn cut_long_values(message: &str) -> String {
         let tail: String = value.chars().skip(count - TAIL).collect();
         format!("{head}...({} characters cut)...{tail}", count - HEAD - TAIL)
     };
-    message.split('\n').map(|line| line.split(' ').map(cut).collect::<Vec<_>>().join(" ")).collect::<Vec<_>>().join("\n")
+    message
+        .split('\n')
+        .map(|line| line.split(' ').map(cut).collect::<Vec<_>>().join(" "))
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 #[cfg(test)]

@@ -89,7 +89,9 @@ impl Generate {
                 let json = format!("{{\"branches\":[{{\"name\":\"zigzag\",\"points\":[{}]}}]}}", points.join(","));
                 (path, json.into_bytes())
             }
-            Generate::DeepJson { path, depth } => (path, format!("{}{}", "[".repeat(*depth), "]".repeat(*depth)).into_bytes()),
+            Generate::DeepJson { path, depth } => {
+                (path, format!("{}{}", "[".repeat(*depth), "]".repeat(*depth)).into_bytes())
+            }
         };
         let target = folder.join(path);
         std::fs::create_dir_all(target.parent().expect("parent")).expect("folder");

@@ -455,7 +455,11 @@ fn clean_refuses_a_build_out_that_is_a_symbolic_link_and_deletes_nothing_through
     for args in [&["clean"][..], &["clean", "--dead"]] {
         let run = project.sprig(args);
         assert_eq!(run.code(), 2, "{}", run.all());
-        assert!(run.stderr().contains("is a symbolic link; sprig clean removes nothing through a link"), "{}", run.all());
+        assert!(
+            run.stderr().contains("is a symbolic link; sprig clean removes nothing through a link"),
+            "{}",
+            run.all()
+        );
     }
     assert_eq!(std::fs::read(elsewhere.join("sdf/hills.dds")).expect("kept"), b"not sprig's");
 }

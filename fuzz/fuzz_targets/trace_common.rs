@@ -1,13 +1,15 @@
 //! What the trace targets share: a small painting with a branch in alpha, traced with the bytes
 //! as its hand trace (the whole stage, so the work bounds are what is fuzzed).
 
+use std::sync::OnceLock;
+
 use sprig::trace::{PartInput, Source, TraceSettings, encode_tga_rgba, trace_part};
 
 pub const WIDTH: usize = 64;
 pub const HEIGHT: usize = 48;
 
 /// A 64x48 painting: a soft horizontal bar of coverage with a gradient colour.
-pub fn painting() -> Vec<u8> {
+fn painting() -> Vec<u8> {
     let mut rgba = Vec::with_capacity(WIDTH * HEIGHT * 4);
     for y in 0..HEIGHT {
         for x in 0..WIDTH {
@@ -19,7 +21,10 @@ pub fn painting() -> Vec<u8> {
     encode_tga_rgba(WIDTH, HEIGHT, &rgba).expect("painting")
 }
 
-pub fn trace(painting: &[u8], name: &str, bytes: &[u8]) {
+/// Traces the painting with `bytes` as the hand trace `name` (its extension picks the format).
+pub fn trace(name: &str, bytes: &[u8]) {
+    static PAINTING: OnceLock<Vec<u8>> = OnceLock::new();
+    let painting = PAINTING.get_or_init(painting);
     let input = PartInput {
         name: "fuzz",
         painting: Source { name: "fuzz.tga", bytes: painting },

@@ -1,16 +1,9 @@
 //! JSON hand traces through the whole trace stage: bounded work for any bytes.
 #![no_main]
 
-use std::sync::OnceLock;
-
 use libfuzzer_sys::fuzz_target;
 
 #[path = "trace_common.rs"]
 mod trace_common;
 
-static PAINTING: OnceLock<Vec<u8>> = OnceLock::new();
-
-fuzz_target!(|bytes: &[u8]| {
-    let painting = PAINTING.get_or_init(trace_common::painting);
-    trace_common::trace(painting, "fuzz.json", bytes);
-});
+fuzz_target!(|bytes: &[u8]| trace_common::trace("fuzz.json", bytes));

@@ -31,11 +31,11 @@ pub fn default_jobs() -> usize {
     std::thread::available_parallelism().map_or(1, |count| count.get())
 }
 
-/// Estimated peak memory of one memory-heavy stage per pixel of its largest input image, bytes.
-/// The trace stage is the heavier: it holds the painting as float RGBA four times over (painting,
-/// edge extension, re-skin, per-pixel errors) plus the decoded image; the distance field needs
-/// about a quarter of that. Measured peaks are in docs/reliability.md.
-pub const HEAVY_PEAK_BYTES_PER_PIXEL: u64 = 80;
+/// Estimated peak memory of one memory-heavy stage per pixel of its input image, bytes. The trace
+/// stage is the heavier: it holds the painting as float RGBA several times over (measured: 107
+/// bytes a pixel for the automatic trace of a 1024x1024 painting, preview included; the distance
+/// field of a 4096x4096 mask 21; docs/reliability.md).
+pub const HEAVY_PEAK_BYTES_PER_PIXEL: u64 = 112;
 
 /// Share of the available memory the heavy pool may plan to use; the rest is headroom for the
 /// light stages, the page cache and estimates that run short.

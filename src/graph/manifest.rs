@@ -435,7 +435,9 @@ pub fn check_name(name: &str) -> Result<(), &'static str> {
     let mut chars = name.chars();
     match chars.next() {
         None => return Err("names cannot be empty"),
-        Some(first) if !first.is_ascii_alphanumeric() => return Err("names start with an ASCII letter or digit (a-z, A-Z, 0-9)"),
+        Some(first) if !first.is_ascii_alphanumeric() => {
+            return Err("names start with an ASCII letter or digit (a-z, A-Z, 0-9)");
+        }
         _ => {}
     }
     if name.len() > MAX {

@@ -464,7 +464,10 @@ mod tests {
     #[test]
     fn bad_branches_are_refused_with_the_branch_named() {
         for (json, expected) in [
-            (r#"{"branches": [{"name": "a", "points": [[1, 1]]}]}"#, "\"a\" has 1 point(s) but no length: points closer than 0.001 px"),
+            (
+                r#"{"branches": [{"name": "a", "points": [[1, 1]]}]}"#,
+                "\"a\" has 1 point(s) but no length: points closer than 0.001 px",
+            ),
             (r#"{"branches": [{"name": "a", "points": []}]}"#, "\"a\" has no points"),
             (r#"{"branches": [{"name": "a", "points": [[1, 1], [300, 2]]}]}"#, "outside the 100x100 image"),
             (r#"{"branches": [{"name": "a", "parent": "zz", "points": [[1, 1], [3, 2]]}]}"#, "not a branch"),
@@ -507,7 +510,8 @@ mod tests {
     fn too_many_points_are_refused_before_their_length_is_measured() {
         // 100x100: at most 6400 points, here all on one spot.
         let points = vec!["[5, 5]"; 6401].join(", ");
-        let error = validate(&format!(r#"{{"branches": [{{"name": "a", "points": [{points}]}}]}}"#)).expect_err("points");
+        let error =
+            validate(&format!(r#"{{"branches": [{{"name": "a", "points": [{points}]}}]}}"#)).expect_err("points");
         assert!(error.contains("branch \"a\" brings the trace to 6401 points"), "{error}");
     }
 

@@ -158,7 +158,9 @@ impl Spine {
         }
         let length = s;
         if length.is_nan() || length > max_length {
-            return Err(format!("is {length:.0} px long along its spline, over the {max_length:.0} px left of the trace's length limit"));
+            return Err(format!(
+                "is {length:.0} px long along its spline, over the {max_length:.0} px left of the trace's length limit"
+            ));
         }
         let count = (length / TABLE_STEP).floor() as usize;
         let mut table = Vec::with_capacity(count + 2);

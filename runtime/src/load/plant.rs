@@ -235,11 +235,8 @@ pub(super) fn load_plant_in(
     for part in &plant.parts {
         let part_path = resolver.resolve(path, &part.segments)?;
         files_read.push(part_path.clone());
-        let segments: SegmentList = resolver.read_json(
-            &part_path,
-            plant_format::SEGMENT_LIST_FORMAT,
-            plant_format::SEGMENT_LIST_VERSION,
-        )?;
+        let segments: SegmentList =
+            resolver.read_json(&part_path, plant_format::SEGMENT_LIST_FORMAT, plant_format::SEGMENT_LIST_VERSION)?;
         validate_segment_list(&part_path, &segments)?;
         let strip = if options.strip_textures {
             let strip_path = resolver.resolve(&part_path, &segments.strip.file)?;

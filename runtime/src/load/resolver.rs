@@ -137,8 +137,14 @@ mod tests {
         std::os::unix::fs::symlink("inside.json", root.join("sdf/alias.json")).expect("link inside");
         let resolver = Resolver::new(&root).expect("resolver");
         let from = root.join("scenes/a.scene.json");
-        assert_eq!(resolver.read(&resolver.resolve(&from, "../sdf/inside.json").expect("inside")).expect("read"), b"inside");
-        assert_eq!(resolver.read(&resolver.resolve(&from, "../sdf/alias.json").expect("alias")).expect("read"), b"inside");
+        assert_eq!(
+            resolver.read(&resolver.resolve(&from, "../sdf/inside.json").expect("inside")).expect("read"),
+            b"inside"
+        );
+        assert_eq!(
+            resolver.read(&resolver.resolve(&from, "../sdf/alias.json").expect("alias")).expect("read"),
+            b"inside"
+        );
         let leak = resolver.resolve(&from, "../sdf/leak.json").expect("lexically inside");
         let error = resolver.read(&leak).expect_err("the link leads outside").to_string();
         assert!(error.contains("outside the build folder"), "{error}");
