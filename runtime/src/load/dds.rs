@@ -125,9 +125,11 @@ pub fn parse_dds(path: &Path, bytes: &[u8]) -> Result<DdsTexture, LoadError> {
             let (w, h) = sdf_format::level_size(width, height, level);
             u64::from(w) * u64::from(h)
         })
-        .sum();
-    let payload = texel_count * layout.bytes_per_texel();
-    let expected = header_bytes + payload;
+        .fold(0, u64::saturating_add);
+    // Saturating: a header claiming 4 Gi x 4 Gi texels is refused as truncated, never wrapped
+    // into a size that matches the file (fuzz/regressions/runtime_dds/).
+    let payload = texel_count.saturating_mul(layout.bytes_per_texel());
+    let expected = header_bytes.saturating_add(payload);
     if found < expected {
         return Err(LoadError::truncated(path, "the texels", expected, found));
     }
@@ -190,4 +192,17 @@ fn classify(dds: &Dds) -> Result<DdsLayout, String> {
         };
     }
     Err(format!("pixel format flags {:#x} are not ones the pipeline writes", flags.bits()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_header_whose_size_overflows_is_refused_not_wrapped() {
+        // Found by the runtime_dds fuzz target: 4294967264 x 4294902752 texels of 16 bytes.
+        let bytes = include_bytes!("../../../fuzz/regressions/runtime_dds/size-overflow.dds");
+        let error = parse_dds(Path::new("x.dds"), bytes).expect_err("refused");
+        assert!(matches!(error, LoadError::Truncated { .. } | LoadError::Dds { .. }), "{error}");
+    }
 }
