@@ -50,7 +50,7 @@ impl Resolver {
         Ok(bytes)
     }
 
-    /// [`Resolver::read`], then parsed as [`super::json::parse_json`] does.
+    /// [`Resolver::read`], then parsed as [`crate::load::parse_json`] does.
     pub fn read_json<T: serde::de::DeserializeOwned>(
         &self,
         path: &Path,
