@@ -111,6 +111,71 @@ pub struct Trace {
 /// strokes a little past the edge of a branch that leaves the picture.
 pub const OUTSIDE_TOLERANCE: f64 = 1.0;
 
+/// How much work one trace may ask for, from the size of its painting. A trace's cost grows with
+/// its arc length and point count, not with its file size (a zigzag of points inside a small
+/// painting can be metres long), so both are bounded by what the painting can hold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TraceLimits {
+    /// Arc length of all branches together, pixels.
+    pub max_length: f64,
+    /// Points of all branches together.
+    pub max_points: usize,
+    /// Bytes of the trace file (JSON or SVG), checked before it is parsed.
+    pub max_file_bytes: usize,
+}
+
+/// Branches may wind back and forth across the painting this many times: total length at most
+/// this many times width + height.
+pub const LENGTH_PER_SIDE: f64 = 16.0;
+/// The longest trace of any painting, pixels (four strips of the widest texture, 16384): bounds
+/// the spine tables and the junction searches, which are quadratic in length at worst.
+pub const MAX_TRACE_LENGTH: f64 = 65_536.0;
+/// Points per pixel of the length limit (SVG traces carry one per pixel, JSON ones fewer).
+pub const POINTS_PER_PIXEL: f64 = 2.0;
+
+impl TraceLimits {
+    /// The limits of a trace drawn on a `size` painting.
+    pub fn for_painting(size: [u32; 2]) -> Self {
+        let max_length = (LENGTH_PER_SIDE * (f64::from(size[0]) + f64::from(size[1]))).min(MAX_TRACE_LENGTH);
+        let max_points = (POINTS_PER_PIXEL * max_length) as usize;
+        // Room for every point written out long-hand, plus an embedded painting and metadata.
+        let max_file_bytes = (1 << 20) + 128 * max_points + 8 * size[0] as usize * size[1] as usize;
+        Self { max_length, max_points, max_file_bytes }
+    }
+
+    /// `Err` naming `file` when a trace file of `bytes` bytes is over the limit.
+    pub fn check_file_size(&self, file: &str, bytes: usize, size: [u32; 2]) -> Result<(), String> {
+        if bytes > self.max_file_bytes {
+            return Err(format!(
+                "{file}: the trace is {bytes} bytes; a trace for a {}x{} painting is at most {} bytes",
+                size[0], size[1], self.max_file_bytes
+            ));
+        }
+        Ok(())
+    }
+
+    /// `Err` naming `file` and `branch` when the branches so far (`length` px and `points` points
+    /// in all) are over the limits.
+    pub fn check(&self, file: &str, branch: &str, length: f64, points: usize, size: [u32; 2]) -> Result<(), String> {
+        if points > self.max_points {
+            return Err(format!(
+                "{file}: branch {branch:?} brings the trace to {points} points; a trace on a {}x{} painting has at \
+                 most {} ({POINTS_PER_PIXEL} per pixel of its length limit)",
+                size[0], size[1], self.max_points
+            ));
+        }
+        if length > self.max_length {
+            return Err(format!(
+                "{file}: branch {branch:?} brings the trace to {length:.0} px of length; the branches of a {}x{} \
+                 painting are at most {:.0} px long in all ({LENGTH_PER_SIDE} x (width + height), at most \
+                 {MAX_TRACE_LENGTH})",
+                size[0], size[1], self.max_length
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Trace {
     /// Checks names, parents, cycles, point shapes and bounds; `file` names the trace in messages.
     /// Errors are complete sentences naming the file and the branch.
@@ -166,6 +231,8 @@ impl Trace {
             }
         }
         let (width, height) = (f64::from(image_size[0]), f64::from(image_size[1]));
+        let limits = TraceLimits::for_painting(image_size);
+        let (mut total_length, mut total_points) = (0.0, 0);
         let mut parsed = Vec::with_capacity(document.branches.len());
         for branch in &document.branches {
             let name = &branch.name;
@@ -181,6 +248,9 @@ impl Trace {
             if branch.points.is_empty() {
                 return Err(format!("{file}: branch {name:?} has no points"));
             }
+            // Refuse an over-long trace before anything is allocated for it.
+            total_points += branch.points.len();
+            limits.check(file, name, total_length, total_points, image_size)?;
             let mut points = Vec::with_capacity(branch.points.len());
             let mut radii = Vec::with_capacity(branch.points.len());
             for (index, point) in branch.points.iter().enumerate() {
@@ -230,10 +300,15 @@ impl Trace {
                 .count();
             if distinct == 0 {
                 return Err(format!(
-                    "{file}: branch {name:?} has {} point(s) but no length: a branch needs two distinct points, base to tip",
-                    points.len()
+                    "{file}: branch {name:?} has {} point(s) but no length: points closer than {} px merge into one, \
+                     and a branch needs two distinct points, base to tip",
+                    points.len(),
+                    super::spline::DUPLICATE_DISTANCE
                 ));
             }
+            // The spline through the points is at least as long as the polyline.
+            total_length += points.windows(2).map(|pair| super::spline::distance(pair[0], pair[1])).sum::<f64>();
+            limits.check(file, name, total_length, total_points, image_size)?;
             if let Some(attach_s) = branch.attach_s {
                 if parent.is_none() {
                     return Err(format!("{file}: branch {name:?} has \"attach_s\" but no parent"));
@@ -316,6 +391,8 @@ impl Trace {
 /// Parents first, otherwise in input order; a cycle is returned as the list of its members.
 fn topological_order(branches: &[BranchTrace]) -> Result<Vec<usize>, Vec<usize>> {
     let mut depth = vec![None; branches.len()];
+    // Marks the chain being walked: a deep chain costs its length once, not its square.
+    let mut on_chain = vec![false; branches.len()];
     for start in 0..branches.len() {
         let mut chain = Vec::new();
         let mut current = start;
@@ -323,9 +400,11 @@ fn topological_order(branches: &[BranchTrace]) -> Result<Vec<usize>, Vec<usize>>
             if depth[current].is_some() {
                 break;
             }
-            if let Some(position) = chain.iter().position(|&member| member == current) {
+            if on_chain[current] {
+                let position = chain.iter().position(|&member| member == current).unwrap_or(0);
                 return Err(chain[position..].to_vec());
             }
+            on_chain[current] = true;
             chain.push(current);
             match branches[current].parent {
                 Some(parent) => current = parent,
@@ -333,6 +412,7 @@ fn topological_order(branches: &[BranchTrace]) -> Result<Vec<usize>, Vec<usize>>
             }
         }
         for &member in chain.iter().rev() {
+            on_chain[member] = false;
             let parent_depth = branches[member].parent.and_then(|parent| depth[parent]).map_or(0, |d: usize| d + 1);
             depth[member] = Some(parent_depth);
         }
@@ -384,7 +464,10 @@ mod tests {
     #[test]
     fn bad_branches_are_refused_with_the_branch_named() {
         for (json, expected) in [
-            (r#"{"branches": [{"name": "a", "points": [[1, 1]]}]}"#, "\"a\" has 1 point(s) but no length"),
+            (
+                r#"{"branches": [{"name": "a", "points": [[1, 1]]}]}"#,
+                "\"a\" has 1 point(s) but no length: points closer than 0.001 px",
+            ),
             (r#"{"branches": [{"name": "a", "points": []}]}"#, "\"a\" has no points"),
             (r#"{"branches": [{"name": "a", "points": [[1, 1], [300, 2]]}]}"#, "outside the 100x100 image"),
             (r#"{"branches": [{"name": "a", "parent": "zz", "points": [[1, 1], [3, 2]]}]}"#, "not a branch"),
@@ -396,6 +479,54 @@ mod tests {
             let error = validate(json).expect_err(json);
             assert!(error.contains(expected), "{json}: {error}");
         }
+    }
+
+    #[test]
+    fn the_limits_follow_the_painting_and_stop_at_the_caps() {
+        let small = TraceLimits::for_painting([230, 200]);
+        assert_eq!(small.max_length, 16.0 * 430.0);
+        assert_eq!(small.max_points, 2 * 6880);
+        assert_eq!(small.max_file_bytes, (1 << 20) + 128 * 13_760 + 8 * 46_000);
+        assert_eq!(TraceLimits::for_painting([16384, 16384]).max_length, MAX_TRACE_LENGTH);
+    }
+
+    #[test]
+    fn a_trace_longer_than_the_painting_holds_is_refused_naming_the_branch_at_the_limit() {
+        // 100x100: at most 3200 px in all. Two straight branches of 1600 px reach it exactly.
+        let zigzag = |name: &str, passes: usize| {
+            let points: Vec<String> =
+                (0..=passes).map(|pass| format!("[{}, {}]", if pass % 2 == 0 { 10 } else { 90 }, 50)).collect();
+            format!(r#"{{"name": "{name}", "points": [{}]}}"#, points.join(", "))
+        };
+        let at_limit = format!(r#"{{"branches": [{}, {}]}}"#, zigzag("a", 20), zigzag("b", 20));
+        assert!(validate(&at_limit).is_ok());
+        let over = format!(r#"{{"branches": [{}, {}]}}"#, zigzag("a", 20), zigzag("b", 21));
+        let error = validate(&over).expect_err("over the length limit");
+        assert!(error.starts_with("t.json: branch \"b\" brings the trace to 3280 px"), "{error}");
+        assert!(error.contains("at most 3200 px long in all"), "{error}");
+    }
+
+    #[test]
+    fn too_many_points_are_refused_before_their_length_is_measured() {
+        // 100x100: at most 6400 points, here all on one spot.
+        let points = vec!["[5, 5]"; 6401].join(", ");
+        let error =
+            validate(&format!(r#"{{"branches": [{{"name": "a", "points": [{points}]}}]}}"#)).expect_err("points");
+        assert!(error.contains("branch \"a\" brings the trace to 6401 points"), "{error}");
+    }
+
+    #[test]
+    fn a_deep_chain_of_parents_is_ordered_in_linear_time() {
+        let branches: Vec<String> = (0..2000)
+            .map(|index| {
+                let parent = if index == 0 { String::new() } else { format!(r#""parent": "b{}", "#, index - 1) };
+                format!(r#"{{"name": "b{index}", {parent}"points": [[1, 1], [2, 1]]}}"#)
+            })
+            .rev()
+            .collect();
+        let trace = validate(&format!(r#"{{"branches": [{}]}}"#, branches.join(", "))).expect("valid");
+        let names: Vec<String> = trace.branches.iter().map(|branch| branch.name.clone()).collect();
+        assert_eq!(names, (0..2000).map(|index| format!("b{index}")).collect::<Vec<_>>());
     }
 
     #[test]

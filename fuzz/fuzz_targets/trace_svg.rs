@@ -1,0 +1,10 @@
+//! SVG hand traces through the whole trace stage: bounded work for any bytes (run with
+//! `-rss_limit_mb` and `-timeout`, as `make fuzz` does).
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+
+#[path = "trace_common.rs"]
+mod trace_common;
+
+fuzz_target!(|bytes: &[u8]| trace_common::trace("fuzz.svg", bytes));
