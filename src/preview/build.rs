@@ -36,7 +36,7 @@ fn options(items: &[Item], mode: Mode) -> BuildOptions {
     BuildOptions {
         targets: targets(items),
         jobs,
-        heavy_jobs: jobs::default_heavy_jobs(jobs),
+        heavy_jobs: jobs::default_heavy_jobs(jobs, crate::image_io::DEFAULT_MAX_PIXELS),
         mode,
         contention: Contention::Wait,
         jobserver: None,
