@@ -50,6 +50,8 @@ struct Stored {
 pub struct StatCache {
     entries: HashMap<ProjectPath, (FileSig, Hash)>,
     changed: bool,
+    /// Seeded for one run from what the fast path knows: never saved over the whole cache.
+    transient: bool,
 }
 
 impl StatCache {
@@ -62,14 +64,19 @@ impl StatCache {
                     .into_iter()
                     .filter_map(|(path, sig, hash)| ProjectPath::from_stored(&path).map(|path| (path, (sig, hash))))
                     .collect();
-                (Self { entries, changed: false }, None)
+                (Self { entries, changed: false, transient: false }, None)
             }
             Err(Unusable::Missing) => (Self::default(), None),
             Err(Unusable::Invalid(why)) => (
-                Self { entries: HashMap::new(), changed: true },
+                Self { entries: HashMap::new(), changed: true, transient: false },
                 Some(format!("stat cache ignored: {why}; files will be hashed")),
             ),
         }
+    }
+
+    /// A cache of these entries for one run, which [`StatCache::save`] never writes.
+    pub fn transient(entries: impl IntoIterator<Item = (ProjectPath, (FileSig, Hash))>) -> Self {
+        Self { entries: entries.into_iter().collect(), changed: false, transient: true }
     }
 
     pub fn get(&self, path: &ProjectPath) -> Option<&(FileSig, Hash)> {
@@ -116,6 +123,9 @@ impl StatCache {
     }
 
     pub fn save(&mut self, project: &Project) -> anyhow::Result<()> {
+        if self.transient {
+            return Ok(());
+        }
         let mut entries: Vec<(String, FileSig, Hash)> =
             self.entries.iter().map(|(path, (sig, hash))| (path.as_str().to_owned(), *sig, *hash)).collect();
         entries.sort_unstable_by(|a, b| a.0.cmp(&b.0));

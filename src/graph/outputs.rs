@@ -54,6 +54,73 @@ pub fn build_manifest(graph: &Graph, state: &State) -> Result<Vec<u8>> {
     Ok(bytes)
 }
 
+/// The line of `build-out/manifest.json` for one output (a path inside `build-out/`), without
+/// the comma that separates lines.
+pub fn manifest_line(path: &ProjectPath, hash: &super::files::Hash, node: &str) -> Result<Vec<u8>> {
+    let output = BuiltOutput {
+        path: path.relative().to_owned(),
+        hash: ContentHash(super::files::hash_text(hash)),
+        node: node.to_owned(),
+    };
+    Ok(serde_json::to_vec(&output)?)
+}
+
+/// `build-out/manifest.json` as [`build_manifest`] wrote it, with the lines of some outputs
+/// replaced, added or (`None`) removed: the bytes [`build_manifest`] gives for the records after
+/// the change, without going through every record. `None` when `old` is not laid out as
+/// [`build_manifest`] writes.
+pub fn patch_manifest(old: &[u8], edits: Vec<(ProjectPath, Option<Vec<u8>>)>) -> Option<Vec<u8>> {
+    #[derive(serde::Deserialize)]
+    struct PathOnly {
+        path: String,
+    }
+    let lines: Vec<&[u8]> = old.split(|&byte| byte == b'\n').collect();
+    let count = lines.len();
+    if count < 3 || !lines[count - 1].is_empty() || lines[count - 2] != b"]}" {
+        return None;
+    }
+    let mut body: Vec<std::borrow::Cow<'_, [u8]>> = lines[1..count - 2]
+        .iter()
+        .map(|line| std::borrow::Cow::Borrowed(line.strip_suffix(b",").unwrap_or(line)))
+        .collect();
+    let path_of = |line: &[u8]| serde_json::from_slice::<PathOnly>(line).ok().map(|found| found.path);
+    for (path, line) in edits {
+        let wanted = path.relative();
+        // Lines are sorted by path: a binary search, parsing only the lines it visits.
+        let (mut low, mut high) = (0, body.len());
+        let mut found = None;
+        while low < high {
+            let middle = (low + high) / 2;
+            let at = path_of(&body[middle])?;
+            match at.as_str().cmp(wanted) {
+                std::cmp::Ordering::Less => low = middle + 1,
+                std::cmp::Ordering::Greater => high = middle,
+                std::cmp::Ordering::Equal => {
+                    found = Some(middle);
+                    break;
+                }
+            }
+        }
+        match (found, line) {
+            (Some(at), Some(line)) => body[at] = std::borrow::Cow::Owned(line),
+            (Some(at), None) => {
+                body.remove(at);
+            }
+            (None, Some(line)) => body.insert(low, std::borrow::Cow::Owned(line)),
+            (None, None) => {}
+        }
+    }
+    let mut bytes = Vec::with_capacity(old.len() + 256);
+    bytes.extend_from_slice(lines[0]);
+    bytes.push(b'\n');
+    for (index, line) in body.iter().enumerate() {
+        bytes.extend_from_slice(line);
+        bytes.extend_from_slice(if index + 1 < body.len() { b",\n" } else { b"\n" });
+    }
+    bytes.extend_from_slice(b"]}\n");
+    Some(bytes)
+}
+
 /// What `sprig clean` removed (or would remove).
 #[derive(Debug, Default)]
 pub struct Cleaned {

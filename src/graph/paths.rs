@@ -20,6 +20,8 @@ pub const OUTPUT_DIR: &str = "build-out";
 pub const STATE_DIR: &str = ".sprig";
 /// The build manifest for CI diffing, inside `build-out/`.
 pub const BUILD_MANIFEST: &str = "manifest.json";
+/// [`BUILD_MANIFEST`] as a project path.
+pub const OUTPUT_DIR_MANIFEST: &str = "build-out/manifest.json";
 
 /// Which tree a [`ProjectPath`] lies in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]

@@ -39,6 +39,10 @@ pub struct Summary {
     /// The nodes built, in completion order (for tests and callers; not in JSON events).
     #[serde(skip)]
     pub built_nodes: Vec<String>,
+    /// Nodes this run had to decide: the selection on the ordinary path, those a change concerns
+    /// on the change path, none on a no-op (for tests and measurements; not in JSON events).
+    #[serde(skip)]
+    pub decided: usize,
 }
 
 /// Something that happened, in the order it happened.

@@ -3,7 +3,8 @@
 //! its result depends only on the manifests' bytes and on this sprig binary: a build whose
 //! manifests did not change since the graph was saved loads it from here instead. Another key, or
 //! a file that is damaged or of another version, means parsing as usual; nothing here is trusted
-//! beyond what the key covers, and every file is still looked at by the build.
+//! beyond what the key covers, and every file is still looked at by the build. Each node is stored
+//! as bytes of its own, so a run that needs a few nodes ([`View::node`]) decodes only those.
 
 use std::collections::HashMap;
 use std::sync::Mutex;
@@ -18,7 +19,7 @@ use super::store;
 
 const MAGIC: &[u8] = b"sprig-graph-snapshot\n";
 /// Bumped when the layout below changes.
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 pub(crate) const FILE_NAME: &str = "graph";
 
 #[derive(Serialize, Deserialize)]
@@ -43,30 +44,98 @@ struct StoredNode<'a> {
     #[serde(borrow)]
     roles: Vec<&'a str>,
     deps: Vec<u32>,
+    dependents: Vec<u32>,
+}
+
+/// A node's bytes inside the file, decoded only when that node is wanted.
+struct Blob<'a>(&'a [u8]);
+
+impl Serialize for Blob<'_> {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_bytes(self.0)
+    }
+}
+
+impl<'de: 'a, 'a> Deserialize<'de> for Blob<'a> {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        <&'a [u8]>::deserialize(deserializer).map(Blob)
+    }
 }
 
 #[derive(Serialize, Deserialize)]
 struct Stored<'a> {
     key: Hash,
-    #[serde(borrow)]
-    nodes: Vec<StoredNode<'a>>,
     order: Vec<u32>,
     #[serde(borrow)]
     manifests: Vec<&'a str>,
+    #[serde(borrow)]
+    nodes: Vec<Blob<'a>>,
 }
 
-/// The graph saved under `key`, if the file holds exactly that.
-pub fn load(project: &Project, key: &Hash, kinds: &[&'static dyn DynKind]) -> Option<Graph> {
-    let bytes = project.disk().read(&project.state_dir().join(FILE_NAME)).ok()?;
-    let stored: Stored<'_> = store::decode_borrowed(&bytes, MAGIC, VERSION).ok()?;
-    if stored.key != *key {
-        return None;
+/// The saved graph's file, read and checked, its nodes still undecoded.
+pub struct Saved {
+    bytes: Vec<u8>,
+}
+
+impl std::fmt::Debug for Saved {
+    fn fmt(&self, formatter: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        formatter.write_str("Saved")
     }
-    let count = stored.nodes.len();
-    let mut nodes = Vec::with_capacity(count);
-    let mut by_name: HashMap<String, Vec<usize>> = HashMap::new();
-    for (index, node) in stored.nodes.iter().enumerate() {
-        let kind = kinds.iter().find(|kind| kind.table() == node.kind)?;
+}
+
+/// The nodes of a [`Saved`] graph, each decoded on demand (a change that touches a few nodes
+/// decodes those, not 20,000).
+pub struct View<'a> {
+    stored: Stored<'a>,
+    kinds: &'a [&'static dyn DynKind],
+}
+
+impl std::fmt::Debug for View<'_> {
+    fn fmt(&self, formatter: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        formatter.write_str("View")
+    }
+}
+
+impl Saved {
+    /// The file, if it holds a graph saved under `key`.
+    pub fn read(project: &Project, key: &Hash) -> Option<Self> {
+        let saved = Self { bytes: project.disk().read(&project.state_dir().join(FILE_NAME)).ok()? };
+        (saved.stored()?.key == *key).then_some(saved)
+    }
+
+    fn stored(&self) -> Option<Stored<'_>> {
+        store::decode_borrowed(&self.bytes, MAGIC, VERSION).ok()
+    }
+
+    pub fn view<'a>(&'a self, kinds: &'a [&'static dyn DynKind]) -> Option<View<'a>> {
+        let stored = self.stored()?;
+        (stored.order.len() == stored.nodes.len()).then_some(View { stored, kinds })
+    }
+}
+
+impl View<'_> {
+    pub fn len(&self) -> usize {
+        self.stored.nodes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.stored.nodes.is_empty()
+    }
+
+    /// Node indices in build order.
+    pub fn order(&self) -> impl Iterator<Item = usize> + '_ {
+        self.stored.order.iter().map(|&index| index as usize)
+    }
+
+    pub fn manifests(&self) -> Option<Vec<ProjectPath>> {
+        self.stored.manifests.iter().map(|path| ProjectPath::parse(path)).collect()
+    }
+
+    /// Node `index`, with its indices (producers, deps, dependents) those of the whole graph.
+    pub fn node(&self, index: usize) -> Option<Node> {
+        let count = self.len();
+        let node: StoredNode<'_> = postcard::from_bytes(self.stored.nodes.get(index)?.0).ok()?;
+        let kind = self.kinds.iter().find(|kind| kind.table() == node.kind)?;
         let stage = kind.stage();
         let params = stage.parse_params(node.params_json).ok()?;
         let mut inputs = Vec::with_capacity(node.inputs.len());
@@ -84,11 +153,11 @@ pub fn load(project: &Project, key: &Hash, kinds: &[&'static dyn DynKind]) -> Op
             });
         }
         let outputs = node.outputs.iter().map(|path| ProjectPath::from_stored(path)).collect::<Option<Vec<_>>>()?;
-        if node.deps.iter().any(|&dep| dep as usize >= count) || node.roles.len() != outputs.len() {
+        let in_range = |list: &[u32]| list.iter().all(|&other| (other as usize) < count);
+        if !in_range(&node.deps) || !in_range(&node.dependents) || node.roles.len() != outputs.len() {
             return None;
         }
-        by_name.entry(node.name.to_owned()).or_default().push(index);
-        nodes.push(Node {
+        Some(Node {
             id: format!("{}:{}", kind.table(), node.name),
             name: node.name.to_owned(),
             kind: kind.table(),
@@ -101,28 +170,35 @@ pub fn load(project: &Project, key: &Hash, kinds: &[&'static dyn DynKind]) -> Op
             outputs,
             roles: node.roles.iter().map(|role| intern(role)).collect(),
             deps: node.deps.iter().map(|&dep| dep as usize).collect(),
-            dependents: Vec::new(),
-        });
+            dependents: node.dependents.iter().map(|&dependent| dependent as usize).collect(),
+        })
     }
-    for index in 0..count {
-        for dep in nodes[index].deps.clone() {
-            nodes[dep].dependents.push(index);
+
+    /// The whole graph.
+    pub fn graph(&self) -> Option<Graph> {
+        let nodes = (0..self.len()).map(|index| self.node(index)).collect::<Option<Vec<_>>>()?;
+        let mut by_name: HashMap<String, Vec<usize>> = HashMap::new();
+        for (index, node) in nodes.iter().enumerate() {
+            by_name.entry(node.name.clone()).or_default().push(index);
         }
+        let order: Vec<usize> = self.order().collect();
+        if order.iter().any(|&index| index >= nodes.len()) {
+            return None;
+        }
+        Some(Graph { nodes, order, by_name, manifests: self.manifests()? })
     }
-    let order: Vec<usize> = stored.order.iter().map(|&index| index as usize).collect();
-    if order.len() != count || order.iter().any(|&index| index >= count) {
-        return None;
-    }
-    let manifests = stored.manifests.iter().map(|path| ProjectPath::parse(path)).collect::<Option<Vec<_>>>()?;
-    Some(Graph { nodes, order, by_name, manifests })
+}
+
+/// The graph saved under `key`, if the file holds exactly that.
+pub fn load(project: &Project, key: &Hash, kinds: &[&'static dyn DynKind]) -> Option<Graph> {
+    Saved::read(project, key)?.view(kinds)?.graph()
 }
 
 /// Saves `graph` under `key`, replacing the file atomically.
 pub fn save(project: &Project, key: &Hash, graph: &Graph) -> anyhow::Result<()> {
-    let nodes = graph
-        .nodes
-        .iter()
-        .map(|node| StoredNode {
+    let mut blobs = Vec::with_capacity(graph.nodes.len());
+    for node in &graph.nodes {
+        let stored = StoredNode {
             name: &node.name,
             kind: node.kind,
             location: &node.location,
@@ -141,13 +217,15 @@ pub fn save(project: &Project, key: &Hash, graph: &Graph) -> anyhow::Result<()> 
             outputs: node.outputs.iter().map(ProjectPath::as_str).collect(),
             roles: node.roles.clone(),
             deps: node.deps.iter().map(|&dep| dep as u32).collect(),
-        })
-        .collect();
+            dependents: node.dependents.iter().map(|&dependent| dependent as u32).collect(),
+        };
+        blobs.push(postcard::to_stdvec(&stored)?);
+    }
     let stored = Stored {
         key: *key,
-        nodes,
         order: graph.order.iter().map(|&index| index as u32).collect(),
         manifests: graph.manifests.iter().map(ProjectPath::as_str).collect(),
+        nodes: blobs.iter().map(|blob| Blob(blob)).collect(),
     };
     let state_dir = project.state_dir();
     project.disk().create_dir_all(&state_dir)?;

@@ -19,7 +19,7 @@ pub struct MemoryDisk {
     tree: Mutex<Tree>,
 }
 
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 struct Tree {
     /// Every folder and file by normalised absolute path; `/` always exists.
     entries: BTreeMap<PathBuf, Entry>,
@@ -27,7 +27,7 @@ struct Tree {
     inodes: u64,
 }
 
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 enum Entry {
     Folder,
     File { bytes: Vec<u8>, sig: FileSig },
@@ -55,6 +55,27 @@ impl MemoryDisk {
             _ => tree.next_inode(),
         };
         tree.put(path, bytes, inode);
+    }
+
+    /// A copy of the whole disk, as it is now.
+    pub fn duplicate(&self) -> Self {
+        Self { tree: Mutex::new(self.tree().clone()) }
+    }
+
+    /// Every file under `folder`, by path relative to it.
+    pub fn files_under(&self, folder: &Path) -> BTreeMap<String, Vec<u8>> {
+        let folder = normalise(folder);
+        let tree = self.tree();
+        tree.entries
+            .range(folder.clone()..)
+            .take_while(|(path, _)| path.starts_with(&folder))
+            .filter_map(|(path, entry)| match entry {
+                Entry::File { bytes, .. } => {
+                    Some((path.strip_prefix(&folder).ok()?.to_string_lossy().replace('\\', "/"), bytes.clone()))
+                }
+                Entry::Folder => None,
+            })
+            .collect()
     }
 
     fn tree(&self) -> MutexGuard<'_, Tree> {
@@ -205,6 +226,21 @@ impl Disk for MemoryDisk {
         for (path, bytes) in files {
             tree.replace(path, bytes)?;
         }
+        Ok(())
+    }
+
+    fn append(&self, path: &Path, at: u64, bytes: &[u8]) -> Result<()> {
+        let path = normalise(path);
+        let mut tree = self.tree();
+        let (mut content, inode) = match tree.entries.get(&path) {
+            Some(Entry::File { bytes, sig }) => (bytes.clone(), sig.inode),
+            Some(Entry::Folder) => return Err(error(io::ErrorKind::IsADirectory, &path).into()),
+            None if path.parent().is_some_and(|parent| tree.is_folder(parent)) => (Vec::new(), tree.next_inode()),
+            None => return Err(error(io::ErrorKind::NotFound, &path).into()),
+        };
+        content.resize(at as usize, 0);
+        content.extend_from_slice(bytes);
+        tree.put(path, &content, inode);
         Ok(())
     }
 

@@ -49,6 +49,19 @@ pub trait Disk: Send + Sync + fmt::Debug {
     /// written and per file renamed.
     fn write_together(&self, files: &[(PathBuf, &[u8])]) -> anyhow::Result<()>;
 
+    /// Writes `bytes` at offset `at` of the file (created if missing), cutting off whatever came
+    /// after `at` first (the torn tail of an append a kill interrupted). Not atomic: readers must
+    /// recognise a torn write, as the state log's checksummed records do. Two durable steps: half
+    /// of the bytes written, all of them written.
+    fn append(&self, path: &Path, at: u64, bytes: &[u8]) -> anyhow::Result<()>;
+
+    /// `len` bytes of a file from offset `at` (fewer at its end).
+    fn read_at(&self, path: &Path, at: u64, len: usize) -> io::Result<Vec<u8>> {
+        let bytes = self.read(path)?;
+        let start = (at as usize).min(bytes.len());
+        Ok(bytes[start..(start + len).min(bytes.len())].to_vec())
+    }
+
     fn remove_file(&self, path: &Path) -> io::Result<()>;
 
     /// Removes an empty folder.

@@ -72,6 +72,39 @@ impl Disk for RealDisk {
         staged.commit_each(|path| fault::step(format_args!("renamed {}", path.display())))
     }
 
+    fn append(&self, path: &Path, at: u64, bytes: &[u8]) -> Result<()> {
+        let mut file = OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)
+            .with_context(cannot("open", path))?;
+        file.set_len(at).with_context(cannot("cut the torn end of", path))?;
+        file.seek(io::SeekFrom::Start(at))?;
+        let (first, second) = bytes.split_at(bytes.len() / 2);
+        file.write_all(first).with_context(cannot("append to", path))?;
+        fault::step(format_args!("half appended to {}", path.display()));
+        file.write_all(second).with_context(cannot("append to", path))?;
+        fault::step(format_args!("appended to {}", path.display()));
+        Ok(())
+    }
+
+    #[cfg(unix)]
+    fn read_at(&self, path: &Path, at: u64, len: usize) -> io::Result<Vec<u8>> {
+        use std::os::unix::fs::FileExt;
+        let file = File::open(path)?;
+        let mut bytes = vec![0u8; len];
+        let mut filled = 0;
+        while filled < len {
+            match file.read_at(&mut bytes[filled..], at + filled as u64)? {
+                0 => break,
+                read => filled += read,
+            }
+        }
+        bytes.truncate(filled);
+        Ok(bytes)
+    }
+
     fn remove_file(&self, path: &Path) -> io::Result<()> {
         std::fs::remove_file(path)
     }

@@ -4,14 +4,14 @@
 //! state and the stat cache, drop the marker, and (when everything is up to date) write the fast
 //! path for the next no-op.
 
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::time::SystemTime;
 
 use anyhow::{Context, Result};
 
-use super::session::Session;
-use crate::graph::disk::{FileKind, FileSig};
-use crate::graph::fastpath;
+use super::session::{Session, Status};
+use crate::graph::disk::FileKind;
+use crate::graph::fastpath::{self, Decided, Tracked};
 use crate::graph::files::{self, FileState, Hash};
 use crate::graph::outputs;
 use crate::graph::paths::{self, Project, ProjectPath, Root};
@@ -107,24 +107,111 @@ impl Session<'_> {
         Ok(())
     }
 
-    /// Writes the fast path when every file the build looked at is present and none is a source
-    /// changed so recently that its signature could hide a second change.
+    /// Writes the fast path (the decided graph of this build) when every file the build looked at
+    /// is present.
     pub(super) fn write_fast_path(&self, key: &Hash, unused: &[String]) -> Result<()> {
-        let now = SystemTime::now();
-        let manifest_path = ProjectPath::new(Root::Output, paths::BUILD_MANIFEST);
-        let manifest_sig = self.project.disk().lstat(&self.project.path(&manifest_path)).ok().map(|stat| stat.sig);
-        let mut files: Vec<(&str, FileSig)> = Vec::with_capacity(self.files.len() + 1);
-        for (path, state) in &self.files {
-            match state {
-                FileState::Present { sig, .. } if path.root() == Root::Output || !sig.is_racy(now) => {
-                    files.push((path.as_str(), *sig))
-                }
-                _ => return Ok(()),
+        let graph = self.graph;
+        let Some(mut files) = self.tracked_files() else { return Ok(()) };
+        files.sort_unstable_by(|a, b| a.path.cmp(b.path));
+        let mut users_of: HashMap<&str, Vec<u32>> = HashMap::with_capacity(files.len());
+        let mut excluded = Vec::new();
+        for (index, node) in graph.nodes.iter().enumerate() {
+            if self.status[index] == Status::Excluded {
+                excluded.push(index as u32);
+                continue;
+            }
+            let sources = node.inputs.iter().filter(|input| input.producer.is_none()).map(|input| input.path.as_str());
+            let outputs = node.outputs.iter().map(ProjectPath::as_str);
+            let extra = self.state.get(&node.id).into_iter().flat_map(|record| record.extra_inputs.iter());
+            for path in sources.chain(outputs).chain(extra.map(|(path, _)| path.as_str())) {
+                users_of.entry(path).or_default().push(index as u32);
             }
         }
-        let Some(manifest_sig) = manifest_sig else { return Ok(()) };
-        files.push((manifest_path.as_str(), manifest_sig));
-        fastpath::write(self.project, key, &files, (self.graph.nodes.len(), self.selected), unused)
+        let mut ends = Vec::with_capacity(files.len());
+        let mut users = Vec::with_capacity(files.len() + files.len() / 2);
+        for file in &files {
+            if let Some(list) = users_of.get_mut(file.path) {
+                list.sort_unstable();
+                list.dedup();
+                users.extend_from_slice(list);
+            }
+            ends.push(users.len() as u32);
+        }
+        let records =
+            graph.nodes.iter().map(|node| self.state.offset(&node.id).unwrap_or(fastpath::NO_RECORD)).collect();
+        let mut decided = Decided {
+            key: *key,
+            nodes: graph.nodes.len() as u64,
+            selected: self.selected as u64,
+            unused: unused.iter().map(String::as_str).collect(),
+            excluded,
+            files,
+            ends,
+            users,
+            records,
+            log: self.state.log(),
+            live: self.state.len() as u64,
+            own: Vec::new(),
+        };
+        fastpath::write(self.project, &mut decided)
+    }
+
+    /// Every file the build looked at, with its signature and hash; `None` when one is not
+    /// present (or changed while the build ran). A source changed so recently that its signature
+    /// could hide a second change is marked racy; outputs sprig wrote itself are trusted.
+    pub(super) fn tracked_files(&self) -> Option<Vec<Tracked<'_>>> {
+        let now = SystemTime::now();
+        let mut files = Vec::with_capacity(self.files.len());
+        for (path, state) in &self.files {
+            match state {
+                FileState::Present { sig, hash } => files.push(Tracked {
+                    path: path.as_str(),
+                    sig: *sig,
+                    hash: *hash,
+                    racy: path.root() == Root::Source && sig.is_racy(now),
+                }),
+                _ => return None,
+            }
+        }
+        Some(files)
+    }
+
+    /// After the last node of a partial run: patch `build-out/manifest.json` where the records
+    /// of these nodes changed it, append the records, and drop the marker.
+    pub(super) fn finish_partial(&mut self) -> Result<()> {
+        let disk = self.project.disk();
+        let manifest_path = ProjectPath::new(Root::Output, paths::BUILD_MANIFEST);
+        if self.state.is_changed() {
+            let mut edits = Vec::new();
+            for (index, node) in self.graph.nodes.iter().enumerate() {
+                if self.status[index] == Status::Excluded {
+                    continue;
+                }
+                let record = self.state.get(&node.id);
+                for output in &node.outputs {
+                    let hash = record
+                        .and_then(|record| record.outputs.iter().find(|(path, _)| path == output.as_str()))
+                        .map(|(_, hash)| hash);
+                    let line = hash.map(|hash| outputs::manifest_line(output, hash, &node.id)).transpose()?;
+                    edits.push((output.clone(), line));
+                }
+            }
+            let on_disk = self.project.path(&manifest_path);
+            let old = disk.read(&on_disk).with_context(|| format!("{manifest_path}: cannot read"))?;
+            let bytes = outputs::patch_manifest(&old, edits).ok_or_else(|| {
+                anyhow::anyhow!("{manifest_path} is not laid out as sprig writes it; `sprig clean` starts over")
+            })?;
+            if bytes != old {
+                disk.write_atomic(&on_disk, &bytes)?;
+            }
+        }
+        self.save()?;
+        if self.running_marker {
+            disk.remove_file(&self.project.state_dir().join(RUNNING_MARKER))
+                .context("cannot remove the running marker")?;
+            self.running_marker = false;
+        }
+        Ok(())
     }
 
     fn manifest_is_current(&self, path: &ProjectPath) -> bool {

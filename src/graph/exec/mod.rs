@@ -19,6 +19,7 @@
 
 mod decide;
 mod finish;
+mod incremental;
 mod node;
 mod options;
 mod schedule;
@@ -113,22 +114,48 @@ fn run_with(
     let sources = ManifestSources::discover(project)?;
     let texts = sources.texts();
     let fast_key = fastpath::key(project.disk(), kinds, &texts, &options.targets);
-    if let Some(hit) = fastpath::check(project, &fast_key, &pool) {
-        let summary = Summary { up_to_date: hit.selected, unused: hit.unused.len(), ..Summary::default() };
-        reporter.event(&Event::Plan { nodes: hit.nodes, selected: hit.selected, unused: &hit.unused });
-        report_unused(reporter, options.mode, &hit.unused);
-        reporter.event(&Event::Summary {
-            summary: &summary,
-            duration_ms: millis(started.elapsed()),
-            mode: options.mode.name(),
-        });
-        return Ok(summary);
+    let graph_key = fastpath::graph_key(project.disk(), kinds, &texts);
+    drop(texts);
+    let saved_fast_path = fastpath::Saved::read(project);
+    let decided = saved_fast_path.as_ref().and_then(fastpath::Saved::decided).filter(|decided| decided.key == fast_key);
+    if let Some(decided) = &decided {
+        match fastpath::look(project, decided, &pool) {
+            fastpath::Look::NoOp => {
+                let unused: Vec<String> = decided.unused.iter().map(|name| (*name).to_owned()).collect();
+                let summary =
+                    Summary { up_to_date: decided.selected as usize, unused: unused.len(), ..Summary::default() };
+                reporter.event(&Event::Plan {
+                    nodes: decided.nodes as usize,
+                    selected: decided.selected as usize,
+                    unused: &unused,
+                });
+                report_unused(reporter, options.mode, &unused);
+                reporter.event(&Event::Summary {
+                    summary: &summary,
+                    duration_ms: millis(started.elapsed()),
+                    mode: options.mode.name(),
+                });
+                return Ok(summary);
+            }
+            fastpath::Look::Changed(changed) if options.mode == Mode::Build => {
+                let result = incremental::run(project, kinds, options, reporter, &pool, &graph_key, decided, &changed)?;
+                if let Some(summary) = result {
+                    reporter.event(&Event::Summary {
+                        summary: &summary,
+                        duration_ms: millis(started.elapsed()),
+                        mode: options.mode.name(),
+                    });
+                    return Ok(summary);
+                }
+            }
+            _ => {}
+        }
     }
+    drop(decided);
+    drop(saved_fast_path);
     if options.mode == Mode::Build {
         fastpath::remove(project);
     }
-    let graph_key = fastpath::graph_key(project.disk(), kinds, &texts);
-    drop(texts);
     let graph = match snapshot::load(project, &graph_key, kinds) {
         Some(graph) => graph,
         None => {
@@ -171,7 +198,8 @@ fn run_with(
             session.write_fast_path(&fast_key, &unused)?;
         }
     }
-    let summary = session.summary.clone();
+    let mut summary = session.summary.clone();
+    summary.decided = session.selected;
     if afterwards == Afterwards::Exit {
         std::mem::forget(session);
         std::mem::forget(graph);
@@ -184,7 +212,7 @@ fn run_with(
     Ok(summary)
 }
 
-fn report_unused(reporter: &Reporter, mode: Mode, unused: &[String]) {
+pub(super) fn report_unused(reporter: &Reporter, mode: Mode, unused: &[String]) {
     if !unused.is_empty() && mode == Mode::Build {
         let shown: Vec<&str> = unused.iter().take(10).map(String::as_str).collect();
         let more = if unused.len() > shown.len() {

@@ -52,6 +52,8 @@ pub(super) struct Session<'a> {
     pub(super) selected: usize,
     pub(super) summary: Summary,
     pub(super) running_marker: bool,
+    /// The graph is the part of the whole that a change concerns (see `incremental`).
+    pub(super) partial: bool,
 }
 
 impl<'a> Session<'a> {
@@ -69,7 +71,8 @@ impl<'a> Session<'a> {
         let mut selected = 0;
         for (index, node) in graph.nodes.iter().enumerate() {
             if selection.included[index] {
-                status[index] = Status::Waiting(node.deps.len());
+                let waits_for = node.deps.iter().filter(|&&dep| selection.included[dep]).count();
+                status[index] = Status::Waiting(waits_for);
                 selected += 1;
             }
         }
@@ -118,7 +121,14 @@ impl<'a> Session<'a> {
             selected,
             summary: Summary::default(),
             running_marker: false,
+            partial: false,
         })
+    }
+
+    /// A node outside the selection that is known to be up to date: what depends on it reads its
+    /// recorded outputs' hashes.
+    pub(super) fn assume_up_to_date(&mut self, index: usize) {
+        self.output_hashes[index] = self.recorded_output_hashes(&self.graph.nodes[index]);
     }
 
     /// The hash an input has now: a source's from disk, another node's output from that node.

@@ -5,6 +5,7 @@
 //! of tokens, dry runs and checks), [`problems`] (manifest problems) and [`stored`] (sprig's own
 //! files lost or damaged).
 
+mod changes;
 mod incremental;
 mod problems;
 mod scheduling;

@@ -13,15 +13,23 @@ fn a_lost_stat_cache_costs_hashing_not_rebuilding() {
 }
 
 #[test]
-fn a_damaged_state_file_means_starting_over() {
+fn a_damaged_state_record_costs_the_records_from_it_on_and_a_damaged_header_all() {
     let project = chain();
     project.build();
     let state = project.at("build-out/.sprig/state");
-    let mut bytes = project.disk.read(&state).expect("state");
-    let middle = bytes.len() / 2;
-    bytes[middle] ^= 0x40;
-    project.disk.write(&state, &bytes);
+    let bytes = project.disk.read(&state).expect("state");
+    // The log holds one record per node, sorted by id: the last is echo:lone's.
+    let mut damaged = bytes.clone();
+    let near_end = damaged.len() - 20;
+    damaged[near_end] ^= 0x40;
+    project.disk.write(&state, &damaged);
+    assert_eq!(built(&project.build()), ["echo:lone"]);
+    assert!(project.build().built_nodes.is_empty());
+    let mut damaged = project.disk.read(&state).expect("state");
+    damaged[3] ^= 0x40;
+    project.disk.write(&state, &damaged);
     assert_eq!(project.build().built, 4);
+    assert!(project.build().built_nodes.is_empty());
 }
 
 #[test]
