@@ -21,40 +21,51 @@ fn change(project: &Project) {
     project.write("sprig.toml", manifest.as_bytes());
 }
 
-fn abort_at(project: &Project, step: u64) -> i32 {
-    let output = project
-        .command(&["build", "--all", "-j1"])
-        .env("SPRIG_FAULT_ABORT_AT", step.to_string())
-        .output()
-        .expect("run");
-    output.status.code().unwrap_or(-1)
+/// Runs a build that aborts at `step`; its exit code and the step's name (from its stderr).
+fn abort_at(project: &Project, step: u64, env: &[(&str, &str)]) -> (i32, String) {
+    let mut command = project.command(&["build", "--all", "-j1"]);
+    command.env("SPRIG_FAULT_ABORT_AT", step.to_string());
+    for (name, value) in env {
+        command.env(name, value);
+    }
+    let output = command.output().expect("run");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let name =
+        stderr.lines().find_map(|line| line.split_once("fault injection: aborting at ")).map(|(_, at)| at.to_owned());
+    (output.status.code().unwrap_or(-1), name.unwrap_or_default())
 }
 
 /// For every step of the build, in turn: kill there, rebuild, compare with the clean build.
-fn every_step(start: &Project, expected: &std::collections::BTreeMap<String, Vec<u8>>) -> u64 {
-    let mut step = 1;
+/// Returns the names of the steps.
+fn every_step(
+    start: &Project,
+    expected: &std::collections::BTreeMap<String, Vec<u8>>,
+    env: &[(&str, &str)],
+) -> Vec<String> {
+    let mut steps = Vec::new();
     loop {
+        let step = steps.len() as u64 + 1;
         let project = start.duplicate();
-        let code = abort_at(&project, step);
+        let (code, name) = abort_at(&project, step, env);
         if code == 0 {
             // Past the last step: the build finished.
             assert_eq!(differences(expected, &project.snapshot()), Vec::<String>::new(), "uninterrupted");
-            return step - 1;
+            return steps;
         }
         assert_eq!(code, -1, "step {step}: the build should have been killed (exit by signal)");
         let rebuilt = project.ok(&["build", "--all"]);
         assert_eq!(
             differences(expected, &project.snapshot()),
             Vec::<String>::new(),
-            "killed at step {step}\n{}",
+            "killed at step {name}\n{}",
             rebuilt.all()
         );
         assert!(
             project.built(&["build", "--all"]).is_empty(),
-            "killed at step {step}: the build after the rebuild ran something"
+            "killed at step {name}: the build after the rebuild ran something"
         );
-        step += 1;
-        assert!(step < 500, "the build never finished");
+        steps.push(name);
+        assert!(steps.len() < 500, "the build never finished");
     }
 }
 
@@ -62,7 +73,7 @@ fn every_step(start: &Project, expected: &std::collections::BTreeMap<String, Vec
 fn a_first_build_killed_at_any_step_then_rebuilt_equals_a_clean_build() {
     let clean = Project::sample();
     clean.ok(&["build", "--all"]);
-    let steps = every_step(&Project::sample(), &clean.snapshot());
+    let steps = every_step(&Project::sample(), &clean.snapshot(), &[]).len();
     assert!(steps > 40, "only {steps} steps: the fault injection does not reach the outputs");
 }
 
@@ -74,8 +85,43 @@ fn an_incremental_build_killed_at_any_step_then_rebuilt_equals_a_clean_build() {
     let before = Project::sample();
     before.ok(&["build", "--all"]);
     change(&before);
-    let steps = every_step(&before, &clean.snapshot());
+    let steps = every_step(&before, &clean.snapshot(), &[]).len();
     assert!(steps > 20, "only {steps} steps");
+}
+
+/// The sample project built, then one mask changed: a build that takes the change path (its
+/// manifests are the same), appending to the state log.
+fn one_mask_changed() -> (Project, std::collections::BTreeMap<String, Vec<u8>>) {
+    let mask = disc_tga(48, 32, (30.0, 10.0), 11.0);
+    let clean = Project::sample();
+    clean.write("masks/hills.tga", &mask);
+    clean.ok(&["build", "--all"]);
+    let before = Project::sample();
+    before.ok(&["build", "--all"]);
+    before.write("masks/hills.tga", &mask);
+    (before, clean.snapshot())
+}
+
+#[test]
+fn a_one_file_change_killed_at_any_step_even_while_appending_then_rebuilt_equals_a_clean_build() {
+    let (before, expected) = one_mask_changed();
+    let steps = every_step(&before, &expected, &[]);
+    assert!(
+        steps.iter().any(|step| step.contains("half appended to") && step.ends_with("state)")),
+        "no kill while appending to the state log: {steps:?}"
+    );
+}
+
+#[test]
+fn a_one_file_change_killed_at_any_step_while_compacting_the_log_then_rebuilt_equals_a_clean_build() {
+    let (before, expected) = one_mask_changed();
+    let steps = every_step(&before, &expected, &[("SPRIG_STATE_COMPACT_ABOVE", "0")]);
+    let appended = steps.iter().position(|step| step.contains("appended to") && step.ends_with("state)"));
+    let compacted = steps.iter().rposition(|step| step.contains("(saved ") && step.ends_with("state)"));
+    assert!(
+        matches!((appended, compacted), (Some(appended), Some(compacted)) if compacted > appended),
+        "no kill while compacting the state log after appending: {steps:?}"
+    );
 }
 
 /// A project big enough that a build takes a while: `count` masks of `side` pixels, every format.

@@ -169,14 +169,11 @@ pub fn write(project: &Project, decided: &mut Decided<'_>) -> anyhow::Result<()>
     store::save(disk, &state_dir.join(FILE_NAME), decided, MAGIC, VERSION)
 }
 
-/// The key of a build: everything that decides the graph besides the files' bytes.
-pub fn key(
-    disk: &dyn Disk,
-    kinds: &[&'static dyn DynKind],
-    manifests: &[(ProjectPath, Vec<u8>)],
-    targets: &Targets,
-) -> Hash {
-    let mut hasher = graph_hasher(disk, "sprig asset graph fast path, version 1", kinds, manifests);
+/// The key of a build: everything that decides the graph besides the files' bytes, that is the
+/// graph's key (see [`graph_key`]) and the targets.
+pub fn key(graph_key: &Hash, targets: &Targets) -> Hash {
+    let mut hasher = blake3::Hasher::new_derive_key("sprig asset graph fast path, version 2");
+    hasher.update(graph_key);
     let targets = format!("{:?} {:?} {}", targets.scenes, targets.assets, targets.all);
     hasher.update(&(targets.len() as u64).to_le_bytes());
     hasher.update(targets.as_bytes());

@@ -87,6 +87,8 @@ pub struct State {
     partial: bool,
     /// The file must be rewritten whole (missing header, another version).
     rewrite: bool,
+    /// A record changed during this run (saved or not).
+    touched: bool,
 }
 
 impl State {
@@ -155,12 +157,14 @@ impl State {
         if self.nodes.get(id) != Some(&record) {
             self.nodes.insert(id.to_owned(), record);
             self.pending.insert(id.to_owned());
+            self.touched = true;
         }
     }
 
     pub fn remove(&mut self, id: &str) {
         if self.nodes.remove(id).is_some() {
             self.pending.insert(id.to_owned());
+            self.touched = true;
         }
     }
 
@@ -185,8 +189,15 @@ impl State {
         self.nodes.is_empty()
     }
 
+    /// Whether a save has something to write.
     pub fn is_changed(&self) -> bool {
         !self.pending.is_empty() || self.rewrite
+    }
+
+    /// Whether a record changed during this run, saved since or not (what decides rewriting
+    /// `build-out/manifest.json`).
+    pub fn is_touched(&self) -> bool {
+        self.touched || self.rewrite
     }
 
     /// Where `id`'s record starts in the log, once saved.

@@ -86,7 +86,7 @@ impl Session<'_> {
             self.cache.retain(|path| known.contains(path.as_str()));
         }
 
-        let needs_manifest = self.state.is_changed() || !self.manifest_is_current(&manifest_path);
+        let needs_manifest = self.state.is_touched() || !self.manifest_is_current(&manifest_path);
         if needs_manifest && (disk.exists(&self.project.output_dir()) || self.state.records().next().is_some()) {
             let bytes = outputs::build_manifest(graph, &self.state)?;
             let on_disk = self.project.path(&manifest_path);
@@ -181,7 +181,7 @@ impl Session<'_> {
     pub(super) fn finish_partial(&mut self) -> Result<()> {
         let disk = self.project.disk();
         let manifest_path = ProjectPath::new(Root::Output, paths::BUILD_MANIFEST);
-        if self.state.is_changed() {
+        if self.state.is_touched() {
             let mut edits = Vec::new();
             for (index, node) in self.graph.nodes.iter().enumerate() {
                 if self.status[index] == Status::Excluded {

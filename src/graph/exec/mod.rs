@@ -113,8 +113,8 @@ fn run_with(
         .context("cannot start the worker threads")?;
     let sources = ManifestSources::discover(project)?;
     let texts = sources.texts();
-    let fast_key = fastpath::key(project.disk(), kinds, &texts, &options.targets);
     let graph_key = fastpath::graph_key(project.disk(), kinds, &texts);
+    let fast_key = fastpath::key(&graph_key, &options.targets);
     drop(texts);
     let saved_fast_path = fastpath::Saved::read(project);
     let decided = saved_fast_path.as_ref().and_then(fastpath::Saved::decided).filter(|decided| decided.key == fast_key);

@@ -145,3 +145,25 @@ fn a_discovered_dependency_cannot_leave_the_sources() {
     let summary = project.build();
     assert_eq!(summary.failed, 1);
 }
+
+#[test]
+fn a_rebuild_whose_last_node_outlasts_the_periodic_save_still_updates_the_manifest() {
+    // The node finishes more than a second after the build started, so its record is saved by the
+    // periodic save, before the end of the build: the manifest must still follow it.
+    let project = TestProject::new("[echo.slow]\nsources = [\"a.txt\"]\nsleep-ms = 1100\n");
+    project.write("a.txt", "one\n");
+    project.build();
+    project.write("a.txt", "two\n");
+    for ordinary in [false, true] {
+        if ordinary {
+            project.write("a.txt", "three\n");
+            project.disk.remove_file(&project.at("build-out/.sprig/fastpath")).expect("fast path");
+        }
+        assert_eq!(built(&project.build()), ["echo:slow"]);
+        let manifest = project.output("manifest.json");
+        let hash = crate::graph::files::hash_text(&crate::graph::files::hash_bytes(
+            project.output("echo/slow.txt").as_bytes(),
+        ));
+        assert!(manifest.contains(&hash), "ordinary path {ordinary}: {manifest}");
+    }
+}
