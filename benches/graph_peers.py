@@ -3,12 +3,14 @@
 
   benches/graph_peers.py DIR [--assets 10000] [--rounds 3] [--sprig target/release/sprig]
                              [--peers ../shared/bench/graph_peers.py] [--json OUT]
+                             [--no-full] [--no-make] [--only-sprig]
 
 The graph comes from the shared peers script (`graph_peers.py gen N DIR`): N masks of 4 KiB, each
 copied twice (stage 1 and stage 2), as build.ninja and a Makefile. sprig gets the same graph as a
 manifest: for each mask a `copy` asset of the mask and a `copy` asset of that copy. Each round
 times, for every tool in turn: a full build from nothing, a no-op, and a rebuild after one mask's
-bytes changed (one pixel flipped). Reports medians and the median of per-round ratios to ninja.
+bytes changed (one pixel flipped). Reports medians and the median of per-round ratios to ninja,
+each tool's peak resident memory, and the sizes of sprig's own files.
 Everything stays under DIR.
 """
 import argparse
@@ -24,10 +26,20 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(HERE)
 
 
+PEAK_RSS = {}
+
+
 def run(cmd, cwd):
+    """Wall time of one run; its peak resident memory (KiB) goes to PEAK_RSS[cmd[0]]."""
     started = time.perf_counter()
-    subprocess.run(cmd, cwd=cwd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - started
+    child = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, status, usage = os.wait4(child.pid, 0)
+    elapsed = time.perf_counter() - started
+    child.returncode = os.waitstatus_to_exitcode(status)
+    if child.returncode != 0:
+        sys.exit(f"{' '.join(cmd)} failed with {child.returncode}")
+    PEAK_RSS.setdefault(cmd[0], []).append(usage.ru_maxrss)
+    return elapsed
 
 
 def flip_one(directory):
@@ -62,10 +74,14 @@ def main():
     parser.add_argument("--json")
     parser.add_argument("--no-full", action="store_true", help="time only no-op and one-change rebuilds "
                         "(each round first brings every tool up to date, untimed)")
+    parser.add_argument("--no-make", action="store_true", help="leave make out (its full builds are slow)")
+    parser.add_argument("--only-sprig", action="store_true", help="time sprig alone (no peer)")
     args = parser.parse_args()
     if not os.path.exists(args.peers):
         sys.exit(f"{args.peers}: the shared peers script is not there; pass --peers")
     for tool in ("ninja", "make"):
+        if (tool == "make" and (args.no_make or args.only_sprig)) or (tool == "ninja" and args.only_sprig):
+            continue
         if not shutil.which(tool):
             sys.exit(f"{tool} not found (apt-get install ninja-build make)")
     subprocess.run([sys.executable, args.peers, "gen", str(args.assets), args.dir], check=True)
@@ -78,12 +94,17 @@ def main():
         "make -j2 -rR": ["make", "-j2", "-rR"],
         "sprig -j2": [sprig, "build", "--all", "-j2"],
     }
+    if args.no_make or args.only_sprig:
+        del tools["make -j2 -rR"]
+    if args.only_sprig:
+        del tools["ninja -j2"]
     scenarios = ["noop", "one_changed"] if args.no_full else ["full", "noop", "one_changed"]
     times = {tool: {scenario: [] for scenario in scenarios} for tool in tools}
     for round_index in range(args.rounds):
         for tool, cmd in tools.items():
             if args.no_full:
                 run(cmd, args.dir)  # catch up with the masks other tools' rounds changed
+                PEAK_RSS.get(cmd[0], []).clear()
             else:
                 clean(args.dir)
                 times[tool]["full"].append(run(cmd, args.dir))
@@ -95,21 +116,27 @@ def main():
     for tool in tools:
         entry = {}
         for scenario, values in times[tool].items():
-            ratios = [value / base for value, base in zip(values, times["ninja -j2"][scenario])]
+            base = times.get("ninja -j2", times[tool])[scenario]
+            ratios = [value / ninja for value, ninja in zip(values, base)]
             entry[scenario] = {
                 "median_ms": statistics.median(values) * 1e3,
                 "min_ms": min(values) * 1e3,
                 "max_ms": max(values) * 1e3,
-                "ratio_to_ninja": statistics.median(ratios),
+                "ratio_to_ninja": statistics.median(ratios) if "ninja -j2" in times else None,
             }
+        entry["peak_rss_kib"] = max(PEAK_RSS.get(tools[tool][0], [0]) or [0])
         result["tools"][tool] = entry
+    state_dir = os.path.join(args.dir, "build-out", ".sprig")
+    if os.path.isdir(state_dir):
+        result["sprig_files_bytes"] = {name: os.path.getsize(os.path.join(state_dir, name)) for name in sorted(os.listdir(state_dir))}
     text = json.dumps(result, indent=2)
     if args.json:
         with open(args.json, "w") as f:
             f.write(text + "\n")
     print(text)
     for tool, entry in result["tools"].items():
-        cells = "  ".join(f"{s} {e['median_ms']:9.1f} ms (x{e['ratio_to_ninja']:.2f})" for s, e in entry.items())
+        cells = "  ".join(f"{s} {e['median_ms']:9.1f} ms (x{e['ratio_to_ninja'] or 0:.2f})"
+                          for s, e in entry.items() if isinstance(e, dict))
         print(f"{tool:14s} {cells}")
 
 

@@ -39,6 +39,7 @@ fn abort_at(project: &Project, step: u64, env: &[(&str, &str)]) -> (i32, String)
 /// Returns the names of the steps.
 fn every_step(
     start: &Project,
+    prepare: &dyn Fn(&Project),
     expected: &std::collections::BTreeMap<String, Vec<u8>>,
     env: &[(&str, &str)],
 ) -> Vec<String> {
@@ -46,6 +47,7 @@ fn every_step(
     loop {
         let step = steps.len() as u64 + 1;
         let project = start.duplicate();
+        prepare(&project);
         let (code, name) = abort_at(&project, step, env);
         if code == 0 {
             // Past the last step: the build finished.
@@ -73,7 +75,7 @@ fn every_step(
 fn a_first_build_killed_at_any_step_then_rebuilt_equals_a_clean_build() {
     let clean = Project::sample();
     clean.ok(&["build", "--all"]);
-    let steps = every_step(&Project::sample(), &clean.snapshot(), &[]).len();
+    let steps = every_step(&Project::sample(), &|_| {}, &clean.snapshot(), &[]).len();
     assert!(steps > 40, "only {steps} steps: the fault injection does not reach the outputs");
 }
 
@@ -85,43 +87,55 @@ fn an_incremental_build_killed_at_any_step_then_rebuilt_equals_a_clean_build() {
     let before = Project::sample();
     before.ok(&["build", "--all"]);
     change(&before);
-    let steps = every_step(&before, &clean.snapshot(), &[]).len();
+    let steps = every_step(&before, &|_| {}, &clean.snapshot(), &[]).len();
     assert!(steps > 20, "only {steps} steps");
 }
 
-/// The sample project built, then one mask changed: a build that takes the change path (its
-/// manifests are the same), appending to the state log.
-fn one_mask_changed() -> (Project, std::collections::BTreeMap<String, Vec<u8>>) {
+/// The sample project built, and the clean build of it with one mask changed. A copy of a project
+/// has new signatures everywhere, so each copy is built (a no-op that writes the fast path) before
+/// the mask changes: the killed build then takes the change path (same manifests), appending to
+/// the state log and never saving the stat cache.
+fn one_mask_changed() -> (Project, Vec<u8>, std::collections::BTreeMap<String, Vec<u8>>) {
     let mask = disc_tga(48, 32, (30.0, 10.0), 11.0);
     let clean = Project::sample();
     clean.write("masks/hills.tga", &mask);
     clean.ok(&["build", "--all"]);
     let before = Project::sample();
     before.ok(&["build", "--all"]);
-    before.write("masks/hills.tga", &mask);
-    (before, clean.snapshot())
+    (before, mask, clean.snapshot())
+}
+
+fn is_state_step(step: &str, what: &str) -> bool {
+    step.contains(what) && step.ends_with("/.sprig/state)")
 }
 
 #[test]
 fn a_one_file_change_killed_at_any_step_even_while_appending_then_rebuilt_equals_a_clean_build() {
-    let (before, expected) = one_mask_changed();
-    let steps = every_step(&before, &expected, &[]);
-    assert!(
-        steps.iter().any(|step| step.contains("half appended to") && step.ends_with("state)")),
-        "no kill while appending to the state log: {steps:?}"
-    );
+    let (before, mask, expected) = one_mask_changed();
+    let prepare = |project: &Project| {
+        assert!(project.built(&["build", "--all"]).is_empty());
+        project.write("masks/hills.tga", &mask);
+    };
+    let steps = every_step(&before, &prepare, &expected, &[]);
+    assert!(steps.iter().any(|step| is_state_step(step, "(half appended to ")), "no kill while appending: {steps:?}");
+    assert!(!steps.iter().any(|step| step.contains("stat-cache")), "not the change path: {steps:?}");
 }
 
 #[test]
 fn a_one_file_change_killed_at_any_step_while_compacting_the_log_then_rebuilt_equals_a_clean_build() {
-    let (before, expected) = one_mask_changed();
-    let steps = every_step(&before, &expected, &[("SPRIG_STATE_COMPACT_ABOVE", "0")]);
-    let appended = steps.iter().position(|step| step.contains("appended to") && step.ends_with("state)"));
-    let compacted = steps.iter().rposition(|step| step.contains("(saved ") && step.ends_with("state)"));
+    let (before, mask, expected) = one_mask_changed();
+    let prepare = |project: &Project| {
+        assert!(project.built(&["build", "--all"]).is_empty());
+        project.write("masks/hills.tga", &mask);
+    };
+    let steps = every_step(&before, &prepare, &expected, &[("SPRIG_STATE_COMPACT_ABOVE", "0")]);
+    let appended = steps.iter().position(|step| is_state_step(step, "(appended to "));
+    let compacted = steps.iter().rposition(|step| is_state_step(step, "(saved "));
     assert!(
         matches!((appended, compacted), (Some(appended), Some(compacted)) if compacted > appended),
         "no kill while compacting the state log after appending: {steps:?}"
     );
+    assert!(!steps.iter().any(|step| step.contains("stat-cache")), "not the change path: {steps:?}");
 }
 
 /// A project big enough that a build takes a while: `count` masks of `side` pixels, every format.
