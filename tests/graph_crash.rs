@@ -105,6 +105,14 @@ fn one_mask_changed() -> (Project, Vec<u8>, std::collections::BTreeMap<String, V
     (before, mask, clean.snapshot())
 }
 
+/// Before each killed build: a no-op in the copy (writing its fast path), then the mask change.
+fn settle_then_change(mask: &[u8]) -> impl Fn(&Project) + '_ {
+    move |project| {
+        assert!(project.built(&["build", "--all"]).is_empty());
+        project.write("masks/hills.tga", mask);
+    }
+}
+
 fn is_state_step(step: &str, what: &str) -> bool {
     step.contains(what) && step.ends_with("/.sprig/state)")
 }
@@ -112,10 +120,7 @@ fn is_state_step(step: &str, what: &str) -> bool {
 #[test]
 fn a_one_file_change_killed_at_any_step_even_while_appending_then_rebuilt_equals_a_clean_build() {
     let (before, mask, expected) = one_mask_changed();
-    let prepare = |project: &Project| {
-        assert!(project.built(&["build", "--all"]).is_empty());
-        project.write("masks/hills.tga", &mask);
-    };
+    let prepare = settle_then_change(&mask);
     let steps = every_step(&before, &prepare, &expected, &[]);
     assert!(steps.iter().any(|step| is_state_step(step, "(half appended to ")), "no kill while appending: {steps:?}");
     assert!(!steps.iter().any(|step| step.contains("stat-cache")), "not the change path: {steps:?}");
@@ -124,10 +129,7 @@ fn a_one_file_change_killed_at_any_step_even_while_appending_then_rebuilt_equals
 #[test]
 fn a_one_file_change_killed_at_any_step_while_compacting_the_log_then_rebuilt_equals_a_clean_build() {
     let (before, mask, expected) = one_mask_changed();
-    let prepare = |project: &Project| {
-        assert!(project.built(&["build", "--all"]).is_empty());
-        project.write("masks/hills.tga", &mask);
-    };
+    let prepare = settle_then_change(&mask);
     let steps = every_step(&before, &prepare, &expected, &[("SPRIG_STATE_COMPACT_ABOVE", "0")]);
     let appended = steps.iter().position(|step| is_state_step(step, "(appended to "));
     let compacted = steps.iter().rposition(|step| is_state_step(step, "(saved "));

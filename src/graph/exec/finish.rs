@@ -99,12 +99,7 @@ impl Session<'_> {
             }
         }
         self.save()?;
-        if self.running_marker {
-            disk.remove_file(&self.project.state_dir().join(RUNNING_MARKER))
-                .context("cannot remove the running marker")?;
-            self.running_marker = false;
-        }
-        Ok(())
+        self.drop_running_marker()
     }
 
     /// Writes the fast path (the decided graph of this build) when every file the build looked at
@@ -206,8 +201,14 @@ impl Session<'_> {
             }
         }
         self.save()?;
+        self.drop_running_marker()
+    }
+
+    fn drop_running_marker(&mut self) -> Result<()> {
         if self.running_marker {
-            disk.remove_file(&self.project.state_dir().join(RUNNING_MARKER))
+            self.project
+                .disk()
+                .remove_file(&self.project.state_dir().join(RUNNING_MARKER))
                 .context("cannot remove the running marker")?;
             self.running_marker = false;
         }

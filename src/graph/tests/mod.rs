@@ -213,16 +213,7 @@ impl TestProject {
         jobserver: Option<jobserver::Client>,
     ) -> anyhow::Result<Summary> {
         let project = self.open()?;
-        let options = BuildOptions {
-            targets: Targets { all: true, ..Targets::default() },
-            jobs,
-            heavy_jobs,
-            mode,
-            contention: Contention::Fail,
-            jobserver,
-        };
-        let mut reporter = Reporter::silent();
-        exec::run(&project, kinds, &options, &mut reporter)
+        exec::run(&project, kinds, &options(mode, jobs, heavy_jobs, jobserver), &mut Reporter::silent())
     }
 
     fn build(&self) -> Summary {
@@ -233,20 +224,25 @@ impl TestProject {
     /// root) changed.
     fn build_changed(&self, hint: &[&str]) -> Summary {
         let project = self.open().expect("open");
-        let options = BuildOptions {
-            targets: Targets { all: true, ..Targets::default() },
-            jobs: 2,
-            heavy_jobs: 2,
-            mode: Mode::Build,
-            contention: Contention::Fail,
-            jobserver: None,
-        };
         let hint: Vec<PathBuf> = hint.iter().map(|path| self.at(path)).collect();
+        let options = options(Mode::Build, 2, 2, None);
         exec::run_changed(&project, kinds_v1(), &options, &hint, &mut Reporter::silent()).expect("build")
     }
 
     fn has_fast_path(&self) -> bool {
         self.exists("build-out/.sprig/fastpath")
+    }
+}
+
+/// Options of a run of every target that fails at once on a held lock.
+fn options(mode: Mode, jobs: usize, heavy_jobs: usize, jobserver: Option<jobserver::Client>) -> BuildOptions {
+    BuildOptions {
+        targets: Targets { all: true, ..Targets::default() },
+        jobs,
+        heavy_jobs,
+        mode,
+        contention: Contention::Fail,
+        jobserver,
     }
 }
 
