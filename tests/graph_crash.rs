@@ -21,40 +21,53 @@ fn change(project: &Project) {
     project.write("sprig.toml", manifest.as_bytes());
 }
 
-fn abort_at(project: &Project, step: u64) -> i32 {
-    let output = project
-        .command(&["build", "--all", "-j1"])
-        .env("SPRIG_FAULT_ABORT_AT", step.to_string())
-        .output()
-        .expect("run");
-    output.status.code().unwrap_or(-1)
+/// Runs a build that aborts at `step`; its exit code and the step's name (from its stderr).
+fn abort_at(project: &Project, step: u64, env: &[(&str, &str)]) -> (i32, String) {
+    let mut command = project.command(&["build", "--all", "-j1"]);
+    command.env("SPRIG_FAULT_ABORT_AT", step.to_string());
+    for (name, value) in env {
+        command.env(name, value);
+    }
+    let output = command.output().expect("run");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let name =
+        stderr.lines().find_map(|line| line.split_once("fault injection: aborting at ")).map(|(_, at)| at.to_owned());
+    (output.status.code().unwrap_or(-1), name.unwrap_or_default())
 }
 
 /// For every step of the build, in turn: kill there, rebuild, compare with the clean build.
-fn every_step(start: &Project, expected: &std::collections::BTreeMap<String, Vec<u8>>) -> u64 {
-    let mut step = 1;
+/// Returns the names of the steps.
+fn every_step(
+    start: &Project,
+    prepare: &dyn Fn(&Project),
+    expected: &std::collections::BTreeMap<String, Vec<u8>>,
+    env: &[(&str, &str)],
+) -> Vec<String> {
+    let mut steps = Vec::new();
     loop {
+        let step = steps.len() as u64 + 1;
         let project = start.duplicate();
-        let code = abort_at(&project, step);
+        prepare(&project);
+        let (code, name) = abort_at(&project, step, env);
         if code == 0 {
             // Past the last step: the build finished.
             assert_eq!(differences(expected, &project.snapshot()), Vec::<String>::new(), "uninterrupted");
-            return step - 1;
+            return steps;
         }
         assert_eq!(code, -1, "step {step}: the build should have been killed (exit by signal)");
         let rebuilt = project.ok(&["build", "--all"]);
         assert_eq!(
             differences(expected, &project.snapshot()),
             Vec::<String>::new(),
-            "killed at step {step}\n{}",
+            "killed at step {name}\n{}",
             rebuilt.all()
         );
         assert!(
             project.built(&["build", "--all"]).is_empty(),
-            "killed at step {step}: the build after the rebuild ran something"
+            "killed at step {name}: the build after the rebuild ran something"
         );
-        step += 1;
-        assert!(step < 500, "the build never finished");
+        steps.push(name);
+        assert!(steps.len() < 500, "the build never finished");
     }
 }
 
@@ -62,7 +75,7 @@ fn every_step(start: &Project, expected: &std::collections::BTreeMap<String, Vec
 fn a_first_build_killed_at_any_step_then_rebuilt_equals_a_clean_build() {
     let clean = Project::sample();
     clean.ok(&["build", "--all"]);
-    let steps = every_step(&Project::sample(), &clean.snapshot());
+    let steps = every_step(&Project::sample(), &|_| {}, &clean.snapshot(), &[]).len();
     assert!(steps > 40, "only {steps} steps: the fault injection does not reach the outputs");
 }
 
@@ -74,8 +87,57 @@ fn an_incremental_build_killed_at_any_step_then_rebuilt_equals_a_clean_build() {
     let before = Project::sample();
     before.ok(&["build", "--all"]);
     change(&before);
-    let steps = every_step(&before, &clean.snapshot());
+    let steps = every_step(&before, &|_| {}, &clean.snapshot(), &[]).len();
     assert!(steps > 20, "only {steps} steps");
+}
+
+/// The sample project built, and the clean build of it with one mask changed. A copy of a project
+/// has new signatures everywhere, so each copy is built (a no-op that writes the fast path) before
+/// the mask changes: the killed build then takes the change path (same manifests), appending to
+/// the state log and never saving the stat cache.
+fn one_mask_changed() -> (Project, Vec<u8>, std::collections::BTreeMap<String, Vec<u8>>) {
+    let mask = disc_tga(48, 32, (30.0, 10.0), 11.0);
+    let clean = Project::sample();
+    clean.write("masks/hills.tga", &mask);
+    clean.ok(&["build", "--all"]);
+    let before = Project::sample();
+    before.ok(&["build", "--all"]);
+    (before, mask, clean.snapshot())
+}
+
+/// Before each killed build: a no-op in the copy (writing its fast path), then the mask change.
+fn settle_then_change(mask: &[u8]) -> impl Fn(&Project) + '_ {
+    move |project| {
+        assert!(project.built(&["build", "--all"]).is_empty());
+        project.write("masks/hills.tga", mask);
+    }
+}
+
+fn is_state_step(step: &str, what: &str) -> bool {
+    step.contains(what) && step.ends_with("/.sprig/state)")
+}
+
+#[test]
+fn a_one_file_change_killed_at_any_step_even_while_appending_then_rebuilt_equals_a_clean_build() {
+    let (before, mask, expected) = one_mask_changed();
+    let prepare = settle_then_change(&mask);
+    let steps = every_step(&before, &prepare, &expected, &[]);
+    assert!(steps.iter().any(|step| is_state_step(step, "(half appended to ")), "no kill while appending: {steps:?}");
+    assert!(!steps.iter().any(|step| step.contains("stat-cache")), "not the change path: {steps:?}");
+}
+
+#[test]
+fn a_one_file_change_killed_at_any_step_while_compacting_the_log_then_rebuilt_equals_a_clean_build() {
+    let (before, mask, expected) = one_mask_changed();
+    let prepare = settle_then_change(&mask);
+    let steps = every_step(&before, &prepare, &expected, &[("SPRIG_STATE_COMPACT_ABOVE", "0")]);
+    let appended = steps.iter().position(|step| is_state_step(step, "(appended to "));
+    let compacted = steps.iter().rposition(|step| is_state_step(step, "(saved "));
+    assert!(
+        matches!((appended, compacted), (Some(appended), Some(compacted)) if compacted > appended),
+        "no kill while compacting the state log after appending: {steps:?}"
+    );
+    assert!(!steps.iter().any(|step| step.contains("stat-cache")), "not the change path: {steps:?}");
 }
 
 /// A project big enough that a build takes a while: `count` masks of `side` pixels, every format.
