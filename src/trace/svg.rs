@@ -373,7 +373,10 @@ fn flatten(path: &usvg::Path, frame: &Frame, length_left: &mut f64) -> Result<Ve
         return Err(Problem::Subpaths(moves));
     }
     let too_long = |length: f64| {
-        Problem::TooLong(format!("the path is {length:.0} px long, over the {:.0} px left of the trace's length limit", *length_left))
+        Problem::TooLong(format!(
+            "the path is {length:.0} px long, over the {:.0} px left of the trace's length limit",
+            *length_left
+        ))
     };
     let polygon = control_polygon_length(&bez);
     // Flattening costs about sqrt(size / tolerance) points per curve: refuse what the trace could
