@@ -40,6 +40,7 @@ fn build(project: &Project) -> Summary {
         targets: Targets { all: true, ..Targets::default() },
         jobs: 2,
         heavy_jobs: 2,
+        heavy_memory: None,
         mode: Mode::Build,
         contention: Contention::Fail,
         jobserver: None,

@@ -36,6 +36,7 @@ fn build(project: &Project, jobs: usize) {
         targets: Targets { all: true, ..Targets::default() },
         jobs,
         heavy_jobs: jobs,
+        heavy_memory: None,
         mode: Mode::Build,
         contention: Contention::Fail,
         jobserver: None,

@@ -104,8 +104,8 @@ pub struct BuildArgs {
     /// Jobs to run at once [default: one per core; under make -jN, make's jobserver also limits].
     #[arg(short = 'j', long = "jobs", value_name = "N")]
     pub jobs: Option<usize>,
-    /// Memory-heavy stages (distance fields, tracing) to run at once [default: one per GiB of
-    /// available memory, at most -j].
+    /// Most memory-heavy stages (distance fields, tracing) at once [default: -j]; they also start
+    /// only while their estimated memory (from their images' sizes) fits 3/4 of free memory.
     #[arg(long, value_name = "N")]
     pub heavy_jobs: Option<usize>,
     /// Plan and say why each node would run; run and write nothing. Exit code 1 when work is pending.

@@ -16,6 +16,21 @@ use crate::mask::Coverage;
 /// The default pixel limit: 2^28 pixels (16384 x 16384).
 pub const DEFAULT_MAX_PIXELS: u64 = 1 << 28;
 
+/// How many pixels an image declares, read from the first bytes of the file (`head`; a few
+/// hundred bytes are enough), without decoding it; `None` when the header does not say. TGA has
+/// no signature, so the extension decides.
+pub fn header_pixels(path: &Path, head: &[u8]) -> Option<u64> {
+    let format = ImageFormat::from_path(path).ok()?;
+    if format == ImageFormat::Tga {
+        // The TGA header keeps width and height at bytes 12-15; a colour map may follow, so the
+        // `image` crate's decoder could need more than `head`.
+        let field = |at: usize| head.get(at..at + 2).map(|pair| u64::from(u16::from_le_bytes([pair[0], pair[1]])));
+        return Some(field(12)? * field(14)?);
+    }
+    let (width, height) = ImageReader::with_format(Cursor::new(head), format).into_dimensions().ok()?;
+    Some(u64::from(width) * u64::from(height))
+}
+
 /// Which channel of the source becomes coverage.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -225,6 +240,20 @@ mod tests {
     fn one_pixel(rgb: [u8; 3], channel: Channel) -> f32 {
         let image = DynamicImage::ImageRgb8(image::RgbImage::from_raw(1, 1, rgb.to_vec()).expect("1x1"));
         coverage(&image, channel, Path::new("t.png")).expect("coverage").values[0]
+    }
+
+    #[test]
+    fn header_pixels_reads_the_declared_size_of_tga_and_png_from_their_first_bytes() {
+        let image = DynamicImage::ImageRgba8(image::RgbaImage::new(37, 53));
+        for format in [ImageFormat::Tga, ImageFormat::Png] {
+            let mut bytes = Vec::new();
+            image.write_to(&mut Cursor::new(&mut bytes), format).expect("encode");
+            let name = Path::new(if format == ImageFormat::Tga { "a.tga" } else { "a.png" });
+            let head = &bytes[..bytes.len().min(512)];
+            assert_eq!(header_pixels(name, head), Some(37 * 53), "{format:?}");
+            assert_eq!(header_pixels(name, &bytes[..8]), None, "{format:?}: a cut header says nothing");
+        }
+        assert_eq!(header_pixels(Path::new("notes.txt"), b"hello"), None);
     }
 
     #[test]

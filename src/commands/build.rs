@@ -25,9 +25,8 @@ pub fn run(args: &BuildArgs) -> Result<u8> {
     let options = BuildOptions {
         targets: targets(&args.targets),
         jobs,
-        heavy_jobs: args
-            .heavy_jobs
-            .unwrap_or_else(|| jobs::default_heavy_jobs(jobs, crate::image_io::DEFAULT_MAX_PIXELS)),
+        heavy_jobs: args.heavy_jobs.unwrap_or(jobs),
+        heavy_memory: jobs::default_heavy_memory(),
         mode,
         contention: if args.no_wait { Contention::Fail } else { Contention::Wait },
         jobserver: jobs::inherited(),

@@ -46,17 +46,20 @@ pub fn heavy_peak_bytes(pixels: u64) -> u64 {
     pixels.saturating_mul(HEAVY_PEAK_BYTES_PER_PIXEL)
 }
 
-/// The default bound on concurrent memory-heavy stages: as many stages at an input of
-/// `max_pixels` pixels (the pixel limit, so the bound holds for every input a stage accepts) as
-/// fit in three quarters of the available memory; at least one, at most `jobs`.
-pub fn default_heavy_jobs(jobs: usize, max_pixels: u64) -> usize {
-    available_memory().map_or(jobs.max(1), |bytes| heavy_jobs_within(bytes, heavy_peak_bytes(max_pixels), jobs))
+/// The default bound on the memory the heavy stages running together may plan to use: three
+/// quarters of the available memory (`None` where the system does not say). Each heavy node
+/// reserves its own estimate from its input image, so small assets run side by side and two
+/// masks at the pixel limit do not.
+pub fn default_heavy_memory() -> Option<u64> {
+    available_memory().map(|bytes| (bytes as f64 * HEAVY_MEMORY_SHARE) as u64)
 }
 
-/// How many stages of `peak_bytes` each fit in the share of `available_bytes`, within `1..=jobs`.
-pub fn heavy_jobs_within(available_bytes: u64, peak_bytes: u64, jobs: usize) -> usize {
-    let budget = available_bytes as f64 * HEAVY_MEMORY_SHARE;
-    ((budget / peak_bytes.max(1) as f64) as usize).clamp(1, jobs.max(1))
+/// Whether one more heavy stage of `estimate` bytes may start while `running` others hold
+/// `reserved` bytes: within the `--heavy-jobs` count and the memory budget, and always when no
+/// heavy stage runs (one too large for the budget still runs, alone).
+pub fn heavy_fits(running: usize, reserved: u64, estimate: u64, heavy_jobs: usize, budget: Option<u64>) -> bool {
+    running == 0
+        || (running < heavy_jobs.max(1) && budget.is_none_or(|budget| reserved.saturating_add(estimate) <= budget))
 }
 
 /// `MemAvailable` from `/proc/meminfo` on Linux; `None` elsewhere.
@@ -72,12 +75,21 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_heavy_pool_holds_as_many_peaks_as_three_quarters_of_memory() {
+    fn heavy_stages_start_while_their_estimates_fit_the_budget() {
         const GIB: u64 = 1 << 30;
-        // 24 GiB available, 4 GiB stages: 18 GiB hold 4 of them (the old rule allowed 21).
-        assert_eq!(heavy_jobs_within(24 * GIB, 4 * GIB, 32), 4);
-        assert_eq!(heavy_jobs_within(24 * GIB, 4 * GIB, 2), 2);
-        assert_eq!(heavy_jobs_within(GIB, 4 * GIB, 8), 1, "one heavy stage always runs");
+        let budget = Some(18 * GIB);
+        // Four 4 GiB stages fit in 18 GiB, a fifth does not.
+        assert!(heavy_fits(3, 12 * GIB, 4 * GIB, 32, budget));
+        assert!(heavy_fits(4, 16 * GIB, 0, 32, budget), "an empty estimate always fits the memory");
+        assert!(!heavy_fits(4, 16 * GIB, 4 * GIB, 32, budget));
+        // Small stages run up to the count bound.
+        assert!(heavy_fits(1, GIB, GIB, 2, budget));
+        assert!(!heavy_fits(2, GIB, GIB, 2, budget), "--heavy-jobs still bounds the count");
+        // One stage over the whole budget still runs, alone.
+        assert!(heavy_fits(0, 0, 40 * GIB, 8, budget));
+        assert!(!heavy_fits(1, 40 * GIB, GIB, 8, budget));
+        assert!(heavy_fits(7, u64::MAX, u64::MAX, 8, None), "no budget: only the count");
         assert_eq!(heavy_peak_bytes(1 << 28), (1 << 28) * HEAVY_PEAK_BYTES_PER_PIXEL);
+        assert_eq!(heavy_peak_bytes(u64::MAX), u64::MAX);
     }
 }

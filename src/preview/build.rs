@@ -36,7 +36,8 @@ fn options(items: &[Item], mode: Mode) -> BuildOptions {
     BuildOptions {
         targets: targets(items),
         jobs,
-        heavy_jobs: jobs::default_heavy_jobs(jobs, crate::image_io::DEFAULT_MAX_PIXELS),
+        heavy_jobs: jobs,
+        heavy_memory: jobs::default_heavy_memory(),
         mode,
         contention: Contention::Wait,
         jobserver: None,

@@ -29,6 +29,10 @@ pub struct BuildOptions {
     pub targets: Targets,
     pub jobs: usize,
     pub heavy_jobs: usize,
+    /// Bytes the memory-heavy stages running together may need, by each node's estimate
+    /// ([`crate::graph::jobs::heavy_peak_bytes`] of its input image); one always runs. `None`: no
+    /// bound beyond `heavy_jobs`.
+    pub heavy_memory: Option<u64>,
     pub mode: Mode,
     pub contention: Contention,
     /// Make's jobserver (see [`crate::graph::jobs::inherited`]): every job beyond the first needs a token.

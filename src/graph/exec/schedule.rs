@@ -1,5 +1,5 @@
 //! Running stale nodes on the pool: at most `-j` at a time, at most `--heavy-jobs` of the
-//! memory-heavy ones, a jobserver token for every job beyond the first; then recording what each
+//! memory-heavy ones and only while their estimated memory fits the budget, a jobserver token for every job beyond the first; then recording what each
 //! job did, and saving the state every second so a kill loses little finished work.
 
 use std::collections::VecDeque;
@@ -11,10 +11,25 @@ use anyhow::{Context, Result, anyhow};
 use super::node::{self, Executed, WriteMode};
 use super::session::{Session, Status, key_files, key_parts};
 use crate::graph::files::{self, FileState, Hash};
+use crate::graph::jobs;
+use crate::graph::paths::Project;
+use crate::graph::plan::Node;
 use crate::graph::report::{Event, OutputHash, Reporter, millis};
 
 /// How often a long build saves its state, so a kill loses at most this much finished work.
 const SNAPSHOT_EVERY: Duration = Duration::from_secs(1);
+
+/// A heavy node's estimated peak memory, from the largest image among its inputs (its header's
+/// pixel count); 0 when no input's header says, since such a node fails on reading it anyway.
+fn heavy_estimate(project: &Project, node: &Node) -> u64 {
+    const HEADER_BYTES: usize = 512;
+    let pixels = node.inputs.iter().filter_map(|input| {
+        let path = project.path(&input.path);
+        let head = project.disk().read_at(&path, 0, HEADER_BYTES).ok()?;
+        crate::image_io::header_pixels(&path, &head)
+    });
+    jobs::heavy_peak_bytes(pixels.max().unwrap_or(0))
+}
 
 /// What the main loop hears.
 enum Message {
@@ -30,6 +45,9 @@ impl Session<'_> {
         let pool = self.pool;
         let jobs = self.options.jobs.max(1);
         let heavy_jobs = self.options.heavy_jobs.max(1);
+        let heavy_memory = self.options.heavy_memory;
+        let mut heavy_estimates: Vec<Option<u64>> = vec![None; graph.nodes.len()];
+        let mut heavy_reserved = 0u64;
         let (sender, receiver) = mpsc::channel::<Message>();
         let helper = match self.options.jobserver.clone() {
             Some(client) => {
@@ -59,9 +77,17 @@ impl Session<'_> {
                 }
                 // Start what fits: -j, the heavy pool, and a jobserver token per extra job.
                 while running < jobs && failure.is_none() {
-                    let Some(position) =
-                        queued.iter().position(|&index| !graph.nodes[index].stage.heavy || heavy_running < heavy_jobs)
-                    else {
+                    let Some(position) = queued.iter().position(|&index| {
+                        !graph.nodes[index].stage.heavy
+                            || jobs::heavy_fits(
+                                heavy_running,
+                                heavy_reserved,
+                                *heavy_estimates[index]
+                                    .get_or_insert_with(|| heavy_estimate(project, &graph.nodes[index])),
+                                heavy_jobs,
+                                heavy_memory,
+                            )
+                    }) else {
                         break;
                     };
                     if let Some(helper) = &helper
@@ -85,6 +111,7 @@ impl Session<'_> {
                     running += 1;
                     if node.stage.heavy {
                         heavy_running += 1;
+                        heavy_reserved = heavy_reserved.saturating_add(heavy_estimates[index].unwrap_or(0));
                     }
                     reporter.event(&Event::Started { node: &node.id });
                     let sender = sender.clone();
@@ -111,6 +138,7 @@ impl Session<'_> {
                         running -= 1;
                         if graph.nodes[index].stage.heavy {
                             heavy_running -= 1;
+                            heavy_reserved = heavy_reserved.saturating_sub(heavy_estimates[index].unwrap_or(0));
                         }
                         // Give back tokens beyond what the jobs still running hold, once nothing waits.
                         if queued.is_empty() {

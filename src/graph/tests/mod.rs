@@ -240,6 +240,7 @@ fn options(mode: Mode, jobs: usize, heavy_jobs: usize, jobserver: Option<jobserv
         targets: Targets { all: true, ..Targets::default() },
         jobs,
         heavy_jobs,
+        heavy_memory: None,
         mode,
         contention: Contention::Fail,
         jobserver,
