@@ -8,25 +8,13 @@ mod support;
 use graph_support::{Project, disc_tga};
 use sprig::trace::synthetic::{KnownCurve, StripTexture};
 use sprig_runtime::format::plant::{Plant, SegmentList};
-use support::{paint_case, tga_bytes};
+use support::painted_part;
 
 fn arc_part(project: &Project, name: &str, bend: f64, length: f64) {
-    let case = paint_case(
-        vec![(
-            KnownCurve::arc([0.0, 0.0], bend, length, 120.0, 1.0),
-            14.0,
-            8.0,
-            StripTexture::bark(5, [0.4, 0.3, 0.2]),
-        )],
-        6.0,
-    );
-    project.write(&format!("plants/{name}.tga"), &tga_bytes(&case.painting));
-    let points: Vec<String> =
-        case.branches[0].curve.control_points(8.0).iter().map(|p| format!("[{:.3}, {:.3}]", p[0], p[1])).collect();
-    project.write(
-        &format!("plants/{name}.json"),
-        format!(r#"{{"branches": [{{"name": "main", "points": [{}]}}]}}"#, points.join(", ")).as_bytes(),
-    );
+    let curve = KnownCurve::arc([0.0, 0.0], bend, length, 120.0, 1.0);
+    let (painting, trace) = painted_part(curve, 14.0, 8.0, StripTexture::bark(5, [0.4, 0.3, 0.2]));
+    project.write(&format!("plants/{name}.tga"), &painting);
+    project.write(&format!("plants/{name}.json"), trace.as_bytes());
 }
 
 const MANIFEST: &str = r#"

@@ -21,18 +21,13 @@ use sprig::trace::raster::Raster;
 use sprig::trace::synthetic::{KnownCurve, StripTexture};
 use sprig_runtime::format::scene::PlantInstance;
 use sprig_runtime::load::{LoadOptions, LoadedPlant, LoadedScene, load_plant_under, load_scene};
-use support::{paint_case, tga_bytes};
 
 fn arc_part(project: &Project, name: &str, bend: f64, radius: f64, width: f64, seed: u64) {
     let curve = KnownCurve::arc([0.0, 0.0], bend, radius, 90.0, 1.0);
-    let case = paint_case(vec![(curve, width, 0.6 * width, StripTexture::bark(seed, [0.45, 0.32, 0.2]))], 6.0);
-    project.write(&format!("plants/{name}.tga"), &tga_bytes(&case.painting));
-    let points: Vec<String> =
-        case.branches[0].curve.control_points(8.0).iter().map(|p| format!("[{:.3}, {:.3}]", p[0], p[1])).collect();
-    project.write(
-        &format!("plants/{name}.json"),
-        format!(r#"{{"branches": [{{"name": "main", "points": [{}]}}]}}"#, points.join(", ")).as_bytes(),
-    );
+    let (painting, trace) =
+        support::painted_part(curve, width, 0.6 * width, StripTexture::bark(seed, [0.45, 0.32, 0.2]));
+    project.write(&format!("plants/{name}.tga"), &painting);
+    project.write(&format!("plants/{name}.json"), trace.as_bytes());
 }
 
 const PLANTS: &str = r#"

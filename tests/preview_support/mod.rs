@@ -18,26 +18,15 @@ pub use graph_support::Project;
 
 /// Paints an arc part and writes its painting and JSON trace under `plants/`.
 pub fn arc_part(project: &Project, name: &str, bend: f64, length: f64) {
-    let case = support::paint_case(
-        vec![(
-            KnownCurve::arc([0.0, 0.0], bend, length, 120.0, 1.0),
-            14.0,
-            8.0,
-            StripTexture::bark(5, [0.4, 0.3, 0.2]),
-        )],
-        6.0,
-    );
-    project.write(&format!("plants/{name}.tga"), &support::tga_bytes(&case.painting));
-    write_trace(project, name, &case.branches[0].curve.control_points(8.0));
+    let curve = KnownCurve::arc([0.0, 0.0], bend, length, 120.0, 1.0);
+    let (painting, trace) = support::painted_part(curve, 14.0, 8.0, StripTexture::bark(5, [0.4, 0.3, 0.2]));
+    project.write(&format!("plants/{name}.tga"), &painting);
+    project.write(&format!("plants/{name}.json"), trace.as_bytes());
 }
 
 /// Writes `plants/NAME.json`, a one-branch trace through `points`.
 pub fn write_trace(project: &Project, name: &str, points: &[[f64; 2]]) {
-    let points: Vec<String> = points.iter().map(|p| format!("[{:.3}, {:.3}]", p[0], p[1])).collect();
-    project.write(
-        &format!("plants/{name}.json"),
-        format!(r#"{{"branches": [{{"name": "main", "points": [{}]}}]}}"#, points.join(", ")).as_bytes(),
-    );
+    project.write(&format!("plants/{name}.json"), support::one_branch_trace("main", points).as_bytes());
 }
 
 const PLANTS: &str = r#"

@@ -94,6 +94,13 @@ pub fn one_branch_trace(name: &str, points: &[[f64; 2]]) -> String {
     format!(r#"{{"branches": [{{"name": "{name}", "points": [{}]}}]}}"#, json_points(points))
 }
 
+/// One painted branch along `curve` and its hand trace (branch "main", control points every
+/// 8 px): the painting as TGA bytes and the JSON trace, as the graph tests write them.
+pub fn painted_part(curve: KnownCurve, width_base: f64, width_tip: f64, texture: StripTexture) -> (Vec<u8>, String) {
+    let case = paint_case(vec![(curve, width_base, width_tip, texture)], 6.0);
+    (tga_bytes(&case.painting), one_branch_trace("main", &case.branches[0].curve.control_points(8.0)))
+}
+
 /// The hand-traced twig of the command-line tests, written into `folder` as `twig.tga` and
 /// `twig.json` (control points every 8 px); returns both paths and the twig's true curve.
 pub fn write_twig(folder: &Path) -> (PathBuf, PathBuf, KnownCurve) {
