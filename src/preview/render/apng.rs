@@ -1,6 +1,8 @@
 //! PNG and animated PNG (APNG) encoding through the `png` crate: full colour and alpha, every
 //! frame whole (no frame differencing), so any frame decodes on its own.
 
+use rayon::prelude::*;
+
 use super::RenderError;
 use super::canvas::Canvas;
 
@@ -34,6 +36,7 @@ fn encoder<'a>(
     width: u32,
     height: u32,
     channels: Channels,
+    compression: png::Compression,
 ) -> png::Encoder<'a, &'a mut Vec<u8>> {
     let mut encoder = png::Encoder::new(bytes, width, height);
     encoder.set_color(match channels {
@@ -41,7 +44,7 @@ fn encoder<'a>(
         Channels::Rgb => png::ColorType::Rgb,
     });
     encoder.set_depth(png::BitDepth::Eight);
-    encoder.set_compression(png::Compression::Fast);
+    encoder.set_compression(compression);
     encoder
 }
 
@@ -59,7 +62,9 @@ fn encode_error(error: png::EncodingError) -> RenderError {
 /// One still.
 pub fn encode_png(canvas: &Canvas, channels: Channels) -> Result<Vec<u8>, RenderError> {
     let mut bytes = Vec::new();
-    let mut writer = encoder(&mut bytes, canvas.width, canvas.height, channels).write_header().map_err(encode_error)?;
+    let mut writer = encoder(&mut bytes, canvas.width, canvas.height, channels, png::Compression::Fast)
+        .write_header()
+        .map_err(encode_error)?;
     writer.write_image_data(&pixels(canvas, channels)).map_err(encode_error)?;
     writer.finish().map_err(encode_error)?;
     Ok(bytes)
@@ -70,17 +75,24 @@ pub fn encode_png(canvas: &Canvas, channels: Channels) -> Result<Vec<u8>, Render
 pub fn encode_apng(frames: &[Canvas], delay: FrameDelay, channels: Channels) -> Result<Vec<u8>, RenderError> {
     let first = frames.first().ok_or_else(|| RenderError::Options("an animation needs at least one frame".into()))?;
     let mut bytes = Vec::new();
-    let mut encoder = encoder(&mut bytes, first.width, first.height, channels);
+    // Fastest (the Up filter and fdeflate's fastest mode): animations run to hundreds of frames
+    // and the watch loop waits on them; the files are somewhat larger.
+    let mut encoder = encoder(&mut bytes, first.width, first.height, channels, png::Compression::Fastest);
     encoder.set_animated(frames.len() as u32, 0).map_err(encode_error)?;
     encoder.set_frame_delay(delay.numerator, delay.denominator).map_err(encode_error)?;
     encoder.set_dispose_op(png::DisposeOp::None).map_err(encode_error)?;
     encoder.set_blend_op(png::BlendOp::Source).map_err(encode_error)?;
     let mut writer = encoder.write_header().map_err(encode_error)?;
-    for frame in frames {
-        if (frame.width, frame.height) != (first.width, first.height) {
-            return Err(RenderError::Options("animation frames differ in size".into()));
+    if frames.iter().any(|frame| (frame.width, frame.height) != (first.width, first.height)) {
+        return Err(RenderError::Options("animation frames differ in size".into()));
+    }
+    // Frames are converted to bytes in parallel, a bounded batch at a time, and written in order.
+    const BATCH: usize = 16;
+    for batch in frames.chunks(BATCH) {
+        let converted: Vec<Vec<u8>> = batch.par_iter().map(|frame| pixels(frame, channels)).collect();
+        for data in &converted {
+            writer.write_image_data(data).map_err(encode_error)?;
         }
-        writer.write_image_data(&pixels(frame, channels)).map_err(encode_error)?;
     }
     writer.finish().map_err(encode_error)?;
     Ok(bytes)
