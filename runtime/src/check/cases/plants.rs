@@ -552,17 +552,7 @@ mod tests {
     /// A plant the size of a traced one: 300 texels tall, 20 segments, mass counted in texels of
     /// painted area (4000), under 98.1 texels/s^2.
     fn texel_sized_chain() -> PlantModel {
-        let spec = crate::sim::plant::ChainSpec {
-            count: 20,
-            length: 300.0,
-            mass: 4000.0,
-            root_stiffness: 3e8,
-            tip_stiffness: 3e6,
-            zeta: 0.3,
-            curl: 0.02,
-            thickness: 10.0,
-        };
-        PlantModel::chain("tall", Vec2::ZERO, -1.5, &spec)
+        PlantModel::chain("tall", Vec2::ZERO, -1.5, &crate::sim::plant::ChainSpec::texel_sized())
     }
 
     #[test]

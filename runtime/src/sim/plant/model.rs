@@ -262,6 +262,23 @@ impl Default for ChainSpec {
     }
 }
 
+impl ChainSpec {
+    /// A chain the size of a traced plant: 300 texels tall, 20 segments, mass counted in texels
+    /// of painted area (4000), stiff enough to stand under 98.1 texels/s^2.
+    pub fn texel_sized() -> Self {
+        Self {
+            count: 20,
+            length: 300.0,
+            mass: 4000.0,
+            root_stiffness: 3e8,
+            tip_stiffness: 3e6,
+            zeta: 0.3,
+            curl: 0.02,
+            thickness: 10.0,
+        }
+    }
+}
+
 /// Inertia about each joint of the segment and everything beyond it, in the rest pose with the
 /// given lengths: the same tip-to-root shift of moments as the loads, with each rod's own
 /// m l^2 / 3.

@@ -442,16 +442,7 @@ mod tests {
         // stiffness scaled by 1e-6 to 1e6 and their mass by 1e-6 to 1e6, under gravity alone, a
         // gusty half-g wind and a 50 g gale. Before the substeps a limp or heavy plant in the gale
         // turned a joint by hundreds of radians in one step.
-        let texel = ChainSpec {
-            count: 20,
-            length: 300.0,
-            mass: 4000.0,
-            root_stiffness: 3e8,
-            tip_stiffness: 3e6,
-            zeta: 0.3,
-            curl: 0.02,
-            thickness: 10.0,
-        };
+        let texel = ChainSpec::texel_sized();
         let models = [
             (PlantModel::chain("metre", Vec2::ZERO, -1.3, &ChainSpec { count: 12, ..ChainSpec::default() }), 9.81),
             (PlantModel::chain("texels", Vec2::ZERO, -1.5, &texel), 98.1),
