@@ -82,7 +82,8 @@ pub fn run_changed(
     changed: &[std::path::PathBuf],
     reporter: &mut Reporter,
 ) -> Result<Summary> {
-    // The stat pass finds every change on its own; the hint only matters to what is reported.
+    // The stat pass finds every change on its own, so the hint is not needed for correctness;
+    // it is not used yet (using it to skip stats is the next step, docs/perf/graph.md).
     let _ = changed;
     run_with(project, kinds, options, reporter, Afterwards::Free)
 }
