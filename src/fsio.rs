@@ -53,6 +53,12 @@ impl StagedOutputs {
         Ok(written)
     }
 
+    /// The staged files (each deleted when dropped unless persisted) with their destinations, in
+    /// the order they were staged, for a caller that renames them itself.
+    pub fn into_parts(self) -> Vec<(tempfile::TempPath, PathBuf)> {
+        self.staged
+    }
+
     /// [`Self::commit`], calling `renamed` after each file is in place.
     pub fn commit_each(self, mut renamed: impl FnMut(&Path)) -> Result<()> {
         for (temporary, destination) in self.staged {

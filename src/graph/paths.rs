@@ -252,6 +252,11 @@ impl Project {
         self.output_dir().join(STATE_DIR)
     }
 
+    /// Where unfinished multi-file commits keep their journals (see [`super::disk::Disk::write_together`]).
+    pub fn commit_journals(&self) -> PathBuf {
+        self.state_dir().join("commits")
+    }
+
     pub fn path(&self, path: &ProjectPath) -> PathBuf {
         path.on_disk(&self.root)
     }

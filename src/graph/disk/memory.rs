@@ -221,12 +221,27 @@ impl Disk for MemoryDisk {
         Ok(self.tree().replace(path, bytes)?)
     }
 
-    fn write_together(&self, files: &[(PathBuf, &[u8])]) -> Result<()> {
+    fn write_together(&self, files: &[(PathBuf, &[u8])], _journal: &Path) -> Result<()> {
+        // The tree is locked for the whole commit, so checking every destination first makes it
+        // all-or-nothing; nothing is ever left to recover.
         let mut tree = self.tree();
+        for (path, _) in files {
+            let path = normalise(path);
+            if let Some(parent) = path.parent() {
+                tree.create_dir_all(parent)?;
+            }
+            if tree.is_folder(&path) {
+                return Err(error(io::ErrorKind::IsADirectory, &path).into());
+            }
+        }
         for (path, bytes) in files {
             tree.replace(path, bytes)?;
         }
         Ok(())
+    }
+
+    fn recover_commits(&self, _journal: &Path) -> Result<usize> {
+        Ok(0)
     }
 
     fn append(&self, path: &Path, at: u64, bytes: &[u8]) -> Result<()> {

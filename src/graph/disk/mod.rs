@@ -6,6 +6,7 @@
 //! nothing of projects: it takes and gives plain paths, and [`super::paths::Project`] holds the one
 //! a run uses.
 
+mod commit;
 mod fault;
 pub mod memory;
 pub mod real;
@@ -44,10 +45,18 @@ pub trait Disk: Send + Sync + fmt::Debug {
     /// folder. One durable step.
     fn write_atomic(&self, path: &Path, bytes: &[u8]) -> anyhow::Result<()>;
 
-    /// Writes every file to a temporary file beside it before renaming any into place, in order,
-    /// so a failure while writing leaves every old file as it was. A durable step per file
-    /// written and per file renamed.
-    fn write_together(&self, files: &[(PathBuf, &[u8])]) -> anyhow::Result<()>;
+    /// Replaces every file or none: each is staged to a temporary file beside it, then all are
+    /// renamed into place with the old files kept aside until the last rename succeeded; a
+    /// failure midway puts the old files back. `journal` is the folder where a commit of several
+    /// files records what a killed run must roll back ([`Disk::recover_commits`]). A durable step
+    /// per file staged, the journal, per old file set aside, per file renamed, and the commit.
+    fn write_together(&self, files: &[(PathBuf, &[u8])], journal: &Path) -> anyhow::Result<()>;
+
+    /// Rolls back the commits of [`Disk::write_together`] that a killed run left unfinished, from
+    /// their journals in `journal`: every destination gets its old file back. Returns how many
+    /// destinations were rolled back. Run before temporary files are swept (the backups are
+    /// temporary files).
+    fn recover_commits(&self, journal: &Path) -> anyhow::Result<usize>;
 
     /// Writes `bytes` at offset `at` of the file (created if missing), cutting off whatever came
     /// after `at` first (the torn tail of an append a kill interrupted). Not atomic: readers must

@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use super::{DirEntry, Disk, FileKind, FileSig, Held, Stat, cannot, fault};
-use crate::fsio::{self, StagedOutputs};
+use super::{DirEntry, Disk, FileKind, FileSig, Held, Stat, cannot, commit, fault};
+use crate::fsio;
 
 /// The machine's file system.
 #[derive(Debug, Clone, Copy, Default)]
@@ -63,13 +63,12 @@ impl Disk for RealDisk {
         Ok(())
     }
 
-    fn write_together(&self, files: &[(PathBuf, &[u8])]) -> Result<()> {
-        let mut staged = StagedOutputs::new();
-        for (path, bytes) in files {
-            staged.stage(path, bytes)?;
-            fault::step(format_args!("staged {}", path.display()));
-        }
-        staged.commit_each(|path| fault::step(format_args!("renamed {}", path.display())))
+    fn write_together(&self, files: &[(PathBuf, &[u8])], journal: &Path) -> Result<()> {
+        commit::write_together(files, journal)
+    }
+
+    fn recover_commits(&self, journal: &Path) -> Result<usize> {
+        commit::recover(journal)
     }
 
     fn append(&self, path: &Path, at: u64, bytes: &[u8]) -> Result<()> {

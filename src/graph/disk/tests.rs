@@ -31,7 +31,23 @@ fn behaves_like_a_disk(disk: &dyn Disk, root: &Path) {
     assert_ne!(disk.stat(&file).expect("stat").sig, first.sig);
 
     let other = root.join("a/c/g.txt");
-    disk.write_together(&[(file.clone(), b"three".as_slice()), (other.clone(), b"four".as_slice())]).expect("both");
+    let journal = root.join("journal");
+    disk.write_together(&[(file.clone(), b"three".as_slice()), (other.clone(), b"four".as_slice())], &journal)
+        .expect("both");
+    // All or nothing: the second destination is a folder, so the first keeps its old bytes.
+    let blocked = root.join("a/c/blocked");
+    disk.create_dir_all(&blocked.join("inside")).expect("folder");
+    assert!(
+        disk.write_together(&[(file.clone(), b"five".as_slice()), (blocked.clone(), b"six".as_slice())], &journal)
+            .is_err()
+    );
+    assert_eq!(disk.read_to_string(&file).expect("read"), "three");
+    assert_eq!(disk.recover_commits(&journal).expect("nothing to recover"), 0);
+    disk.remove_dir(&blocked.join("inside")).expect("remove");
+    disk.remove_dir(&blocked).expect("remove");
+    if disk.exists(&journal) {
+        disk.remove_dir(&journal).expect("the journal folder is empty");
+    }
     assert_eq!(disk.read_to_string(&file).expect("read"), "three");
     assert_eq!(disk.read_to_string(&other).expect("read"), "four");
 

@@ -20,17 +20,30 @@ use crate::graph::report::{Event, Reporter};
 /// Name of the marker that exists while a build may have files in flight.
 const RUNNING_MARKER: &str = "running";
 
-/// Removes temporary files a killed build left in `build-out/` (only when the previous build did
-/// not finish: its marker is still there). Safe because this run holds the exclusive lock.
-pub(super) fn sweep_if_interrupted(project: &Project, reporter: &Reporter) -> Result<()> {
-    if !project.disk().exists(&project.state_dir().join(RUNNING_MARKER)) {
-        return Ok(());
+/// After a killed build (its marker is still there, or a commit journal is): rolls back the
+/// multi-file commits it left unfinished, then removes the temporary files it left in
+/// `build-out/` (the backups of those commits among them). Safe because this run holds the
+/// exclusive lock. Returns whether the previous build was interrupted.
+pub(super) fn sweep_if_interrupted(project: &Project, reporter: &Reporter) -> Result<bool> {
+    let disk = project.disk();
+    let journals = project.commit_journals();
+    let marker = disk.exists(&project.state_dir().join(RUNNING_MARKER));
+    if !marker && !disk.exists(&journals) {
+        return Ok(false);
+    }
+    let rolled_back = disk.recover_commits(&journals)?;
+    if rolled_back > 0 {
+        reporter.event(&Event::Note {
+            message: &format!("restored the previous version of {rolled_back} outputs whose replacement was interrupted"),
+        });
     }
     let removed = outputs::sweep_temporary_files(project)?;
-    reporter.event(&Event::Note {
-        message: &format!("the previous build was interrupted; removed {removed} temporary files it left"),
-    });
-    Ok(())
+    if marker {
+        reporter.event(&Event::Note {
+            message: &format!("the previous build was interrupted; removed {removed} temporary files it left"),
+        });
+    }
+    Ok(marker || rolled_back > 0)
 }
 
 impl Session<'_> {
@@ -46,13 +59,24 @@ impl Session<'_> {
         Ok(())
     }
 
-    /// Saves the state and the stat cache, each only if it changed.
+    /// Saves the state and the stat cache, each only if it changed (both are tried).
     pub(super) fn save(&mut self) -> Result<()> {
+        let state_saved = self.save_state();
+        self.save_cache().and(state_saved)
+    }
+
+    fn save_state(&mut self) -> Result<()> {
         if self.state.is_changed() {
-            self.state.save(self.project)?;
+            let path = self.project.state_dir().join(crate::graph::state::FILE_NAME);
+            self.state.save(self.project).with_context(|| format!("{}: cannot save the build state", path.display()))?;
         }
+        Ok(())
+    }
+
+    fn save_cache(&mut self) -> Result<()> {
         if self.cache.is_changed() {
-            self.cache.save(self.project)?;
+            let path = self.project.state_dir().join(crate::graph::files::CACHE_FILE_NAME);
+            self.cache.save(self.project).with_context(|| format!("{}: cannot save the stat cache", path.display()))?;
         }
         Ok(())
     }
@@ -86,20 +110,35 @@ impl Session<'_> {
             self.cache.retain(|path| known.contains(path.as_str()));
         }
 
-        let needs_manifest = self.state.is_touched() || !self.manifest_is_current(&manifest_path);
+        // The state first, on its own: a manifest that cannot be written must not cost the
+        // records (everything would rebuild). The stat cache after the manifest, whose signature
+        // it records. Every write is tried; the first failure is returned, and the marker stays
+        // so that the next build writes the manifest again.
+        let state_saved = self.save_state();
+        let needs_manifest =
+            self.state.is_touched() || self.previous_interrupted || !self.manifest_is_current(&manifest_path);
+        let mut manifest_written = Ok(());
         if needs_manifest && (disk.exists(&self.project.output_dir()) || self.state.records().next().is_some()) {
-            let bytes = outputs::build_manifest(graph, &self.state)?;
-            let on_disk = self.project.path(&manifest_path);
-            if disk.read(&on_disk).ok().as_deref() != Some(bytes.as_slice()) {
-                disk.create_dir_all(&self.project.output_dir())?;
-                disk.write_atomic(&on_disk, &bytes)?;
-            }
-            if let Ok(stat) = disk.stat(&on_disk) {
-                self.cache.record(&manifest_path, stat.sig, files::hash_bytes(&bytes), SystemTime::now(), true);
-            }
+            manifest_written = self.write_manifest(&manifest_path);
         }
-        self.save()?;
+        let cache_saved = self.save_cache();
+        state_saved.and(manifest_written).and(cache_saved)?;
         self.drop_running_marker()
+    }
+
+    /// Writes `build-out/manifest.json` if its bytes change, and records its signature.
+    fn write_manifest(&mut self, manifest_path: &ProjectPath) -> Result<()> {
+        let disk = self.project.disk();
+        let bytes = outputs::build_manifest(self.graph, &self.state)?;
+        let on_disk = self.project.path(manifest_path);
+        if disk.read(&on_disk).ok().as_deref() != Some(bytes.as_slice()) {
+            disk.create_dir_all(&self.project.output_dir())?;
+            disk.write_atomic(&on_disk, &bytes).with_context(|| format!("{manifest_path}: cannot write"))?;
+        }
+        if let Ok(stat) = disk.stat(&on_disk) {
+            self.cache.record(manifest_path, stat.sig, files::hash_bytes(&bytes), SystemTime::now(), true);
+        }
+        Ok(())
     }
 
     /// Writes the fast path (the decided graph of this build) when every file the build looked at
@@ -192,15 +231,22 @@ impl Session<'_> {
                 }
             }
             let on_disk = self.project.path(&manifest_path);
-            let old = disk.read(&on_disk).with_context(|| format!("{manifest_path}: cannot read"))?;
-            let bytes = outputs::patch_manifest(&old, edits).ok_or_else(|| {
-                anyhow::anyhow!("{manifest_path} is not laid out as sprig writes it; `sprig clean` starts over")
-            })?;
-            if bytes != old {
-                disk.write_atomic(&on_disk, &bytes)?;
-            }
+            // As in `finish`: the records are saved first, whatever becomes of the manifest.
+            let state_saved = self.save_state();
+            let patched = disk.read(&on_disk).with_context(|| format!("{manifest_path}: cannot read")).and_then(|old| {
+                let bytes = outputs::patch_manifest(&old, edits).ok_or_else(|| {
+                    anyhow::anyhow!("{manifest_path} is not laid out as sprig writes it; `sprig clean` starts over")
+                })?;
+                if bytes != old {
+                    disk.write_atomic(&on_disk, &bytes).with_context(|| format!("{manifest_path}: cannot write"))?;
+                }
+                Ok(())
+            });
+            let cache_saved = self.save_cache();
+            state_saved.and(patched).and(cache_saved)?;
+        } else {
+            self.save()?;
         }
-        self.save()?;
         self.drop_running_marker()
     }
 

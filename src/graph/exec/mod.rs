@@ -161,8 +161,11 @@ fn run_with(
         Some(graph) => graph,
         None => {
             let graph = Graph::load_from(sources, kinds)?;
-            if options.mode == Mode::Build {
-                snapshot::save(project, &graph_key, &graph)?;
+            if options.mode == Mode::Build
+                && let Err(error) = snapshot::save(project, &graph_key, &graph)
+            {
+                // Only a cache: the next build plans from the manifests again.
+                reporter.event(&Event::Note { message: &format!("warning: cannot save the planned graph: {error:#}") });
             }
             graph
         }
@@ -173,10 +176,9 @@ fn run_with(
     for note in [state_note, cache_note].into_iter().flatten() {
         reporter.event(&Event::Note { message: &note });
     }
-    if options.mode == Mode::Build {
-        finish::sweep_if_interrupted(project, reporter)?;
-    }
+    let interrupted = options.mode == Mode::Build && finish::sweep_if_interrupted(project, reporter)?;
     let mut session = Session::new(project, &graph, &selection, state, cache, options, &pool)?;
+    session.previous_interrupted = interrupted;
     let unused: Vec<String> = selection.unused.iter().map(|&index| graph.nodes[index].name.clone()).collect();
     session.summary.unused = unused.len();
     reporter.event(&Event::Plan { nodes: graph.nodes.len(), selected: session.selected, unused: &unused });
@@ -193,10 +195,17 @@ fn run_with(
     };
     reporter.finish_bar();
     result?;
+    // A bookkeeping write that fails (a full disk) still gets the summary line, then the error.
+    let mut bookkeeping = Ok(());
     if options.mode == Mode::Build {
-        session.finish()?;
-        if session.summary.failed == 0 && session.summary.skipped == 0 {
-            session.write_fast_path(&fast_key, &unused)?;
+        bookkeeping = session.finish();
+        if bookkeeping.is_ok()
+            && session.summary.failed == 0
+            && session.summary.skipped == 0
+            && let Err(error) = session.write_fast_path(&fast_key, &unused)
+        {
+            // Only a cache: without it the next no-op takes the ordinary path.
+            reporter.event(&Event::Note { message: &format!("warning: cannot save the fast path: {error:#}") });
         }
     }
     let mut summary = session.summary.clone();
@@ -210,7 +219,7 @@ fn run_with(
         duration_ms: millis(started.elapsed()),
         mode: options.mode.name(),
     });
-    Ok(summary)
+    bookkeeping.map(|()| summary)
 }
 
 pub(super) fn report_unused(reporter: &Reporter, mode: Mode, unused: &[String]) {

@@ -1,6 +1,7 @@
 //! One node's run: read its inputs, run its stage (a panic is a failure of that node), write every
-//! output through the disk (all staged before any is renamed, so a failure leaves the old outputs
-//! as they were), and read back the signatures of what it wrote.
+//! output through the disk all-or-nothing (all staged, then all renamed with the old files kept
+//! aside until the last rename, so a failure or a kill leaves the old set or the new one), and read
+//! back the signatures of what it wrote.
 
 use std::panic::AssertUnwindSafe;
 use std::path::PathBuf;
@@ -77,7 +78,7 @@ pub(super) fn execute(project: &Project, node: &Node, write: WriteMode) -> Resul
         }
         writes.push((on_disk, bytes));
     }
-    disk.write_together(&writes)?;
+    disk.write_together(&writes, &project.commit_journals())?;
     let mut outputs = Vec::with_capacity(node.outputs.len());
     for (path, hash) in node.outputs.iter().zip(hashes) {
         let stat = disk.stat(&project.path(path)).with_context(|| format!("{path}: cannot read back"))?;

@@ -1,6 +1,7 @@
 //! Running stale nodes on the pool: at most `-j` at a time, at most `--heavy-jobs` of the
 //! memory-heavy ones and only while their estimated memory fits the budget, a jobserver token for every job beyond the first; then recording what each
-//! job did, and saving the state every second so a kill loses little finished work.
+//! job did, and saving the state every second while jobs run (a wake-up of its own, not only when
+//! a job finishes), so a kill loses at most a second of finished work.
 
 use std::collections::VecDeque;
 use std::sync::mpsc;
@@ -68,6 +69,8 @@ impl Session<'_> {
         let mut tokens: Vec<jobserver::Acquired> = Vec::new();
         let mut tokens_requested = 0usize;
         let mut last_snapshot = Instant::now();
+        // Records completed since the last save.
+        let mut unsaved = false;
         let mut failure: Option<anyhow::Error> = None;
 
         pool.in_place_scope(|scope| {
@@ -123,7 +126,25 @@ impl Session<'_> {
                 if running == 0 && ready.is_empty() && (queued.is_empty() || failure.is_some()) {
                     break;
                 }
-                let Ok(message) = receiver.recv() else { break };
+                // While jobs run, records of finished ones are saved every second: a long node
+                // must not hold back what the quick ones around it finished.
+                let message = if unsaved && running > 0 {
+                    match receiver.recv_timeout(SNAPSHOT_EVERY.saturating_sub(last_snapshot.elapsed())) {
+                        Ok(message) => message,
+                        Err(mpsc::RecvTimeoutError::Timeout) => {
+                            if let Err(error) = self.save() {
+                                failure.get_or_insert(error);
+                            }
+                            unsaved = false;
+                            last_snapshot = Instant::now();
+                            continue;
+                        }
+                        Err(mpsc::RecvTimeoutError::Disconnected) => break,
+                    }
+                } else {
+                    let Ok(message) = receiver.recv() else { break };
+                    message
+                };
                 match message {
                     Message::Token(token) => {
                         tokens_requested = tokens_requested.saturating_sub(1);
@@ -145,10 +166,12 @@ impl Session<'_> {
                             tokens.truncate(running.saturating_sub(1));
                         }
                         self.complete(index, result, reporter, &mut ready);
+                        unsaved = true;
                         if last_snapshot.elapsed() >= SNAPSHOT_EVERY {
                             if let Err(error) = self.save() {
-                                failure = Some(error);
+                                failure.get_or_insert(error);
                             }
+                            unsaved = false;
                             last_snapshot = Instant::now();
                         }
                     }

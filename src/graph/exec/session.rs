@@ -54,6 +54,9 @@ pub(super) struct Session<'a> {
     pub(super) running_marker: bool,
     /// The graph is the part of the whole that a change concerns (see `incremental`).
     pub(super) partial: bool,
+    /// The previous build was interrupted: its state may be newer than `build-out/manifest.json`
+    /// (saved while nodes ran), so the manifest is written again.
+    pub(super) previous_interrupted: bool,
 }
 
 impl<'a> Session<'a> {
@@ -122,6 +125,7 @@ impl<'a> Session<'a> {
             summary: Summary::default(),
             running_marker: false,
             partial: false,
+            previous_interrupted: false,
         })
     }
 

@@ -1,0 +1,282 @@
+//! All-or-nothing replacement of several files on the real disk (a node's outputs), and the
+//! recovery of a commit a killed run left half done.
+//!
+//! POSIX renames one file atomically, never several, so a commit of more than one file keeps the
+//! old ones aside until every new one is in place:
+//!
+//! 1. every file is staged to a temporary file beside its destination;
+//! 2. a journal naming each destination and its backup is written whole into the journal folder;
+//! 3. for each file in turn, the old file is hard-linked to its backup (a temporary name beside
+//!    it, so the destination never goes missing) and the staged file renamed over it;
+//! 4. the journal is removed: the commit point;
+//! 5. the backups are removed.
+//!
+//! A failure in step 3 renames every backup back and removes new files that had no old one, so
+//! the old set stands. A kill before step 4 leaves the journal, and the next build (see
+//! [`recover`]) rolls back the same way; a kill after it leaves the new set and backups with
+//! temporary names, which that build's sweep removes. A journal that does not parse was torn
+//! while being written, before any old file was touched, and is removed. Rolling back is
+//! idempotent, so a kill during recovery is recovered by the next one.
+
+use std::io;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, anyhow};
+use serde::{Deserialize, Serialize};
+
+use super::fault;
+use crate::fsio::StagedOutputs;
+
+/// Bumped when the journal's layout changes; a journal of another version is not trusted.
+const VERSION: u32 = 1;
+const JOURNAL_PREFIX: &str = "commit-";
+const JOURNAL_SUFFIX: &str = ".json";
+
+#[derive(Deserialize)]
+struct Journal {
+    version: u32,
+    entries: Vec<Entry>,
+}
+
+/// One destination of a commit.
+#[derive(Serialize, Deserialize)]
+struct Entry {
+    destination: PathBuf,
+    /// Where the old file is kept while the commit runs; `None` when there was no old file (then
+    /// rolling back removes the new one).
+    backup: Option<PathBuf>,
+}
+
+/// Replaces every file of `files` or none of them (see the module's comment).
+pub(super) fn write_together(files: &[(PathBuf, &[u8])], journal_folder: &Path) -> Result<()> {
+    let mut staged = StagedOutputs::new();
+    for (path, bytes) in files {
+        staged.stage(path, bytes)?;
+        fault::step(format_args!("staged {}", path.display()));
+    }
+    let staged = staged.into_parts();
+    if staged.len() <= 1 {
+        // One rename is atomic by itself.
+        for (temporary, destination) in staged {
+            persist(temporary, &destination)?;
+        }
+        return Ok(());
+    }
+    let entries: Vec<Entry> = staged
+        .iter()
+        .map(|(temporary, destination)| Entry {
+            destination: destination.clone(),
+            backup: std::fs::symlink_metadata(destination).is_ok().then(|| backup_name(temporary)),
+        })
+        .collect();
+    let journal = write_journal(journal_folder, &entries)?;
+    for (index, (temporary, destination)) in staged.into_iter().enumerate() {
+        let replaced = set_aside(&entries[index]).and_then(|()| persist(temporary, &destination));
+        if let Err(error) = replaced {
+            // The staged files not yet renamed are deleted as `staged` drops.
+            return Err(match roll_back(&entries[..=index]) {
+                Ok(()) => {
+                    remove_journal(&journal);
+                    error.context("the node's other outputs were left as they were")
+                }
+                Err(restore) => error.context(format!(
+                    "restoring the node's previous outputs failed too ({restore:#}); the next build \
+                     restores them from {}",
+                    journal.display()
+                )),
+            });
+        }
+    }
+    std::fs::remove_file(&journal).with_context(|| format!("{}: cannot remove the commit journal", journal.display()))?;
+    fault::step(format_args!("committed {}", journal.display()));
+    for entry in &entries {
+        // Best effort: a backup left behind has a temporary name, which a later sweep removes.
+        if let Some(backup) = &entry.backup {
+            let _ = std::fs::remove_file(backup);
+        }
+    }
+    Ok(())
+}
+
+/// Rolls back every commit whose journal is in `journal_folder` (a run that died in the middle
+/// of one): the old files are put back, new files that had none are removed. Returns how many
+/// destinations were rolled back.
+pub(super) fn recover(journal_folder: &Path) -> Result<usize> {
+    let listing = match std::fs::read_dir(journal_folder) {
+        Ok(listing) => listing,
+        Err(error) if error.kind() == io::ErrorKind::NotFound => return Ok(0),
+        Err(error) => return Err(error).with_context(|| format!("{}: cannot list", journal_folder.display())),
+    };
+    let mut rolled_back = 0;
+    for entry in listing {
+        let path = entry.with_context(|| format!("{}: cannot list", journal_folder.display()))?.path();
+        let name = path.file_name().map(|name| name.to_string_lossy().into_owned()).unwrap_or_default();
+        if !name.starts_with(JOURNAL_PREFIX) {
+            continue;
+        }
+        let bytes = std::fs::read(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+        match serde_json::from_slice::<Journal>(&bytes) {
+            Ok(journal) if journal.version == VERSION => {
+                roll_back(&journal.entries).with_context(|| {
+                    format!("{}: cannot restore the outputs of an interrupted commit", path.display())
+                })?;
+                rolled_back += journal.entries.len();
+            }
+            // Torn while being written (nothing was touched yet), or not ours to trust.
+            _ => {}
+        }
+        std::fs::remove_file(&path).with_context(|| format!("{}: cannot remove", path.display()))?;
+    }
+    Ok(rolled_back)
+}
+
+/// The journal, written whole under a fresh name before any old file is touched.
+fn write_journal(folder: &Path, entries: &[Entry]) -> Result<PathBuf> {
+    use std::io::Write;
+    let bytes = serde_json::to_vec(&JournalRef { version: VERSION, entries })?;
+    std::fs::create_dir_all(folder).with_context(|| format!("{}: cannot create the folder", folder.display()))?;
+    let mut file = tempfile::Builder::new()
+        .prefix(JOURNAL_PREFIX)
+        .suffix(JOURNAL_SUFFIX)
+        .tempfile_in(folder)
+        .with_context(|| format!("{}: cannot create a commit journal", folder.display()))?;
+    file.write_all(&bytes).with_context(|| format!("{}: cannot write", file.path().display()))?;
+    let (_, path) = file.keep().map_err(|error| anyhow!("cannot keep the commit journal: {error}"))?;
+    fault::step(format_args!("journal saved {}", path.display()));
+    Ok(path)
+}
+
+/// [`Journal`], borrowed for writing.
+#[derive(Serialize)]
+struct JournalRef<'a> {
+    version: u32,
+    entries: &'a [Entry],
+}
+
+fn remove_journal(journal: &Path) {
+    // If this fails the next build rolls back again, which changes nothing: every backup is gone.
+    let _ = std::fs::remove_file(journal);
+}
+
+/// Keeps the old file under its backup name (a second link to it, so the destination stays).
+fn set_aside(entry: &Entry) -> Result<()> {
+    let Some(backup) = &entry.backup else { return Ok(()) };
+    std::fs::hard_link(&entry.destination, backup)
+        .with_context(|| format!("{}: cannot set the previous file aside", entry.destination.display()))?;
+    fault::step(format_args!("set aside {}", entry.destination.display()));
+    Ok(())
+}
+
+fn persist(temporary: tempfile::TempPath, destination: &Path) -> Result<()> {
+    temporary
+        .persist(destination)
+        .map_err(|error| error.error)
+        .with_context(|| format!("{}: cannot move the finished file into place", destination.display()))?;
+    fault::step(format_args!("renamed {}", destination.display()));
+    Ok(())
+}
+
+/// Puts back every old file that was set aside and removes new files that had none; a
+/// destination whose old file was never set aside was never replaced.
+fn roll_back(entries: &[Entry]) -> Result<()> {
+    let mut failures = Vec::new();
+    for entry in entries.iter().rev() {
+        let restored = match &entry.backup {
+            Some(backup) if std::fs::symlink_metadata(backup).is_ok() => std::fs::rename(backup, &entry.destination),
+            Some(_) => Ok(()),
+            None => match std::fs::remove_file(&entry.destination) {
+                Err(error) if error.kind() == io::ErrorKind::NotFound => Ok(()),
+                other => other,
+            },
+        };
+        if let Err(error) = restored {
+            failures.push(format!("{}: {error}", entry.destination.display()));
+        }
+    }
+    if failures.is_empty() { Ok(()) } else { Err(anyhow!("{}", failures.join("; "))) }
+}
+
+/// `.NAME.RANDOM.old.tmp~` beside `.NAME.RANDOM.tmp~`: unique as the staged name is, and a
+/// temporary file for the sweep and `sprig clean`.
+fn backup_name(temporary: &Path) -> PathBuf {
+    let name = temporary.file_name().map(|name| name.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = name.strip_suffix(".tmp~").unwrap_or(&name);
+    temporary.with_file_name(format!("{stem}.old.tmp~"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The second destination is a folder with a file in it, so its old "file" cannot be set
+    /// aside: the first output, already replaced, is put back.
+    #[test]
+    fn a_failure_midway_restores_every_old_file() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let (first, second, third) =
+            (folder.path().join("a.tga"), folder.path().join("b.dds"), folder.path().join("c.pfm"));
+        std::fs::write(&first, b"old a").expect("write");
+        std::fs::create_dir_all(second.join("inside")).expect("folder");
+        let journal = folder.path().join("journal");
+        let error = write_together(
+            &[(first.clone(), b"new a"), (second.clone(), b"new b"), (third.clone(), b"new c")],
+            &journal,
+        )
+        .expect_err("the second cannot be replaced");
+        let message = format!("{error:#}");
+        assert!(message.contains("b.dds: cannot set the previous file aside"), "{message}");
+        assert_eq!(std::fs::read(&first).expect("read"), b"old a");
+        assert!(second.join("inside").is_dir());
+        assert!(!third.exists(), "a file that had no old version is not left behind");
+        let mut names: Vec<String> = std::fs::read_dir(folder.path())
+            .expect("list")
+            .map(|entry| entry.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["a.tga", "b.dds", "journal"], "no temporary file or backup is left");
+        assert_eq!(std::fs::read_dir(&journal).expect("list").count(), 0, "the journal is removed");
+    }
+
+    #[test]
+    fn a_commit_replaces_every_file_and_leaves_nothing_else() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let (first, second) = (folder.path().join("a"), folder.path().join("b"));
+        std::fs::write(&first, b"old a").expect("write");
+        let journal = folder.path().join("journal");
+        write_together(&[(first.clone(), b"new a"), (second.clone(), b"new b")], &journal).expect("commit");
+        assert_eq!(std::fs::read(&first).expect("read"), b"new a");
+        assert_eq!(std::fs::read(&second).expect("read"), b"new b");
+        assert_eq!(std::fs::read_dir(folder.path()).expect("list").count(), 3);
+        assert_eq!(std::fs::read_dir(&journal).expect("list").count(), 0);
+    }
+
+    /// What a kill after the first rename leaves (the journal, one backup, one new file in place,
+    /// one that had no old version), rolled back by the next run.
+    #[test]
+    fn recovery_after_a_kill_midway_restores_the_old_set() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let (first, second, third) = (folder.path().join("a"), folder.path().join("b"), folder.path().join("c"));
+        let (backup_a, backup_b) = (folder.path().join(".a.x.old.tmp~"), folder.path().join(".b.y.old.tmp~"));
+        std::fs::write(&backup_a, b"old a").expect("write");
+        std::fs::write(&first, b"new a").expect("write");
+        std::fs::write(&second, b"old b").expect("write");
+        std::fs::write(&third, b"new c").expect("write");
+        let journal = folder.path().join("journal");
+        std::fs::create_dir_all(&journal).expect("folder");
+        let entries = [
+            Entry { destination: first.clone(), backup: Some(backup_a.clone()) },
+            Entry { destination: second.clone(), backup: Some(backup_b) },
+            Entry { destination: third.clone(), backup: None },
+        ];
+        let bytes = serde_json::to_vec(&JournalRef { version: VERSION, entries: &entries }).expect("json");
+        std::fs::write(journal.join("commit-1.json"), bytes).expect("journal");
+        // A journal torn while it was written: nothing was touched, it is only removed.
+        std::fs::write(journal.join("commit-2.json"), b"{\"version\":1,\"entr").expect("torn");
+        assert_eq!(recover(&journal).expect("recover"), 3);
+        assert_eq!(std::fs::read(&first).expect("read"), b"old a");
+        assert_eq!(std::fs::read(&second).expect("read"), b"old b");
+        assert!(!third.exists() && !backup_a.exists());
+        assert_eq!(std::fs::read_dir(&journal).expect("list").count(), 0);
+        assert_eq!(recover(&journal).expect("again"), 0);
+    }
+}
