@@ -288,3 +288,62 @@ fn a_second_build_waits_for_the_first_or_fails_at_once_with_no_wait() {
     clean.ok(&["build", "--all"]);
     assert_eq!(differences(&clean.snapshot(), &project.snapshot()), Vec::<String>::new());
 }
+
+/// A multi-output node's commit killed at each of its steps (every file staged, its journal,
+/// each old file set aside, each rename, the commit) and at every other step of the build: the
+/// next build first rolls back or keeps the commit, so that, before it runs anything (it is
+/// aborted as it marks itself running), the node's outputs are all the old ones or all the new
+/// ones, never a mix; and no backup or journal survives a build that finishes.
+#[test]
+fn a_multi_output_commit_killed_between_its_renames_is_rolled_back_whole_by_the_next_build() {
+    let old = Project::sample();
+    old.ok(&["build", "--all"]);
+    let with_spread_5 = || graph_support::MANIFEST.replace("spread = 4", "spread = 5");
+    let new = Project::sample();
+    new.write("sprig.toml", with_spread_5().as_bytes());
+    new.ok(&["build", "--all"]);
+    let (old_set, new_set) = (old.snapshot(), new.snapshot());
+    // The node's outputs: three textures and their sidecars.
+    let rocks: Vec<String> = new_set.keys().filter(|path| path.starts_with("sdf/rocks.")).cloned().collect();
+    assert_eq!(rocks.len(), 6, "{rocks:?}");
+    let set = |snapshot: &std::collections::BTreeMap<String, Vec<u8>>| -> Vec<Option<Vec<u8>>> {
+        rocks.iter().map(|path| snapshot.get(path).cloned()).collect()
+    };
+    assert_ne!(set(&old_set), set(&new_set));
+    let mut steps = Vec::new();
+    let mut rolled_back = 0;
+    loop {
+        let step = steps.len() as u64 + 1;
+        let project = old.duplicate();
+        project.write("sprig.toml", with_spread_5().as_bytes());
+        let (code, name) = abort_at(&project, step, &[]);
+        if code == 0 {
+            break;
+        }
+        let recovered = project
+            .command(&["build", "--all", "-j1"])
+            .env("SPRIG_FAULT_ABORT_ON", "/.sprig/running")
+            .output()
+            .expect("run");
+        let stderr = String::from_utf8_lossy(&recovered.stderr);
+        if stderr.contains("restored the previous version of 6 outputs") {
+            rolled_back += 1;
+        }
+        let now = set(&project.snapshot());
+        assert!(
+            now == set(&old_set) || now == set(&new_set),
+            "killed at {name}: sdf:rocks has a mixed set after recovery\n{stderr}"
+        );
+        project.ok(&["build", "--all"]);
+        assert_eq!(differences(&new_set, &project.snapshot()), Vec::<String>::new(), "killed at {name}");
+        let journals = project.out(".sprig/commits");
+        assert!(!journals.exists() || std::fs::read_dir(&journals).expect("list").count() == 0, "killed at {name}");
+        steps.push(name);
+        assert!(steps.len() < 200, "the build never finished");
+    }
+    let between = steps.iter().filter(|step| step.contains("renamed ") && step.contains("sdf/rocks.")).count();
+    assert_eq!(between, 6, "the kills did not reach every rename of sdf:rocks: {steps:?}");
+    assert!(steps.iter().any(|step| step.contains("set aside ")), "{steps:?}");
+    // Killed after its journal and before the commit point: the journal, 6 set aside, 6 renames.
+    assert_eq!(rolled_back, 13, "{steps:?}");
+}

@@ -1,0 +1,166 @@
+//! Real faults under a build, through the binary: an output that cannot be replaced halfway
+//! through a node's commit, bookkeeping files that cannot be written, and a kill while one long
+//! node runs after many quick ones finished.
+
+mod graph_support;
+
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use graph_support::{MANIFEST, Project, differences};
+
+/// The outputs of `sdf.rocks`, in the order the node declares them.
+const ROCKS: [&str; 3] = ["sdf/rocks.tga", "sdf/rocks.dds", "sdf/rocks.r32f.dds"];
+
+fn rocks_spread_5(project: &Project) {
+    project.write("sprig.toml", MANIFEST.replace("spread = 4", "spread = 5").as_bytes());
+}
+
+/// Names of files under `folder` whose names are sprig's temporary ones (staged files, backups).
+fn temporary_files(folder: &std::path::Path) -> Vec<String> {
+    graph_support::snapshot(folder).into_keys().filter(|name| name.ends_with(".tmp~")).collect()
+}
+
+#[test]
+fn an_output_that_cannot_be_replaced_midway_leaves_every_output_of_its_node_as_it_was() {
+    let project = Project::sample();
+    project.ok(&["build", "--all"]);
+    let before = project.snapshot();
+    rocks_spread_5(&project);
+    // The second output's place is taken by a folder with a file in it: the first output is
+    // replaced before the second fails, and must be put back.
+    let blocked = project.out(ROCKS[1]);
+    std::fs::remove_file(&blocked).expect("remove");
+    std::fs::create_dir_all(blocked.join("inside")).expect("folder");
+    std::fs::write(blocked.join("inside/keep.txt"), b"mine").expect("write");
+
+    let run = project.sprig(&["build", "--all"]);
+    assert_eq!(run.code(), 1, "{}", run.all());
+    assert!(run.stderr().contains("sdf/rocks.dds: cannot set the previous file aside"), "{}", run.all());
+    assert!(run.stderr().contains("the node's other outputs were left as they were"), "{}", run.all());
+    let after = project.snapshot();
+    for output in [ROCKS[0], ROCKS[2]] {
+        assert_eq!(after.get(output), before.get(output), "{output} changed");
+    }
+    assert_eq!(after.get("sdf/rocks.dds/inside/keep.txt").map(Vec::as_slice), Some(b"mine".as_slice()));
+    assert_eq!(temporary_files(&project.root().join("build-out")), Vec::<String>::new());
+    // The state still holds the old record: once the place is free the node runs again, and
+    // the result equals a clean build of the new manifest.
+    std::fs::remove_dir_all(&blocked).expect("free the place");
+    assert!(project.built(&["build", "--all"]).contains(&"sdf:rocks".to_owned()));
+    let clean = Project::sample();
+    rocks_spread_5(&clean);
+    clean.ok(&["build", "--all"]);
+    assert_eq!(differences(&clean.snapshot(), &project.snapshot()), Vec::<String>::new());
+}
+
+/// A build whose bookkeeping file `blocked` (under `build-out/`) cannot be written, because a
+/// folder with a file in it stands in its place.
+fn build_with_blocked(blocked: &str) -> (Project, graph_support::Run) {
+    let project = Project::sample();
+    project.ok(&["build", "--all"]);
+    rocks_spread_5(&project);
+    let path = project.out(blocked);
+    let _ = std::fs::remove_file(&path);
+    std::fs::create_dir_all(path.join("inside")).expect("folder");
+    let run = project.sprig(&["build", "--all"]);
+    (project, run)
+}
+
+#[test]
+fn a_manifest_that_cannot_be_written_still_gets_the_summary_and_keeps_the_state() {
+    let (project, run) = build_with_blocked("manifest.json");
+    assert_ne!(run.code(), 0, "{}", run.all());
+    assert!(run.stdout().contains("2 built, 5 up to date"), "no summary line:\n{}", run.all());
+    assert!(run.stderr().contains("manifest.json: cannot write"), "{}", run.all());
+    std::fs::remove_dir_all(project.out("manifest.json")).expect("free the place");
+    // The records were saved: nothing rebuilds, and the manifest is written again.
+    assert_eq!(project.built(&["build", "--all"]), Vec::<String>::new());
+    let clean = Project::sample();
+    rocks_spread_5(&clean);
+    clean.ok(&["build", "--all"]);
+    assert_eq!(differences(&clean.snapshot(), &project.snapshot()), Vec::<String>::new());
+}
+
+#[test]
+fn a_state_or_stat_cache_that_cannot_be_saved_is_an_error_naming_it_after_the_summary() {
+    for (blocked, says) in [(".sprig/state", "cannot save the build state"), (".sprig/stat-cache", "cannot save the stat cache")]
+    {
+        let (project, run) = build_with_blocked(blocked);
+        assert_ne!(run.code(), 0, "{blocked}: {}", run.all());
+        assert!(run.stdout().contains(" built, "), "{blocked}: no summary line:\n{}", run.all());
+        assert!(run.stderr().contains(&format!("{blocked}: {says}")), "{blocked}: {}", run.all());
+        // The manifest was still written, from the records in memory.
+        let clean = Project::sample();
+        rocks_spread_5(&clean);
+        clean.ok(&["build", "--all"]);
+        assert_eq!(
+            project.snapshot().get("manifest.json"),
+            clean.snapshot().get("manifest.json"),
+            "{blocked}: manifest.json"
+        );
+    }
+}
+
+#[test]
+fn a_graph_snapshot_that_cannot_be_written_is_only_a_warning() {
+    let project = Project::sample();
+    std::fs::create_dir_all(project.out(".sprig/graph/inside")).expect("folder");
+    let run = project.ok(&["build", "--all"]);
+    assert!(run.stderr().contains("warning: cannot save the planned graph"), "{}", run.all());
+    let clean = Project::sample();
+    clean.ok(&["build", "--all"]);
+    assert_eq!(differences(&clean.snapshot(), &project.snapshot()), Vec::<String>::new());
+}
+
+/// Thirteen quick nodes and a long one (its commit stalls, by fault injection, for two minutes):
+/// killed while the long one runs, the next build runs only the long one, because the records of
+/// the quick ones were saved while it ran.
+#[test]
+fn a_kill_during_a_long_node_keeps_the_quick_nodes_finished_before_it() {
+    let project = Project::empty();
+    let mut manifest = String::from("[copy.long]\nsource = \"long.txt\"\n");
+    project.write("long.txt", b"long\n");
+    let quick: Vec<String> = (0..13).map(|index| format!("copy:quick{index}")).collect();
+    for index in 0..13 {
+        project.write(&format!("quick{index}.txt"), format!("quick {index}\n").as_bytes());
+        manifest.push_str(&format!("[copy.quick{index}]\nsource = \"quick{index}.txt\"\n"));
+    }
+    project.write("sprig.toml", manifest.as_bytes());
+    let mut child = project
+        .command(&["build", "--all", "-j2", "--message-format", "json"])
+        .env("SPRIG_FAULT_STALL_ON", "build-out/files/long")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let stderr = child.stderr.take().expect("stderr");
+    let (sender, stalled) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+            if line.contains("fault injection: stalling") {
+                let _ = sender.send(line);
+            }
+        }
+    });
+    stalled.recv_timeout(Duration::from_secs(120)).expect("the long node never stalled");
+    // Wait (while the long node stalls) until the state holds every quick node: the save must
+    // come on its own, not when a node finishes, since none finishes any more.
+    let sprig_project = sprig::graph::paths::Project::open(project.root()).expect("project");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let (state, _) = sprig::graph::state::State::load(&sprig_project);
+        if quick.iter().all(|id| state.get(id).is_some()) {
+            assert!(state.get("copy:long").is_none(), "the long node is recorded before its outputs are written");
+            break;
+        }
+        assert!(Instant::now() < deadline, "the quick nodes were not saved while the long one ran");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(child.try_wait().expect("try_wait").is_none(), "the build ended before the kill");
+    child.kill().expect("kill");
+    child.wait().expect("reap");
+    assert_eq!(project.built(&["build", "--all"]), ["copy:long"]);
+    assert_eq!(project.built(&["build", "--all"]), Vec::<String>::new());
+}
