@@ -164,3 +164,105 @@ fn a_kill_during_a_long_node_keeps_the_quick_nodes_finished_before_it() {
     assert_eq!(project.built(&["build", "--all"]), ["copy:long"]);
     assert_eq!(project.built(&["build", "--all"]), Vec::<String>::new());
 }
+
+/// Everything under `build-out/` (sprig's own files included) that holds `needle`.
+fn files_holding(project: &Project, needle: &[u8]) -> Vec<String> {
+    let mut found: Vec<String> = graph_support::snapshot(&project.root().join("build-out"))
+        .into_iter()
+        .filter(|(_, bytes)| bytes.windows(needle.len()).any(|window| window == needle))
+        .map(|(name, _)| name)
+        .collect();
+    for own in ["state", "stat-cache", "fastpath", "graph"] {
+        let bytes = std::fs::read(project.out(&format!(".sprig/{own}"))).unwrap_or_default();
+        if bytes.windows(needle.len()).any(|window| window == needle) {
+            found.push(own.to_owned());
+        }
+    }
+    found
+}
+
+/// A source that is a regular file when the build is planned and a link to a file outside the
+/// project when its node reads it (swapped while the build stalls between the two) is refused at
+/// the read, naming the file: the outside bytes reach neither an output nor `manifest.json`.
+#[test]
+fn a_source_swapped_for_an_outside_link_after_planning_is_refused_when_read() {
+    const SECRET: &[u8] = b"SECRET-FROM-OUTSIDE\n";
+    let project = Project::empty();
+    let outside = tempfile::tempdir().expect("outside");
+    std::fs::write(outside.path().join("secret.txt"), SECRET).expect("secret");
+    project.write("sprig.toml", b"[copy.notes]\nsource = \"notes.txt\"\n");
+    project.write("notes.txt", b"plain notes\n");
+    let mut child = project
+        .command(&["build", "--all"])
+        .env("SPRIG_FAULT_STALL_ON", "/.sprig/running")
+        .env("SPRIG_FAULT_STALL_SECONDS", "2")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let mut stderr = std::io::BufReader::new(child.stderr.take().expect("stderr"));
+    let mut line = String::new();
+    while !line.contains("fault injection: stalling") {
+        line.clear();
+        assert!(std::io::BufRead::read_line(&mut stderr, &mut line).expect("read") > 0, "no stall");
+    }
+    // Planned (the source was probed and hashed as a regular file); now it becomes a link.
+    let link = project.root().join("assets-src/link.tmp");
+    std::os::unix::fs::symlink(outside.path().join("secret.txt"), &link).expect("link");
+    std::fs::rename(&link, project.source("notes.txt")).expect("swap");
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut stderr, &mut rest).expect("read");
+    let status = child.wait().expect("wait");
+    assert_eq!(status.code(), Some(1), "{rest}");
+    assert!(rest.contains("assets-src/notes.txt: refused: resolves to"), "{rest}");
+    assert!(rest.contains("outside"), "{rest}");
+    assert_eq!(files_holding(&project, b"SECRET-FROM-OUTSIDE"), Vec::<String>::new());
+    assert!(!project.out("files/notes").exists());
+}
+
+/// The same race without a pause: one thread swaps a source between a regular file and a link
+/// to an outside file as fast as it can while builds run; no build ever lets the outside bytes
+/// into `build-out/`, whether the swap is caught at planning (exit 2) or at the read (exit 1).
+#[test]
+fn builds_racing_a_source_swapped_for_an_outside_link_never_copy_the_outside_file() {
+    const SECRET: &[u8] = b"SECRET-FROM-OUTSIDE\n";
+    let project = Project::empty();
+    let outside = tempfile::tempdir().expect("outside");
+    std::fs::write(outside.path().join("secret.txt"), SECRET).expect("secret");
+    project.write("sprig.toml", b"[copy.notes]\nsource = \"notes.txt\"\n");
+    project.write("notes.txt", b"plain notes 0\n");
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let swapper = {
+        let (stop, source, folder, secret) = (
+            stop.clone(),
+            project.source("notes.txt"),
+            project.root().join("assets-src"),
+            outside.path().join("secret.txt"),
+        );
+        std::thread::spawn(move || {
+            let mut swaps = 0u64;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let next = folder.join("next.tmp");
+                if swaps % 2 == 0 {
+                    std::os::unix::fs::symlink(&secret, &next).expect("link");
+                } else {
+                    std::fs::write(&next, format!("plain notes {swaps}\n")).expect("write");
+                }
+                std::fs::rename(&next, &source).expect("swap");
+                swaps += 1;
+            }
+            swaps
+        })
+    };
+    let mut codes = std::collections::BTreeMap::new();
+    for _ in 0..30 {
+        let run = project.sprig(&["build", "--all"]);
+        *codes.entry(run.code()).or_insert(0) += 1;
+        assert!([0, 1, 2].contains(&run.code()), "{}", run.all());
+        assert_eq!(files_holding(&project, b"SECRET-FROM-OUTSIDE"), Vec::<String>::new(), "{}", run.all());
+    }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let swaps = swapper.join().expect("swapper");
+    assert!(swaps > 30, "only {swaps} swaps");
+    eprintln!("exit codes over 30 builds: {codes:?}, {swaps} swaps");
+}

@@ -234,6 +234,23 @@ impl Project {
         self.root.join(OUTPUT_DIR)
     }
 
+    /// The bytes of `path`, read from one open of it that is checked to be a regular file inside
+    /// its tree (see [`Disk::read_inside`]): what a node reads, so that a source swapped for a link
+    /// after planning cannot bring in a file from outside.
+    pub fn read_inside(&self, path: &ProjectPath) -> anyhow::Result<Vec<u8>> {
+        let tree = match path.root() {
+            Root::Source => self.source_canonical.clone(),
+            Root::Output => self.disk.canonicalize(&self.output_dir())?,
+        };
+        self.disk.read_inside(&self.path(path), &tree).map_err(|error| {
+            if error.kind() == std::io::ErrorKind::PermissionDenied {
+                anyhow::anyhow!("{path}: refused: {error}")
+            } else {
+                anyhow::anyhow!("{path}: cannot read: {error}")
+            }
+        })
+    }
+
     /// `Ok` when `path` resolves (through any link) to a file inside its tree.
     pub fn check_inside(&self, path: &ProjectPath) -> Result<(), String> {
         let canonical = self.disk.canonicalize(&self.path(path)).map_err(|error| format!("{path}: {error}"))?;

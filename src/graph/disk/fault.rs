@@ -2,10 +2,11 @@
 //! process aborts (no destructors, no clean-up: as abrupt as `kill -9`) at the N-th durable step of
 //! a run (the build lock taken, an output staged or renamed, a file saved). The tests walk N over
 //! every step and check that the next build still ends equal to a clean one.
-//! `SPRIG_FAULT_STALL_AT=N` sleeps at that step instead (holding the build lock), for the tests of
-//! concurrent builds. `SPRIG_FAULT_ABORT_ON=TEXT` and `SPRIG_FAULT_STALL_ON=TEXT` do the same at
-//! the first step whose description contains TEXT (a step of one chosen file, whatever the order
-//! jobs run in). [`super::real::RealDisk`] marks the steps; without the variables a step is a
+//! `SPRIG_FAULT_STALL_AT=N` sleeps at that step instead (holding the build lock; 120 s, or
+//! `SPRIG_FAULT_STALL_SECONDS`), for the tests of concurrent builds and of files swapped
+//! mid-build. `SPRIG_FAULT_ABORT_ON=TEXT` and `SPRIG_FAULT_STALL_ON=TEXT` do the same at the first
+//! step whose description contains TEXT (a step of one chosen file, whatever the order jobs run
+//! in). [`super::real::RealDisk`] marks the steps; without the variables a step is a
 //! relaxed atomic increment.
 
 use std::fmt;
@@ -16,6 +17,14 @@ const ABORT_AT_VARIABLE: &str = "SPRIG_FAULT_ABORT_AT";
 const STALL_AT_VARIABLE: &str = "SPRIG_FAULT_STALL_AT";
 const ABORT_ON_VARIABLE: &str = "SPRIG_FAULT_ABORT_ON";
 const STALL_ON_VARIABLE: &str = "SPRIG_FAULT_STALL_ON";
+/// How long a stall lasts, in seconds (120 unless set).
+const STALL_SECONDS_VARIABLE: &str = "SPRIG_FAULT_STALL_SECONDS";
+
+fn stall() {
+    static SECONDS: OnceLock<u64> = OnceLock::new();
+    let seconds = *SECONDS.get_or_init(|| read(STALL_SECONDS_VARIABLE).unwrap_or(120));
+    std::thread::sleep(std::time::Duration::from_secs(seconds));
+}
 
 static STEPS: AtomicU64 = AtomicU64::new(0);
 
@@ -53,7 +62,7 @@ pub fn step(what: fmt::Arguments<'_>) {
         }
         if stall_on.as_deref().is_some_and(|text| described.contains(text)) {
             eprintln!("sprig: fault injection: stalling at step {count} ({described})");
-            std::thread::sleep(std::time::Duration::from_secs(120));
+            stall();
         }
     }
     if abort_at() == Some(count) {
@@ -62,6 +71,6 @@ pub fn step(what: fmt::Arguments<'_>) {
     }
     if stall_at() == Some(count) {
         eprintln!("sprig: fault injection: stalling at step {count} ({what})");
-        std::thread::sleep(std::time::Duration::from_secs(120));
+        stall();
     }
 }

@@ -221,6 +221,17 @@ impl Disk for MemoryDisk {
         Ok(self.tree().replace(path, bytes)?)
     }
 
+    fn read_inside(&self, path: &Path, tree: &Path) -> io::Result<Vec<u8>> {
+        // The tree in memory has no links: its canonical path is the path made normal.
+        if !normalise(path).starts_with(normalise(tree)) {
+            return Err(io::Error::new(
+                io::ErrorKind::PermissionDenied,
+                format!("resolves to {}, outside {}", normalise(path).display(), tree.display()),
+            ));
+        }
+        self.read(path)
+    }
+
     fn write_together(&self, files: &[(PathBuf, &[u8])], _journal: &Path) -> Result<()> {
         // The tree is locked for the whole commit, so checking every destination first makes it
         // all-or-nothing; nothing is ever left to recover.

@@ -24,6 +24,12 @@ pub trait Disk: Send + Sync + fmt::Debug {
     /// A file's bytes.
     fn read(&self, path: &Path) -> io::Result<Vec<u8>>;
 
+    /// A file's bytes from one open of `path` that is checked before reading: it must be a
+    /// regular file, and its canonical path must lie under `tree` (a canonical folder) and name
+    /// the very file that was opened, so a link swapped in after any earlier check cannot make
+    /// the read leave the tree. An error of kind `PermissionDenied` says which check failed.
+    fn read_inside(&self, path: &Path, tree: &Path) -> io::Result<Vec<u8>>;
+
     /// A file's bytes, handed to `each` in pieces (for hashing large files without holding them).
     fn read_chunks(&self, path: &Path, each: &mut dyn FnMut(&[u8])) -> io::Result<()>;
 

@@ -19,6 +19,27 @@ impl Disk for RealDisk {
         std::fs::read(path)
     }
 
+    fn read_inside(&self, path: &Path, tree: &Path) -> io::Result<Vec<u8>> {
+        let refused = |why: String| io::Error::new(io::ErrorKind::PermissionDenied, why);
+        // Opened once, following links as any reader would; everything below checks the file
+        // this handle holds, and the bytes read are that file's.
+        let mut file = File::open(path)?;
+        let opened = file.metadata()?;
+        if !opened.is_file() {
+            return Err(refused("not a regular file".into()));
+        }
+        let canonical = std::fs::canonicalize(path)?;
+        if !canonical.starts_with(tree) {
+            return Err(refused(format!("resolves to {}, outside {}", canonical.display(), tree.display())));
+        }
+        if !same_file(&opened, &std::fs::metadata(&canonical)?) {
+            return Err(refused("was replaced while it was opened (a link swapped in?)".into()));
+        }
+        let mut bytes = Vec::with_capacity(opened.len() as usize);
+        file.read_to_end(&mut bytes)?;
+        Ok(bytes)
+    }
+
     fn read_chunks(&self, path: &Path, each: &mut dyn FnMut(&[u8])) -> io::Result<()> {
         let mut file = File::open(path)?;
         let mut buffer = [0u8; 64 * 1024];
@@ -158,6 +179,18 @@ fn holder_pid(path: &Path) -> Option<u32> {
     let mut text = String::new();
     File::open(path).ok()?.read_to_string(&mut text).ok()?;
     text.trim().parse().ok()
+}
+
+#[cfg(unix)]
+fn same_file(a: &Metadata, b: &Metadata) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    (a.dev(), a.ino()) == (b.dev(), b.ino())
+}
+
+/// Without device and inode numbers in std, the canonical path's check has to do.
+#[cfg(not(unix))]
+fn same_file(a: &Metadata, b: &Metadata) -> bool {
+    a.len() == b.len() && a.modified().ok() == b.modified().ok()
 }
 
 fn stat(metadata: &Metadata) -> Stat {

@@ -42,9 +42,7 @@ pub(super) fn execute(project: &Project, node: &Node, write: WriteMode) -> Resul
     let mut contents: Vec<Option<Vec<u8>>> = Vec::with_capacity(node.inputs.len());
     for input in &node.inputs {
         contents.push(match input.use_ {
-            InputUse::Read => {
-                Some(disk.read(&project.path(&input.path)).with_context(|| format!("{}: cannot read", input.path))?)
-            }
+            InputUse::Read => Some(project.read_inside(&input.path)?),
             InputUse::KeyOnly => None,
         });
     }
@@ -112,7 +110,7 @@ impl ExtraReads for SourceReads<'_> {
         // The signature from before the read, and again after it: if they differ the file changed
         // while it was read, and no signature is trusted for it.
         let before = disk.stat(&on_disk).with_context(cannot_read)?.sig;
-        let bytes = disk.read(&on_disk).with_context(cannot_read)?;
+        let bytes = self.project.read_inside(&path)?;
         let after = disk.stat(&on_disk).with_context(cannot_read)?.sig;
         let sig = (before == after).then_some(before);
         if !self.read.iter().any(|(seen, _, _)| *seen == path) {
