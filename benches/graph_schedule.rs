@@ -40,6 +40,7 @@ fn build(project: &Project, jobs: usize) {
         mode: Mode::Build,
         contention: Contention::Fail,
         jobserver: None,
+        remote: None,
     };
     let summary = exec::run(project, stages::builtin(), &options, &mut Reporter::silent()).expect("build");
     assert_eq!(summary.failed, 0);

@@ -123,6 +123,14 @@ pub struct BuildArgs {
     /// `json`: one JSON object per event on stdout, for CI.
     #[arg(long, value_enum, default_value_t)]
     pub message_format: crate::graph::report::MessageFormat,
+    /// A Bazel HTTP remote cache (bazel-remote, nginx WebDAV) to download converted outputs from
+    /// [default: $SPRIG_REMOTE_CACHE, else `url` of `[remote-cache]` in assets-src/sprig.toml].
+    /// Credentials: $SPRIG_REMOTE_TOKEN, or $SPRIG_REMOTE_USER and $SPRIG_REMOTE_PASSWORD.
+    #[arg(long, value_name = "URL")]
+    pub remote_cache: Option<String>,
+    /// Also upload what this build converts (for CI; also SPRIG_REMOTE_UPLOAD=1).
+    #[arg(long)]
+    pub remote_upload: bool,
 }
 
 #[derive(Debug, Args)]

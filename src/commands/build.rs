@@ -1,5 +1,7 @@
 //! `sprig build` (with `--dry-run`, `--check`, `--explain`) and `sprig build-node`.
 
+use std::time::Duration;
+
 use anyhow::Result;
 
 use crate::cli::{BuildArgs, BuildNodeArgs, TargetArgs};
@@ -8,6 +10,10 @@ use crate::graph::exec::{self, BuildOptions, Mode};
 use crate::graph::lock::Contention;
 use crate::graph::paths::Project;
 use crate::graph::plan::Targets;
+use crate::graph::manifest::{MANIFEST_FILE_NAME, REMOTE_CACHE_TABLE};
+use crate::graph::paths::{ProjectPath, Root};
+use crate::graph::remote::Remote;
+use crate::graph::remote::http::{Auth, Timeouts};
 use crate::graph::report::Reporter;
 use crate::graph::{jobs, stages};
 
@@ -30,6 +36,7 @@ pub fn run(args: &BuildArgs) -> Result<u8> {
         mode,
         contention: if args.no_wait { Contention::Fail } else { Contention::Wait },
         jobserver: jobs::inherited(),
+        remote: remote_cache(args, &project)?,
     };
     let mut reporter = Reporter::new(args.message_format, args.explain || mode == Mode::DryRun);
     let summary = exec::run_then_exit(&project, stages::builtin(), &options, &mut reporter)?;
@@ -38,6 +45,52 @@ pub fn run(args: &BuildArgs) -> Result<u8> {
         Mode::DryRun | Mode::Check => summary.pending == 0 && summary.maybe == 0,
     };
     Ok(if clean { 0 } else { EXIT_FAILED })
+}
+
+/// The remote cache from the flag, the environment or the root manifest, in that order; the
+/// credentials from the environment only (never a file in the repository, never printed).
+fn remote_cache(args: &BuildArgs, project: &Project) -> Result<Option<Remote>> {
+    let from_env = |name: &str| std::env::var(name).ok().filter(|value| !value.is_empty());
+    let url = match args.remote_cache.clone().or_else(|| from_env("SPRIG_REMOTE_CACHE")) {
+        Some(url) => url,
+        None => match manifest_remote_cache(project)? {
+            Some(url) => url,
+            None => return Ok(None),
+        },
+    };
+    let upload = args.remote_upload || from_env("SPRIG_REMOTE_UPLOAD").is_some_and(|value| value != "0");
+    let auth = match (from_env("SPRIG_REMOTE_TOKEN"), from_env("SPRIG_REMOTE_USER")) {
+        (Some(token), _) => Auth::Bearer(token),
+        (None, Some(user)) => Auth::Basic { user, password: from_env("SPRIG_REMOTE_PASSWORD").unwrap_or_default() },
+        (None, None) => Auth::None,
+    };
+    let mut timeouts = Timeouts::default();
+    if let Some(text) = from_env("SPRIG_REMOTE_TIMEOUT") {
+        let seconds: f64 = text
+            .parse()
+            .ok()
+            .filter(|seconds: &f64| seconds.is_finite() && *seconds > 0.0)
+            .ok_or_else(|| input_error(format!("SPRIG_REMOTE_TIMEOUT={text:?}: expected seconds, above 0")))?;
+        timeouts.idle = Duration::from_secs_f64(seconds);
+        timeouts.connect = timeouts.connect.min(timeouts.idle);
+    }
+    Remote::http(&url, upload, &auth, timeouts).map(Some).map_err(|problem| input_error(format!("--remote-cache: {problem}")))
+}
+
+/// `url` of the root manifest's `[remote-cache]` table, if it has one. A manifest that does not
+/// parse is left for the graph to report.
+fn manifest_remote_cache(project: &Project) -> Result<Option<String>> {
+    let path = project.path(&ProjectPath::new(Root::Source, MANIFEST_FILE_NAME));
+    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(None) };
+    let Ok(table) = text.parse::<toml::Table>() else { return Ok(None) };
+    let Some(section) = table.get(REMOTE_CACHE_TABLE) else { return Ok(None) };
+    match section.get("url") {
+        Some(toml::Value::String(url)) => Ok(Some(url.clone())),
+        _ => Err(input_error(format!(
+            "{}: [{REMOTE_CACHE_TABLE}] needs url = \"http://...\" or \"https://...\"",
+            path.display()
+        ))),
+    }
 }
 
 pub fn targets(args: &TargetArgs) -> Targets {

@@ -22,6 +22,10 @@ pub const MANIFEST_FILE_NAME: &str = "sprig.toml";
 /// The table of folder defaults.
 pub const DEFAULTS_TABLE: &str = "defaults";
 
+/// The root manifest's table naming the team's remote cache (docs/remote-cache.md); the command
+/// line reads it, the graph ignores it.
+pub const REMOTE_CACHE_TABLE: &str = "remote-cache";
+
 /// One manifest file's text; its spans are offset by `base` so that spans of all files share one
 /// address space and a span alone says which file it is in.
 #[derive(Debug)]
@@ -232,6 +236,9 @@ pub fn declare(
             let table_name = key.into_inner();
             if table_name == DEFAULTS_TABLE {
                 collect_defaults(value, &source.folder, kinds, &mut defaults, &mut diagnostics);
+                continue;
+            }
+            if table_name == REMOTE_CACHE_TABLE && source.folder.is_empty() {
                 continue;
             }
             let Some(kind) = kinds.iter().find(|kind| kind.table() == table_name) else {

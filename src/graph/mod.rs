@@ -13,6 +13,7 @@
 //!   next run can reuse (the no-op answer, the planned graph).
 //! - [`disk`] is the one seam to the file system: every file the graph reads, writes or locks
 //!   goes through the [`disk::Disk`] its [`paths::Project`] holds.
+//! - [`remote`] speaks Bazel's HTTP remote-cache protocol, so a team shares converted outputs.
 //! - [`stages`] holds the built-in stages.
 
 pub mod diagnostic;
@@ -29,6 +30,7 @@ pub mod manifest;
 pub mod outputs;
 pub mod paths;
 pub mod plan;
+pub mod remote;
 pub mod report;
 pub mod snapshot;
 pub mod stage;

@@ -26,6 +26,8 @@ pub struct OutputHash {
 /// Counts that end a run.
 #[derive(Debug, Default, Clone, PartialEq, Eq, Serialize)]
 pub struct Summary {
+    /// Nodes whose outputs came from the remote cache.
+    pub downloaded: usize,
     pub built: usize,
     pub up_to_date: usize,
     pub failed: usize,
@@ -36,7 +38,7 @@ pub struct Summary {
     /// Dry run and check: nodes that run only if what they need changes its bytes.
     pub maybe: usize,
     pub unused: usize,
-    /// The nodes built, in completion order (for tests and callers; not in JSON events).
+    /// The nodes built or downloaded, in completion order (for tests and callers; not in JSON events).
     #[serde(skip)]
     pub built_nodes: Vec<String>,
     /// Nodes this run had to decide: the selection on the ordinary path, those a change concerns
@@ -69,6 +71,13 @@ pub enum Event<'a> {
         duration_ms: f64,
         outputs: Vec<OutputHash>,
         warnings: &'a [String],
+    },
+    /// A node's outputs came from the remote cache, verified, instead of converting.
+    Downloaded {
+        node: &'a str,
+        duration_ms: f64,
+        bytes: u64,
+        outputs: Vec<OutputHash>,
     },
     Failed {
         node: &'a str,
@@ -181,6 +190,9 @@ impl Reporter {
                     self.eprintln(&format!("sprig: warning: {node}: {warning}"));
                 }
             }
+            Event::Downloaded { node, bytes, .. } if self.explain => {
+                self.println(&format!("{node}: downloaded from the remote cache ({bytes} bytes)"))
+            }
             Event::Failed { node, stage, asset, error } => {
                 self.eprintln(&format!("sprig: error: {node} ({asset}, stage {stage}): {error}"));
             }
@@ -231,6 +243,9 @@ pub fn summary_line(summary: &Summary, mode: &str) -> String {
             parts.push(format!("{} up to date", summary.up_to_date));
         }
         _ => {
+            if summary.downloaded > 0 {
+                parts.push(format!("{} downloaded", summary.downloaded));
+            }
             parts.push(format!("{} built", summary.built));
             parts.push(format!("{} up to date", summary.up_to_date));
             if summary.failed > 0 {
@@ -256,6 +271,8 @@ mod tests {
     fn the_summary_line_reads_as_documented() {
         let summary = Summary { built: 12, up_to_date: 40, failed: 1, ..Summary::default() };
         assert_eq!(summary_line(&summary, "build"), "12 built, 40 up to date, 1 failed");
+        let summary = Summary { downloaded: 30, built: 2, up_to_date: 40, ..Summary::default() };
+        assert_eq!(summary_line(&summary, "build"), "30 downloaded, 2 built, 40 up to date");
         let summary = Summary { built: 1, skipped: 2, unused: 3, ..Summary::default() };
         assert_eq!(
             summary_line(&summary, "build"),

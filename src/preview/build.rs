@@ -41,6 +41,7 @@ fn options(items: &[Item], mode: Mode) -> BuildOptions {
         mode,
         contention: Contention::Wait,
         jobserver: None,
+        remote: None,
     }
 }
 

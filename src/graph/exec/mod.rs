@@ -14,6 +14,7 @@
 //! - `decide`: whether a node is up to date; the dry run and the check, which only decide.
 //! - `schedule`: stale nodes on the pool within the limits, and what their runs leave.
 //! - `node`: one node's run: read its inputs, run its stage, write its outputs.
+//! - `remote_job`: the remote cache in a node's run: download a hit, upload after a miss.
 //! - `finish`: what a build leaves behind it: the running marker, the build manifest, the
 //!   state, the fast path.
 
@@ -22,6 +23,7 @@ mod finish;
 mod incremental;
 mod node;
 mod options;
+mod remote_job;
 mod schedule;
 mod session;
 

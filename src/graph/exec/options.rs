@@ -37,4 +37,6 @@ pub struct BuildOptions {
     pub contention: Contention,
     /// Make's jobserver (see [`crate::graph::jobs::inherited`]): every job beyond the first needs a token.
     pub jobserver: Option<jobserver::Client>,
+    /// The team's remote cache (docs/remote-cache.md); `None`: local state only.
+    pub remote: Option<crate::graph::remote::Remote>,
 }

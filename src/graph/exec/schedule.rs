@@ -8,7 +8,8 @@ use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::{Context, Result, anyhow};
 
-use super::node::{self, Executed, WriteMode};
+use super::node::Executed;
+use super::remote_job::{Origin, RemoteRun};
 use super::session::{Session, Status, key_files, key_parts};
 use crate::graph::files::{self, FileState, Hash};
 use crate::graph::jobs;
@@ -33,7 +34,7 @@ fn heavy_estimate(project: &Project, node: &Node) -> u64 {
 
 /// What the main loop hears.
 enum Message {
-    Finished(usize, Result<Executed>),
+    Finished(usize, Result<Executed>, Origin),
     Token(std::io::Result<jobserver::Acquired>),
 }
 
@@ -69,6 +70,8 @@ impl Session<'_> {
         let mut tokens_requested = 0usize;
         let mut last_snapshot = Instant::now();
         let mut failure: Option<anyhow::Error> = None;
+        let remote = RemoteRun::new(self.options.remote.as_ref());
+        let remote = &remote;
 
         pool.in_place_scope(|scope| {
             loop {
@@ -115,9 +118,10 @@ impl Session<'_> {
                     }
                     reporter.event(&Event::Started { node: &node.id });
                     let sender = sender.clone();
+                    let key = if remote.wants_keys() { self.current_key(node) } else { None };
                     scope.spawn(move |_| {
-                        let result = node::execute(project, node, WriteMode::Always);
-                        drop(sender.send(Message::Finished(index, result)));
+                        let (result, origin) = remote.run(project, node, key);
+                        drop(sender.send(Message::Finished(index, result, origin)));
                     });
                 }
                 if running == 0 && ready.is_empty() && (queued.is_empty() || failure.is_some()) {
@@ -134,7 +138,10 @@ impl Session<'_> {
                             Err(error) => failure = Some(anyhow!("make's jobserver failed: {error}")),
                         }
                     }
-                    Message::Finished(index, result) => {
+                    Message::Finished(index, result, origin) => {
+                        if let Some(problem) = remote.take_problem() {
+                            reporter.event(&Event::Note { message: &problem });
+                        }
                         running -= 1;
                         if graph.nodes[index].stage.heavy {
                             heavy_running -= 1;
@@ -144,7 +151,7 @@ impl Session<'_> {
                         if queued.is_empty() {
                             tokens.truncate(running.saturating_sub(1));
                         }
-                        self.complete(index, result, reporter, &mut ready);
+                        self.complete(index, result, origin, reporter, &mut ready);
                         if last_snapshot.elapsed() >= SNAPSHOT_EVERY {
                             if let Err(error) = self.save() {
                                 failure = Some(error);
@@ -165,7 +172,14 @@ impl Session<'_> {
 
     /// Records what a job did: a built node enters the state (after its last rename), a failed one
     /// blocks its dependents.
-    fn complete(&mut self, index: usize, result: Result<Executed>, reporter: &Reporter, ready: &mut VecDeque<usize>) {
+    fn complete(
+        &mut self,
+        index: usize,
+        result: Result<Executed>,
+        origin: Origin,
+        reporter: &Reporter,
+        ready: &mut VecDeque<usize>,
+    ) {
         let node = &self.graph.nodes[index];
         match result {
             Ok(executed) => {
@@ -210,7 +224,10 @@ impl Session<'_> {
                 self.state.insert(&node.id, record);
                 self.output_hashes[index] = Some(executed.outputs.iter().map(|(_, hash)| *hash).collect());
                 self.status[index] = Status::Built;
-                self.summary.built += 1;
+                match origin {
+                    Origin::Built => self.summary.built += 1,
+                    Origin::Downloaded(_) => self.summary.downloaded += 1,
+                }
                 self.summary.built_nodes.push(node.id.clone());
                 let outputs = node
                     .outputs
@@ -221,12 +238,20 @@ impl Session<'_> {
                         hash: files::hash_text(hash),
                     })
                     .collect();
-                reporter.event(&Event::Finished {
-                    node: &node.id,
-                    duration_ms: millis(executed.duration),
-                    outputs,
-                    warnings: &executed.warnings,
-                });
+                match origin {
+                    Origin::Built => reporter.event(&Event::Finished {
+                        node: &node.id,
+                        duration_ms: millis(executed.duration),
+                        outputs,
+                        warnings: &executed.warnings,
+                    }),
+                    Origin::Downloaded(bytes) => reporter.event(&Event::Downloaded {
+                        node: &node.id,
+                        duration_ms: millis(executed.duration),
+                        bytes,
+                        outputs,
+                    }),
+                }
                 reporter.advance(&node.id);
                 self.release_dependents(index, None, ready);
             }

@@ -244,6 +244,7 @@ fn options(mode: Mode, jobs: usize, heavy_jobs: usize, jobserver: Option<jobserv
         mode,
         contention: Contention::Fail,
         jobserver,
+        remote: None,
     }
 }
 

@@ -1,0 +1,169 @@
+//! The remote cache in a node's run (docs/remote-cache.md): once the local state says a node must
+//! run, its entry is looked up; a hit is verified and written through the same staged renames as a
+//! local build, a miss converts locally and, with `--remote-upload`, uploads. Any problem with the
+//! server is reported once, turns the remote off for the rest of the build, and the node converts
+//! locally: the cache can make a build faster, never fail it.
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use anyhow::Result;
+
+use super::node::{self, Executed, WriteMode};
+use super::session::{Session, key_files, key_parts};
+use crate::graph::files::{self, Hash};
+use crate::graph::paths::{Project, ProjectPath, Root};
+use crate::graph::plan::Node;
+use crate::graph::remote::{self, Lookup, NodeMeta, Remote, StoreError};
+
+/// Where a job's outputs came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Origin {
+    Built,
+    /// Downloaded from the remote cache: this many bytes.
+    Downloaded(u64),
+}
+
+/// The remote cache for one build: off after its first problem, which is kept to be reported once.
+pub(super) struct RemoteRun<'a> {
+    remote: Option<&'a Remote>,
+    off: AtomicBool,
+    problem: Mutex<Option<String>>,
+}
+
+impl<'a> RemoteRun<'a> {
+    pub(super) fn new(remote: Option<&'a Remote>) -> Self {
+        Self { remote, off: AtomicBool::new(false), problem: Mutex::new(None) }
+    }
+
+    /// Whether jobs should be handed their node's key (the remote is configured and still on).
+    pub(super) fn wants_keys(&self) -> bool {
+        self.remote.is_some() && !self.off.load(Ordering::Relaxed)
+    }
+
+    /// Runs one node: from the cache when `key` has an entry there, else locally (then uploads).
+    pub(super) fn run(&self, project: &Project, node: &Node, key: Option<Hash>) -> (Result<Executed>, Origin) {
+        let (Some(remote), Some(key)) = (self.remote, key) else {
+            return (node::execute(project, node, WriteMode::Always), Origin::Built);
+        };
+        let action = remote::action_hash(&key);
+        if self.wants_keys() {
+            match download(project, node, remote, &action) {
+                Ok(Some((executed, bytes))) => return (Ok(executed), Origin::Downloaded(bytes)),
+                Ok(None) => {}
+                Err(problem) => self.turn_off(remote, &problem),
+            }
+        }
+        let executed = node::execute(project, node, WriteMode::Always);
+        if remote.upload
+            && self.wants_keys()
+            && let Ok(executed) = &executed
+            && let Err(problem) = upload(project, node, remote, &action, executed)
+        {
+            self.turn_off(remote, &problem);
+        }
+        (executed, Origin::Built)
+    }
+
+    fn turn_off(&self, remote: &Remote, problem: &StoreError) {
+        if !self.off.swap(true, Ordering::Relaxed)
+            && let Ok(mut slot) = self.problem.lock()
+        {
+            *slot = Some(format!(
+                "warning: remote cache {}: {problem}; converting locally for the rest of this build",
+                remote.display
+            ));
+        }
+    }
+
+    /// The first problem, once (the main loop reports it).
+    pub(super) fn take_problem(&self) -> Option<String> {
+        self.problem.lock().ok().and_then(|mut slot| slot.take())
+    }
+}
+
+impl Session<'_> {
+    /// The node's key from its inputs' hashes now (what deciding it compared with its record).
+    pub(super) fn current_key(&self, node: &Node) -> Option<Hash> {
+        let hashes = self.input_hashes(node)?;
+        let (inputs, outputs) = key_files(node, &hashes);
+        Some(key_parts(node, &inputs, &outputs).key())
+    }
+}
+
+/// A hit, verified and written; `None` on a miss (also when a source the node read beyond its
+/// inputs now has other bytes than when the entry was made).
+fn download(
+    project: &Project,
+    node: &Node,
+    remote: &Remote,
+    action: &str,
+) -> Result<Option<(Executed, u64)>, StoreError> {
+    let started = Instant::now();
+    let paths: Vec<&str> = node.outputs.iter().map(ProjectPath::as_str).collect();
+    let Lookup::Hit { files: blobs, meta } = remote::lookup(remote.store.as_ref(), action, &paths)? else {
+        return Ok(None);
+    };
+    let disk = project.disk();
+    let mut extra_inputs = Vec::with_capacity(meta.extra_inputs.len());
+    for (stored, hash_hex) in &meta.extra_inputs {
+        let Some(path) = ProjectPath::from_stored(stored).filter(|path| path.root() == Root::Source) else {
+            return Err(StoreError(format!("the entry of {} names {stored:?}, which is not a source", node.id)));
+        };
+        if project.check_inside(&path).is_err() {
+            return Ok(None);
+        }
+        let on_disk = project.path(&path);
+        let Ok(stat) = disk.stat(&on_disk) else { return Ok(None) };
+        let Ok(hash) = files::hash_file(disk, &on_disk) else { return Ok(None) };
+        if files::hash_text(&hash) != *hash_hex {
+            return Ok(None);
+        }
+        extra_inputs.push((path, Some(stat.sig), hash));
+    }
+    let writes: Vec<(std::path::PathBuf, &[u8])> =
+        node.outputs.iter().zip(&blobs).map(|(path, bytes)| (project.path(path), bytes.as_slice())).collect();
+    // A local problem writing turns the node to a local build, which reports it as its own.
+    let written = disk.write_together(&writes).and_then(|()| {
+        node.outputs
+            .iter()
+            .zip(&blobs)
+            .map(|(path, bytes)| Ok((disk.stat(&project.path(path))?.sig, files::hash_bytes(bytes))))
+            .collect::<Result<Vec<_>>>()
+    });
+    let outputs = written.map_err(|error| StoreError(format!("cannot write {}: {error:#}", node.id)))?;
+    let bytes = blobs.iter().map(|blob| blob.len() as u64).sum();
+    let executed = Executed {
+        read_hashes: vec![None; node.inputs.len()],
+        extra_inputs,
+        outputs,
+        warnings: meta.warnings,
+        duration: started.elapsed(),
+    };
+    Ok(Some((executed, bytes)))
+}
+
+/// Uploads what a local build wrote, read back and checked against what it wrote.
+fn upload(project: &Project, node: &Node, remote: &Remote, action: &str, executed: &Executed) -> Result<(), StoreError> {
+    let mut contents = Vec::with_capacity(node.outputs.len());
+    for (path, (_, hash)) in node.outputs.iter().zip(&executed.outputs) {
+        let bytes = project.disk().read(&project.path(path)).map_err(|error| StoreError(format!("{path}: {error}")))?;
+        if files::hash_bytes(&bytes) != *hash {
+            // Changed since the build wrote it: not this build's output to share.
+            return Ok(());
+        }
+        contents.push(bytes);
+    }
+    let outputs: Vec<(&str, &[u8])> =
+        node.outputs.iter().zip(&contents).map(|(path, bytes)| (path.as_str(), bytes.as_slice())).collect();
+    let meta = NodeMeta {
+        warnings: executed.warnings.clone(),
+        extra_inputs: executed
+            .extra_inputs
+            .iter()
+            .map(|(path, _, hash)| (path.as_str().to_owned(), files::hash_text(hash)))
+            .collect(),
+    };
+    remote::store(remote.store.as_ref(), action, &outputs, &meta)
+}

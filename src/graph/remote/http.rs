@@ -1,0 +1,156 @@
+//! The HTTP flavour of Bazel's remote cache, as bazel-remote and nginx's WebDAV serve it:
+//! `GET`/`PUT` of `{url}/ac/{hash}` and `{url}/cas/{hash}`, HTTPS through rustls (ring), with
+//! the timeouts of [`Timeouts`] and the credentials of [`Auth`].
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use base64::Engine as _;
+
+use super::{BlobStore, Space, StoreError};
+
+/// How long the client waits; a server slower than this is treated as down for the build.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Timeouts {
+    /// To open a connection (TCP and TLS handshake).
+    pub connect: Duration,
+    /// For each read or write to make progress: a server that accepts and then stalls is given
+    /// up on after this long.
+    pub idle: Duration,
+    /// For one whole request, however the bytes trickle.
+    pub request: Duration,
+}
+
+impl Default for Timeouts {
+    fn default() -> Self {
+        Self { connect: Duration::from_secs(3), idle: Duration::from_secs(10), request: Duration::from_secs(120) }
+    }
+}
+
+/// Credentials, sent on every request and never shown: `Debug` prints only their kind.
+#[derive(Clone, PartialEq, Eq)]
+pub enum Auth {
+    None,
+    Bearer(String),
+    Basic { user: String, password: String },
+}
+
+impl std::fmt::Debug for Auth {
+    fn fmt(&self, formatter: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        formatter.write_str(match self {
+            Auth::None => "Auth::None",
+            Auth::Bearer(_) => "Auth::Bearer(..)",
+            Auth::Basic { .. } => "Auth::Basic(..)",
+        })
+    }
+}
+
+impl Auth {
+    fn header(&self) -> Option<String> {
+        match self {
+            Auth::None => None,
+            Auth::Bearer(token) => Some(format!("Bearer {token}")),
+            Auth::Basic { user, password } => Some(format!(
+                "Basic {}",
+                base64::engine::general_purpose::STANDARD.encode(format!("{user}:{password}"))
+            )),
+        }
+    }
+}
+
+/// A remote cache over HTTP(S).
+pub struct HttpStore {
+    agent: ureq::Agent,
+    /// The base URL without a trailing slash (and without credentials).
+    base: String,
+    authorization: Option<String>,
+}
+
+impl std::fmt::Debug for HttpStore {
+    fn fmt(&self, formatter: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        formatter.debug_struct("HttpStore").field("base", &self.base).finish_non_exhaustive()
+    }
+}
+
+impl HttpStore {
+    /// A client for `base` (`http://` or `https://`, with an optional instance path). Opens no
+    /// connection: the first request does.
+    pub fn new(base: &str, auth: &Auth, timeouts: Timeouts) -> Result<Self, String> {
+        let base = base.trim_end_matches('/');
+        if !(base.starts_with("http://") || base.starts_with("https://")) {
+            return Err(format!("{base:?} is not an http:// or https:// URL"));
+        }
+        if base.split("://").nth(1).and_then(|rest| rest.split('/').next()).is_some_and(|host| host.contains('@')) {
+            return Err("the URL must not hold credentials; set SPRIG_REMOTE_TOKEN, or SPRIG_REMOTE_USER and \
+                        SPRIG_REMOTE_PASSWORD"
+                .into());
+        }
+        // ring rather than aws-lc (which needs cmake to build); ring has no post-quantum key
+        // exchange, which is what its deprecation note is about.
+        #[allow(deprecated)]
+        let provider = Arc::new(rustls::crypto::ring::default_provider());
+        let tls = ureq::tls::TlsConfig::builder().unversioned_rustls_crypto_provider(provider).build();
+        let config = ureq::Agent::config_builder()
+            .http_status_as_error(false)
+            .timeout_connect(Some(timeouts.connect))
+            .timeout_per_read(Some(timeouts.idle))
+            .timeout_per_write(Some(timeouts.idle))
+            .timeout_per_call(Some(timeouts.request))
+            .tls_config(tls)
+            .user_agent(concat!("sprig/", env!("CARGO_PKG_VERSION")))
+            .build();
+        Ok(Self { agent: config.into(), base: base.to_owned(), authorization: auth.header() })
+    }
+
+    fn url(&self, space: Space, hash: &str) -> String {
+        format!("{}/{}/{hash}", self.base, space.name())
+    }
+}
+
+/// A transport error in words, without the request (so nothing of the URL's query or the headers
+/// can leak into a message).
+fn transport(error: &ureq::Error) -> StoreError {
+    let text = match error {
+        ureq::Error::Timeout(what) => format!("timed out ({what})"),
+        ureq::Error::Io(io) => format!("connection failed ({})", io.kind()),
+        ureq::Error::ConnectionFailed => "connection failed".into(),
+        ureq::Error::HostNotFound => "host not found".into(),
+        ureq::Error::BodyExceedsLimit(limit) => format!("answer longer than the {limit} bytes asked for"),
+        ureq::Error::Tls(problem) => format!("TLS failed ({problem})"),
+        ureq::Error::Rustls(problem) => format!("TLS failed ({problem})"),
+        other => format!("request failed ({})", error_kind(other)),
+    };
+    StoreError(text)
+}
+
+fn error_kind(error: &ureq::Error) -> String {
+    // ureq's own display may quote the URL; its variant name never does.
+    format!("{error:?}").split(['(', ' ', '{']).next().unwrap_or("error").to_owned()
+}
+
+impl BlobStore for HttpStore {
+    fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError> {
+        let mut request = self.agent.get(&self.url(space, hash));
+        if let Some(value) = &self.authorization {
+            request = request.header("Authorization", value);
+        }
+        let mut response = request.call().map_err(|error| transport(&error))?;
+        match response.status().as_u16() {
+            200 => response.body_mut().with_config().limit(limit).read_to_vec().map(Some).map_err(|error| transport(&error)),
+            404 => Ok(None),
+            status => Err(StoreError(format!("GET /{}/ answered HTTP {status}", space.name()))),
+        }
+    }
+
+    fn put(&self, space: Space, hash: &str, bytes: &[u8]) -> Result<(), StoreError> {
+        let mut request = self.agent.put(&self.url(space, hash)).header("Content-Type", "application/octet-stream");
+        if let Some(value) = &self.authorization {
+            request = request.header("Authorization", value);
+        }
+        let response = request.send(bytes).map_err(|error| transport(&error))?;
+        match response.status().as_u16() {
+            200..=299 => Ok(()),
+            status => Err(StoreError(format!("PUT /{}/ answered HTTP {status}", space.name()))),
+        }
+    }
+}

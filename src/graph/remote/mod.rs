@@ -1,0 +1,245 @@
+//! A shared cache over Bazel's HTTP remote-cache protocol (docs/remote-cache.md): CI converts
+//! once and uploads, every desk and runner downloads instead of converting again.
+//!
+//! A node's key (blake3, [`crate::graph::key`]) already names a conversion completely; its action
+//! key on the server is the SHA-256 of that key under a sprig-only prefix ([`action_hash`]). The
+//! action cache holds a REAPI `ActionResult` ([`proto`]): one `OutputFile` per declared output
+//! with the SHA-256 digest of its bytes, which live in the CAS under that digest, so identical
+//! outputs are stored once. Every blob is checked against its digest before anything is written.
+//!
+//! - [`BlobStore`]: the two key spaces, over HTTP ([`http::HttpStore`]) or, in tests, in memory.
+//! - [`lookup`] and [`store`]: one node's entry, read and verified, or written (blobs first,
+//!   the action entry last, so a reader never meets an entry whose blobs are not there yet).
+
+pub mod http;
+pub mod proto;
+
+use std::sync::Arc;
+
+use prost::Message as _;
+use serde::{Deserialize, Serialize};
+
+use crate::graph::files::Hash;
+use proto::{ActionResult, Digest, OutputFile};
+
+/// The action cache (`ac`) or the content-addressed store (`cas`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Space {
+    Ac,
+    Cas,
+}
+
+impl Space {
+    pub fn name(self) -> &'static str {
+        match self {
+            Space::Ac => "ac",
+            Space::Cas => "cas",
+        }
+    }
+}
+
+/// Why the server could not be used: a message for the user (never holding credentials).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StoreError(pub String);
+
+impl std::fmt::Display for StoreError {
+    fn fmt(&self, formatter: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        formatter.write_str(&self.0)
+    }
+}
+
+/// Where entries and blobs are kept: `GET` (`None` when absent) and `PUT` by key.
+pub trait BlobStore: Send + Sync + std::fmt::Debug {
+    /// At most `limit` bytes: a longer answer is an error.
+    fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError>;
+    fn put(&self, space: Space, hash: &str, bytes: &[u8]) -> Result<(), StoreError>;
+}
+
+/// The remote cache a build uses.
+#[derive(Debug, Clone)]
+pub struct Remote {
+    pub store: Arc<dyn BlobStore>,
+    /// Upload what this machine converts (CI); off on desks, so that a machine whose conversion
+    /// differs cannot poison everyone's cache.
+    pub upload: bool,
+    /// How messages name the server (the URL, without credentials).
+    pub display: String,
+}
+
+impl Remote {
+    /// A remote cache over HTTP(S).
+    pub fn http(url: &str, upload: bool, auth: &http::Auth, timeouts: http::Timeouts) -> Result<Self, String> {
+        let store = http::HttpStore::new(url, auth, timeouts)?;
+        Ok(Self { store: Arc::new(store), upload, display: url.trim_end_matches('/').to_owned() })
+    }
+}
+
+/// The largest action-cache entry sprig reads (an entry lists a node's few outputs).
+const ACTION_LIMIT: u64 = 1 << 20;
+
+/// Domain separation: no Bazel action digest (the SHA-256 of an `Action` message) can equal it.
+const ACTION_CONTEXT: &[u8] = b"sprig asset graph node, remote cache version 1\0";
+
+/// The action-cache key of a node key: lowercase hex SHA-256 of the prefix and the key.
+pub fn action_hash(node_key: &Hash) -> String {
+    let mut bytes = Vec::with_capacity(ACTION_CONTEXT.len() + node_key.len());
+    bytes.extend_from_slice(ACTION_CONTEXT);
+    bytes.extend_from_slice(node_key);
+    proto::sha256_hex(&bytes)
+}
+
+/// What sprig keeps beside the outputs (JSON in the entry's `stdout_raw`): what the stage warned,
+/// and the sources it read beyond its declared inputs (stored path, blake3 hex), which a reader
+/// must have with the same bytes for the entry to apply.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NodeMeta {
+    #[serde(default)]
+    pub warnings: Vec<String>,
+    #[serde(default)]
+    pub extra_inputs: Vec<(String, String)>,
+}
+
+/// A node's entry, read back and verified.
+#[derive(Debug, PartialEq, Eq)]
+pub enum Lookup {
+    /// No entry, or one whose blobs the server no longer has (an LRU cache evicts them).
+    Miss,
+    /// Every declared output's bytes, in declared order, each matching its digest.
+    Hit { files: Vec<Vec<u8>>, meta: NodeMeta },
+}
+
+/// Reads the entry of `action` and every blob it names. `outputs` are the node's declared output
+/// paths: an entry that lists others is refused, as is a blob that does not match its digest.
+pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<Lookup, StoreError> {
+    let Some(entry) = store.get(Space::Ac, action, ACTION_LIMIT)? else { return Ok(Lookup::Miss) };
+    let result = ActionResult::decode(entry.as_slice())
+        .map_err(|_| StoreError(format!("the action-cache entry {action} is not an ActionResult")))?;
+    if result.exit_code != 0 {
+        return Ok(Lookup::Miss);
+    }
+    let listed: Vec<&str> = result.output_files.iter().map(|file| file.path.as_str()).collect();
+    if listed.len() != outputs.len() || outputs.iter().any(|path| !listed.contains(path)) {
+        return Err(StoreError(format!(
+            "the action-cache entry {action} lists other outputs than the node declares ({})",
+            listed.join(", ")
+        )));
+    }
+    let meta = if result.stdout_raw.is_empty() {
+        NodeMeta::default()
+    } else {
+        serde_json::from_slice(&result.stdout_raw)
+            .map_err(|_| StoreError(format!("the action-cache entry {action} holds no sprig metadata")))?
+    };
+    let mut files = Vec::with_capacity(outputs.len());
+    for path in outputs {
+        let file = result.output_files.iter().find(|file| file.path == *path).ok_or_else(|| {
+            StoreError(format!("the action-cache entry {action} has no {path}"))
+        })?;
+        let digest = file
+            .digest
+            .as_ref()
+            .filter(|digest| digest.is_well_formed() && digest.size_bytes >= 0)
+            .ok_or_else(|| StoreError(format!("the action-cache entry {action} has no valid digest for {path}")))?;
+        let Some(bytes) = store.get(Space::Cas, &digest.hash, digest.size_bytes as u64)? else {
+            return Ok(Lookup::Miss);
+        };
+        if !digest.matches(&bytes) {
+            return Err(StoreError(format!(
+                "the blob of {path} does not match its digest ({} bytes received, {} expected); nothing of it was written",
+                bytes.len(),
+                digest.size_bytes
+            )));
+        }
+        files.push(bytes);
+    }
+    Ok(Lookup::Hit { files, meta })
+}
+
+/// Uploads a node's outputs (`(path, bytes)` in declared order) and then its entry.
+pub fn store(store: &dyn BlobStore, action: &str, outputs: &[(&str, &[u8])], meta: &NodeMeta) -> Result<(), StoreError> {
+    let mut output_files = Vec::with_capacity(outputs.len());
+    let mut sent: Vec<String> = Vec::new();
+    for (path, bytes) in outputs {
+        let digest = Digest::of(bytes);
+        if !sent.contains(&digest.hash) {
+            store.put(Space::Cas, &digest.hash, bytes)?;
+            sent.push(digest.hash.clone());
+        }
+        output_files.push(OutputFile { path: (*path).to_owned(), digest: Some(digest), is_executable: false });
+    }
+    let stdout_raw = serde_json::to_vec(meta).map_err(|error| StoreError(format!("cannot encode metadata: {error}")))?;
+    let result = ActionResult { output_files, exit_code: 0, stdout_raw };
+    store.put(Space::Ac, action, &result.encode_to_vec())
+}
+
+/// A store in memory, for tests: a map per space, with hooks to damage what it serves.
+#[derive(Debug, Default)]
+pub struct MemoryStore {
+    pub blobs: std::sync::Mutex<std::collections::HashMap<(Space, String), Vec<u8>>>,
+}
+
+impl BlobStore for MemoryStore {
+    fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError> {
+        let blobs = self.blobs.lock().map_err(|_| StoreError("poisoned".into()))?;
+        match blobs.get(&(space, hash.to_owned())) {
+            Some(bytes) if bytes.len() as u64 > limit => Err(StoreError("answer too long".into())),
+            found => Ok(found.cloned()),
+        }
+    }
+
+    fn put(&self, space: Space, hash: &str, bytes: &[u8]) -> Result<(), StoreError> {
+        let mut blobs = self.blobs.lock().map_err(|_| StoreError("poisoned".into()))?;
+        blobs.insert((space, hash.to_owned()), bytes.to_vec());
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry_round_trip() -> (MemoryStore, String) {
+        let memory = MemoryStore::default();
+        let action = action_hash(&[7; 32]);
+        let meta = NodeMeta { warnings: vec!["w".into()], extra_inputs: vec![("assets-src/a".into(), "00".into())] };
+        store(&memory, &action, &[("build-out/a", b"one"), ("build-out/b", b"one"), ("build-out/c", b"")], &meta)
+            .expect("store");
+        (memory, action)
+    }
+
+    #[test]
+    fn an_entry_round_trips_and_identical_outputs_are_stored_once() {
+        let (memory, action) = entry_round_trip();
+        // Two distinct contents ("one", ""), plus the entry.
+        assert_eq!(memory.blobs.lock().expect("lock").len(), 3);
+        let found = lookup(&memory, &action, &["build-out/a", "build-out/b", "build-out/c"]).expect("lookup");
+        let Lookup::Hit { files, meta } = found else { panic!("a miss") };
+        assert_eq!(files, vec![b"one".to_vec(), b"one".to_vec(), Vec::new()]);
+        assert_eq!(meta.warnings, vec!["w".to_owned()]);
+        assert_eq!(lookup(&memory, &action_hash(&[8; 32]), &["build-out/a"]), Ok(Lookup::Miss));
+    }
+
+    #[test]
+    fn damaged_entries_and_blobs_are_refused() {
+        let (memory, action) = entry_round_trip();
+        let outputs = ["build-out/a", "build-out/b", "build-out/c"];
+        assert!(lookup(&memory, &action, &["build-out/a"]).is_err(), "other outputs");
+        let one = Digest::of(b"one").hash;
+        memory.blobs.lock().expect("lock").insert((Space::Cas, one.clone()), b"onf".to_vec());
+        assert!(lookup(&memory, &action, &outputs).expect_err("tampered").0.contains("does not match"));
+        memory.blobs.lock().expect("lock").insert((Space::Cas, one.clone()), b"on".to_vec());
+        assert!(lookup(&memory, &action, &outputs).is_err(), "truncated");
+        memory.blobs.lock().expect("lock").remove(&(Space::Cas, one));
+        assert_eq!(lookup(&memory, &action, &outputs), Ok(Lookup::Miss), "evicted");
+        memory.blobs.lock().expect("lock").insert((Space::Ac, action.clone()), b"\xff\xff".to_vec());
+        assert!(lookup(&memory, &action, &outputs).is_err(), "garbage entry");
+    }
+
+    #[test]
+    fn action_keys_differ_by_node_key_and_are_hex_sha256() {
+        let a = action_hash(&[0; 32]);
+        assert_eq!(a.len(), 64);
+        assert_ne!(a, action_hash(&[1; 32]));
+        assert_eq!(a, proto::sha256_hex(&[ACTION_CONTEXT, &[0u8; 32][..]].concat()));
+    }
+}

@@ -1,0 +1,368 @@
+//! `sprig build --remote-cache` against a real server: nginx with WebDAV, started by each test on
+//! a free loopback port in a temporary folder (docs/remote-cache.md). A cold build uploads; a
+//! clean checkout downloads everything, byte-identical to a local build, and its next no-op
+//! touches no network; a changed source misses only its chain; a server that is down, answers
+//! 500, serves a truncated or tampered blob, or stalls costs one warning and local conversion;
+//! two builds can share one cache at once; the token never appears in any output.
+
+mod graph_support;
+
+use std::io::Read;
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use graph_support::{Project, Run, differences};
+
+const EVERYTHING: usize = 7;
+const TOKEN: &str = "s3cret-token-for-the-remote-cache-test";
+
+/// nginx as a WebDAV store (or, with `answer_500`, a server that fails every request), stopped
+/// when dropped.
+struct Nginx {
+    folder: tempfile::TempDir,
+    port: u16,
+}
+
+fn nginx_binary() -> Option<PathBuf> {
+    let candidates = [PathBuf::from("nginx"), PathBuf::from("/usr/sbin/nginx")];
+    candidates.into_iter().find(|binary| Command::new(binary).arg("-v").output().is_ok_and(|out| out.status.success()))
+}
+
+/// nginx, or `None` (the test is skipped) when it is not installed and CI did not ask for it.
+fn nginx(answer_500: bool) -> Option<Nginx> {
+    let Some(binary) = nginx_binary() else {
+        // `.ci/run` installs nginx and sets this, so that CI cannot pass by skipping.
+        assert!(
+            std::env::var_os("SPRIG_REQUIRE_PEER_TOOLS").is_none(),
+            "nginx is not installed but SPRIG_REQUIRE_PEER_TOOLS is set (apt-get install nginx-light)"
+        );
+        eprintln!("SKIPPED: nginx is not installed (apt-get install nginx-light); the remote cache is untested here");
+        return None;
+    };
+    let folder = tempfile::tempdir().expect("temp dir");
+    let dir = folder.path();
+    std::fs::create_dir_all(dir.join("store")).expect("store");
+    let port = free_port();
+    // As root the workers would drop to nobody, who cannot write the store: keep them root.
+    let is_root = Command::new("id").arg("-u").output().is_ok_and(|out| out.stdout.starts_with(b"0\n"));
+    let user = if is_root { "user root;" } else { "" };
+    let location = if answer_500 {
+        "return 500;".to_owned()
+    } else {
+        "dav_methods PUT DELETE; create_full_put_path on; dav_access user:rw group:r all:r;".to_owned()
+    };
+    let d = dir.display();
+    let config = format!(
+        "{user} worker_processes 1; daemon on; pid {d}/nginx.pid; error_log {d}/error.log;
+events {{ worker_connections 64; }}
+http {{
+  log_format auth '$request_method $uri $status $http_authorization';
+  access_log {d}/access.log auth;
+  client_body_temp_path {d}/body; proxy_temp_path {d}/proxy; fastcgi_temp_path {d}/fastcgi;
+  uwsgi_temp_path {d}/uwsgi; scgi_temp_path {d}/scgi; client_max_body_size 512m;
+  server {{ listen 127.0.0.1:{port}; root {d}/store; location / {{ {location} }} }}
+}}
+"
+    );
+    std::fs::write(dir.join("nginx.conf"), config).expect("config");
+    let started = Command::new(&binary)
+        .arg("-c")
+        .arg(dir.join("nginx.conf"))
+        .arg("-p")
+        .arg(dir)
+        .arg("-e")
+        .arg(dir.join("error.log"))
+        .output()
+        .expect("start nginx");
+    assert!(started.status.success(), "nginx did not start: {}", String::from_utf8_lossy(&started.stderr));
+    let server = Nginx { folder, port };
+    wait_for(|| std::net::TcpStream::connect(("127.0.0.1", port)).is_ok(), "nginx to listen");
+    Some(server)
+}
+
+impl Nginx {
+    fn url(&self) -> String {
+        format!("http://127.0.0.1:{}/team", self.port)
+    }
+
+    fn store(&self, space: &str) -> PathBuf {
+        self.folder.path().join("store/team").join(space)
+    }
+
+    fn entries(&self, space: &str) -> Vec<PathBuf> {
+        let mut found: Vec<PathBuf> = std::fs::read_dir(self.store(space))
+            .map(|entries| entries.map(|entry| entry.expect("entry").path()).collect())
+            .unwrap_or_default();
+        found.sort();
+        found
+    }
+
+    fn access_log(&self) -> String {
+        std::fs::read_to_string(self.folder.path().join("access.log")).unwrap_or_default()
+    }
+
+    fn stop(&self) {
+        let pid_file = self.folder.path().join("nginx.pid");
+        if let Ok(pid) = std::fs::read_to_string(&pid_file) {
+            let _ = Command::new("kill").arg(pid.trim()).status();
+            wait_for(|| !pid_file.exists(), "nginx to stop");
+        }
+    }
+}
+
+impl Drop for Nginx {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0").expect("bind").local_addr().expect("address").port()
+}
+
+fn wait_for(mut done: impl FnMut() -> bool, what: &str) {
+    let started = Instant::now();
+    while !done() {
+        assert!(started.elapsed() < Duration::from_secs(20), "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A listener that accepts connections, counts them, reads what comes and never answers.
+struct Silent {
+    port: u16,
+    accepted: Arc<AtomicUsize>,
+}
+
+fn silent_server() -> Silent {
+    let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
+    let port = listener.local_addr().expect("address").port();
+    let accepted = Arc::new(AtomicUsize::new(0));
+    let counter = accepted.clone();
+    std::thread::spawn(move || {
+        for stream in listener.incoming() {
+            let Ok(mut stream) = stream else { return };
+            counter.fetch_add(1, Ordering::SeqCst);
+            std::thread::spawn(move || {
+                let mut buffer = [0u8; 4096];
+                // Hold the connection until the client gives up.
+                while stream.read(&mut buffer).is_ok_and(|read| read > 0) {}
+            });
+        }
+    });
+    Silent { port, accepted }
+}
+
+/// A project with the sample's sources and no build-out/.
+fn clean_checkout(of: &Project) -> Project {
+    let copy = Project::empty();
+    graph_support::copy_tree(&of.root().join("assets-src"), &copy.root().join("assets-src"));
+    copy
+}
+
+/// `sprig build` with the remote cache: the token is always set, so every test also checks that
+/// it never shows.
+fn build(project: &Project, url: &str, extra: &[&str]) -> Run {
+    let mut args = vec!["build", "--remote-cache", url];
+    args.extend_from_slice(extra);
+    let mut command = project.command(&args);
+    command.env("SPRIG_REMOTE_TOKEN", TOKEN).env("SPRIG_REMOTE_TIMEOUT", "1");
+    for proxy in ["http_proxy", "HTTP_PROXY", "https_proxy", "HTTPS_PROXY", "all_proxy", "ALL_PROXY"] {
+        command.env_remove(proxy);
+    }
+    let run = Run(command.output().expect("run sprig"));
+    assert!(!run.all().contains(TOKEN), "the token was printed:\n{}", run.all());
+    assert_eq!(run.code(), 0, "sprig {args:?} failed:\n{}", run.all());
+    run
+}
+
+fn warnings(run: &Run) -> usize {
+    run.stderr().matches("warning: remote cache").count()
+}
+
+/// The sample, built locally: the bytes every other build must reproduce.
+fn local_reference() -> Project {
+    let project = Project::sample();
+    project.ok(&["build"]);
+    project
+}
+
+fn assert_same_outputs(project: &Project, reference: &Project) {
+    let (got, want) = (project.snapshot(), reference.snapshot());
+    assert!(!want.is_empty());
+    assert_eq!(got, want, "outputs differ: {:?}", differences(&got, &want));
+}
+
+#[test]
+fn a_cold_build_uploads_and_a_clean_checkout_downloads_everything() {
+    let Some(server) = nginx(false) else { return };
+    let reference = local_reference();
+    let ci = Project::sample();
+    let cold = build(&ci, &server.url(), &["--remote-upload"]);
+    assert!(cold.stdout().contains(&format!("{EVERYTHING} built")), "{}", cold.all());
+    assert_eq!(warnings(&cold), 0, "{}", cold.all());
+    // One action entry per node; the CAS holds each distinct output once.
+    assert_eq!(server.entries("ac").len(), EVERYTHING);
+    let distinct: std::collections::BTreeSet<Vec<u8>> = ci.snapshot().into_values().collect();
+    let manifest_only = 1; // build-out/manifest.json is sprig's own, not a node's output
+    assert_eq!(server.entries("cas").len(), distinct.len() - manifest_only);
+    // The token was sent (nginx logged the header), though never printed.
+    assert!(server.access_log().contains(&format!("Bearer {TOKEN}")));
+
+    let desk = clean_checkout(&ci);
+    let warm = build(&desk, &server.url(), &["--explain"]);
+    assert!(warm.stdout().contains(&format!("{EVERYTHING} downloaded, 0 built")), "{}", warm.all());
+    assert_eq!(warm.stdout().matches("downloaded from the remote cache").count(), EVERYTHING);
+    assert_same_outputs(&desk, &reference);
+    // Nothing was uploaded by the desk: the access log has only the CI's PUTs.
+    let puts = server.access_log().lines().filter(|line| line.starts_with("PUT")).count();
+    assert_eq!(puts, EVERYTHING + server.entries("cas").len());
+
+    // The next no-op is local: pointed at a listener that counts connections, it opens none.
+    let listener = silent_server();
+    let no_op = build(&desk, &format!("http://127.0.0.1:{}", listener.port), &[]);
+    assert!(no_op.stdout().contains(&format!("0 built, {EVERYTHING} up to date")), "{}", no_op.all());
+    assert_eq!(listener.accepted.load(Ordering::SeqCst), 0);
+    // Also the full path (no fast path): the decided nodes are up to date, nothing asked.
+    std::fs::remove_file(desk.root().join("build-out/.sprig/fastpath")).ok();
+    build(&desk, &format!("http://127.0.0.1:{}", listener.port), &[]);
+    assert_eq!(listener.accepted.load(Ordering::SeqCst), 0);
+
+    // JSON: one download event per node, no conversion.
+    let json_desk = clean_checkout(&ci);
+    let json = build(&json_desk, &server.url(), &["--message-format", "json"]);
+    assert_eq!(json.events("downloaded").len(), EVERYTHING);
+    assert!(json.events("finished").is_empty());
+    let summary = &json.events("summary")[0]["summary"];
+    assert_eq!(summary["downloaded"], EVERYTHING);
+    assert_same_outputs(&json_desk, &reference);
+}
+
+#[test]
+fn a_changed_source_misses_only_its_chain() {
+    let Some(server) = nginx(false) else { return };
+    let ci = Project::sample();
+    build(&ci, &server.url(), &["--remote-upload"]);
+    let changed_mask = graph_support::disc_tga(48, 32, (22.0, 15.0), 8.0);
+    // The oracle: what a local incremental build reruns after this change.
+    let local = ci.duplicate();
+    local.write("masks/hills.tga", &changed_mask);
+    let chain = local.built(&["build"]);
+    assert!(!chain.is_empty() && chain.len() < EVERYTHING, "{chain:?}");
+
+    let desk = clean_checkout(&ci);
+    desk.write("masks/hills.tga", &changed_mask);
+    let run = build(&desk, &server.url(), &["--message-format", "json"]);
+    let mut converted: Vec<String> =
+        run.events("finished").iter().map(|event| event["node"].as_str().expect("node").to_owned()).collect();
+    converted.sort();
+    assert_eq!(converted, chain);
+    assert_eq!(run.events("downloaded").len(), EVERYTHING - chain.len());
+    assert_same_outputs(&desk, &local);
+}
+
+/// A desk build against a server that fails in some way: one warning, everything converted
+/// locally, the bytes of a local build.
+fn falls_back(url: &str, expect_downloads_at_most: usize) {
+    let reference = local_reference();
+    let desk = clean_checkout(&reference);
+    let run = build(&desk, url, &["--message-format", "json"]);
+    let notes: Vec<String> = run
+        .events("note")
+        .iter()
+        .filter_map(|event| event["message"].as_str().map(str::to_owned))
+        .filter(|message| message.contains("warning: remote cache"))
+        .collect();
+    assert_eq!(notes.len(), 1, "{}", run.all());
+    let summary = &run.events("summary")[0]["summary"];
+    assert_eq!(summary["failed"], 0);
+    let downloaded = summary["downloaded"].as_u64().expect("downloaded") as usize;
+    assert!(downloaded <= expect_downloads_at_most, "{}", run.all());
+    assert_eq!(downloaded + summary["built"].as_u64().expect("built") as usize, EVERYTHING);
+    assert_same_outputs(&desk, &reference);
+    // Human output says it once too.
+    let again = clean_checkout(&reference);
+    assert_eq!(warnings(&build(&again, url, &[])), 1);
+}
+
+#[test]
+fn a_stopped_server_falls_back_to_local_conversion() {
+    let Some(server) = nginx(false) else { return };
+    let url = server.url();
+    server.stop();
+    falls_back(&url, 0);
+}
+
+#[test]
+fn a_server_answering_500_falls_back_to_local_conversion() {
+    let Some(server) = nginx(true) else { return };
+    falls_back(&server.url(), 0);
+}
+
+#[test]
+fn a_stalling_server_falls_back_after_the_timeout() {
+    // Needs no nginx: a listener that accepts and never answers.
+    let listener = silent_server();
+    let started = Instant::now();
+    falls_back(&format!("http://127.0.0.1:{}", listener.port), 0);
+    assert!(listener.accepted.load(Ordering::SeqCst) >= 1);
+    // Two builds, each given up on after SPRIG_REMOTE_TIMEOUT=1 (a second or two per build, not
+    // one per node).
+    assert!(started.elapsed() < Duration::from_secs(60));
+}
+
+/// Damages one CAS blob in the store, then a desk build must refuse it.
+fn damaged_blob(damage: impl Fn(&Path)) {
+    let Some(server) = nginx(false) else { return };
+    let ci = Project::sample();
+    build(&ci, &server.url(), &["--remote-upload"]);
+    let blobs = server.entries("cas");
+    let largest = blobs.iter().max_by_key(|path| std::fs::metadata(path).expect("stat").len()).expect("a blob");
+    damage(largest);
+    falls_back(&server.url(), EVERYTHING - 1);
+}
+
+#[test]
+fn a_truncated_blob_falls_back_to_local_conversion() {
+    damaged_blob(|path| {
+        let bytes = std::fs::read(path).expect("read");
+        std::fs::write(path, &bytes[..bytes.len() / 2]).expect("truncate");
+    });
+}
+
+#[test]
+fn a_tampered_blob_falls_back_to_local_conversion() {
+    damaged_blob(|path| {
+        let mut bytes = std::fs::read(path).expect("read");
+        let middle = bytes.len() / 2;
+        bytes[middle] ^= 0x40;
+        std::fs::write(path, &bytes).expect("tamper");
+    });
+}
+
+#[test]
+fn two_builds_share_one_cache_at_once() {
+    let Some(server) = nginx(false) else { return };
+    let reference = local_reference();
+    let (first, second) = (clean_checkout(&reference), clean_checkout(&reference));
+    let url = server.url();
+    let runs: Vec<Run> = std::thread::scope(|scope| {
+        let a = scope.spawn(|| build(&first, &url, &["--remote-upload"]));
+        let b = scope.spawn(|| build(&second, &url, &["--remote-upload"]));
+        vec![a.join().expect("first"), b.join().expect("second")]
+    });
+    for run in &runs {
+        assert_eq!(warnings(run), 0, "{}", run.all());
+    }
+    assert_same_outputs(&first, &reference);
+    assert_same_outputs(&second, &reference);
+    // Whatever interleaving happened, the cache they left is complete and right.
+    let third = clean_checkout(&reference);
+    let run = build(&third, &url, &[]);
+    assert!(run.stdout().contains(&format!("{EVERYTHING} downloaded, 0 built")), "{}", run.all());
+    assert_same_outputs(&third, &reference);
+}
