@@ -167,7 +167,7 @@ fn clean_checkout(of: &Project) -> Project {
 /// `sprig build` with the remote cache: the token is always set, so every test also checks that
 /// it never shows.
 fn build(project: &Project, url: &str, extra: &[&str]) -> Run {
-    let mut args = vec!["build", "--remote-cache", url];
+    let mut args = vec!["build", "--all", "--remote-cache", url];
     args.extend_from_slice(extra);
     let mut command = project.command(&args);
     command.env("SPRIG_REMOTE_TOKEN", TOKEN).env("SPRIG_REMOTE_TIMEOUT", "1");
@@ -187,7 +187,7 @@ fn warnings(run: &Run) -> usize {
 /// The sample, built locally: the bytes every other build must reproduce.
 fn local_reference() -> Project {
     let project = Project::sample();
-    project.ok(&["build"]);
+    project.ok(&["build", "--all"]);
     project
 }
 
@@ -213,14 +213,15 @@ fn a_cold_build_uploads_and_a_clean_checkout_downloads_everything() {
     // The token was sent (nginx logged the header), though never printed.
     assert!(server.access_log().contains(&format!("Bearer {TOKEN}")));
 
+    let puts = |log: String| log.lines().filter(|line| line.starts_with("PUT")).count();
+    let puts_by_ci = puts(server.access_log());
     let desk = clean_checkout(&ci);
     let warm = build(&desk, &server.url(), &["--explain"]);
     assert!(warm.stdout().contains(&format!("{EVERYTHING} downloaded, 0 built")), "{}", warm.all());
     assert_eq!(warm.stdout().matches("downloaded from the remote cache").count(), EVERYTHING);
     assert_same_outputs(&desk, &reference);
-    // Nothing was uploaded by the desk: the access log has only the CI's PUTs.
-    let puts = server.access_log().lines().filter(|line| line.starts_with("PUT")).count();
-    assert_eq!(puts, EVERYTHING + server.entries("cas").len());
+    // Nothing was uploaded by the desk (no --remote-upload).
+    assert_eq!(puts(server.access_log()), puts_by_ci);
 
     // The next no-op is local: pointed at a listener that counts connections, it opens none.
     let listener = silent_server();
@@ -251,7 +252,7 @@ fn a_changed_source_misses_only_its_chain() {
     // The oracle: what a local incremental build reruns after this change.
     let local = ci.duplicate();
     local.write("masks/hills.tga", &changed_mask);
-    let chain = local.built(&["build"]);
+    let chain = local.built(&["build", "--all"]);
     assert!(!chain.is_empty() && chain.len() < EVERYTHING, "{chain:?}");
 
     let desk = clean_checkout(&ci);

@@ -8,10 +8,10 @@ use crate::cli::{BuildArgs, BuildNodeArgs, TargetArgs};
 use crate::error::{EXIT_FAILED, input_error};
 use crate::graph::exec::{self, BuildOptions, Mode};
 use crate::graph::lock::Contention;
-use crate::graph::paths::Project;
-use crate::graph::plan::Targets;
 use crate::graph::manifest::{MANIFEST_FILE_NAME, REMOTE_CACHE_TABLE};
+use crate::graph::paths::Project;
 use crate::graph::paths::{ProjectPath, Root};
+use crate::graph::plan::Targets;
 use crate::graph::remote::Remote;
 use crate::graph::remote::http::{Auth, Timeouts};
 use crate::graph::report::Reporter;
@@ -74,7 +74,9 @@ fn remote_cache(args: &BuildArgs, project: &Project) -> Result<Option<Remote>> {
         timeouts.idle = Duration::from_secs_f64(seconds);
         timeouts.connect = timeouts.connect.min(timeouts.idle);
     }
-    Remote::http(&url, upload, &auth, timeouts).map(Some).map_err(|problem| input_error(format!("--remote-cache: {problem}")))
+    Remote::http(&url, upload, &auth, timeouts)
+        .map(Some)
+        .map_err(|problem| input_error(format!("--remote-cache: {problem}")))
 }
 
 /// `url` of the root manifest's `[remote-cache]` table, if it has one. A manifest that does not

@@ -145,7 +145,13 @@ fn download(
 }
 
 /// Uploads what a local build wrote, read back and checked against what it wrote.
-fn upload(project: &Project, node: &Node, remote: &Remote, action: &str, executed: &Executed) -> Result<(), StoreError> {
+fn upload(
+    project: &Project,
+    node: &Node,
+    remote: &Remote,
+    action: &str,
+    executed: &Executed,
+) -> Result<(), StoreError> {
     let mut contents = Vec::with_capacity(node.outputs.len());
     for (path, (_, hash)) in node.outputs.iter().zip(&executed.outputs) {
         let bytes = project.disk().read(&project.path(path)).map_err(|error| StoreError(format!("{path}: {error}")))?;

@@ -136,7 +136,13 @@ impl BlobStore for HttpStore {
         }
         let mut response = request.call().map_err(|error| transport(&error))?;
         match response.status().as_u16() {
-            200 => response.body_mut().with_config().limit(limit).read_to_vec().map(Some).map_err(|error| transport(&error)),
+            200 => response
+                .body_mut()
+                .with_config()
+                .limit(limit)
+                .read_to_vec()
+                .map(Some)
+                .map_err(|error| transport(&error)),
             404 => Ok(None),
             status => Err(StoreError(format!("GET /{}/ answered HTTP {status}", space.name()))),
         }

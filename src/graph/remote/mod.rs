@@ -132,9 +132,11 @@ pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<L
     };
     let mut files = Vec::with_capacity(outputs.len());
     for path in outputs {
-        let file = result.output_files.iter().find(|file| file.path == *path).ok_or_else(|| {
-            StoreError(format!("the action-cache entry {action} has no {path}"))
-        })?;
+        let file = result
+            .output_files
+            .iter()
+            .find(|file| file.path == *path)
+            .ok_or_else(|| StoreError(format!("the action-cache entry {action} has no {path}")))?;
         let digest = file
             .digest
             .as_ref()
@@ -156,7 +158,12 @@ pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<L
 }
 
 /// Uploads a node's outputs (`(path, bytes)` in declared order) and then its entry.
-pub fn store(store: &dyn BlobStore, action: &str, outputs: &[(&str, &[u8])], meta: &NodeMeta) -> Result<(), StoreError> {
+pub fn store(
+    store: &dyn BlobStore,
+    action: &str,
+    outputs: &[(&str, &[u8])],
+    meta: &NodeMeta,
+) -> Result<(), StoreError> {
     let mut output_files = Vec::with_capacity(outputs.len());
     let mut sent: Vec<String> = Vec::new();
     for (path, bytes) in outputs {
@@ -167,7 +174,8 @@ pub fn store(store: &dyn BlobStore, action: &str, outputs: &[(&str, &[u8])], met
         }
         output_files.push(OutputFile { path: (*path).to_owned(), digest: Some(digest), is_executable: false });
     }
-    let stdout_raw = serde_json::to_vec(meta).map_err(|error| StoreError(format!("cannot encode metadata: {error}")))?;
+    let stdout_raw =
+        serde_json::to_vec(meta).map_err(|error| StoreError(format!("cannot encode metadata: {error}")))?;
     let result = ActionResult { output_files, exit_code: 0, stdout_raw };
     store.put(Space::Ac, action, &result.encode_to_vec())
 }

@@ -1,0 +1,169 @@
+#!/usr/bin/env python3
+"""A clean checkout filled from a remote cache against converting it locally, in the same rounds.
+
+  benches/remote_cache.py DIR [--sprig target/debug/sprig] [--assets 1000] [--rounds 3]
+                              [--nginx /usr/sbin/nginx] [--json OUT]
+
+Two projects: the repository's sample assets (assets-src/), and a generated one of N distance
+fields (64x64 disc masks with a spread of 4 and the tga and dds formats). nginx with WebDAV runs
+on a free loopback port under DIR (docs/remote-cache.md). One CI build with --remote-upload fills
+the cache; then each round times, in turn: a clean checkout converted locally (no cache), a
+clean checkout downloaded from the cache, and the warm no-op after the download, whose nginx
+access-log lines are counted (it must make none). Reports medians, the per-round ratio, and the
+load. Everything stays under DIR.
+"""
+import argparse
+import json
+import os
+import shutil
+import socket
+import statistics
+import struct
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+
+
+def disc_tga(size, cx, cy, radius):
+    header = bytes([0, 0, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0]) + struct.pack("<HH", size, size) + bytes([8, 0x20])
+    pixels = bytearray()
+    for y in range(size):
+        for x in range(size):
+            dx, dy = x + 0.5 - cx, y + 0.5 - cy
+            pixels.append(255 if dx * dx + dy * dy <= radius * radius else 0)
+    return header + bytes(pixels)
+
+
+def generate(folder, count):
+    src = os.path.join(folder, "assets-src")
+    os.makedirs(os.path.join(src, "masks"), exist_ok=True)
+    lines = ['[defaults.sdf]\nformats = ["tga", "dds"]\nspread = 4\n']
+    for index in range(count):
+        name = f"m{index:04d}"
+        with open(os.path.join(src, "masks", name + ".tga"), "wb") as f:
+            f.write(disc_tga(64, 20 + index % 23, 18 + (index * 7) % 29, 6 + index % 13))
+        lines.append(f'[sdf.{name}]\nsource = "masks/{name}.tga"\n')
+    with open(os.path.join(src, "sprig.toml"), "w") as f:
+        f.write("\n".join(lines))
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_nginx(binary, folder):
+    os.makedirs(os.path.join(folder, "store"), exist_ok=True)
+    port = free_port()
+    user = "user root;" if os.geteuid() == 0 else ""
+    d = folder
+    config = f"""{user} worker_processes 1; daemon on; pid {d}/nginx.pid; error_log {d}/error.log;
+events {{ worker_connections 256; }}
+http {{ access_log {d}/access.log; client_body_temp_path {d}/body; proxy_temp_path {d}/proxy;
+  fastcgi_temp_path {d}/fastcgi; uwsgi_temp_path {d}/uwsgi; scgi_temp_path {d}/scgi;
+  client_max_body_size 512m;
+  server {{ listen 127.0.0.1:{port}; root {d}/store;
+    location / {{ dav_methods PUT DELETE; create_full_put_path on; dav_access user:rw group:r all:r; }} }} }}
+"""
+    with open(os.path.join(folder, "nginx.conf"), "w") as f:
+        f.write(config)
+    subprocess.run([binary, "-c", f"{d}/nginx.conf", "-p", d, "-e", f"{d}/error.log"], check=True)
+    time.sleep(0.3)
+    return port
+
+
+def stop_nginx(folder):
+    with open(os.path.join(folder, "nginx.pid")) as f:
+        os.kill(int(f.read().strip()), 15)
+
+
+def timed(cmd, cwd):
+    started = time.perf_counter()
+    out = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    elapsed = time.perf_counter() - started
+    if out.returncode != 0:
+        sys.exit(f"{' '.join(cmd)} failed:\n{out.stdout}\n{out.stderr}")
+    return elapsed, out.stdout.strip().splitlines()[-1]
+
+
+def checkout(sources, into):
+    shutil.rmtree(into, ignore_errors=True)
+    shutil.copytree(os.path.join(sources, "assets-src"), os.path.join(into, "assets-src"))
+
+
+def access_lines(folder):
+    try:
+        with open(os.path.join(folder, "access.log")) as f:
+            return sum(1 for _ in f)
+    except FileNotFoundError:
+        return 0
+
+
+def measure(name, sources, work, sprig, url, server, rounds):
+    ci = os.path.join(work, name + "-ci")
+    checkout(sources, ci)
+    fill, line = timed([sprig, "build", "-C", ci, "--remote-cache", url, "--remote-upload"], ci)
+    print(f"{name}: CI build with upload {fill:.2f} s ({line})", flush=True)
+    local, remote, no_op_requests = [], [], []
+    for round_ in range(rounds):
+        desk = os.path.join(work, name + "-desk")
+        checkout(sources, desk)
+        t_local, line_local = timed([sprig, "build", "-C", desk], desk)
+        checkout(sources, desk)
+        t_remote, line_remote = timed([sprig, "build", "-C", desk, "--remote-cache", url], desk)
+        before = access_lines(server)
+        _, line_no_op = timed([sprig, "build", "-C", desk, "--remote-cache", url], desk)
+        no_op_requests.append(access_lines(server) - before)
+        local.append(t_local)
+        remote.append(t_remote)
+        print(f"  round {round_}: local {t_local:.3f} s ({line_local}); from cache {t_remote:.3f} s "
+              f"({line_remote}); no-op: {line_no_op}, {no_op_requests[-1]} requests", flush=True)
+    ratios = [a / b for a, b in zip(local, remote)]
+    result = {"local_median_s": statistics.median(local), "cache_median_s": statistics.median(remote),
+              "ratio_median": statistics.median(ratios), "no_op_requests": no_op_requests,
+              "ci_fill_s": fill}
+    print(f"{name}: local {result['local_median_s']:.3f} s, from cache {result['cache_median_s']:.3f} s, "
+          f"x{result['ratio_median']:.2f}", flush=True)
+    return result
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("dir")
+    parser.add_argument("--sprig", default=os.path.join(REPO, "target", "debug", "sprig"))
+    parser.add_argument("--assets", type=int, default=1000)
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--nginx", default=shutil.which("nginx") or "/usr/sbin/nginx")
+    parser.add_argument("--json")
+    args = parser.parse_args()
+    work = os.path.abspath(args.dir)
+    os.makedirs(work, exist_ok=True)
+    sprig = os.path.abspath(args.sprig)
+    server = os.path.join(work, "nginx")
+    shutil.rmtree(server, ignore_errors=True)
+    os.makedirs(server)
+    port = start_nginx(args.nginx, server)
+    url = f"http://127.0.0.1:{port}/bench"
+    results = {"load_before": os.getloadavg()}
+    try:
+        results["samples"] = measure("samples", REPO, work, sprig, url, server, args.rounds)
+        generated = os.path.join(work, "generated-src")
+        shutil.rmtree(generated, ignore_errors=True)
+        generate(generated, args.assets)
+        results[f"generated_{args.assets}"] = measure(f"generated-{args.assets}", generated, work, sprig, url,
+                                                     server, args.rounds)
+    finally:
+        stop_nginx(server)
+    results["load_after"] = os.getloadavg()
+    print(f"load before {results['load_before']}, after {results['load_after']}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
