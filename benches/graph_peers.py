@@ -10,7 +10,8 @@ copied twice (stage 1 and stage 2), as build.ninja and a Makefile. sprig gets th
 manifest: for each mask a `copy` asset of the mask and a `copy` asset of that copy. Each round
 times, for every tool in turn: a full build from nothing, a no-op, and a rebuild after one mask's
 bytes changed (one pixel flipped). Reports medians and the median of per-round ratios to ninja,
-each tool's peak resident memory, and the sizes of sprig's own files.
+of wall time and of CPU time (user + system), each tool's peak resident memory, and the sizes of
+sprig's own files.
 Everything stays under DIR.
 """
 import argparse
@@ -27,6 +28,8 @@ REPO = os.path.dirname(HERE)
 
 
 PEAK_RSS = {}
+# CPU time (user + system, seconds) of the last run: steadier than wall time on a shared machine.
+LAST_CPU = [0.0]
 
 
 def run(cmd, cwd):
@@ -39,6 +42,7 @@ def run(cmd, cwd):
     if child.returncode != 0:
         sys.exit(f"{' '.join(cmd)} failed with {child.returncode}")
     PEAK_RSS.setdefault(cmd[0], []).append(usage.ru_maxrss)
+    LAST_CPU[0] = usage.ru_utime + usage.ru_stime
     return elapsed
 
 
@@ -100,6 +104,7 @@ def main():
         del tools["ninja -j2"]
     scenarios = ["noop", "one_changed"] if args.no_full else ["full", "noop", "one_changed"]
     times = {tool: {scenario: [] for scenario in scenarios} for tool in tools}
+    cpu = {tool: {scenario: [] for scenario in scenarios} for tool in tools}
     for round_index in range(args.rounds):
         for tool, cmd in tools.items():
             if args.no_full:
@@ -108,9 +113,12 @@ def main():
             else:
                 clean(args.dir)
                 times[tool]["full"].append(run(cmd, args.dir))
+                cpu[tool]["full"].append(LAST_CPU[0])
             times[tool]["noop"].append(run(cmd, args.dir))
+            cpu[tool]["noop"].append(LAST_CPU[0])
             flip_one(args.dir)
             times[tool]["one_changed"].append(run(cmd, args.dir))
+            cpu[tool]["one_changed"].append(LAST_CPU[0])
         print(f"round {round_index + 1}/{args.rounds} done", file=sys.stderr)
     result = {"assets": args.assets, "edges": 2 * args.assets, "rounds": args.rounds, "load_average": os.getloadavg(), "tools": {}}
     for tool in tools:
@@ -118,7 +126,12 @@ def main():
         for scenario, values in times[tool].items():
             base = times.get("ninja -j2", times[tool])[scenario]
             ratios = [value / ninja for value, ninja in zip(values, base)]
+            cpu_values = cpu[tool][scenario]
+            cpu_base = cpu.get("ninja -j2", cpu[tool])[scenario]
+            cpu_ratios = [value / ninja for value, ninja in zip(cpu_values, cpu_base) if ninja > 0]
             entry[scenario] = {
+                "cpu_median_ms": statistics.median(cpu_values) * 1e3,
+                "cpu_ratio_to_ninja": statistics.median(cpu_ratios) if "ninja -j2" in cpu and cpu_ratios else None,
                 "median_ms": statistics.median(values) * 1e3,
                 "min_ms": min(values) * 1e3,
                 "max_ms": max(values) * 1e3,

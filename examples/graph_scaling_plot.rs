@@ -1,6 +1,6 @@
 //! The scaling chart of docs/perf/graph.md from the JSON files `benches/graph_peers.py --json`
-//! writes (one per project size): the no-op and one-change times of each tool against the number
-//! of assets, log-log.
+//! writes (one per project size): the no-op and one-change times of each tool, and their
+//! difference, against the number of assets, log-log.
 //!
 //! `cargo run --example graph_scaling_plot -- RESULT.json... docs/perf/graph-scaling.svg`
 
@@ -21,6 +21,13 @@ fn main() -> Result<()> {
                 if let Some(ms) = entry[scenario]["median_ms"].as_f64() {
                     series.entry(format!("{tool}: {shown}")).or_default().push((assets, ms));
                 }
+            }
+            // What the change itself costs: flat when it follows the change, not the project.
+            if let (Some(one), Some(noop)) =
+                (entry["one_changed"]["median_ms"].as_f64(), entry["noop"]["median_ms"].as_f64())
+                && one > noop
+            {
+                series.entry(format!("{tool}: one change minus no-op")).or_default().push((assets, one - noop));
             }
         }
     }

@@ -121,6 +121,60 @@ pub fn patch_manifest(old: &[u8], edits: Vec<(ProjectPath, Option<Vec<u8>>)>) ->
     Some(bytes)
 }
 
+/// Where each output's line starts in `build-out/manifest.json` as [`build_manifest`] writes it,
+/// by path inside `build-out/`.
+pub fn manifest_line_starts(bytes: &[u8]) -> std::collections::HashMap<&str, u64> {
+    const START: &[u8] = b"{\"path\":\"";
+    let mut lines = std::collections::HashMap::new();
+    let mut at = 0;
+    for line in bytes.split_inclusive(|&byte| byte == b'\n') {
+        if let Some(rest) = line.strip_prefix(START) {
+            // A path without escapes ends at the next quote; one with escapes is parsed.
+            let end = rest.iter().position(|&byte| byte == b'"' || byte == b'\\');
+            if let Some(end) = end.filter(|&end| rest[end] == b'"')
+                && let Ok(path) = std::str::from_utf8(&rest[..end])
+            {
+                lines.insert(path, at as u64);
+            }
+        }
+        at += line.len();
+    }
+    lines
+}
+
+/// Rewrites lines of `build-out/manifest.json` in place: each edit is where a line starts and the
+/// line it must become, of the same length and differing only in the hash. Every line is first
+/// checked to be there (the same path and node, a line of its own); `Ok(false)`, with nothing
+/// written, when one is not, so the caller patches the whole file instead.
+pub fn patch_manifest_in_place(disk: &dyn Disk, path: &Path, edits: &[(u64, Vec<u8>)]) -> Result<bool> {
+    const HASH: &[u8] = b",\"hash\":\"";
+    let mut writes = Vec::new();
+    for (at, line) in edits {
+        let Some(hash_at) = line.windows(HASH.len()).position(|window| window == HASH) else { return Ok(false) };
+        let hash_end = hash_at + HASH.len() + ContentHash::PREFIX.len() + 64;
+        let start = at.saturating_sub(1);
+        let old = disk.read_at(path, start, line.len() + 1 + (*at - start) as usize)?;
+        let (before, old) = old.split_at((*at - start) as usize);
+        let is_line_start = *at == 0 || before == b"\n";
+        if !is_line_start
+            || old.len() != line.len() + 1
+            || !matches!(old[line.len()], b',' | b'\n')
+            || old[..hash_at + HASH.len()] != line[..hash_at + HASH.len()]
+            || line.len() < hash_end
+            || old[hash_end..line.len()] != line[hash_end..]
+        {
+            return Ok(false);
+        }
+        if old[..line.len()] != line[..] {
+            writes.push((*at, line));
+        }
+    }
+    for (at, line) in writes {
+        disk.write_at(path, at, line)?;
+    }
+    Ok(true)
+}
+
 /// What `sprig clean` removed (or would remove), and the files it left because sprig did not
 /// write them.
 #[derive(Debug, Default)]

@@ -44,13 +44,15 @@ fn options(items: &[Item], mode: Mode) -> BuildOptions {
     }
 }
 
-/// Builds what `items` need. `changed` are the watcher's hints (the graph still looks at every
-/// file). A manifest problem is an error; a failing node is reported in the result.
+/// Builds what `items` need. `changed` are the sources the watcher saw change, trusted (see
+/// [`exec::run_changed`]); none means it does not know, and every file is looked at. A manifest problem is an error; a failing node is reported in the result.
 pub fn build(project: &Project, items: &[Item], changed: &[PathBuf]) -> Result<BuildResult> {
     let options = options(items, Mode::Build);
     // Errors of failing nodes also go to stderr, as `sprig build` prints them.
     let mut reporter = Reporter::new(crate::graph::report::MessageFormat::Human, false);
-    let summary = exec::run_changed(project, stages::builtin(), &options, changed, &mut reporter)?;
+    // No paths: the watcher does not know what changed (the first refresh, a rescan).
+    let changes = if changed.is_empty() { exec::Changes::Unknown } else { exec::Changes::Sources(changed) };
+    let summary = exec::run_changed(project, stages::builtin(), &options, changes, &mut reporter)?;
     let mut result = BuildResult { rebuilt: summary.built_nodes.clone(), ..BuildResult::default() };
     if summary.failed > 0 || summary.skipped > 0 {
         find_failures(project, items, &mut result)?;

@@ -1,6 +1,7 @@
-//! `--watch`: refresh whenever something under `assets-src/` changes. The watcher only hints (the
-//! graph looks at every file and decides what is stale); events are debounced, so an editor's
-//! save (a temporary file, a rename) is one refresh.
+//! `--watch`: refresh whenever something under `assets-src/` changes. The graph trusts the paths
+//! the watcher names and looks at only those sources (and every output); after a rescan, an
+//! error, or a minute since it last did, a refresh looks at every file. Events are debounced, so
+//! an editor's save (a temporary file, a rename) is one refresh.
 
 use std::path::PathBuf;
 use std::sync::mpsc;
@@ -15,6 +16,21 @@ use super::session::Session;
 pub const DEBOUNCE: Duration = Duration::from_millis(30);
 /// A refresh starts at the latest this long after the first event, even while events go on.
 pub const MAX_DELAY: Duration = Duration::from_millis(300);
+
+/// A refresh looks at every file when the last one that did is this old.
+const FULL_LOOK_EVERY: Duration = Duration::from_secs(60);
+
+/// What one event from the watcher adds: paths worth a refresh, or that it must look at everything.
+fn note(event: notify::Result<notify::Event>, changed: &mut Vec<PathBuf>, rescan: &mut bool) {
+    match event {
+        Ok(event) if event.need_rescan() => *rescan = true,
+        Ok(event) => changed.extend(interesting(&event)),
+        Err(error) => {
+            eprintln!("sprig: warning: file watcher: {error}");
+            *rescan = true;
+        }
+    }
+}
 
 /// Paths an event names that are worth a refresh: real changes, not reads or sprig's own
 /// temporary files.
@@ -47,20 +63,20 @@ pub fn watch(session: &mut Session, max_refreshes: Option<u64>) -> Result<()> {
         .with_context(|| format!("{}: cannot watch", sources.display()))?;
     eprintln!("sprig: watching {} (Ctrl-C stops); the page reloads itself", sources.display());
     let mut refreshes = 0;
+    let mut last_full_look = Instant::now();
     loop {
         if max_refreshes.is_some_and(|max| refreshes >= max) {
             return Ok(());
         }
         // Wait for the first interesting event.
         let mut changed: Vec<PathBuf> = Vec::new();
+        // The watcher lost events (its queue overflowed) or failed: the paths are no guide.
+        let mut rescan = false;
         let first_seen;
         loop {
             let event = events.recv().context("the file watcher stopped")?;
-            match event {
-                Ok(event) => changed.extend(interesting(&event)),
-                Err(error) => eprintln!("sprig: warning: file watcher: {error}"),
-            }
-            if !changed.is_empty() {
+            note(event, &mut changed, &mut rescan);
+            if !changed.is_empty() || rescan {
                 first_seen = Instant::now();
                 break;
             }
@@ -72,14 +88,19 @@ pub fn watch(session: &mut Session, max_refreshes: Option<u64>) -> Result<()> {
                 break;
             }
             match events.recv_timeout(DEBOUNCE.min(left)) {
-                Ok(Ok(event)) => changed.extend(interesting(&event)),
-                Ok(Err(error)) => eprintln!("sprig: warning: file watcher: {error}"),
+                Ok(event) => note(event, &mut changed, &mut rescan),
                 Err(mpsc::RecvTimeoutError::Timeout) => break,
                 Err(mpsc::RecvTimeoutError::Disconnected) => anyhow::bail!("the file watcher stopped"),
             }
         }
         changed.sort();
         changed.dedup();
+        // The graph trusts the paths; no paths makes it look at every file, after a rescan and
+        // once in a while, so that a change the watcher missed is not missed for long.
+        if rescan || last_full_look.elapsed() >= FULL_LOOK_EVERY {
+            changed.clear();
+            last_full_look = Instant::now();
+        }
         match session.refresh(&changed, first_seen) {
             Ok(outcome) => eprintln!("sprig: {}", super::session::describe(&outcome.status)),
             Err(error) => eprintln!("sprig: error: refresh failed: {error:#}"),

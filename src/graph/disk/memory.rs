@@ -161,6 +161,19 @@ fn error(kind: io::ErrorKind, path: &Path) -> io::Error {
 }
 
 impl Disk for MemoryDisk {
+    fn read_at(&self, path: &Path, at: u64, len: usize) -> io::Result<Vec<u8>> {
+        let path = normalise(path);
+        let tree = self.tree();
+        match tree.entries.get(&path) {
+            Some(Entry::File { bytes, .. }) => {
+                let start = (at as usize).min(bytes.len());
+                Ok(bytes[start..start.saturating_add(len).min(bytes.len())].to_vec())
+            }
+            _ if tree.is_folder(&path) => Err(error(io::ErrorKind::IsADirectory, &path)),
+            _ => Err(error(io::ErrorKind::NotFound, &path)),
+        }
+    }
+
     fn read(&self, path: &Path) -> io::Result<Vec<u8>> {
         let path = normalise(path);
         let tree = self.tree();
@@ -229,19 +242,49 @@ impl Disk for MemoryDisk {
         Ok(())
     }
 
+    fn write_at(&self, path: &Path, at: u64, bytes: &[u8]) -> Result<()> {
+        let path = normalise(path);
+        let mut tree = self.tree();
+        tree.ticks += 1;
+        let time = EPOCH_NS + tree.ticks * TICK_NS;
+        match tree.entries.get_mut(&path) {
+            Some(Entry::File { bytes: content, sig }) => {
+                let at = at as usize;
+                let Some(place) = at.checked_add(bytes.len()).and_then(|end| content.get_mut(at..end)) else {
+                    anyhow::bail!("{}: cannot write {} bytes at {at}: the file has {}", path.display(), bytes.len(), content.len());
+                };
+                place.copy_from_slice(bytes);
+                (sig.mtime_ns, sig.ctime_ns) = (time, time);
+                Ok(())
+            }
+            Some(Entry::Folder) => Err(error(io::ErrorKind::IsADirectory, &path).into()),
+            None => Err(error(io::ErrorKind::NotFound, &path).into()),
+        }
+    }
+
     fn append(&self, path: &Path, at: u64, bytes: &[u8]) -> Result<()> {
         let path = normalise(path);
         let mut tree = self.tree();
-        let (mut content, inode) = match tree.entries.get(&path) {
-            Some(Entry::File { bytes, sig }) => (bytes.clone(), sig.inode),
-            Some(Entry::Folder) => return Err(error(io::ErrorKind::IsADirectory, &path).into()),
-            None if path.parent().is_some_and(|parent| tree.is_folder(parent)) => (Vec::new(), tree.next_inode()),
-            None => return Err(error(io::ErrorKind::NotFound, &path).into()),
-        };
-        content.resize(at as usize, 0);
-        content.extend_from_slice(bytes);
-        tree.put(path, &content, inode);
-        Ok(())
+        // In place when the file is there (a log appended to), as the real disk does.
+        tree.ticks += 1;
+        let time = EPOCH_NS + tree.ticks * TICK_NS;
+        if let Some(Entry::File { bytes: content, sig }) = tree.entries.get_mut(&path) {
+            content.resize(at as usize, 0);
+            content.extend_from_slice(bytes);
+            *sig = FileSig { size: content.len() as u64, mtime_ns: time, ctime_ns: time, inode: sig.inode };
+            return Ok(());
+        }
+        match tree.entries.get(&path) {
+            Some(_) => Err(error(io::ErrorKind::IsADirectory, &path).into()),
+            None if path.parent().is_some_and(|parent| tree.is_folder(parent)) => {
+                let inode = tree.next_inode();
+                let mut content = vec![0; at as usize];
+                content.extend_from_slice(bytes);
+                tree.put(path, &content, inode);
+                Ok(())
+            }
+            None => Err(error(io::ErrorKind::NotFound, &path).into()),
+        }
     }
 
     fn remove_file(&self, path: &Path) -> io::Result<()> {

@@ -32,6 +32,13 @@ pub trait Disk: Send + Sync + fmt::Debug {
     /// What `path` is, a symbolic link itself included (lstat).
     fn lstat(&self, path: &Path) -> io::Result<Stat>;
 
+    /// [`Disk::lstat`] of each of `names` inside `folder`, in order. The real disk opens the
+    /// folder once and stats each name from it, which saves the kernel walking the whole path
+    /// for every file (a third of a no-op's time).
+    fn lstat_in(&self, folder: &Path, names: &[&str]) -> Vec<io::Result<Stat>> {
+        names.iter().map(|name| self.lstat(&folder.join(name))).collect()
+    }
+
     /// The absolute path with every link and `.`/`..` resolved; the file must exist.
     fn canonicalize(&self, path: &Path) -> io::Result<PathBuf>;
 
@@ -54,6 +61,11 @@ pub trait Disk: Send + Sync + fmt::Debug {
     /// recognise a torn write, as the state log's checksummed records do. Two durable steps: half
     /// of the bytes written, all of them written.
     fn append(&self, path: &Path, at: u64, bytes: &[u8]) -> anyhow::Result<()>;
+
+    /// Overwrites bytes of an existing file from offset `at` (which with `bytes` must lie inside
+    /// it), in place: the inode stays. Not atomic: readers must not trust the file while it may
+    /// be half patched, as the fast path's seal arranges. One durable step.
+    fn write_at(&self, path: &Path, at: u64, bytes: &[u8]) -> anyhow::Result<()>;
 
     /// `len` bytes of a file from offset `at` (fewer at its end).
     fn read_at(&self, path: &Path, at: u64, len: usize) -> io::Result<Vec<u8>> {

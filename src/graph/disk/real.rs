@@ -39,6 +39,37 @@ impl Disk for RealDisk {
         std::fs::symlink_metadata(path).map(|metadata| stat(&metadata))
     }
 
+    fn lstat_in(&self, folder: &Path, names: &[&str]) -> Vec<io::Result<Stat>> {
+        use rustix::fs::{AtFlags, FileType, Mode, OFlags};
+        let opened = rustix::fs::open(folder, OFlags::PATH | OFlags::DIRECTORY | OFlags::CLOEXEC, Mode::empty());
+        let folder_fd = match opened {
+            Ok(fd) => fd,
+            // Not a folder one can open (missing, a link to one, a file): path by path.
+            Err(_) => return names.iter().map(|name| self.lstat(&folder.join(name))).collect(),
+        };
+        names
+            .iter()
+            .map(|name| {
+                let stat = rustix::fs::statat(&folder_fd, *name, AtFlags::SYMLINK_NOFOLLOW)?;
+                let kind = match FileType::from_raw_mode(stat.st_mode as _) {
+                    FileType::Symlink => FileKind::Link,
+                    FileType::Directory => FileKind::Folder,
+                    FileType::RegularFile => FileKind::File,
+                    _ => FileKind::Other,
+                };
+                // The same fields std's metadata reads (statx), so the signatures are equal.
+                #[allow(clippy::unnecessary_cast)]
+                let sig = FileSig {
+                    size: stat.st_size as u64,
+                    mtime_ns: (stat.st_mtime as i64).saturating_mul(1_000_000_000).saturating_add(stat.st_mtime_nsec as i64),
+                    ctime_ns: (stat.st_ctime as i64).saturating_mul(1_000_000_000).saturating_add(stat.st_ctime_nsec as i64),
+                    inode: stat.st_ino as u64,
+                };
+                Ok(Stat { kind, sig })
+            })
+            .collect()
+    }
+
     fn canonicalize(&self, path: &Path) -> io::Result<PathBuf> {
         std::fs::canonicalize(path)
     }
@@ -90,6 +121,18 @@ impl Disk for RealDisk {
     }
 
     #[cfg(unix)]
+    fn write_at(&self, path: &Path, at: u64, bytes: &[u8]) -> Result<()> {
+        use std::os::unix::fs::FileExt;
+        let file = OpenOptions::new().write(true).open(path).with_context(cannot("open", path))?;
+        let len = file.metadata().with_context(cannot("read the metadata of", path))?.len();
+        if at.checked_add(bytes.len() as u64).is_none_or(|end| end > len) {
+            anyhow::bail!("{}: cannot write {} bytes at {at}: the file has {len}", path.display(), bytes.len());
+        }
+        file.write_all_at(bytes, at).with_context(cannot("write to", path))?;
+        fault::step(format_args!("patched {}", path.display()));
+        Ok(())
+    }
+
     fn read_at(&self, path: &Path, at: u64, len: usize) -> io::Result<Vec<u8>> {
         use std::os::unix::fs::FileExt;
         let file = File::open(path)?;

@@ -51,6 +51,28 @@ fn behaves_like_a_disk(disk: &dyn Disk, root: &Path) {
     assert!(!disk.exists(&root.join("a/c")));
     assert_eq!(disk.remove_file(&other).expect_err("gone").kind(), ErrorKind::NotFound);
 
+    // Stats from a folder equal stats by path, missing files included.
+    let names = ["f.txt", "missing"];
+    let from_folder = disk.lstat_in(&folder, &names);
+    for (name, found) in names.iter().zip(&from_folder) {
+        match (found, disk.lstat(&folder.join(name))) {
+            (Ok(found), Ok(expected)) => assert_eq!(*found, expected, "{name}"),
+            (Err(found), Err(expected)) => assert_eq!(found.kind(), expected.kind(), "{name}"),
+            (found, expected) => panic!("{name}: {found:?} from the folder, {expected:?} by path"),
+        }
+    }
+    assert_eq!(from_folder[0].as_ref().expect("f.txt").sig, disk.lstat(&file).expect("lstat").sig);
+    assert!(disk.lstat_in(&root.join("nowhere"), &["f.txt"])[0].is_err());
+
+    // Writing in place keeps the file (and its inode); writing past its end is refused.
+    let before = disk.lstat(&file).expect("lstat").sig;
+    disk.write_at(&file, 1, b"HR").expect("write at");
+    assert_eq!(disk.read_to_string(&file).expect("read"), "tHRee");
+    let after = disk.lstat(&file).expect("lstat").sig;
+    assert_eq!((after.inode, after.size), (before.inode, before.size));
+    assert!(disk.write_at(&file, 4, b"xy").is_err());
+    assert_eq!(disk.read_at(&file, 1, 3).expect("read at"), b"HRe");
+
     // Locks: a shared lock needs the file; the exclusive one creates it and writes the pid.
     let lock = root.join("lock");
     assert!(disk.lock_shared(&lock, &mut |_| panic!("nobody holds it")).expect("shared").is_none());

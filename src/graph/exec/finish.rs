@@ -134,7 +134,7 @@ impl Session<'_> {
         }
         let records =
             graph.nodes.iter().map(|node| self.state.offset(&node.id).unwrap_or(fastpath::NO_RECORD)).collect();
-        let mut decided = Decided {
+        let decided = Decided {
             key: *key,
             nodes: graph.nodes.len() as u64,
             selected: self.selected as u64,
@@ -146,9 +146,8 @@ impl Session<'_> {
             records,
             log: self.state.log(),
             live: self.state.len() as u64,
-            own: Vec::new(),
         };
-        fastpath::write(self.project, &mut decided)
+        fastpath::write(self.project, &decided)
     }
 
     /// Every file the build looked at, with its signature and hash; `None` when one is not
@@ -172,8 +171,9 @@ impl Session<'_> {
     }
 
     /// After the last node of a partial run: patch `build-out/manifest.json` where the records
-    /// of these nodes changed it, append the records, and drop the marker.
-    pub(super) fn finish_partial(&mut self) -> Result<()> {
+    /// of these nodes changed it (in place when `line_of` says where each output's line starts
+    /// and only hashes changed), append the records, and drop the marker.
+    pub(super) fn finish_partial(&mut self, line_of: &dyn Fn(&ProjectPath) -> Option<u64>) -> Result<()> {
         let disk = self.project.disk();
         let manifest_path = ProjectPath::new(Root::Output, paths::BUILD_MANIFEST);
         if self.state.is_touched() {
@@ -192,6 +192,14 @@ impl Session<'_> {
                 }
             }
             let on_disk = self.project.path(&manifest_path);
+            let in_place: Option<Vec<(u64, Vec<u8>)>> =
+                edits.iter().map(|(output, line)| Some((line_of(output)?, line.clone()?))).collect();
+            if let Some(in_place) = in_place
+                && outputs::patch_manifest_in_place(disk, &on_disk, &in_place)?
+            {
+                self.save()?;
+                return self.drop_running_marker();
+            }
             let old = disk.read(&on_disk).with_context(|| format!("{manifest_path}: cannot read"))?;
             let bytes = outputs::patch_manifest(&old, edits).ok_or_else(|| {
                 anyhow::anyhow!("{manifest_path} is not laid out as sprig writes it; `sprig clean` starts over")

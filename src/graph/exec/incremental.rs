@@ -4,8 +4,8 @@
 //! to date) left it. This run decodes just those nodes from the saved graph, with the nodes they
 //! read from (up to date, by the same argument), loads just their records from the state log,
 //! decides and builds them with the ordinary session (same keys, early cut-off, `--explain`
-//! reasons), appends their records, patches `build-out/manifest.json` and writes the fast path
-//! again. The result is the ordinary path's; anything unexpected falls back to it before any work.
+//! reasons), appends their records, patches `build-out/manifest.json` and the fast path in place
+//! (what they rewrite is the size of the change, not of the project). The result is the ordinary path's; anything unexpected falls back to it before any work.
 
 use std::collections::{HashMap, HashSet};
 
@@ -13,7 +13,7 @@ use anyhow::Result;
 
 use super::options::BuildOptions;
 use super::session::{Session, Status};
-use crate::graph::fastpath::{self, Decided, NO_RECORD, Tracked};
+use crate::graph::fastpath::{self, Decided, Loaded, NO_RECORD, Patch, Tracked};
 use crate::graph::files::{Hash, StatCache};
 use crate::graph::kind::DynKind;
 use crate::graph::paths::{Project, ProjectPath};
@@ -34,42 +34,41 @@ pub(super) struct Part {
 impl Part {
     /// The nodes `changed` files concern and everything selected that depends on them, with the
     /// nodes they read from. `None` when the saved graph does not hold what the fast path says.
-    pub(super) fn of(view: &View<'_>, decided: &Decided<'_>, changed: &[u32]) -> Option<Self> {
-        let count = view.len();
-        let mut excluded = vec![false; count];
-        for &index in &decided.excluded {
-            excluded[index as usize] = true;
-        }
+    pub(super) fn of(view: &View<'_>, decided: &Loaded<'_>, changed: &[u32]) -> Option<Self> {
+        let excluded: HashSet<usize> = decided.excluded().into_iter().map(|index| index as usize).collect();
         let mut nodes = HashMap::new();
         let mut affected = HashSet::new();
         let mut stack: Vec<usize> =
-            changed.iter().flat_map(|&file| decided.users_of(file as usize)).map(|&node| node as usize).collect();
+            changed.iter().flat_map(|&file| decided.users_of(file as usize)).map(|node| node as usize).collect();
         while let Some(index) = stack.pop() {
-            if excluded[index] || !affected.insert(index) {
+            if excluded.contains(&index) || !affected.insert(index) {
                 continue;
             }
-            let node = view.node(index)?;
+            let (node, rank) = view.ranked_node(index)?;
             stack.extend(node.dependents.iter().copied());
-            nodes.insert(index, node);
+            nodes.insert(index, (node, rank));
         }
         let boundary: Vec<usize> = affected
             .iter()
-            .flat_map(|index| nodes[index].deps.iter().copied())
+            .flat_map(|index| nodes[index].0.deps.iter().copied())
             .filter(|dep| !affected.contains(dep))
             .collect::<HashSet<_>>()
             .into_iter()
             .collect();
         for index in boundary {
-            nodes.insert(index, view.node(index)?);
+            nodes.insert(index, view.ranked_node(index)?);
         }
-        let global: Vec<usize> = view.order().filter(|index| nodes.contains_key(index)).collect();
-        if global.len() != nodes.len() {
+        // Build order within the part: the whole graph's, from each node's rank.
+        let mut ranked: Vec<(usize, usize)> = nodes.iter().map(|(&index, (_, rank))| (*rank, index)).collect();
+        ranked.sort_unstable();
+        if ranked.windows(2).any(|pair| pair[0].0 == pair[1].0) {
             return None;
         }
+        let global: Vec<usize> = ranked.into_iter().map(|(_, index)| index).collect();
         let local: HashMap<usize, usize> = global.iter().enumerate().map(|(local, &index)| (index, local)).collect();
         let mut part = Vec::with_capacity(global.len());
         for &index in &global {
-            let mut node = nodes.remove(&index)?;
+            let (mut node, _) = nodes.remove(&index)?;
             if affected.contains(&index) {
                 node.deps = node.deps.iter().map(|dep| local.get(dep).copied()).collect::<Option<_>>()?;
                 for input in &mut node.inputs {
@@ -109,10 +108,10 @@ pub(super) fn run(
     reporter: &mut Reporter,
     pool: &rayon::ThreadPool,
     graph_key: &Hash,
-    decided: &Decided<'_>,
+    decided: &Loaded<'_>,
     changed: &[u32],
 ) -> Result<Option<Summary>> {
-    let Some(saved) = snapshot::Saved::read(project, graph_key) else { return Ok(None) };
+    let Some(saved) = snapshot::Saved::open(project, graph_key) else { return Ok(None) };
     let Some(view) = saved.view(kinds) else { return Ok(None) };
     if view.len() != decided.nodes as usize {
         return Ok(None);
@@ -122,8 +121,8 @@ pub(super) fn run(
         .global
         .iter()
         .zip(&part.graph.nodes)
-        .filter(|(index, _)| decided.records[**index] != NO_RECORD)
-        .map(|(index, node)| (node.id.as_str(), decided.records[*index]))
+        .filter(|(index, _)| decided.record(**index) != NO_RECORD)
+        .map(|(index, node)| (node.id.as_str(), decided.record(*index)))
         .collect();
     let Some(state) = State::load_some(project, decided.log, &offsets) else { return Ok(None) };
     let boundary: Vec<usize> = (0..part.global.len()).filter(|&local| !part.selection.included[local]).collect();
@@ -133,13 +132,16 @@ pub(super) fn run(
     let cache = seeded_cache(&part, &state, decided);
     let records_before: usize = part.graph.nodes.iter().filter(|node| state.get(&node.id).is_some()).count();
 
-    fastpath::remove(project);
+    // Until the fast path is sealed again, a kill leaves the next build the ordinary path.
+    if fastpath::unseal(project).is_err() {
+        fastpath::remove(project);
+    }
     let mut session = Session::new(project, &part.graph, &part.selection, state, cache, options, pool)?;
     session.partial = true;
     for local in boundary {
         session.assume_up_to_date(local);
     }
-    let unused: Vec<String> = decided.unused.iter().map(|name| (*name).to_owned()).collect();
+    let unused: Vec<String> = decided.unused().iter().map(|name| (*name).to_owned()).collect();
     reporter.event(&Event::Plan {
         nodes: decided.nodes as usize,
         selected: decided.selected as usize,
@@ -150,14 +152,15 @@ pub(super) fn run(
     let result = session.build(reporter);
     reporter.finish_bar();
     result?;
-    session.finish_partial()?;
+    session.finish_partial(&|output| decided.find(output.as_str()).and_then(|index| decided.manifest_line(index)))?;
     let live = decided.live as usize
         + part.graph.nodes.iter().filter(|node| session.state.get(&node.id).is_some()).count()
         - records_before;
     let clean = session.summary.failed == 0 && session.summary.skipped == 0;
     if session.state.wants_compaction(live) {
         // Rare (after as many changed records as there are nodes): the whole state, rewritten.
-        // Every offset moves, so the next build takes the ordinary path and writes the fast path.
+        // Every offset moves, so the fast path stays unsealed: the next build takes the ordinary
+        // path and writes it anew.
         let (mut whole, _) = State::load(project);
         whole.compact(project)?;
     } else if clean {
@@ -172,10 +175,10 @@ pub(super) fn run(
 
 /// A stat cache of the part's files from the fast path's signatures and hashes (racy ones left
 /// out, so they are hashed again).
-fn seeded_cache(part: &Part, state: &State, decided: &Decided<'_>) -> StatCache {
+fn seeded_cache(part: &Part, state: &State, decided: &Loaded<'_>) -> StatCache {
     let mut entries = Vec::new();
     let mut add = |path: &str| {
-        if let Some(file) = decided.find(path).map(|index| decided.files[index])
+        if let Some(file) = decided.find(path).map(|index| decided.file(index))
             && !file.racy
             && let Some(path) = ProjectPath::from_stored(path)
         {
@@ -200,12 +203,13 @@ fn seeded_cache(part: &Part, state: &State, decided: &Decided<'_>) -> StatCache 
 }
 
 /// The last fast path with what this run changed: the files it looked at, the nodes discovered
-/// dependencies now concern, the records it appended.
+/// dependencies now concern, the records it appended. Patched in place when the files and whom
+/// they concern are the same (the usual change); rewritten whole otherwise.
 fn write_fast_path(
     project: &Project,
     session: &Session<'_>,
     part: &Part,
-    decided: &Decided<'_>,
+    decided: &Loaded<'_>,
     changed: &[u32],
     live: usize,
 ) -> Result<()> {
@@ -216,14 +220,14 @@ fn write_fast_path(
         .iter()
         .map(|&index| index as usize)
         .filter(|&index| {
-            ProjectPath::from_stored(decided.files[index].path).is_none_or(|path| !session.files.contains_key(&path))
+            ProjectPath::from_stored(decided.file(index).path).is_none_or(|path| !session.files.contains_key(&path))
         })
         .collect();
-    let mut files: Vec<Tracked<'_>> = decided.files.clone();
+    let mut known: Vec<(usize, Tracked<'_>)> = Vec::new();
     let mut new_files: Vec<Tracked<'_>> = Vec::new();
     for file in looked_at {
         match decided.find(file.path) {
-            Some(index) => files[index] = file,
+            Some(index) => known.push((index, file)),
             None => new_files.push(file),
         }
     }
@@ -241,45 +245,51 @@ fn write_fast_path(
             }
         }
     }
-    let (files, ends, users) = if new_files.is_empty() && added.is_empty() && dropped.is_empty() {
-        (files, decided.ends.clone(), decided.users.clone())
-    } else {
-        let mut all: Vec<(Tracked<'_>, Vec<u32>)> = files
-            .iter()
-            .enumerate()
-            .filter(|(index, _)| !dropped.contains(index))
-            .map(|(index, file)| (*file, decided.users_of(index).to_vec()))
+    let records: Vec<(usize, u64)> = part
+        .global
+        .iter()
+        .zip(&part.graph.nodes)
+        .map(|(&global, node)| (global, session.state.offset(&node.id).unwrap_or(NO_RECORD)))
+        .filter(|&(global, offset)| decided.record(global) != offset)
+        .collect();
+    let log = session.state.log();
+    if new_files.is_empty() && added.is_empty() && dropped.is_empty() {
+        let files = known
+            .into_iter()
+            .filter(|(index, file)| decided.file(*index) != *file)
+            .map(|(index, file)| (index, file.sig, file.hash, file.racy))
             .collect();
-        all.extend(new_files.into_iter().map(|file| (file, Vec::new())));
-        all.sort_unstable_by(|a, b| a.0.path.cmp(b.0.path));
-        let mut ends = Vec::with_capacity(all.len());
-        let mut users = Vec::with_capacity(decided.users.len() + added.len());
-        for (file, list) in &mut all {
-            list.extend(added.get(file.path).into_iter().flatten());
-            list.sort_unstable();
-            list.dedup();
-            users.extend_from_slice(list);
-            ends.push(users.len() as u32);
-        }
-        (all.into_iter().map(|(file, _)| file).collect(), ends, users)
-    };
-    let mut records = decided.records.clone();
-    for (local, node) in part.graph.nodes.iter().enumerate() {
-        records[part.global[local]] = session.state.offset(&node.id).unwrap_or(NO_RECORD);
+        return fastpath::patch(project, decided, &Patch { files, records, log, live: live as u64 });
     }
-    let mut next = Decided {
-        key: decided.key,
-        nodes: decided.nodes,
-        selected: decided.selected,
-        unused: decided.unused.clone(),
-        excluded: decided.excluded.clone(),
-        files,
-        ends,
-        users,
-        records,
-        log: session.state.log(),
-        live: live as u64,
-        own: Vec::new(),
-    };
-    fastpath::write(project, &mut next)
+    let mut whole: Decided<'_> = decided.to_decided();
+    for (index, file) in known {
+        whole.files[index] = file;
+    }
+    for (global, offset) in records {
+        whole.records[global] = offset;
+    }
+    let mut all: Vec<(Tracked<'_>, Vec<u32>)> = whole
+        .files
+        .iter()
+        .enumerate()
+        .filter(|(index, _)| !dropped.contains(index))
+        .map(|(index, file)| (*file, decided.users_of(index)))
+        .collect();
+    all.extend(new_files.into_iter().map(|file| (file, Vec::new())));
+    all.sort_unstable_by(|a, b| a.0.path.cmp(b.0.path));
+    let mut ends = Vec::with_capacity(all.len());
+    let mut users = Vec::with_capacity(whole.users.len() + added.len());
+    for (file, list) in &mut all {
+        list.extend(added.get(file.path).into_iter().flatten());
+        list.sort_unstable();
+        list.dedup();
+        users.extend_from_slice(list);
+        ends.push(users.len() as u32);
+    }
+    whole.files = all.into_iter().map(|(file, _)| file).collect();
+    whole.ends = ends;
+    whole.users = users;
+    whole.log = log;
+    whole.live = live as u64;
+    fastpath::write(project, &whole)
 }

@@ -54,7 +54,7 @@ pub fn run(
     options: &BuildOptions,
     reporter: &mut Reporter,
 ) -> Result<Summary> {
-    run_with(project, kinds, options, reporter, Afterwards::Free)
+    run_with(project, kinds, options, reporter, Afterwards::Free, None)
 }
 
 /// [`run`] for a process that exits right after it (the command line): it leaves the graph and
@@ -66,26 +66,66 @@ pub fn run_then_exit(
     options: &BuildOptions,
     reporter: &mut Reporter,
 ) -> Result<Summary> {
-    run_with(project, kinds, options, reporter, Afterwards::Exit)
+    run_with(project, kinds, options, reporter, Afterwards::Exit, None)
+}
+
+/// What a caller of [`run_changed`] knows about what changed since its last call.
+#[derive(Debug, Clone, Copy)]
+pub enum Changes<'a> {
+    /// The paths (absolute, or relative to the project root) a watcher of `assets-src/` saw
+    /// change, every event seen: the other sources are trusted unchanged and not looked at.
+    /// `build-out/` is not watched, so every file there is still looked at.
+    Sources(&'a [std::path::PathBuf]),
+    /// Anything may have changed (a first call, a watcher that overflowed, asked for a rescan or
+    /// reported an error): every file is looked at, exactly as [`run`] does.
+    Unknown,
 }
 
 /// What the preview's `--watch` calls when a watcher saw files change: brings the selected
-/// targets up to date, with exactly the result [`run`] gives. `changed` (absolute paths, or paths
-/// relative to the project root) is a hint and never trusted: every file the build depends on is
-/// still looked at (one stat each; hashing only what changed), so a missed or spurious event
-/// cannot leave anything stale. [`Summary::built_nodes`] lists the node ids rebuilt; with
+/// targets up to date. With [`Changes::Unknown`] the result is exactly [`run`]'s. With
+/// [`Changes::Sources`] only the named sources (a folder stands for every file under it) and
+/// the outputs are looked at, so a source changed without being named is not seen by this call:
+/// it stays as the last build left it until a call with [`Changes::Unknown`] (or any `sprig
+/// build`) looks at every file and rebuilds what it concerns, since nothing records it as
+/// looked at. A manifest edit, another sprig or a hand-edited state file takes the ordinary path
+/// whatever the hint says. [`Summary::built_nodes`] lists the node ids rebuilt; with
 /// [`Reporter::silent`] nothing is written to the terminal.
 pub fn run_changed(
     project: &Project,
     kinds: &[&'static dyn DynKind],
     options: &BuildOptions,
-    changed: &[std::path::PathBuf],
+    changes: Changes<'_>,
     reporter: &mut Reporter,
 ) -> Result<Summary> {
-    // The stat pass finds every change on its own, so the hint is not needed for correctness;
-    // it is not used yet (using it to skip stats is the next step, docs/perf/graph.md).
-    let _ = changed;
-    run_with(project, kinds, options, reporter, Afterwards::Free)
+    let hint = match changes {
+        Changes::Sources(paths) => Some(paths),
+        Changes::Unknown => None,
+    };
+    run_with(project, kinds, options, reporter, Afterwards::Free, hint)
+}
+
+/// The files of the decided graph a watcher's hint leaves to look at: those the named paths are
+/// or hold, and every output. Sorted.
+fn hinted_files(project: &Project, decided: &fastpath::Loaded<'_>, hint: &[std::path::PathBuf]) -> Vec<u32> {
+    let canonical_root = project.disk().canonicalize(&project.root).ok();
+    let mut indices: Vec<u32> = Vec::new();
+    for path in hint {
+        let relative = if path.is_absolute() {
+            let inside = path.strip_prefix(&project.root).ok();
+            match inside.or_else(|| canonical_root.as_deref().and_then(|root| path.strip_prefix(root).ok())) {
+                Some(relative) => relative,
+                None => continue,
+            }
+        } else {
+            path.as_path()
+        };
+        let Some(relative) = relative.to_str() else { continue };
+        indices.extend(decided.files_under(&relative.replace('\\', "/")).map(|index| index as u32));
+    }
+    indices.extend(decided.files_under(super::paths::OUTPUT_DIR).map(|index| index as u32));
+    indices.sort_unstable();
+    indices.dedup();
+    indices
 }
 
 /// Whether the process ends right after a run.
@@ -101,6 +141,7 @@ fn run_with(
     options: &BuildOptions,
     reporter: &mut Reporter,
     afterwards: Afterwards,
+    hint: Option<&[std::path::PathBuf]>,
 ) -> Result<Summary> {
     let started = Instant::now();
     let _lock = match options.mode {
@@ -120,9 +161,10 @@ fn run_with(
     let saved_fast_path = fastpath::Saved::read(project);
     let decided = saved_fast_path.as_ref().and_then(fastpath::Saved::decided).filter(|decided| decided.key == fast_key);
     if let Some(decided) = &decided {
-        match fastpath::look(project, decided, &pool) {
+        let only = hint.map(|hint| hinted_files(project, decided, hint));
+        match fastpath::look_at(project, decided, &pool, only.as_deref()) {
             fastpath::Look::NoOp => {
-                let unused: Vec<String> = decided.unused.iter().map(|name| (*name).to_owned()).collect();
+                let unused: Vec<String> = decided.unused().iter().map(|name| (*name).to_owned()).collect();
                 let summary =
                     Summary { up_to_date: decided.selected as usize, unused: unused.len(), ..Summary::default() };
                 reporter.event(&Event::Plan {
@@ -152,7 +194,6 @@ fn run_with(
             _ => {}
         }
     }
-    drop(decided);
     drop(saved_fast_path);
     if options.mode == Mode::Build {
         fastpath::remove(project);

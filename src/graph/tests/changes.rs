@@ -168,3 +168,52 @@ fn the_manifest_patch_equals_the_manifest_written_whole() {
     whole.build();
     assert_eq!(patched, whole.output("manifest.json"));
 }
+
+/// A clean build of the project's sources on a disk of its own.
+fn clean_build_of(project: &TestProject) -> TestProject {
+    let clean = TestProject { disk: Arc::new(MemoryDisk::new()) };
+    for (path, bytes) in project.disk.files_under(&project.at("assets-src")) {
+        clean.disk.write(&clean.at("assets-src").join(path), &bytes);
+    }
+    clean.build();
+    clean
+}
+
+#[test]
+fn the_watcher_entry_point_trusts_its_hint_for_sources_and_looks_at_every_output() {
+    let project = chain();
+    assert_eq!(built(&project.build_unknown()), ["echo:a", "echo:b", "echo:c", "echo:lone"]);
+    // A true hint (a file, or a folder holding it): what a full build of a copy builds, the same
+    // records, and `build-out/` as a clean build leaves it.
+    for (round, hint) in ["assets-src/a.txt", "assets-src", "assets-src/"].into_iter().enumerate() {
+        project.write("a.txt", &format!("round {round}\n"));
+        let full = TestProject { disk: Arc::new(project.disk.duplicate()) };
+        let expected = full.build();
+        let summary = project.build_changed(&[hint]);
+        assert_eq!(built(&summary), built(&expected), "hint {hint}");
+        assert_eq!(built(&summary), ["echo:a", "echo:b", "echo:c"], "hint {hint}");
+        assert_eq!(records(&project), records(&full), "hint {hint}");
+        assert_eq!(outputs(&project), outputs(&clean_build_of(&project)), "hint {hint}");
+        assert_eq!(project.build().decided, 0, "hint {hint}: then a no-op");
+    }
+    // A hint that misses a changed source: the call trusts it and does not see the change
+    // (`lone` stays as it was, through any number of such calls) ...
+    project.write("lone.txt", "missed\n");
+    for _ in 0..2 {
+        assert!(project.build_changed(&["assets-src/a.txt"]).built_nodes.is_empty());
+        assert_eq!(project.output("echo/lone.txt"), "lone\n");
+    }
+    // ... until a call that looks at every file, which rebuilds it: the end is a clean build.
+    assert_eq!(built(&project.build_unknown()), ["echo:lone"]);
+    assert_eq!(outputs(&project), outputs(&clean_build_of(&project)));
+    // `sprig build` looks at every file too.
+    project.write("lone.txt", "missed again\n");
+    assert!(project.build_changed(&[]).built_nodes.is_empty());
+    assert_eq!(built(&project.build()), ["echo:lone"]);
+    assert_eq!(outputs(&project), outputs(&clean_build_of(&project)));
+    // Outputs are not watched, so they are always looked at: one edited by hand is rebuilt
+    // whatever the hint says.
+    project.disk.write(&project.at("build-out/echo/b.txt"), b"edited");
+    assert_eq!(built(&project.build_changed(&["assets-src/lone.txt"])), ["echo:b"]);
+    assert_eq!(outputs(&project), outputs(&clean_build_of(&project)));
+}

@@ -24,25 +24,6 @@ fn a_changed_source_rebuilds_exactly_its_dependents() {
 }
 
 #[test]
-fn the_watcher_entry_point_needs_no_true_hint() {
-    let project = chain();
-    assert_eq!(built(&project.build_changed(&[])), ["echo:a", "echo:b", "echo:c", "echo:lone"]);
-    // A true hint, a missed one (nothing named) and a spurious one (the wrong file) give the same
-    // rebuild: the hint is never trusted.
-    for hint in [&["assets-src/a.txt"][..], &[], &["assets-src/lone.txt", "assets-src/nowhere.txt"]] {
-        let text = format!("{hint:?}\n");
-        project.write("a.txt", &text);
-        assert_eq!(built(&project.build_changed(hint)), ["echo:a", "echo:b", "echo:c"], "hint {hint:?}");
-        assert_eq!(project.output("echo/c.txt"), format!("b:{text}"));
-        assert!(project.build_changed(hint).built_nodes.is_empty(), "hint {hint:?}");
-    }
-    // An output edited by hand is rebuilt whatever the hint says.
-    project.disk.write(&project.at("build-out/echo/b.txt"), b"edited");
-    assert_eq!(built(&project.build_changed(&["assets-src/lone.txt"])), ["echo:b"]);
-    assert_eq!(project.output("echo/b.txt"), "b:[\"assets-src/lone.txt\", \"assets-src/nowhere.txt\"]\n");
-}
-
-#[test]
 fn a_changed_setting_rebuilds_exactly_that_chain() {
     let project = chain();
     project.build();

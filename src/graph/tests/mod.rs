@@ -226,7 +226,16 @@ impl TestProject {
         let project = self.open().expect("open");
         let hint: Vec<PathBuf> = hint.iter().map(|path| self.at(path)).collect();
         let options = options(Mode::Build, 2, 2, None);
-        exec::run_changed(&project, kinds_v1(), &options, &hint, &mut Reporter::silent()).expect("build")
+        exec::run_changed(&project, kinds_v1(), &options, exec::Changes::Sources(&hint), &mut Reporter::silent())
+            .expect("build")
+    }
+
+    /// A build through the watcher's entry point, told that it does not know what changed.
+    fn build_unknown(&self) -> Summary {
+        let project = self.open().expect("open");
+        let options = options(Mode::Build, 2, 2, None);
+        exec::run_changed(&project, kinds_v1(), &options, exec::Changes::Unknown, &mut Reporter::silent())
+            .expect("build")
     }
 
     fn has_fast_path(&self) -> bool {
