@@ -55,7 +55,7 @@ pub enum A8Header {
 /// Encodes an A8 texture. `levels[0]` is `width x height` bytes; each further level is the next mip
 /// level (at most a full chain down to 1x1). Pass one level for no mips.
 pub fn encode_a8<L: AsRef<[u8]>>(width: u32, height: u32, levels: &[L], header: A8Header) -> Result<Vec<u8>, DdsError> {
-    let payload = byte_levels(width, height, levels, 1)?;
+    check_byte_levels(width, height, levels, 1)?;
     let mut dds = match header {
         A8Header::Legacy => legacy(width, height, levels.len(), D3DFormat::A8)?,
         A8Header::Dx10 => dx10(width, height, levels.len(), DxgiFormat::A8_UNorm)?,
@@ -68,7 +68,7 @@ pub fn encode_a8<L: AsRef<[u8]>>(width: u32, height: u32, levels: &[L], header: 
         (format.r_bit_mask, format.g_bit_mask, format.b_bit_mask) = (None, None, None);
         format.a_bit_mask = Some(0xFF);
     }
-    finish(dds, width, 1, payload)
+    finish(dds, width, 1, levels)
 }
 
 /// Encodes a one-channel 32-bit float texture with a DX10 header (`DXGI_FORMAT_R32_FLOAT`, 41).
@@ -76,9 +76,12 @@ pub fn encode_a8<L: AsRef<[u8]>>(width: u32, height: u32, levels: &[L], header: 
 pub fn encode_r32f<L: AsRef<[f32]>>(width: u32, height: u32, levels: &[L]) -> Result<Vec<u8>, DdsError> {
     let lengths: Vec<usize> = levels.iter().map(|level| level.as_ref().len()).collect();
     check_levels(width, height, &lengths, 1)?;
-    let payload = levels.iter().flat_map(|level| level.as_ref().iter().flat_map(|value| value.to_le_bytes())).collect();
     let dds = dx10(width, height, levels.len(), DxgiFormat::R32_Float)?;
-    finish(dds, width, 4, payload)
+    let mut out = header_bytes(dds, width, 4, lengths.iter().sum::<usize>() * 4)?;
+    for level in levels {
+        out.extend(level.as_ref().iter().flat_map(|value| value.to_le_bytes()));
+    }
+    Ok(out)
 }
 
 /// Encodes an RGBA texture with 8 bits per channel, bytes R, G, B, A in memory, under a legacy
@@ -86,7 +89,7 @@ pub fn encode_r32f<L: AsRef<[f32]>>(width: u32, height: u32, levels: &[L]) -> Re
 /// A 0xFF000000: `D3DFMT_A8B8G8R8`, which loaders map to `DXGI_FORMAT_R8G8B8A8_UNORM`). Each level
 /// holds `4 x w x h` bytes; `levels` as for [`encode_a8`].
 pub fn encode_rgba8<L: AsRef<[u8]>>(width: u32, height: u32, levels: &[L]) -> Result<Vec<u8>, DdsError> {
-    let payload = byte_levels(width, height, levels, 4)?;
+    check_byte_levels(width, height, levels, 4)?;
     let mut dds = legacy(width, height, levels.len(), D3DFormat::A8B8G8R8)?;
     let format = &mut dds.header.spf;
     format.flags = PixelFormatFlags::RGB | PixelFormatFlags::ALPHA_PIXELS;
@@ -96,7 +99,7 @@ pub fn encode_rgba8<L: AsRef<[u8]>>(width: u32, height: u32, levels: &[L]) -> Re
     format.g_bit_mask = Some(0x0000_FF00);
     format.b_bit_mask = Some(0x00FF_0000);
     format.a_bit_mask = Some(0xFF00_0000);
-    finish(dds, width, 4, payload)
+    finish(dds, width, 4, levels)
 }
 
 /// Size of the header before the texels: 128 bytes for legacy files, 148 with the DX10 extension.
@@ -143,10 +146,9 @@ fn check_levels(width: u32, height: u32, lengths: &[usize], samples: usize) -> R
     Ok(())
 }
 
-fn byte_levels<L: AsRef<[u8]>>(width: u32, height: u32, levels: &[L], samples: usize) -> Result<Vec<u8>, DdsError> {
+fn check_byte_levels<L: AsRef<[u8]>>(width: u32, height: u32, levels: &[L], samples: usize) -> Result<(), DdsError> {
     let lengths: Vec<usize> = levels.iter().map(|level| level.as_ref().len()).collect();
-    check_levels(width, height, &lengths, samples)?;
-    Ok(levels.iter().flat_map(|level| level.as_ref().iter().copied()).collect())
+    check_levels(width, height, &lengths, samples)
 }
 
 fn level_count(levels: usize) -> Option<u32> {
@@ -183,8 +185,19 @@ fn dx10(width: u32, height: u32, levels: usize, format: DxgiFormat) -> Result<Dd
     Ok(dds)
 }
 
-/// Sets the fields every format shares, attaches the texels and serialises.
-fn finish(mut dds: Dds, width: u32, bytes_per_texel: u32, payload: Vec<u8>) -> Result<Vec<u8>, DdsError> {
+/// Serialises the header with the fields every format shares, then appends the texels of every
+/// level: one allocation of the whole file, each texel copied once.
+fn finish<L: AsRef<[u8]>>(dds: Dds, width: u32, bytes_per_texel: u32, levels: &[L]) -> Result<Vec<u8>, DdsError> {
+    let texels = levels.iter().map(|level| level.as_ref().len()).sum();
+    let mut out = header_bytes(dds, width, bytes_per_texel, texels)?;
+    for level in levels {
+        out.extend_from_slice(level.as_ref());
+    }
+    Ok(out)
+}
+
+/// The magic and headers, in a buffer with room for `texel_bytes` more.
+fn header_bytes(mut dds: Dds, width: u32, bytes_per_texel: u32, texel_bytes: usize) -> Result<Vec<u8>, DdsError> {
     dds.header.pitch = Some(width.checked_mul(bytes_per_texel).ok_or(DdsError::TooLarge)?);
     dds.header.linear_size = None;
     dds.header.depth = None;
@@ -193,8 +206,9 @@ fn finish(mut dds: Dds, width: u32, bytes_per_texel: u32, payload: Vec<u8>) -> R
         caps |= Caps::COMPLEX | Caps::MIPMAP;
     }
     dds.header.caps = caps;
-    dds.data = payload;
-    let mut out = Vec::with_capacity(148 + dds.data.len());
+    // ddsfile allocates zeroed texels for the container; the texels are appended instead.
+    dds.data = Vec::new();
+    let mut out = Vec::with_capacity(148 + texel_bytes);
     dds.write(&mut out).map_err(|error| DdsError::Container(error.to_string()))?;
     Ok(out)
 }

@@ -11,7 +11,7 @@ use anyhow::Result;
 use image::{DynamicImage, ImageDecoder, ImageFormat, ImageReader};
 
 use crate::error::input_error;
-use crate::mask::Coverage;
+use crate::mask::{Coverage, Mask};
 
 /// The default pixel limit: 2^28 pixels (16384 x 16384).
 pub const DEFAULT_MAX_PIXELS: u64 = 1 << 28;
@@ -170,6 +170,76 @@ pub fn default_channel(image: &DynamicImage) -> Channel {
 /// Extracts one channel as coverage in [0, 1]. Asking for alpha from an image without alpha, or for
 /// a colour channel of a gray image, is an input error naming the file.
 pub fn coverage(image: &DynamicImage, channel: Channel, path: &Path) -> Result<Coverage> {
+    check_channel(image, channel, path)?;
+    let values = per_pixel(image, channel, |coverage| coverage);
+    Ok(Coverage { width: image.width() as usize, height: image.height() as usize, values })
+}
+
+/// The mask of [`coverage`] thresholded at `threshold` (inside where coverage >= threshold),
+/// computed without the float coverage image: the same pixels as
+/// `coverage(..)?.threshold(threshold)`.
+pub fn mask(image: &DynamicImage, channel: Channel, threshold: f32, path: &Path) -> Result<Mask> {
+    check_channel(image, channel, path)?;
+    let inside = match image {
+        // One sample per pixel: coverage grows with the sample, so one cut-off decides.
+        DynamicImage::ImageLuma8(buffer) => inside_from_bytes(buffer.as_raw(), 1, 0, threshold),
+        DynamicImage::ImageLumaA8(buffer) if channel == Channel::Alpha => {
+            inside_from_bytes(buffer.as_raw(), 2, 1, threshold)
+        }
+        DynamicImage::ImageLumaA8(buffer) => inside_from_bytes(buffer.as_raw(), 2, 0, threshold),
+        DynamicImage::ImageRgba8(buffer) if channel == Channel::Alpha => {
+            inside_from_bytes(buffer.as_raw(), 4, 3, threshold)
+        }
+        _ => per_pixel(image, channel, |coverage| coverage >= threshold),
+    };
+    Ok(Mask::new(image.width() as usize, image.height() as usize, inside))
+}
+
+/// The mask of an uncompressed 8-bit grayscale TGA (the kind most mask tools write) read
+/// straight from the file's bytes, or `None` for any other file (decode those with [`decode`]
+/// and [`mask`], which also give the errors). The same pixels as that route gives.
+pub fn raw_gray_tga_mask(bytes: &[u8], path: &Path, threshold: f32, max_pixels: u64, max_side: u32) -> Option<Mask> {
+    if ImageFormat::from_path(path).ok()? != ImageFormat::Tga {
+        return None;
+    }
+    let header = tga::Header::parse(bytes)?;
+    let (width, height) = (header.width, header.height);
+    let start = header.raw_gray8_pixels()?;
+    let pixels = u64::from(width) * u64::from(height);
+    if pixels == 0 || pixels > max_pixels || width > max_side || height > max_side {
+        return None;
+    }
+    let (width, height) = (width as usize, height as usize);
+    let stored = bytes.get(start..)?.get(..width * height)?;
+    let cut = inside_cut(threshold);
+    let mut inside = Vec::with_capacity(width * height);
+    // Rows are stored bottom first unless the descriptor says otherwise.
+    let mut push_row = |row: &[u8]| inside.extend(row.iter().map(|&value| u16::from(value) >= cut));
+    if header.top_to_bottom() {
+        stored.chunks_exact(width).for_each(&mut push_row);
+    } else {
+        stored.chunks_exact(width).rev().for_each(&mut push_row);
+    }
+    Some(Mask::new(width, height, inside))
+}
+
+/// The smallest 8-bit sample whose coverage (`sample / 255`) is at least `threshold`; 256 when
+/// none is. Coverage grows with the sample, so `sample >= cut` is the thresholded coverage.
+fn inside_cut(threshold: f32) -> u16 {
+    (0..=255u16).find(|&sample| unit(f64::from(sample), 255.0) >= threshold).unwrap_or(256)
+}
+
+/// `inside` for 8-bit samples, one channel (`offset`) of `stride` per pixel.
+fn inside_from_bytes(samples: &[u8], stride: usize, offset: usize, threshold: f32) -> Vec<bool> {
+    let cut = inside_cut(threshold);
+    if stride == 1 {
+        samples.iter().map(|&value| u16::from(value) >= cut).collect()
+    } else {
+        samples.chunks_exact(stride).map(|pixel| u16::from(pixel[offset]) >= cut).collect()
+    }
+}
+
+fn check_channel(image: &DynamicImage, channel: Channel, path: &Path) -> Result<()> {
     let color = image.color();
     if channel == Channel::Alpha && !color.has_alpha() {
         return Err(input_error(format!("{}: --channel alpha, but the image has no alpha channel", path.display())));
@@ -179,29 +249,43 @@ pub fn coverage(image: &DynamicImage, channel: Channel, path: &Path) -> Result<C
             format!("{}: --channel {channel:?}, but the image is grayscale", path.display()).to_lowercase(),
         ));
     }
-    let width = image.width() as usize;
-    let height = image.height() as usize;
-    let values = match image {
-        DynamicImage::ImageLuma8(buffer) => channel_values(buffer.as_raw(), 1, channel, 255.0),
-        DynamicImage::ImageLumaA8(buffer) => channel_values(buffer.as_raw(), 2, channel, 255.0),
-        DynamicImage::ImageRgb8(buffer) => channel_values(buffer.as_raw(), 3, channel, 255.0),
-        DynamicImage::ImageRgba8(buffer) => channel_values(buffer.as_raw(), 4, channel, 255.0),
-        DynamicImage::ImageLuma16(buffer) => channel_values(buffer.as_raw(), 1, channel, 65535.0),
-        DynamicImage::ImageLumaA16(buffer) => channel_values(buffer.as_raw(), 2, channel, 65535.0),
-        DynamicImage::ImageRgb16(buffer) => channel_values(buffer.as_raw(), 3, channel, 65535.0),
-        DynamicImage::ImageRgba16(buffer) => channel_values(buffer.as_raw(), 4, channel, 65535.0),
+    Ok(())
+}
+
+/// `then(coverage)` of every pixel through `channel`.
+fn per_pixel<R>(image: &DynamicImage, channel: Channel, then: impl Fn(f32) -> R) -> Vec<R> {
+    match image {
+        DynamicImage::ImageLuma8(buffer) => channel_values(buffer.as_raw(), 1, channel, 255.0, then),
+        DynamicImage::ImageLumaA8(buffer) => channel_values(buffer.as_raw(), 2, channel, 255.0, then),
+        DynamicImage::ImageRgb8(buffer) => channel_values(buffer.as_raw(), 3, channel, 255.0, then),
+        DynamicImage::ImageRgba8(buffer) => channel_values(buffer.as_raw(), 4, channel, 255.0, then),
+        DynamicImage::ImageLuma16(buffer) => channel_values(buffer.as_raw(), 1, channel, 65535.0, then),
+        DynamicImage::ImageLumaA16(buffer) => channel_values(buffer.as_raw(), 2, channel, 65535.0, then),
+        DynamicImage::ImageRgb16(buffer) => channel_values(buffer.as_raw(), 3, channel, 65535.0, then),
+        DynamicImage::ImageRgba16(buffer) => channel_values(buffer.as_raw(), 4, channel, 65535.0, then),
         other => {
             let rgba = other.to_rgba32f();
-            channel_values(rgba.as_raw(), 4, channel, 1.0)
+            channel_values(rgba.as_raw(), 4, channel, 1.0, then)
         }
-    };
-    Ok(Coverage { width, height, values })
+    }
+}
+
+/// A stored value as coverage: `value / max` clamped to [0, 1].
+#[inline]
+fn unit(value: f64, max: f64) -> f32 {
+    ((value / max).clamp(0.0, 1.0)) as f32
 }
 
 /// Reads `channel` out of interleaved samples with `stride` samples per pixel (1 = L, 2 = LA,
-/// 3 = RGB, 4 = RGBA), scaled by `1 / max`. Luma is Rec. 709 (or Rec. 601) on the stored values,
-/// with no gamma conversion, as `image` does.
-fn channel_values<T: Copy + Into<f64>>(samples: &[T], stride: usize, channel: Channel, max: f64) -> Vec<f32> {
+/// 3 = RGB, 4 = RGBA), scaled by `1 / max`, and passes it through `then`. Luma is Rec. 709 (or
+/// Rec. 601) on the stored values, with no gamma conversion, as `image` does.
+fn channel_values<T: Copy + Into<f64>, R>(
+    samples: &[T],
+    stride: usize,
+    channel: Channel,
+    max: f64,
+    then: impl Fn(f32) -> R,
+) -> Vec<R> {
     let has_color = stride >= 3;
     let pick = |pixel: &[T]| -> f64 {
         let value = |i: usize| pixel[i].into();
@@ -217,7 +301,7 @@ fn channel_values<T: Copy + Into<f64>>(samples: &[T], stride: usize, channel: Ch
             Channel::Blue => value(2),
         }
     };
-    samples.chunks_exact(stride).map(|pixel| ((pick(pixel) / max).clamp(0.0, 1.0)) as f32).collect()
+    samples.chunks_exact(stride).map(|pixel| then(unit(pick(pixel), max))).collect()
 }
 
 /// Encodes 8-bit grayscale pixels (top row first) as an uncompressed TGA with a top-left origin.
@@ -271,6 +355,70 @@ mod tests {
         let gray = DynamicImage::ImageLuma8(image::GrayImage::from_raw(1, 1, vec![51]).expect("1x1"));
         for channel in [Channel::Luma, Channel::Luma601] {
             assert_eq!(coverage(&gray, channel, Path::new("g.png")).expect("gray").values, [0.2]);
+        }
+    }
+
+    /// An uncompressed gray TGA of `pixels` (top row first), stored top first or bottom first,
+    /// with an image id field.
+    fn gray_tga(width: usize, pixels: &[u8], top_first: bool) -> Vec<u8> {
+        let height = pixels.len() / width;
+        let mut bytes = vec![3u8, 0, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0];
+        bytes.extend((width as u16).to_le_bytes());
+        bytes.extend((height as u16).to_le_bytes());
+        bytes.extend([8, if top_first { 0x20 } else { 0 }]);
+        bytes.extend(b"id!");
+        let rows: Vec<&[u8]> = pixels.chunks(width).collect();
+        if top_first {
+            rows.iter().for_each(|row| bytes.extend(*row));
+        } else {
+            rows.iter().rev().for_each(|row| bytes.extend(*row));
+        }
+        bytes
+    }
+
+    #[test]
+    fn a_raw_gray_tga_read_straight_into_a_mask_matches_the_decoded_coverage() {
+        let (width, height) = (13, 7);
+        let pixels: Vec<u8> = (0..width * height).map(|i| (i * 37 % 256) as u8).collect();
+        let path = Path::new("m.tga");
+        for top_first in [true, false] {
+            let bytes = gray_tga(width, &pixels, top_first);
+            let image = decode(&bytes, path, DEFAULT_MAX_PIXELS).expect("decodes");
+            for threshold in [0.0, 0.3, 0.5, 127.5 / 255.0, 128.0 / 255.0, 1.0] {
+                let coverage = coverage(&image, Channel::Luma, path).expect("coverage");
+                let want = coverage.threshold(threshold);
+                assert_eq!(mask(&image, Channel::Luma, threshold, path).expect("mask"), want, "{threshold}");
+                let straight = raw_gray_tga_mask(&bytes, path, threshold, DEFAULT_MAX_PIXELS, 16384);
+                assert_eq!(straight.as_ref(), Some(&want), "top first {top_first}, threshold {threshold}");
+            }
+            // Cut short, over a limit or not a TGA name: left to the decoder and its errors.
+            assert_eq!(raw_gray_tga_mask(&bytes[..bytes.len() - 1], path, 0.5, DEFAULT_MAX_PIXELS, 16384), None);
+            assert_eq!(raw_gray_tga_mask(&bytes, path, 0.5, 90, 16384), None);
+            assert_eq!(raw_gray_tga_mask(&bytes, path, 0.5, DEFAULT_MAX_PIXELS, 12), None);
+            assert_eq!(raw_gray_tga_mask(&bytes, Path::new("m.png"), 0.5, DEFAULT_MAX_PIXELS, 16384), None);
+        }
+    }
+
+    #[test]
+    fn the_mask_of_every_channel_matches_its_thresholded_coverage() {
+        let rgba: Vec<u8> = (0..4 * 50).map(|i| (i * 53 % 256) as u8).collect();
+        let images = [
+            DynamicImage::ImageRgba8(image::RgbaImage::from_raw(10, 5, rgba.clone()).expect("rgba")),
+            DynamicImage::ImageLumaA8(image::GrayAlphaImage::from_raw(10, 5, rgba[..100].to_vec()).expect("la")),
+            DynamicImage::ImageRgb8(image::RgbImage::from_raw(10, 5, rgba[..150].to_vec()).expect("rgb")),
+        ];
+        let path = Path::new("c.png");
+        for image in &images {
+            for channel in [Channel::Alpha, Channel::Luma, Channel::Luma601, Channel::Red, Channel::Green, Channel::Blue] {
+                let Ok(coverage) = coverage(image, channel, path) else {
+                    assert!(mask(image, channel, 0.5, path).is_err(), "{channel:?} refused alike");
+                    continue;
+                };
+                for threshold in [0.0, 0.25, 0.5, 1.0] {
+                    let got = mask(image, channel, threshold, path).expect("mask");
+                    assert_eq!(got, coverage.threshold(threshold), "{:?} {channel:?} {threshold}", image.color());
+                }
+            }
         }
     }
 }

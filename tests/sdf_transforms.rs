@@ -190,3 +190,52 @@ fn the_exact_transform_gives_the_same_bits_on_any_thread_count() {
         rayon::ThreadPoolBuilder::new().num_threads(3).build().expect("pool").install(|| exact::signed_field(&mask));
     assert_eq!(one, three);
 }
+
+/// The bits of a field, so that equal means identical.
+fn bits(field: &Field) -> Vec<u32> {
+    field.values.iter().map(|value| value.to_bits()).collect()
+}
+
+#[test]
+fn dead_reckoning_in_bands_gives_the_bits_of_one_band() {
+    let mut random = SplitMix64::new(0x5eed_0006);
+    let mut masks: Vec<Mask> = Vec::new();
+    for &(width, height) in ODD_SIZES.iter().chain(&[(64, 64), (97, 41), (23, 150), (150, 23)]) {
+        masks.extend((0..6).map(|_| random_mask(&mut random, width, height)));
+    }
+    // Targets that the stitching must carry across whole bands: one inside pixel at the top, one
+    // at the bottom, and a thin slanted line.
+    masks.push(Mask::from_fn(40, 90, |x, y| (x, y) == (3, 0)));
+    masks.push(Mask::from_fn(40, 90, |x, y| (x, y) == (36, 89)));
+    masks.push(Mask::from_fn(90, 90, |x, y| (x as i64 * 2 - y as i64 - 20).abs() <= 1));
+    for mask in &masks {
+        let one = bits(&dead_reckoning::signed_field_in_bands(mask, 1));
+        for bands in 2..=7 {
+            let banded = bits(&dead_reckoning::signed_field_in_bands(mask, bands));
+            assert!(banded == one, "{}x{} mask in {bands} bands differs from one band", mask.width, mask.height);
+        }
+    }
+}
+
+#[test]
+fn both_transforms_give_the_same_bits_on_one_and_several_threads() {
+    let mut random = SplitMix64::new(0x5eed_0007);
+    // Tall enough for dead reckoning to cut it into one band per thread.
+    let masks = [
+        random_mask(&mut random, 301, 700),
+        Mask::from_fn(257, 600, |x, y| (x, y) == (200, 3)),
+        Mask::from_fn(200, 520, |x, y| (x as f64 - 90.3).hypot(y as f64 - 260.2) < 70.0),
+    ];
+    for mask in &masks {
+        for method in [Method::DeadReckoning, Method::Exact] {
+            let on = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+                bits(&pool.install(|| signed_field(mask, method)))
+            };
+            let one = on(1);
+            for threads in [2, 3, 4] {
+                assert!(on(threads) == one, "{method:?} on {threads} threads differs from one thread");
+            }
+        }
+    }
+}

@@ -57,6 +57,17 @@ impl Header {
         self.alpha_bits > 0 && (colour_mapped || truecolour16)
     }
 
+    /// Where the pixels of an uncompressed 8-bit grayscale image (type 3, no colour map, no
+    /// alpha bits, left to right) start; `None` for every other kind.
+    pub(super) fn raw_gray8_pixels(&self) -> Option<usize> {
+        let plain = self.image_type == 3 && self.colormap_type == 0 && self.colormap_length == 0 && self.pixel_depth == 8;
+        (plain && self.alpha_bits == 0 && !self.right_to_left).then_some(18 + self.id_length)
+    }
+
+    pub(super) fn top_to_bottom(&self) -> bool {
+        self.top_to_bottom
+    }
+
     fn rle(&self) -> bool {
         self.image_type >= 9
     }

@@ -134,10 +134,11 @@ pub struct FidelityReport {
     pub a8: Fidelity,
 }
 
-/// The decoded source: its mask (thresholded coverage), the coverage itself, and the channel.
+/// The decoded source: its mask (thresholded coverage), the coverage itself when the transform
+/// needs it (`subpixel`), and the channel.
 #[derive(Debug, Clone)]
 pub struct Source {
-    pub coverage: Coverage,
+    pub coverage: Option<Coverage>,
     pub mask: Mask,
     pub channel: Channel,
     /// Notes from decoding the source ([`image_io::DecodedImage::notes`]).
@@ -148,6 +149,16 @@ pub struct Source {
 /// the bytes do not) into coverage and mask, with every input check of [`convert`].
 pub fn decode_source(source: &[u8], source_name: &Path, settings: &SdfSettings) -> Result<Source> {
     check_settings(settings)?;
+    let gray = matches!(settings.channel, None | Some(Channel::Luma | Channel::Luma601));
+    if !settings.subpixel
+        && gray
+        && let Some(mask) =
+            image_io::raw_gray_tga_mask(source, source_name, settings.threshold, settings.max_pixels, MAX_SIDE)
+    {
+        // Gray pixels read as L under either luma weighting.
+        let channel = settings.channel.unwrap_or(Channel::Luma);
+        return Ok(Source { coverage: None, mask, channel, notes: Vec::new() });
+    }
     let image_io::DecodedImage { image, notes } =
         image_io::decode_with_notes(source, source_name, settings.max_pixels)?;
     if image.width() > MAX_SIDE || image.height() > MAX_SIDE {
@@ -159,9 +170,13 @@ pub fn decode_source(source: &[u8], source_name: &Path, settings: &SdfSettings) 
         )));
     }
     let channel = settings.channel.unwrap_or_else(|| image_io::default_channel(&image));
-    let coverage = image_io::coverage(&image, channel, source_name)?;
-    drop(image);
-    let mask = coverage.threshold(settings.threshold);
+    let (coverage, mask) = if settings.subpixel {
+        let coverage = image_io::coverage(&image, channel, source_name)?;
+        let mask = coverage.threshold(settings.threshold);
+        (Some(coverage), mask)
+    } else {
+        (None, image_io::mask(&image, channel, settings.threshold, source_name)?)
+    };
     Ok(Source { coverage, mask, channel, notes })
 }
 
@@ -172,8 +187,8 @@ pub fn source_field(source: &[u8], source_name: &Path, settings: &SdfSettings) -
 }
 
 fn transform(source: &Source, settings: &SdfSettings) -> Field {
-    if settings.subpixel {
-        super::subpixel::signed_field(&source.coverage)
+    if let Some(coverage) = source.coverage.as_ref().filter(|_| settings.subpixel) {
+        super::subpixel::signed_field(coverage)
     } else {
         super::signed_field(&source.mask, settings.method)
     }
@@ -211,9 +226,15 @@ pub fn convert(
         .output_size(source_width, source_height)
         .map_err(|error| input_error(format!("{}: {error}", source_name.display())))?;
 
-    let started = Instant::now();
-    let source_resolution = transform(&decoded, settings);
-    let transform_ms = started.elapsed().as_secs_f64() * 1e3;
+    // The source hash needs only the bytes: on another thread while the transform runs.
+    let ((source_resolution, transform_ms), source_hash) = rayon::join(
+        || {
+            let started = Instant::now();
+            let field = transform(&decoded, settings);
+            (field, started.elapsed().as_secs_f64() * 1e3)
+        },
+        || ContentHash::from_bytes(blake3::hash(source).as_bytes()),
+    );
 
     let resized = (width, height) != (source_width, source_height);
     let scale =
@@ -250,7 +271,6 @@ pub fn convert(
         Vec::new()
     };
 
-    let source_hash = ContentHash::from_bytes(blake3::hash(source).as_bytes());
     let empty_mask_value = super::empty_mask_value(source_width as usize, source_height as usize) * scale;
     let mut files = Vec::with_capacity(outputs.len());
     for request in outputs {

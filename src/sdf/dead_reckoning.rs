@@ -48,14 +48,39 @@ const ROW: i32 = 1 << 16;
 /// Pixels per vector step; rows are padded to a multiple of it.
 const LANES: usize = 8;
 
+/// Bands of fewer rows than this are not worth a thread of their own.
+const MIN_BAND_ROWS: usize = 128;
+
 /// The signed field of `mask` (conventions in [`super`]). Sides must be at most
 /// [`super::settings::MAX_SIDE`] so that offsets fit 16 bits; the conversion API checks this.
+/// Runs in as many bands as the current rayon pool has threads (see [`signed_field_in_bands`]);
+/// the bits do not depend on it.
 pub fn signed_field(mask: &Mask) -> Field {
+    let bands = rayon::current_num_threads().min(mask.height / MIN_BAND_ROWS).max(1);
+    signed_field_in_bands(mask, bands)
+}
+
+/// [`signed_field`] with the rows cut into `bands` horizontal bands, each swept on its own (in
+/// parallel) as if nothing lay beyond it, then stitched: every band but the first of each pass is
+/// recomputed row by row from the true state of the row before it, until a recomputed row equals
+/// the row the band found. From there on the band is right, because each row of a pass depends
+/// only on the offsets of the row before it and on the mask. So the bits are those of the single
+/// band for any `bands`; only the time differs. One band is the sequential transform, and needs
+/// the mask and the field only; more bands keep the forward offsets in a second image-sized array.
+pub fn signed_field_in_bands(mask: &Mask, bands: usize) -> Field {
     let (width, height) = (mask.width, mask.height);
     assert!(width <= super::settings::MAX_SIDE as usize && height <= super::settings::MAX_SIDE as usize);
     if mask.inside_count() == 0 {
         return Field { width, height, values: vec![empty_mask_value(width, height); width * height] };
     }
+    if bands.clamp(1, height) == 1 {
+        return sequential(mask);
+    }
+    banded(mask, bands.min(height))
+}
+
+fn sequential(mask: &Mask) -> Field {
+    let (width, height) = (mask.width, mask.height);
     // Forward pass, top to bottom: the packed offset of every pixel, kept for the backward pass
     // in the buffer that will hold the field (same size, and each row is read before it is
     // overwritten), so no second image-sized array is allocated.
@@ -63,23 +88,133 @@ pub fn signed_field(mask: &Mask) -> Field {
     let mut rows = Rows::new(width);
     rows.start(mask, 0, 1);
     for (y, forward_row) in bytemuck::cast_slice_mut::<f32, i32>(&mut values).chunks_exact_mut(width).enumerate() {
-        rows.seed_and_take_vertical();
-        rows.sweep();
-        forward_row.copy_from_slice(&rows.offset[1..][..width]);
-        rows.offer();
-        rows.advance(mask, y as isize + 2);
+        rows.forward_row();
+        forward_row.copy_from_slice(rows.row_offsets());
+        rows.finish_row(mask, y);
     }
     // Backward pass, bottom to top, from the forward state; writes the field over it.
     rows.start(mask, height as isize - 1, -1);
     for (y, row) in values.chunks_exact_mut(width).enumerate().rev() {
-        rows.offset[1..][..width].copy_from_slice(bytemuck::cast_slice::<f32, i32>(row));
-        rows.load_and_take_vertical();
-        rows.sweep();
+        rows.backward_row(bytemuck::cast_slice::<f32, i32>(row));
         rows.write_field(row);
-        rows.offer();
-        rows.advance(mask, y as isize - 2);
+        rows.finish_row(mask, y);
     }
     Field { width, height, values }
+}
+
+/// The first row of each of `bands` bands of `height` rows, and `height`.
+fn band_starts(height: usize, bands: usize) -> Vec<usize> {
+    (0..=bands).map(|band| band * height / bands).collect()
+}
+
+/// `buffer` (whole rows of `width`) cut at the band starts.
+fn split_bands<'a>(buffer: &'a mut [i32], starts: &[usize], width: usize) -> Vec<&'a mut [i32]> {
+    let mut rest = buffer;
+    let mut parts = Vec::with_capacity(starts.len() - 1);
+    for pair in starts.windows(2) {
+        let (part, tail) = rest.split_at_mut((pair[1] - pair[0]) * width);
+        parts.push(part);
+        rest = tail;
+    }
+    parts
+}
+
+fn banded(mask: &Mask, bands: usize) -> Field {
+    use rayon::prelude::*;
+    let (width, height) = (mask.width, mask.height);
+    let starts = band_starts(height, bands);
+    // Forward: each band from "nothing above", then stitched top to bottom.
+    let mut forward = vec![0i32; width * height];
+    let mut forward_bands = split_bands(&mut forward, &starts, width);
+    let mut ends: Vec<Rows> = forward_bands
+        .par_iter_mut()
+        .enumerate()
+        .map(|(band, offsets)| {
+            let mut rows = Rows::new(width);
+            rows.start(mask, starts[band] as isize, 1);
+            for (row, out) in offsets.chunks_exact_mut(width).enumerate() {
+                rows.forward_row();
+                out.copy_from_slice(rows.row_offsets());
+                rows.finish_row(mask, starts[band] + row);
+            }
+            rows
+        })
+        .collect();
+    let mut carry = ends.remove(0);
+    for (band, own_end) in (1..bands).zip(ends) {
+        carry = stitch(carry, own_end, forward_bands[band].chunks_exact_mut(width).enumerate(), |rows, row, out| {
+            rows.forward_row();
+            let same = rows.row_offsets() == &out[..];
+            if !same {
+                out.copy_from_slice(rows.row_offsets());
+            }
+            rows.finish_row(mask, starts[band] + row);
+            same
+        });
+    }
+    drop(forward_bands);
+
+    // Backward: each band from "nothing below", into the field's buffer as offsets, then
+    // stitched bottom to top, then turned into distances.
+    let mut values = vec![0.0f32; width * height];
+    let mut backward_bands = split_bands(bytemuck::cast_slice_mut::<f32, i32>(&mut values), &starts, width);
+    let forward_rows = |band: usize| forward[starts[band] * width..starts[band + 1] * width].chunks_exact(width);
+    let mut ends: Vec<Rows> = backward_bands
+        .par_iter_mut()
+        .enumerate()
+        .map(|(band, offsets)| {
+            let mut rows = Rows::new(width);
+            rows.start(mask, starts[band + 1] as isize - 1, -1);
+            for (row, (out, forward)) in offsets.chunks_exact_mut(width).zip(forward_rows(band)).enumerate().rev() {
+                rows.backward_row(forward);
+                out.copy_from_slice(rows.row_offsets());
+                rows.finish_row(mask, starts[band] + row);
+            }
+            rows
+        })
+        .collect();
+    let mut carry = ends.pop().expect("bands");
+    for band in (0..bands - 1).rev() {
+        let own_end = ends.pop().expect("one per band");
+        let rows_in_order = backward_bands[band].chunks_exact_mut(width).zip(forward_rows(band)).enumerate().rev();
+        carry = stitch(carry, own_end, rows_in_order, |rows, row, (out, forward)| {
+            rows.backward_row(forward);
+            let same = rows.row_offsets() == &out[..];
+            if !same {
+                out.copy_from_slice(rows.row_offsets());
+            }
+            rows.finish_row(mask, starts[band] + row);
+            same
+        });
+    }
+    drop(backward_bands);
+    values.par_chunks_mut(width * MIN_BAND_ROWS).enumerate().for_each(|(chunk, block)| {
+        let mut rows = Rows::new(width);
+        for (row, out) in block.chunks_exact_mut(width).enumerate() {
+            let y = chunk * MIN_BAND_ROWS + row;
+            Rows::load_class(&mut rows.class, mask, y as isize);
+            rows.offsets_to_field(out);
+        }
+    });
+    Field { width, height, values }
+}
+
+/// Recomputes a band's rows (`row`, in the pass's order) from `carry`, the true state after the
+/// row before the band, with `recompute` (which returns whether the row came out as stored and
+/// stores it otherwise), until one came out as stored: then the rest of the band is right, and
+/// so is `own_end`, the band's own state after its last row. Returns the true state after it.
+fn stitch<T>(
+    mut carry: Rows,
+    own_end: Rows,
+    rows_in_order: impl Iterator<Item = (usize, T)>,
+    mut recompute: impl FnMut(&mut Rows, usize, T) -> bool,
+) -> Rows {
+    for (row, item) in rows_in_order {
+        if recompute(&mut carry, row, item) {
+            return own_end;
+        }
+    }
+    carry
 }
 
 /// `row[start..]` as `chunks` vector steps. Every loop cuts its rows to exactly `chunks` steps,
@@ -111,6 +246,17 @@ fn offset_x(packed: i32x8) -> i32x8 {
 #[inline]
 fn offset_y(packed: i32x8) -> i32x8 {
     (packed - offset_x(packed)) >> 16u32
+}
+
+/// The stored distance of packed offsets.
+#[inline(always)]
+fn own_distance(packed: i32x8) -> i32x8 {
+    // dx^2 + dy^2 with one multiply-add of 16-bit pairs.
+    let pair = (offset_y(packed) << 16u32) | (packed & i32x8::splat(0xffff));
+    let pair: i16x16 = bytemuck::cast(pair);
+    let squared = pair.dot(pair);
+    // Offset (0, 0) is "no target": a target is never the pixel itself.
+    squared.simd_eq(i32x8::ZERO).select(i32x8::splat(NO_TARGET), squared + i32x8::splat(BIAS.wrapping_sub(1)))
 }
 
 /// Per-row working state, padded by one frame pixel on the left and to a whole number of vector
@@ -165,6 +311,42 @@ impl Rows {
             moved: padded(0),
             field: vec![0.0; chunks * LANES],
         }
+    }
+
+    /// Seeds and propagates one forward row (left in `offset`).
+    fn forward_row(&mut self) {
+        self.seed_and_take_vertical();
+        self.sweep();
+    }
+
+    /// Propagates one backward row from its forward offsets.
+    fn backward_row(&mut self, forward: &[i32]) {
+        self.offset[1..][..self.width].copy_from_slice(forward);
+        self.load_and_take_vertical();
+        self.sweep();
+    }
+
+    /// The finished row's packed offsets.
+    fn row_offsets(&self) -> &[i32] {
+        &self.offset[1..][..self.width]
+    }
+
+    /// Hands the finished row `y` on to the next one.
+    fn finish_row(&mut self, mask: &Mask, y: usize) {
+        self.offer();
+        self.advance(mask, y as isize + 2 * self.step);
+    }
+
+    /// The field of a row from its final packed offsets (the class row loaded): the bits
+    /// [`Self::write_field`] gives.
+    fn offsets_to_field(&mut self, offsets: &mut [f32]) {
+        let n = self.chunks;
+        self.offset[1..][..self.width].copy_from_slice(bytemuck::cast_slice::<f32, i32>(offsets));
+        let (offset, distance) = (steps(&self.offset, 1, n), steps_mut(&mut self.distance, 1, n));
+        for chunk in 0..n {
+            distance[chunk] = own_distance(i32x8::new(offset[chunk])).to_array();
+        }
+        self.write_field(offsets);
     }
 
     fn load_class(target: &mut [i32], mask: &Mask, y: isize) {
@@ -232,15 +414,7 @@ impl Rows {
         let mut current = Current::new(&mut self.distance, &mut self.offset, &mut self.slope, n);
         for (chunk, &here) in here.iter().enumerate() {
             let packed = i32x8::new(current.offset[chunk]);
-            // dx^2 + dy^2 with one multiply-add of 16-bit pairs.
-            let pair = (offset_y(packed) << 16u32) | (packed & i32x8::splat(0xffff));
-            let pair: i16x16 = bytemuck::cast(pair);
-            let squared = pair.dot(pair);
-            // Offset (0, 0) is "no target": a target is never the pixel itself.
-            let own = squared
-                .simd_eq(i32x8::ZERO)
-                .select(i32x8::splat(NO_TARGET), squared + i32x8::splat(BIAS.wrapping_sub(1)));
-            current.set(chunk, finished.take_vertical(chunk, i32x8::new(here), own, packed));
+            current.set(chunk, finished.take_vertical(chunk, i32x8::new(here), own_distance(packed), packed));
         }
     }
 
