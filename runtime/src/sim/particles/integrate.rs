@@ -34,9 +34,10 @@ pub(super) fn integrate(
     let count = sorted.len();
     dead.clear();
     dead.resize(count, false);
+    // One serial pass (a parallel one costs a barrier more than it saves at these sizes).
     let survivors: Vec<usize> = dead
-        .par_chunks_mut(CHUNK)
-        .zip(sorted.age.par_chunks(CHUNK).zip(sorted.lifetime.par_chunks(CHUNK)))
+        .chunks_mut(CHUNK)
+        .zip(sorted.age.chunks(CHUNK).zip(sorted.lifetime.chunks(CHUNK)))
         .map(|(flags, (age, lifetime))| {
             let mut alive = 0;
             for ((flag, &age), &lifetime) in flags.iter_mut().zip(age).zip(lifetime) {
@@ -80,17 +81,13 @@ pub(super) fn integrate(
             for age in out.age.iter_mut() {
                 *age += h;
             }
-            for index in range {
-                if dead[index] {
+            let input = ChunkInput::new(sorted, push, dead, range);
+            for local in 0..input.len {
+                if input.dead[local] {
                     totals.died += 1;
                     continue;
                 }
-                let push = if let Some((push_x, push_y)) = push {
-                    Vec2::new(push_x[index], push_y[index])
-                } else {
-                    Vec2::ZERO
-                };
-                integrate_one(settings, grid, &motion, field, sorted, index, push, &mut out, slot, &mut totals);
+                integrate_one(settings, grid, &motion, field, &input, local, &mut out, slot, &mut totals);
                 slot += 1;
             }
             totals
@@ -173,7 +170,47 @@ impl StepTotals {
     }
 }
 
-/// Integrates sorted particle `index` and writes what moves (position, previous position, cell,
+/// What the integration reads of one chunk of sorted particles, each array sliced to the chunk
+/// (`len` long): indexing by the chunk's own index then needs no bounds checks and the loop
+/// keeps the arrays' addresses in registers.
+struct ChunkInput<'a> {
+    len: usize,
+    x: &'a [f32],
+    y: &'a [f32],
+    previous_x: &'a [f32],
+    previous_y: &'a [f32],
+    radius: &'a [f32],
+    inverse_mass: &'a [f32],
+    clearance: &'a [f32],
+    push: Option<(&'a [f32], &'a [f32])>,
+    dead: &'a [bool],
+}
+
+impl<'a> ChunkInput<'a> {
+    fn new(
+        sorted: &'a ParticleBuffer,
+        push: Option<(&'a [f32], &'a [f32])>,
+        dead: &'a [bool],
+        range: std::ops::Range<usize>,
+    ) -> Self {
+        let len = range.len();
+        let slice = |values: &'a [f32]| &values[range.start..][..len];
+        Self {
+            len,
+            x: slice(&sorted.x),
+            y: slice(&sorted.y),
+            previous_x: slice(&sorted.previous_x),
+            previous_y: slice(&sorted.previous_y),
+            radius: slice(&sorted.radius),
+            inverse_mass: slice(&sorted.inverse_mass),
+            clearance: slice(&sorted.clearance),
+            push: push.map(|(push_x, push_y)| (slice(push_x), slice(push_y))),
+            dead: &dead[range.start..][..len],
+        }
+    }
+}
+
+/// Integrates chunk particle `index` and writes what moves (position, previous position, cell,
 /// clearance) to `slot` of `out`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -182,17 +219,20 @@ fn integrate_one(
     grid: &impl CellKey,
     motion: &Motion,
     field: &(impl SignedDistance + ?Sized),
-    sorted: &ParticleBuffer,
+    input: &ChunkInput<'_>,
     index: usize,
-    push: Vec2,
     out: &mut BufferSlices<'_>,
     slot: usize,
     totals: &mut StepTotals,
 ) {
-    let radius = sorted.radius[index];
-    let inverse_mass = sorted.inverse_mass[index];
-    let position = Vec2::new(sorted.x[index], sorted.y[index]);
-    let step = position - Vec2::new(sorted.previous_x[index], sorted.previous_y[index]);
+    let radius = input.radius[index];
+    let inverse_mass = input.inverse_mass[index];
+    let position = Vec2::new(input.x[index], input.y[index]);
+    let push = match input.push {
+        Some((push_x, push_y)) => Vec2::new(push_x[index], push_y[index]),
+        None => Vec2::ZERO,
+    };
+    let step = position - Vec2::new(input.previous_x[index], input.previous_y[index]);
     let step = motion.wind_step + (step - motion.wind_step) * motion.keep;
     let mut step = step + motion.gravity_step + push * inverse_mass;
     let mut travel = step.length();
@@ -201,7 +241,7 @@ fn integrate_one(
         travel = motion.max_step;
     }
     let target = position + step;
-    let clearance = sorted.clearance[index];
+    let clearance = input.clearance[index];
     let outcome = match settings.terrain {
         TerrainCollision::Off => free_move(target, 0.0),
         // Farther from any surface than this step reaches: nothing to sample. Each coasting step

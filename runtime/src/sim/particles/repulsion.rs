@@ -275,12 +275,15 @@ fn band_pairs(
     let columns = grid.columns as usize;
     for row in rows {
         let row_base = row as usize * columns;
-        for column in 0..columns {
-            let cell = row_base + column;
-            let members = cell_start[cell] as usize..cell_start[cell + 1] as usize;
-            if members.is_empty() {
-                continue;
-            }
+        // Only the occupied cells: each found from its first member's key (the sorted arrays
+        // keep the keys they were sorted by), so empty cells cost nothing.
+        let mut first = cell_start[row_base] as usize;
+        let row_last = cell_start[row_base + columns] as usize;
+        while first < row_last {
+            let cell = sorted.cell[first] as usize;
+            let column = cell - row_base;
+            let members = first..cell_start[cell + 1] as usize;
+            first = members.end;
             // The ranges of `grid::forward_ranges`, which all members of a cell share but their start.
             let right = (column + 1).min(columns - 1);
             let row_end = cell_start[row_base + right + 1] as usize;
