@@ -8,7 +8,9 @@
 //! ```
 //! Arguments: `particles dense|sparse COUNT THREADS STEPS` (prints the state hash and the median
 //! and minimum wall time of each phase), `mixed FRAMES` (radii 0.05-60 with a concentrated
-//! emitter: the check case and the pair phase's time) or `silk CHAINS SUBSTEPS THREADS STEPS`.
+//! emitter: the check case and the pair phase's time), `silk CHAINS SUBSTEPS THREADS STEPS` (sprig's
+//! silk), `silk-plain ...` (the plain silk step of `benches/common/plain_silk.rs`, the same
+//! arguments) or `silk-vs ...` (both, frame by frame alternately, medians and their ratio).
 
 #[path = "../benches/common/mod.rs"]
 mod common;
@@ -132,8 +134,59 @@ fn main() {
             system.hash_state(&mut hasher);
             println!("hash {:016x}", hasher.finish());
         }
+        Some("silk-plain") => {
+            let chains: usize = arg(&args, 2, "chain count");
+            let substeps: u32 = arg(&args, 3, "substeps");
+            let threads: usize = arg(&args, 4, "threads");
+            let steps: u32 = arg(&args, 5, "steps");
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
+            let (mut system, anchors) = common::plain_silk_system(chains, substeps);
+            pool.install(|| {
+                for frame in 0..steps {
+                    common::plain_silk_step(&mut system, &anchors, frame);
+                }
+            });
+            println!("tip {:?}", system.positions(0).last());
+        }
+        Some("silk-vs") => {
+            // sprig's and the plain step's frames alternately, each timed: medians and minima.
+            let chains: usize = arg(&args, 2, "chain count");
+            let substeps: u32 = arg(&args, 3, "substeps");
+            let threads: usize = arg(&args, 4, "threads");
+            let steps: u32 = arg(&args, 5, "steps");
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
+            let (mut sprig, anchors) = common::silk_system(chains, substeps);
+            let (mut plain, _) = common::plain_silk_system(chains, substeps);
+            let (mut sprig_times, mut plain_times) = (Vec::new(), Vec::new());
+            pool.install(|| {
+                for frame in 0..steps {
+                    let started = std::time::Instant::now();
+                    common::silk_step(&mut sprig, &anchors, frame);
+                    let middle = std::time::Instant::now();
+                    common::plain_silk_step(&mut plain, &anchors, frame);
+                    let done = std::time::Instant::now();
+                    sprig_times.push((middle - started).as_secs_f64() * 1e3);
+                    plain_times.push((done - middle).as_secs_f64() * 1e3);
+                }
+            });
+            let gap = (0..chains)
+                .flat_map(|chain| sprig.positions(chain).into_iter().zip(plain.positions(chain)))
+                .map(|(a, b)| a.distance(b))
+                .fold(0.0, f64::max);
+            let summary = |times: &mut Vec<f64>| {
+                times.sort_by(f64::total_cmp);
+                (times[times.len() / 2], times[0])
+            };
+            let ((sprig_median, sprig_min), (plain_median, plain_min)) =
+                (summary(&mut sprig_times), summary(&mut plain_times));
+            println!(
+                "silk {chains} chains, {substeps} substeps, {threads} threads, {steps} frames: sprig median {sprig_median:.3} (min {sprig_min:.3}) ms, plain median {plain_median:.3} (min {plain_min:.3}) ms, ratio of medians {:.3}, of minima {:.3}; largest gap {gap:.1e} m",
+                sprig_median / plain_median,
+                sprig_min / plain_min
+            );
+        }
         _ => panic!(
-            "usage: sim_steps particles dense|sparse COUNT THREADS STEPS | mixed FRAMES | silk CHAINS SUBSTEPS THREADS STEPS"
+            "usage: sim_steps particles dense|sparse COUNT THREADS STEPS | mixed FRAMES | silk|silk-plain|silk-vs CHAINS SUBSTEPS THREADS STEPS"
         ),
     }
 }

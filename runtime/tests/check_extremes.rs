@@ -47,10 +47,12 @@ fn failed_among<'a>(report: &'a SceneReport, parts: &[&str]) -> Vec<(&'a str, f6
         .collect()
 }
 
-/// The plant gates of the scene run and the plant cases. The skin's fold (`run.skin_fold`) is the
-/// skinning's gate, not the dynamics': a plant bent double under 100 g folds its skin.
+/// The plant gates of the scene run and the plant cases. The skin's fold (`run.skin_fold`) is among
+/// them: a fern folded double under 100 g (two segments at 179.98 degrees) flipped its skin, 0.057
+/// against the gate's 1e-6, before hairpin joints got zero width.
 const PLANT_RUN_GATES: &[&str] = &[
     "run.non_finite",
+    "run.skin_fold",
     "run.length_error",
     "run.max_joint_depth",
     "run.max_root_depth",
@@ -67,7 +69,15 @@ fn value(report: &SceneReport, name: &str) -> f64 {
 #[test]
 fn plants_in_gales_and_under_heavy_gravity_pass_every_plant_gate() {
     let out = BuildOut::new();
-    for (wind, gravity) in [(30.0f32, 98.1f32), (2000.0, 98.1), (-3000.0, 98.1), (20.0, 9810.0), (500.0, 98100.0)] {
+    for (wind, gravity) in [
+        (30.0f32, 98.1f32),
+        (2000.0, 98.1),
+        (-3000.0, 98.1),
+        (20.0, 9810.0),
+        (-50.0, 9810.0),
+        (20.0, 30000.0),
+        (500.0, 98100.0),
+    ] {
         let mut scene = garden(&out, "extreme");
         scene.gravity = [0.0, gravity];
         scene.wind = Some(Wind { velocity: [wind, 0.3 * wind.abs()], gust: 0.7, gust_period: 1.1, drag: 1.5 });

@@ -3,6 +3,8 @@
 
 #![allow(dead_code)]
 
+pub mod plain_silk;
+
 use std::sync::Arc;
 
 use glam::{DVec2, Vec2};
@@ -101,12 +103,32 @@ pub fn silk_system(count: usize, substeps: u32) -> (SilkSystem, Vec<DVec2>) {
     (SilkSystem::new(settings, &specs, &anchors).expect("valid chains"), anchors)
 }
 
+/// Gravity and wind of the silk frames.
+pub const SILK_GRAVITY: DVec2 = DVec2::new(0.0, 9.81);
+pub const SILK_WIND: DVec2 = DVec2::new(2.0, 0.0);
+
+/// Where the anchors are at the end of frame `frame_index`: they sway sideways.
+pub fn silk_anchors(anchors: &[DVec2], frame_index: u32) -> Vec<DVec2> {
+    let sway = (f64::from(frame_index) * 0.05).sin() * 0.2;
+    anchors.iter().map(|a| *a + DVec2::new(sway, 0.0)).collect()
+}
+
 /// One silk frame: the anchors sway sideways.
 pub fn silk_step(system: &mut SilkSystem, anchors: &[DVec2], frame_index: u32) {
-    let sway = (f64::from(frame_index) * 0.05).sin() * 0.2;
-    let moved: Vec<DVec2> = anchors.iter().map(|a| *a + DVec2::new(sway, 0.0)).collect();
-    let frame = SilkFrame { gravity: DVec2::new(0.0, 9.81), wind: DVec2::new(2.0, 0.0), anchors: &moved };
+    let moved = silk_anchors(anchors, frame_index);
+    let frame = SilkFrame { gravity: SILK_GRAVITY, wind: SILK_WIND, anchors: &moved };
     system.step(&frame);
+}
+
+/// The plain silk step on the same chains as [`silk_system`].
+pub fn plain_silk_system(count: usize, substeps: u32) -> (plain_silk::PlainSilk, Vec<DVec2>) {
+    let (specs, anchors) = silk_chains(count);
+    (plain_silk::PlainSilk::new(&specs, &anchors, SolverSettings::DEFAULT.frame_dt, substeps), anchors)
+}
+
+/// One frame of the plain silk step, as [`silk_step`].
+pub fn plain_silk_step(system: &mut plain_silk::PlainSilk, anchors: &[DVec2], frame_index: u32) {
+    system.step(SILK_GRAVITY, SILK_WIND, &silk_anchors(anchors, frame_index));
 }
 
 /// Height of the plant garden's ground: solid below it, the distances clamped to 8 texels.

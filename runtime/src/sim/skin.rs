@@ -21,9 +21,12 @@ use super::plant::{Plant, PlantModel};
 /// tightest bend still has positive area.
 const MITRE_SAFETY: f32 = 0.9;
 
-/// Below this cosine of the half bend angle (a bend beyond about 179.99 degrees) the joint has no
-/// usable bisector and gets zero width.
-const MIN_HALF_COSINE: f32 = 1e-4;
+/// Below this cosine of the half bend angle (a bend beyond about 178.9 degrees, a hairpin) the
+/// joint gets zero width. The mitre limit's coefficients (`Y`, `Z` in `limit_mitres`) are
+/// `2 cos^2(half bend)`, computed from f32 unit vectors to about 1e-7: at 1e-4 (cos^2 = 1e-8)
+/// their sign was rounding noise and a plant folded double under 100 g flipped its skin (fold
+/// 0.057); at 1e-2 they are good to 0.05 %, well inside [`MITRE_SAFETY`].
+const MIN_HALF_COSINE: f32 = 1e-2;
 
 /// One branch's strip in a [`SkinMesh`]: vertices `first_vertex ..` in the order left, right of
 /// joint 0, left, right of joint 1, ..., drawn as a triangle strip.
@@ -335,6 +338,32 @@ mod tests {
         skin_plant(&plant, &mut mesh);
         assert!(mesh.worst_fold() <= 0.0, "fold {}", mesh.worst_fold());
         assert!(mesh.is_finite());
+    }
+
+    #[test]
+    fn a_chain_folded_double_does_not_flip_its_skin() {
+        // A fern under 100 g lay folded back on itself: segments 7.6 long and 3 wide with joints
+        // of 179.98 degrees, which flipped a triangle (fold 0.057) while the hairpin's mitre
+        // coefficients were rounding noise. Every bend within 2e-6 to 1e-1 rad of a full fold,
+        // both ways, at several orientations.
+        for orientation in 0..8 {
+            for k in 0..60 {
+                let short = 2e-6 * 1.2f32.powi(k);
+                let bend = std::f32::consts::PI - short;
+                let mut plant = bent_chain(&[7.6, 7.5, 7.4, 7.3], &[bend, -bend, bend], &[3.0; 5]);
+                let mut model = (*plant.model).clone();
+                model.segments[0].rest_angle = 0.4 * orientation as f32 - 1.6;
+                plant = Plant::new(Arc::new(model), 0.0);
+                let mut mesh = SkinMesh::default();
+                skin_plant(&plant, &mut mesh);
+                assert!(mesh.is_finite());
+                assert!(
+                    mesh.worst_fold() <= 1e-6,
+                    "bend pi - {short}, orientation {orientation}: fold {}",
+                    mesh.worst_fold()
+                );
+            }
+        }
     }
 
     /// The skin computed the direct way, as it was first written: unit bisectors, full mitres
