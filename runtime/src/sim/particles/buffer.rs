@@ -27,16 +27,6 @@ pub struct ParticleBuffer {
     pub(super) clearance: Vec<f32>,
 }
 
-/// Particles from which [`BufferSlices::scatter_from`] moves its arrays in parallel jobs.
-const PARALLEL_SCATTER: usize = 16_384;
-
-/// `target[slots[i]] = values[i]` for every `i`.
-fn scatter<T: Copy>(target: &mut [T], values: &[T], slots: &[u32]) {
-    for (value, &slot) in values.iter().zip(slots) {
-        target[slot as usize] = *value;
-    }
-}
-
 /// The sort key of a particle whose cell no step has computed yet.
 const UNKNOWN_CELL: u32 = u32::MAX;
 
@@ -64,20 +54,13 @@ macro_rules! every_array {
             }
 
             /// Copies particle `index` of `source` into `slots[index]`, one array at a time (a
-            /// tight loop per array rather than one loop juggling every array's pointers); the
-            /// arrays in parallel once there are enough particles to pay for the jobs. Each
-            /// array is written by one job alone, so the result is the same either way.
+            /// tight loop per array rather than one loop juggling every array's pointers).
             pub(super) fn scatter_from(&mut self, source: &ParticleBuffer, slots: &[u32]) {
-                if slots.len() < PARALLEL_SCATTER {
-                    $(scatter(self.$array, &source.$array, slots);)*
-                    return;
-                }
-                rayon::scope(|scope| {
-                    $(
-                        let (target, values) = (&mut *self.$array, &source.$array);
-                        scope.spawn(move |_| scatter(target, values, slots));
-                    )*
-                });
+                $(
+                    for (value, &slot) in source.$array.iter().zip(slots) {
+                        self.$array[slot as usize] = *value;
+                    }
+                )*
             }
         }
 
