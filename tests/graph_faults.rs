@@ -223,6 +223,8 @@ fn a_source_swapped_for_an_outside_link_after_planning_is_refused_when_read() {
 /// The same race without a pause: one thread swaps a source between a regular file and a link
 /// to an outside file as fast as it can while builds run; no build ever lets the outside bytes
 /// into `build-out/`, whether the swap is caught at planning (exit 2) or at the read (exit 1).
+/// A stress check beside the test above: the window between planning and reading is too narrow
+/// for it to catch a read that follows links on every run.
 #[test]
 fn builds_racing_a_source_swapped_for_an_outside_link_never_copy_the_outside_file() {
     const SECRET: &[u8] = b"SECRET-FROM-OUTSIDE\n";
@@ -264,5 +266,6 @@ fn builds_racing_a_source_swapped_for_an_outside_link_never_copy_the_outside_fil
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let swaps = swapper.join().expect("swapper");
     assert!(swaps > 30, "only {swaps} swaps");
+    assert!(codes.keys().any(|code| *code != 0), "the link was never seen: {codes:?}");
     eprintln!("exit codes over 30 builds: {codes:?}, {swaps} swaps");
 }
