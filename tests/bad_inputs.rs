@@ -61,6 +61,8 @@ enum Generate {
     ZigzagJson { path: String, width: u32, height: u32, segments: usize },
     /// JSON nested `depth` arrays deep.
     DeepJson { path: String, depth: usize },
+    /// An SVG with its one path inside `depth` nested groups.
+    DeepSvg { path: String, width: u32, height: u32, depth: usize },
 }
 
 impl Generate {
@@ -91,6 +93,15 @@ impl Generate {
             }
             Generate::DeepJson { path, depth } => {
                 (path, format!("{}{}", "[".repeat(*depth), "]".repeat(*depth)).into_bytes())
+            }
+            Generate::DeepSvg { path, width, height, depth } => {
+                let svg = format!(
+                    "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width}\" height=\"{height}\">\n{}<path \
+                     id=\"deep\" d=\"M 10 10 L 100 100\"/>{}</svg>",
+                    "<g>".repeat(*depth),
+                    "</g>".repeat(*depth)
+                );
+                (path, svg.into_bytes())
             }
         };
         let target = folder.join(path);
