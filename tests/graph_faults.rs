@@ -84,7 +84,8 @@ fn a_manifest_that_cannot_be_written_still_gets_the_summary_and_keeps_the_state(
 
 #[test]
 fn a_state_or_stat_cache_that_cannot_be_saved_is_an_error_naming_it_after_the_summary() {
-    for (blocked, says) in [(".sprig/state", "cannot save the build state"), (".sprig/stat-cache", "cannot save the stat cache")]
+    for (blocked, says) in
+        [(".sprig/state", "cannot save the build state"), (".sprig/stat-cache", "cannot save the stat cache")]
     {
         let (project, run) = build_with_blocked(blocked);
         assert_ne!(run.code(), 0, "{blocked}: {}", run.all());

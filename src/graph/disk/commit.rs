@@ -87,7 +87,8 @@ pub(super) fn write_together(files: &[(PathBuf, &[u8])], journal_folder: &Path) 
             });
         }
     }
-    std::fs::remove_file(&journal).with_context(|| format!("{}: cannot remove the commit journal", journal.display()))?;
+    std::fs::remove_file(&journal)
+        .with_context(|| format!("{}: cannot remove the commit journal", journal.display()))?;
     fault::step(format_args!("committed {}", journal.display()));
     for entry in &entries {
         // Best effort: a backup left behind has a temporary name, which a later sweep removes.

@@ -34,7 +34,9 @@ pub(super) fn sweep_if_interrupted(project: &Project, reporter: &Reporter) -> Re
     let rolled_back = disk.recover_commits(&journals)?;
     if rolled_back > 0 {
         reporter.event(&Event::Note {
-            message: &format!("restored the previous version of {rolled_back} outputs whose replacement was interrupted"),
+            message: &format!(
+                "restored the previous version of {rolled_back} outputs whose replacement was interrupted"
+            ),
         });
     }
     let removed = outputs::sweep_temporary_files(project)?;
@@ -68,7 +70,9 @@ impl Session<'_> {
     fn save_state(&mut self) -> Result<()> {
         if self.state.is_changed() {
             let path = self.project.state_dir().join(crate::graph::state::FILE_NAME);
-            self.state.save(self.project).with_context(|| format!("{}: cannot save the build state", path.display()))?;
+            self.state
+                .save(self.project)
+                .with_context(|| format!("{}: cannot save the build state", path.display()))?;
         }
         Ok(())
     }
@@ -233,15 +237,17 @@ impl Session<'_> {
             let on_disk = self.project.path(&manifest_path);
             // As in `finish`: the records are saved first, whatever becomes of the manifest.
             let state_saved = self.save_state();
-            let patched = disk.read(&on_disk).with_context(|| format!("{manifest_path}: cannot read")).and_then(|old| {
-                let bytes = outputs::patch_manifest(&old, edits).ok_or_else(|| {
-                    anyhow::anyhow!("{manifest_path} is not laid out as sprig writes it; `sprig clean` starts over")
-                })?;
-                if bytes != old {
-                    disk.write_atomic(&on_disk, &bytes).with_context(|| format!("{manifest_path}: cannot write"))?;
-                }
-                Ok(())
-            });
+            let patched =
+                disk.read(&on_disk).with_context(|| format!("{manifest_path}: cannot read")).and_then(|old| {
+                    let bytes = outputs::patch_manifest(&old, edits).ok_or_else(|| {
+                        anyhow::anyhow!("{manifest_path} is not laid out as sprig writes it; `sprig clean` starts over")
+                    })?;
+                    if bytes != old {
+                        disk.write_atomic(&on_disk, &bytes)
+                            .with_context(|| format!("{manifest_path}: cannot write"))?;
+                    }
+                    Ok(())
+                });
             let cache_saved = self.save_cache();
             state_saved.and(patched).and(cache_saved)?;
         } else {
