@@ -246,7 +246,7 @@ fn builds_racing_a_source_swapped_for_an_outside_link_never_copy_the_outside_fil
             let mut swaps = 0u64;
             while !stop.load(std::sync::atomic::Ordering::Relaxed) {
                 let next = folder.join("next.tmp");
-                if swaps % 2 == 0 {
+                if swaps.is_multiple_of(2) {
                     std::os::unix::fs::symlink(&secret, &next).expect("link");
                 } else {
                     std::fs::write(&next, format!("plain notes {swaps}\n")).expect("write");
