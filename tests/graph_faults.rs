@@ -182,17 +182,22 @@ fn files_holding(project: &Project, needle: &[u8]) -> Vec<String> {
     found
 }
 
+/// A project copying `notes.txt`, and a folder outside it holding `secret.txt`.
+fn copy_beside_an_outside_secret() -> (Project, tempfile::TempDir) {
+    let project = Project::empty();
+    let outside = tempfile::tempdir().expect("outside");
+    std::fs::write(outside.path().join("secret.txt"), b"SECRET-FROM-OUTSIDE\n").expect("secret");
+    project.write("sprig.toml", b"[copy.notes]\nsource = \"notes.txt\"\n");
+    project.write("notes.txt", b"plain notes\n");
+    (project, outside)
+}
+
 /// A source that is a regular file when the build is planned and a link to a file outside the
 /// project when its node reads it (swapped while the build stalls between the two) is refused at
 /// the read, naming the file: the outside bytes reach neither an output nor `manifest.json`.
 #[test]
 fn a_source_swapped_for_an_outside_link_after_planning_is_refused_when_read() {
-    const SECRET: &[u8] = b"SECRET-FROM-OUTSIDE\n";
-    let project = Project::empty();
-    let outside = tempfile::tempdir().expect("outside");
-    std::fs::write(outside.path().join("secret.txt"), SECRET).expect("secret");
-    project.write("sprig.toml", b"[copy.notes]\nsource = \"notes.txt\"\n");
-    project.write("notes.txt", b"plain notes\n");
+    let (project, outside) = copy_beside_an_outside_secret();
     let mut child = project
         .command(&["build", "--all"])
         .env("SPRIG_FAULT_STALL_ON", "/.sprig/running")
@@ -228,12 +233,7 @@ fn a_source_swapped_for_an_outside_link_after_planning_is_refused_when_read() {
 /// for it to catch a read that follows links on every run.
 #[test]
 fn builds_racing_a_source_swapped_for_an_outside_link_never_copy_the_outside_file() {
-    const SECRET: &[u8] = b"SECRET-FROM-OUTSIDE\n";
-    let project = Project::empty();
-    let outside = tempfile::tempdir().expect("outside");
-    std::fs::write(outside.path().join("secret.txt"), SECRET).expect("secret");
-    project.write("sprig.toml", b"[copy.notes]\nsource = \"notes.txt\"\n");
-    project.write("notes.txt", b"plain notes 0\n");
+    let (project, outside) = copy_beside_an_outside_secret();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let swapper = {
         let (stop, source, folder, secret) = (
