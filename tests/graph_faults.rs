@@ -84,7 +84,8 @@ fn a_manifest_that_cannot_be_written_still_gets_the_summary_and_keeps_the_state(
 
 #[test]
 fn a_state_or_stat_cache_that_cannot_be_saved_is_an_error_naming_it_after_the_summary() {
-    for (blocked, says) in [(".sprig/state", "cannot save the build state"), (".sprig/stat-cache", "cannot save the stat cache")]
+    for (blocked, says) in
+        [(".sprig/state", "cannot save the build state"), (".sprig/stat-cache", "cannot save the stat cache")]
     {
         let (project, run) = build_with_blocked(blocked);
         assert_ne!(run.code(), 0, "{blocked}: {}", run.all());
@@ -181,17 +182,22 @@ fn files_holding(project: &Project, needle: &[u8]) -> Vec<String> {
     found
 }
 
+/// A project copying `notes.txt`, and a folder outside it holding `secret.txt`.
+fn copy_beside_an_outside_secret() -> (Project, tempfile::TempDir) {
+    let project = Project::empty();
+    let outside = tempfile::tempdir().expect("outside");
+    std::fs::write(outside.path().join("secret.txt"), b"SECRET-FROM-OUTSIDE\n").expect("secret");
+    project.write("sprig.toml", b"[copy.notes]\nsource = \"notes.txt\"\n");
+    project.write("notes.txt", b"plain notes\n");
+    (project, outside)
+}
+
 /// A source that is a regular file when the build is planned and a link to a file outside the
 /// project when its node reads it (swapped while the build stalls between the two) is refused at
 /// the read, naming the file: the outside bytes reach neither an output nor `manifest.json`.
 #[test]
 fn a_source_swapped_for_an_outside_link_after_planning_is_refused_when_read() {
-    const SECRET: &[u8] = b"SECRET-FROM-OUTSIDE\n";
-    let project = Project::empty();
-    let outside = tempfile::tempdir().expect("outside");
-    std::fs::write(outside.path().join("secret.txt"), SECRET).expect("secret");
-    project.write("sprig.toml", b"[copy.notes]\nsource = \"notes.txt\"\n");
-    project.write("notes.txt", b"plain notes\n");
+    let (project, outside) = copy_beside_an_outside_secret();
     let mut child = project
         .command(&["build", "--all"])
         .env("SPRIG_FAULT_STALL_ON", "/.sprig/running")
@@ -223,14 +229,11 @@ fn a_source_swapped_for_an_outside_link_after_planning_is_refused_when_read() {
 /// The same race without a pause: one thread swaps a source between a regular file and a link
 /// to an outside file as fast as it can while builds run; no build ever lets the outside bytes
 /// into `build-out/`, whether the swap is caught at planning (exit 2) or at the read (exit 1).
+/// A stress check beside the test above: the window between planning and reading is too narrow
+/// for it to catch a read that follows links on every run.
 #[test]
 fn builds_racing_a_source_swapped_for_an_outside_link_never_copy_the_outside_file() {
-    const SECRET: &[u8] = b"SECRET-FROM-OUTSIDE\n";
-    let project = Project::empty();
-    let outside = tempfile::tempdir().expect("outside");
-    std::fs::write(outside.path().join("secret.txt"), SECRET).expect("secret");
-    project.write("sprig.toml", b"[copy.notes]\nsource = \"notes.txt\"\n");
-    project.write("notes.txt", b"plain notes 0\n");
+    let (project, outside) = copy_beside_an_outside_secret();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let swapper = {
         let (stop, source, folder, secret) = (
@@ -243,7 +246,7 @@ fn builds_racing_a_source_swapped_for_an_outside_link_never_copy_the_outside_fil
             let mut swaps = 0u64;
             while !stop.load(std::sync::atomic::Ordering::Relaxed) {
                 let next = folder.join("next.tmp");
-                if swaps % 2 == 0 {
+                if swaps.is_multiple_of(2) {
                     std::os::unix::fs::symlink(&secret, &next).expect("link");
                 } else {
                     std::fs::write(&next, format!("plain notes {swaps}\n")).expect("write");
@@ -264,5 +267,6 @@ fn builds_racing_a_source_swapped_for_an_outside_link_never_copy_the_outside_fil
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let swaps = swapper.join().expect("swapper");
     assert!(swaps > 30, "only {swaps} swaps");
+    assert!(codes.keys().any(|code| *code != 0), "the link was never seen: {codes:?}");
     eprintln!("exit codes over 30 builds: {codes:?}, {swaps} swaps");
 }

@@ -34,7 +34,9 @@ pub(super) fn sweep_if_interrupted(project: &Project, reporter: &Reporter) -> Re
     let rolled_back = disk.recover_commits(&journals)?;
     if rolled_back > 0 {
         reporter.event(&Event::Note {
-            message: &format!("restored the previous version of {rolled_back} outputs whose replacement was interrupted"),
+            message: &format!(
+                "restored the previous version of {rolled_back} outputs whose replacement was interrupted"
+            ),
         });
     }
     let removed = outputs::sweep_temporary_files(project)?;
@@ -68,7 +70,9 @@ impl Session<'_> {
     fn save_state(&mut self) -> Result<()> {
         if self.state.is_changed() {
             let path = self.project.state_dir().join(crate::graph::state::FILE_NAME);
-            self.state.save(self.project).with_context(|| format!("{}: cannot save the build state", path.display()))?;
+            self.state
+                .save(self.project)
+                .with_context(|| format!("{}: cannot save the build state", path.display()))?;
         }
         Ok(())
     }
