@@ -2,10 +2,10 @@
 """A clean checkout filled from a remote cache against converting it locally, in the same rounds.
 
   benches/remote_cache.py DIR [--sprig target/debug/sprig] [--assets 1000] [--rounds 3]
-                              [--nginx /usr/sbin/nginx] [--json OUT]
+                              [--size 64] [--no-samples] [--nginx /usr/sbin/nginx] [--json OUT]
 
 Two projects: the repository's sample assets (assets-src/), and a generated one of N distance
-fields (64x64 disc masks with a spread of 4 and the tga and dds formats). nginx with WebDAV runs
+fields (disc masks of --size pixels square, 64 by default, with a spread of 4 and the tga and dds formats). nginx with WebDAV runs
 on a free loopback port under DIR (docs/remote-cache.md). One CI build with --remote-upload fills
 the cache; then each round times, in turn: a clean checkout converted locally (no cache), a
 clean checkout downloaded from the cache, and the warm no-op after the download, whose nginx
@@ -37,14 +37,15 @@ def disc_tga(size, cx, cy, radius):
     return header + bytes(pixels)
 
 
-def generate(folder, count):
+def generate(folder, count, size):
     src = os.path.join(folder, "assets-src")
     os.makedirs(os.path.join(src, "masks"), exist_ok=True)
     lines = ['[defaults.sdf]\nformats = ["tga", "dds"]\nspread = 4\n']
     for index in range(count):
         name = f"m{index:04d}"
         with open(os.path.join(src, "masks", name + ".tga"), "wb") as f:
-            f.write(disc_tga(64, 20 + index % 23, 18 + (index * 7) % 29, 6 + index % 13))
+            scale = size / 64
+            f.write(disc_tga(size, (20 + index % 23) * scale, (18 + (index * 7) % 29) * scale, (6 + index % 13) * scale))
         lines.append(f'[sdf.{name}]\nsource = "masks/{name}.tga"\n')
     with open(os.path.join(src, "sprig.toml"), "w") as f:
         f.write("\n".join(lines))
@@ -106,17 +107,17 @@ def access_lines(folder):
 def measure(name, sources, work, sprig, url, server, rounds):
     ci = os.path.join(work, name + "-ci")
     checkout(sources, ci)
-    fill, line = timed([sprig, "build", "-C", ci, "--remote-cache", url, "--remote-upload"], ci)
+    fill, line = timed([sprig, "build", "--all", "-C", ci, "--remote-cache", url, "--remote-upload"], ci)
     print(f"{name}: CI build with upload {fill:.2f} s ({line})", flush=True)
     local, remote, no_op_requests = [], [], []
     for round_ in range(rounds):
         desk = os.path.join(work, name + "-desk")
         checkout(sources, desk)
-        t_local, line_local = timed([sprig, "build", "-C", desk], desk)
+        t_local, line_local = timed([sprig, "build", "--all", "-C", desk], desk)
         checkout(sources, desk)
-        t_remote, line_remote = timed([sprig, "build", "-C", desk, "--remote-cache", url], desk)
+        t_remote, line_remote = timed([sprig, "build", "--all", "-C", desk, "--remote-cache", url], desk)
         before = access_lines(server)
-        _, line_no_op = timed([sprig, "build", "-C", desk, "--remote-cache", url], desk)
+        _, line_no_op = timed([sprig, "build", "--all", "-C", desk, "--remote-cache", url], desk)
         no_op_requests.append(access_lines(server) - before)
         local.append(t_local)
         remote.append(t_remote)
@@ -136,7 +137,9 @@ def main():
     parser.add_argument("dir")
     parser.add_argument("--sprig", default=os.path.join(REPO, "target", "debug", "sprig"))
     parser.add_argument("--assets", type=int, default=1000)
+    parser.add_argument("--size", type=int, default=64, help="mask width and height")
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--no-samples", action="store_true")
     parser.add_argument("--nginx", default=shutil.which("nginx") or "/usr/sbin/nginx")
     parser.add_argument("--json")
     args = parser.parse_args()
@@ -150,12 +153,13 @@ def main():
     url = f"http://127.0.0.1:{port}/bench"
     results = {"load_before": os.getloadavg()}
     try:
-        results["samples"] = measure("samples", REPO, work, sprig, url, server, args.rounds)
+        if not args.no_samples:
+            results["samples"] = measure("samples", REPO, work, sprig, url, server, args.rounds)
         generated = os.path.join(work, "generated-src")
         shutil.rmtree(generated, ignore_errors=True)
-        generate(generated, args.assets)
-        results[f"generated_{args.assets}"] = measure(f"generated-{args.assets}", generated, work, sprig, url,
-                                                     server, args.rounds)
+        generate(generated, args.assets, args.size)
+        name = f"generated-{args.assets}x{args.size}px"
+        results[name] = measure(name, generated, work, sprig, url, server, args.rounds)
     finally:
         stop_nginx(server)
     results["load_after"] = os.getloadavg()
