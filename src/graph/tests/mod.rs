@@ -8,6 +8,7 @@
 mod changes;
 mod incremental;
 mod problems;
+mod remote;
 mod scheduling;
 mod stored;
 
