@@ -101,8 +101,19 @@ impl Nginx {
         found
     }
 
+    /// The access log once nginx has written it out (it logs a request just after answering it,
+    /// so a client may have exited before the last line is there).
     fn access_log(&self) -> String {
-        std::fs::read_to_string(self.folder.path().join("access.log")).unwrap_or_default()
+        let read = || std::fs::read_to_string(self.folder.path().join("access.log")).unwrap_or_default();
+        let mut last = read();
+        loop {
+            std::thread::sleep(Duration::from_millis(200));
+            let now = read();
+            if now == last {
+                return now;
+            }
+            last = now;
+        }
     }
 
     fn stop(&self) {
