@@ -124,6 +124,15 @@ fn a_one_file_change_killed_at_any_step_even_while_appending_then_rebuilt_equals
     let steps = every_step(&before, &prepare, &expected, &[]);
     assert!(steps.iter().any(|step| is_state_step(step, "(half appended to ")), "no kill while appending: {steps:?}");
     assert!(!steps.iter().any(|step| step.contains("stat-cache")), "not the change path: {steps:?}");
+    // The fast path is unsealed, patched in place and sealed again, and the build manifest's
+    // lines are patched in place: a kill between any two of those writes is among the steps.
+    let fast_path_patches =
+        steps.iter().filter(|step| step.contains("(patched ") && step.ends_with("/.sprig/fastpath)"));
+    assert!(fast_path_patches.count() >= 3, "the fast path is not patched in place: {steps:?}");
+    assert!(
+        steps.iter().any(|step| step.contains("(patched ") && step.ends_with("/build-out/manifest.json)")),
+        "the build manifest is not patched in place: {steps:?}"
+    );
 }
 
 #[test]

@@ -394,7 +394,9 @@ pub fn look_at(project: &Project, decided: &Loaded<'_>, pool: &rayon::ThreadPool
     while start < indices.len() {
         let folder = folder_of(decided.file(indices[start] as usize).path);
         let mut end = start + 1;
-        while end < indices.len() && end - start < PIECE && folder_of(decided.file(indices[end] as usize).path) == folder
+        while end < indices.len()
+            && end - start < PIECE
+            && folder_of(decided.file(indices[end] as usize).path) == folder
         {
             end += 1;
         }
@@ -404,7 +406,8 @@ pub fn look_at(project: &Project, decided: &Loaded<'_>, pool: &rayon::ThreadPool
     let disk = project.disk();
     let changed_in = |(folder, piece): &(&str, &[u32])| -> Vec<u32> {
         let files: Vec<Tracked<'_>> = piece.iter().map(|&index| decided.file(index as usize)).collect();
-        let names: Vec<&str> = files.iter().map(|file| &file.path[folder.len() + usize::from(!folder.is_empty())..]).collect();
+        let names: Vec<&str> =
+            files.iter().map(|file| &file.path[folder.len() + usize::from(!folder.is_empty())..]).collect();
         let stats = disk.lstat_in(&project.root.join(folder), &names);
         piece
             .iter()

@@ -251,7 +251,12 @@ impl Disk for MemoryDisk {
             Some(Entry::File { bytes: content, sig }) => {
                 let at = at as usize;
                 let Some(place) = at.checked_add(bytes.len()).and_then(|end| content.get_mut(at..end)) else {
-                    anyhow::bail!("{}: cannot write {} bytes at {at}: the file has {}", path.display(), bytes.len(), content.len());
+                    anyhow::bail!(
+                        "{}: cannot write {} bytes at {at}: the file has {}",
+                        path.display(),
+                        bytes.len(),
+                        content.len()
+                    );
                 };
                 place.copy_from_slice(bytes);
                 (sig.mtime_ns, sig.ctime_ns) = (time, time);

@@ -61,8 +61,12 @@ impl Disk for RealDisk {
                 #[allow(clippy::unnecessary_cast)]
                 let sig = FileSig {
                     size: stat.st_size as u64,
-                    mtime_ns: (stat.st_mtime as i64).saturating_mul(1_000_000_000).saturating_add(stat.st_mtime_nsec as i64),
-                    ctime_ns: (stat.st_ctime as i64).saturating_mul(1_000_000_000).saturating_add(stat.st_ctime_nsec as i64),
+                    mtime_ns: (stat.st_mtime as i64)
+                        .saturating_mul(1_000_000_000)
+                        .saturating_add(stat.st_mtime_nsec as i64),
+                    ctime_ns: (stat.st_ctime as i64)
+                        .saturating_mul(1_000_000_000)
+                        .saturating_add(stat.st_ctime_nsec as i64),
                     inode: stat.st_ino as u64,
                 };
                 Ok(Stat { kind, sig })
