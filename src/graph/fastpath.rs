@@ -599,3 +599,96 @@ fn graph_hasher(
 pub fn remove(project: &Project) {
     let _ = project.disk().remove_file(&project.state_dir().join(FILE_NAME));
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::graph::disk::memory::MemoryDisk;
+
+    fn sig(seed: u64) -> FileSig {
+        FileSig { size: seed, mtime_ns: -(seed as i64), ctime_ns: seed as i64 * 3, inode: seed + 7 }
+    }
+
+    fn tracked(path: &str, seed: u8) -> Tracked<'_> {
+        Tracked { path, sig: sig(u64::from(seed)), hash: [seed; 32], racy: seed % 2 == 1 }
+    }
+
+    #[test]
+    fn the_decided_graph_reads_back_as_written_patches_in_place_and_is_refused_unsealed_or_damaged() {
+        let disk = Arc::new(MemoryDisk::new());
+        let line = r#"{"path":"x/b.out","hash":"blake3:00","node":"copy:b"}"#;
+        let manifest = format!("{{\"format\":\"m\",\"format_version\":1,\"outputs\":[\n{line}\n]}}\n");
+        disk.write(Path::new("/p/assets-src/a.src"), b"a");
+        disk.write(Path::new("/p/build-out/manifest.json"), manifest.as_bytes());
+        let project = Project::open_on(disk.clone(), Path::new("/p")).expect("project");
+        let decided = Decided {
+            key: [9; 32],
+            nodes: 3,
+            selected: 2,
+            unused: vec!["copy:c"],
+            excluded: vec![2],
+            files: vec![tracked("assets-src/a.src", 1), tracked("assets-src/a/z", 2), tracked("build-out/x/b.out", 3)],
+            ends: vec![1, 1, 3],
+            users: vec![0, 0, 1],
+            records: vec![20, NO_RECORD, 44],
+            log: LogPosition { len: 99, entries: 3 },
+            live: 2,
+        };
+        write(&project, &decided).expect("write");
+        let saved = Saved::read(&project).expect("saved");
+        let loaded = saved.decided().expect("sealed and consistent");
+        let back = loaded.to_decided();
+        assert_eq!(
+            (back.key, back.nodes, back.selected, &back.unused, &back.excluded, &back.files),
+            (decided.key, decided.nodes, decided.selected, &decided.unused, &decided.excluded, &decided.files)
+        );
+        assert_eq!((&back.ends, &back.users, &back.records), (&decided.ends, &decided.users, &decided.records));
+        assert_eq!((back.log, back.live), (decided.log, decided.live));
+        assert_eq!(loaded.users_of(2), [0, 1]);
+        assert_eq!(loaded.find("assets-src/a/z"), Some(1));
+        assert_eq!(loaded.find("assets-src/b"), None);
+        // A folder holds the files under it, not its namesake with a suffix.
+        assert_eq!(loaded.files_under("assets-src/a").collect::<Vec<_>>(), [1]);
+        assert_eq!(loaded.files_under("build-out").collect::<Vec<_>>(), [2]);
+        // The output's line in the build manifest, found where it starts.
+        let start = manifest.find(line).expect("line") as u64;
+        assert_eq!((loaded.manifest_line(0), loaded.manifest_line(2)), (None, Some(start)));
+        // The racy source, the missing source and the missing output all count as changed.
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("pool");
+        assert_eq!(look(&project, &loaded, &pool), Look::Changed(vec![0, 1, 2]));
+        assert_eq!(look_at(&project, &loaded, &pool, Some(&[1])), Look::Changed(vec![1]));
+
+        // Unsealed: not used; patched and sealed again: the patched fields, the rest as it was.
+        unseal(&project).expect("unseal");
+        assert!(Saved::read(&project).expect("saved").decided().is_none());
+        let patched = Patch {
+            files: vec![(1, sig(40), [40; 32], false)],
+            records: vec![(1, 77)],
+            log: LogPosition { len: 150, entries: 4 },
+            live: 3,
+        };
+        patch(&project, &loaded, &patched).expect("patch");
+        let saved = Saved::read(&project).expect("saved");
+        let again = saved.decided().expect("sealed again").to_decided();
+        assert_eq!(again.files[1], Tracked { path: "assets-src/a/z", sig: sig(40), hash: [40; 32], racy: false });
+        assert_eq!((again.files[0], again.files[2]), (decided.files[0], decided.files[2]));
+        assert_eq!(again.records, [20, 77, 44]);
+        assert_eq!((again.log, again.live), (patched.log, patched.live));
+
+        // Damaged: a user beyond the nodes, a cut file, another version.
+        let path = project.state_dir().join(FILE_NAME);
+        let bytes = disk.read(&path).expect("read");
+        let users_at = FILES_AT + 3 * FILE_LEN;
+        let mut damaged = bytes.clone();
+        damaged[users_at..users_at + 4].copy_from_slice(&3u32.to_le_bytes());
+        assert!(Loaded::parse(&damaged).is_none(), "a user beyond the nodes");
+        assert!(Loaded::parse(&bytes[..bytes.len() - 1]).is_none(), "cut");
+        let mut other = bytes.clone();
+        other[MAGIC.len()] ^= 1;
+        assert!(Loaded::parse(&other).is_none(), "another version");
+        assert!(Loaded::parse(&bytes).is_some());
+    }
+}
