@@ -72,7 +72,7 @@ pub struct Tracked<'a> {
     pub racy: bool,
 }
 
-/// The decided graph of a build, as [`write`] takes it.
+/// The decided graph of a build, as [`write()`] takes it.
 #[derive(Debug)]
 pub struct Decided<'a> {
     pub key: Hash,
@@ -338,7 +338,7 @@ impl<'a> Loaded<'a> {
         })
     }
 
-    /// Everything, as [`write`] takes it (for the change path's rare whole rewrite).
+    /// Everything, as [`write()`] takes it (for the change path's rare whole rewrite).
     pub fn to_decided(&self) -> Decided<'a> {
         Decided {
             key: self.key,
