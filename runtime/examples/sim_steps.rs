@@ -21,6 +21,28 @@ fn arg<T: std::str::FromStr>(args: &[String], index: usize, what: &str) -> T {
     args.get(index).and_then(|value| value.parse().ok()).unwrap_or_else(|| panic!("argument {index}: {what}"))
 }
 
+/// The silk modes' arguments, `CHAINS SUBSTEPS THREADS STEPS`, and a pool of that many threads.
+struct SilkArgs {
+    chains: usize,
+    substeps: u32,
+    threads: usize,
+    steps: u32,
+    pool: rayon::ThreadPool,
+}
+
+impl SilkArgs {
+    fn parse(args: &[String]) -> Self {
+        let threads: usize = arg(args, 4, "threads");
+        Self {
+            chains: arg(args, 2, "chain count"),
+            substeps: arg(args, 3, "substeps"),
+            threads,
+            steps: arg(args, 5, "steps"),
+            pool: rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool"),
+        }
+    }
+}
+
 /// CPU time of the process so far, seconds (Linux; 0 elsewhere).
 fn cpu_time() -> f64 {
     let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else { return 0.0 };
@@ -120,11 +142,7 @@ fn main() {
             );
         }
         Some("silk") => {
-            let chains: usize = arg(&args, 2, "chain count");
-            let substeps: u32 = arg(&args, 3, "substeps");
-            let threads: usize = arg(&args, 4, "threads");
-            let steps: u32 = arg(&args, 5, "steps");
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
+            let SilkArgs { chains, substeps, steps, pool, .. } = SilkArgs::parse(&args);
             let (mut system, anchors) = common::silk_system(chains, substeps);
             pool.install(|| {
                 for frame in 0..steps {
@@ -135,11 +153,7 @@ fn main() {
             println!("hash {:016x}", hasher.finish());
         }
         Some("silk-plain") => {
-            let chains: usize = arg(&args, 2, "chain count");
-            let substeps: u32 = arg(&args, 3, "substeps");
-            let threads: usize = arg(&args, 4, "threads");
-            let steps: u32 = arg(&args, 5, "steps");
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
+            let SilkArgs { chains, substeps, steps, pool, .. } = SilkArgs::parse(&args);
             let (mut system, anchors) = common::plain_silk_system(chains, substeps);
             pool.install(|| {
                 for frame in 0..steps {
@@ -150,11 +164,7 @@ fn main() {
         }
         Some("silk-vs") => {
             // sprig's and the plain step's frames alternately, each timed: medians and minima.
-            let chains: usize = arg(&args, 2, "chain count");
-            let substeps: u32 = arg(&args, 3, "substeps");
-            let threads: usize = arg(&args, 4, "threads");
-            let steps: u32 = arg(&args, 5, "steps");
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
+            let SilkArgs { chains, substeps, threads, steps, pool } = SilkArgs::parse(&args);
             let (mut sprig, anchors) = common::silk_system(chains, substeps);
             let (mut plain, _) = common::plain_silk_system(chains, substeps);
             let (mut sprig_times, mut plain_times) = (Vec::new(), Vec::new());
