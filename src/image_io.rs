@@ -409,7 +409,9 @@ mod tests {
         ];
         let path = Path::new("c.png");
         for image in &images {
-            for channel in [Channel::Alpha, Channel::Luma, Channel::Luma601, Channel::Red, Channel::Green, Channel::Blue] {
+            for channel in
+                [Channel::Alpha, Channel::Luma, Channel::Luma601, Channel::Red, Channel::Green, Channel::Blue]
+            {
                 let Ok(coverage) = coverage(image, channel, path) else {
                     assert!(mask(image, channel, 0.5, path).is_err(), "{channel:?} refused alike");
                     continue;

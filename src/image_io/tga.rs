@@ -60,7 +60,8 @@ impl Header {
     /// Where the pixels of an uncompressed 8-bit grayscale image (type 3, no colour map, no
     /// alpha bits, left to right) start; `None` for every other kind.
     pub(super) fn raw_gray8_pixels(&self) -> Option<usize> {
-        let plain = self.image_type == 3 && self.colormap_type == 0 && self.colormap_length == 0 && self.pixel_depth == 8;
+        let plain =
+            self.image_type == 3 && self.colormap_type == 0 && self.colormap_length == 0 && self.pixel_depth == 8;
         (plain && self.alpha_bits == 0 && !self.right_to_left).then_some(18 + self.id_length)
     }
 
