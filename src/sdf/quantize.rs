@@ -2,7 +2,7 @@
 //! defined once in [`sprig_runtime::format::sdf::encode_a8`]) applied to whole fields.
 
 use rayon::prelude::*;
-use sprig_runtime::format::sdf::{decode_a8, encode_a8};
+use sprig_runtime::format::sdf::decode_a8;
 
 use super::Field;
 
@@ -18,7 +18,7 @@ pub fn encode_field(field: &Field, spread: f32) -> Vec<u8> {
     bytes
 }
 
-/// [`encode_a8`] without its call to the library's `floor` (SSE2 has no rounding instruction, so
+/// [`sprig_runtime::format::sdf::encode_a8`] without its call to the library's `floor` (SSE2 has no rounding instruction, so
 /// `floor` is a function call per texel): the same code, then a saturating cast, which truncates
 /// toward zero and clamps to 0..=255. For every code that is `clamp(floor(code), 0, 255)`:
 /// codes below 0 become 0 either way. The same bytes for every `f32` (tested below).
@@ -36,6 +36,7 @@ pub fn decode_field(width: usize, height: usize, bytes: &[u8], spread: f32) -> F
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sprig_runtime::format::sdf::encode_a8;
 
     #[test]
     fn the_inline_encoding_gives_the_bytes_of_the_runtime_definition_for_every_kind_of_float() {
