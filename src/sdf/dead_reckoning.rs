@@ -144,12 +144,7 @@ fn banded(mask: &Mask, bands: usize) -> Field {
     for (band, own_end) in (1..bands).zip(ends) {
         carry = stitch(carry, own_end, forward_bands[band].chunks_exact_mut(width).enumerate(), |rows, row, out| {
             rows.forward_row();
-            let same = rows.row_offsets() == &out[..];
-            if !same {
-                out.copy_from_slice(rows.row_offsets());
-            }
-            rows.finish_row(mask, starts[band] + row);
-            same
+            rows.keep_or_replace(out, mask, starts[band] + row)
         });
     }
     drop(forward_bands);
@@ -179,12 +174,7 @@ fn banded(mask: &Mask, bands: usize) -> Field {
         let rows_in_order = backward_bands[band].chunks_exact_mut(width).zip(forward_rows(band)).enumerate().rev();
         carry = stitch(carry, own_end, rows_in_order, |rows, row, (out, forward)| {
             rows.backward_row(forward);
-            let same = rows.row_offsets() == &out[..];
-            if !same {
-                out.copy_from_slice(rows.row_offsets());
-            }
-            rows.finish_row(mask, starts[band] + row);
-            same
+            rows.keep_or_replace(out, mask, starts[band] + row)
         });
     }
     drop(backward_bands);
@@ -329,6 +319,16 @@ impl Rows {
     /// The finished row's packed offsets.
     fn row_offsets(&self) -> &[i32] {
         &self.offset[1..][..self.width]
+    }
+
+    /// Whether the finished row `y` equals `stored`, which it replaces if not; then hands it on.
+    fn keep_or_replace(&mut self, stored: &mut [i32], mask: &Mask, y: usize) -> bool {
+        let same = self.row_offsets() == stored;
+        if !same {
+            stored.copy_from_slice(self.row_offsets());
+        }
+        self.finish_row(mask, y);
+        same
     }
 
     /// Hands the finished row `y` on to the next one.
