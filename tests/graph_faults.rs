@@ -82,6 +82,53 @@ fn a_manifest_that_cannot_be_written_still_gets_the_summary_and_keeps_the_state(
     assert_eq!(differences(&clean.snapshot(), &project.snapshot()), Vec::<String>::new());
 }
 
+/// The same after one edited source (the change path, which patches `manifest.json` in place):
+/// the build stalls in its first job while a folder takes the manifest's place, so the change
+/// path has begun before the patch fails. The summary line comes, then the error; nothing is lost.
+#[test]
+fn a_manifest_that_cannot_be_patched_on_the_change_path_still_gets_the_summary() {
+    let project = Project::sample();
+    project.ok(&["build", "--all"]);
+    project.write("notes.txt", b"other notes\n");
+    let mut child = project
+        .command(&["build", "--all"])
+        .env("SPRIG_FAULT_STALL_ON", "build-out/files/notes")
+        .env("SPRIG_FAULT_STALL_SECONDS", "3")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let stderr = child.stderr.take().expect("stderr");
+    let (sender, stalled) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        use std::io::BufRead;
+        let mut lines = Vec::new();
+        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+            if line.contains("fault injection: stalling") {
+                let _ = sender.send(());
+            }
+            lines.push(line);
+        }
+        lines.join("\n")
+    });
+    stalled.recv_timeout(Duration::from_secs(120)).expect("the build never stalled");
+    let manifest = project.out("manifest.json");
+    std::fs::remove_file(&manifest).expect("remove");
+    std::fs::create_dir_all(manifest.join("inside")).expect("folder");
+    let output = child.wait_with_output().expect("wait");
+    let stderr = reader.join().expect("stderr reader");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert_ne!(output.status.code(), Some(0), "{stdout}\n{stderr}");
+    assert!(stdout.contains("2 built, 5 up to date"), "no summary line:\n{stdout}\n{stderr}");
+    assert!(stderr.contains("manifest.json: cannot"), "{stderr}");
+    std::fs::remove_dir_all(&manifest).expect("free the place");
+    assert_eq!(project.built(&["build", "--all"]), Vec::<String>::new());
+    let clean = Project::sample();
+    clean.write("notes.txt", b"other notes\n");
+    clean.ok(&["build", "--all"]);
+    assert_eq!(differences(&clean.snapshot(), &project.snapshot()), Vec::<String>::new());
+}
+
 #[test]
 fn a_state_or_stat_cache_that_cannot_be_saved_is_an_error_naming_it_after_the_summary() {
     for (blocked, says) in

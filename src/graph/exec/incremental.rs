@@ -98,8 +98,8 @@ impl Part {
     }
 }
 
-/// Builds what `changed` files concern. `Ok(None)`: fall back to the ordinary path (nothing was
-/// written).
+/// Builds what `changed` files concern, with the outcome of the bookkeeping writes (reported
+/// after the summary line). `Ok(None)`: fall back to the ordinary path (nothing was written).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn run(
     project: &Project,
@@ -110,7 +110,7 @@ pub(super) fn run(
     graph_key: &Hash,
     decided: &Loaded<'_>,
     changed: &[u32],
-) -> Result<Option<Summary>> {
+) -> Result<Option<(Summary, Result<()>)>> {
     let Some(saved) = snapshot::Saved::open(project, graph_key) else { return Ok(None) };
     let Some(view) = saved.view(kinds) else { return Ok(None) };
     if view.len() != decided.nodes as usize {
@@ -152,25 +152,31 @@ pub(super) fn run(
     let result = session.build(reporter);
     reporter.finish_bar();
     result?;
-    session.finish_partial(&|output| decided.find(output.as_str()).and_then(|index| decided.manifest_line(index)))?;
-    let live = decided.live as usize
-        + part.graph.nodes.iter().filter(|node| session.state.get(&node.id).is_some()).count()
-        - records_before;
-    let clean = session.summary.failed == 0 && session.summary.skipped == 0;
-    if session.state.wants_compaction(live) {
-        // Rare (after as many changed records as there are nodes): the whole state, rewritten.
-        // Every offset moves, so the fast path stays unsealed: the next build takes the ordinary
-        // path and writes it anew.
-        let (mut whole, _) = State::load(project);
-        whole.compact(project)?;
-    } else if clean {
-        write_fast_path(project, &session, &part, decided, changed, live)?;
+    // A bookkeeping write that fails (a full disk) still gets the summary line, then the error;
+    // the fast path stays unsealed, so the next build takes the ordinary path.
+    let mut bookkeeping =
+        session.finish_partial(&|output| decided.find(output.as_str()).and_then(|index| decided.manifest_line(index)));
+    if bookkeeping.is_ok() {
+        let live = decided.live as usize
+            + part.graph.nodes.iter().filter(|node| session.state.get(&node.id).is_some()).count()
+            - records_before;
+        let clean = session.summary.failed == 0 && session.summary.skipped == 0;
+        if session.state.wants_compaction(live) {
+            // Rare (after as many changed records as there are nodes): the whole state, rewritten.
+            // Every offset moves, so the fast path stays unsealed: the next build takes the
+            // ordinary path and writes it anew.
+            let (mut whole, _) = State::load(project);
+            bookkeeping = whole.compact(project);
+        } else if clean && let Err(error) = write_fast_path(project, &session, &part, decided, changed, live) {
+            // Only a cache, as on the ordinary path.
+            reporter.event(&Event::Note { message: &format!("warning: cannot save the fast path: {error:#}") });
+        }
     }
     let mut summary = session.summary.clone();
     summary.up_to_date += decided.selected as usize - session.selected;
     summary.unused = unused.len();
     summary.decided = session.selected;
-    Ok(Some(summary))
+    Ok(Some((summary, bookkeeping)))
 }
 
 /// A stat cache of the part's files from the fast path's signatures and hashes (racy ones left

@@ -184,13 +184,13 @@ fn run_with(
             }
             fastpath::Look::Changed(changed) if options.mode == Mode::Build => {
                 let result = incremental::run(project, kinds, options, reporter, &pool, &graph_key, decided, &changed)?;
-                if let Some(summary) = result {
+                if let Some((summary, bookkeeping)) = result {
                     reporter.event(&Event::Summary {
                         summary: &summary,
                         duration_ms: millis(started.elapsed()),
                         mode: options.mode.name(),
                     });
-                    return Ok(summary);
+                    return bookkeeping.map(|()| summary);
                 }
             }
             _ => {}
