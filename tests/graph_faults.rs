@@ -21,6 +21,41 @@ fn temporary_files(folder: &std::path::Path) -> Vec<String> {
     graph_support::snapshot(folder).into_keys().filter(|name| name.ends_with(".tmp~")).collect()
 }
 
+/// A build that stalls (by fault injection, for `seconds`) at the first durable step whose
+/// description holds `stall_on`; [`Stalled::start`] returns once it stalls.
+struct Stalled {
+    child: std::process::Child,
+    stderr: std::io::BufReader<std::process::ChildStderr>,
+}
+
+impl Stalled {
+    fn start(project: &Project, args: &[&str], stall_on: &str, seconds: u32) -> Self {
+        let mut child = project
+            .command(args)
+            .env("SPRIG_FAULT_STALL_ON", stall_on)
+            .env("SPRIG_FAULT_STALL_SECONDS", seconds.to_string())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn");
+        let mut stderr = std::io::BufReader::new(child.stderr.take().expect("stderr"));
+        let mut line = String::new();
+        while !line.contains("fault injection: stalling") {
+            line.clear();
+            assert!(std::io::BufRead::read_line(&mut stderr, &mut line).expect("read") > 0, "no stall");
+        }
+        Self { child, stderr }
+    }
+
+    /// Waits for the end: the exit code, standard output, and standard error after the stall.
+    fn finish(mut self) -> (Option<i32>, String, String) {
+        let mut rest = String::new();
+        std::io::Read::read_to_string(&mut self.stderr, &mut rest).expect("read");
+        let output = self.child.wait_with_output().expect("wait");
+        (output.status.code(), String::from_utf8_lossy(&output.stdout).into_owned(), rest)
+    }
+}
+
 #[test]
 fn an_output_that_cannot_be_replaced_midway_leaves_every_output_of_its_node_as_it_was() {
     let project = Project::sample();
@@ -90,35 +125,12 @@ fn a_manifest_that_cannot_be_patched_on_the_change_path_still_gets_the_summary()
     let project = Project::sample();
     project.ok(&["build", "--all"]);
     project.write("notes.txt", b"other notes\n");
-    let mut child = project
-        .command(&["build", "--all"])
-        .env("SPRIG_FAULT_STALL_ON", "build-out/files/notes")
-        .env("SPRIG_FAULT_STALL_SECONDS", "3")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn");
-    let stderr = child.stderr.take().expect("stderr");
-    let (sender, stalled) = std::sync::mpsc::channel();
-    let reader = std::thread::spawn(move || {
-        use std::io::BufRead;
-        let mut lines = Vec::new();
-        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
-            if line.contains("fault injection: stalling") {
-                let _ = sender.send(());
-            }
-            lines.push(line);
-        }
-        lines.join("\n")
-    });
-    stalled.recv_timeout(Duration::from_secs(120)).expect("the build never stalled");
+    let build = Stalled::start(&project, &["build", "--all"], "build-out/files/notes", 3);
     let manifest = project.out("manifest.json");
     std::fs::remove_file(&manifest).expect("remove");
     std::fs::create_dir_all(manifest.join("inside")).expect("folder");
-    let output = child.wait_with_output().expect("wait");
-    let stderr = reader.join().expect("stderr reader");
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    assert_ne!(output.status.code(), Some(0), "{stdout}\n{stderr}");
+    let (code, stdout, stderr) = build.finish();
+    assert_ne!(code, Some(0), "{stdout}\n{stderr}");
     assert!(stdout.contains("2 built, 5 up to date"), "no summary line:\n{stdout}\n{stderr}");
     assert!(stderr.contains("manifest.json: cannot"), "{stderr}");
     std::fs::remove_dir_all(&manifest).expect("free the place");
@@ -175,24 +187,9 @@ fn a_kill_during_a_long_node_keeps_the_quick_nodes_finished_before_it() {
         manifest.push_str(&format!("[copy.quick{index}]\nsource = \"quick{index}.txt\"\n"));
     }
     project.write("sprig.toml", manifest.as_bytes());
-    let mut child = project
-        .command(&["build", "--all", "-j2", "--message-format", "json"])
-        .env("SPRIG_FAULT_STALL_ON", "build-out/files/long")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn");
-    let stderr = child.stderr.take().expect("stderr");
-    let (sender, stalled) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        use std::io::BufRead;
-        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
-            if line.contains("fault injection: stalling") {
-                let _ = sender.send(line);
-            }
-        }
-    });
-    stalled.recv_timeout(Duration::from_secs(120)).expect("the long node never stalled");
+    // Its standard error stays open (held by `build`) while it is killed.
+    let mut build =
+        Stalled::start(&project, &["build", "--all", "-j2", "--message-format", "json"], "build-out/files/long", 120);
     // Wait (while the long node stalls) until the state holds every quick node: the save must
     // come on its own, not when a node finishes, since none finishes any more.
     let sprig_project = sprig::graph::paths::Project::open(project.root()).expect("project");
@@ -206,9 +203,9 @@ fn a_kill_during_a_long_node_keeps_the_quick_nodes_finished_before_it() {
         assert!(Instant::now() < deadline, "the quick nodes were not saved while the long one ran");
         std::thread::sleep(Duration::from_millis(100));
     }
-    assert!(child.try_wait().expect("try_wait").is_none(), "the build ended before the kill");
-    child.kill().expect("kill");
-    child.wait().expect("reap");
+    assert!(build.child.try_wait().expect("try_wait").is_none(), "the build ended before the kill");
+    build.child.kill().expect("kill");
+    build.child.wait().expect("reap");
     assert_eq!(project.built(&["build", "--all"]), ["copy:long"]);
     assert_eq!(project.built(&["build", "--all"]), Vec::<String>::new());
 }
@@ -245,28 +242,13 @@ fn copy_beside_an_outside_secret() -> (Project, tempfile::TempDir) {
 #[test]
 fn a_source_swapped_for_an_outside_link_after_planning_is_refused_when_read() {
     let (project, outside) = copy_beside_an_outside_secret();
-    let mut child = project
-        .command(&["build", "--all"])
-        .env("SPRIG_FAULT_STALL_ON", "/.sprig/running")
-        .env("SPRIG_FAULT_STALL_SECONDS", "2")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn");
-    let mut stderr = std::io::BufReader::new(child.stderr.take().expect("stderr"));
-    let mut line = String::new();
-    while !line.contains("fault injection: stalling") {
-        line.clear();
-        assert!(std::io::BufRead::read_line(&mut stderr, &mut line).expect("read") > 0, "no stall");
-    }
+    let build = Stalled::start(&project, &["build", "--all"], "/.sprig/running", 2);
     // Planned (the source was probed and hashed as a regular file); now it becomes a link.
     let link = project.root().join("assets-src/link.tmp");
     std::os::unix::fs::symlink(outside.path().join("secret.txt"), &link).expect("link");
     std::fs::rename(&link, project.source("notes.txt")).expect("swap");
-    let mut rest = String::new();
-    std::io::Read::read_to_string(&mut stderr, &mut rest).expect("read");
-    let status = child.wait().expect("wait");
-    assert_eq!(status.code(), Some(1), "{rest}");
+    let (code, _, rest) = build.finish();
+    assert_eq!(code, Some(1), "{rest}");
     assert!(rest.contains("assets-src/notes.txt: refused: resolves to"), "{rest}");
     assert!(rest.contains("outside"), "{rest}");
     assert_eq!(files_holding(&project, b"SECRET-FROM-OUTSIDE"), Vec::<String>::new());

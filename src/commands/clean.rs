@@ -6,16 +6,16 @@ use crate::cli::CleanArgs;
 use crate::graph::lock::Contention;
 use crate::graph::paths::Project;
 use crate::graph::report::{MessageFormat, Reporter};
-use crate::graph::{outputs, stages};
+use crate::graph::{clean, stages};
 
 pub fn run(args: &CleanArgs) -> Result<u8> {
     let project = Project::open(&args.project.project)?;
     let contention = if args.no_wait { Contention::Fail } else { Contention::Wait };
     let reporter = Reporter::new(MessageFormat::Human, false);
     let cleaned = if args.dead {
-        outputs::clean_dead(&project, stages::builtin(), contention, &reporter, args.dry_run)?
+        clean::clean_dead(&project, stages::builtin(), contention, &reporter, args.dry_run)?
     } else {
-        outputs::clean_all(&project, contention, &reporter, args.dry_run)?
+        clean::clean_all(&project, contention, &reporter, args.dry_run)?
     };
     let verb = if args.dry_run { "would remove" } else { "removed" };
     if args.dead || args.dry_run {

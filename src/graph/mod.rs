@@ -16,6 +16,7 @@
 //! - [`remote`] speaks Bazel's HTTP remote-cache protocol, so a team shares converted outputs.
 //! - [`stages`] holds the built-in stages.
 
+pub mod clean;
 pub mod diagnostic;
 pub mod disk;
 pub mod exec;
