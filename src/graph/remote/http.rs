@@ -17,7 +17,8 @@ pub struct Timeouts {
     /// For each read or write to make progress: a server that accepts and then stalls is given
     /// up on after this long.
     pub idle: Duration,
-    /// For one whole request, however the bytes trickle.
+    /// For each phase of a request (sending it and its body, receiving the answer and its body),
+    /// however the bytes trickle.
     pub request: Duration,
 }
 
@@ -95,7 +96,13 @@ impl HttpStore {
             .timeout_connect(Some(timeouts.connect))
             .timeout_per_read(Some(timeouts.idle))
             .timeout_per_write(Some(timeouts.idle))
-            .timeout_per_call(Some(timeouts.request))
+            // Each phase of a request is bounded rather than the call as a whole: a whole-call
+            // bound also applies to name resolution, which ureq then runs on a thread of its own
+            // per request (half of a small download's time). The host is resolved without one.
+            .timeout_send_request(Some(timeouts.request))
+            .timeout_send_body(Some(timeouts.request))
+            .timeout_recv_response(Some(timeouts.request))
+            .timeout_recv_body(Some(timeouts.request))
             .tls_config(tls)
             .user_agent(concat!("sprig/", env!("CARGO_PKG_VERSION")))
             .build();
