@@ -11,7 +11,7 @@ use std::sync::Arc;
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use sprig::graph::disk::Disk;
 use sprig::graph::disk::memory::MemoryDisk;
-use sprig::graph::exec::{self, BuildOptions, Mode};
+use sprig::graph::exec::{self, BuildOptions};
 use sprig::graph::lock::Contention;
 use sprig::graph::paths::Project;
 use sprig::graph::plan::Targets;
@@ -37,14 +37,9 @@ fn source(index: usize) -> PathBuf {
 
 fn build(project: &Project) -> Summary {
     let options = BuildOptions {
-        targets: Targets { all: true, ..Targets::default() },
-        jobs: 2,
-        heavy_jobs: 2,
         heavy_memory: None,
-        mode: Mode::Build,
         contention: Contention::Fail,
-        jobserver: None,
-        remote: None,
+        ..BuildOptions::build(Targets { all: true, ..Targets::default() }, 2)
     };
     let summary = exec::run(project, stages::builtin(), &options, &mut Reporter::silent()).expect("build");
     assert_eq!(summary.failed, 0);

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
-use sprig::graph::exec::{self, BuildOptions, Mode};
+use sprig::graph::exec::{self, BuildOptions};
 use sprig::graph::lock::Contention;
 use sprig::graph::paths::Project;
 use sprig::graph::plan::Targets;
@@ -33,14 +33,9 @@ fn project(root: &Path) -> Project {
 
 fn build(project: &Project, jobs: usize) {
     let options = BuildOptions {
-        targets: Targets { all: true, ..Targets::default() },
-        jobs,
-        heavy_jobs: jobs,
         heavy_memory: None,
-        mode: Mode::Build,
         contention: Contention::Fail,
-        jobserver: None,
-        remote: None,
+        ..BuildOptions::build(Targets { all: true, ..Targets::default() }, jobs)
     };
     let summary = exec::run(project, stages::builtin(), &options, &mut Reporter::silent()).expect("build");
     assert_eq!(summary.failed, 0);

@@ -29,14 +29,12 @@ pub fn run(args: &BuildArgs) -> Result<u8> {
         _ => Mode::Build,
     };
     let options = BuildOptions {
-        targets: targets(&args.targets),
-        jobs,
         heavy_jobs: args.heavy_jobs.unwrap_or(jobs),
-        heavy_memory: jobs::default_heavy_memory(),
         mode,
         contention: if args.no_wait { Contention::Fail } else { Contention::Wait },
         jobserver: jobs::inherited(),
         remote: remote_cache(args, &project)?,
+        ..BuildOptions::build(targets(&args.targets), jobs)
     };
     let mut reporter = Reporter::new(args.message_format, args.explain || mode == Mode::DryRun);
     let summary = exec::run_then_exit(&project, stages::builtin(), &options, &mut reporter)?;

@@ -10,7 +10,6 @@ use super::catalog::Item;
 use crate::error::input_error;
 use crate::graph::exec::{self, BuildOptions, Mode};
 use crate::graph::jobs;
-use crate::graph::lock::Contention;
 use crate::graph::paths::Project;
 use crate::graph::plan::{Graph, Targets};
 use crate::graph::report::Reporter;
@@ -32,17 +31,7 @@ fn targets(items: &[Item]) -> Targets {
 }
 
 fn options(items: &[Item], mode: Mode) -> BuildOptions {
-    let jobs = jobs::default_jobs();
-    BuildOptions {
-        targets: targets(items),
-        jobs,
-        heavy_jobs: jobs,
-        heavy_memory: jobs::default_heavy_memory(),
-        mode,
-        contention: Contention::Wait,
-        jobserver: None,
-        remote: None,
-    }
+    BuildOptions { mode, ..BuildOptions::build(targets(items), jobs::default_jobs()) }
 }
 
 /// Builds what `items` need. `changed` are the sources the watcher saw change, trusted (see

@@ -40,3 +40,21 @@ pub struct BuildOptions {
     /// The team's remote cache (docs/remote-cache.md); `None`: local state only.
     pub remote: Option<crate::graph::remote::Remote>,
 }
+
+impl BuildOptions {
+    /// A build of `targets` with `jobs` jobs as `sprig build` runs it by default: as many heavy
+    /// stages as jobs within 3/4 of free memory, waiting for another build's lock, no jobserver and
+    /// no remote cache. Callers change what differs with struct update syntax.
+    pub fn build(targets: Targets, jobs: usize) -> Self {
+        Self {
+            targets,
+            jobs,
+            heavy_jobs: jobs,
+            heavy_memory: crate::graph::jobs::default_heavy_memory(),
+            mode: Mode::Build,
+            contention: Contention::Wait,
+            jobserver: None,
+            remote: None,
+        }
+    }
+}

@@ -247,14 +247,12 @@ impl TestProject {
 /// Options of a run of every target that fails at once on a held lock.
 fn options(mode: Mode, jobs: usize, heavy_jobs: usize, jobserver: Option<jobserver::Client>) -> BuildOptions {
     BuildOptions {
-        targets: Targets { all: true, ..Targets::default() },
-        jobs,
         heavy_jobs,
         heavy_memory: None,
         mode,
         contention: Contention::Fail,
         jobserver,
-        remote: None,
+        ..BuildOptions::build(Targets { all: true, ..Targets::default() }, jobs)
     }
 }
 
