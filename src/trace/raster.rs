@@ -85,13 +85,7 @@ impl Raster {
         let (ix, iy) = (ix as i64, iy as i64);
         let (a, b, c, d) =
             (self.texel(ix, iy), self.texel(ix + 1, iy), self.texel(ix, iy + 1), self.texel(ix + 1, iy + 1));
-        let mut out = [0.0; 4];
-        for channel in 0..4 {
-            let top = a[channel] + (b[channel] - a[channel]) * tx;
-            let bottom = c[channel] + (d[channel] - c[channel]) * tx;
-            out[channel] = top + (bottom - top) * ty;
-        }
-        out
+        mix_bilinear([a, b, c, d], tx, ty)
     }
 
     /// Bilinear alpha only (the thickness measure and the ray casts use it).
@@ -258,6 +252,19 @@ fn keys_weights(t: f64) -> [f64; 4] {
 /// PSNR in dB of two equally long sample sets with values in [0, 1]; infinite when identical.
 pub fn psnr(mean_squared_error: f64) -> f64 {
     if mean_squared_error <= 0.0 { f64::INFINITY } else { 10.0 * (1.0 / mean_squared_error).log10() }
+}
+
+/// The bilinear blend of four RGBA texels (top left, top right, bottom left, bottom right) at
+/// fractions `tx` across and `ty` down.
+#[inline]
+pub fn mix_bilinear([a, b, c, d]: [[f32; 4]; 4], tx: f32, ty: f32) -> [f32; 4] {
+    let mut out = [0.0; 4];
+    for channel in 0..4 {
+        let top = a[channel] + (b[channel] - a[channel]) * tx;
+        let bottom = c[channel] + (d[channel] - c[channel]) * tx;
+        out[channel] = top + (bottom - top) * ty;
+    }
+    out
 }
 
 #[cfg(test)]

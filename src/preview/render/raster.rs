@@ -5,6 +5,7 @@
 use glam::Vec2;
 
 use super::canvas::{Band, over};
+use crate::trace::raster::mix_bilinear;
 
 /// Sub-pixel steps per pixel of the fixed-point vertex positions (8 bits, as GPUs snap).
 const SUBPIXEL: f32 = 256.0;
@@ -43,14 +44,8 @@ impl Texture {
         let column = |x: i64| x.clamp(0, last_x) as usize;
         let row = |y: i64| y.clamp(0, last_y) as usize * self.width as usize;
         let (c0, c1, r0, r1) = (column(x0), column(x0 + 1), row(y0), row(y0 + 1));
-        let (a, b, c, d) = (self.texels[r0 + c0], self.texels[r0 + c1], self.texels[r1 + c0], self.texels[r1 + c1]);
-        let mut out = [0.0; 4];
-        for channel in 0..4 {
-            let top = a[channel] + (b[channel] - a[channel]) * tx;
-            let bottom = c[channel] + (d[channel] - c[channel]) * tx;
-            out[channel] = top + (bottom - top) * ty;
-        }
-        out
+        let texels = [self.texels[r0 + c0], self.texels[r0 + c1], self.texels[r1 + c0], self.texels[r1 + c1]];
+        mix_bilinear(texels, tx, ty)
     }
 }
 
