@@ -6,15 +6,12 @@ mod graph_support;
 mod support;
 
 use graph_support::{Project, disc_tga};
-use sprig::trace::synthetic::{KnownCurve, StripTexture};
 use sprig_runtime::format::plant::{Plant, SegmentList};
-use support::painted_part;
 
 fn arc_part(project: &Project, name: &str, bend: f64, length: f64) {
-    let curve = KnownCurve::arc([0.0, 0.0], bend, length, 120.0, 1.0);
-    let (painting, trace) = painted_part(curve, 14.0, 8.0, StripTexture::bark(5, [0.4, 0.3, 0.2]));
-    project.write(&format!("plants/{name}.tga"), &painting);
-    project.write(&format!("plants/{name}.json"), trace.as_bytes());
+    for (path, bytes) in support::arc_part_files(name, bend, length) {
+        project.write(&path, &bytes);
+    }
 }
 
 const MANIFEST: &str = r#"

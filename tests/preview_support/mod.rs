@@ -7,8 +7,6 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use sprig::trace::synthetic::{KnownCurve, StripTexture};
-
 #[path = "../graph_support/mod.rs"]
 mod graph_support;
 #[path = "../support/mod.rs"]
@@ -18,10 +16,9 @@ pub use graph_support::Project;
 
 /// Paints an arc part and writes its painting and JSON trace under `plants/`.
 pub fn arc_part(project: &Project, name: &str, bend: f64, length: f64) {
-    let curve = KnownCurve::arc([0.0, 0.0], bend, length, 120.0, 1.0);
-    let (painting, trace) = support::painted_part(curve, 14.0, 8.0, StripTexture::bark(5, [0.4, 0.3, 0.2]));
-    project.write(&format!("plants/{name}.tga"), &painting);
-    project.write(&format!("plants/{name}.json"), trace.as_bytes());
+    for (path, bytes) in support::arc_part_files(name, bend, length) {
+        project.write(&path, &bytes);
+    }
 }
 
 /// Writes `plants/NAME.json`, a one-branch trace through `points`.

@@ -101,6 +101,14 @@ pub fn painted_part(curve: KnownCurve, width_base: f64, width_tip: f64, texture:
     (tga_bytes(&case.painting), one_branch_trace("main", &case.branches[0].curve.control_points(8.0)))
 }
 
+/// The plant tests' arc part (`bend` over `length` px, 14 to 8 px wide, bark): the files
+/// `plants/NAME.tga` and `plants/NAME.json` with their bytes.
+pub fn arc_part_files(name: &str, bend: f64, length: f64) -> [(String, Vec<u8>); 2] {
+    let curve = KnownCurve::arc([0.0, 0.0], bend, length, 120.0, 1.0);
+    let (painting, trace) = painted_part(curve, 14.0, 8.0, StripTexture::bark(5, [0.4, 0.3, 0.2]));
+    [(format!("plants/{name}.tga"), painting), (format!("plants/{name}.json"), trace.into_bytes())]
+}
+
 /// The hand-traced twig of the command-line tests, written into `folder` as `twig.tga` and
 /// `twig.json` (control points every 8 px); returns both paths and the twig's true curve.
 pub fn write_twig(folder: &Path) -> (PathBuf, PathBuf, KnownCurve) {
