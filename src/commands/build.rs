@@ -82,6 +82,11 @@ fn remote_cache(args: &BuildArgs, project: &Project) -> Result<Option<Remote>> {
 fn manifest_remote_cache(project: &Project) -> Result<Option<String>> {
     let path = project.path(&ProjectPath::new(Root::Source, MANIFEST_FILE_NAME));
     let Ok(text) = std::fs::read_to_string(&path) else { return Ok(None) };
+    if !may_name_key(&text, REMOTE_CACHE_TABLE) {
+        // Parsing a studio's root manifest (tens of thousands of tables) would cost more than a
+        // whole no-op.
+        return Ok(None);
+    }
     let Ok(table) = text.parse::<toml::Table>() else { return Ok(None) };
     let Some(section) = table.get(REMOTE_CACHE_TABLE) else { return Ok(None) };
     match section.get("url") {
@@ -93,6 +98,13 @@ fn manifest_remote_cache(project: &Project) -> Result<Option<String>> {
     }
 }
 
+/// Whether a TOML text can hold the key `key` (ASCII letters, digits and `-`): a TOML key is
+/// spelled out as it is (bare, in quotes or dotted) unless a quoted key escapes characters with
+/// `\u`/`\U`, the only escapes that can stand for those characters.
+fn may_name_key(text: &str, key: &str) -> bool {
+    text.contains(key) || text.contains("\\u") || text.contains("\\U")
+}
+
 pub fn targets(args: &TargetArgs) -> Targets {
     Targets { scenes: args.scenes.clone(), assets: args.assets.clone(), all: args.all }
 }
@@ -101,4 +113,31 @@ pub fn run_node(args: &BuildNodeArgs) -> Result<u8> {
     let project = Project::open(&args.project.project)?;
     exec::run_single(&project, stages::builtin(), &args.node)?;
     Ok(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_manifest_that_may_name_the_remote_cache_is_never_skipped() {
+        let naming = [
+            "[remote-cache]\nurl = \"http://a\"\n",
+            "\"remote-cache\".url = \"http://a\"\n",
+            "'remote-cache' = { url = \"http://a\" }\n",
+            "\"remote\\u002Dcache\" = { url = \"http://a\" }\n",
+            "\"\\U00000072emote-cache\" = { url = \"http://a\" }\n",
+        ];
+        for text in naming {
+            let table: toml::Table = text.parse().expect("toml");
+            assert!(table.contains_key(REMOTE_CACHE_TABLE), "{text}");
+            assert!(may_name_key(text, REMOTE_CACHE_TABLE), "{text}");
+        }
+        // The peers' manifest, and one whose only escape cannot spell a key.
+        for text in ["[copy.a00001-s1]\nsource = \"masks/a00001.tga\"\n", "[copy.x]\nsource = \"a\\tb\"\n"] {
+            let table: toml::Table = text.parse().expect("toml");
+            assert!(!table.contains_key(REMOTE_CACHE_TABLE));
+            assert!(!may_name_key(text, REMOTE_CACHE_TABLE), "{text}");
+        }
+    }
 }

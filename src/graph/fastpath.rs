@@ -21,8 +21,6 @@
 //! seal is clear (a build was killed in between) is not used: the ordinary path decides every
 //! node and writes the file anew. Every index in it is checked against its bounds on reading.
 
-use rayon::prelude::*;
-
 use super::disk::{Disk, FileKind, FileSig};
 use super::files::Hash;
 use super::kind::DynKind;
@@ -369,13 +367,17 @@ pub enum Look {
     OwnFilesChanged,
 }
 
-/// Stats every file the decided graph lists, in parallel.
-pub fn look(project: &Project, decided: &Loaded<'_>, pool: &rayon::ThreadPool) -> Look {
-    look_at(project, decided, pool, None)
+/// Stats every file the decided graph lists, on `threads` threads.
+pub fn look(project: &Project, decided: &Loaded<'_>, threads: usize) -> Look {
+    look_at(project, decided, threads, None)
 }
 
 /// [`look`], but of the files `only` names (indices, sorted) alone: a watcher's hint, trusted.
-pub fn look_at(project: &Project, decided: &Loaded<'_>, pool: &rayon::ThreadPool, only: Option<&[u32]>) -> Look {
+///
+/// The calling thread and `threads - 1` scoped threads take pieces in turn: a no-op is this
+/// pass alone, and starting a rayon pool (and its idle workers' spinning) would cost more than
+/// the threads' share of the stats.
+pub fn look_at(project: &Project, decided: &Loaded<'_>, threads: usize, only: Option<&[u32]>) -> Look {
     if !decided.own_files_unchanged(project) {
         return Look::OwnFilesChanged;
     }
@@ -387,7 +389,7 @@ pub fn look_at(project: &Project, decided: &Loaded<'_>, pool: &rayon::ThreadPool
             &all
         }
     };
-    // Runs of files in one folder (the paths are sorted), in pieces the pool shares out: each
+    // Runs of files in one folder (the paths are sorted), in pieces the threads share out: each
     // piece opens its folder once.
     let mut pieces: Vec<(&str, &[u32])> = Vec::new();
     let mut start = 0;
@@ -404,21 +406,40 @@ pub fn look_at(project: &Project, decided: &Loaded<'_>, pool: &rayon::ThreadPool
         start = end;
     }
     let disk = project.disk();
-    let changed_in = |(folder, piece): &(&str, &[u32])| -> Vec<u32> {
+    let changed_in = |(folder, piece): &(&str, &[u32]), changed: &mut Vec<u32>| {
         let files: Vec<Tracked<'_>> = piece.iter().map(|&index| decided.file(index as usize)).collect();
         let names: Vec<&str> =
             files.iter().map(|file| &file.path[folder.len() + usize::from(!folder.is_empty())..]).collect();
         let stats = disk.lstat_in(&project.root.join(folder), &names);
-        piece
-            .iter()
-            .zip(files.iter().zip(stats))
-            .filter(|(_, (file, stat))| {
-                file.racy || !stat.as_ref().is_ok_and(|stat| stat.kind == FileKind::File && stat.sig == file.sig)
-            })
-            .map(|(&index, _)| index)
-            .collect()
+        changed.extend(
+            piece
+                .iter()
+                .zip(files.iter().zip(stats))
+                .filter(|(_, (file, stat))| {
+                    file.racy || !stat.as_ref().is_ok_and(|stat| stat.kind == FileKind::File && stat.sig == file.sig)
+                })
+                .map(|(&index, _)| index),
+        );
     };
-    let changed: Vec<u32> = pool.install(|| pieces.par_iter().flat_map_iter(changed_in).collect());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let share = || {
+        let mut changed = Vec::new();
+        loop {
+            let at = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let Some(piece) = pieces.get(at) else { return changed };
+            changed_in(piece, &mut changed);
+        }
+    };
+    let helpers = threads.clamp(1, pieces.len().max(1)) - 1;
+    let mut changed = std::thread::scope(|scope| {
+        let spawned: Vec<_> = (0..helpers).map(|_| scope.spawn(share)).collect();
+        let mut changed = share();
+        for helper in spawned {
+            changed.extend(helper.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)));
+        }
+        changed
+    });
+    changed.sort_unstable();
     if changed.is_empty() { Look::NoOp } else { Look::Changed(changed) }
 }
 
@@ -657,9 +678,10 @@ mod tests {
         let start = manifest.find(line).expect("line") as u64;
         assert_eq!((loaded.manifest_line(0), loaded.manifest_line(2)), (None, Some(start)));
         // The racy source, the missing source and the missing output all count as changed.
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("pool");
-        assert_eq!(look(&project, &loaded, &pool), Look::Changed(vec![0, 1, 2]));
-        assert_eq!(look_at(&project, &loaded, &pool, Some(&[1])), Look::Changed(vec![1]));
+        for threads in [1, 2, 3, 8] {
+            assert_eq!(look(&project, &loaded, threads), Look::Changed(vec![0, 1, 2]));
+            assert_eq!(look_at(&project, &loaded, threads, Some(&[1])), Look::Changed(vec![1]));
+        }
 
         // Unsealed: not used; patched and sealed again: the patched fields, the rest as it was.
         unseal(&project).expect("unseal");

@@ -150,11 +150,6 @@ fn run_with(
         Mode::Build => Some(lock::exclusive(project, options.contention, reporter)?),
         Mode::DryRun | Mode::Check => lock::shared(project, options.contention, reporter)?,
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.jobs.max(1))
-        .thread_name(|index| format!("sprig-job-{index}"))
-        .build()
-        .context("cannot start the worker threads")?;
     let sources = ManifestSources::discover(project)?;
     let texts = sources.texts();
     let graph_key = fastpath::graph_key(project.disk(), kinds, &texts);
@@ -164,7 +159,7 @@ fn run_with(
     let decided = saved_fast_path.as_ref().and_then(fastpath::Saved::decided).filter(|decided| decided.key == fast_key);
     if let Some(decided) = &decided {
         let only = hint.map(|hint| hinted_files(project, decided, hint));
-        match fastpath::look_at(project, decided, &pool, only.as_deref()) {
+        match fastpath::look_at(project, decided, options.jobs, only.as_deref()) {
             fastpath::Look::NoOp => {
                 let unused: Vec<String> = decided.unused().iter().map(|name| (*name).to_owned()).collect();
                 let summary =
@@ -183,6 +178,7 @@ fn run_with(
                 return Ok(summary);
             }
             fastpath::Look::Changed(changed) if options.mode == Mode::Build => {
+                let pool = worker_pool(options.jobs)?;
                 let result = incremental::run(project, kinds, options, reporter, &pool, &graph_key, decided, &changed)?;
                 if let Some((summary, bookkeeping)) = result {
                     reporter.event(&Event::Summary {
@@ -197,6 +193,7 @@ fn run_with(
         }
     }
     drop(saved_fast_path);
+    let pool = worker_pool(options.jobs)?;
     if options.mode == Mode::Build {
         fastpath::remove(project);
     }
@@ -263,6 +260,15 @@ fn run_with(
         mode: options.mode.name(),
     });
     bookkeeping.map(|()| summary)
+}
+
+/// The pool nodes run on; started only once a run has work beyond the fast path's stat pass.
+fn worker_pool(jobs: usize) -> Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .thread_name(|index| format!("sprig-job-{index}"))
+        .build()
+        .context("cannot start the worker threads")
 }
 
 pub(super) fn report_unused(reporter: &Reporter, mode: Mode, unused: &[String]) {
