@@ -6,14 +6,12 @@
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::ops::Range;
-use std::path::Path;
 
 use anyhow::{Context, Result};
 use toml::Spanned;
 use toml::de::{DeArray, DeTable, DeValue};
 
 use super::diagnostic::{AssetLabel, Diagnostic};
-use super::disk::{Disk, FileKind, cannot};
 use super::kind::{DynKind, LoadUnit, LoadedAsset};
 use super::paths::{Project, ProjectPath, Root};
 
@@ -48,9 +46,13 @@ impl ManifestSources {
     /// Finds and reads every manifest under `assets-src/`, in path order. Folders whose name starts
     /// with `.` and symbolic links to folders are not entered.
     pub fn discover(project: &Project) -> Result<Self> {
-        let mut found = Vec::new();
-        walk(project.disk(), &project.source_dir(), "", &mut found)?;
-        found.sort();
+        Self::discover_remembering(project, false)
+    }
+
+    /// [`Self::discover`], which may use and (with `remember`, for a run holding the exclusive
+    /// lock) record the last walk of `assets-src/` ([`super::discovery`]).
+    pub fn discover_remembering(project: &Project, remember: bool) -> Result<Self> {
+        let (found, _) = super::discovery::manifests(project, remember)?;
         let mut sources = Self::default();
         for relative in found {
             let path = ProjectPath::new(Root::Source, &relative);
@@ -124,25 +126,8 @@ impl ManifestSources {
     }
 }
 
-fn walk(disk: &dyn Disk, folder: &Path, relative: &str, found: &mut Vec<String>) -> Result<()> {
-    let entries = disk.list(folder).with_context(cannot("list", folder)).map_err(as_input_error)?;
-    for entry in entries {
-        let Some(name) = entry.name.to_str() else { continue };
-        if name.starts_with('.') {
-            continue;
-        }
-        let child = if relative.is_empty() { name.to_owned() } else { format!("{relative}/{name}") };
-        match entry.kind {
-            FileKind::Folder => walk(disk, &folder.join(name), &child, found)?,
-            FileKind::File | FileKind::Link if name == MANIFEST_FILE_NAME => found.push(child),
-            _ => {}
-        }
-    }
-    Ok(())
-}
-
 /// A manifest that cannot be read is bad input (exit code 2), whatever the reason.
-fn as_input_error(error: anyhow::Error) -> anyhow::Error {
+pub(super) fn as_input_error(error: anyhow::Error) -> anyhow::Error {
     crate::error::input_error(format!("{error:#}"))
 }
 

@@ -2,9 +2,9 @@
 //! incremental by content, parallel, pruned to the scenes asked for, and safe to interrupt at any
 //! moment.
 //!
-//! - [`manifest`] reads every `sprig.toml` in `assets-src/` with spans, reporting [`diagnostic`]s;
-//!   [`kind`] turns entries into nodes of a [`stage::Stage`]; [`plan`] links them into a checked,
-//!   ordered [`plan::Graph`].
+//! - [`manifest`] reads every `sprig.toml` in `assets-src/` (found by [`discovery`]) with spans,
+//!   reporting [`diagnostic`]s; [`kind`] turns entries into nodes of a [`stage::Stage`]; [`plan`]
+//!   links them into a checked, ordered [`plan::Graph`].
 //! - [`files`] keeps signatures and content hashes (the stat cache); [`key`] makes node keys and
 //!   explains what changed; [`state`] remembers each node's last build.
 //! - [`exec`] runs a build under the [`lock`], on rayon, within the limits of [`jobs`], reporting
@@ -18,6 +18,7 @@
 
 pub mod clean;
 pub mod diagnostic;
+pub mod discovery;
 pub mod disk;
 pub mod exec;
 pub mod export;

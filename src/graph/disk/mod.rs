@@ -39,6 +39,13 @@ pub trait Disk: Send + Sync + fmt::Debug {
     /// What `path` is, a symbolic link itself included (lstat).
     fn lstat(&self, path: &Path) -> io::Result<Stat>;
 
+    /// Whether a folder's signature moves whenever an entry is created, removed or renamed in it,
+    /// as on every real file system ([`super::discovery`] relies on it); the memory disk's
+    /// folders carry no stamps.
+    fn stamps_folders(&self) -> bool {
+        false
+    }
+
     /// [`Disk::lstat`] of each of `names` inside `folder`, in order. The real disk opens the
     /// folder once and stats each name from it, which saves the kernel walking the whole path
     /// for every file (a third of a no-op's time).

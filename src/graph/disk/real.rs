@@ -60,6 +60,10 @@ impl Disk for RealDisk {
         std::fs::symlink_metadata(path).map(|metadata| stat(&metadata))
     }
 
+    fn stamps_folders(&self) -> bool {
+        true
+    }
+
     fn lstat_in(&self, folder: &Path, names: &[&str]) -> Vec<io::Result<Stat>> {
         use rustix::fs::{AtFlags, FileType, Mode, OFlags};
         let opened = rustix::fs::open(folder, OFlags::PATH | OFlags::DIRECTORY | OFlags::CLOEXEC, Mode::empty());

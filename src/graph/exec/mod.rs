@@ -150,7 +150,7 @@ fn run_with(
         Mode::Build => Some(lock::exclusive(project, options.contention, reporter)?),
         Mode::DryRun | Mode::Check => lock::shared(project, options.contention, reporter)?,
     };
-    let sources = ManifestSources::discover(project)?;
+    let sources = ManifestSources::discover_remembering(project, options.mode == Mode::Build)?;
     let texts = sources.texts();
     let graph_key = fastpath::graph_key(project.disk(), kinds, &texts);
     let fast_key = fastpath::key(&graph_key, &options.targets);
