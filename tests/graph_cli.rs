@@ -127,6 +127,32 @@ fn hand_edited_and_deleted_outputs_are_detected_and_rebuilt() {
 }
 
 #[test]
+fn manifests_added_or_removed_after_a_remembered_walk_are_found() {
+    let project = Project::sample();
+    project.ok(&["build", "--all"]);
+    let manifest = || std::fs::read_to_string(project.out("manifest.json")).expect("build manifest");
+    let settle_and_remember = || {
+        // Past the racy margin a build remembers its walk of assets-src/; the next runs stat the
+        // folders instead of listing them.
+        std::thread::sleep(Duration::from_millis(150));
+        assert!(project.built(&["build", "--all"]).is_empty());
+        assert!(project.out(".sprig/manifest-walk").exists());
+    };
+    settle_and_remember();
+    project.write("extra/x.txt", b"x\n");
+    project.write("extra/sprig.toml", b"[copy.extra]\nsource = \"x.txt\"\n");
+    assert_eq!(project.built(&["build", "--all"]), ["copy:extra"]);
+    settle_and_remember();
+    project.write("extra/deeper/y.txt", b"y\n");
+    project.write("extra/deeper/sprig.toml", b"[copy.deeper]\nsource = \"y.txt\"\n");
+    assert_eq!(project.built(&["build", "--all"]), ["copy:deeper"]);
+    settle_and_remember();
+    std::fs::remove_file(project.source("extra/sprig.toml")).expect("remove");
+    assert!(project.built(&["build", "--all"]).is_empty());
+    assert!(!manifest().contains("copy:extra") && manifest().contains("copy:deeper"), "{}", manifest());
+}
+
+#[test]
 fn check_after_a_change_lists_what_is_stale_and_writes_nothing() {
     let project = Project::sample();
     project.ok(&["build", "--all"]);
