@@ -1,6 +1,6 @@
 //! Finding the manifests: a walk of `assets-src/` that lists every folder (folders whose name
 //! starts with `.` and links to folders are not entered). Listing a folder of 10,000 masks costs
-//! about as much as 1,500 stats, so a build remembers what its walk found, with the signature
+//! about as much as 2,800 stats, so a build remembers what its walk found, with the signature
 //! each folder had just before it was listed, in `build-out/.sprig/manifest-walk`.
 //!
 //! A folder's signature (its modification and change times) moves whenever an entry is created,
