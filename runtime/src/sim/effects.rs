@@ -383,7 +383,7 @@ impl Picking {
         if let Some(particles) = particles {
             let front = particles.system.front();
             for index in 0..front.len() {
-                shapes.push(PickShape::Disc { centre: front.position(index), radius: front.radius[index] });
+                shapes.push(PickShape::Disc { centre: front.position(index), radius: front.radius(index) });
             }
         }
         let coverage = match self.desc.coverage {

@@ -65,17 +65,18 @@ impl GridSpec {
 /// once per key with its sorted slot. One counting pass and one placing pass over the keys; the
 /// placing pass runs backwards over decrementing cell ends, so it needs no cursor array and
 /// equal keys keep their input order.
-pub fn counting_sort(
+pub fn counting_sort<T>(
     cells: usize,
-    parts: &[&[u32]],
+    parts: &[&[T]],
+    key_of: impl Fn(&T) -> u32,
     cell_start: &mut Vec<u32>,
     mut place: impl FnMut(usize, usize, usize),
 ) {
     cell_start.clear();
     cell_start.resize(cells + 1, 0);
-    for keys in parts {
-        for &key in *keys {
-            cell_start[key as usize] += 1;
+    for items in parts {
+        for item in *items {
+            cell_start[key_of(item) as usize] += 1;
         }
     }
     // Inclusive prefix: every entry becomes the end of its cell.
@@ -85,9 +86,9 @@ pub fn counting_sort(
         *entry = total;
     }
     cell_start[cells] = total;
-    for (part, keys) in parts.iter().enumerate().rev() {
-        for (index, &key) in keys.iter().enumerate().rev() {
-            let end = &mut cell_start[key as usize];
+    for (part, items) in parts.iter().enumerate().rev() {
+        for (index, item) in items.iter().enumerate().rev() {
+            let end = &mut cell_start[key_of(item) as usize];
             *end -= 1;
             place(part, index, *end as usize);
         }
@@ -149,10 +150,16 @@ impl CellSort {
         self.sorted_cells.clear();
         self.sorted_cells.resize(keys.len(), 0);
         let (order, sorted_cells) = (&mut self.order, &mut self.sorted_cells);
-        counting_sort(grid.cell_count(), &[&keys], &mut self.cell_start, |_, index, slot| {
-            order[slot] = index as u32;
-            sorted_cells[slot] = keys[index];
-        });
+        counting_sort(
+            grid.cell_count(),
+            &[&keys],
+            |&key| key,
+            &mut self.cell_start,
+            |_, index, slot| {
+                order[slot] = index as u32;
+                sorted_cells[slot] = keys[index];
+            },
+        );
     }
 }
 
@@ -447,20 +454,20 @@ pub struct ClassBins {
 
 impl ClassBins {
     /// Indexes the discs sorted by bucket.
-    pub fn index(&mut self, grid: &ClassGrid, x: &[f32], y: &[f32], radius: &[f32]) {
+    pub fn index(&mut self, grid: &ClassGrid, discs: impl Iterator<Item = (Vec2, f32)>) {
         self.class.clear();
         self.cell.clear();
         self.populated = [false; MAX_CLASSES as usize];
-        for ((&x, &y), &radius) in x.iter().zip(y).zip(radius) {
+        for (centre, radius) in discs {
             let class = grid.class_of(radius);
-            let (column, row) = grid.cell_of(class, Vec2::new(x, y));
+            let (column, row) = grid.cell_of(class, centre);
             self.class.push(class as u8);
             self.cell.push(ClassGrid::cell_id(class, column, row));
             self.populated[class as usize] = true;
         }
     }
 
-    /// Calls `visit(other, coarser)` for every candidate neighbour of sorted slot `slot`
+    /// Calls `visit(other, coarser)` for every candidate neighbour of sorted slot `slot` (centred at `point`)
     /// (`cell_start[b]..cell_start[b + 1]` being bucket `b`'s slots): the
     /// particles of its own class in the 3x3 cells around it (so a pair of one class is visited
     /// from both sides) and those of every coarser class in the 3x3 cells of that class around
@@ -470,13 +477,11 @@ impl ClassBins {
         &self,
         grid: &ClassGrid,
         cell_start: &[u32],
-        x: &[f32],
-        y: &[f32],
+        point: Vec2,
         slot: usize,
         mut visit: impl FnMut(usize, bool),
     ) {
         let own = u32::from(self.class[slot]);
-        let point = Vec2::new(x[slot], y[slot]);
         for class in own..grid.classes {
             if !self.populated[class as usize] {
                 continue;
@@ -515,14 +520,20 @@ pub fn contact_pairs_classes(grid: &ClassGrid, x: &[f32], y: &[f32], radius: &[f
     let mut order = vec![0u32; x.len()];
     let mut bins = ClassBins::default();
     let mut cell_start = Vec::new();
-    counting_sort(grid.bucket_count(), &[&keys], &mut cell_start, |_, index, slot| order[slot] = index as u32);
+    counting_sort(
+        grid.bucket_count(),
+        &[&keys],
+        |&key| key,
+        &mut cell_start,
+        |_, index, slot| order[slot] = index as u32,
+    );
     let gather = |values: &[f32]| order.iter().map(|&index| values[index as usize]).collect::<Vec<f32>>();
     let (sx, sy, sr) = (gather(x), gather(y), gather(radius));
-    bins.index(grid, &sx, &sy, &sr);
+    bins.index(grid, sx.iter().zip(&sy).zip(&sr).map(|((&x, &y), &r)| (Vec2::new(x, y), r)));
     let mut pairs = Vec::new();
     let mut found = 0;
     for slot in 0..sx.len() {
-        bins.visit_candidates(grid, &cell_start, &sx, &sy, slot, |other, coarser| {
+        bins.visit_candidates(grid, &cell_start, Vec2::new(sx[slot], sy[slot]), slot, |other, coarser| {
             if (coarser || other > slot) && discs_overlap(sx[slot], sy[slot], sr[slot], sx[other], sy[other], sr[other])
             {
                 found += 1;

@@ -243,13 +243,13 @@ impl QueryPrefetch {
     /// Steps 3 and 4, after the particles were updated: a kd-tree over the coins, then the trees
     /// against each other.
     pub fn resolve(&self, particles: &ParticleBuffer) -> QueryAnswers {
-        let coins: Vec<usize> = (0..particles.len()).filter(|&index| particles.coin[index]).collect();
+        let coins: Vec<usize> = (0..particles.len()).filter(|&index| particles.coin(index)).collect();
         let centres: Vec<Vec2> = coins.iter().map(|&index| particles.position(index)).collect();
-        let radii: Vec<f32> = coins.iter().map(|&index| particles.radius[index]).collect();
+        let radii: Vec<f32> = coins.iter().map(|&index| particles.radius(index)).collect();
         let kd = KdTree::build(&centres, &radii);
         let mut answers = vec![Vec::new(); self.tree.len()];
         for (query, coin) in tree_against_tree(&self.tree, &kd) {
-            answers[query as usize].push(particles.id[coins[coin as usize]]);
+            answers[query as usize].push(particles.id(coins[coin as usize]));
         }
         for answer in &mut answers {
             answer.sort_unstable();
@@ -265,11 +265,11 @@ pub fn resolve_reference(regions: &[Aabb], particles: &ParticleBuffer) -> QueryA
         .map(|region| {
             let mut ids: Vec<u32> = (0..particles.len())
                 .filter(|&index| {
-                    particles.coin[index]
+                    particles.coin(index)
                         && region.is_finite()
-                        && region.touches_disc(particles.position(index), particles.radius[index])
+                        && region.touches_disc(particles.position(index), particles.radius(index))
                 })
-                .map(|index| particles.id[index])
+                .map(|index| particles.id(index))
                 .collect();
             ids.sort_unstable();
             ids

@@ -129,7 +129,7 @@ pub fn max_overlap_ratio(buffer: &ParticleBuffer) -> f64 {
     let mut worst = 0.0_f64;
     for a in 0..buffer.len() {
         for b in a + 1..buffer.len() {
-            let reach = buffer.radius[a] + buffer.radius[b];
+            let reach = buffer.radius(a) + buffer.radius(b);
             let distance = buffer.position(a).distance(buffer.position(b));
             worst = worst.max(f64::from((reach - distance) / reach));
         }
@@ -138,7 +138,7 @@ pub fn max_overlap_ratio(buffer: &ParticleBuffer) -> f64 {
 }
 
 fn all_finite(buffer: &ParticleBuffer) -> bool {
-    buffer.x.iter().chain(&buffer.y).chain(&buffer.previous_x).chain(&buffer.previous_y).all(|v| v.is_finite())
+    buffer.bodies().iter().all(|body| body.position().is_finite() && body.previous().is_finite())
 }
 
 /// Mean kinetic energy per particle over `frames`, divided by `m g r` (dimensionless).
@@ -147,9 +147,9 @@ fn mean_kinetic(system: &ParticleSystem, gravity: f32) -> f64 {
     let dt = system.settings().frame_dt;
     let total: f64 = (0..front.len())
         .map(|index| {
-            let mass = 1.0 / front.inverse_mass[index];
+            let mass = 1.0 / front.inverse_mass(index);
             let speed = front.velocity(index, dt).length();
-            f64::from(0.5 * mass * speed * speed / (mass * gravity * front.radius[index]))
+            f64::from(0.5 * mass * speed * speed / (mass * gravity * front.radius(index)))
         })
         .sum();
     total / front.len().max(1) as f64
@@ -301,12 +301,13 @@ pub fn count_outside(buffer: &ParticleBuffer, settings: &ParticleSettings) -> us
 /// Largest overlap ratio, over the pairs the grid finds (exact, see Q1).
 fn max_overlap_grid(system: &ParticleSystem) -> f64 {
     let front = system.front();
-    let pairs = contact_pairs_sort_gather(system.grid(), &front.x, &front.y, &front.radius);
+    let (x, y, radius) = front.discs();
+    let pairs = contact_pairs_sort_gather(system.grid(), &x, &y, &radius);
     pairs
         .iter()
         .map(|&(a, b)| {
             let (a, b) = (a as usize, b as usize);
-            let reach = front.radius[a] + front.radius[b];
+            let reach = front.radius(a) + front.radius(b);
             f64::from((reach - front.position(a).distance(front.position(b))) / reach)
         })
         .fold(0.0, f64::max)
@@ -477,8 +478,9 @@ pub fn mixed_radii(settings: &ParticleSettings, radii: [f32; 2], fine_rate: f32,
         let front = system.front();
         outside = outside.max(count_outside(front, &settings));
         if (frame + 1) % 30 == 0 || frame + 1 == frames {
-            let (pairs, found) = contact_pairs_classes(&classes, &front.x, &front.y, &front.radius);
-            let reference = contact_pairs_reference(&front.x, &front.y, &front.radius);
+            let (x, y, radius) = front.discs();
+            let (pairs, found) = contact_pairs_classes(&classes, &x, &y, &radius);
+            let reference = contact_pairs_reference(&x, &y, &radius);
             mismatches += usize::from(pairs != reference || found != reference.len());
             let single = single_grid_candidates(system.grid(), front);
             single_grid_ratio = single_grid_ratio.max(single as f64 / (front.len() + reference.len()).max(1) as f64);
@@ -502,7 +504,8 @@ pub fn mixed_radii(settings: &ParticleSettings, radii: [f32; 2], fine_rate: f32,
 /// every particle's forward ranges.
 fn single_grid_candidates(grid: &GridSpec, buffer: &ParticleBuffer) -> usize {
     let mut sort = CellSort::default();
-    sort.build(grid, &buffer.x, &buffer.y);
+    let (x, y, _) = buffer.discs();
+    sort.build(grid, &x, &y);
     (0..sort.order.len())
         .map(|slot| {
             let cell = sort.sorted_cells[slot];

@@ -1,133 +1,126 @@
-//! The particle state: a structure of arrays ([`ParticleBuffer`]), the mutable views the parallel
-//! passes write through ([`BufferSlices`]), and the stable compaction with its reference.
+//! The particle state: the hot [`Body`] every phase of a step reads and the cold [`Life`] that
+//! is only aged and carried along, two arrays of packed records ([`ParticleBuffer`]); and the
+//! stable compaction with its reference.
 
 use glam::Vec2;
 
-/// Particle state, structure of arrays; index `i` across all arrays is one particle.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct ParticleBuffer {
-    pub x: Vec<f32>,
-    pub y: Vec<f32>,
+/// What every phase of a step reads of a particle, packed into one 32-byte record (two a cache
+/// line): the pair phase's candidates (`x`, `y`, `radius`), Verlet's state, the terrain's
+/// clearance and the next sort's key.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
+pub struct Body {
+    pub x: f32,
+    pub y: f32,
     /// Position at the previous step (Verlet keeps no velocity).
-    pub previous_x: Vec<f32>,
-    pub previous_y: Vec<f32>,
-    pub radius: Vec<f32>,
-    pub inverse_mass: Vec<f32>,
-    pub age: Vec<f32>,
-    pub lifetime: Vec<f32>,
-    /// Unique and stable for the particle's life: spawn order across the system.
-    pub id: Vec<u32>,
-    pub coin: Vec<bool>,
-    /// Grid cell of the centre when the step that wrote the particle ended: the next frame's
-    /// sort key ([`UNKNOWN_CELL`] until a step computes it).
-    pub(super) cell: Vec<u32>,
+    pub previous_x: f32,
+    pub previous_y: f32,
+    pub radius: f32,
+    pub inverse_mass: f32,
     /// A lower bound on the free distance between the disc and the terrain, world units (0 when
     /// unknown): while a particle moves less than this, it cannot touch anything and needs no
     /// field sample. Valid for the field of the step that wrote it (the terrain is static).
-    pub(super) clearance: Vec<f32>,
+    pub(super) clearance: f32,
+    /// Grid cell of the centre when the step that wrote the particle ended: the next frame's
+    /// sort key ([`UNKNOWN_CELL`] until a step computes it).
+    pub(super) cell: u32,
+}
+
+impl Body {
+    pub fn position(&self) -> Vec2 {
+        Vec2::new(self.x, self.y)
+    }
+
+    pub fn previous(&self) -> Vec2 {
+        Vec2::new(self.previous_x, self.previous_y)
+    }
+
+    /// The displacement over the last step, world units.
+    pub fn step(&self) -> Vec2 {
+        Vec2::new(self.x - self.previous_x, self.y - self.previous_y)
+    }
+}
+
+/// What a step only ages and carries along (16 bytes).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
+pub struct Life {
+    pub age: f32,
+    pub lifetime: f32,
+    /// Unique and stable for the particle's life: spawn order across the system.
+    pub id: u32,
+    pub coin: bool,
+}
+
+/// Particle state; index `i` of both arrays is one particle.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ParticleBuffer {
+    pub(super) bodies: Vec<Body>,
+    pub(super) lives: Vec<Life>,
 }
 
 /// The sort key of a particle whose cell no step has computed yet.
 const UNKNOWN_CELL: u32 = u32::MAX;
 
-/// Writes everything that treats the arrays of a [`ParticleBuffer`] alike (the [`BufferSlices`]
-/// views, resizing, copying and moving whole particles) from one list of the arrays, so that no
-/// operation can miss one.
-macro_rules! every_array {
-    ($($array:ident: $kind:ty),* $(,)?) => {
-        /// Mutable views of one range of every array of a [`ParticleBuffer`], for the parallel
-        /// passes that write disjoint ranges of it.
-        pub(super) struct BufferSlices<'a> {
-            $(pub(super) $array: &'a mut [$kind],)*
-        }
-
-        impl BufferSlices<'_> {
-            /// The first `middle` particles and the rest.
-            pub(super) fn split_at(self, middle: usize) -> (Self, Self) {
-                $(let $array = self.$array.split_at_mut(middle);)*
-                (Self { $($array: $array.0,)* }, Self { $($array: $array.1,)* })
-            }
-
-            /// Copies every particle of `source`, which has exactly as many.
-            pub(super) fn copy_all_from(&mut self, source: &ParticleBuffer) {
-                $(self.$array.copy_from_slice(&source.$array);)*
-            }
-
-            /// Copies particle `index` of `source` into `slots[index]`, one array at a time (a
-            /// tight loop per array rather than one loop juggling every array's pointers).
-            pub(super) fn scatter_from(&mut self, source: &ParticleBuffer, slots: &[u32]) {
-                $(
-                    for (value, &slot) in source.$array.iter().zip(slots) {
-                        self.$array[slot as usize] = *value;
-                    }
-                )*
-            }
-        }
-
-        impl ParticleBuffer {
-            pub(super) fn slices(&mut self) -> BufferSlices<'_> {
-                // No `..`: an array missing from the list does not compile.
-                let Self { $($array),* } = self;
-                BufferSlices { $($array),* }
-            }
-
-            fn truncate(&mut self, count: usize) {
-                $(self.$array.truncate(count);)*
-            }
-
-            /// Sets the length to `count` (new entries are overwritten by the caller). A buffer
-            /// reused frame after frame keeps about its length, so this writes almost nothing.
-            pub(super) fn set_len(&mut self, count: usize) {
-                $(self.$array.resize(count, <$kind>::default());)*
-            }
-
-            fn push_from(&mut self, source: &ParticleBuffer, index: usize) {
-                $(self.$array.push(source.$array[index]);)*
-            }
-
-            /// Moves particle `read` to slot `write`.
-            fn move_particle(&mut self, write: usize, read: usize) {
-                $(self.$array[write] = self.$array[read];)*
-            }
-        }
-    };
-}
-
-every_array! {
-    x: f32,
-    y: f32,
-    previous_x: f32,
-    previous_y: f32,
-    radius: f32,
-    inverse_mass: f32,
-    age: f32,
-    lifetime: f32,
-    id: u32,
-    coin: bool,
-    cell: u32,
-    clearance: f32,
-}
-
 impl ParticleBuffer {
     pub fn len(&self) -> usize {
-        self.x.len()
+        self.bodies.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.x.is_empty()
+        self.bodies.is_empty()
+    }
+
+    pub fn bodies(&self) -> &[Body] {
+        &self.bodies
+    }
+
+    pub fn lives(&self) -> &[Life] {
+        &self.lives
     }
 
     pub fn position(&self, index: usize) -> Vec2 {
-        Vec2::new(self.x[index], self.y[index])
+        self.bodies[index].position()
+    }
+
+    pub fn radius(&self, index: usize) -> f32 {
+        self.bodies[index].radius
+    }
+
+    pub fn inverse_mass(&self, index: usize) -> f32 {
+        self.bodies[index].inverse_mass
+    }
+
+    pub fn id(&self, index: usize) -> u32 {
+        self.lives[index].id
+    }
+
+    pub fn coin(&self, index: usize) -> bool {
+        self.lives[index].coin
     }
 
     /// Velocity over the last step, world units per second.
     pub fn velocity(&self, index: usize, dt: f32) -> Vec2 {
-        Vec2::new(self.x[index] - self.previous_x[index], self.y[index] - self.previous_y[index]) / dt
+        self.bodies[index].step() / dt
+    }
+
+    /// The centres' x and y and the radii as three arrays (for the grid's brute-force and
+    /// binning references, which take columns).
+    pub fn discs(&self) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+        let column = |value: fn(&Body) -> f32| self.bodies.iter().map(value).collect();
+        (column(|body| body.x), column(|body| body.y), column(|body| body.radius))
     }
 
     pub(super) fn clear(&mut self) {
-        self.truncate(0);
+        self.bodies.clear();
+        self.lives.clear();
+    }
+
+    /// Sets the length to `count` (new entries are overwritten by the caller). A buffer
+    /// reused frame after frame keeps about its length, so this writes almost nothing.
+    pub(super) fn set_len(&mut self, count: usize) {
+        self.bodies.resize(count, Body::default());
+        self.lives.resize(count, Life::default());
     }
 
     /// Appends a particle at rest or moving with `velocity`.
@@ -142,18 +135,17 @@ impl ParticleBuffer {
         id: u32,
         coin: bool,
     ) {
-        self.x.push(position.x);
-        self.y.push(position.y);
-        self.previous_x.push(position.x - velocity_step.x);
-        self.previous_y.push(position.y - velocity_step.y);
-        self.radius.push(radius);
-        self.inverse_mass.push(1.0 / mass);
-        self.age.push(0.0);
-        self.lifetime.push(lifetime);
-        self.id.push(id);
-        self.coin.push(coin);
-        self.cell.push(UNKNOWN_CELL);
-        self.clearance.push(0.0);
+        self.bodies.push(Body {
+            x: position.x,
+            y: position.y,
+            previous_x: position.x - velocity_step.x,
+            previous_y: position.y - velocity_step.y,
+            radius,
+            inverse_mass: 1.0 / mass,
+            clearance: 0.0,
+            cell: UNKNOWN_CELL,
+        });
+        self.lives.push(Life { age: 0.0, lifetime, id, coin });
     }
 
     /// Keeps the particles whose flag is false, in order (docs/techniques.md §8.7 step 6): a
@@ -162,25 +154,33 @@ impl ParticleBuffer {
         let mut write = 0;
         for (read, _) in dead.iter().enumerate().take(self.len()).filter(|(_, dead)| !**dead) {
             if write != read {
-                self.move_particle(write, read);
+                self.bodies[write] = self.bodies[read];
+                self.lives[write] = self.lives[read];
             }
             write += 1;
         }
         let removed = self.len() - write;
-        self.truncate(write);
+        self.bodies.truncate(write);
+        self.lives.truncate(write);
         removed
     }
 
-    /// Feeds every value's bits to a hasher, in memory order.
+    /// Feeds every value's bits to a hasher: field by field over all particles, in memory order
+    /// (the order of the structure-of-arrays layout this replaced, so the hashes stand).
     pub fn hash_state<H: std::hash::Hasher>(&self, hasher: &mut H) {
         hasher.write_usize(self.len());
-        for values in [&self.x, &self.y, &self.previous_x, &self.previous_y, &self.radius, &self.age] {
-            for value in values {
-                hasher.write_u32(value.to_bits());
+        let fields: [fn(&Body) -> f32; 5] =
+            [|body| body.x, |body| body.y, |body| body.previous_x, |body| body.previous_y, |body| body.radius];
+        for field in fields {
+            for body in &self.bodies {
+                hasher.write_u32(field(body).to_bits());
             }
         }
-        for id in &self.id {
-            hasher.write_u32(*id);
+        for life in &self.lives {
+            hasher.write_u32(life.age.to_bits());
+        }
+        for life in &self.lives {
+            hasher.write_u32(life.id);
         }
     }
 }
@@ -189,7 +189,8 @@ impl ParticleBuffer {
 pub fn compact_reference(buffer: &ParticleBuffer, dead: &[bool]) -> ParticleBuffer {
     let mut kept = ParticleBuffer::default();
     for index in (0..buffer.len()).filter(|&index| !dead[index]) {
-        kept.push_from(buffer, index);
+        kept.bodies.push(buffer.bodies[index]);
+        kept.lives.push(buffer.lives[index]);
     }
     kept
 }

@@ -5,7 +5,7 @@
 use glam::Vec2;
 use rayon::prelude::*;
 
-use super::buffer::{BufferSlices, ParticleBuffer};
+use super::buffer::{Body, Life, ParticleBuffer};
 use super::collision::{free_move, project_once, sweep};
 use super::settings::{ParticleFrame, ParticleSettings, TerrainCollision};
 use crate::sim::field::SignedDistance;
@@ -17,8 +17,8 @@ const CHUNK: usize = 4096;
 /// Steps (5) and (6): Verlet with drag toward the wind, gravity and repulsion, the speed
 /// clamp, the terrain and the domain; aging and compaction. The deletion flags come first
 /// (one cheap pass over ages), so every chunk knows where its survivors go and writes them,
-/// in order, straight into the next front; the rare particle that turns non-finite is
-/// removed by a stable compaction afterwards.
+/// in order, straight into the next front, each particle read and written once; the rare
+/// particle that turns non-finite is removed by a stable compaction afterwards.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn integrate(
     settings: &ParticleSettings,
@@ -26,7 +26,7 @@ pub(super) fn integrate(
     frame: &ParticleFrame,
     field: &(impl SignedDistance + ?Sized),
     sorted: &ParticleBuffer,
-    push: Option<(&[f32], &[f32])>,
+    push: Option<&[Vec2]>,
     dead: &mut Vec<bool>,
     next: &mut ParticleBuffer,
 ) -> StepTotals {
@@ -37,11 +37,11 @@ pub(super) fn integrate(
     // One serial pass (a parallel one costs a barrier more than it saves at these sizes).
     let survivors: Vec<usize> = dead
         .chunks_mut(CHUNK)
-        .zip(sorted.age.chunks(CHUNK).zip(sorted.lifetime.chunks(CHUNK)))
-        .map(|(flags, (age, lifetime))| {
+        .zip(sorted.lives.chunks(CHUNK))
+        .map(|(flags, lives)| {
             let mut alive = 0;
-            for ((flag, &age), &lifetime) in flags.iter_mut().zip(age).zip(lifetime) {
-                *flag = age + h >= lifetime;
+            for (flag, life) in flags.iter_mut().zip(lives) {
+                *flag = life.age + h >= life.lifetime;
                 alive += usize::from(!*flag);
             }
             alive
@@ -49,11 +49,12 @@ pub(super) fn integrate(
         .collect();
     next.set_len(survivors.iter().sum());
     let mut outputs = Vec::with_capacity(survivors.len());
-    let mut rest = next.slices();
+    let (mut rest_bodies, mut rest_lives) = (&mut next.bodies[..], &mut next.lives[..]);
     for &alive in &survivors {
-        let (mine, tail) = rest.split_at(alive);
-        outputs.push(mine);
-        rest = tail;
+        let (bodies, tail_bodies) = std::mem::take(&mut rest_bodies).split_at_mut(alive);
+        let (lives, tail_lives) = std::mem::take(&mut rest_lives).split_at_mut(alive);
+        outputs.push((bodies, lives));
+        (rest_bodies, rest_lives) = (tail_bodies, tail_lives);
     }
     let motion = Motion {
         keep: (-settings.drag * h).exp(),
@@ -66,70 +67,38 @@ pub(super) fn integrate(
     let totals = outputs
         .into_par_iter()
         .enumerate()
-        .map(|(chunk, mut out)| {
+        .map(|(chunk, (out_bodies, out_lives))| {
             let mut totals = StepTotals::default();
-            let mut slot = 0;
             let range = chunk * CHUNK..((chunk + 1) * CHUNK).min(count);
-            // What the step does not change, copied array by array, run by run of survivors.
-            let runs = survivor_runs(range.start, &dead[range.clone()]);
-            copy_survivors(out.radius, &sorted.radius, &runs);
-            copy_survivors(out.inverse_mass, &sorted.inverse_mass, &runs);
-            copy_survivors(out.lifetime, &sorted.lifetime, &runs);
-            copy_survivors(out.id, &sorted.id, &runs);
-            copy_survivors(out.coin, &sorted.coin, &runs);
-            copy_survivors(out.age, &sorted.age, &runs);
-            for age in out.age.iter_mut() {
-                *age += h;
-            }
-            let input = ChunkInput::new(sorted, push, dead, range);
-            for local in 0..input.len {
-                if input.dead[local] {
+            let bodies = &sorted.bodies[range.clone()];
+            let lives = &sorted.lives[range.clone()];
+            let flags = &dead[range.clone()];
+            let mut outputs = out_bodies.iter_mut().zip(out_lives.iter_mut());
+            for (local, (body, life)) in bodies.iter().zip(lives).enumerate() {
+                if flags[local] {
                     totals.died += 1;
                     continue;
                 }
-                integrate_one(settings, grid, &motion, field, &input, local, &mut out, slot, &mut totals);
-                slot += 1;
+                let push = match push {
+                    Some(push) => push[range.start + local],
+                    None => Vec2::ZERO,
+                };
+                let Some((out_body, out_life)) = outputs.next() else { break };
+                *out_life = Life { age: life.age + h, ..*life };
+                *out_body = integrate_one(settings, grid, &motion, field, body, push, &mut totals);
             }
             totals
         })
         .reduce(StepTotals::default, StepTotals::merge);
     if totals.non_finite > 0 {
-        let broken: Vec<bool> = (0..next.len())
-            .map(|index| {
-                !(next.x[index].is_finite()
-                    && next.y[index].is_finite()
-                    && next.previous_x[index].is_finite()
-                    && next.previous_y[index].is_finite())
-            })
+        let broken: Vec<bool> = next
+            .bodies
+            .iter()
+            .map(|body| !(body.x.is_finite() && body.y.is_finite() && body.previous().is_finite()))
             .collect();
         next.compact(&broken);
     }
     StepTotals { died: totals.died + totals.non_finite, speed: totals.speed.sqrt() / h, ..totals }
-}
-
-/// The index ranges of the survivors among particles `first..` flagged by `dead`.
-fn survivor_runs(first: usize, dead: &[bool]) -> Vec<std::ops::Range<usize>> {
-    let mut runs = Vec::new();
-    let mut start = 0;
-    for (index, _) in dead.iter().enumerate().filter(|(_, dead)| **dead) {
-        if index > start {
-            runs.push(first + start..first + index);
-        }
-        start = index + 1;
-    }
-    if dead.len() > start {
-        runs.push(first + start..first + dead.len());
-    }
-    runs
-}
-
-/// The `runs` of `source`, one after another, into `target` (exactly as long as they are).
-fn copy_survivors<T: Copy>(target: &mut [T], source: &[T], runs: &[std::ops::Range<usize>]) {
-    let mut written = 0;
-    for run in runs {
-        target[written..written + run.len()].copy_from_slice(&source[run.clone()]);
-        written += run.len();
-    }
 }
 
 /// The per-frame constants of the integration.
@@ -170,78 +139,30 @@ impl StepTotals {
     }
 }
 
-/// What the integration reads of one chunk of sorted particles, each array sliced to the chunk
-/// (`len` long): indexing by the chunk's own index then needs no bounds checks and the loop
-/// keeps the arrays' addresses in registers.
-struct ChunkInput<'a> {
-    len: usize,
-    x: &'a [f32],
-    y: &'a [f32],
-    previous_x: &'a [f32],
-    previous_y: &'a [f32],
-    radius: &'a [f32],
-    inverse_mass: &'a [f32],
-    clearance: &'a [f32],
-    push: Option<(&'a [f32], &'a [f32])>,
-    dead: &'a [bool],
-}
-
-impl<'a> ChunkInput<'a> {
-    fn new(
-        sorted: &'a ParticleBuffer,
-        push: Option<(&'a [f32], &'a [f32])>,
-        dead: &'a [bool],
-        range: std::ops::Range<usize>,
-    ) -> Self {
-        let len = range.len();
-        let slice = |values: &'a [f32]| &values[range.start..][..len];
-        Self {
-            len,
-            x: slice(&sorted.x),
-            y: slice(&sorted.y),
-            previous_x: slice(&sorted.previous_x),
-            previous_y: slice(&sorted.previous_y),
-            radius: slice(&sorted.radius),
-            inverse_mass: slice(&sorted.inverse_mass),
-            clearance: slice(&sorted.clearance),
-            push: push.map(|(push_x, push_y)| (slice(push_x), slice(push_y))),
-            dead: &dead[range.start..][..len],
-        }
-    }
-}
-
-/// Integrates chunk particle `index` and writes what moves (position, previous position, cell,
-/// clearance) to `slot` of `out`.
+/// Integrates one particle: what moves (position, previous position, cell, clearance) is
+/// computed, the rest carried.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn integrate_one(
     settings: &ParticleSettings,
     grid: &impl CellKey,
     motion: &Motion,
     field: &(impl SignedDistance + ?Sized),
-    input: &ChunkInput<'_>,
-    index: usize,
-    out: &mut BufferSlices<'_>,
-    slot: usize,
+    body: &Body,
+    push: Vec2,
     totals: &mut StepTotals,
-) {
-    let radius = input.radius[index];
-    let inverse_mass = input.inverse_mass[index];
-    let position = Vec2::new(input.x[index], input.y[index]);
-    let push = match input.push {
-        Some((push_x, push_y)) => Vec2::new(push_x[index], push_y[index]),
-        None => Vec2::ZERO,
-    };
-    let step = position - Vec2::new(input.previous_x[index], input.previous_y[index]);
+) -> Body {
+    let radius = body.radius;
+    let position = body.position();
+    let step = position - body.previous();
     let step = motion.wind_step + (step - motion.wind_step) * motion.keep;
-    let mut step = step + motion.gravity_step + push * inverse_mass;
+    let mut step = step + motion.gravity_step + push * body.inverse_mass;
     let mut travel = step.length();
     if travel > motion.max_step {
         step *= motion.max_step / travel;
         travel = motion.max_step;
     }
     let target = position + step;
-    let clearance = input.clearance[index];
+    let clearance = body.clearance;
     let outcome = match settings.terrain {
         TerrainCollision::Off => free_move(target, 0.0),
         // Farther from any surface than this step reaches: nothing to sample. Each coasting step
@@ -289,12 +210,16 @@ fn integrate_one(
         // The squared step: one square root and division for the frame, not one per particle.
         totals.speed = totals.speed.max(velocity.length_squared());
     }
-    out.x[slot] = next.x;
-    out.y[slot] = next.y;
-    out.previous_x[slot] = previous.x;
-    out.previous_y[slot] = previous.y;
-    out.cell[slot] = grid.key(next, radius);
-    out.clearance[slot] = clearance.max(0.0);
+    Body {
+        x: next.x,
+        y: next.y,
+        previous_x: previous.x,
+        previous_y: previous.y,
+        radius,
+        inverse_mass: body.inverse_mass,
+        clearance: clearance.max(0.0),
+        cell: grid.key(next, radius),
+    }
 }
 
 #[cfg(test)]

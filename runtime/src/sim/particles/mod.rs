@@ -6,9 +6,11 @@
 //! last finished frame, which a reader (the preview) can use while the next one is computed in
 //! the back buffer.
 //!
-//! Units: world units (metres in the samples), seconds, kilograms. Layout: structure of arrays,
-//! f32, reordered into cell order every frame by the default binning so that the pair phase
-//! reads neighbours from contiguous memory.
+//! Units: world units (metres in the samples), seconds, kilograms. Layout: two arrays of packed
+//! f32 records, the hot [`Body`] (what every phase reads: 32 bytes) and the cold [`Life`] (what
+//! is only aged and carried), reordered into cell order every frame by the default binning so
+//! that the pair phase reads neighbours from contiguous memory and each phase loads a particle
+//! once.
 //!
 //! Determinism: every parallel phase writes disjoint outputs in fixed chunks and sums in a fixed
 //! order, so the state is bit-identical at any thread count.
@@ -26,7 +28,7 @@ mod settings;
 
 use glam::Vec2;
 
-pub use buffer::{ParticleBuffer, compact_reference};
+pub use buffer::{Body, Life, ParticleBuffer, compact_reference};
 pub use collision::{MAX_MARCH_STEPS, Sweep, project_once, sweep};
 use emit::Spawner;
 use integrate::integrate;
@@ -64,9 +66,6 @@ pub struct ParticleSystem {
     time: f64,
     /// `cell_start[c]..cell_start[c + 1]` are cell `c`'s slots in `sorted`.
     cell_start: Vec<u32>,
-    /// The sorted slot of each front and each spawned particle.
-    front_slots: Vec<u32>,
-    spawned_slots: Vec<u32>,
     repulsion: Repulsion,
     /// The deletion flags of this frame (docs/techniques.md §8.7 step 6), per sorted particle.
     dead: Vec<bool>,
@@ -138,8 +137,6 @@ impl ParticleSystem {
             spawner: Spawner::new(emitters),
             time: 0.0,
             cell_start: Vec::new(),
-            front_slots: Vec::new(),
-            spawned_slots: Vec::new(),
             repulsion: Repulsion::new(&grid),
             dead: Vec::new(),
             last: StepStats::default(),
@@ -245,31 +242,37 @@ impl ParticleSystem {
     /// order with size classes) by a stable counting sort on the keys the last integration
     /// stored (sort and gather), or as they are (multi-cell).
     fn sort(&mut self) {
-        let Self { grid, classes, front, spawned, sorted, cell_start, front_slots, spawned_slots, .. } = self;
+        let Self { grid, classes, front, spawned, sorted, cell_start, .. } = self;
         let (keys, key_count): (&dyn CellKey, usize) = match classes {
             Some(classes) => (classes, classes.bucket_count()),
             None => (grid, grid.cell_count()),
         };
-        for index in 0..spawned.len() {
-            spawned.cell[index] = keys.key(spawned.position(index), spawned.radius[index]);
+        for body in &mut spawned.bodies {
+            body.cell = keys.key(body.position(), body.radius);
         }
         sorted.set_len(front.len() + spawned.len());
-        let mut out = sorted.slices();
         match self.settings.binning {
             Binning::SortGather => {
-                front_slots.resize(front.len(), 0);
-                spawned_slots.resize(spawned.len(), 0);
-                counting_sort(key_count, &[&front.cell, &spawned.cell], cell_start, |part, index, slot| {
-                    let slots = if part == 0 { &mut *front_slots } else { &mut *spawned_slots };
-                    slots[index] = slot as u32;
-                });
-                out.scatter_from(front, front_slots);
-                out.scatter_from(spawned, spawned_slots);
+                // Each particle is one record of each kind: placed where it sorts, straight away.
+                let parts = [&*front, &*spawned];
+                let (bodies, lives) = (&mut sorted.bodies, &mut sorted.lives);
+                counting_sort(
+                    key_count,
+                    &[&front.bodies, &spawned.bodies],
+                    |body| body.cell,
+                    cell_start,
+                    |part, index, slot| {
+                        bodies[slot] = parts[part].bodies[index];
+                        lives[slot] = parts[part].lives[index];
+                    },
+                );
             }
             Binning::MultiCell => {
-                let (mut into_front, mut into_spawned) = out.split_at(front.len());
-                into_front.copy_all_from(front);
-                into_spawned.copy_all_from(spawned);
+                let count = front.len();
+                sorted.bodies[..count].copy_from_slice(&front.bodies);
+                sorted.bodies[count..].copy_from_slice(&spawned.bodies);
+                sorted.lives[..count].copy_from_slice(&front.lives);
+                sorted.lives[count..].copy_from_slice(&spawned.lives);
             }
         }
         spawned.clear();

@@ -4,7 +4,7 @@
 use glam::Vec2;
 use rayon::prelude::*;
 
-use super::buffer::ParticleBuffer;
+use super::buffer::{Body, ParticleBuffer};
 use super::settings::{Binning, ParticleSettings};
 use crate::sim::grid::{ClassBins, ClassGrid, GridSpec, MultiCellBins};
 use crate::sim::rng::mix;
@@ -25,9 +25,9 @@ pub(super) struct Repulsion {
     bins: MultiCellBins,
     /// The size classes' index of the sorted particles, when the radii need them.
     classes: ClassBins,
-    /// Repulsion displacement per sorted particle before its inverse mass, world units.
-    push_x: Vec<f32>,
-    push_y: Vec<f32>,
+    /// Repulsion displacement per sorted particle before its inverse mass, world units (x and y
+    /// side by side: the integration reads both with one load).
+    push: Vec<Vec2>,
 }
 
 /// What the pair phase did: the pairs it tested and the contacts it found (the work bound is
@@ -44,11 +44,8 @@ impl PairWork {
     }
 }
 
-/// The repulsion displacement of every sorted particle, x and y.
-pub(super) type Pushes<'a> = (&'a [f32], &'a [f32]);
-
 /// The coarser particle's half of a pair across size classes: its sorted slot and push.
-type CrossPush = (u32, f32, f32);
+type CrossPush = (u32, Vec2);
 
 /// Sorted particles per job of the size-class pair phase (fixed, so sums do not depend on the
 /// thread count).
@@ -60,8 +57,7 @@ impl Repulsion {
             band_rows: grid.rows.div_ceil(PAIR_BANDS).max(1),
             bins: MultiCellBins::default(),
             classes: ClassBins::default(),
-            push_x: Vec::new(),
-            push_y: Vec::new(),
+            push: Vec::new(),
         }
     }
 
@@ -76,25 +72,23 @@ impl Repulsion {
         classes: Option<&ClassGrid>,
         sorted: &ParticleBuffer,
         cell_start: &[u32],
-    ) -> (Option<Pushes<'_>>, PairWork) {
+    ) -> (Option<&[Vec2]>, PairWork) {
         let count = sorted.len();
         let stiffness = settings.repulsion_stiffness;
         let damping = settings.contact_damping;
         if (stiffness == 0.0 && damping == 0.0) || count < 2 {
             return (None, PairWork::default());
         }
-        for sums in [&mut self.push_x, &mut self.push_y] {
-            sums.clear();
-            sums.resize(count, 0.0);
-        }
+        self.push.clear();
+        self.push.resize(count, Vec2::ZERO);
         let h = settings.frame_dt;
         let gains = ContactGains { stiffness: stiffness * h * h, damping: damping * h };
-        let Self { bins, classes: class_bins, push_x, push_y, band_rows } = self;
+        let Self { bins, classes: class_bins, push, band_rows } = self;
         let band_rows = *band_rows;
         let mut work = PairWork::default();
         match (settings.binning, classes) {
             (Binning::SortGather, Some(classes)) => {
-                work = class_pairs(classes, class_bins, cell_start, sorted, gains, push_x, push_y);
+                work = class_pairs(classes, class_bins, cell_start, sorted, gains, push);
             }
             (Binning::SortGather, None) => {
                 // Bands of rows: a band writes its own particles and the row below it, so bands
@@ -104,30 +98,27 @@ impl Repulsion {
                 let bands = grid.rows.div_ceil(band_rows);
                 for parity in 0..2 {
                     let mut jobs = Vec::new();
-                    let (mut rest_x, mut rest_y) = (&mut push_x[..], &mut push_y[..]);
+                    let mut rest = &mut push[..];
                     let mut consumed = 0;
                     for band in (parity..bands).step_by(2) {
                         let rows = band * band_rows..((band + 1) * band_rows).min(grid.rows);
                         let low = cell_start[rows.start as usize * columns] as usize;
                         let high = cell_start[(rows.end + 1).min(grid.rows) as usize * columns] as usize;
-                        let (_, tail_x) = std::mem::take(&mut rest_x).split_at_mut(low - consumed);
-                        let (_, tail_y) = std::mem::take(&mut rest_y).split_at_mut(low - consumed);
-                        let (out_x, tail_x) = tail_x.split_at_mut(high - low);
-                        let (out_y, tail_y) = tail_y.split_at_mut(high - low);
-                        (rest_x, rest_y, consumed) = (tail_x, tail_y, high);
-                        jobs.push((rows, low, out_x, out_y));
+                        let (_, tail) = std::mem::take(&mut rest).split_at_mut(low - consumed);
+                        let (out, tail) = tail.split_at_mut(high - low);
+                        (rest, consumed) = (tail, high);
+                        jobs.push((rows, low, out));
                     }
                     work = jobs
                         .into_par_iter()
-                        .map(|(rows, base, out_x, out_y)| {
-                            band_pairs(grid, cell_start, sorted, rows, base, out_x, out_y, gains)
-                        })
+                        .map(|(rows, base, out)| band_pairs(grid, cell_start, sorted, rows, base, out, gains))
                         .reduce(PairWork::default, PairWork::merge)
                         .merge(work);
                 }
             }
             (Binning::MultiCell, _) => {
-                bins.build(grid, &sorted.x, &sorted.y, &sorted.radius);
+                let (x, y, radius) = sorted.discs();
+                bins.build(grid, &x, &y, &radius);
                 let bins = &*bins;
                 let contributions: Vec<Vec<(u32, Vec2)>> = bins
                     .busy_cells
@@ -135,7 +126,7 @@ impl Repulsion {
                     .map(|cells| {
                         let mut out = Vec::new();
                         for &cell in cells {
-                            bins.for_each_owned_pair(grid, cell, &sorted.x, &sorted.y, &sorted.radius, |a, b| {
+                            bins.for_each_owned_pair(grid, cell, &x, &y, &radius, |a, b| {
                                 if let Some((push, damp)) = pair_push(sorted, a, b) {
                                     let total = push * gains.stiffness + damp * gains.damping;
                                     out.push((a as u32, total));
@@ -148,12 +139,11 @@ impl Repulsion {
                     .collect();
                 work.contacts = contributions.iter().map(|list| list.len() / 2).sum();
                 for (index, total) in contributions.iter().flatten() {
-                    push_x[*index as usize] += total.x;
-                    push_y[*index as usize] += total.y;
+                    push[*index as usize] += *total;
                 }
             }
         }
-        (Some((&self.push_x, &self.push_y)), work)
+        (Some(&self.push), work)
     }
 }
 
@@ -167,41 +157,39 @@ fn class_pairs(
     cell_start: &[u32],
     sorted: &ParticleBuffer,
     gains: ContactGains,
-    push_x: &mut [f32],
-    push_y: &mut [f32],
+    push: &mut [Vec2],
 ) -> PairWork {
-    bins.index(grid, &sorted.x, &sorted.y, &sorted.radius);
+    let bodies = &sorted.bodies[..];
+    bins.index(grid, bodies.iter().map(|body| (body.position(), body.radius)));
     let bins = &*bins;
-    let jobs: Vec<(Vec<CrossPush>, PairWork)> = push_x
+    let jobs: Vec<(Vec<CrossPush>, PairWork)> = push
         .par_chunks_mut(CLASS_CHUNK)
-        .zip(push_y.par_chunks_mut(CLASS_CHUNK))
         .enumerate()
-        .map(|(chunk, (out_x, out_y))| {
+        .map(|(chunk, out)| {
             let mut cross = Vec::new();
             let mut work = PairWork::default();
-            for (offset, (out_x, out_y)) in out_x.iter_mut().zip(out_y.iter_mut()).enumerate() {
+            for (offset, out) in out.iter_mut().enumerate() {
                 let index = chunk * CLASS_CHUNK + offset;
-                let (xi, yi, ri) = (sorted.x[index], sorted.y[index], sorted.radius[index]);
-                let (sxi, syi) = (xi - sorted.previous_x[index], yi - sorted.previous_y[index]);
-                let (mut sum_x, mut sum_y) = (0.0_f32, 0.0_f32);
-                bins.visit_candidates(grid, cell_start, &sorted.x, &sorted.y, index, |other, coarser| {
+                let body = &bodies[index];
+                let step = body.step();
+                let mut sum = Vec2::ZERO;
+                bins.visit_candidates(grid, cell_start, body.position(), index, |other, coarser| {
                     work.candidates += 1;
-                    let (dx, dy) = (xi - sorted.x[other], yi - sorted.y[other]);
-                    let distance_squared = dx * dx + dy * dy;
-                    let reach = ri + sorted.radius[other];
+                    let neighbour = &bodies[other];
+                    let delta = body.position() - neighbour.position();
+                    let distance_squared = delta.x * delta.x + delta.y * delta.y;
+                    let reach = body.radius + neighbour.radius;
                     if distance_squared < reach * reach {
-                        let (tx, ty) =
-                            contact_term(sorted, index, other, dx, dy, distance_squared, reach, sxi, syi, gains);
-                        sum_x += tx;
-                        sum_y += ty;
+                        let term = contact_term(sorted, index, other, delta, distance_squared, reach, step, gains);
+                        sum.x += term.x;
+                        sum.y += term.y;
                         if coarser {
-                            cross.push((other as u32, -tx, -ty));
+                            cross.push((other as u32, -term));
                         }
                         work.contacts += usize::from(coarser || other > index);
                     }
                 });
-                *out_x = sum_x;
-                *out_y = sum_y;
+                *out = sum;
             }
             (cross, work)
         })
@@ -209,16 +197,15 @@ fn class_pairs(
     let mut work = PairWork::default();
     for (cross, job) in jobs {
         work = work.merge(job);
-        for (other, tx, ty) in cross {
-            push_x[other as usize] += tx;
-            push_y[other as usize] += ty;
+        for (other, term) in cross {
+            push[other as usize] += term;
         }
     }
     work
 }
 
 /// The push of one touching pair on sorted particle `index` from `other` (`delta = x_index -
-/// x_other`, `sxi, syi` the step of `index`), after the gains: the repulsion
+/// x_other`, `step` the step of `index`), after the gains: the repulsion
 /// `(reach - d) / d * delta` and the damping of the relative normal step
 /// `((s_other - s_index) . delta) / d^2 * delta`; a coincident pair pushes along the ids'
 /// tie-break direction.
@@ -228,24 +215,22 @@ fn contact_term(
     sorted: &ParticleBuffer,
     index: usize,
     other: usize,
-    dx: f32,
-    dy: f32,
+    delta: Vec2,
     distance_squared: f32,
     reach: f32,
-    sxi: f32,
-    syi: f32,
+    step: Vec2,
     gains: ContactGains,
-) -> (f32, f32) {
+) -> Vec2 {
     if distance_squared > COINCIDENT_DISTANCE * COINCIDENT_DISTANCE {
+        let neighbour = &sorted.bodies[other];
         let inverse = 1.0 / distance_squared.sqrt();
-        let relative = ((sorted.x[other] - sorted.previous_x[other] - sxi) * dx
-            + (sorted.y[other] - sorted.previous_y[other] - syi) * dy)
+        let relative = ((neighbour.x - neighbour.previous_x - step.x) * delta.x
+            + (neighbour.y - neighbour.previous_y - step.y) * delta.y)
             * (inverse * inverse);
         let factor = (reach * inverse - 1.0) * gains.stiffness + relative * gains.damping;
-        (dx * factor, dy * factor)
+        Vec2::new(delta.x * factor, delta.y * factor)
     } else {
-        let push = tie_break_direction(sorted.id[index], sorted.id[other]) * (reach * gains.stiffness);
-        (push.x, push.y)
+        tie_break_direction(sorted.lives[index].id, sorted.lives[other].id) * (reach * gains.stiffness)
     }
 }
 
@@ -258,29 +243,28 @@ struct ContactGains {
 }
 
 /// The pair phase of one band of grid rows: every sorted particle of the band against the
-/// forward half of its neighbourhood (see [`crate::sim::grid::forward_ranges`]). `out_x`, `out_y` cover the
+/// forward half of its neighbourhood (see [`crate::sim::grid::forward_ranges`]). `out` covers the
 /// band's particles and the row below it, from sorted slot `base`.
-#[allow(clippy::too_many_arguments)]
 fn band_pairs(
     grid: &GridSpec,
     cell_start: &[u32],
     sorted: &ParticleBuffer,
     rows: std::ops::Range<u32>,
     base: usize,
-    out_x: &mut [f32],
-    out_y: &mut [f32],
+    out: &mut [Vec2],
     gains: ContactGains,
 ) -> PairWork {
     let mut work = PairWork::default();
     let columns = grid.columns as usize;
+    let bodies = &sorted.bodies[..];
     for row in rows {
         let row_base = row as usize * columns;
-        // Only the occupied cells: each found from its first member's key (the sorted arrays
+        // Only the occupied cells: each found from its first member's key (the sorted records
         // keep the keys they were sorted by), so empty cells cost nothing.
         let mut first = cell_start[row_base] as usize;
         let row_last = cell_start[row_base + columns] as usize;
         while first < row_last {
-            let cell = sorted.cell[first] as usize;
+            let cell = bodies[first].cell as usize;
             let column = cell - row_base;
             let members = first..cell_start[cell + 1] as usize;
             first = members.end;
@@ -294,8 +278,7 @@ fn band_pairs(
                 0..0
             };
             for index in members {
-                work =
-                    particle_pairs(sorted, index, [index + 1..row_end, below.clone()], base, out_x, out_y, gains, work);
+                work = particle_pairs(sorted, index, [index + 1..row_end, below.clone()], base, out, gains, work);
             }
         }
     }
@@ -305,41 +288,40 @@ fn band_pairs(
 /// Particle `index` against the candidates in `ranges` (see [`band_pairs`]): each touching pair
 /// pushed onto both.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn particle_pairs(
     sorted: &ParticleBuffer,
     index: usize,
     ranges: [std::ops::Range<usize>; 2],
     base: usize,
-    out_x: &mut [f32],
-    out_y: &mut [f32],
+    out: &mut [Vec2],
     gains: ContactGains,
     mut work: PairWork,
 ) -> PairWork {
-    let (xi, yi, ri) = (sorted.x[index], sorted.y[index], sorted.radius[index]);
-    let (sxi, syi) = (xi - sorted.previous_x[index], yi - sorted.previous_y[index]);
-    let (mut sum_x, mut sum_y) = (0.0_f32, 0.0_f32);
+    let body: Body = sorted.bodies[index];
+    let step = body.step();
+    let mut sum = Vec2::ZERO;
     for range in ranges {
         let start = range.start;
         work.candidates += range.len();
-        let candidates = sorted.x[range.clone()].iter().zip(&sorted.y[range.clone()]).zip(&sorted.radius[range]);
-        for (offset, ((&xj, &yj), &rj)) in candidates.enumerate() {
-            let (dx, dy) = (xi - xj, yi - yj);
-            let distance_squared = dx * dx + dy * dy;
-            let reach = ri + rj;
+        for (offset, neighbour) in sorted.bodies[range].iter().enumerate() {
+            let delta = Vec2::new(body.x - neighbour.x, body.y - neighbour.y);
+            let distance_squared = delta.x * delta.x + delta.y * delta.y;
+            let reach = body.radius + neighbour.radius;
             if distance_squared < reach * reach {
                 let other = start + offset;
                 work.contacts += 1;
-                let (tx, ty) = contact_term(sorted, index, other, dx, dy, distance_squared, reach, sxi, syi, gains);
-                sum_x += tx;
-                sum_y += ty;
-                out_x[other - base] -= tx;
-                out_y[other - base] -= ty;
+                let term = contact_term(sorted, index, other, delta, distance_squared, reach, step, gains);
+                sum.x += term.x;
+                sum.y += term.y;
+                let pushed = &mut out[other - base];
+                pushed.x -= term.x;
+                pushed.y -= term.y;
             }
         }
     }
-    out_x[index - base] += sum_x;
-    out_y[index - base] += sum_y;
+    let pushed = &mut out[index - base];
+    pushed.x += sum.x;
+    pushed.y += sum.y;
     work
 }
 
@@ -359,17 +341,17 @@ pub fn tie_break_direction(id_a: u32, id_b: u32) -> Vec2 {
 #[inline]
 fn pair_push(buffer: &ParticleBuffer, a: usize, b: usize) -> Option<(Vec2, Vec2)> {
     let delta = buffer.position(a) - buffer.position(b);
-    let reach = buffer.radius[a] + buffer.radius[b];
+    let reach = buffer.radius(a) + buffer.radius(b);
     let distance_squared = delta.length_squared();
     if distance_squared >= reach * reach {
         return None;
     }
     if distance_squared <= COINCIDENT_DISTANCE * COINCIDENT_DISTANCE {
-        return Some((tie_break_direction(buffer.id[a], buffer.id[b]) * reach, Vec2::ZERO));
+        return Some((tie_break_direction(buffer.id(a), buffer.id(b)) * reach, Vec2::ZERO));
     }
     let distance = distance_squared.sqrt();
-    let step_a = Vec2::new(buffer.x[a] - buffer.previous_x[a], buffer.y[a] - buffer.previous_y[a]);
-    let step_b = Vec2::new(buffer.x[b] - buffer.previous_x[b], buffer.y[b] - buffer.previous_y[b]);
+    let step_a = buffer.bodies[a].step();
+    let step_b = buffer.bodies[b].step();
     let relative = (step_b - step_a).dot(delta) / distance_squared;
     Some((delta * ((reach - distance) / distance), delta * relative))
 }
@@ -394,7 +376,7 @@ mod tests {
                         total += push * (settings.repulsion_stiffness * h * h) + damp * (settings.contact_damping * h);
                     }
                 }
-                total * buffer.inverse_mass[a]
+                total * buffer.inverse_mass(a)
             })
             .collect()
     }
@@ -433,8 +415,8 @@ mod tests {
             let front = system.front();
             let mut worst = 0.0_f32;
             for index in 0..front.len() {
-                let id = front.id[index] as usize;
-                let inertial = start.position(id) * 2.0 - Vec2::new(start.previous_x[id], start.previous_y[id]);
+                let id = front.id(index) as usize;
+                let inertial = start.position(id) * 2.0 - start.bodies()[id].previous();
                 let pushed = front.position(index) - inertial;
                 worst = worst.max((pushed - expected[id]).length());
             }
