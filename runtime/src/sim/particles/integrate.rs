@@ -140,7 +140,9 @@ impl StepTotals {
 }
 
 /// Integrates one particle: what moves (position, previous position, cell, clearance) is
-/// computed, the rest carried.
+/// computed, the rest carried. The common case, a particle coasting clear of the terrain and
+/// the walls, is the short path here; the rest is [`integrate_touching`], out of line so that
+/// the short path's loop keeps its values in registers.
 #[inline(always)]
 fn integrate_one(
     settings: &ParticleSettings,
@@ -161,13 +163,43 @@ fn integrate_one(
         step *= motion.max_step / travel;
         travel = motion.max_step;
     }
+    let next = position + step;
+    let low = settings.domain_min + Vec2::splat(radius);
+    let high = settings.domain_max - Vec2::splat(radius);
+    // Farther from any surface than this step reaches: nothing to sample. Each coasting step
+    // also gives up a little for the rounding of `position + step`.
+    let coasting = settings.terrain != TerrainCollision::Off && body.clearance > travel + motion.skin;
+    let inside = next.x >= low.x && next.x <= high.x && next.y >= low.y && next.y <= high.y;
+    if !(coasting && inside) {
+        return integrate_touching(settings, grid, field, body, step, travel, motion.skin, totals);
+    }
+    let clearance = body.clearance - travel - 1e-6 * (position.x.abs() + position.y.abs() + 1.0);
+    let velocity = next - position;
+    finish(grid, body, next, velocity, clearance, totals)
+}
+
+/// The rest of [`integrate_one`] for a particle that may touch the terrain or a wall (or when
+/// the terrain is off): the sweep or projection, the contact's friction and restitution, and
+/// the walls.
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn integrate_touching(
+    settings: &ParticleSettings,
+    grid: &impl CellKey,
+    field: &(impl SignedDistance + ?Sized),
+    body: &Body,
+    step: Vec2,
+    travel: f32,
+    skin: f32,
+    totals: &mut StepTotals,
+) -> Body {
+    let radius = body.radius;
+    let position = body.position();
     let target = position + step;
     let clearance = body.clearance;
     let outcome = match settings.terrain {
         TerrainCollision::Off => free_move(target, 0.0),
-        // Farther from any surface than this step reaches: nothing to sample. Each coasting step
-        // also gives up a little for the rounding of `position + step`.
-        _ if clearance > travel + motion.skin => {
+        _ if clearance > travel + skin => {
             free_move(target, clearance - travel - 1e-6 * (position.x.abs() + position.y.abs() + 1.0))
         }
         TerrainCollision::Swept => sweep(field, position, target, radius),
@@ -203,6 +235,12 @@ fn integrate_one(
         }
         clearance -= (next - swept).length();
     }
+    finish(grid, body, next, velocity, clearance, totals)
+}
+
+/// The moved particle at `next` with `velocity` over the step, its statistics counted.
+#[inline(always)]
+fn finish(grid: &impl CellKey, body: &Body, next: Vec2, velocity: Vec2, clearance: f32, totals: &mut StepTotals) -> Body {
     let previous = next - velocity;
     let finite = next.is_finite() && previous.is_finite();
     totals.non_finite += usize::from(!finite);
@@ -215,10 +253,10 @@ fn integrate_one(
         y: next.y,
         previous_x: previous.x,
         previous_y: previous.y,
-        radius,
+        radius: body.radius,
         inverse_mass: body.inverse_mass,
         clearance: clearance.max(0.0),
-        cell: grid.key(next, radius),
+        cell: grid.key(next, body.radius),
     }
 }
 
