@@ -79,7 +79,8 @@ impl Repulsion {
         if (stiffness == 0.0 && damping == 0.0) || count < 2 {
             return (None, PairWork::default());
         }
-        self.push.clear();
+        // Not cleared: every binning sets each entry before adding to it (the bands zero their
+        // own ranges in parallel).
         self.push.resize(count, Vec2::ZERO);
         let h = settings.frame_dt;
         let gains = ContactGains { stiffness: stiffness * h * h, damping: damping * h };
@@ -93,17 +94,24 @@ impl Repulsion {
             (Binning::SortGather, None) => {
                 // Bands of rows: a band writes its own particles and the row below it, so bands
                 // of one parity never overlap. Even bands run first, then odd ones; the order
-                // of every sum is fixed by the bands alone, whatever runs them.
+                // of every sum is fixed by the bands alone, whatever runs them. An even band
+                // first zeroes its own and the next (odd) band's particles, so the pushes are
+                // cleared in parallel, each before anything adds to it.
                 let columns = grid.columns as usize;
                 let bands = grid.rows.div_ceil(band_rows);
+                let band_start = |band: u32| cell_start[(band * band_rows).min(grid.rows) as usize * columns] as usize;
                 for parity in 0..2 {
                     let mut jobs = Vec::new();
                     let mut rest = &mut push[..];
                     let mut consumed = 0;
                     for band in (parity..bands).step_by(2) {
                         let rows = band * band_rows..((band + 1) * band_rows).min(grid.rows);
-                        let low = cell_start[rows.start as usize * columns] as usize;
-                        let high = cell_start[(rows.end + 1).min(grid.rows) as usize * columns] as usize;
+                        let low = band_start(band);
+                        let high = if parity == 0 {
+                            band_start(band + 2)
+                        } else {
+                            cell_start[(rows.end + 1).min(grid.rows) as usize * columns] as usize
+                        };
                         let (_, tail) = std::mem::take(&mut rest).split_at_mut(low - consumed);
                         let (out, tail) = tail.split_at_mut(high - low);
                         (rest, consumed) = (tail, high);
@@ -111,12 +119,18 @@ impl Repulsion {
                     }
                     work = jobs
                         .into_par_iter()
-                        .map(|(rows, base, out)| band_pairs(grid, cell_start, sorted, rows, base, out, gains))
+                        .map(|(rows, base, out)| {
+                            if parity == 0 {
+                                out.fill(Vec2::ZERO);
+                            }
+                            band_pairs(grid, cell_start, sorted, rows, base, out, gains)
+                        })
                         .reduce(PairWork::default, PairWork::merge)
                         .merge(work);
                 }
             }
             (Binning::MultiCell, _) => {
+                push.fill(Vec2::ZERO);
                 let (x, y, radius) = sorted.discs();
                 bins.build(grid, &x, &y, &radius);
                 let bins = &*bins;
@@ -259,70 +273,79 @@ fn band_pairs(
     let bodies = &sorted.bodies[..];
     for row in rows {
         let row_base = row as usize * columns;
+        let below_base = row_base + columns;
+        let has_below = row + 1 < grid.rows;
         // Only the occupied cells: each found from its first member's key (the sorted records
         // keep the keys they were sorted by), so empty cells cost nothing.
         let mut first = cell_start[row_base] as usize;
-        let row_last = cell_start[row_base + columns] as usize;
+        let row_last = cell_start[below_base] as usize;
         while first < row_last {
             let cell = bodies[first].cell as usize;
             let column = cell - row_base;
-            let members = first..cell_start[cell + 1] as usize;
-            first = members.end;
+            let members_end = cell_start[cell + 1] as usize;
             // The ranges of `grid::forward_ranges`, which all members of a cell share but their start.
             let right = (column + 1).min(columns - 1);
             let row_end = cell_start[row_base + right + 1] as usize;
-            let below = if row + 1 < grid.rows {
-                let below_base = row_base + columns;
+            let below = if has_below {
                 cell_start[below_base + column.saturating_sub(1)] as usize..cell_start[below_base + right + 1] as usize
             } else {
                 0..0
             };
-            for index in members {
-                work = particle_pairs(sorted, index, [index + 1..row_end, below.clone()], base, out, gains, work);
+            for index in first..members_end {
+                let body = bodies[index];
+                let step = body.step();
+                let mut sum = Vec2::ZERO;
+                work.candidates += row_end - index - 1 + below.len();
+                let mut contacts = 0;
+                for range in [index + 1..row_end, below.clone()] {
+                    meet(sorted, index, &body, step, range, base, out, gains, &mut sum, &mut contacts);
+                }
+                work.contacts += contacts;
+                let pushed = &mut out[index - base];
+                pushed.x += sum.x;
+                pushed.y += sum.y;
             }
+            first = members_end;
         }
     }
     work
 }
 
-/// Particle `index` against the candidates in `ranges` (see [`band_pairs`]): each touching pair
-/// pushed onto both.
+/// Sorted particle `index` (`body`, its `step`) against the candidates in `range`: each touching
+/// pair's push added to `sum` and taken from the candidate's entry of `out` (from slot `base`).
 #[inline(always)]
-fn particle_pairs(
+#[allow(clippy::too_many_arguments)]
+fn meet(
     sorted: &ParticleBuffer,
     index: usize,
-    ranges: [std::ops::Range<usize>; 2],
+    body: &Body,
+    step: Vec2,
+    range: std::ops::Range<usize>,
     base: usize,
     out: &mut [Vec2],
     gains: ContactGains,
-    mut work: PairWork,
-) -> PairWork {
-    let body: Body = sorted.bodies[index];
-    let step = body.step();
-    let mut sum = Vec2::ZERO;
-    for range in ranges {
-        let start = range.start;
-        work.candidates += range.len();
-        for (offset, neighbour) in sorted.bodies[range].iter().enumerate() {
-            let delta = Vec2::new(body.x - neighbour.x, body.y - neighbour.y);
-            let distance_squared = delta.x * delta.x + delta.y * delta.y;
-            let reach = body.radius + neighbour.radius;
-            if distance_squared < reach * reach {
-                let other = start + offset;
-                work.contacts += 1;
-                let term = contact_term(sorted, index, other, delta, distance_squared, reach, step, gains);
-                sum.x += term.x;
-                sum.y += term.y;
-                let pushed = &mut out[other - base];
-                pushed.x -= term.x;
-                pushed.y -= term.y;
-            }
+    sum: &mut Vec2,
+    contacts: &mut usize,
+) {
+    let bodies = &sorted.bodies[..];
+    let mut other = range.start;
+    // A plain loop: the ranges are a few candidates long, too short for unrolling to pay.
+    while other < range.end {
+        let neighbour = &bodies[other];
+        let delta = Vec2::new(body.x - neighbour.x, body.y - neighbour.y);
+        let distance_squared = delta.x * delta.x + delta.y * delta.y;
+        let reach = body.radius + neighbour.radius;
+        if distance_squared < reach * reach {
+            *contacts += 1;
+            let term = contact_term(sorted, index, other, delta, distance_squared, reach, step, gains);
+            sum.x += term.x;
+            sum.y += term.y;
+            let pushed = &mut out[other - base];
+            pushed.x -= term.x;
+            pushed.y -= term.y;
         }
+        other += 1;
     }
-    let pushed = &mut out[index - base];
-    pushed.x += sum.x;
-    pushed.y += sum.y;
-    work
 }
 
 /// A unit direction for a coincident pair, the same for `(a, b)` and `(b, a)`, pointing from
