@@ -65,18 +65,17 @@ impl GridSpec {
 /// once per key with its sorted slot. One counting pass and one placing pass over the keys; the
 /// placing pass runs backwards over decrementing cell ends, so it needs no cursor array and
 /// equal keys keep their input order.
-pub fn counting_sort<T>(
+pub fn counting_sort(
     cells: usize,
-    parts: &[&[T]],
-    key_of: impl Fn(&T) -> u32,
+    parts: &[&[u32]],
     cell_start: &mut Vec<u32>,
     mut place: impl FnMut(usize, usize, usize),
 ) {
     cell_start.clear();
     cell_start.resize(cells + 1, 0);
-    for items in parts {
-        for item in *items {
-            cell_start[key_of(item) as usize] += 1;
+    for keys in parts {
+        for &key in *keys {
+            cell_start[key as usize] += 1;
         }
     }
     // Inclusive prefix: every entry becomes the end of its cell.
@@ -86,9 +85,9 @@ pub fn counting_sort<T>(
         *entry = total;
     }
     cell_start[cells] = total;
-    for (part, items) in parts.iter().enumerate().rev() {
-        for (index, item) in items.iter().enumerate().rev() {
-            let end = &mut cell_start[key_of(item) as usize];
+    for (part, keys) in parts.iter().enumerate().rev() {
+        for (index, &key) in keys.iter().enumerate().rev() {
+            let end = &mut cell_start[key as usize];
             *end -= 1;
             place(part, index, *end as usize);
         }
@@ -150,16 +149,10 @@ impl CellSort {
         self.sorted_cells.clear();
         self.sorted_cells.resize(keys.len(), 0);
         let (order, sorted_cells) = (&mut self.order, &mut self.sorted_cells);
-        counting_sort(
-            grid.cell_count(),
-            &[&keys],
-            |&key| key,
-            &mut self.cell_start,
-            |_, index, slot| {
-                order[slot] = index as u32;
-                sorted_cells[slot] = keys[index];
-            },
-        );
+        counting_sort(grid.cell_count(), &[&keys], &mut self.cell_start, |_, index, slot| {
+            order[slot] = index as u32;
+            sorted_cells[slot] = keys[index];
+        });
     }
 }
 
@@ -520,13 +513,7 @@ pub fn contact_pairs_classes(grid: &ClassGrid, x: &[f32], y: &[f32], radius: &[f
     let mut order = vec![0u32; x.len()];
     let mut bins = ClassBins::default();
     let mut cell_start = Vec::new();
-    counting_sort(
-        grid.bucket_count(),
-        &[&keys],
-        |&key| key,
-        &mut cell_start,
-        |_, index, slot| order[slot] = index as u32,
-    );
+    counting_sort(grid.bucket_count(), &[&keys], &mut cell_start, |_, index, slot| order[slot] = index as u32);
     let gather = |values: &[f32]| order.iter().map(|&index| values[index as usize]).collect::<Vec<f32>>();
     let (sx, sy, sr) = (gather(x), gather(y), gather(radius));
     bins.index(grid, sx.iter().zip(&sy).zip(&sr).map(|((&x, &y), &r)| (Vec2::new(x, y), r)));

@@ -240,7 +240,14 @@ fn integrate_touching(
 
 /// The moved particle at `next` with `velocity` over the step, its statistics counted.
 #[inline(always)]
-fn finish(grid: &impl CellKey, body: &Body, next: Vec2, velocity: Vec2, clearance: f32, totals: &mut StepTotals) -> Body {
+fn finish(
+    grid: &impl CellKey,
+    body: &Body,
+    next: Vec2,
+    velocity: Vec2,
+    clearance: f32,
+    totals: &mut StepTotals,
+) -> Body {
     let previous = next - velocity;
     let finite = next.is_finite() && previous.is_finite();
     totals.non_finite += usize::from(!finite);

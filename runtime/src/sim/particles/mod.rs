@@ -25,6 +25,7 @@ mod emit;
 mod integrate;
 mod repulsion;
 mod settings;
+mod sort;
 
 use glam::Vec2;
 
@@ -38,9 +39,10 @@ pub use settings::{
     Binning, EmitterSpec, MAX_CONTACT_DAMPING_BETA, MAX_REPULSION_KAPPA, ParticleError, ParticleFrame,
     ParticleSettings, TerrainCollision, repulsion_kappa,
 };
+use sort::sort_by_cell;
 
 use super::field::SignedDistance;
-use super::grid::{CellKey, ClassGrid, GridSpec, counting_sort};
+use super::grid::{CellKey, ClassGrid, GridSpec};
 
 /// How many times the smallest emitted diameter the cell may be before the system bins by size
 /// class: below it one cell size serves (a cell then holds a bounded number of the smallest
@@ -66,6 +68,8 @@ pub struct ParticleSystem {
     time: f64,
     /// `cell_start[c]..cell_start[c + 1]` are cell `c`'s slots in `sorted`.
     cell_start: Vec<u32>,
+    /// The sort's scratch: the keys of the front and the spawned particles.
+    sort_keys: Vec<u32>,
     repulsion: Repulsion,
     /// The deletion flags of this frame (docs/techniques.md §8.7 step 6), per sorted particle.
     dead: Vec<bool>,
@@ -137,6 +141,7 @@ impl ParticleSystem {
             spawner: Spawner::new(emitters),
             time: 0.0,
             cell_start: Vec::new(),
+            sort_keys: Vec::new(),
             repulsion: Repulsion::new(&grid),
             dead: Vec::new(),
             last: StepStats::default(),
@@ -242,7 +247,7 @@ impl ParticleSystem {
     /// order with size classes) by a stable counting sort on the keys the last integration
     /// stored (sort and gather), or as they are (multi-cell).
     fn sort(&mut self) {
-        let Self { grid, classes, front, spawned, sorted, cell_start, .. } = self;
+        let Self { grid, classes, front, spawned, sorted, cell_start, sort_keys, .. } = self;
         let (keys, key_count): (&dyn CellKey, usize) = match classes {
             Some(classes) => (classes, classes.bucket_count()),
             None => (grid, grid.cell_count()),
@@ -250,25 +255,11 @@ impl ParticleSystem {
         for body in &mut spawned.bodies {
             body.cell = keys.key(body.position(), body.radius);
         }
-        sorted.set_len(front.len() + spawned.len());
         match self.settings.binning {
-            Binning::SortGather => {
-                // Each particle is one record of each kind: placed where it sorts, straight away.
-                let parts = [&*front, &*spawned];
-                let (bodies, lives) = (&mut sorted.bodies, &mut sorted.lives);
-                counting_sort(
-                    key_count,
-                    &[&front.bodies, &spawned.bodies],
-                    |body| body.cell,
-                    cell_start,
-                    |part, index, slot| {
-                        bodies[slot] = parts[part].bodies[index];
-                        lives[slot] = parts[part].lives[index];
-                    },
-                );
-            }
+            Binning::SortGather => sort_by_cell(key_count, [front, spawned], cell_start, sort_keys, sorted),
             Binning::MultiCell => {
                 let count = front.len();
+                sorted.set_len(count + spawned.len());
                 sorted.bodies[..count].copy_from_slice(&front.bodies);
                 sorted.bodies[count..].copy_from_slice(&spawned.bodies);
                 sorted.lives[..count].copy_from_slice(&front.lives);

@@ -297,9 +297,8 @@ fn band_pairs(
                 let mut sum = Vec2::ZERO;
                 work.candidates += row_end - index - 1 + below.len();
                 let mut contacts = 0;
-                for range in [index + 1..row_end, below.clone()] {
-                    meet(sorted, index, &body, step, range, base, out, gains, &mut sum, &mut contacts);
-                }
+                meet(sorted, index, &body, step, index + 1..row_end, base, out, gains, &mut sum, &mut contacts);
+                meet(sorted, index, &body, step, below.clone(), base, out, gains, &mut sum, &mut contacts);
                 work.contacts += contacts;
                 let pushed = &mut out[index - base];
                 pushed.x += sum.x;
