@@ -15,8 +15,8 @@ use crate::sim::grid::CellKey;
 const CHUNK: usize = 4096;
 
 /// Steps (5) and (6): Verlet with drag toward the wind, gravity and repulsion, the speed
-/// clamp, the terrain and the domain; aging and compaction. The deletion flags come first
-/// (one cheap pass over ages), so every chunk knows where its survivors go and writes them,
+/// clamp, the terrain and the domain; aging and compaction. The deletion flags come from the
+/// sort (`dead`, per sorted particle), so every chunk knows where its survivors go and writes them,
 /// in order, straight into the next front, each particle read and written once; the rare
 /// particle that turns non-finite is removed by a stable compaction afterwards.
 #[allow(clippy::too_many_arguments)]
@@ -27,26 +27,14 @@ pub(super) fn integrate(
     field: &(impl SignedDistance + ?Sized),
     sorted: &ParticleBuffer,
     push: Option<&[Vec2]>,
-    dead: &mut Vec<bool>,
+    dead: &[bool],
     next: &mut ParticleBuffer,
 ) -> StepTotals {
     let h = settings.frame_dt;
     let count = sorted.len();
-    dead.clear();
-    dead.resize(count, false);
-    // One serial pass (a parallel one costs a barrier more than it saves at these sizes).
-    let survivors: Vec<usize> = dead
-        .chunks_mut(CHUNK)
-        .zip(sorted.lives.chunks(CHUNK))
-        .map(|(flags, lives)| {
-            let mut alive = 0;
-            for (flag, life) in flags.iter_mut().zip(lives) {
-                *flag = life.age + h >= life.lifetime;
-                alive += usize::from(!*flag);
-            }
-            alive
-        })
-        .collect();
+    let dead = &dead[..count];
+    let survivors: Vec<usize> =
+        dead.chunks(CHUNK).map(|flags| flags.iter().map(|&flag| usize::from(!flag)).sum()).collect();
     next.set_len(survivors.iter().sum());
     let mut outputs = Vec::with_capacity(survivors.len());
     let (mut rest_bodies, mut rest_lives) = (&mut next.bodies[..], &mut next.lives[..]);
@@ -63,7 +51,6 @@ pub(super) fn integrate(
         max_step: settings.max_speed * h,
         skin: 0.1 * field.normal_step(),
     };
-    let dead = &*dead;
     let totals = outputs
         .into_par_iter()
         .enumerate()
@@ -296,6 +283,71 @@ mod tests {
                 assert!(p.x >= 0.0 && p.y >= 0.0 && p.x <= 128.0 && p.y <= 64.0, "{p}");
             }
         }
+    }
+
+    /// The short path of a coasting particle computes exactly what the full path (sweep, contact,
+    /// walls) computes for it: the same bits and the same statistics.
+    #[test]
+    fn the_coasting_path_equals_the_full_path() {
+        use super::*;
+        use crate::sim::field::HalfPlane;
+        use crate::sim::grid::GridSpec;
+        use crate::sim::rng::SplitMix64;
+
+        let settings = ParticleSettings { drag: 0.7, max_speed: 30.0, ..settings() };
+        let frame = ParticleFrame { gravity: Vec2::new(0.3, 9.81), wind: Vec2::new(2.0, -1.0) };
+        let floor = HalfPlane { point: Vec2::new(0.0, 60.0), outward: Vec2::new(0.0, -1.0) };
+        let grid = GridSpec::covering(settings.domain_min, settings.domain_max, 2.0);
+        let h = settings.frame_dt;
+        let motion = Motion {
+            keep: (-settings.drag * h).exp(),
+            wind_step: frame.wind * h,
+            gravity_step: frame.gravity * h * h,
+            max_step: settings.max_speed * h,
+            skin: 0.1 * floor.normal_step(),
+        };
+        let mut rng = SplitMix64::new(23);
+        let mut coasted = 0;
+        for _ in 0..20_000 {
+            let radius = 0.2 + rng.next_f32();
+            let position = Vec2::new(rng.next_f32() * 128.0, rng.next_f32() * 64.0);
+            // Up to twice the speed limit, so that the clamp acts too; some at the walls.
+            let step = Vec2::new(rng.next_f32() - 0.5, rng.next_f32() - 0.5) * 2.0;
+            let body = Body {
+                x: position.x,
+                y: position.y,
+                previous_x: position.x - step.x,
+                previous_y: position.y - step.y,
+                radius,
+                inverse_mass: 0.5 + rng.next_f32(),
+                clearance: rng.next_f32() * 4.0,
+                cell: 0,
+            };
+            let push = Vec2::new(rng.next_f32() - 0.5, rng.next_f32() - 0.5) * 0.1;
+            let (mut short, mut full) = (StepTotals::default(), StepTotals::default());
+            let moved = integrate_one(&settings, &grid, &motion, &floor, &body, push, &mut short);
+            // The full path from the same step (what `integrate_one` computes before it chooses).
+            let step = motion.wind_step + (body.step() - motion.wind_step) * motion.keep;
+            let mut step = step + motion.gravity_step + push * body.inverse_mass;
+            let mut travel = step.length();
+            if travel > motion.max_step {
+                step *= motion.max_step / travel;
+                travel = motion.max_step;
+            }
+            let expected = integrate_touching(&settings, &grid, &floor, &body, step, travel, motion.skin, &mut full);
+            let bits = |body: &Body| {
+                [body.x, body.y, body.previous_x, body.previous_y, body.radius, body.inverse_mass, body.clearance]
+                    .map(f32::to_bits)
+            };
+            assert_eq!((bits(&moved), moved.cell), (bits(&expected), expected.cell), "{body:?}");
+            assert_eq!(short.speed.to_bits(), full.speed.to_bits());
+            assert_eq!(
+                (short.contacts, short.samples, short.non_finite),
+                (full.contacts, full.samples, full.non_finite)
+            );
+            coasted += usize::from(full.samples == 0 && full.contacts == 0);
+        }
+        assert!(coasted > 5_000, "only {coasted} coasted");
     }
 
     #[test]

@@ -71,7 +71,8 @@ pub struct ParticleSystem {
     /// The sort's scratch: the keys of the front and the spawned particles.
     sort_keys: Vec<u32>,
     repulsion: Repulsion,
-    /// The deletion flags of this frame (docs/techniques.md §8.7 step 6), per sorted particle.
+    /// The deletion flags of this frame (docs/techniques.md §8.7 step 6), per sorted particle:
+    /// set by the sort, read by the integration.
     dead: Vec<bool>,
     last: StepStats,
     last_times: PhaseTimes,
@@ -212,11 +213,9 @@ impl ParticleSystem {
         let paired = std::time::Instant::now();
         let totals = match &self.classes {
             Some(classes) => {
-                integrate(&self.settings, classes, frame, field, &self.sorted, push, &mut self.dead, &mut self.next)
+                integrate(&self.settings, classes, frame, field, &self.sorted, push, &self.dead, &mut self.next)
             }
-            None => {
-                integrate(&self.settings, &self.grid, frame, field, &self.sorted, push, &mut self.dead, &mut self.next)
-            }
+            None => integrate(&self.settings, &self.grid, frame, field, &self.sorted, push, &self.dead, &mut self.next),
         };
         std::mem::swap(&mut self.front, &mut self.next);
         let integrated = std::time::Instant::now();
@@ -247,7 +246,8 @@ impl ParticleSystem {
     /// order with size classes) by a stable counting sort on the keys the last integration
     /// stored (sort and gather), or as they are (multi-cell).
     fn sort(&mut self) {
-        let Self { grid, classes, front, spawned, sorted, cell_start, sort_keys, .. } = self;
+        let Self { grid, classes, front, spawned, sorted, cell_start, sort_keys, dead, .. } = self;
+        let h = self.settings.frame_dt;
         let (keys, key_count): (&dyn CellKey, usize) = match classes {
             Some(classes) => (classes, classes.bucket_count()),
             None => (grid, grid.cell_count()),
@@ -256,7 +256,7 @@ impl ParticleSystem {
             body.cell = keys.key(body.position(), body.radius);
         }
         match self.settings.binning {
-            Binning::SortGather => sort_by_cell(key_count, [front, spawned], cell_start, sort_keys, sorted),
+            Binning::SortGather => sort_by_cell(key_count, [front, spawned], h, cell_start, sort_keys, sorted, dead),
             Binning::MultiCell => {
                 let count = front.len();
                 sorted.set_len(count + spawned.len());
@@ -264,6 +264,8 @@ impl ParticleSystem {
                 sorted.bodies[count..].copy_from_slice(&spawned.bodies);
                 sorted.lives[..count].copy_from_slice(&front.lives);
                 sorted.lives[count..].copy_from_slice(&spawned.lives);
+                dead.clear();
+                dead.extend(sorted.lives.iter().map(|life| life.age + h >= life.lifetime));
             }
         }
         spawned.clear();
