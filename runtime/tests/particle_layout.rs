@@ -60,7 +60,12 @@ fn hash_after(workload: &str, threads: usize, frames: usize) -> u64 {
 
 #[test]
 fn the_packed_step_reproduces_the_twelve_array_steps_state_hashes() {
-    let recorded = [("sparse", 40, 0u64), ("dense", 40, 0), ("multi-cell", 40, 0), ("mixed", 60, 0)];
+    let recorded = [
+        ("sparse", 40, 0x78a6_8c62_5e84_15d4_u64),
+        ("dense", 40, 0x87ee_5cf9_4148_ca86),
+        ("multi-cell", 40, 0xa902_a4e5_9095_48fe),
+        ("mixed", 60, 0x29ce_e7b3_e9b4_475a),
+    ];
     let mut found = Vec::new();
     for (workload, frames, expected) in recorded {
         for threads in [1, 2] {
