@@ -51,8 +51,11 @@ pub(super) fn integrate(
         max_step: settings.max_speed * h,
         skin: 0.1 * field.normal_step(),
     };
+    // One chunk per job (`with_max_len`): a thread descheduled mid-step holds one chunk, and the
+    // other can take every chunk it has not started.
     let totals = outputs
         .into_par_iter()
+        .with_max_len(1)
         .enumerate()
         .map(|(chunk, (out_bodies, out_lives))| {
             let mut totals = StepTotals::default();

@@ -117,8 +117,11 @@ impl Repulsion {
                         (rest, consumed) = (tail, high);
                         jobs.push((rows, low, out));
                     }
+                    // One band per job, so a descheduled thread holds at most one (as in the
+                    // integration).
                     work = jobs
                         .into_par_iter()
+                        .with_max_len(1)
                         .map(|(rows, base, out)| {
                             if parity == 0 {
                                 out.fill(Vec2::ZERO);
@@ -178,6 +181,7 @@ fn class_pairs(
     let bins = &*bins;
     let jobs: Vec<(Vec<CrossPush>, PairWork)> = push
         .par_chunks_mut(CLASS_CHUNK)
+        .with_max_len(1)
         .enumerate()
         .map(|(chunk, out)| {
             let mut cross = Vec::new();
@@ -185,7 +189,6 @@ fn class_pairs(
             for (offset, out) in out.iter_mut().enumerate() {
                 let index = chunk * CLASS_CHUNK + offset;
                 let body = &bodies[index];
-                let step = body.step();
                 let mut sum = Vec2::ZERO;
                 bins.visit_candidates(grid, cell_start, body.position(), index, |other, coarser| {
                     work.candidates += 1;
@@ -194,7 +197,7 @@ fn class_pairs(
                     let distance_squared = delta.x * delta.x + delta.y * delta.y;
                     let reach = body.radius + neighbour.radius;
                     if distance_squared < reach * reach {
-                        let term = contact_term(sorted, index, other, delta, distance_squared, reach, step, gains);
+                        let term = contact_term(sorted, index, other, delta, distance_squared, reach, body, gains);
                         sum.x += term.x;
                         sum.y += term.y;
                         if coarser {
@@ -219,7 +222,7 @@ fn class_pairs(
 }
 
 /// The push of one touching pair on sorted particle `index` from `other` (`delta = x_index -
-/// x_other`, `step` the step of `index`), after the gains: the repulsion
+/// x_other`, `body` the particle at `index`), after the gains: the repulsion
 /// `(reach - d) / d * delta` and the damping of the relative normal step
 /// `((s_other - s_index) . delta) / d^2 * delta`; a coincident pair pushes along the ids'
 /// tie-break direction.
@@ -232,10 +235,12 @@ fn contact_term(
     delta: Vec2,
     distance_squared: f32,
     reach: f32,
-    step: Vec2,
+    body: &Body,
     gains: ContactGains,
 ) -> Vec2 {
     if distance_squared > COINCIDENT_DISTANCE * COINCIDENT_DISTANCE {
+        // The step is needed only here, for the few candidates that touch.
+        let step = body.step();
         let neighbour = &sorted.bodies[other];
         let inverse = 1.0 / distance_squared.sqrt();
         let relative = ((neighbour.x - neighbour.previous_x - step.x) * delta.x
@@ -293,12 +298,11 @@ fn band_pairs(
             };
             for index in first..members_end {
                 let body = bodies[index];
-                let step = body.step();
                 let mut sum = Vec2::ZERO;
                 work.candidates += row_end - index - 1 + below.len();
                 let mut contacts = 0;
-                meet(sorted, index, &body, step, index + 1..row_end, base, out, gains, &mut sum, &mut contacts);
-                meet(sorted, index, &body, step, below.clone(), base, out, gains, &mut sum, &mut contacts);
+                meet(sorted, index, &body, index + 1..row_end, base, out, gains, &mut sum, &mut contacts);
+                meet(sorted, index, &body, below.clone(), base, out, gains, &mut sum, &mut contacts);
                 work.contacts += contacts;
                 let pushed = &mut out[index - base];
                 pushed.x += sum.x;
@@ -310,7 +314,7 @@ fn band_pairs(
     work
 }
 
-/// Sorted particle `index` (`body`, its `step`) against the candidates in `range`: each touching
+/// Sorted particle `index` (`body`) against the candidates in `range`: each touching
 /// pair's push added to `sum` and taken from the candidate's entry of `out` (from slot `base`).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -318,7 +322,6 @@ fn meet(
     sorted: &ParticleBuffer,
     index: usize,
     body: &Body,
-    step: Vec2,
     range: std::ops::Range<usize>,
     base: usize,
     out: &mut [Vec2],
@@ -336,7 +339,7 @@ fn meet(
         let reach = body.radius + neighbour.radius;
         if distance_squared < reach * reach {
             *contacts += 1;
-            let term = contact_term(sorted, index, other, delta, distance_squared, reach, step, gains);
+            let term = contact_term(sorted, index, other, delta, distance_squared, reach, body, gains);
             sum.x += term.x;
             sum.y += term.y;
             let pushed = &mut out[other - base];
