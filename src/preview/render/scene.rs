@@ -89,8 +89,8 @@ pub fn frame(world: &World, art: &SceneArt, camera: &Camera) -> Canvas {
         if let Some(front) = particles {
             for index in 0..front.len() {
                 let centre = camera.to_pixels(front.position(index));
-                let radius = (front.radius[index] * camera.zoom).max(0.5);
-                if front.coin[index] {
+                let radius = (front.radius(index) * camera.zoom).max(0.5);
+                if front.coin(index) {
                     raster::disc(&mut band, centre, radius + 1.0, COIN_RIM);
                     raster::disc(&mut band, centre, radius, COIN);
                 } else {
