@@ -44,13 +44,7 @@ pub(super) fn integrate(
         outputs.push((bodies, lives));
         (rest_bodies, rest_lives) = (tail_bodies, tail_lives);
     }
-    let motion = Motion {
-        keep: (-settings.drag * h).exp(),
-        wind_step: frame.wind * h,
-        gravity_step: frame.gravity * h * h,
-        max_step: settings.max_speed * h,
-        skin: 0.1 * field.normal_step(),
-    };
+    let motion = Motion::new(settings, frame, field);
     // One chunk per job (`with_max_len`): a thread descheduled mid-step holds one chunk, and the
     // other can take every chunk it has not started.
     let totals = outputs
@@ -101,6 +95,19 @@ struct Motion {
     max_step: f32,
     /// The sweep's skin: a particle whose clearance exceeds its step by more may skip the field.
     skin: f32,
+}
+
+impl Motion {
+    fn new(settings: &ParticleSettings, frame: &ParticleFrame, field: &(impl SignedDistance + ?Sized)) -> Self {
+        let h = settings.frame_dt;
+        Self {
+            keep: (-settings.drag * h).exp(),
+            wind_step: frame.wind * h,
+            gravity_step: frame.gravity * h * h,
+            max_step: settings.max_speed * h,
+            skin: 0.1 * field.normal_step(),
+        }
+    }
 }
 
 /// What the integration counted; merged over chunks (sums, maxima: order-independent).
@@ -301,14 +308,7 @@ mod tests {
         let frame = ParticleFrame { gravity: Vec2::new(0.3, 9.81), wind: Vec2::new(2.0, -1.0) };
         let floor = HalfPlane { point: Vec2::new(0.0, 60.0), outward: Vec2::new(0.0, -1.0) };
         let grid = GridSpec::covering(settings.domain_min, settings.domain_max, 2.0);
-        let h = settings.frame_dt;
-        let motion = Motion {
-            keep: (-settings.drag * h).exp(),
-            wind_step: frame.wind * h,
-            gravity_step: frame.gravity * h * h,
-            max_step: settings.max_speed * h,
-            skin: 0.1 * floor.normal_step(),
-        };
+        let motion = Motion::new(&settings, &frame, &floor);
         let mut rng = SplitMix64::new(23);
         let mut coasted = 0;
         for _ in 0..20_000 {

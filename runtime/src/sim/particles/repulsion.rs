@@ -192,11 +192,7 @@ fn class_pairs(
                 let mut sum = Vec2::ZERO;
                 bins.visit_candidates(grid, cell_start, body.position(), index, |other, coarser| {
                     work.candidates += 1;
-                    let neighbour = &bodies[other];
-                    let delta = body.position() - neighbour.position();
-                    let distance_squared = delta.x * delta.x + delta.y * delta.y;
-                    let reach = body.radius + neighbour.radius;
-                    if distance_squared < reach * reach {
+                    if let Some((delta, distance_squared, reach)) = touching(body, &bodies[other]) {
                         let term = contact_term(sorted, index, other, delta, distance_squared, reach, body, gains);
                         sum.x += term.x;
                         sum.y += term.y;
@@ -314,6 +310,16 @@ fn band_pairs(
     work
 }
 
+/// The offset from `neighbour` to `body`, its square and the sum of their radii, when the two
+/// discs touch.
+#[inline(always)]
+fn touching(body: &Body, neighbour: &Body) -> Option<(Vec2, f32, f32)> {
+    let delta = Vec2::new(body.x - neighbour.x, body.y - neighbour.y);
+    let distance_squared = delta.x * delta.x + delta.y * delta.y;
+    let reach = body.radius + neighbour.radius;
+    (distance_squared < reach * reach).then_some((delta, distance_squared, reach))
+}
+
 /// Sorted particle `index` (`body`) against the candidates in `range`: each touching
 /// pair's push added to `sum` and taken from the candidate's entry of `out` (from slot `base`).
 #[inline(always)]
@@ -333,11 +339,7 @@ fn meet(
     let mut other = range.start;
     // A plain loop: the ranges are a few candidates long, too short for unrolling to pay.
     while other < range.end {
-        let neighbour = &bodies[other];
-        let delta = Vec2::new(body.x - neighbour.x, body.y - neighbour.y);
-        let distance_squared = delta.x * delta.x + delta.y * delta.y;
-        let reach = body.radius + neighbour.radius;
-        if distance_squared < reach * reach {
+        if let Some((delta, distance_squared, reach)) = touching(body, &bodies[other]) {
             *contacts += 1;
             let term = contact_term(sorted, index, other, delta, distance_squared, reach, body, gains);
             sum.x += term.x;
