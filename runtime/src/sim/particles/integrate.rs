@@ -5,7 +5,7 @@
 use glam::Vec2;
 use rayon::prelude::*;
 
-use super::buffer::{BufferSlices, ParticleBuffer};
+use super::buffer::{Body, Life, ParticleBuffer};
 use super::collision::{free_move, project_once, sweep};
 use super::settings::{ParticleFrame, ParticleSettings, TerrainCollision};
 use crate::sim::field::SignedDistance;
@@ -15,10 +15,10 @@ use crate::sim::grid::CellKey;
 const CHUNK: usize = 4096;
 
 /// Steps (5) and (6): Verlet with drag toward the wind, gravity and repulsion, the speed
-/// clamp, the terrain and the domain; aging and compaction. The deletion flags come first
-/// (one cheap pass over ages), so every chunk knows where its survivors go and writes them,
-/// in order, straight into the next front; the rare particle that turns non-finite is
-/// removed by a stable compaction afterwards.
+/// clamp, the terrain and the domain; aging and compaction. The deletion flags come from the
+/// sort (`dead`, per sorted particle), so every chunk knows where its survivors go and writes them,
+/// in order, straight into the next front, each particle read and written once; the rare
+/// particle that turns non-finite is removed by a stable compaction afterwards.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn integrate(
     settings: &ParticleSettings,
@@ -26,110 +26,63 @@ pub(super) fn integrate(
     frame: &ParticleFrame,
     field: &(impl SignedDistance + ?Sized),
     sorted: &ParticleBuffer,
-    push: Option<(&[f32], &[f32])>,
-    dead: &mut Vec<bool>,
+    push: Option<&[Vec2]>,
+    dead: &[bool],
     next: &mut ParticleBuffer,
 ) -> StepTotals {
     let h = settings.frame_dt;
     let count = sorted.len();
-    dead.clear();
-    dead.resize(count, false);
-    // One serial pass (a parallel one costs a barrier more than it saves at these sizes).
-    let survivors: Vec<usize> = dead
-        .chunks_mut(CHUNK)
-        .zip(sorted.age.chunks(CHUNK).zip(sorted.lifetime.chunks(CHUNK)))
-        .map(|(flags, (age, lifetime))| {
-            let mut alive = 0;
-            for ((flag, &age), &lifetime) in flags.iter_mut().zip(age).zip(lifetime) {
-                *flag = age + h >= lifetime;
-                alive += usize::from(!*flag);
-            }
-            alive
-        })
-        .collect();
+    let dead = &dead[..count];
+    let survivors: Vec<usize> =
+        dead.chunks(CHUNK).map(|flags| flags.iter().map(|&flag| usize::from(!flag)).sum()).collect();
     next.set_len(survivors.iter().sum());
     let mut outputs = Vec::with_capacity(survivors.len());
-    let mut rest = next.slices();
+    let (mut rest_bodies, mut rest_lives) = (&mut next.bodies[..], &mut next.lives[..]);
     for &alive in &survivors {
-        let (mine, tail) = rest.split_at(alive);
-        outputs.push(mine);
-        rest = tail;
+        let (bodies, tail_bodies) = std::mem::take(&mut rest_bodies).split_at_mut(alive);
+        let (lives, tail_lives) = std::mem::take(&mut rest_lives).split_at_mut(alive);
+        outputs.push((bodies, lives));
+        (rest_bodies, rest_lives) = (tail_bodies, tail_lives);
     }
-    let motion = Motion {
-        keep: (-settings.drag * h).exp(),
-        wind_step: frame.wind * h,
-        gravity_step: frame.gravity * h * h,
-        max_step: settings.max_speed * h,
-        skin: 0.1 * field.normal_step(),
-    };
-    let dead = &*dead;
+    let motion = Motion::new(settings, frame, field);
+    // One chunk per job (`with_max_len`): a thread descheduled mid-step holds one chunk, and the
+    // other can take every chunk it has not started.
     let totals = outputs
         .into_par_iter()
+        .with_max_len(1)
         .enumerate()
-        .map(|(chunk, mut out)| {
+        .map(|(chunk, (out_bodies, out_lives))| {
             let mut totals = StepTotals::default();
-            let mut slot = 0;
             let range = chunk * CHUNK..((chunk + 1) * CHUNK).min(count);
-            // What the step does not change, copied array by array, run by run of survivors.
-            let runs = survivor_runs(range.start, &dead[range.clone()]);
-            copy_survivors(out.radius, &sorted.radius, &runs);
-            copy_survivors(out.inverse_mass, &sorted.inverse_mass, &runs);
-            copy_survivors(out.lifetime, &sorted.lifetime, &runs);
-            copy_survivors(out.id, &sorted.id, &runs);
-            copy_survivors(out.coin, &sorted.coin, &runs);
-            copy_survivors(out.age, &sorted.age, &runs);
-            for age in out.age.iter_mut() {
-                *age += h;
-            }
-            let input = ChunkInput::new(sorted, push, dead, range);
-            for local in 0..input.len {
-                if input.dead[local] {
+            let bodies = &sorted.bodies[range.clone()];
+            let lives = &sorted.lives[range.clone()];
+            let flags = &dead[range.clone()];
+            let mut outputs = out_bodies.iter_mut().zip(out_lives.iter_mut());
+            for (local, (body, life)) in bodies.iter().zip(lives).enumerate() {
+                if flags[local] {
                     totals.died += 1;
                     continue;
                 }
-                integrate_one(settings, grid, &motion, field, &input, local, &mut out, slot, &mut totals);
-                slot += 1;
+                let push = match push {
+                    Some(push) => push[range.start + local],
+                    None => Vec2::ZERO,
+                };
+                let Some((out_body, out_life)) = outputs.next() else { break };
+                *out_life = Life { age: life.age + h, ..*life };
+                *out_body = integrate_one(settings, grid, &motion, field, body, push, &mut totals);
             }
             totals
         })
         .reduce(StepTotals::default, StepTotals::merge);
     if totals.non_finite > 0 {
-        let broken: Vec<bool> = (0..next.len())
-            .map(|index| {
-                !(next.x[index].is_finite()
-                    && next.y[index].is_finite()
-                    && next.previous_x[index].is_finite()
-                    && next.previous_y[index].is_finite())
-            })
+        let broken: Vec<bool> = next
+            .bodies
+            .iter()
+            .map(|body| !(body.x.is_finite() && body.y.is_finite() && body.previous().is_finite()))
             .collect();
         next.compact(&broken);
     }
     StepTotals { died: totals.died + totals.non_finite, speed: totals.speed.sqrt() / h, ..totals }
-}
-
-/// The index ranges of the survivors among particles `first..` flagged by `dead`.
-fn survivor_runs(first: usize, dead: &[bool]) -> Vec<std::ops::Range<usize>> {
-    let mut runs = Vec::new();
-    let mut start = 0;
-    for (index, _) in dead.iter().enumerate().filter(|(_, dead)| **dead) {
-        if index > start {
-            runs.push(first + start..first + index);
-        }
-        start = index + 1;
-    }
-    if dead.len() > start {
-        runs.push(first + start..first + dead.len());
-    }
-    runs
-}
-
-/// The `runs` of `source`, one after another, into `target` (exactly as long as they are).
-fn copy_survivors<T: Copy>(target: &mut [T], source: &[T], runs: &[std::ops::Range<usize>]) {
-    let mut written = 0;
-    for run in runs {
-        target[written..written + run.len()].copy_from_slice(&source[run.clone()]);
-        written += run.len();
-    }
 }
 
 /// The per-frame constants of the integration.
@@ -142,6 +95,19 @@ struct Motion {
     max_step: f32,
     /// The sweep's skin: a particle whose clearance exceeds its step by more may skip the field.
     skin: f32,
+}
+
+impl Motion {
+    fn new(settings: &ParticleSettings, frame: &ParticleFrame, field: &(impl SignedDistance + ?Sized)) -> Self {
+        let h = settings.frame_dt;
+        Self {
+            keep: (-settings.drag * h).exp(),
+            wind_step: frame.wind * h,
+            gravity_step: frame.gravity * h * h,
+            max_step: settings.max_speed * h,
+            skin: 0.1 * field.normal_step(),
+        }
+    }
 }
 
 /// What the integration counted; merged over chunks (sums, maxima: order-independent).
@@ -170,83 +136,67 @@ impl StepTotals {
     }
 }
 
-/// What the integration reads of one chunk of sorted particles, each array sliced to the chunk
-/// (`len` long): indexing by the chunk's own index then needs no bounds checks and the loop
-/// keeps the arrays' addresses in registers.
-struct ChunkInput<'a> {
-    len: usize,
-    x: &'a [f32],
-    y: &'a [f32],
-    previous_x: &'a [f32],
-    previous_y: &'a [f32],
-    radius: &'a [f32],
-    inverse_mass: &'a [f32],
-    clearance: &'a [f32],
-    push: Option<(&'a [f32], &'a [f32])>,
-    dead: &'a [bool],
-}
-
-impl<'a> ChunkInput<'a> {
-    fn new(
-        sorted: &'a ParticleBuffer,
-        push: Option<(&'a [f32], &'a [f32])>,
-        dead: &'a [bool],
-        range: std::ops::Range<usize>,
-    ) -> Self {
-        let len = range.len();
-        let slice = |values: &'a [f32]| &values[range.start..][..len];
-        Self {
-            len,
-            x: slice(&sorted.x),
-            y: slice(&sorted.y),
-            previous_x: slice(&sorted.previous_x),
-            previous_y: slice(&sorted.previous_y),
-            radius: slice(&sorted.radius),
-            inverse_mass: slice(&sorted.inverse_mass),
-            clearance: slice(&sorted.clearance),
-            push: push.map(|(push_x, push_y)| (slice(push_x), slice(push_y))),
-            dead: &dead[range.start..][..len],
-        }
-    }
-}
-
-/// Integrates chunk particle `index` and writes what moves (position, previous position, cell,
-/// clearance) to `slot` of `out`.
+/// Integrates one particle: what moves (position, previous position, cell, clearance) is
+/// computed, the rest carried. The common case, a particle coasting clear of the terrain and
+/// the walls, is the short path here; the rest is [`integrate_touching`], out of line so that
+/// the short path's loop keeps its values in registers.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn integrate_one(
     settings: &ParticleSettings,
     grid: &impl CellKey,
     motion: &Motion,
     field: &(impl SignedDistance + ?Sized),
-    input: &ChunkInput<'_>,
-    index: usize,
-    out: &mut BufferSlices<'_>,
-    slot: usize,
+    body: &Body,
+    push: Vec2,
     totals: &mut StepTotals,
-) {
-    let radius = input.radius[index];
-    let inverse_mass = input.inverse_mass[index];
-    let position = Vec2::new(input.x[index], input.y[index]);
-    let push = match input.push {
-        Some((push_x, push_y)) => Vec2::new(push_x[index], push_y[index]),
-        None => Vec2::ZERO,
-    };
-    let step = position - Vec2::new(input.previous_x[index], input.previous_y[index]);
+) -> Body {
+    let radius = body.radius;
+    let position = body.position();
+    let step = position - body.previous();
     let step = motion.wind_step + (step - motion.wind_step) * motion.keep;
-    let mut step = step + motion.gravity_step + push * inverse_mass;
+    let mut step = step + motion.gravity_step + push * body.inverse_mass;
     let mut travel = step.length();
     if travel > motion.max_step {
         step *= motion.max_step / travel;
         travel = motion.max_step;
     }
+    let next = position + step;
+    let low = settings.domain_min + Vec2::splat(radius);
+    let high = settings.domain_max - Vec2::splat(radius);
+    // Farther from any surface than this step reaches: nothing to sample. Each coasting step
+    // also gives up a little for the rounding of `position + step`.
+    let coasting = settings.terrain != TerrainCollision::Off && body.clearance > travel + motion.skin;
+    let inside = next.x >= low.x && next.x <= high.x && next.y >= low.y && next.y <= high.y;
+    if !(coasting && inside) {
+        return integrate_touching(settings, grid, field, body, step, travel, motion.skin, totals);
+    }
+    let clearance = body.clearance - travel - 1e-6 * (position.x.abs() + position.y.abs() + 1.0);
+    let velocity = next - position;
+    finish(grid, body, next, velocity, clearance, totals)
+}
+
+/// The rest of [`integrate_one`] for a particle that may touch the terrain or a wall (or when
+/// the terrain is off): the sweep or projection, the contact's friction and restitution, and
+/// the walls.
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn integrate_touching(
+    settings: &ParticleSettings,
+    grid: &impl CellKey,
+    field: &(impl SignedDistance + ?Sized),
+    body: &Body,
+    step: Vec2,
+    travel: f32,
+    skin: f32,
+    totals: &mut StepTotals,
+) -> Body {
+    let radius = body.radius;
+    let position = body.position();
     let target = position + step;
-    let clearance = input.clearance[index];
+    let clearance = body.clearance;
     let outcome = match settings.terrain {
         TerrainCollision::Off => free_move(target, 0.0),
-        // Farther from any surface than this step reaches: nothing to sample. Each coasting step
-        // also gives up a little for the rounding of `position + step`.
-        _ if clearance > travel + motion.skin => {
+        _ if clearance > travel + skin => {
             free_move(target, clearance - travel - 1e-6 * (position.x.abs() + position.y.abs() + 1.0))
         }
         TerrainCollision::Swept => sweep(field, position, target, radius),
@@ -282,6 +232,19 @@ fn integrate_one(
         }
         clearance -= (next - swept).length();
     }
+    finish(grid, body, next, velocity, clearance, totals)
+}
+
+/// The moved particle at `next` with `velocity` over the step, its statistics counted.
+#[inline(always)]
+fn finish(
+    grid: &impl CellKey,
+    body: &Body,
+    next: Vec2,
+    velocity: Vec2,
+    clearance: f32,
+    totals: &mut StepTotals,
+) -> Body {
     let previous = next - velocity;
     let finite = next.is_finite() && previous.is_finite();
     totals.non_finite += usize::from(!finite);
@@ -289,12 +252,16 @@ fn integrate_one(
         // The squared step: one square root and division for the frame, not one per particle.
         totals.speed = totals.speed.max(velocity.length_squared());
     }
-    out.x[slot] = next.x;
-    out.y[slot] = next.y;
-    out.previous_x[slot] = previous.x;
-    out.previous_y[slot] = previous.y;
-    out.cell[slot] = grid.key(next, radius);
-    out.clearance[slot] = clearance.max(0.0);
+    Body {
+        x: next.x,
+        y: next.y,
+        previous_x: previous.x,
+        previous_y: previous.y,
+        radius: body.radius,
+        inverse_mass: body.inverse_mass,
+        clearance: clearance.max(0.0),
+        cell: grid.key(next, body.radius),
+    }
 }
 
 #[cfg(test)]
@@ -326,6 +293,64 @@ mod tests {
                 assert!(p.x >= 0.0 && p.y >= 0.0 && p.x <= 128.0 && p.y <= 64.0, "{p}");
             }
         }
+    }
+
+    /// The short path of a coasting particle computes exactly what the full path (sweep, contact,
+    /// walls) computes for it: the same bits and the same statistics.
+    #[test]
+    fn the_coasting_path_equals_the_full_path() {
+        use super::*;
+        use crate::sim::field::HalfPlane;
+        use crate::sim::grid::GridSpec;
+        use crate::sim::rng::SplitMix64;
+
+        let settings = ParticleSettings { drag: 0.7, max_speed: 30.0, ..settings() };
+        let frame = ParticleFrame { gravity: Vec2::new(0.3, 9.81), wind: Vec2::new(2.0, -1.0) };
+        let floor = HalfPlane { point: Vec2::new(0.0, 60.0), outward: Vec2::new(0.0, -1.0) };
+        let grid = GridSpec::covering(settings.domain_min, settings.domain_max, 2.0);
+        let motion = Motion::new(&settings, &frame, &floor);
+        let mut rng = SplitMix64::new(23);
+        let mut coasted = 0;
+        for _ in 0..20_000 {
+            let radius = 0.2 + rng.next_f32();
+            let position = Vec2::new(rng.next_f32() * 128.0, rng.next_f32() * 64.0);
+            // Up to twice the speed limit, so that the clamp acts too; some at the walls.
+            let step = Vec2::new(rng.next_f32() - 0.5, rng.next_f32() - 0.5) * 2.0;
+            let body = Body {
+                x: position.x,
+                y: position.y,
+                previous_x: position.x - step.x,
+                previous_y: position.y - step.y,
+                radius,
+                inverse_mass: 0.5 + rng.next_f32(),
+                clearance: rng.next_f32() * 4.0,
+                cell: 0,
+            };
+            let push = Vec2::new(rng.next_f32() - 0.5, rng.next_f32() - 0.5) * 0.1;
+            let (mut short, mut full) = (StepTotals::default(), StepTotals::default());
+            let moved = integrate_one(&settings, &grid, &motion, &floor, &body, push, &mut short);
+            // The full path from the same step (what `integrate_one` computes before it chooses).
+            let step = motion.wind_step + (body.step() - motion.wind_step) * motion.keep;
+            let mut step = step + motion.gravity_step + push * body.inverse_mass;
+            let mut travel = step.length();
+            if travel > motion.max_step {
+                step *= motion.max_step / travel;
+                travel = motion.max_step;
+            }
+            let expected = integrate_touching(&settings, &grid, &floor, &body, step, travel, motion.skin, &mut full);
+            let bits = |body: &Body| {
+                [body.x, body.y, body.previous_x, body.previous_y, body.radius, body.inverse_mass, body.clearance]
+                    .map(f32::to_bits)
+            };
+            assert_eq!((bits(&moved), moved.cell), (bits(&expected), expected.cell), "{body:?}");
+            assert_eq!(short.speed.to_bits(), full.speed.to_bits());
+            assert_eq!(
+                (short.contacts, short.samples, short.non_finite),
+                (full.contacts, full.samples, full.non_finite)
+            );
+            coasted += usize::from(full.samples == 0 && full.contacts == 0);
+        }
+        assert!(coasted > 5_000, "only {coasted} coasted");
     }
 
     #[test]

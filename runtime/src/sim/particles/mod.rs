@@ -6,9 +6,11 @@
 //! last finished frame, which a reader (the preview) can use while the next one is computed in
 //! the back buffer.
 //!
-//! Units: world units (metres in the samples), seconds, kilograms. Layout: structure of arrays,
-//! f32, reordered into cell order every frame by the default binning so that the pair phase
-//! reads neighbours from contiguous memory.
+//! Units: world units (metres in the samples), seconds, kilograms. Layout: two arrays of packed
+//! f32 records, the hot [`Body`] (what every phase reads: 32 bytes) and the cold [`Life`] (what
+//! is only aged and carried), reordered into cell order every frame by the default binning so
+//! that the pair phase reads neighbours from contiguous memory and each phase loads a particle
+//! once.
 //!
 //! Determinism: every parallel phase writes disjoint outputs in fixed chunks and sums in a fixed
 //! order, so the state is bit-identical at any thread count.
@@ -23,10 +25,11 @@ mod emit;
 mod integrate;
 mod repulsion;
 mod settings;
+mod sort;
 
 use glam::Vec2;
 
-pub use buffer::{ParticleBuffer, compact_reference};
+pub use buffer::{Body, Life, ParticleBuffer, compact_reference};
 pub use collision::{MAX_MARCH_STEPS, Sweep, project_once, sweep};
 use emit::Spawner;
 use integrate::integrate;
@@ -36,9 +39,10 @@ pub use settings::{
     Binning, EmitterSpec, MAX_CONTACT_DAMPING_BETA, MAX_REPULSION_KAPPA, ParticleError, ParticleFrame,
     ParticleSettings, TerrainCollision, repulsion_kappa,
 };
+use sort::sort_by_cell;
 
 use super::field::SignedDistance;
-use super::grid::{CellKey, ClassGrid, GridSpec, counting_sort};
+use super::grid::{CellKey, ClassGrid, GridSpec};
 
 /// How many times the smallest emitted diameter the cell may be before the system bins by size
 /// class: below it one cell size serves (a cell then holds a bounded number of the smallest
@@ -64,11 +68,11 @@ pub struct ParticleSystem {
     time: f64,
     /// `cell_start[c]..cell_start[c + 1]` are cell `c`'s slots in `sorted`.
     cell_start: Vec<u32>,
-    /// The sorted slot of each front and each spawned particle.
-    front_slots: Vec<u32>,
-    spawned_slots: Vec<u32>,
+    /// The sort's scratch: the keys of the front and the spawned particles.
+    sort_keys: Vec<u32>,
     repulsion: Repulsion,
-    /// The deletion flags of this frame (docs/techniques.md §8.7 step 6), per sorted particle.
+    /// The deletion flags of this frame (docs/techniques.md §8.7 step 6), per sorted particle:
+    /// set by the sort, read by the integration.
     dead: Vec<bool>,
     last: StepStats,
     last_times: PhaseTimes,
@@ -138,8 +142,7 @@ impl ParticleSystem {
             spawner: Spawner::new(emitters),
             time: 0.0,
             cell_start: Vec::new(),
-            front_slots: Vec::new(),
-            spawned_slots: Vec::new(),
+            sort_keys: Vec::new(),
             repulsion: Repulsion::new(&grid),
             dead: Vec::new(),
             last: StepStats::default(),
@@ -210,11 +213,9 @@ impl ParticleSystem {
         let paired = std::time::Instant::now();
         let totals = match &self.classes {
             Some(classes) => {
-                integrate(&self.settings, classes, frame, field, &self.sorted, push, &mut self.dead, &mut self.next)
+                integrate(&self.settings, classes, frame, field, &self.sorted, push, &self.dead, &mut self.next)
             }
-            None => {
-                integrate(&self.settings, &self.grid, frame, field, &self.sorted, push, &mut self.dead, &mut self.next)
-            }
+            None => integrate(&self.settings, &self.grid, frame, field, &self.sorted, push, &self.dead, &mut self.next),
         };
         std::mem::swap(&mut self.front, &mut self.next);
         let integrated = std::time::Instant::now();
@@ -245,31 +246,26 @@ impl ParticleSystem {
     /// order with size classes) by a stable counting sort on the keys the last integration
     /// stored (sort and gather), or as they are (multi-cell).
     fn sort(&mut self) {
-        let Self { grid, classes, front, spawned, sorted, cell_start, front_slots, spawned_slots, .. } = self;
+        let Self { grid, classes, front, spawned, sorted, cell_start, sort_keys, dead, .. } = self;
+        let h = self.settings.frame_dt;
         let (keys, key_count): (&dyn CellKey, usize) = match classes {
             Some(classes) => (classes, classes.bucket_count()),
             None => (grid, grid.cell_count()),
         };
-        for index in 0..spawned.len() {
-            spawned.cell[index] = keys.key(spawned.position(index), spawned.radius[index]);
+        for body in &mut spawned.bodies {
+            body.cell = keys.key(body.position(), body.radius);
         }
-        sorted.set_len(front.len() + spawned.len());
-        let mut out = sorted.slices();
         match self.settings.binning {
-            Binning::SortGather => {
-                front_slots.resize(front.len(), 0);
-                spawned_slots.resize(spawned.len(), 0);
-                counting_sort(key_count, &[&front.cell, &spawned.cell], cell_start, |part, index, slot| {
-                    let slots = if part == 0 { &mut *front_slots } else { &mut *spawned_slots };
-                    slots[index] = slot as u32;
-                });
-                out.scatter_from(front, front_slots);
-                out.scatter_from(spawned, spawned_slots);
-            }
+            Binning::SortGather => sort_by_cell(key_count, [front, spawned], h, cell_start, sort_keys, sorted, dead),
             Binning::MultiCell => {
-                let (mut into_front, mut into_spawned) = out.split_at(front.len());
-                into_front.copy_all_from(front);
-                into_spawned.copy_all_from(spawned);
+                let count = front.len();
+                sorted.set_len(count + spawned.len());
+                sorted.bodies[..count].copy_from_slice(&front.bodies);
+                sorted.bodies[count..].copy_from_slice(&spawned.bodies);
+                sorted.lives[..count].copy_from_slice(&front.lives);
+                sorted.lives[count..].copy_from_slice(&spawned.lives);
+                dead.clear();
+                dead.extend(sorted.lives.iter().map(|life| life.age + h >= life.lifetime));
             }
         }
         spawned.clear();
