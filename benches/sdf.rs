@@ -31,6 +31,14 @@ fn transforms(criterion: &mut Criterion) {
             group.bench_with_input(BenchmarkId::new("dead-reckoning-1-thread", shape.name()), &mask, |bench, mask| {
                 bench.iter(|| one_thread.install(|| dead_reckoning::signed_field(mask)))
             });
+            // The build's own vectors (SSE2 on a default x86-64 build) against the AVX2 kernels.
+            group.bench_with_input(
+                BenchmarkId::new("dead-reckoning-1-thread-baseline", shape.name()),
+                &mask,
+                |bench, mask| {
+                    bench.iter(|| dead_reckoning::signed_field_with(mask, 1, dead_reckoning::Vectors::Baseline))
+                },
+            );
             group.bench_with_input(BenchmarkId::new("dead-reckoning-2-threads", shape.name()), &mask, |bench, mask| {
                 bench.iter(|| two_threads.install(|| dead_reckoning::signed_field(mask)))
             });

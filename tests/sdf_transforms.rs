@@ -239,3 +239,31 @@ fn both_transforms_give_the_same_bits_on_one_and_several_threads() {
         }
     }
 }
+
+#[test]
+fn dead_reckoning_on_avx2_gives_the_bits_of_the_baseline_build() {
+    use dead_reckoning::Vectors;
+    if !Vectors::avx2_available() {
+        eprintln!("this CPU has no AVX2: only the baseline kernel runs here");
+        return;
+    }
+    let mut random = SplitMix64::new(0x5eed_0008);
+    // Every width from 1 to 41 (most not a multiple of the 8-lane step), and a few wide rows.
+    let mut masks: Vec<Mask> = (1..=41).map(|width| random_mask(&mut random, width, 1 + width % 13 * 3)).collect();
+    for &(width, height) in ODD_SIZES.iter().chain(&[(64, 64), (97, 41), (1001, 9), (517, 263)]) {
+        masks.extend((0..4).map(|_| random_mask(&mut random, width, height)));
+    }
+    masks.push(Mask::from_fn(203, 130, |x, y| (x, y) == (202, 129)));
+    for mask in &masks {
+        for bands in [1, 3] {
+            let baseline = bits(&dead_reckoning::signed_field_with(mask, bands, Vectors::Baseline));
+            let avx2 = bits(&dead_reckoning::signed_field_with(mask, bands, Vectors::Avx2));
+            assert!(
+                avx2 == baseline,
+                "{}x{} mask in {bands} bands: AVX2 differs from baseline",
+                mask.width,
+                mask.height
+            );
+        }
+    }
+}

@@ -12,8 +12,9 @@
 //! pass nothing on (their targets are pixels of this pixel's own class). Seeds are pixels with a
 //! 4-neighbour of the other class, the frame beyond the border counting as outside.
 //!
-//! How it is made fast (no `unsafe`, no target-specific code; the loops are written so that the
-//! compiler vectorises them for baseline SSE2):
+//! How it is made fast (the loops are lane loops, [`super::lanes`], that the compiler vectorises
+//! for baseline SSE2 and, in a second copy of the row kernels chosen at run time, for AVX2; both
+//! give the same bits):
 //! - No multiplication in the propagation: a neighbour's candidate is its own squared distance
 //!   plus an increment (`(dx ± 1)^2 = dx^2 ± 2 dx + 1`), and each finished row is turned once into
 //!   the three candidates it offers the row after it (up-left, up, up-right), so the
@@ -31,8 +32,13 @@
 //!   which the backward pass overwrites row by row: the transform needs the mask and the field.
 
 use wide::bytemuck;
-use wide::{f32x8, i16x16, i32x8};
 
+pub use super::lanes::Vectors;
+use std::num::Wrapping;
+
+use wide::i32x8;
+
+use super::lanes::{LANES, Lanes};
 use super::{Field, empty_mask_value, signed_distance};
 use crate::mask::Mask;
 
@@ -45,8 +51,6 @@ const NO_TARGET: i32 = (1 << 30) - 1 + BIAS;
 const REFUSED: i32 = i32::MAX;
 /// One row down, in a packed offset `dy * ROW + dx` (|dx|, |dy| < 2^15).
 const ROW: i32 = 1 << 16;
-/// Pixels per vector step; rows are padded to a multiple of it.
-const LANES: usize = 8;
 
 /// Bands of fewer rows than this are not worth a thread of their own.
 const MIN_BAND_ROWS: usize = 128;
@@ -68,24 +72,33 @@ pub fn signed_field(mask: &Mask) -> Field {
 /// band for any `bands`; only the time differs. One band is the sequential transform, and needs
 /// the mask and the field only; more bands keep the forward offsets in a second image-sized array.
 pub fn signed_field_in_bands(mask: &Mask, bands: usize) -> Field {
+    signed_field_with(mask, bands, Vectors::best())
+}
+
+/// [`signed_field_in_bands`] on the given instructions: the bits do not depend on them.
+///
+/// # Panics
+/// If `vectors` is [`Vectors::Avx2`] and this CPU has no AVX2.
+pub fn signed_field_with(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
+    assert!(vectors == Vectors::Baseline || Vectors::avx2_available(), "this CPU has no AVX2");
     let (width, height) = (mask.width, mask.height);
     assert!(width <= super::settings::MAX_SIDE as usize && height <= super::settings::MAX_SIDE as usize);
-    if mask.inside_count() == 0 {
+    if !mask.inside.contains(&true) {
         return Field { width, height, values: vec![empty_mask_value(width, height); width * height] };
     }
     if bands.clamp(1, height) == 1 {
-        return sequential(mask);
+        return sequential(mask, vectors);
     }
-    banded(mask, bands.min(height))
+    banded(mask, bands.min(height), vectors)
 }
 
-fn sequential(mask: &Mask) -> Field {
+fn sequential(mask: &Mask, vectors: Vectors) -> Field {
     let (width, height) = (mask.width, mask.height);
     // Forward pass, top to bottom: the packed offset of every pixel, kept for the backward pass
     // in the buffer that will hold the field (same size, and each row is read before it is
     // overwritten), so no second image-sized array is allocated.
     let mut values = vec![0.0f32; width * height];
-    let mut rows = Rows::new(width);
+    let mut rows = Rows::new(width, vectors);
     rows.start(mask, 0, 1);
     for (y, forward_row) in bytemuck::cast_slice_mut::<f32, i32>(&mut values).chunks_exact_mut(width).enumerate() {
         rows.forward_row();
@@ -119,7 +132,7 @@ fn split_bands<'a>(buffer: &'a mut [i32], starts: &[usize], width: usize) -> Vec
     parts
 }
 
-fn banded(mask: &Mask, bands: usize) -> Field {
+fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
     use rayon::prelude::*;
     let (width, height) = (mask.width, mask.height);
     let starts = band_starts(height, bands);
@@ -130,7 +143,7 @@ fn banded(mask: &Mask, bands: usize) -> Field {
         .par_iter_mut()
         .enumerate()
         .map(|(band, offsets)| {
-            let mut rows = Rows::new(width);
+            let mut rows = Rows::new(width, vectors);
             rows.start(mask, starts[band] as isize, 1);
             for (row, out) in offsets.chunks_exact_mut(width).enumerate() {
                 rows.forward_row();
@@ -158,7 +171,7 @@ fn banded(mask: &Mask, bands: usize) -> Field {
         .par_iter_mut()
         .enumerate()
         .map(|(band, offsets)| {
-            let mut rows = Rows::new(width);
+            let mut rows = Rows::new(width, vectors);
             rows.start(mask, starts[band + 1] as isize - 1, -1);
             for (row, (out, forward)) in offsets.chunks_exact_mut(width).zip(forward_rows(band)).enumerate().rev() {
                 rows.backward_row(forward);
@@ -179,7 +192,7 @@ fn banded(mask: &Mask, bands: usize) -> Field {
     }
     drop(backward_bands);
     values.par_chunks_mut(width * MIN_BAND_ROWS).enumerate().for_each(|(chunk, block)| {
-        let mut rows = Rows::new(width);
+        let mut rows = Rows::new(width, vectors);
         for (row, out) in block.chunks_exact_mut(width).enumerate() {
             let y = chunk * MIN_BAND_ROWS + row;
             Rows::load_class(&mut rows.class, mask, y as isize);
@@ -207,16 +220,16 @@ fn stitch<T>(
     carry
 }
 
-/// `row[start..]` as `chunks` vector steps. Every loop cuts its rows to exactly `chunks` steps,
-/// so the compiler drops the bounds checks.
-#[inline]
-fn steps(row: &[i32], start: usize, chunks: usize) -> &[[i32; LANES]] {
-    &row[start..].as_chunks::<LANES>().0[..chunks]
+/// `row[start..]` as `count` values. Every loop cuts its rows to exactly `count` values, so the
+/// compiler drops the bounds checks.
+#[inline(always)]
+fn steps<V: Lanes>(row: &[i32], start: usize, count: usize) -> &[V::Array] {
+    &V::view(&row[start..])[..count]
 }
 
-#[inline]
-fn steps_mut(row: &mut [i32], start: usize, chunks: usize) -> &mut [[i32; LANES]] {
-    &mut row[start..].as_chunks_mut::<LANES>().0[..chunks]
+#[inline(always)]
+fn steps_mut<V: Lanes>(row: &mut [i32], start: usize, count: usize) -> &mut [V::Array] {
+    &mut V::view_mut(&mut row[start..])[..count]
 }
 
 /// Eight entries of a padded row from index `at`.
@@ -227,26 +240,47 @@ fn load(row: &[i32], at: usize) -> i32x8 {
 }
 
 /// The x components of packed offsets `dy * ROW + dx`.
-#[inline]
-fn offset_x(packed: i32x8) -> i32x8 {
-    (packed << 16u32) >> 16u32
+#[inline(always)]
+fn offset_x<V: Lanes>(packed: V) -> V {
+    packed.shift_left(16).shift_right(16)
 }
 
 /// The y components of packed offsets.
-#[inline]
-fn offset_y(packed: i32x8) -> i32x8 {
-    (packed - offset_x(packed)) >> 16u32
+#[inline(always)]
+fn offset_y<V: Lanes>(packed: V) -> V {
+    (packed - offset_x(packed)).shift_right(16)
 }
 
 /// The stored distance of packed offsets.
 #[inline(always)]
-fn own_distance(packed: i32x8) -> i32x8 {
-    // dx^2 + dy^2 with one multiply-add of 16-bit pairs.
-    let pair = (offset_y(packed) << 16u32) | (packed & i32x8::splat(0xffff));
-    let pair: i16x16 = bytemuck::cast(pair);
-    let squared = pair.dot(pair);
+fn own_distance<V: Lanes>(packed: V) -> V {
+    let squared = (offset_y(packed).shift_left(16) | (packed & V::splat(0xffff))).halves_squared();
     // Offset (0, 0) is "no target": a target is never the pixel itself.
-    squared.simd_eq(i32x8::ZERO).select(i32x8::splat(NO_TARGET), squared + i32x8::splat(BIAS.wrapping_sub(1)))
+    squared.simd_eq(V::splat(0)).select(V::splat(NO_TARGET), squared + V::splat(BIAS.wrapping_sub(1)))
+}
+
+/// The field bits of stored distances: those [`signed_distance`] gives.
+#[inline(always)]
+fn field_bits<V: Lanes>(stored: V, class: V) -> V {
+    V::field_bits(stored - V::splat(BIAS.wrapping_sub(1)), class)
+}
+
+/// Writes `value(at)` for every value of `row` (exactly a row of pixels), the last, partial one
+/// (there is one only when a value spans several pixels) through a full-width copy.
+#[inline(always)]
+fn fill_row<V: Lanes>(row: &mut [i32], mut value: impl FnMut(usize, V) -> V) {
+    let whole = V::view_mut(row);
+    let full = whole.len();
+    for (at, lanes) in whole.iter_mut().enumerate() {
+        *lanes = value(at, V::from_array(*lanes)).to_array();
+    }
+    let rest = &mut row[full * V::WIDTH..];
+    if !rest.is_empty() {
+        let mut lanes = V::Array::default();
+        lanes.as_mut()[..rest.len()].copy_from_slice(rest);
+        let computed = value(full, V::from_array(lanes)).to_array();
+        rest.copy_from_slice(&computed.as_ref()[..rest.len()]);
+    }
 }
 
 /// Per-row working state, padded by one frame pixel on the left and to a whole number of vector
@@ -255,6 +289,8 @@ fn own_distance(packed: i32x8) -> i32x8 {
 /// Every image-sized array lives outside.
 #[derive(Debug)]
 struct Rows {
+    /// Which copy of the row kernels runs; AVX2 only where the CPU has it.
+    vectors: Vectors,
     width: usize,
     /// Vector steps per row.
     chunks: usize,
@@ -277,15 +313,39 @@ struct Rows {
     to_right: Vec<i32>,
     to_left: Vec<i32>,
     moved: Vec<i32>,
-    /// One row of the field, padded like the rest.
-    field: Vec<f32>,
+}
+
+/// A row operation in two copies: `$name` runs `$lanes` (a method marked `#[inline(always)]`)
+/// compiled for AVX2 (`$avx2`) when the rows were made for it, and for the build's target otherwise.
+macro_rules! dispatched {
+    ($(#[$doc:meta])* fn $name:ident, $avx2:ident => $lanes:ident(&mut self $(, $arg:ident: $ty:ty)*);) => {
+        $(#[$doc])*
+        #[allow(unsafe_code)]
+        fn $name(&mut self $(, $arg: $ty)*) {
+            #[cfg(target_arch = "x86_64")]
+            if self.vectors == Vectors::Avx2 {
+                // SAFETY: `Rows::new` makes rows for AVX2 only on a CPU that has it.
+                return unsafe { self.$avx2($($arg),*) };
+            }
+            self.$lanes::<i32x8>($($arg),*)
+        }
+
+        /// Single pixels, which the loop vectoriser turns into 256-bit steps.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn $avx2(&mut self $(, $arg: $ty)*) {
+            self.$lanes::<Wrapping<i32>>($($arg),*)
+        }
+    };
 }
 
 impl Rows {
-    fn new(width: usize) -> Self {
+    fn new(width: usize, vectors: Vectors) -> Self {
+        assert!(vectors == Vectors::Baseline || Vectors::avx2_available(), "this CPU has no AVX2");
         let chunks = width.div_ceil(LANES);
         let padded = |value: i32| vec![value; chunks * LANES + 2];
         Self {
+            vectors,
             width,
             chunks,
             step: 1,
@@ -299,20 +359,29 @@ impl Rows {
             to_right: padded(REFUSED),
             to_left: padded(REFUSED),
             moved: padded(0),
-            field: vec![0.0; chunks * LANES],
         }
     }
 
-    /// Seeds and propagates one forward row (left in `offset`).
-    fn forward_row(&mut self) {
-        self.seed_and_take_vertical();
+    dispatched! {
+        /// Seeds and propagates one forward row (left in `offset`).
+        fn forward_row, forward_row_avx2 => forward_row_lanes(&mut self);
+    }
+
+    #[inline(always)]
+    fn forward_row_lanes<V: Lanes>(&mut self) {
+        self.seed_and_take_vertical::<V>();
         self.sweep();
     }
 
-    /// Propagates one backward row from its forward offsets.
-    fn backward_row(&mut self, forward: &[i32]) {
+    dispatched! {
+        /// Propagates one backward row from its forward offsets.
+        fn backward_row, backward_row_avx2 => backward_row_lanes(&mut self, forward: &[i32]);
+    }
+
+    #[inline(always)]
+    fn backward_row_lanes<V: Lanes>(&mut self, forward: &[i32]) {
         self.offset[1..][..self.width].copy_from_slice(forward);
-        self.load_and_take_vertical();
+        self.load_and_take_vertical::<V>();
         self.sweep();
     }
 
@@ -331,24 +400,32 @@ impl Rows {
         same
     }
 
-    /// Hands the finished row `y` on to the next one.
-    fn finish_row(&mut self, mask: &Mask, y: usize) {
-        self.offer();
+    dispatched! {
+        /// Hands the finished row `y` on to the next one.
+        fn finish_row, finish_row_avx2 => finish_row_lanes(&mut self, mask: &Mask, y: usize);
+    }
+
+    #[inline(always)]
+    fn finish_row_lanes<V: Lanes>(&mut self, mask: &Mask, y: usize) {
+        self.offer::<V>();
         self.advance(mask, y as isize + 2 * self.step);
     }
 
-    /// The field of a row from its final packed offsets (the class row loaded): the bits
-    /// [`Self::write_field`] gives.
-    fn offsets_to_field(&mut self, offsets: &mut [f32]) {
-        let n = self.chunks;
-        self.offset[1..][..self.width].copy_from_slice(bytemuck::cast_slice::<f32, i32>(offsets));
-        let (offset, distance) = (steps(&self.offset, 1, n), steps_mut(&mut self.distance, 1, n));
-        for chunk in 0..n {
-            distance[chunk] = own_distance(i32x8::new(offset[chunk])).to_array();
-        }
-        self.write_field(offsets);
+    dispatched! {
+        /// The field of a row from its final packed offsets (the class row loaded): the bits
+        /// [`Self::write_field`] gives.
+        fn offsets_to_field, offsets_to_field_avx2 => offsets_to_field_lanes(&mut self, offsets: &mut [f32]);
     }
 
+    #[inline(always)]
+    fn offsets_to_field_lanes<V: Lanes>(&mut self, offsets: &mut [f32]) {
+        let class = steps::<V>(&self.class, 1, self.width.div_ceil(V::WIDTH));
+        fill_row::<V>(bytemuck::cast_slice_mut(offsets), |at, packed| {
+            field_bits(own_distance(packed), V::from_array(class[at]))
+        });
+    }
+
+    #[inline(always)]
     fn load_class(target: &mut [i32], mask: &Mask, y: isize) {
         let width = mask.width;
         if (0..mask.height as isize).contains(&y) {
@@ -374,6 +451,7 @@ impl Rows {
     }
 
     /// Moves on by one row; `incoming` is the new "next" row.
+    #[inline(always)]
     fn advance(&mut self, mask: &Mask, incoming: isize) {
         std::mem::swap(&mut self.class_done, &mut self.class);
         std::mem::swap(&mut self.class, &mut self.class_next);
@@ -382,39 +460,44 @@ impl Rows {
 
     /// Forward rows: seeds (the first of up, left, right, down of the other class; the frame is
     /// outside), then the three neighbours of the finished row.
-    fn seed_and_take_vertical(&mut self) {
-        let n = self.chunks;
-        let (here, left, right) = (steps(&self.class, 1, n), steps(&self.class, 0, n), steps(&self.class, 2, n));
-        let (up, down) = (steps(&self.class_done, 1, n), steps(&self.class_next, 1, n));
-        let finished = Finished::new(&self.class_done, &self.to_right, &self.straight, &self.to_left, &self.moved, n);
-        let mut current = Current::new(&mut self.distance, &mut self.offset, &mut self.slope, n);
-        for chunk in 0..n {
-            let here_class = i32x8::new(here[chunk]);
-            let up = i32x8::new(up[chunk]) ^ here_class;
-            let left = i32x8::new(left[chunk]) ^ here_class;
-            let right = i32x8::new(right[chunk]) ^ here_class;
-            let down = i32x8::new(down[chunk]) ^ here_class;
+    #[inline(always)]
+    fn seed_and_take_vertical<V: Lanes>(&mut self) {
+        let n = self.width.div_ceil(V::WIDTH);
+        let (here, left, right) =
+            (steps::<V>(&self.class, 1, n), steps::<V>(&self.class, 0, n), steps::<V>(&self.class, 2, n));
+        let (up, down) = (steps::<V>(&self.class_done, 1, n), steps::<V>(&self.class_next, 1, n));
+        let finished =
+            Finished::<V>::new(&self.class_done, &self.to_right, &self.straight, &self.to_left, &self.moved, n);
+        let mut current = Current::<V>::new(&mut self.distance, &mut self.offset, &mut self.slope, n);
+        for at in 0..n {
+            let here_class = V::from_array(here[at]);
+            let up = V::from_array(up[at]) ^ here_class;
+            let left = V::from_array(left[at]) ^ here_class;
+            let right = V::from_array(right[at]) ^ here_class;
+            let down = V::from_array(down[at]) ^ here_class;
             // Each is 0 or -1 (differs); later selects take precedence.
-            let mut packed = down & i32x8::splat(ROW);
-            packed = right.select(i32x8::splat(1), packed);
-            packed = left.select(i32x8::splat(-1), packed);
-            packed = up.select(i32x8::splat(-ROW), packed);
+            let mut packed = down & V::splat(ROW);
+            packed = right.select(V::splat(1), packed);
+            packed = left.select(V::splat(-1), packed);
+            packed = up.select(V::splat(-ROW), packed);
             let seeded = up | left | right | down;
-            let own = seeded.select(i32x8::splat(BIAS), i32x8::splat(NO_TARGET));
-            current.set(chunk, finished.take_vertical(chunk, here_class, own, packed));
+            let own = seeded.select(V::splat(BIAS), V::splat(NO_TARGET));
+            current.set(at, finished.take_vertical(at, here_class, own, packed));
         }
     }
 
     /// Backward rows: the forward state (already in `offset`), then the three neighbours of the
     /// finished row.
-    fn load_and_take_vertical(&mut self) {
-        let n = self.chunks;
-        let here = steps(&self.class, 1, n);
-        let finished = Finished::new(&self.class_done, &self.to_right, &self.straight, &self.to_left, &self.moved, n);
-        let mut current = Current::new(&mut self.distance, &mut self.offset, &mut self.slope, n);
-        for (chunk, &here) in here.iter().enumerate() {
-            let packed = i32x8::new(current.offset[chunk]);
-            current.set(chunk, finished.take_vertical(chunk, i32x8::new(here), own_distance(packed), packed));
+    #[inline(always)]
+    fn load_and_take_vertical<V: Lanes>(&mut self) {
+        let n = self.width.div_ceil(V::WIDTH);
+        let here = steps::<V>(&self.class, 1, n);
+        let finished =
+            Finished::<V>::new(&self.class_done, &self.to_right, &self.straight, &self.to_left, &self.moved, n);
+        let mut current = Current::<V>::new(&mut self.distance, &mut self.offset, &mut self.slope, n);
+        for (at, &here) in here.iter().enumerate() {
+            let packed = V::from_array(current.offset[at]);
+            current.set(at, finished.take_vertical(at, V::from_array(here), own_distance(packed), packed));
         }
     }
 
@@ -425,6 +508,7 @@ impl Rows {
     /// its neighbours as they stand and runs the serial loop only over steps where some pixel
     /// would inherit. Skipping is exact: the neighbour outside the step is already final, and if
     /// no pixel of the step inherits from its current neighbour, none of them changes.
+    #[inline(always)]
     fn sweep(&mut self) {
         let (width, n) = (self.width, self.chunks);
         // The target of pixel x - 1 seen from x: d2 - 2 dx + 1, i.e. plus the slope.
@@ -434,21 +518,25 @@ impl Rows {
             if !(left + left_slope).simd_lt(load(&self.distance, at + 1)).any() {
                 continue;
             }
-            let (distance, slope, offset) = (&mut self.distance[1..], &mut self.slope[1..], &mut self.offset[1..]);
-            let (mut best, mut slope_here, mut packed) =
-                (distance[at.max(1) - 1], slope[at.max(1) - 1], offset[at.max(1) - 1]);
-            for x in at.max(1)..(at + LANES).min(width) {
+            // Pixels `first..end` of the row and the one before them (pixel 0 has only the frame
+            // on its left).
+            let (first, end) = (at.max(1), (at + LANES).min(width));
+            if end <= first {
+                continue;
+            }
+            let span = first..end + 1;
+            let (distance, slope, offset) =
+                (&mut self.distance[span.clone()], &mut self.slope[span.clone()], &mut self.offset[span]);
+            let (mut best, mut slope_here, mut packed) = (distance[0], slope[0], offset[0]);
+            for ((distance, slope), offset) in distance[1..].iter_mut().zip(&mut slope[1..]).zip(&mut offset[1..]) {
                 let candidate = best.wrapping_add(slope_here);
-                let own = distance[x];
-                if candidate < own {
+                if candidate < *distance {
                     best = candidate;
                     slope_here += 2;
                     packed -= 1;
-                    distance[x] = best;
-                    slope[x] = slope_here;
-                    offset[x] = packed;
+                    (*distance, *slope, *offset) = (best, slope_here, packed);
                 } else {
-                    (best, slope_here, packed) = (own, slope[x], offset[x]);
+                    (best, slope_here, packed) = (*distance, *slope, *offset);
                 }
             }
         }
@@ -460,24 +548,26 @@ impl Rows {
             if !(right + rise).simd_lt(load(&self.distance, at + 1)).any() {
                 continue;
             }
-            let (distance, slope, offset) = (&mut self.distance[1..], &mut self.slope[1..], &mut self.offset[1..]);
+            // Pixels `at..end` of the row and the one after them.
             let end = (at + LANES).min(width - 1);
             if end <= at {
                 continue;
             }
-            let (mut best, mut rise, mut packed) = (distance[end], 2 - slope[end], offset[end]);
-            for x in (at..end).rev() {
+            let span = at + 1..end + 2;
+            let (distance, slope, offset) =
+                (&mut self.distance[span.clone()], &mut self.slope[span.clone()], &mut self.offset[span]);
+            let last = end - at;
+            let (mut best, mut rise, mut packed) = (distance[last], 2 - slope[last], offset[last]);
+            let pixels = distance[..last].iter_mut().zip(&mut slope[..last]).zip(&mut offset[..last]);
+            for ((distance, slope), offset) in pixels.rev() {
                 let candidate = best.wrapping_add(rise);
-                let own = distance[x];
-                if candidate < own {
+                if candidate < *distance {
                     best = candidate;
                     rise += 2;
                     packed += 1;
-                    distance[x] = best;
-                    slope[x] = 2 - rise;
-                    offset[x] = packed;
+                    (*distance, *slope, *offset) = (best, 2 - rise, packed);
                 } else {
-                    (best, rise, packed) = (own, 2 - slope[x], offset[x]);
+                    (best, rise, packed) = (*distance, 2 - *slope, *offset);
                 }
             }
         }
@@ -485,29 +575,31 @@ impl Rows {
 
     /// Turns the finished row into what it offers the next one, `step` rows further on, and
     /// restores the frame.
-    fn offer(&mut self) {
-        let n = self.chunks;
+    #[inline(always)]
+    fn offer<V: Lanes>(&mut self) {
+        let n = self.width.div_ceil(V::WIDTH);
         // Seen from a pixel of the next row, the target is `step` rows nearer: dy + s with
         // s = -step, so d2 grows by 2 s dy + 1.
-        let flip = i32x8::splat(if self.step > 0 { -1 } else { 0 });
-        let moved_by = i32x8::splat(-(self.step as i32) * ROW);
+        let flip = V::splat(if self.step > 0 { -1 } else { 0 });
+        let moved_by = V::splat(-(self.step as i32) * ROW);
         let (distance, slope, offset) =
-            (steps(&self.distance, 1, n), steps(&self.slope, 1, n), steps(&self.offset, 1, n));
-        let straight = steps_mut(&mut self.straight, 1, n);
-        let to_right = steps_mut(&mut self.to_right, 1, n);
-        let to_left = steps_mut(&mut self.to_left, 1, n);
-        let moved = steps_mut(&mut self.moved, 1, n);
-        for chunk in 0..n {
+            (steps::<V>(&self.distance, 1, n), steps::<V>(&self.slope, 1, n), steps::<V>(&self.offset, 1, n));
+        let straight = steps_mut::<V>(&mut self.straight, 1, n);
+        let to_right = steps_mut::<V>(&mut self.to_right, 1, n);
+        let to_left = steps_mut::<V>(&mut self.to_left, 1, n);
+        let moved = steps_mut::<V>(&mut self.moved, 1, n);
+        for at in 0..n {
             let (distance, slope, packed) =
-                (i32x8::new(distance[chunk]), i32x8::new(slope[chunk]), i32x8::new(offset[chunk]));
-            let twice_dy = offset_y(packed) << 1u32;
-            let vertical = distance + ((twice_dy ^ flip) - flip) + i32x8::ONE;
-            straight[chunk] = vertical.to_array();
+                (V::from_array(distance[at]), V::from_array(slope[at]), V::from_array(offset[at]));
+            let twice_dy = offset_y(packed).shift_left(1);
+            let vertical = distance + ((twice_dy ^ flip) - flip) + V::splat(1);
+            straight[at] = vertical.to_array();
             // Seen from the right neighbour the target is one further left: + (1 - 2 dx).
-            to_right[chunk] = (vertical + slope).to_array();
-            to_left[chunk] = (vertical + i32x8::splat(2) - slope).to_array();
-            moved[chunk] = (packed + moved_by).to_array();
+            to_right[at] = (vertical + slope).to_array();
+            to_left[at] = (vertical + V::splat(2) - slope).to_array();
+            moved[at] = (packed + moved_by).to_array();
         }
+        // Whole vector steps ran past the row's end: the frame offers nothing.
         let frame = self.width + 1;
         for offered in [&mut self.straight, &mut self.to_right, &mut self.to_left] {
             offered[frame..].fill(REFUSED);
@@ -515,42 +607,39 @@ impl Rows {
         self.moved[frame..].fill(0);
     }
 
-    /// The field of the finished backward row: the same bits as [`signed_distance`] gives.
-    fn write_field(&mut self, out: &mut [f32]) {
-        let n = self.chunks;
-        let sign = i32x8::splat(i32::MIN);
-        let (distance, class) = (steps(&self.distance, 1, n), steps(&self.class, 1, n));
-        let field = &mut self.field.as_chunks_mut::<LANES>().0[..n];
-        for chunk in 0..n {
-            let (stored, class) = (i32x8::new(distance[chunk]), i32x8::new(class[chunk]));
-            let squared = (stored - i32x8::splat(BIAS.wrapping_sub(1))).round_float();
-            let distance = squared.sqrt() - f32x8::splat(0.5);
-            // Negative outside (class 0).
-            let bits: i32x8 = bytemuck::cast(distance);
-            let value: f32x8 = bytemuck::cast(bits ^ (sign & !class));
-            field[chunk] = value.to_array();
-        }
-        out.copy_from_slice(&self.field[..self.width]);
+    dispatched! {
+        /// The field of the finished backward row: the same bits as [`signed_distance`] gives.
+        fn write_field, write_field_avx2 => write_field_lanes(&mut self, out: &mut [f32]);
+    }
+
+    #[inline(always)]
+    fn write_field_lanes<V: Lanes>(&mut self, out: &mut [f32]) {
+        let n = self.width.div_ceil(V::WIDTH);
+        let (distance, class) = (steps::<V>(&self.distance, 1, n), steps::<V>(&self.class, 1, n));
+        fill_row::<V>(bytemuck::cast_slice_mut(&mut out[..self.width]), |at, _| {
+            field_bits(V::from_array(distance[at]), V::from_array(class[at]))
+        });
         debug_assert!(out.iter().zip(&self.distance[1..]).zip(&self.class[1..]).all(|((&value, &stored), &class)| {
             value.to_bits() == signed_distance(class != 0, (stored.wrapping_sub(BIAS) + 1) as f32).to_bits()
         }));
     }
 }
 
-/// The finished row, seen from the row being computed, as vector steps aligned with it:
-/// `*_left` is what each pixel's diagonal neighbour on the left offers, and so on.
-struct Finished<'a> {
-    class_left: &'a [[i32; LANES]],
-    class_right: &'a [[i32; LANES]],
-    from_left: &'a [[i32; LANES]],
-    from_middle: &'a [[i32; LANES]],
-    from_right: &'a [[i32; LANES]],
-    moved_left: &'a [[i32; LANES]],
-    moved_middle: &'a [[i32; LANES]],
-    moved_right: &'a [[i32; LANES]],
+/// The finished row, seen from the row being computed, as values aligned with it: `*_left` is
+/// what each pixel's diagonal neighbour on the left offers, and so on.
+struct Finished<'a, V: Lanes> {
+    class_left: &'a [V::Array],
+    class_right: &'a [V::Array],
+    from_left: &'a [V::Array],
+    from_middle: &'a [V::Array],
+    from_right: &'a [V::Array],
+    moved_left: &'a [V::Array],
+    moved_middle: &'a [V::Array],
+    moved_right: &'a [V::Array],
 }
 
-impl<'a> Finished<'a> {
+impl<'a, V: Lanes> Finished<'a, V> {
+    #[inline(always)]
     fn new(
         class_done: &'a [i32],
         to_right: &'a [i32],
@@ -560,54 +649,59 @@ impl<'a> Finished<'a> {
         n: usize,
     ) -> Self {
         Self {
-            class_left: steps(class_done, 0, n),
-            class_right: steps(class_done, 2, n),
-            from_left: steps(to_right, 0, n),
-            from_middle: steps(straight, 1, n),
-            from_right: steps(to_left, 2, n),
-            moved_left: steps(moved, 0, n),
-            moved_middle: steps(moved, 1, n),
-            moved_right: steps(moved, 2, n),
+            class_left: steps::<V>(class_done, 0, n),
+            class_right: steps::<V>(class_done, 2, n),
+            from_left: steps::<V>(to_right, 0, n),
+            from_middle: steps::<V>(straight, 1, n),
+            from_right: steps::<V>(to_left, 2, n),
+            moved_left: steps::<V>(moved, 0, n),
+            moved_middle: steps::<V>(moved, 1, n),
+            moved_right: steps::<V>(moved, 2, n),
         }
     }
 
     /// Best of a pixel's own state and what the three neighbours of the finished row offer, in
     /// the order own, left, middle, right (the first of equals is kept): distance and packed offset.
     #[inline(always)]
-    fn take_vertical(&self, chunk: usize, here: i32x8, own: i32x8, own_packed: i32x8) -> (i32x8, i32x8) {
-        // A diagonal neighbour of the other class is refused (all bits set: the largest stored
-        // distance). A straight one needs no test: see the module comment.
-        let left = i32x8::new(self.from_left[chunk]) | (i32x8::new(self.class_left[chunk]) ^ here);
-        let middle = i32x8::new(self.from_middle[chunk]);
-        let right = i32x8::new(self.from_right[chunk]) | (i32x8::new(self.class_right[chunk]) ^ here);
+    fn take_vertical(&self, at: usize, here: V, own: V, own_packed: V) -> (V, V) {
+        // A diagonal neighbour of the other class is refused (all bits set: larger than every
+        // stored distance). A straight one needs no test: see the module comment.
+        let left = V::from_array(self.from_left[at]) | (V::from_array(self.class_left[at]) ^ here);
+        let middle = V::from_array(self.from_middle[at]);
+        let right = V::from_array(self.from_right[at]) | (V::from_array(self.class_right[at]) ^ here);
         let better = left.simd_lt(own);
         let best = better.select(left, own);
-        let packed = better.select(i32x8::new(self.moved_left[chunk]) - i32x8::ONE, own_packed);
+        let packed = better.select(V::from_array(self.moved_left[at]) - V::splat(1), own_packed);
         let better = middle.simd_lt(best);
         let best = better.select(middle, best);
-        let packed = better.select(i32x8::new(self.moved_middle[chunk]), packed);
+        let packed = better.select(V::from_array(self.moved_middle[at]), packed);
         let better = right.simd_lt(best);
-        (better.select(right, best), better.select(i32x8::new(self.moved_right[chunk]) + i32x8::ONE, packed))
+        (better.select(right, best), better.select(V::from_array(self.moved_right[at]) + V::splat(1), packed))
     }
 }
 
-/// The row being computed, as vector steps.
-struct Current<'a> {
-    distance: &'a mut [[i32; LANES]],
-    offset: &'a mut [[i32; LANES]],
-    slope: &'a mut [[i32; LANES]],
+/// The row being computed, as values.
+struct Current<'a, V: Lanes> {
+    distance: &'a mut [V::Array],
+    offset: &'a mut [V::Array],
+    slope: &'a mut [V::Array],
 }
 
-impl<'a> Current<'a> {
-    fn new(distance: &'a mut [i32], offset: &'a mut [i32], slope: &'a mut [i32], n: usize) -> Self {
-        Self { distance: steps_mut(distance, 1, n), offset: steps_mut(offset, 1, n), slope: steps_mut(slope, 1, n) }
-    }
-
-    /// Stores a step's distances and offsets, and the slopes `1 - 2 dx` the sweeps use.
+impl<'a, V: Lanes> Current<'a, V> {
     #[inline(always)]
-    fn set(&mut self, chunk: usize, (distance, packed): (i32x8, i32x8)) {
-        self.distance[chunk] = distance.to_array();
-        self.offset[chunk] = packed.to_array();
-        self.slope[chunk] = (i32x8::ONE - (offset_x(packed) << 1u32)).to_array();
+    fn new(distance: &'a mut [i32], offset: &'a mut [i32], slope: &'a mut [i32], n: usize) -> Self {
+        Self {
+            distance: steps_mut::<V>(distance, 1, n),
+            offset: steps_mut::<V>(offset, 1, n),
+            slope: steps_mut::<V>(slope, 1, n),
+        }
+    }
+
+    /// Stores distances and offsets, and the slopes `1 - 2 dx` the sweeps use.
+    #[inline(always)]
+    fn set(&mut self, at: usize, (distance, packed): (V, V)) {
+        self.distance[at] = distance.to_array();
+        self.offset[at] = packed.to_array();
+        self.slope[at] = (V::splat(1) - offset_x(packed).shift_left(1)).to_array();
     }
 }

@@ -11,6 +11,7 @@
 pub mod convert;
 pub mod dead_reckoning;
 pub mod exact;
+pub mod lanes;
 pub mod quantize;
 pub mod reference;
 pub mod resample;

@@ -5,27 +5,54 @@ use rayon::prelude::*;
 use sprig_runtime::format::sdf::decode_a8;
 
 use super::Field;
+use super::lanes::Vectors;
 
 /// Encodes every texel; `spread` is in the field's own pixels.
 pub fn encode_field(field: &Field, spread: f32) -> Vec<u8> {
     const CHUNK: usize = 1 << 16;
+    let vectors = Vectors::best();
     let mut bytes = vec![0u8; field.values.len()];
     bytes.par_chunks_mut(CHUNK).zip(field.values.par_chunks(CHUNK)).for_each(|(bytes, values)| {
-        for (byte, &distance) in bytes.iter_mut().zip(values) {
-            *byte = encode(distance, spread);
-        }
+        encode_chunk(bytes, values, spread, vectors);
     });
     bytes
 }
 
-/// [`sprig_runtime::format::sdf::encode_a8`] without its call to the library's `floor` (SSE2 has no rounding instruction, so
-/// `floor` is a function call per texel): the same code, then a saturating cast, which truncates
-/// toward zero and clamps to 0..=255. For every code that is `clamp(floor(code), 0, 255)`:
-/// codes below 0 become 0 either way. The same bytes for every `f32` (tested below).
-#[inline]
+#[allow(unsafe_code)]
+fn encode_chunk(bytes: &mut [u8], values: &[f32], spread: f32, vectors: Vectors) {
+    #[cfg(target_arch = "x86_64")]
+    if vectors == Vectors::Avx2 {
+        // SAFETY: `Vectors::best` gives AVX2 only on a CPU that has it.
+        return unsafe { encode_chunk_avx2(bytes, values, spread) };
+    }
+    let _ = vectors;
+    encode_chunk_lanes(bytes, values, spread);
+}
+
+/// [`encode_chunk_lanes`] in 256-bit steps.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn encode_chunk_avx2(bytes: &mut [u8], values: &[f32], spread: f32) {
+    encode_chunk_lanes(bytes, values, spread);
+}
+
+#[inline(always)]
+fn encode_chunk_lanes(bytes: &mut [u8], values: &[f32], spread: f32) {
+    for (byte, &distance) in bytes.iter_mut().zip(values) {
+        *byte = encode(distance, spread);
+    }
+}
+
+/// [`sprig_runtime::format::sdf::encode_a8`] without its call to the library's `floor` (SSE2 has
+/// no rounding instruction, so `floor` is a function call per texel): the same code, clamped to
+/// 0..=255 by compares and truncated toward zero, which is `clamp(floor(code), 0, 255)` for
+/// every code (codes below 0 become 0 either way). Written as selects, so that it vectorises.
+/// The same bytes for every `f32` (tested below).
+#[inline(always)]
 fn encode(distance: f32, spread: f32) -> u8 {
     let code = 127.5 + 127.5 * distance / spread + 0.5;
-    if code.is_nan() { 128 } else { code as u8 }
+    let clamped = if code > 0.0 { if code < 255.0 { code } else { 255.0 } } else { 0.0 };
+    if code.is_nan() { 128 } else { clamped as i32 as u8 }
 }
 
 /// Decodes bytes back into a field (what a shader sees).
@@ -62,6 +89,31 @@ mod tests {
             for _ in 0..200_000 {
                 check(f32::from_bits(random.next_u64() as u32));
                 check((random.next_u64() % 4_000_000) as f32 * 1e-5 - 20.0);
+            }
+        }
+    }
+
+    #[test]
+    fn both_vector_paths_give_the_bytes_of_the_runtime_definition() {
+        let mut random = sprig_runtime::sim::rng::SplitMix64::new(0x5eed_00a9);
+        // An odd count, so the vector loops have a tail; every kind of float, and the band.
+        let values: Vec<f32> = (0..100_003)
+            .map(|index| match index % 3 {
+                0 => f32::from_bits(random.next_u64() as u32),
+                1 => (random.next_u64() % 4_000_000) as f32 * 1e-5 - 20.0,
+                _ => [0.0, -0.0, f32::INFINITY, f32::NEG_INFINITY, f32::NAN][index % 5],
+            })
+            .collect();
+        let mut paths = vec![Vectors::Baseline];
+        if Vectors::avx2_available() {
+            paths.push(Vectors::Avx2);
+        }
+        for spread in [0.5, 8.0, 8.0 / 1024.0] {
+            let want: Vec<u8> = values.iter().map(|&distance| encode_a8(distance, spread)).collect();
+            for &vectors in &paths {
+                let mut got = vec![0u8; values.len()];
+                encode_chunk(&mut got, &values, spread, vectors);
+                assert!(got == want, "{vectors:?} at spread {spread}");
             }
         }
     }
