@@ -33,26 +33,37 @@ fn encode_chunk(bytes: &mut [u8], values: &[f32], spread: f32, vectors: Vectors)
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn encode_chunk_avx2(bytes: &mut [u8], values: &[f32], spread: f32) {
-    encode_chunk_lanes(bytes, values, spread);
+    for (byte, &distance) in bytes.iter_mut().zip(values) {
+        *byte = encode_by_floor(distance, spread);
+    }
 }
 
-#[inline(always)]
 fn encode_chunk_lanes(bytes: &mut [u8], values: &[f32], spread: f32) {
     for (byte, &distance) in bytes.iter_mut().zip(values) {
         *byte = encode(distance, spread);
     }
 }
 
-/// [`sprig_runtime::format::sdf::encode_a8`] without its call to the library's `floor` (SSE2 has
-/// no rounding instruction, so `floor` is a function call per texel): the same code, clamped to
-/// 0..=255 by compares and truncated toward zero, which is `clamp(floor(code), 0, 255)` for
-/// every code (codes below 0 become 0 either way). Written as selects, so that it vectorises.
-/// The same bytes for every `f32` (tested below).
+/// [`encode`] for targets with a rounding instruction (SSE4.1 and later), in a form that
+/// vectorises: the clamped code rounded down, then its integer read from the low mantissa bits
+/// of `2^23 + code` (exact for 0..=255), instead of a saturating float-to-integer cast.
 #[inline(always)]
-fn encode(distance: f32, spread: f32) -> u8 {
+fn encode_by_floor(distance: f32, spread: f32) -> u8 {
     let code = 127.5 + 127.5 * distance / spread + 0.5;
     let clamped = if code > 0.0 { if code < 255.0 { code } else { 255.0 } } else { 0.0 };
-    if code.is_nan() { 128 } else { clamped as i32 as u8 }
+    let byte = (clamped.floor() + 8_388_608.0).to_bits() as u8;
+    if code.is_nan() { 128 } else { byte }
+}
+
+/// [`sprig_runtime::format::sdf::encode_a8`] without its call to the library's `floor` (SSE2 has
+/// no rounding instruction, so `floor` is a function call per texel): the same code, then a
+/// saturating cast, which truncates toward zero and clamps to 0..=255. For every code that is
+/// `clamp(floor(code), 0, 255)`: codes below 0 become 0 either way. The same bytes for every
+/// `f32` (tested below).
+#[inline]
+fn encode(distance: f32, spread: f32) -> u8 {
+    let code = 127.5 + 127.5 * distance / spread + 0.5;
+    if code.is_nan() { 128 } else { code as u8 }
 }
 
 /// Decodes bytes back into a field (what a shader sees).
