@@ -54,13 +54,19 @@ const ROW: i32 = 1 << 16;
 
 /// Bands of fewer rows than this are not worth a thread of their own.
 const MIN_BAND_ROWS: usize = 128;
+/// Bands need a second image-sized array (the forward offsets) and a stitching pass; on two
+/// threads these cost more than the second thread saves (docs/perf/sdf-memory-wall.md,
+/// 2026-12-20: 16k more page faults at 4096^2), so two threads sweep one band.
+const MIN_THREADS_FOR_BANDS: usize = 3;
 
 /// The signed field of `mask` (conventions in [`super`]). Sides must be at most
 /// [`super::settings::MAX_SIDE`] so that offsets fit 16 bits; the conversion API checks this.
-/// Runs in as many bands as the current rayon pool has threads (see [`signed_field_in_bands`]);
-/// the bits do not depend on it.
+/// Runs in as many bands as the current rayon pool has threads when it has at least three (see
+/// [`signed_field_in_bands`]); the bits do not depend on it.
 pub fn signed_field(mask: &Mask) -> Field {
-    let bands = rayon::current_num_threads().min(mask.height / MIN_BAND_ROWS).max(1);
+    let threads = rayon::current_num_threads();
+    let threads = if threads >= MIN_THREADS_FOR_BANDS { threads } else { 1 };
+    let bands = threads.min(mask.height / MIN_BAND_ROWS).max(1);
     signed_field_in_bands(mask, bands)
 }
 
