@@ -92,6 +92,77 @@ fn plants_in_gales_and_under_heavy_gravity_pass_every_plant_gate() {
 }
 
 #[test]
+fn heavy_plants_under_hundreds_of_g_fail_the_preset_sweep_only_by_winding_the_heavy_runs() {
+    // Wind 100 with 300 g (found last session) and the numbers around it. Every plant gate passes
+    // except the preset sweep, whose step gates pass too (no joint turns more than pi / 2 in a
+    // step, nothing jumps, everything finite) and whose every run at the preset's own mass passes:
+    // the failures are the runs a million times heavier than the preset, wound past two turns.
+    // The next test shows the converged motion winds them as far.
+    let out = BuildOut::new();
+    let mut wound_runs = 0.0;
+    for (wind, gravity) in [(100.0f32, 3000.0f32), (-100.0, 3000.0), (60.0, 981.0), (300.0, 2000.0), (-40.0, 5000.0)] {
+        let mut scene = garden(&out, "heavy");
+        scene.gravity = [0.0, gravity];
+        scene.wind = Some(Wind { velocity: [wind, 0.3 * wind.abs()], gust: 0.7, gust_period: 1.1, drag: 1.5 });
+        let report = check(&out, &scene, &quick());
+        let gates = [PLANT_RUN_GATES, &["unforced_energy"]].concat();
+        let failed: Vec<_> = failed_among(&report, &gates)
+            .into_iter()
+            .filter(|(name, _)| !name.ends_with("preset_sweep.failures"))
+            .collect();
+        assert!(failed.is_empty(), "wind {wind}, gravity {gravity}: {failed:?}");
+        let sweep = |what: &str| value(&report, &format!("plant fern.preset_sweep.{what}"));
+        let case = format!("wind {wind}, gravity {gravity}");
+        assert_eq!(sweep("step_failures"), 0.0, "{case}");
+        assert_eq!(sweep("failures_at_preset_mass"), 0.0, "{case}");
+        assert_eq!(sweep("failures"), sweep("wound_past_two_turns"), "{case}");
+        wound_runs += sweep("wound_past_two_turns");
+    }
+    // The class is reached: heavy runs do wind past two turns here.
+    assert!(wound_runs > 0.0);
+}
+
+#[test]
+fn a_heavy_limp_fern_winds_past_two_turns_in_its_converged_motion_too() {
+    // The preset sweep's failing runs (the fern's mass x1e6, its stiffness and damping as the preset
+    // has them, the sweep's gusty half-g wind) stepped at 60 Hz as the check does and at 64 times
+    // that, where the step has converged: both wind a joint past two turns (4 pi), so no step that
+    // converges to the model's motion can pass that gate on these runs. Measured: 21.0 and 20.4 rad
+    // at 100 g, 20.0 and 61.4 rad at 300 g (the 60 Hz turn limit takes energy out there).
+    use sprig_runtime::sim::plant::Plant as Stepped;
+    use sprig_runtime::sim::{Environment, WindField};
+    let out = BuildOut::new();
+    let scene = garden(&out, "limp");
+    let path = out.scene(&scene);
+    let loaded = load::load_scene(&path, Some(out.dir.path()), LoadOptions::ALL).expect("load");
+    let world = sprig_runtime::world::World::from_scene(&loaded, Default::default());
+    let mut model = (*world.plants.as_ref().expect("plants").plants[0].model).clone();
+    for segment in &mut model.segments {
+        segment.growth_start = f64::NEG_INFINITY;
+        segment.mass *= 1e6;
+    }
+    let model = std::sync::Arc::new(model);
+    for g in [981.0f32, 3000.0] {
+        let environment = Environment {
+            gravity: glam::Vec2::new(0.0, g),
+            wind: Some(WindField { velocity: glam::Vec2::new(0.5 * g, 0.0), gust: 0.8, gust_period: 2.0, drag: 1.0 }),
+        };
+        for substeps in [1u32, 64] {
+            let h = 1.0 / (60.0 * f64::from(substeps));
+            let mut plant = Stepped::new(model.clone(), 0.0);
+            let mut deflection = 0f32;
+            for n in 0..120 * substeps {
+                plant.step(h as f32, f64::from(n) * h, &environment, None);
+                let rest = plant.model.segments.iter().map(|segment| segment.rest_angle);
+                deflection = plant.state.angle.iter().zip(rest).fold(deflection, |m, (a, r)| m.max((a - r).abs()));
+                assert!(plant.is_finite());
+            }
+            assert!(deflection > 4.0 * std::f32::consts::PI, "{g}, {substeps} substeps: {deflection} rad");
+        }
+    }
+}
+
+#[test]
 fn plants_with_presets_scaled_from_1e_minus_6_to_1e6_pass_every_plant_gate() {
     let out = BuildOut::new();
     let mut scene = garden(&out, "presets");

@@ -163,6 +163,12 @@ pub const PRESET_SCALES: [f32; 5] = [1e-6, 1e-3, 1.0, 1e3, 1e6];
 /// under gravity with the gusty wind of the sweep and with the 50 g gale of P4: every run finite,
 /// no joint turning more than `pi / 2` in one step, no deflection beyond two turns, and no segment's
 /// absolute angle jumping by more than `pi / 2` in one step (P4's gate).
+///
+/// Beside the failures it reports why runs failed (a step gate, or winding past two turns) and how
+/// many failed at the preset's own mass: a plant made a million times heavier without its
+/// stiffness or damping is a near-free chain whose converged motion winds its joints round many
+/// times under hundreds of g (docs/perf/runtime-speed.md, 2026-12-20), and the report should say
+/// so rather than leave one count.
 pub fn preset_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metric> {
     let gravity = case_gravity(gravity);
     let g = gravity.length();
@@ -171,6 +177,9 @@ pub fn preset_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metr
         WindField { velocity: Vec2::new(50.0 * g, 0.0), gust: 0.5, gust_period: 1.3, drag: 1.0 },
     ];
     let (mut failures, mut runs) = (0u32, 0u32);
+    // Runs failing a step gate (non-finite, turn or jump), runs wound past two turns, and failed runs
+    // at the preset's own mass.
+    let (mut step_failures, mut wound, mut failures_at_preset_mass) = (0u32, 0u32, 0u32);
     let (mut worst_turn, mut worst_jump, mut worst_deflection) = (0f32, 0f32, 0f32);
     for stiffness_scale in PRESET_SCALES {
         for mass_scale in [1e-6f32, 1.0, 1e6] {
@@ -184,7 +193,7 @@ pub fn preset_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metr
                 let environment = Environment { gravity, wind: Some(wind.clone()) };
                 let mut plant = Plant::new(scaled.clone(), 0.0);
                 let mut previous = plant.state.absolute.clone();
-                let mut failed = false;
+                let (mut step_failed, mut wound_round) = (false, false);
                 run(&mut plant, &environment, 60.0, seconds, |plant| {
                     let turn = plant.state.omega.iter().fold(0f32, |m, w| m.max(w.abs() / 60.0));
                     let jump = largest_jump(&mut previous, &plant.state.absolute);
@@ -192,12 +201,16 @@ pub fn preset_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metr
                     worst_turn = worst_turn.max(turn);
                     worst_jump = worst_jump.max(jump);
                     worst_deflection = worst_deflection.max(deflection);
-                    let bounded = turn <= std::f32::consts::FRAC_PI_2
-                        && jump <= std::f32::consts::FRAC_PI_2
-                        && deflection < 4.0 * std::f32::consts::PI;
-                    failed |= !plant.is_finite() || !bounded;
+                    let step_bounded = turn <= std::f32::consts::FRAC_PI_2 && jump <= std::f32::consts::FRAC_PI_2;
+                    step_failed |= !plant.is_finite() || !step_bounded;
+                    // Also true for NaN.
+                    wound_round |= !(deflection < 4.0 * std::f32::consts::PI);
                 });
+                let failed = step_failed || wound_round;
                 failures += u32::from(failed);
+                step_failures += u32::from(step_failed);
+                wound += u32::from(wound_round);
+                failures_at_preset_mass += u32::from(failed && mass_scale == 1.0);
                 runs += 1;
             }
         }
@@ -205,6 +218,9 @@ pub fn preset_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metr
     vec![
         Metric::at_most("preset_sweep.failures", f64::from(failures), 0.0, "runs"),
         Metric::info("preset_sweep.runs", f64::from(runs), "runs"),
+        Metric::info("preset_sweep.step_failures", f64::from(step_failures), "runs"),
+        Metric::info("preset_sweep.wound_past_two_turns", f64::from(wound), "runs"),
+        Metric::info("preset_sweep.failures_at_preset_mass", f64::from(failures_at_preset_mass), "runs"),
         Metric::at_most("preset_sweep.max_turn_per_step", f64::from(worst_turn), std::f64::consts::FRAC_PI_2, "rad"),
         Metric::at_most("preset_sweep.max_angle_jump", f64::from(worst_jump), std::f64::consts::FRAC_PI_2, "rad/step"),
         Metric::info("preset_sweep.max_deflection", f64::from(worst_deflection), "rad"),
