@@ -13,20 +13,6 @@ use sprig_runtime::format::scene::{Scene, Wind};
 use sprig_runtime::load::{self, LoadOptions};
 use support::*;
 
-fn surface(x: f32) -> f32 {
-    100.0 + 6.0 * (x / 23.0).sin()
-}
-
-/// Rolling ground with two ferns standing on it.
-fn garden(out: &BuildOut, name: &str) -> Scene {
-    let (field, float_field) = out.terrain_fields("ground", 160, 128, 8.0, &|x, y| y - surface(x));
-    let fern = out.plant("fern", &[&stem_part("fern-stem", 12), &stem_part("fern-frond", 6)], 5);
-    let mut scene = scene(name);
-    scene.terrain = Some(terrain_ref(field, Some(float_field)));
-    scene.plants = vec![instance(&fern, 30.0, surface(30.0)), instance(&fern, 120.0, surface(120.0))];
-    scene
-}
-
 fn check(out: &BuildOut, scene: &Scene, settings: &CheckSettings) -> SceneReport {
     let path = out.scene(scene);
     let loaded = load::load_scene(&path, Some(out.dir.path()), LoadOptions::ALL).expect("load");
@@ -78,7 +64,7 @@ fn plants_in_gales_and_under_heavy_gravity_pass_every_plant_gate() {
         (20.0, 30000.0),
         (500.0, 98100.0),
     ] {
-        let mut scene = garden(&out, "extreme");
+        let mut scene = fern_garden(&out, "extreme");
         scene.gravity = [0.0, gravity];
         scene.wind = Some(Wind { velocity: [wind, 0.3 * wind.abs()], gust: 0.7, gust_period: 1.1, drag: 1.5 });
         let report = check(&out, &scene, &quick());
@@ -101,7 +87,7 @@ fn heavy_plants_under_hundreds_of_g_fail_the_preset_sweep_only_by_winding_the_he
     let out = BuildOut::new();
     let mut wound_runs = 0.0;
     for (wind, gravity) in [(100.0f32, 3000.0f32), (-100.0, 3000.0), (60.0, 981.0), (300.0, 2000.0), (-40.0, 5000.0)] {
-        let mut scene = garden(&out, "heavy");
+        let mut scene = fern_garden(&out, "heavy");
         scene.gravity = [0.0, gravity];
         scene.wind = Some(Wind { velocity: [wind, 0.3 * wind.abs()], gust: 0.7, gust_period: 1.1, drag: 1.5 });
         let report = check(&out, &scene, &quick());
@@ -132,7 +118,7 @@ fn a_heavy_limp_fern_winds_past_two_turns_in_its_converged_motion_too() {
     use sprig_runtime::sim::plant::Plant as Stepped;
     use sprig_runtime::sim::{Environment, WindField};
     let out = BuildOut::new();
-    let scene = garden(&out, "limp");
+    let scene = fern_garden(&out, "limp");
     let path = out.scene(&scene);
     let loaded = load::load_scene(&path, Some(out.dir.path()), LoadOptions::ALL).expect("load");
     let world = sprig_runtime::world::World::from_scene(&loaded, Default::default());
@@ -165,7 +151,7 @@ fn a_heavy_limp_fern_winds_past_two_turns_in_its_converged_motion_too() {
 #[test]
 fn plants_with_presets_scaled_from_1e_minus_6_to_1e6_pass_every_plant_gate() {
     let out = BuildOut::new();
-    let mut scene = garden(&out, "presets");
+    let mut scene = fern_garden(&out, "presets");
     let fern_path = out.path("plants/fern.plant.json");
     let original: Plant = serde_json::from_slice(&std::fs::read(&fern_path).expect("plant")).expect("plant json");
     for (stiffness, mass, damping) in [(1e-6f32, 1.0f32, 1.0f32), (1e6, 1.0, 1.0), (1.0, 1e6, 1.0), (1e-6, 1e6, 1e-6)] {
@@ -204,7 +190,7 @@ fn thread(name: &str, from: [f32; 2], to: Option<[f32; 2]>, links: u32, tip_mass
 fn silk_at_one_substep_with_heavy_tips_never_stretches_past_the_clamp_and_is_warned_about() {
     let out = BuildOut::new();
     for (links, tip_ratio, wind) in [(12u32, 1000.0f32, 30.0f32), (40, 1000.0, 3000.0), (5, 30.0, 500.0)] {
-        let mut scene = garden(&out, "silk");
+        let mut scene = fern_garden(&out, "silk");
         scene.wind = Some(Wind { velocity: [wind, 0.0], gust: 0.6, gust_period: 1.3, drag: 1.0 });
         let node_mass = 0.05 / (links + 1) as f32;
         scene.silk = Some(SilkDesc {
@@ -231,7 +217,7 @@ fn silk_at_one_substep_with_heavy_tips_never_stretches_past_the_clamp_and_is_war
 #[test]
 fn a_check_over_its_time_budget_names_the_cut_cases_and_fails() {
     let out = BuildOut::new();
-    let mut scene = garden(&out, "long-thread");
+    let mut scene = fern_garden(&out, "long-thread");
     scene.silk = Some(SilkDesc {
         substeps: 16,
         iterations: 1,
@@ -273,7 +259,7 @@ fn counts_that_multiply_work_are_refused_at_load_naming_the_key() {
         }),
     ];
     for (message, edit) in cases {
-        let mut scene = garden(&out, "ranges");
+        let mut scene = fern_garden(&out, "ranges");
         let mut desc = SilkDesc {
             substeps: 16,
             iterations: 1,

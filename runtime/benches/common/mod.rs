@@ -3,6 +3,7 @@
 
 #![allow(dead_code)]
 
+pub mod plain_plant;
 pub mod plain_silk;
 
 use std::sync::Arc;

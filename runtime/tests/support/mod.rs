@@ -361,3 +361,19 @@ pub fn assert_names(path: &Path, error: &impl std::fmt::Display) {
     let name = path.file_name().expect("file name").to_string_lossy();
     assert!(text.contains(name.as_ref()), "error {text:?} does not name {name}");
 }
+
+/// The height of the fern garden's rolling ground at `x`: solid below it.
+pub fn rolling_ground(x: f32) -> f32 {
+    100.0 + 6.0 * (x / 23.0).sin()
+}
+
+/// Rolling ground with two ferns (a stem part with a side branch and a frond part attached to it)
+/// standing on it.
+pub fn fern_garden(out: &BuildOut, name: &str) -> Scene {
+    let (field, float_field) = out.terrain_fields("ground", 160, 128, 8.0, &|x, y| y - rolling_ground(x));
+    let fern = out.plant("fern", &[&stem_part("fern-stem", 12), &stem_part("fern-frond", 6)], 5);
+    let mut scene = scene(name);
+    scene.terrain = Some(terrain_ref(field, Some(float_field)));
+    scene.plants = vec![instance(&fern, 30.0, rolling_ground(30.0)), instance(&fern, 120.0, rolling_ground(120.0))];
+    scene
+}
