@@ -3,7 +3,7 @@
 //! see the same machine load: the sample plants (every plant of the sample scenes, when a build
 //! folder is there: `make assets`, or `SPRIG_BUILD_OUT=DIR`) and the generated forest of the
 //! plant benchmarks (200 and 2,000 plants of 50 segments on ground, in a gusty wind that bends
-//! them into it). Prints, per workload and thread count, the median and the fastest step of each
+//! them into it, and the large one again without its ground). Prints, per workload and thread count, the median and the fastest step of each
 //! (wall time, and the process's CPU time), and the median of the per-step ratios sprig / plain.
 //!
 //! `cargo bench -p sprig-runtime --bench plants_vs_plain [-- STEPS]` (300 timed steps by default).
@@ -168,7 +168,10 @@ fn main() {
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     println!("load average at the start: {}", load.split_whitespace().take(3).collect::<Vec<_>>().join(" "));
     let mut workloads = sample_workloads();
-    workloads.extend([forest(200), forest(2000)]);
+    // The large forest again in the air: the same joints without the terrain push-out.
+    let mut floating = forest(2000);
+    (floating.name, floating.terrain) = (format!("{} without ground", floating.name), None);
+    workloads.extend([forest(200), forest(2000), floating]);
     for workload in &workloads {
         for threads in [1, 2] {
             compare(workload, threads, steps);

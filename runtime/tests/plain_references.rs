@@ -184,8 +184,8 @@ fn the_plain_plant_step_follows_sprigs_step_on_ground_in_a_gale_under_a_heavy_lo
         let free = run_both(model, &environment, terrain, 20, false);
         assert!(free.gap_in_roundings <= PLANT_ROUNDINGS, "{name}, 20 free steps: {free:?}");
         // The paths the plain step reproduces were taken. (The push-out's search, for a joint Newton
-        // leaves more than a texel deep, is not: none of these runs, nor gales of 30 to 300 times
-        // these winds tried on them, needed it.)
+        // leaves more than a texel deep, is not: none of these runs needed it, nor winds of 3,000
+        // to 30,000 tried on the fern and a forest plant.)
         assert!(each.substepped, "{name}: {each:?}");
         assert!(terrain.is_none() || each.touched, "{name}: {each:?}");
         assert!(terrain.is_some() || each.limited, "{name}: {each:?}");
