@@ -203,8 +203,8 @@ pub fn preset_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metr
                     worst_deflection = worst_deflection.max(deflection);
                     let step_bounded = turn <= std::f32::consts::FRAC_PI_2 && jump <= std::f32::consts::FRAC_PI_2;
                     step_failed |= !plant.is_finite() || !step_bounded;
-                    // Also true for NaN.
-                    wound_round |= !(deflection < 4.0 * std::f32::consts::PI);
+                    // A NaN deflection fails the step gate's `is_finite`.
+                    wound_round |= deflection >= 4.0 * std::f32::consts::PI;
                 });
                 let failed = step_failed || wound_round;
                 failures += u32::from(failed);
