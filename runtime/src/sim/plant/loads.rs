@@ -4,7 +4,7 @@
 use glam::Vec2;
 
 use super::model::PlantModel;
-use super::state::{Constants, PlantState};
+use super::state::{Joint, PlantState};
 use super::topology::Topology;
 use crate::sim::Environment;
 
@@ -38,54 +38,47 @@ impl LoadSum {
     }
 }
 
-/// What the implicit step needs of each joint's load, one array per quantity, and the total of each
-/// chain for the chain it hangs from.
+/// Scratch of the gathering: the total of each chain for the chain it hangs from. What the implicit
+/// step needs of each joint's load goes into its [`Joint`] record.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub(super) struct Loads {
-    pub(super) torque: Vec<f32>,
-    pub(super) along: Vec<f32>,
-    pub(super) second_moment: Vec<f32>,
     pub(super) chain_totals: Vec<LoadSum>,
 }
 
-/// The rest pose at the current lengths and the inertia each joint moves in it: recomputed only
-/// while the plant grows.
+/// The rest pose at the current lengths, for the inertia each joint moves in it (into its
+/// [`Joint`] record): recomputed only while the plant grows.
 #[derive(Debug, Clone, PartialEq)]
 pub(super) struct RestPose {
-    /// Rest-pose inertia of each joint at the current lengths.
-    pub(super) inertia: Vec<f32>,
     pub(super) directions: Vec<Vec2>,
     /// Scratch: the rest-pose bases for the inertia.
     pub(super) bases: Vec<Vec2>,
 }
 
 impl RestPose {
-    /// The rest directions of `model`; the inertia is zero until [`RestPose::refresh`].
+    /// The rest directions of `model`.
     pub(super) fn new(model: &PlantModel) -> Self {
-        let n = model.segments.len();
-        Self { inertia: vec![0.0; n], directions: model.rest_directions(), bases: vec![Vec2::ZERO; n] }
+        Self { directions: model.rest_directions(), bases: vec![Vec2::ZERO; model.segments.len()] }
     }
 
-    /// [`rest_inertia`](super::rest_inertia) at `lengths`, chain by chain into these buffers, with
-    /// `totals` (one per chain) as scratch.
+    /// [`rest_inertia`](super::rest_inertia) at the joints' lengths, chain by chain into their
+    /// records, with `totals` (one per chain) as scratch.
     pub(super) fn refresh(
         &mut self,
         model: &PlantModel,
         topology: &Topology,
-        c: &Constants,
-        lengths: &[f64],
+        joints: &mut [Joint],
         totals: &mut [LoadSum],
     ) {
         for chain in &topology.chains {
             let start = chain.segments.start;
             let (mut base, mut direction, mut length) = match chain.parent {
-                Some(p) => (self.bases[p], self.directions[p], lengths[p] as f32),
+                Some(p) => (self.bases[p], self.directions[p], joints[p].length),
                 None => (model.segments[start].anchor, Vec2::ZERO, 0.0),
             };
             for i in chain.segments.clone() {
-                base += direction * (c.attach[i] * length);
+                base += direction * (joints[i].attach * length);
                 self.bases[i] = base;
-                (direction, length) = (self.directions[i], lengths[i] as f32);
+                (direction, length) = (self.directions[i], joints[i].length);
             }
         }
         for (k, chain) in topology.chains.iter().enumerate().rev() {
@@ -94,7 +87,7 @@ impl RestPose {
             let mut carry = LoadSum::default();
             let mut carry_base = self.bases[chain.segments.end - 1];
             for i in chain.segments.clone().rev() {
-                let (mass, length, base) = (c.mass[i], lengths[i] as f32, self.bases[i]);
+                let (mass, length, base) = (joints[i].mass, joints[i].length, self.bases[i]);
                 let mut total = LoadSum {
                     mass,
                     first_moment: self.directions[i] * (0.5 * mass * length),
@@ -107,7 +100,7 @@ impl RestPose {
                     total.add_shifted(&totals[fork.chain], fork_base - base);
                     pending -= 1;
                 }
-                self.inertia[i] = total.second_moment;
+                joints[i].inertia = total.second_moment;
                 (carry, carry_base) = (total, base);
             }
             totals[k] = carry;
@@ -116,14 +109,9 @@ impl RestPose {
 }
 
 impl Loads {
-    /// Room for `segments` joints hanging in `chains` chains.
-    pub(super) fn new(segments: usize, chains: usize) -> Self {
-        Self {
-            torque: vec![0.0; segments],
-            along: vec![0.0; segments],
-            second_moment: vec![0.0; segments],
-            chain_totals: vec![LoadSum::default(); chains],
-        }
+    /// Room for `chains` chains.
+    pub(super) fn new(chains: usize) -> Self {
+        Self { chain_totals: vec![LoadSum::default(); chains] }
     }
 
     /// Tip to root, chain by chain: the load on each segment and everything beyond it, about the
@@ -133,7 +121,7 @@ impl Loads {
         &mut self,
         model: &PlantModel,
         topology: &Topology,
-        constants: &Constants,
+        joints: &mut [Joint],
         state: &PlantState,
         time: f64,
         environment: &Environment,
@@ -149,28 +137,25 @@ impl Loads {
             let base = &state.base[range.clone()];
             let m = base.len();
             let direction = &state.direction[range.clone()][..m];
-            let length = &state.length[range.clone()][..m];
             let base_velocity = &state.base_velocity[range.clone()][..m];
             let spin = &state.spin[range.clone()][..m];
-            let mass = &constants.mass[range.clone()][..m];
-            let torque = &mut loads.torque[range.clone()][..m];
-            let along = &mut loads.along[range.clone()][..m];
-            let second_moment = &mut loads.second_moment[range.clone()][..m];
+            let chain_joints = &mut joints[range.clone()][..m];
             let forks = &topology.forks[chain.forks.clone()];
             let mut pending = forks.len();
             let mut carry = LoadSum::default();
             let mut carry_base = base[m - 1];
             for j in (0..m).rev() {
-                let half = direction[j] * (0.5 * length[j] as f32);
+                let (mass, length) = (chain_joints[j].mass, chain_joints[j].length);
+                let half = direction[j] * (0.5 * length);
                 let centre_velocity = base_velocity[j] + half.perp() * spin[j];
-                let force = mass[j] * (gravity + drag * (wind - centre_velocity));
+                let force = mass * (gravity + drag * (wind - centre_velocity));
                 let mut total = LoadSum {
                     force,
                     torque: half.perp_dot(force),
                     along: half.dot(force),
-                    mass: mass[j],
-                    first_moment: half * mass[j],
-                    second_moment: mass[j] * half.length_squared(),
+                    mass,
+                    first_moment: half * mass,
+                    second_moment: mass * half.length_squared(),
                 };
                 total.add_shifted(&carry, carry_base - base[j]);
                 while let Some(fork) = pending.checked_sub(1).map(|f| forks[f]).filter(|f| f.segment == range.start + j)
@@ -179,7 +164,8 @@ impl Loads {
                     total.add_shifted(&loads.chain_totals[fork.chain], fork_base - base[j]);
                     pending -= 1;
                 }
-                (torque[j], along[j], second_moment[j]) = (total.torque, total.along, total.second_moment);
+                let joint = &mut chain_joints[j];
+                (joint.torque, joint.along, joint.second_moment) = (total.torque, total.along, total.second_moment);
                 (carry, carry_base) = (total, base[j]);
             }
             loads.chain_totals[k] = carry;
@@ -241,7 +227,8 @@ mod tests {
         let expected = loads_reference(&plant, time, &environment);
         let scale = expected.iter().map(|e| e[0].abs().max(e[1].abs())).fold(0.0, f64::max);
         for (i, e) in expected.iter().enumerate() {
-            let got = [plant.loads.torque[i], plant.loads.along[i], plant.loads.second_moment[i]].map(f64::from);
+            let joint = &plant.joints[i];
+            let got = [joint.torque, joint.along, joint.second_moment].map(f64::from);
             assert!((got[0] - e[0]).abs() <= 1e-5 * scale, "torque {i}: {} vs {}", got[0], e[0]);
             assert!((got[1] - e[1]).abs() <= 1e-5 * scale, "along {i}: {} vs {}", got[1], e[1]);
             assert!((got[2] - e[2]).abs() <= 1e-5 * e[2].max(1e-9), "second moment {i}: {} vs {}", got[2], e[2]);
@@ -259,7 +246,8 @@ mod tests {
         for n in 0..120 {
             plant.step(1.0 / 60.0, f64::from(n) / 60.0, &gusty(), None);
             let reference = rest_inertia(&model, &model.rest_directions(), &plant.state.length);
-            for (i, (&got, &expected)) in plant.inertia().iter().zip(&reference).enumerate() {
+            for (i, &expected) in reference.iter().enumerate() {
+                let got = plant.inertia(i);
                 assert!(
                     (got - expected).abs() <= 1e-5 * expected.max(1e-12),
                     "step {n} joint {i}: {got} vs {expected}"

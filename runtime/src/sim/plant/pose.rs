@@ -6,7 +6,7 @@ use glam::Vec2;
 use super::contact::{Ground, Turned, push_out};
 use super::direction::direction_of;
 use super::model::PlantModel;
-use super::state::PlantState;
+use super::state::{Joint, PlantState};
 use super::topology::Topology;
 
 /// What a segment hangs from while the pose pass walks a chain: the parent segment's new pose, or
@@ -21,6 +21,8 @@ struct Frame {
     length: f32,
     /// An upper bound on the terrain depth at the frame's end (infinite when unknown).
     end_depth: f32,
+    /// The absolute turn of this step, for the turn limit.
+    turned: f32,
 }
 
 /// Root to tip, chain by chain: each segment's absolute angle, direction, base and base
@@ -28,15 +30,20 @@ struct Frame {
 /// when the depth bound carried from the last sampled joint (its depth plus the field's slope
 /// bound times the path length since) does not rule the terrain out.
 ///
-/// `end_depths` holds each segment's bound for its children and the next pass. Returns how many
+/// Before each segment's pose, `advance` may move its joint (its record, its parent's absolute turn
+/// of this step, its angle and rate): the step's joint update runs in this same pass, root to tip,
+/// each joint's update needing only its own record and its parent's turn.
+///
+/// Each joint's `end_depth` holds its bound for its children and the next pass. Returns how many
 /// joints were sampled.
+#[inline]
 pub(super) fn pose(
     model: &PlantModel,
     topology: &Topology,
-    attach: &[f32],
+    joints: &mut [Joint],
     state: &mut PlantState,
-    end_depths: &mut [f32],
     ground: Option<Ground<'_>>,
+    mut advance: impl FnMut(&mut Joint, f32, &mut f32, &mut f32),
 ) -> u32 {
     let slope = ground.map_or(0.0, |g| g.slope);
     let mut samples = 0u32;
@@ -49,8 +56,9 @@ pub(super) fn pose(
                 base: state.base[p],
                 base_velocity: state.base_velocity[p],
                 direction: state.direction[p],
-                length: state.length[p] as f32,
-                end_depth: end_depths[p],
+                length: joints[p].length,
+                end_depth: joints[p].end_depth,
+                turned: joints[p].turned,
             },
             None => Frame {
                 absolute: 0.0,
@@ -60,22 +68,24 @@ pub(super) fn pose(
                 direction: Vec2::ZERO,
                 length: 0.0,
                 end_depth: f32::INFINITY,
+                turned: 0.0,
             },
         };
         let angle = &mut state.angle[range.clone()];
         let m = angle.len();
         let omega = &mut state.omega[range.clone()][..m];
-        let length = &state.length[range.clone()][..m];
-        let attach = &attach[range.clone()][..m];
+        let chain_joints = &mut joints[range.clone()][..m];
         let absolute = &mut state.absolute[range.clone()][..m];
         let direction = &mut state.direction[range.clone()][..m];
         let base = &mut state.base[range.clone()][..m];
         let base_velocity = &mut state.base_velocity[range.clone()][..m];
-        let spin = &mut state.spin[range.clone()][..m];
-        let end_depth = &mut end_depths[range][..m];
+        let spin = &mut state.spin[range][..m];
         for j in 0..m {
-            let along_parent = parent.direction * (attach[j] * parent.length);
-            let segment_length = length[j] as f32;
+            let joint = &mut chain_joints[j];
+            advance(joint, parent.turned, &mut angle[j], &mut omega[j]);
+            let attach = joint.attach;
+            let along_parent = parent.direction * (attach * parent.length);
+            let segment_length = joint.length;
             let mut frame = Frame {
                 absolute: parent.absolute + angle[j],
                 spin: 0.0,
@@ -84,7 +94,8 @@ pub(super) fn pose(
                 direction: Vec2::ZERO,
                 length: segment_length,
                 // From the parent's end back along it to this base, then out along this segment.
-                end_depth: parent.end_depth + slope * ((1.0 - attach[j]).abs() * parent.length + segment_length),
+                end_depth: parent.end_depth + slope * ((1.0 - attach).abs() * parent.length + segment_length),
+                turned: joint.turned,
             };
             frame.direction = direction_of(frame.absolute);
             if let Some(ground) = &ground
@@ -105,7 +116,7 @@ pub(super) fn pose(
                 samples += 1;
             }
             frame.spin = parent.spin + omega[j];
-            (absolute[j], direction[j], base[j], base_velocity[j], spin[j], end_depth[j]) =
+            (absolute[j], direction[j], base[j], base_velocity[j], spin[j], joint.end_depth) =
                 (frame.absolute, frame.direction, frame.base, frame.base_velocity, frame.spin, frame.end_depth);
             parent = frame;
         }

@@ -1,4 +1,4 @@
-//! What moves in a plant, one entry per segment, and the constants the passes stream through.
+//! What moves in a plant, one entry per segment, and the per-segment record the joint passes share.
 
 use glam::Vec2;
 
@@ -23,38 +23,71 @@ pub struct PlantState {
     pub base_velocity: Vec<Vec2>,
 }
 
-/// Per-segment constants of the dynamics, copied out of the model's records once so that each pass
-/// streams through only the arrays it needs (structure of arrays).
-#[derive(Debug, Clone, PartialEq)]
-pub(super) struct Constants {
-    pub(super) parent: Vec<u32>,
-    pub(super) rest_angle: Vec<f32>,
-    pub(super) stiffness: Vec<f32>,
-    pub(super) damping: Vec<f32>,
-    pub(super) mass: Vec<f32>,
-    pub(super) attach: Vec<f32>,
+/// Everything the joint passes read and write of one segment besides its [`PlantState`], in one
+/// record: its constants, its current length, its rest-pose inertia, its load, and what one pass
+/// leaves for the next. A segment's passes then touch two or three cache lines of it rather than one
+/// line in each of a score of arrays (a plant of 50 segments is too short a stream for the
+/// prefetcher to follow many of).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Joint {
+    pub(super) rest_angle: f32,
+    pub(super) stiffness: f32,
+    pub(super) damping: f32,
+    pub(super) mass: f32,
+    pub(super) attach: f32,
     /// At or below this length a segment is locked ([`LOCK_FRACTION`] of its full length).
-    pub(super) lock_length: Vec<f32>,
-    pub(super) full_length: Vec<f64>,
-    pub(super) growth_start: Vec<f64>,
-    pub(super) growth_tau: Vec<f64>,
+    pub(super) lock_length: f32,
+    /// The current length rounded to f32, as every pass uses it (kept with `PlantState::length`).
+    pub(super) length: f32,
+    /// Rest-pose inertia at the current lengths.
+    pub(super) inertia: f32,
+    /// The load gathered from the pose at the start of the step (see `Loads::gather`).
+    pub(super) torque: f32,
+    pub(super) along: f32,
+    pub(super) second_moment: f32,
+    /// The bound on the terrain depth at the segment's end from the last pose pass.
+    pub(super) end_depth: f32,
+    /// The segment's absolute turn in this step, for the turn limit of its children.
+    pub(super) turned: f32,
 }
 
-impl Constants {
+impl Joint {
+    /// One record per segment of `model`, at the lengths `lengths`, with no inertia and no load yet.
+    pub(super) fn of(model: &PlantModel, lengths: &[f64]) -> Vec<Self> {
+        let joint = |(s, &length): (&SegmentModel, &f64)| Self {
+            rest_angle: s.rest_angle,
+            stiffness: s.stiffness,
+            damping: s.damping,
+            mass: s.mass,
+            attach: s.attach,
+            lock_length: LOCK_FRACTION * s.length,
+            length: length as f32,
+            inertia: 0.0,
+            torque: 0.0,
+            along: 0.0,
+            second_moment: 0.0,
+            end_depth: f32::INFINITY,
+            turned: 0.0,
+        };
+        model.segments.iter().zip(lengths).map(joint).collect()
+    }
+}
+
+/// The growth curve of each segment, read only while the plant grows.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct Growth {
+    pub(super) full_length: Vec<f64>,
+    pub(super) start: Vec<f64>,
+    pub(super) tau: Vec<f64>,
+}
+
+impl Growth {
     pub(super) fn of(model: &PlantModel) -> Self {
-        let each = |f: fn(&SegmentModel) -> f32| model.segments.iter().map(f).collect();
-        let each64 = |f: fn(&SegmentModel) -> f64| model.segments.iter().map(f).collect();
+        let each = |f: fn(&SegmentModel) -> f64| model.segments.iter().map(f).collect();
         Self {
-            parent: model.segments.iter().map(|s| s.parent).collect(),
-            rest_angle: each(|s| s.rest_angle),
-            stiffness: each(|s| s.stiffness),
-            damping: each(|s| s.damping),
-            mass: each(|s| s.mass),
-            attach: each(|s| s.attach),
-            lock_length: each(|s| LOCK_FRACTION * s.length),
-            full_length: each64(|s| f64::from(s.length)),
-            growth_start: each64(|s| s.growth_start),
-            growth_tau: each64(|s| s.growth_tau),
+            full_length: each(|s| f64::from(s.length)),
+            start: each(|s| s.growth_start),
+            tau: each(|s| s.growth_tau),
         }
     }
 }

@@ -8,9 +8,9 @@ use glam::Vec2;
 use super::contact::Ground;
 use super::direction::direction_of;
 use super::loads::{Loads, RestPose};
-use super::model::{LOCK_FRACTION, NO_PARENT, PlantModel};
+use super::model::{LOCK_FRACTION, PlantModel};
 use super::pose::pose;
-use super::state::{Constants, PlantState, reach_of};
+use super::state::{Growth, Joint, PlantState, reach_of};
 use super::topology::Topology;
 use crate::sim::terrain::Terrain;
 use crate::sim::{Environment, StateHasher, growth};
@@ -32,7 +32,7 @@ pub const MAX_JOINT_SUBSTEPS: u32 = 256;
 /// fixed force, whose torque about the joint rotates exactly with the turn `d`:
 /// `tau(d) = tau0 cos d - A sin d`, `A(d) = A cos d + tau0 sin d` (`A = sum r . F`).
 #[derive(Debug, Clone, Copy)]
-struct Joint {
+struct Substeps {
     inertia: f32,
     stiffness: f32,
     /// Damping and drag, both implicit.
@@ -42,7 +42,7 @@ struct Joint {
     along: f32,
 }
 
-impl Joint {
+impl Substeps {
     /// Backward Euler in substeps of at most about [`SUBSTEP_TURN`] each, each linearised about
     /// its own start: returns the turn over the whole step and the rate at its end. `predicted`
     /// is the turn of the single linearised step, which sets the number of substeps.
@@ -78,18 +78,17 @@ pub(super) enum Integrator {
 pub struct Plant {
     pub model: Arc<PlantModel>,
     pub state: PlantState,
-    /// The rest pose and its inertia at the current lengths; recomputed only while growing.
+    /// Each segment's constants, rest-pose inertia, load and scratch (see [`Joint`]).
+    pub(super) joints: Vec<Joint>,
+    /// The rest pose at the current lengths; recomputed only while growing.
     rest: RestPose,
-    constants: Constants,
+    growth: Growth,
+    /// Every segment at its full length: growth can change nothing any more.
+    grown: bool,
     topology: Topology,
     reach: f32,
-    pub(super) loads: Loads,
-    /// Scratch: the bound on the terrain depth at each segment's end from the last pose pass.
-    end_depths: Vec<f32>,
+    loads: Loads,
     terrain_samples: u32,
-    /// Scratch: each joint's angle at the start of the step, then each segment's absolute turn.
-    start_angles: Vec<f32>,
-    absolute_turns: Vec<f32>,
 }
 
 impl Plant {
@@ -119,18 +118,18 @@ impl Plant {
             base_velocity: vec![Vec2::ZERO; n],
         };
         let topology = Topology::of(&model);
-        let loads = Loads::new(n, topology.chains.len());
+        let loads = Loads::new(topology.chains.len());
+        let growth = Growth::of(&model);
         let mut plant = Self {
+            joints: Joint::of(&model, &state.length),
+            grown: fully_grown(&state.length, &growth.full_length),
             state,
             rest: RestPose::new(&model),
-            constants: Constants::of(&model),
+            growth,
             topology,
             reach: reach_of(&model),
             loads,
-            end_depths: vec![f32::INFINITY; n],
             terrain_samples: 0,
-            start_angles: vec![0.0; n],
-            absolute_turns: vec![0.0; n],
             model,
         };
         plant.refresh_inertia();
@@ -141,7 +140,8 @@ impl Plant {
     /// Recomputes absolute angles, directions, bases and their velocities from the relative
     /// angles, rates and lengths.
     pub fn update_pose(&mut self) {
-        self.pose(None);
+        let (model, topology) = (&*self.model, &self.topology);
+        self.terrain_samples = pose(model, topology, &mut self.joints, &mut self.state, None, |_, _, _, _| {});
     }
 
     /// End of segment `i`, relative to the root.
@@ -184,15 +184,27 @@ impl Plant {
         environment: &Environment,
         ground: Option<Ground>,
     ) {
-        self.grow(time, f64::from(h));
+        if !self.grown {
+            self.grow(time, f64::from(h));
+        }
         self.gather_loads(time, environment);
         let drag_rate = environment.wind.as_ref().map_or(0.0, |wind| wind.drag);
-        self.start_angles.copy_from_slice(&self.state.angle);
-        self.update_rates(integrator, h, drag_rate);
-        if integrator == Integrator::BackwardEuler {
-            self.limit_turns(h);
-        }
-        self.pose(ground);
+        // Each joint's new rate and angle, its turn limit, then its pose, in one pass root to tip.
+        let (model, topology) = (&*self.model, &self.topology);
+        self.terrain_samples = match integrator {
+            Integrator::BackwardEuler => {
+                pose(model, topology, &mut self.joints, &mut self.state, ground, |joint, parent_turn, angle, omega| {
+                    let start = *angle;
+                    backward_euler(joint, h, drag_rate, angle, omega);
+                    limit_turn(joint, h, start, parent_turn, angle, omega);
+                })
+            }
+            Integrator::Symplectic => {
+                pose(model, topology, &mut self.joints, &mut self.state, ground, |joint, _, angle, omega| {
+                    symplectic_euler(joint, h, angle, omega);
+                })
+            }
+        };
     }
 
     /// How many joints the last step sampled the terrain at; the slope bound ruled out the others.
@@ -200,119 +212,41 @@ impl Plant {
         self.terrain_samples
     }
 
+    /// Lengths change only here, and only while below their full length: once none is, this would
+    /// change nothing, and the step skips it.
     fn grow(&mut self, time: f64, h: f64) {
-        let c = &self.constants;
+        let g = &self.growth;
         let mut changed = false;
-        let lengths = self.state.length.iter_mut().zip(&c.full_length).zip(&c.growth_start).zip(&c.growth_tau);
-        for (((length, &target), &start), &tau) in lengths {
+        let lengths = self.state.length.iter_mut().zip(&mut self.joints).zip(&g.full_length).zip(&g.start).zip(&g.tau);
+        for ((((length, joint), &target), &start), &tau) in lengths {
             if *length < target {
                 let next = growth::advance(*length, target, start, tau, time, h);
                 changed |= next != *length;
                 *length = next;
+                joint.length = next as f32;
             }
         }
+        self.grown = fully_grown(&self.state.length, &g.full_length);
         if changed {
             self.refresh_inertia();
         }
     }
 
-    /// The inertia each joint currently moves (see the module documentation).
-    pub fn inertia(&self) -> &[f32] {
-        &self.rest.inertia
+    /// The inertia joint `i` currently moves (see the module documentation).
+    pub fn inertia(&self, i: usize) -> f32 {
+        self.joints[i].inertia
     }
 
     /// [`rest_inertia`](super::rest_inertia) at the current lengths, chain by chain into the
-    /// plant's own buffers.
+    /// joints' records.
     fn refresh_inertia(&mut self) {
         let totals = &mut self.loads.chain_totals;
-        self.rest.refresh(&self.model, &self.topology, &self.constants, &self.state.length, totals);
+        self.rest.refresh(&self.model, &self.topology, &mut self.joints, totals);
     }
 
     /// The load on every joint from the pose at the start of the step.
     pub(super) fn gather_loads(&mut self, time: f64, environment: &Environment) {
-        self.loads.gather(&self.model, &self.topology, &self.constants, &self.state, time, environment);
-    }
-
-    /// The pose from the angles, rates and lengths, pushed out of `ground` when there is one.
-    fn pose(&mut self, ground: Option<Ground<'_>>) {
-        let (model, attach) = (&*self.model, &self.constants.attach);
-        self.terrain_samples = pose(model, &self.topology, attach, &mut self.state, &mut self.end_depths, ground);
-    }
-
-    /// Every joint's new rate and angle, independently of the others: each needs only its own
-    /// state and the load gathered from the pose at the start of the step.
-    fn update_rates(&mut self, integrator: Integrator, h: f32, drag_rate: f32) {
-        let c = &self.constants;
-        let n = c.rest_angle.len();
-        let (rest_angle, stiffness, damping, lock_length) =
-            (&c.rest_angle[..n], &c.stiffness[..n], &c.damping[..n], &c.lock_length[..n]);
-        let (torque, along, second_moment) =
-            (&self.loads.torque[..n], &self.loads.along[..n], &self.loads.second_moment[..n]);
-        let (angle, omega, length, inertia) =
-            (&mut self.state.angle[..n], &mut self.state.omega[..n], &self.state.length[..n], &self.rest.inertia[..n]);
-        for i in 0..n {
-            let length = length[i] as f32;
-            let locked = length <= lock_length[i] || length == 0.0;
-            let deflection = angle[i] - rest_angle[i];
-            let next = match integrator {
-                Integrator::BackwardEuler => {
-                    // omega+ = (I omega + h (tau + C omega - k (theta - theta0)))
-                    //        / (I + h (c + C) + h^2 (k + K)),
-                    // backward Euler with the restoring load K and the drag C folded in.
-                    let restoring = along[i].max(0.0);
-                    let drag = drag_rate * second_moment[i];
-                    let next = (inertia[i] * omega[i] + h * (torque[i] + drag * omega[i] - stiffness[i] * deflection))
-                        / (inertia[i] + h * (damping[i] + drag) + h * h * (stiffness[i] + restoring));
-                    if (h * next).abs() <= SUBSTEP_TURN || locked {
-                        next
-                    } else {
-                        let joint = Joint {
-                            inertia: inertia[i],
-                            stiffness: stiffness[i],
-                            damping: damping[i] + drag,
-                            torque: torque[i] + drag * omega[i],
-                            along: along[i],
-                        };
-                        // The substeps' own turn, not h times the end rate.
-                        let (turn, rate) = joint.substepped(h, deflection, omega[i], (h * next).abs());
-                        (omega[i], angle[i]) = (rate, angle[i] + turn);
-                        continue;
-                    }
-                }
-                Integrator::Symplectic => {
-                    omega[i] + h * (torque[i] - stiffness[i] * deflection - damping[i] * omega[i]) / inertia[i]
-                }
-            };
-            // A locked segment holds its rest angle; what `next` computed for it is discarded.
-            (omega[i], angle[i]) = if locked { (0.0, rest_angle[i]) } else { (next, angle[i] + h * next) };
-        }
-    }
-
-    /// Bounds what any segment turns in one step, relative to its parent and absolutely, to
-    /// [`MAX_TURN_PER_STEP`], root to tip: the plants' counterpart of silk's maximum node speed
-    /// (docs/techniques.md §7.4). A limp chain under a gale is an undamped multiple pendulum whose
-    /// tip whips round: measured without it, 4.7 rad of turn at a joint and 8 rad of absolute
-    /// turn in one step, steps no picture can show. A limited joint keeps the rate of the motion it
-    /// made, so the limit only ever takes energy out. Joints within it are left bit for bit.
-    fn limit_turns(&mut self, h: f32) {
-        let n = self.start_angles.len();
-        let (angle, omega, start) = (&mut self.state.angle[..n], &mut self.state.omega[..n], &self.start_angles[..n]);
-        let (parents, absolute) = (&self.constants.parent[..n], &mut self.absolute_turns[..n]);
-        for i in 0..n {
-            let turn = angle[i] - start[i];
-            let parent_turn = match parents[i] {
-                NO_PARENT => 0.0,
-                p => absolute[p as usize],
-            };
-            let mut turned = parent_turn + turn;
-            if turn.abs() > MAX_TURN_PER_STEP || turned.abs() > MAX_TURN_PER_STEP {
-                let limited = turn.clamp(-MAX_TURN_PER_STEP, MAX_TURN_PER_STEP);
-                turned = (parent_turn + limited).clamp(-MAX_TURN_PER_STEP, MAX_TURN_PER_STEP);
-                let turn = turned - parent_turn;
-                (angle[i], omega[i]) = (start[i] + turn, turn / h);
-            }
-            absolute[i] = turned;
-        }
+        self.loads.gather(&self.model, &self.topology, &mut self.joints, &self.state, time, environment);
     }
 
     /// Model energy: sum of 1/2 I theta'^2 + 1/2 k (theta - theta_rest)^2 over the segments that
@@ -327,7 +261,7 @@ impl Plant {
             }
             let omega = f64::from(self.state.omega[i]);
             let deflection = f64::from(self.state.angle[i] - segment.rest_angle);
-            energy += 0.5 * f64::from(self.rest.inertia[i]) * omega * omega
+            energy += 0.5 * f64::from(self.joints[i].inertia) * omega * omega
                 + 0.5 * f64::from(segment.stiffness) * deflection * deflection;
         }
         energy
@@ -347,6 +281,72 @@ impl Plant {
             && state.length.iter().all(|v| v.is_finite())
             && state.base.iter().chain(&state.direction).chain(&state.base_velocity).all(|v| v.is_finite())
     }
+}
+
+/// True when no length is below its full length (a NaN one is not: growth leaves it alone).
+fn fully_grown(lengths: &[f64], full_lengths: &[f64]) -> bool {
+    lengths.iter().zip(full_lengths).all(|(length, full)| !(length < full))
+}
+
+/// A joint's new rate and angle by backward Euler, independently of the others: it needs only its
+/// own state and the load gathered from the pose at the start of the step.
+#[inline(always)]
+fn backward_euler(joint: &Joint, h: f32, drag_rate: f32, angle: &mut f32, omega: &mut f32) {
+    let length = joint.length;
+    let locked = length <= joint.lock_length || length == 0.0;
+    let deflection = *angle - joint.rest_angle;
+    // omega+ = (I omega + h (tau + C omega - k (theta - theta0)))
+    //        / (I + h (c + C) + h^2 (k + K)),
+    // backward Euler with the restoring load K and the drag C folded in.
+    let restoring = joint.along.max(0.0);
+    let drag = drag_rate * joint.second_moment;
+    let next = (joint.inertia * *omega + h * (joint.torque + drag * *omega - joint.stiffness * deflection))
+        / (joint.inertia + h * (joint.damping + drag) + h * h * (joint.stiffness + restoring));
+    if (h * next).abs() <= SUBSTEP_TURN || locked {
+        // A locked segment holds its rest angle; what `next` computed for it is discarded.
+        (*omega, *angle) = if locked { (0.0, joint.rest_angle) } else { (next, *angle + h * next) };
+    } else {
+        let substeps = Substeps {
+            inertia: joint.inertia,
+            stiffness: joint.stiffness,
+            damping: joint.damping + drag,
+            torque: joint.torque + drag * *omega,
+            along: joint.along,
+        };
+        // The substeps' own turn, not h times the end rate.
+        let (turn, rate) = substeps.substepped(h, deflection, *omega, (h * next).abs());
+        (*omega, *angle) = (rate, *angle + turn);
+    }
+}
+
+/// The explicit step of [`Integrator::Symplectic`].
+#[inline(always)]
+fn symplectic_euler(joint: &Joint, h: f32, angle: &mut f32, omega: &mut f32) {
+    let length = joint.length;
+    let locked = length <= joint.lock_length || length == 0.0;
+    let deflection = *angle - joint.rest_angle;
+    let next = *omega + h * (joint.torque - joint.stiffness * deflection - joint.damping * *omega) / joint.inertia;
+    (*omega, *angle) = if locked { (0.0, joint.rest_angle) } else { (next, *angle + h * next) };
+}
+
+/// Bounds what a segment turns in one step, relative to its parent and absolutely, to
+/// [`MAX_TURN_PER_STEP`], root to tip (`parent_turn` is the parent's absolute turn of this step,
+/// already limited): the plants' counterpart of silk's maximum node speed (docs/techniques.md §7.4).
+/// A limp chain under a gale is an undamped multiple pendulum whose tip whips round: measured
+/// without it, 4.7 rad of turn at a joint and 8 rad of absolute turn in one step, steps no picture
+/// can show. A limited joint keeps the rate of the motion it made, so the limit only ever takes
+/// energy out. Joints within it are left bit for bit.
+#[inline(always)]
+fn limit_turn(joint: &mut Joint, h: f32, start: f32, parent_turn: f32, angle: &mut f32, omega: &mut f32) {
+    let turn = *angle - start;
+    let mut turned = parent_turn + turn;
+    if turn.abs() > MAX_TURN_PER_STEP || turned.abs() > MAX_TURN_PER_STEP {
+        let limited = turn.clamp(-MAX_TURN_PER_STEP, MAX_TURN_PER_STEP);
+        turned = (parent_turn + limited).clamp(-MAX_TURN_PER_STEP, MAX_TURN_PER_STEP);
+        let turn = turned - parent_turn;
+        (*angle, *omega) = (start + turn, turn / h);
+    }
+    joint.turned = turned;
 }
 
 #[cfg(test)]

@@ -73,7 +73,7 @@ impl SymplecticStepper {
             if segment.length == 0.0 {
                 continue;
             }
-            let inertia = plant.inertia()[i];
+            let inertia = plant.inertia(i);
             let stiffness = segment.stiffness + mass[i] * acceleration * reach[i];
             let damping = segment.damping + drag * mass[i] * reach[i] * reach[i];
             let margin = h * h * stiffness / inertia + 2.0 * h * damping / inertia;
