@@ -4,7 +4,7 @@
 use glam::Vec2;
 
 use super::model::PlantModel;
-use super::state::{Joint, PlantState};
+use super::state::Joint;
 use super::topology::Topology;
 use crate::sim::Environment;
 
@@ -122,7 +122,6 @@ impl Loads {
         model: &PlantModel,
         topology: &Topology,
         joints: &mut [Joint],
-        state: &PlantState,
         time: f64,
         environment: &Environment,
     ) {
@@ -134,20 +133,15 @@ impl Loads {
         let gravity = environment.gravity;
         for (k, chain) in topology.chains.iter().enumerate().rev() {
             let range = chain.segments.clone();
-            let base = &state.base[range.clone()];
-            let m = base.len();
-            let direction = &state.direction[range.clone()][..m];
-            let base_velocity = &state.base_velocity[range.clone()][..m];
-            let spin = &state.spin[range.clone()][..m];
-            let chain_joints = &mut joints[range.clone()][..m];
+            let m = range.len();
             let forks = &topology.forks[chain.forks.clone()];
             let mut pending = forks.len();
             let mut carry = LoadSum::default();
-            let mut carry_base = base[m - 1];
+            let mut carry_base = joints[range.end - 1].base;
             for j in (0..m).rev() {
-                let (mass, length) = (chain_joints[j].mass, chain_joints[j].length);
-                let half = direction[j] * (0.5 * length);
-                let centre_velocity = base_velocity[j] + half.perp() * spin[j];
+                let Joint { mass, length, base, direction, base_velocity, spin, .. } = joints[range.start + j];
+                let half = direction * (0.5 * length);
+                let centre_velocity = base_velocity + half.perp() * spin;
                 let force = mass * (gravity + drag * (wind - centre_velocity));
                 let mut total = LoadSum {
                     force,
@@ -157,16 +151,16 @@ impl Loads {
                     first_moment: half * mass,
                     second_moment: mass * half.length_squared(),
                 };
-                total.add_shifted(&carry, carry_base - base[j]);
+                total.add_shifted(&carry, carry_base - base);
                 while let Some(fork) = pending.checked_sub(1).map(|f| forks[f]).filter(|f| f.segment == range.start + j)
                 {
-                    let fork_base = state.base[topology.chains[fork.chain].segments.start];
-                    total.add_shifted(&loads.chain_totals[fork.chain], fork_base - base[j]);
+                    let fork_base = joints[topology.chains[fork.chain].segments.start].base;
+                    total.add_shifted(&loads.chain_totals[fork.chain], fork_base - base);
                     pending -= 1;
                 }
-                let joint = &mut chain_joints[j];
+                let joint = &mut joints[range.start + j];
                 (joint.torque, joint.along, joint.second_moment) = (total.torque, total.along, total.second_moment);
-                (carry, carry_base) = (total, base[j]);
+                (carry, carry_base) = (total, base);
             }
             loads.chain_totals[k] = carry;
         }

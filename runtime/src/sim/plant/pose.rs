@@ -118,6 +118,8 @@ pub(super) fn pose(
             frame.spin = parent.spin + omega[j];
             (absolute[j], direction[j], base[j], base_velocity[j], spin[j], joint.end_depth) =
                 (frame.absolute, frame.direction, frame.base, frame.base_velocity, frame.spin, frame.end_depth);
+            (joint.base, joint.direction, joint.base_velocity, joint.spin) =
+                (frame.base, frame.direction, frame.base_velocity, frame.spin);
             parent = frame;
         }
     }

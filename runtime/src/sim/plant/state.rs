@@ -49,6 +49,12 @@ pub(super) struct Joint {
     pub(super) end_depth: f32,
     /// The segment's absolute turn in this step, for the turn limit of its children.
     pub(super) turned: f32,
+    /// Copies of the pose the last pose pass left in [`PlantState`], where the loads of the next
+    /// step read them: walked tip to root, one record streams where four arrays stalled.
+    pub(super) base: Vec2,
+    pub(super) direction: Vec2,
+    pub(super) base_velocity: Vec2,
+    pub(super) spin: f32,
 }
 
 impl Joint {
@@ -68,6 +74,10 @@ impl Joint {
             second_moment: 0.0,
             end_depth: f32::INFINITY,
             turned: 0.0,
+            base: Vec2::ZERO,
+            direction: Vec2::X,
+            base_velocity: Vec2::ZERO,
+            spin: 0.0,
         };
         model.segments.iter().zip(lengths).map(joint).collect()
     }

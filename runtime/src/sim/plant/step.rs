@@ -246,7 +246,7 @@ impl Plant {
 
     /// The load on every joint from the pose at the start of the step.
     pub(super) fn gather_loads(&mut self, time: f64, environment: &Environment) {
-        self.loads.gather(&self.model, &self.topology, &mut self.joints, &self.state, time, environment);
+        self.loads.gather(&self.model, &self.topology, &mut self.joints, time, environment);
     }
 
     /// Model energy: sum of 1/2 I theta'^2 + 1/2 k (theta - theta_rest)^2 over the segments that
