@@ -285,7 +285,7 @@ impl Plant {
 
 /// True when no length is below its full length (a NaN one is not: growth leaves it alone).
 fn fully_grown(lengths: &[f64], full_lengths: &[f64]) -> bool {
-    lengths.iter().zip(full_lengths).all(|(length, full)| !(length < full))
+    !lengths.iter().zip(full_lengths).any(|(length, full)| length < full)
 }
 
 /// A joint's new rate and angle by backward Euler, independently of the others: it needs only its
