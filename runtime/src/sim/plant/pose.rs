@@ -1,5 +1,6 @@
-//! The pose pass: root to tip, chain by chain, each segment's absolute angle, direction, base and
-//! base velocity from its parent's, with the terrain push-out of its end.
+//! The pose pass: root to tip, chain by chain, each segment's joint update (during a step), then its
+//! absolute angle, direction, base and base velocity from its parent's, with the terrain push-out
+//! of its end.
 
 use glam::Vec2;
 

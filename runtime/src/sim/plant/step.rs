@@ -22,7 +22,7 @@ use crate::sim::{Environment, StateHasher, growth};
 pub const SUBSTEP_TURN: f32 = 0.25;
 
 /// Most any segment turns in one step, relative to its parent and absolutely (see
-/// [`Plant::limit_turns`]): 60 rad/s at 60 Hz.
+/// `limit_turn`): 60 rad/s at 60 Hz.
 pub const MAX_TURN_PER_STEP: f32 = 1.0;
 
 /// Most substeps one joint takes in one step.
