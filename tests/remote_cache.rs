@@ -3,7 +3,10 @@
 //! clean checkout downloads everything, byte-identical to a local build, and its next no-op
 //! touches no network; a changed source misses only its chain; a server that is down, answers
 //! 500, serves a truncated or tampered blob, or stalls costs one warning and local conversion;
-//! two builds can share one cache at once; the token never appears in any output.
+//! two builds can share one cache at once; the token never appears in any output. A downloaded
+//! node repeats the warnings its conversion gave; an uploading build sends no blob the server has;
+//! HTTPS works with a team's own CA and falls back on a certificate it does not trust; the cost
+//! model's local conversions ask nothing.
 
 mod graph_support;
 
@@ -25,6 +28,18 @@ const TOKEN: &str = "s3cret-token-for-the-remote-cache-test";
 struct Nginx {
     folder: tempfile::TempDir,
     port: u16,
+    scheme: &'static str,
+}
+
+/// How the test's nginx listens.
+enum Listen {
+    Plain,
+    Answer500,
+    /// HTTPS with this certificate chain and key (PEM files).
+    Tls {
+        certificate: PathBuf,
+        key: PathBuf,
+    },
 }
 
 fn nginx_binary() -> Option<PathBuf> {
@@ -34,6 +49,10 @@ fn nginx_binary() -> Option<PathBuf> {
 
 /// nginx, or `None` (the test is skipped) when it is not installed and CI did not ask for it.
 fn nginx(answer_500: bool) -> Option<Nginx> {
+    nginx_listening(if answer_500 { Listen::Answer500 } else { Listen::Plain })
+}
+
+fn nginx_listening(listen: Listen) -> Option<Nginx> {
     let Some(binary) = nginx_binary() else {
         // `.ci/run` installs nginx and sets this, so that CI cannot pass by skipping.
         assert!(
@@ -50,10 +69,16 @@ fn nginx(answer_500: bool) -> Option<Nginx> {
     // As root the workers would drop to nobody, who cannot write the store: keep them root.
     let is_root = Command::new("id").arg("-u").output().is_ok_and(|out| out.stdout.starts_with(b"0\n"));
     let user = if is_root { "user root;" } else { "" };
-    let location = if answer_500 {
+    let location = if matches!(listen, Listen::Answer500) {
         "return 500;".to_owned()
     } else {
         "dav_methods PUT DELETE; create_full_put_path on; dav_access user:rw group:r all:r;".to_owned()
+    };
+    let (scheme, tls) = match &listen {
+        Listen::Tls { certificate, key } => {
+            ("https", format!(" ssl; ssl_certificate {}; ssl_certificate_key {}", certificate.display(), key.display()))
+        }
+        _ => ("http", String::new()),
     };
     let d = dir.display();
     let config = format!(
@@ -64,7 +89,7 @@ http {{
   access_log {d}/access.log auth;
   client_body_temp_path {d}/body; proxy_temp_path {d}/proxy; fastcgi_temp_path {d}/fastcgi;
   uwsgi_temp_path {d}/uwsgi; scgi_temp_path {d}/scgi; client_max_body_size 512m;
-  server {{ listen 127.0.0.1:{port}; root {d}/store; location / {{ {location} }} }}
+  server {{ listen 127.0.0.1:{port}{tls}; root {d}/store; location / {{ {location} }} }}
 }}
 "
     );
@@ -79,14 +104,14 @@ http {{
         .output()
         .expect("start nginx");
     assert!(started.status.success(), "nginx did not start: {}", String::from_utf8_lossy(&started.stderr));
-    let server = Nginx { folder, port };
+    let server = Nginx { folder, port, scheme };
     wait_for(|| std::net::TcpStream::connect(("127.0.0.1", port)).is_ok(), "nginx to listen");
     Some(server)
 }
 
 impl Nginx {
     fn url(&self) -> String {
-        format!("http://127.0.0.1:{}/team", self.port)
+        format!("{}://127.0.0.1:{}/team", self.scheme, self.port)
     }
 
     fn store(&self, space: &str) -> PathBuf {
@@ -175,13 +200,19 @@ fn clean_checkout(of: &Project) -> Project {
     copy
 }
 
-/// `sprig build` with the remote cache: the token is always set, so every test also checks that
-/// it never shows.
+/// `sprig build` with the remote cache, asking it for every node (the cost model off, so that
+/// what a test counts does not depend on timing): the token is always set, so every test also
+/// checks that it never shows.
 fn build(project: &Project, url: &str, extra: &[&str]) -> Run {
+    build_with(project, url, extra, &[("SPRIG_REMOTE_COST_MODEL", "0")])
+}
+
+fn build_with(project: &Project, url: &str, extra: &[&str], env: &[(&str, &str)]) -> Run {
     let mut args = vec!["build", "--all", "--remote-cache", url];
     args.extend_from_slice(extra);
     let mut command = project.command(&args);
     command.env("SPRIG_REMOTE_TOKEN", TOKEN).env("SPRIG_REMOTE_TIMEOUT", "1");
+    command.envs(env.iter().copied());
     for proxy in ["http_proxy", "HTTP_PROXY", "https_proxy", "HTTPS_PROXY", "all_proxy", "ALL_PROXY"] {
         command.env_remove(proxy);
     }
@@ -377,4 +408,221 @@ fn two_builds_share_one_cache_at_once() {
     let run = build(&third, &url, &[]);
     assert!(run.stdout().contains(&format!("{EVERYTHING} downloaded, 0 built")), "{}", run.all());
     assert_same_outputs(&third, &reference);
+}
+
+/// The stage warnings of a run's human output (not the remote cache's own), sorted.
+fn stage_warnings(run: &Run) -> Vec<String> {
+    let mut found: Vec<String> = run
+        .stderr()
+        .lines()
+        .filter(|line| line.starts_with("sprig: warning: ") && !line.contains("remote cache"))
+        .map(str::to_owned)
+        .collect();
+    found.sort();
+    found
+}
+
+#[test]
+fn a_downloaded_node_repeats_the_warnings_of_its_conversion() {
+    let Some(server) = nginx(false) else { return };
+    // The repository's fern leaf has no hand trace: its conversion warns that it traced it.
+    let reference = Project::empty();
+    let painting = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets-src/plants/fern-leaf.tga"))
+        .expect("the sample painting");
+    reference.write("plants/fern-leaf.tga", &painting);
+    reference.write("plants/notes.txt", b"notes\n");
+    reference.write(
+        "sprig.toml",
+        b"[plant-part.fern-leaf]\npainting = \"plants/fern-leaf.tga\"\n[copy.notes]\nsource = \"plants/notes.txt\"\n",
+    );
+    let local = stage_warnings(&reference.ok(&["build", "--all"]));
+    assert!(!local.is_empty(), "the fern leaf gave no warning to repeat");
+    let ci = clean_checkout(&reference);
+    assert_eq!(stage_warnings(&build(&ci, &server.url(), &["--remote-upload"])), local);
+    let desk = clean_checkout(&reference);
+    let run = build(&desk, &server.url(), &[]);
+    assert!(run.stdout().contains("2 downloaded, 0 built"), "{}", run.all());
+    assert_same_outputs(&desk, &reference);
+    assert_eq!(stage_warnings(&run), local, "{}", run.all());
+    // JSON: the download event carries them.
+    let json = build(&clean_checkout(&reference), &server.url(), &["--message-format", "json"]);
+    let carried: usize =
+        json.events("downloaded").iter().map(|event| event["warnings"].as_array().map_or(0, Vec::len)).sum();
+    assert_eq!(carried, local.len());
+}
+
+/// `(method, uri)` of every request in the test log format.
+fn requests(log: &str) -> Vec<(String, String)> {
+    log.lines()
+        .filter_map(|line| {
+            let mut words = line.split(' ');
+            Some((words.next()?.to_owned(), words.next()?.to_owned()))
+        })
+        .collect()
+}
+
+#[test]
+fn an_uploading_build_sends_no_blob_the_server_has() {
+    let Some(server) = nginx(false) else { return };
+    let reference = local_reference();
+    build(&clean_checkout(&reference), &server.url(), &["--remote-upload"]);
+    let first = requests(&server.access_log());
+    // The action entries are evicted, the blobs kept: a second CI build converts everything
+    // again and must send only entries.
+    std::fs::remove_dir_all(server.store("ac")).expect("evict the entries");
+    let second_ci = clean_checkout(&reference);
+    let run = build(&second_ci, &server.url(), &["--remote-upload"]);
+    assert!(run.stdout().contains(&format!("{EVERYTHING} built")), "{}", run.all());
+    let all = requests(&server.access_log());
+    let second = &all[first.len()..];
+    let puts_in = |part: &[(String, String)], space: &str| {
+        part.iter()
+            .filter(|(method, uri)| method == "PUT" && uri.contains(space))
+            .map(|(_, uri)| uri.clone())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(puts_in(second, "/cas/"), Vec::<String>::new(), "a blob was sent again");
+    assert_eq!(puts_in(second, "/ac/").len(), EVERYTHING);
+    assert!(second.iter().any(|(method, uri)| method == "HEAD" && uri.contains("/cas/")));
+    // Over both builds, every blob was sent exactly once.
+    let mut cas_puts = puts_in(&all, "/cas/");
+    let sent = cas_puts.len();
+    cas_puts.sort();
+    cas_puts.dedup();
+    assert_eq!(cas_puts.len(), sent);
+    assert_eq!(sent, server.entries("cas").len());
+    // And the cache it left is complete.
+    let desk = clean_checkout(&reference);
+    assert!(build(&desk, &server.url(), &[]).stdout().contains(&format!("{EVERYTHING} downloaded, 0 built")));
+    assert_same_outputs(&desk, &reference);
+}
+
+/// A certificate authority and a server certificate for 127.0.0.1 it signed, made with openssl's
+/// command line in `folder`: `(ca.pem, server.pem, server.key)`, or `None` (skipped) without it.
+fn make_certificates(folder: &Path, name: &str) -> Option<(PathBuf, PathBuf, PathBuf)> {
+    if Command::new("openssl").arg("version").output().is_err() {
+        assert!(
+            std::env::var_os("SPRIG_REQUIRE_PEER_TOOLS").is_none(),
+            "openssl is not installed but SPRIG_REQUIRE_PEER_TOOLS is set (apt-get install openssl)"
+        );
+        eprintln!("SKIPPED: openssl is not installed (apt-get install openssl); HTTPS is untested here");
+        return None;
+    }
+    let file = |suffix: &str| folder.join(format!("{name}-{suffix}"));
+    let run = |args: &[&str]| {
+        let out = Command::new("openssl").args(args).output().expect("run openssl");
+        assert!(out.status.success(), "openssl {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    };
+    let text = |path: PathBuf| path.to_str().expect("utf-8 path").to_owned();
+    let (ca, ca_key, key, request, certificate, extensions) =
+        (file("ca.pem"), file("ca.key"), file("server.key"), file("server.csr"), file("server.pem"), file("ext.cnf"));
+    std::fs::write(
+        &extensions,
+        "subjectAltName=IP:127.0.0.1\nbasicConstraints=CA:FALSE\nextendedKeyUsage=serverAuth\n",
+    )
+    .expect("extensions");
+    let curve = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"];
+    let mut args = vec!["req", "-x509", "-days", "2", "-subj", "/CN=sprig test CA", "-keyout"];
+    let (ca_text, ca_key_text) = (text(ca.clone()), text(ca_key.clone()));
+    args.extend([ca_key_text.as_str(), "-out", ca_text.as_str()]);
+    args.extend(curve);
+    args.extend(["-addext", "basicConstraints=critical,CA:TRUE", "-addext", "keyUsage=critical,keyCertSign"]);
+    run(&args);
+    let (key_text, request_text) = (text(key.clone()), text(request));
+    let mut args = vec!["req", "-subj", "/CN=127.0.0.1", "-keyout", key_text.as_str(), "-out", request_text.as_str()];
+    args.extend(curve);
+    run(&args);
+    let (certificate_text, extensions_text) = (text(certificate.clone()), text(extensions));
+    run(&[
+        "x509",
+        "-req",
+        "-days",
+        "2",
+        "-in",
+        &request_text,
+        "-CA",
+        &ca_text,
+        "-CAkey",
+        &ca_key_text,
+        "-CAcreateserial",
+        "-out",
+        &certificate_text,
+        "-extfile",
+        &extensions_text,
+    ]);
+    Some((ca, certificate, key))
+}
+
+#[test]
+fn https_with_the_teams_own_ca_and_a_fallback_on_a_certificate_not_trusted() {
+    let certificates = tempfile::tempdir().expect("temp dir");
+    let Some((ca, certificate, key)) = make_certificates(certificates.path(), "team") else { return };
+    let Some((other_ca, _, _)) = make_certificates(certificates.path(), "other") else { return };
+    let Some(server) = nginx_listening(Listen::Tls { certificate, key }) else { return };
+    assert!(server.url().starts_with("https://"));
+    let reference = local_reference();
+    let trusted = [("SPRIG_REMOTE_COST_MODEL", "0"), ("SPRIG_REMOTE_CA", ca.to_str().expect("utf-8"))];
+    let ci = clean_checkout(&reference);
+    let cold = build_with(&ci, &server.url(), &["--remote-upload"], &trusted);
+    assert_eq!(warnings(&cold), 0, "{}", cold.all());
+    assert_eq!(server.entries("ac").len(), EVERYTHING);
+    let desk = clean_checkout(&reference);
+    let warm = build_with(&desk, &server.url(), &[], &trusted);
+    assert!(warm.stdout().contains(&format!("{EVERYTHING} downloaded, 0 built")), "{}", warm.all());
+    assert_same_outputs(&desk, &reference);
+
+    // Signed by a CA the client does not trust (the Mozilla roots, or another team's CA): one
+    // warning, local conversion, the same bytes.
+    let other = [("SPRIG_REMOTE_COST_MODEL", "0"), ("SPRIG_REMOTE_CA", other_ca.to_str().expect("utf-8"))];
+    for env in [&[("SPRIG_REMOTE_COST_MODEL", "0")][..], &other[..]] {
+        let desk = clean_checkout(&reference);
+        let run = build_with(&desk, &server.url(), &[], env);
+        assert_eq!(warnings(&run), 1, "{}", run.all());
+        assert!(run.stderr().contains("TLS failed"), "{}", run.all());
+        assert!(run.stdout().contains(&format!("{EVERYTHING} built")), "{}", run.all());
+        assert!(!run.stdout().contains("downloaded"), "{}", run.all());
+        assert_same_outputs(&desk, &reference);
+    }
+
+    // A CA file that holds no certificate is refused before building, naming the variable.
+    let not_pem = certificates.path().join("not.pem");
+    std::fs::write(&not_pem, "not a certificate\n").expect("write");
+    let run = Run(clean_checkout(&reference)
+        .command(&["build", "--all", "--remote-cache", &server.url()])
+        .env("SPRIG_REMOTE_CA", &not_pem)
+        .output()
+        .expect("run sprig"));
+    assert_ne!(run.code(), 0);
+    assert!(run.stderr().contains("SPRIG_REMOTE_CA"), "{}", run.all());
+}
+
+#[test]
+fn nodes_the_cost_model_converts_ask_nothing() {
+    let Some(server) = nginx(false) else { return };
+    // Many tiny fields: the cheapest conversions sprig has.
+    let ci = Project::empty();
+    let mut manifest = String::from("[defaults.sdf]\nformats = [\"tga\", \"dds\"]\nspread = 2\n");
+    let count = 40;
+    for index in 0..count {
+        ci.write(&format!("masks/m{index}.tga"), &graph_support::disc_tga(8, 8, (4.0, 4.0), 1.0 + index as f32 / 16.0));
+        manifest.push_str(&format!("[sdf.m{index}]\nsource = \"masks/m{index}.tga\"\n"));
+    }
+    ci.write("sprig.toml", manifest.as_bytes());
+    build(&ci, &server.url(), &["--remote-upload"]);
+    let before = requests(&server.access_log()).len();
+    let desk = clean_checkout(&ci);
+    let run = build_with(&desk, &server.url(), &["--message-format", "json"], &[]);
+    let summary = &run.events("summary")[0]["summary"];
+    assert_eq!(summary["failed"], 0);
+    let downloaded = summary["downloaded"].as_u64().expect("downloaded") as usize;
+    assert_eq!(downloaded + summary["built"].as_u64().expect("built") as usize, count);
+    assert_eq!(warnings(&run), 0, "{}", run.all());
+    // Every entry is there, so every lookup is a hit: a node converted here asked nothing.
+    let asked = requests(&server.access_log())[before..]
+        .iter()
+        .filter(|(method, uri)| method == "GET" && uri.contains("/ac/"))
+        .count();
+    assert_eq!(asked, downloaded, "{}", run.all());
+    let (got, want) = (desk.snapshot(), ci.snapshot());
+    assert_eq!(got, want, "outputs differ: {:?}", differences(&got, &want));
 }

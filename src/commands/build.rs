@@ -72,9 +72,21 @@ fn remote_cache(args: &BuildArgs, project: &Project) -> Result<Option<Remote>> {
         timeouts.idle = Duration::from_secs_f64(seconds);
         timeouts.connect = timeouts.connect.min(timeouts.idle);
     }
-    Remote::http(&url, upload, &auth, timeouts)
-        .map(Some)
-        .map_err(|problem| input_error(format!("--remote-cache: {problem}")))
+    // A team's own CA: its PEM file replaces the Mozilla roots.
+    let ca = from_env("SPRIG_REMOTE_CA");
+    let roots = match &ca {
+        Some(path) => Some(
+            std::fs::read(path)
+                .map_err(|error| input_error(format!("SPRIG_REMOTE_CA={path:?}: cannot read: {error}")))?,
+        ),
+        None => None,
+    };
+    let mut remote = Remote::http(&url, upload, &auth, timeouts, roots.as_deref()).map_err(|problem| match &ca {
+        Some(path) if problem.contains("CA file") => input_error(format!("SPRIG_REMOTE_CA={path:?}: {problem}")),
+        _ => input_error(format!("--remote-cache: {problem}")),
+    })?;
+    remote.cost_model = from_env("SPRIG_REMOTE_COST_MODEL").is_none_or(|value| value != "0");
+    Ok(Some(remote))
 }
 
 /// `url` of the root manifest's `[remote-cache]` table, if it has one. A manifest that does not

@@ -72,12 +72,14 @@ pub enum Event<'a> {
         outputs: Vec<OutputHash>,
         warnings: &'a [String],
     },
-    /// A node's outputs came from the remote cache, verified, instead of converting.
+    /// A node's outputs came from the remote cache, verified, instead of converting; with the
+    /// warnings its conversion gave where the entry was made, repeated here.
     Downloaded {
         node: &'a str,
         duration_ms: f64,
         bytes: u64,
         outputs: Vec<OutputHash>,
+        warnings: &'a [String],
     },
     Failed {
         node: &'a str,
@@ -190,8 +192,13 @@ impl Reporter {
                     self.eprintln(&format!("sprig: warning: {node}: {warning}"));
                 }
             }
-            Event::Downloaded { node, bytes, .. } if self.explain => {
-                self.println(&format!("{node}: downloaded from the remote cache ({bytes} bytes)"))
+            Event::Downloaded { node, bytes, warnings, .. } => {
+                if self.explain {
+                    self.println(&format!("{node}: downloaded from the remote cache ({bytes} bytes)"));
+                }
+                for warning in *warnings {
+                    self.eprintln(&format!("sprig: warning: {node}: {warning}"));
+                }
             }
             Event::Failed { node, stage, asset, error } => {
                 self.eprintln(&format!("sprig: error: {node} ({asset}, stage {stage}): {error}"));

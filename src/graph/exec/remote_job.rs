@@ -2,19 +2,21 @@
 //! run, its entry is looked up; a hit is verified and written through the same staged renames as a
 //! local build, a miss converts locally and, with `--remote-upload`, uploads. Any problem with the
 //! server is reported once, turns the remote off for the rest of the build, and the node converts
-//! locally: the cache can make a build faster, never fail it.
+//! locally: the cache can make a build faster, never fail it. A read-only build converts without
+//! asking the nodes its cost model predicts cheaper than a download ([`remote::cost`]).
 
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::Result;
 
 use super::node::{self, Executed, WriteMode};
 use super::session::{Session, key_files, key_parts};
-use crate::graph::files::{self, Hash};
+use crate::graph::files::{self, FileState, Hash};
 use crate::graph::paths::{Project, ProjectPath, Root};
 use crate::graph::plan::Node;
+use crate::graph::remote::cost::{Choice, CostModel};
 use crate::graph::remote::{self, Lookup, NodeMeta, Remote, StoreError};
 
 /// Where a job's outputs came from.
@@ -25,16 +27,29 @@ pub(super) enum Origin {
     Downloaded(u64),
 }
 
+/// What a job needs to ask the cache for its node: the node's key, and its inputs' size (the cost
+/// model's measure of the work).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Ask {
+    key: Hash,
+    input_bytes: u64,
+}
+
 /// The remote cache for one build: off after its first problem, which is kept to be reported once.
 pub(super) struct RemoteRun<'a> {
     remote: Option<&'a Remote>,
     off: AtomicBool,
     problem: Mutex<Option<String>>,
+    cost: Mutex<CostModel>,
 }
 
 impl<'a> RemoteRun<'a> {
     pub(super) fn new(remote: Option<&'a Remote>) -> Self {
-        Self { remote, off: AtomicBool::new(false), problem: Mutex::new(None) }
+        Self { remote, off: AtomicBool::new(false), problem: Mutex::new(None), cost: Mutex::new(CostModel::default()) }
+    }
+
+    fn with_cost<T>(&self, use_model: impl FnOnce(&mut CostModel) -> T) -> Option<T> {
+        self.cost.lock().ok().map(|mut model| use_model(&mut model))
     }
 
     /// Whether jobs should be handed their node's key (the remote is configured and still on).
@@ -42,20 +57,39 @@ impl<'a> RemoteRun<'a> {
         self.remote.is_some() && !self.off.load(Ordering::Relaxed)
     }
 
-    /// Runs one node: from the cache when `key` has an entry there, else locally (then uploads).
-    pub(super) fn run(&self, project: &Project, node: &Node, key: Option<Hash>) -> (Result<Executed>, Origin) {
-        let (Some(remote), Some(key)) = (self.remote, key) else {
+    /// Runs one node: from the cache when `ask`'s key has an entry there, else locally (then
+    /// uploads); locally without asking when the cost model predicts that cheaper.
+    pub(super) fn run(&self, project: &Project, node: &Node, ask: Option<Ask>) -> (Result<Executed>, Origin) {
+        let (Some(remote), Some(ask)) = (self.remote, ask) else {
             return (node::execute(project, node, WriteMode::Always), Origin::Built);
         };
-        let action = remote::action_hash(&key);
-        if self.wants_keys() {
+        let stage = node.stage.name;
+        let action = remote::action_hash(&ask.key);
+        // An uploading build asks for every node: what it skipped would stay missing for everyone.
+        let choice = if remote.upload || !remote.cost_model {
+            Choice::Ask
+        } else {
+            self.with_cost(|model| model.choose(stage, ask.input_bytes)).unwrap_or(Choice::Ask)
+        };
+        if choice == Choice::Ask && self.wants_keys() {
             match download(project, node, remote, &action) {
-                Ok(Some((executed, bytes))) => return (Ok(executed), Origin::Downloaded(bytes)),
+                Ok(Some((executed, bytes, conversion))) => {
+                    self.with_cost(|model| {
+                        model.downloaded(executed.duration);
+                        if let Some(conversion) = conversion {
+                            model.reported(stage, ask.input_bytes, conversion);
+                        }
+                    });
+                    return (Ok(executed), Origin::Downloaded(bytes));
+                }
                 Ok(None) => {}
                 Err(problem) => self.turn_off(remote, &problem),
             }
         }
         let executed = node::execute(project, node, WriteMode::Always);
+        if let Ok(executed) = &executed {
+            self.with_cost(|model| model.converted_here(stage, ask.input_bytes, executed.duration));
+        }
         if remote.upload
             && self.wants_keys()
             && let Ok(executed) = &executed
@@ -84,25 +118,35 @@ impl<'a> RemoteRun<'a> {
 }
 
 impl Session<'_> {
-    /// The node's key from its inputs' hashes now (what deciding it compared with its record).
-    pub(super) fn current_key(&self, node: &Node) -> Option<Hash> {
+    /// The node's key from its inputs' hashes now (what deciding it compared with its record),
+    /// and their size.
+    pub(super) fn current_key(&self, node: &Node) -> Option<Ask> {
         let hashes = self.input_hashes(node)?;
         let (inputs, outputs) = key_files(node, &hashes);
-        Some(key_parts(node, &inputs, &outputs).key())
+        let input_bytes = node
+            .inputs
+            .iter()
+            .filter_map(|input| match self.files.get(&input.path) {
+                Some(FileState::Present { sig, .. }) => Some(sig.size),
+                _ => None,
+            })
+            .sum();
+        Some(Ask { key: key_parts(node, &inputs, &outputs).key(), input_bytes })
     }
 }
 
-/// A hit, verified and written; `None` on a miss (also when a source the node read beyond its
-/// inputs now has other bytes than when the entry was made).
+/// A hit, verified and written, with its size and the conversion time its entry reports; `None`
+/// on a miss (also when a source the node read beyond its inputs now has other bytes than when the
+/// entry was made).
 fn download(
     project: &Project,
     node: &Node,
     remote: &Remote,
     action: &str,
-) -> Result<Option<(Executed, u64)>, StoreError> {
+) -> Result<Option<(Executed, u64, Option<Duration>)>, StoreError> {
     let started = Instant::now();
     let paths: Vec<&str> = node.outputs.iter().map(ProjectPath::as_str).collect();
-    let Lookup::Hit { files: blobs, meta } = remote::lookup(remote.store.as_ref(), action, &paths)? else {
+    let Lookup::Hit { files: blobs, meta, conversion } = remote::lookup(remote.store.as_ref(), action, &paths)? else {
         return Ok(None);
     };
     let disk = project.disk();
@@ -142,7 +186,7 @@ fn download(
         warnings: meta.warnings,
         duration: started.elapsed(),
     };
-    Ok(Some((executed, bytes)))
+    Ok(Some((executed, bytes, conversion)))
 }
 
 /// Uploads what a local build wrote, read back and checked against what it wrote.
@@ -172,5 +216,5 @@ fn upload(
             .map(|(path, _, hash)| (path.as_str().to_owned(), files::hash_text(hash)))
             .collect(),
     };
-    remote::store(remote.store.as_ref(), action, &outputs, &meta)
+    remote::store(remote.store.as_ref(), action, &outputs, &meta, executed.duration)
 }

@@ -273,6 +273,7 @@ impl Session<'_> {
                         duration_ms: millis(executed.duration),
                         bytes,
                         outputs,
+                        warnings: &executed.warnings,
                     }),
                 }
                 reporter.advance(&node.id);

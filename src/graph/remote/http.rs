@@ -1,6 +1,8 @@
 //! The HTTP flavour of Bazel's remote cache, as bazel-remote and nginx's WebDAV serve it:
-//! `GET`/`PUT` of `{url}/ac/{hash}` and `{url}/cas/{hash}`, HTTPS through rustls (ring), with
-//! the timeouts of [`Timeouts`] and the credentials of [`Auth`].
+//! `GET`/`HEAD`/`PUT` of `{url}/ac/{hash}` and `{url}/cas/{hash}`, HTTPS through rustls (ring),
+//! with the timeouts of [`Timeouts`] and the credentials of [`Auth`]. The agent keeps idle
+//! connections open and reuses them (HTTP/1.1 keep-alive), so a build opens a few, not one per
+//! request.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -74,9 +76,10 @@ impl std::fmt::Debug for HttpStore {
 }
 
 impl HttpStore {
-    /// A client for `base` (`http://` or `https://`, with an optional instance path). Opens no
-    /// connection: the first request does.
-    pub fn new(base: &str, auth: &Auth, timeouts: Timeouts) -> Result<Self, String> {
+    /// A client for `base` (`http://` or `https://`, with an optional instance path). HTTPS
+    /// trusts the Mozilla roots, or only the certificates of `roots` (PEM) when given: a team's
+    /// own CA. Opens no connection: the first request does.
+    pub fn new(base: &str, auth: &Auth, timeouts: Timeouts, roots: Option<&[u8]>) -> Result<Self, String> {
         let base = base.trim_end_matches('/');
         if !(base.starts_with("http://") || base.starts_with("https://")) {
             return Err(format!("{base:?} is not an http:// or https:// URL"));
@@ -90,7 +93,22 @@ impl HttpStore {
         // exchange, which is what its deprecation note is about.
         #[allow(deprecated)]
         let provider = Arc::new(rustls::crypto::ring::default_provider());
-        let tls = ureq::tls::TlsConfig::builder().unversioned_rustls_crypto_provider(provider).build();
+        let mut tls = ureq::tls::TlsConfig::builder().unversioned_rustls_crypto_provider(provider);
+        if let Some(pem) = roots {
+            let mut certificates = Vec::new();
+            for item in ureq::tls::parse_pem(pem) {
+                match item {
+                    Ok(ureq::tls::PemItem::Certificate(certificate)) => certificates.push(certificate),
+                    Ok(_) => {}
+                    Err(_) => return Err("the CA file is not valid PEM".into()),
+                }
+            }
+            if certificates.is_empty() {
+                return Err("the CA file holds no certificate".into());
+            }
+            tls = tls.root_certs(ureq::tls::RootCerts::new_with_certs(&certificates));
+        }
+        let tls = tls.build();
         let config = ureq::Agent::config_builder()
             .http_status_as_error(false)
             .timeout_connect(Some(timeouts.connect))
@@ -119,7 +137,11 @@ impl HttpStore {
 fn transport(error: &ureq::Error) -> StoreError {
     let text = match error {
         ureq::Error::Timeout(what) => format!("timed out ({what})"),
-        ureq::Error::Io(io) => format!("connection failed ({})", io.kind()),
+        // rustls reports a certificate it does not trust as an I/O error holding its own.
+        ureq::Error::Io(io) => match io.get_ref().and_then(|inner| inner.downcast_ref::<rustls::Error>()) {
+            Some(problem) => format!("TLS failed ({problem})"),
+            None => format!("connection failed ({})", io.kind()),
+        },
         ureq::Error::ConnectionFailed => "connection failed".into(),
         ureq::Error::HostNotFound => "host not found".into(),
         ureq::Error::BodyExceedsLimit(limit) => format!("answer longer than the {limit} bytes asked for"),
@@ -152,6 +174,19 @@ impl BlobStore for HttpStore {
                 .map_err(|error| transport(&error)),
             404 => Ok(None),
             status => Err(StoreError(format!("GET /{}/ answered HTTP {status}", space.name()))),
+        }
+    }
+
+    fn contains(&self, space: Space, hash: &str) -> Result<bool, StoreError> {
+        let mut request = self.agent.head(&self.url(space, hash));
+        if let Some(value) = &self.authorization {
+            request = request.header("Authorization", value);
+        }
+        let response = request.call().map_err(|error| transport(&error))?;
+        match response.status().as_u16() {
+            200 => Ok(true),
+            404 => Ok(false),
+            status => Err(StoreError(format!("HEAD /{}/ answered HTTP {status}", space.name()))),
         }
     }
 

@@ -10,17 +10,20 @@
 //! - [`BlobStore`]: the two key spaces, over HTTP ([`http::HttpStore`]) or, in tests, in memory.
 //! - [`lookup`] and [`store`]: one node's entry, read and verified, or written (blobs first,
 //!   the action entry last, so a reader never meets an entry whose blobs are not there yet).
+//! - [`cost`]: whether a node is worth asking for, or cheaper to convert than to download.
 
+pub mod cost;
 pub mod http;
 pub mod proto;
 
 use std::sync::Arc;
+use std::time::Duration;
 
 use prost::Message as _;
 use serde::{Deserialize, Serialize};
 
 use crate::graph::files::Hash;
-use proto::{ActionResult, Digest, OutputFile};
+use proto::{ActionResult, Digest, ExecutedActionMetadata, OutputFile, ProtoDuration};
 
 /// The action cache (`ac`) or the content-addressed store (`cas`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -48,10 +51,12 @@ impl std::fmt::Display for StoreError {
     }
 }
 
-/// Where entries and blobs are kept: `GET` (`None` when absent) and `PUT` by key.
+/// Where entries and blobs are kept: `GET` (`None` when absent), `HEAD` and `PUT` by key.
 pub trait BlobStore: Send + Sync + std::fmt::Debug {
     /// At most `limit` bytes: a longer answer is an error.
     fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError>;
+    /// Whether the key is there (a `HEAD`), without its bytes.
+    fn contains(&self, space: Space, hash: &str) -> Result<bool, StoreError>;
     fn put(&self, space: Space, hash: &str, bytes: &[u8]) -> Result<(), StoreError>;
 }
 
@@ -64,13 +69,22 @@ pub struct Remote {
     pub upload: bool,
     /// How messages name the server (the URL, without credentials).
     pub display: String,
+    /// A read-only build converts the nodes predicted to be cheaper than a download without
+    /// asking ([`cost`]); off, it asks for every node. Uploading builds always ask.
+    pub cost_model: bool,
 }
 
 impl Remote {
-    /// A remote cache over HTTP(S).
-    pub fn http(url: &str, upload: bool, auth: &http::Auth, timeouts: http::Timeouts) -> Result<Self, String> {
-        let store = http::HttpStore::new(url, auth, timeouts)?;
-        Ok(Self { store: Arc::new(store), upload, display: url.trim_end_matches('/').to_owned() })
+    /// A remote cache over HTTP(S); `roots`: PEM certificates to trust instead of the Mozilla roots.
+    pub fn http(
+        url: &str,
+        upload: bool,
+        auth: &http::Auth,
+        timeouts: http::Timeouts,
+        roots: Option<&[u8]>,
+    ) -> Result<Self, String> {
+        let store = http::HttpStore::new(url, auth, timeouts, roots)?;
+        Ok(Self { store: Arc::new(store), upload, display: url.trim_end_matches('/').to_owned(), cost_model: true })
     }
 }
 
@@ -104,8 +118,9 @@ pub struct NodeMeta {
 pub enum Lookup {
     /// No entry, or one whose blobs the server no longer has (an LRU cache evicts them).
     Miss,
-    /// Every declared output's bytes, in declared order, each matching its digest.
-    Hit { files: Vec<Vec<u8>>, meta: NodeMeta },
+    /// Every declared output's bytes, in declared order, each matching its digest; and how long
+    /// the conversion took where the entry was made, if it says.
+    Hit { files: Vec<Vec<u8>>, meta: NodeMeta, conversion: Option<Duration> },
 }
 
 /// Reads the entry of `action` and every blob it names. `outputs` are the node's declared output
@@ -154,36 +169,51 @@ pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<L
         }
         files.push(bytes);
     }
-    Ok(Lookup::Hit { files, meta })
+    let conversion = result
+        .execution_metadata
+        .and_then(|metadata| metadata.virtual_execution_duration)
+        .and_then(ProtoDuration::to_duration);
+    Ok(Lookup::Hit { files, meta, conversion })
 }
 
-/// Uploads a node's outputs (`(path, bytes)` in declared order) and then its entry.
+/// Uploads a node's outputs (`(path, bytes)` in declared order), each only if the server does not
+/// have it yet (a `HEAD` first: outputs repeat across nodes and builds, and a `PUT` sends the
+/// bytes), and then its entry, which records that the conversion took `conversion`.
 pub fn store(
     store: &dyn BlobStore,
     action: &str,
     outputs: &[(&str, &[u8])],
     meta: &NodeMeta,
+    conversion: Duration,
 ) -> Result<(), StoreError> {
     let mut output_files = Vec::with_capacity(outputs.len());
     let mut sent: Vec<String> = Vec::new();
     for (path, bytes) in outputs {
         let digest = Digest::of(bytes);
         if !sent.contains(&digest.hash) {
-            store.put(Space::Cas, &digest.hash, bytes)?;
+            if !store.contains(Space::Cas, &digest.hash)? {
+                store.put(Space::Cas, &digest.hash, bytes)?;
+            }
             sent.push(digest.hash.clone());
         }
         output_files.push(OutputFile { path: (*path).to_owned(), digest: Some(digest), is_executable: false });
     }
     let stdout_raw =
         serde_json::to_vec(meta).map_err(|error| StoreError(format!("cannot encode metadata: {error}")))?;
-    let result = ActionResult { output_files, exit_code: 0, stdout_raw };
+    let execution_metadata = ExecutedActionMetadata {
+        worker: concat!("sprig ", env!("CARGO_PKG_VERSION")).to_owned(),
+        virtual_execution_duration: Some(ProtoDuration::of(conversion)),
+    };
+    let result = ActionResult { output_files, exit_code: 0, stdout_raw, execution_metadata: Some(execution_metadata) };
     store.put(Space::Ac, action, &result.encode_to_vec())
 }
 
-/// A store in memory, for tests: a map per space, with hooks to damage what it serves.
+/// A store in memory, for tests: a map per space, with hooks to damage what it serves, and the
+/// keys `PUT`, in order.
 #[derive(Debug, Default)]
 pub struct MemoryStore {
     pub blobs: std::sync::Mutex<std::collections::HashMap<(Space, String), Vec<u8>>>,
+    pub puts: std::sync::Mutex<Vec<(Space, String)>>,
 }
 
 impl BlobStore for MemoryStore {
@@ -195,9 +225,15 @@ impl BlobStore for MemoryStore {
         }
     }
 
+    fn contains(&self, space: Space, hash: &str) -> Result<bool, StoreError> {
+        let blobs = self.blobs.lock().map_err(|_| StoreError("poisoned".into()))?;
+        Ok(blobs.contains_key(&(space, hash.to_owned())))
+    }
+
     fn put(&self, space: Space, hash: &str, bytes: &[u8]) -> Result<(), StoreError> {
         let mut blobs = self.blobs.lock().map_err(|_| StoreError("poisoned".into()))?;
         blobs.insert((space, hash.to_owned()), bytes.to_vec());
+        self.puts.lock().map_err(|_| StoreError("poisoned".into()))?.push((space, hash.to_owned()));
         Ok(())
     }
 }
@@ -210,8 +246,8 @@ mod tests {
         let memory = MemoryStore::default();
         let action = action_hash(&[7; 32]);
         let meta = NodeMeta { warnings: vec!["w".into()], extra_inputs: vec![("assets-src/a".into(), "00".into())] };
-        store(&memory, &action, &[("build-out/a", b"one"), ("build-out/b", b"one"), ("build-out/c", b"")], &meta)
-            .expect("store");
+        let outputs: [(&str, &[u8]); 3] = [("build-out/a", b"one"), ("build-out/b", b"one"), ("build-out/c", b"")];
+        store(&memory, &action, &outputs, &meta, Duration::from_micros(1500)).expect("store");
         (memory, action)
     }
 
@@ -221,10 +257,29 @@ mod tests {
         // Two distinct contents ("one", ""), plus the entry.
         assert_eq!(memory.blobs.lock().expect("lock").len(), 3);
         let found = lookup(&memory, &action, &["build-out/a", "build-out/b", "build-out/c"]).expect("lookup");
-        let Lookup::Hit { files, meta } = found else { panic!("a miss") };
+        let Lookup::Hit { files, meta, conversion } = found else { panic!("a miss") };
         assert_eq!(files, vec![b"one".to_vec(), b"one".to_vec(), Vec::new()]);
         assert_eq!(meta.warnings, vec!["w".to_owned()]);
+        assert_eq!(conversion, Some(Duration::from_micros(1500)));
         assert_eq!(lookup(&memory, &action_hash(&[8; 32]), &["build-out/a"]), Ok(Lookup::Miss));
+    }
+
+    #[test]
+    fn a_blob_the_store_has_is_not_put_again() {
+        let (memory, first) = entry_round_trip();
+        let cas_puts = |memory: &MemoryStore| {
+            memory.puts.lock().expect("lock").iter().filter(|(space, _)| *space == Space::Cas).count()
+        };
+        assert_eq!(cas_puts(&memory), 2, "\"one\" and \"\" once each");
+        // Another node with one known output and one new one: only the new one is sent.
+        let second = action_hash(&[9; 32]);
+        let outputs: [(&str, &[u8]); 2] = [("build-out/a", b"one"), ("build-out/d", b"two")];
+        store(&memory, &second, &outputs, &NodeMeta::default(), Duration::ZERO).expect("store");
+        let puts = memory.puts.lock().expect("lock").clone();
+        assert_eq!(cas_puts(&memory), 3);
+        assert_eq!(puts.last(), Some(&(Space::Ac, second)));
+        assert_eq!(puts[puts.len() - 2], (Space::Cas, Digest::of(b"two").hash));
+        assert!(puts.contains(&(Space::Ac, first)));
     }
 
     #[test]

@@ -54,6 +54,40 @@ pub struct ActionResult {
     /// sources it read beyond its declared inputs.
     #[prost(bytes = "vec", tag = "5")]
     pub stdout_raw: Vec<u8>,
+    #[prost(message, optional, tag = "9")]
+    pub execution_metadata: Option<ExecutedActionMetadata>,
+}
+
+/// `build.bazel.remote.execution.v2.ExecutedActionMetadata`: sprig fills `worker` and
+/// `virtual_execution_duration` (new in v2.3), the time the conversion took where it ran, which a
+/// reader's cost model weighs against a download.
+#[derive(Clone, PartialEq, Eq, prost::Message)]
+pub struct ExecutedActionMetadata {
+    #[prost(string, tag = "1")]
+    pub worker: String,
+    #[prost(message, optional, tag = "12")]
+    pub virtual_execution_duration: Option<ProtoDuration>,
+}
+
+/// `google.protobuf.Duration`.
+#[derive(Clone, Copy, PartialEq, Eq, prost::Message)]
+pub struct ProtoDuration {
+    #[prost(int64, tag = "1")]
+    pub seconds: i64,
+    #[prost(int32, tag = "2")]
+    pub nanos: i32,
+}
+
+impl ProtoDuration {
+    pub fn of(duration: std::time::Duration) -> Self {
+        Self { seconds: duration.as_secs() as i64, nanos: duration.subsec_nanos() as i32 }
+    }
+
+    /// `None` for a negative or malformed duration (another client's, or damage).
+    pub fn to_duration(self) -> Option<std::time::Duration> {
+        let nanos = u32::try_from(self.nanos).ok().filter(|nanos| *nanos < 1_000_000_000)?;
+        Some(std::time::Duration::new(u64::try_from(self.seconds).ok()?, nanos))
+    }
 }
 
 /// Lowercase hex SHA-256.
@@ -84,6 +118,7 @@ mod tests {
             }],
             exit_code: 0,
             stdout_raw: b"x".to_vec(),
+            execution_metadata: None,
         };
         // ActionResult.output_files (2, length-delimited) = 0x12; OutputFile.path (1) = 0x0a;
         // OutputFile.digest (2) = 0x12; Digest.hash (1) = 0x0a; Digest.size_bytes (2, varint) =
@@ -99,12 +134,35 @@ mod tests {
     }
 
     #[test]
+    fn execution_metadata_has_the_wire_bytes_the_proto_defines() {
+        let result = ActionResult {
+            execution_metadata: Some(ExecutedActionMetadata {
+                worker: "w".into(),
+                virtual_execution_duration: Some(ProtoDuration::of(std::time::Duration::new(1, 5))),
+            }),
+            ..ActionResult::default()
+        };
+        // ActionResult.execution_metadata (9, length-delimited) = 0x4a; worker (1) = 0x0a;
+        // virtual_execution_duration (12, length-delimited) = 0x62; Duration.seconds (1, varint) =
+        // 0x08, nanos (2, varint) = 0x10.
+        let expected = [0x4a, 9, 0x0a, 1, b'w', 0x62, 4, 0x08, 1, 0x10, 5];
+        assert_eq!(result.encode_to_vec(), expected);
+        let decoded = ActionResult::decode(expected.as_slice()).expect("decode");
+        let duration = decoded.execution_metadata.and_then(|meta| meta.virtual_execution_duration);
+        assert_eq!(duration.and_then(ProtoDuration::to_duration), Some(std::time::Duration::new(1, 5)));
+        assert_eq!(ProtoDuration { seconds: -1, nanos: 0 }.to_duration(), None);
+        assert_eq!(ProtoDuration { seconds: 0, nanos: 1_000_000_000 }.to_duration(), None);
+    }
+
+    #[test]
     fn unknown_fields_of_other_clients_are_skipped() {
-        // exit_code 3 (field 4) and an execution_metadata (field 9) sprig does not model.
-        let bytes = [0x20, 3, 0x4a, 2, 0x0a, 0];
+        // exit_code 3 (field 4), an execution_metadata (9) holding only a worker_start_timestamp
+        // (3) and a stderr_digest (8), neither of which sprig models.
+        let bytes = [0x20, 3, 0x4a, 2, 0x1a, 0, 0x42, 0];
         let result = ActionResult::decode(bytes.as_slice()).expect("decode");
         assert_eq!(result.exit_code, 3);
         assert!(result.output_files.is_empty());
+        assert_eq!(result.execution_metadata.expect("metadata").virtual_execution_duration, None);
     }
 
     #[test]

@@ -22,7 +22,8 @@ fn including(included: &str) -> TestProject {
 }
 
 fn run_remote(project: &TestProject, store: &Arc<MemoryStore>, upload: bool) -> Summary {
-    let remote = Remote { store: store.clone(), upload, display: "memory".into() };
+    // The cost model off: every node asks, so the counts below do not depend on timing.
+    let remote = Remote { store: store.clone(), upload, display: "memory".into(), cost_model: false };
     let options = BuildOptions { remote: Some(remote), ..options(Mode::Build, 2, 2, None) };
     exec::run(&project.open().expect("open"), kinds_v1(), &options, &mut Reporter::silent()).expect("build")
 }
