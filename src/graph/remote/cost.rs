@@ -4,19 +4,20 @@
 //!
 //! Per stage, the cost of converting is a rate per input byte: measured on this machine when the
 //! build converted nodes of that stage, else as the entries report it (the uploader's measured
-//! duration, in the `ActionResult`'s execution metadata). A download's cost is what this build's
-//! downloads took (lookup, verification and write), a moving average. Until both are known the
-//! build asks. Once in [`PROBE_EVERY`] nodes it would convert it asks anyway, so that the download
-//! estimate follows the server (a first download also pays for the connection).
+//! duration, in the `ActionResult`'s execution metadata). A download's cost is the mean of what
+//! this build's downloads took (lookup, verification and write): a mean, because one stalled
+//! request must not send costly nodes to local conversion. Until both are known the
+//! build asks. Of the nodes it would convert, the [`FIRST_PROBE`]th asks anyway, then the one
+//! twice as many after it, and so on, so that the download estimate follows the server (a first
+//! download also pays for the connection) for a number of requests that grows with the log of the
+//! nodes.
 
 use std::collections::HashMap;
 use std::time::Duration;
 
-/// Of the nodes the model would convert, every this-many-th asks the cache anyway.
-pub const PROBE_EVERY: u32 = 16;
-
-/// Weight of the newest download in the moving average.
-const DOWNLOAD_WEIGHT: f64 = 0.25;
+/// Of the nodes the model would convert, this-many-th asks the cache anyway; each probe doubles
+/// the gap to the next.
+pub const FIRST_PROBE: u32 = 16;
 
 /// What to do with a node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -58,14 +59,22 @@ struct StageCost {
 #[derive(Debug, Default)]
 pub struct CostModel {
     stages: HashMap<String, StageCost>,
-    download_nanos: Option<f64>,
+    /// Summed over this build's downloads, and their count.
+    download_nanos: f64,
+    downloads: u32,
+    /// Nodes the model would convert since the last probe, and the gap before the next (0: not
+    /// probed yet).
     would_convert: u32,
+    probe_gap: u32,
 }
 
 impl CostModel {
     /// The choice for a node of `stage` whose inputs hold `input_bytes`.
     pub fn choose(&mut self, stage: &str, input_bytes: u64) -> Choice {
-        let Some(download) = self.download_nanos else { return Choice::Ask };
+        if self.downloads == 0 {
+            return Choice::Ask;
+        }
+        let download = self.download_nanos / f64::from(self.downloads);
         let Some(rate) = self.stages.get(stage).and_then(|cost| cost.here.or(cost.reported)) else {
             return Choice::Ask;
         };
@@ -73,7 +82,13 @@ impl CostModel {
             return Choice::Ask;
         }
         self.would_convert += 1;
-        if self.would_convert % PROBE_EVERY == 0 { Choice::Ask } else { Choice::Convert }
+        let gap = self.probe_gap.max(FIRST_PROBE);
+        if self.would_convert < gap {
+            return Choice::Convert;
+        }
+        self.would_convert = 0;
+        self.probe_gap = gap.saturating_mul(2);
+        Choice::Ask
     }
 
     /// This build converted a node of `stage` in `took`.
@@ -88,11 +103,8 @@ impl CostModel {
 
     /// This build downloaded a node in `took`.
     pub fn downloaded(&mut self, took: Duration) {
-        let nanos = took.as_nanos() as f64;
-        self.download_nanos = Some(match self.download_nanos {
-            Some(average) => average + DOWNLOAD_WEIGHT * (nanos - average),
-            None => nanos,
-        });
+        self.download_nanos += took.as_nanos() as f64;
+        self.downloads = self.downloads.saturating_add(1);
     }
 
     fn stage(&mut self, stage: &str) -> &mut StageCost {
@@ -133,22 +145,24 @@ mod tests {
     }
 
     #[test]
-    fn every_sixteenth_cheap_node_still_asks() {
+    fn cheap_nodes_still_ask_at_doubling_gaps() {
         let mut model = CostModel::default();
         model.downloaded(2 * MS);
         model.converted_here("sdf", 100, MS / 10);
-        let asked = (0..PROBE_EVERY * 4).filter(|_| model.choose("sdf", 100) == Choice::Ask).count();
-        assert_eq!(asked, 4);
+        let asked: Vec<u32> = (1..=1000).filter(|_| model.choose("sdf", 100) == Choice::Ask).collect();
+        // The 16th, then 32 and 64 and 128 and 256 nodes later.
+        assert_eq!(asked, [16, 48, 112, 240, 496]);
     }
 
     #[test]
-    fn the_download_estimate_is_a_moving_average() {
+    fn the_download_estimate_is_the_mean() {
         let mut model = CostModel::default();
         model.downloaded(8 * MS);
         model.downloaded(4 * MS);
-        // 8 + (4 - 8) / 4 = 7 ms: a 6.9 ms conversion is cheaper, a 7.1 ms one is not.
-        model.converted_here("a", 1000, Duration::from_micros(6900));
-        model.converted_here("b", 1000, Duration::from_micros(7100));
+        model.downloaded(6 * MS);
+        // 6 ms: a 5.9 ms conversion is cheaper, a 6.1 ms one is not.
+        model.converted_here("a", 1000, Duration::from_micros(5900));
+        model.converted_here("b", 1000, Duration::from_micros(6100));
         assert_eq!(model.choose("a", 1000), Choice::Convert);
         assert_eq!(model.choose("b", 1000), Choice::Ask);
     }

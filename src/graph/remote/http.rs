@@ -183,11 +183,9 @@ impl BlobStore for HttpStore {
             request = request.header("Authorization", value);
         }
         let response = request.call().map_err(|error| transport(&error))?;
-        match response.status().as_u16() {
-            200 => Ok(true),
-            404 => Ok(false),
-            status => Err(StoreError(format!("HEAD /{}/ answered HTTP {status}", space.name()))),
-        }
+        // Anything but a plain "there" (a server that refuses HEAD, say) is sent again: the PUT
+        // reports a real problem.
+        Ok(response.status().as_u16() == 200)
     }
 
     fn put(&self, space: Space, hash: &str, bytes: &[u8]) -> Result<(), StoreError> {
