@@ -9,12 +9,13 @@ fields (disc masks of --size pixels square, 64 by default, with a spread of 4 an
 on a free loopback port under DIR (docs/remote-cache.md). One CI build with --remote-upload fills
 the cache; then each round times, in turn: a clean checkout converted locally (no cache), a
 clean checkout downloaded from the cache, and the warm no-op after the download, whose nginx
-access-log lines are counted (it must make none). Reports medians, the per-round ratio, and the
-load. Everything stays under DIR.
+access-log lines are counted (it must make none). Reports medians, the per-round ratio, sprig's own
+CPU time (user + system; the server's is not in it), and the load. Everything stays under DIR.
 """
 import argparse
 import json
 import os
+import resource
 import shutil
 import socket
 import statistics
@@ -82,12 +83,22 @@ def stop_nginx(folder):
         os.kill(int(f.read().strip()), 15)
 
 
-def timed(cmd, cwd):
+def child_cpu():
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def timed(cmd, cwd, cpu=None):
+    """Wall seconds and the summary line; appends sprig's own CPU seconds (user + system, not the
+    server's) to `cpu` when given."""
+    cpu_before = child_cpu()
     started = time.perf_counter()
     out = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
     elapsed = time.perf_counter() - started
     if out.returncode != 0:
         sys.exit(f"{' '.join(cmd)} failed:\n{out.stdout}\n{out.stderr}")
+    if cpu is not None:
+        cpu.append(child_cpu() - cpu_before)
     return elapsed, out.stdout.strip().splitlines()[-1]
 
 
@@ -109,26 +120,29 @@ def measure(name, sources, work, sprig, url, server, rounds):
     checkout(sources, ci)
     fill, line = timed([sprig, "build", "--all", "-C", ci, "--remote-cache", url, "--remote-upload"], ci)
     print(f"{name}: CI build with upload {fill:.2f} s ({line})", flush=True)
-    local, remote, no_op_requests = [], [], []
+    local, remote, no_op_requests, cpu_local, cpu_remote = [], [], [], [], []
     for round_ in range(rounds):
         desk = os.path.join(work, name + "-desk")
         checkout(sources, desk)
-        t_local, line_local = timed([sprig, "build", "--all", "-C", desk], desk)
+        t_local, line_local = timed([sprig, "build", "--all", "-C", desk], desk, cpu_local)
         checkout(sources, desk)
-        t_remote, line_remote = timed([sprig, "build", "--all", "-C", desk, "--remote-cache", url], desk)
+        t_remote, line_remote = timed([sprig, "build", "--all", "-C", desk, "--remote-cache", url], desk, cpu_remote)
         before = access_lines(server)
         _, line_no_op = timed([sprig, "build", "--all", "-C", desk, "--remote-cache", url], desk)
         no_op_requests.append(access_lines(server) - before)
         local.append(t_local)
         remote.append(t_remote)
-        print(f"  round {round_}: local {t_local:.3f} s ({line_local}); from cache {t_remote:.3f} s "
-              f"({line_remote}); no-op: {line_no_op}, {no_op_requests[-1]} requests", flush=True)
+        print(f"  round {round_}: local {t_local:.3f} s, cpu {cpu_local[-1]:.3f} s ({line_local}); from cache "
+              f"{t_remote:.3f} s, cpu {cpu_remote[-1]:.3f} s ({line_remote}); no-op: {line_no_op}, "
+              f"{no_op_requests[-1]} requests", flush=True)
     ratios = [a / b for a, b in zip(local, remote)]
     result = {"local_median_s": statistics.median(local), "cache_median_s": statistics.median(remote),
               "ratio_median": statistics.median(ratios), "no_op_requests": no_op_requests,
-              "ci_fill_s": fill}
+              "ci_fill_s": fill, "cpu_local_median_s": statistics.median(cpu_local),
+              "cpu_cache_median_s": statistics.median(cpu_remote)}
     print(f"{name}: local {result['local_median_s']:.3f} s, from cache {result['cache_median_s']:.3f} s, "
-          f"x{result['ratio_median']:.2f}", flush=True)
+          f"x{result['ratio_median']:.2f} (by round: {', '.join(f'{r:.2f}' for r in ratios)}); sprig's CPU: "
+          f"local {result['cpu_local_median_s']:.3f} s, from cache {result['cpu_cache_median_s']:.3f} s", flush=True)
     return result
 
 

@@ -16,7 +16,7 @@ use super::session::{Session, key_files, key_parts};
 use crate::graph::files::{self, FileState, Hash};
 use crate::graph::paths::{Project, ProjectPath, Root};
 use crate::graph::plan::Node;
-use crate::graph::remote::cost::{Choice, CostModel};
+use crate::graph::remote::cost::{Choice, CostModel, HeadPolicy};
 use crate::graph::remote::{self, Lookup, NodeMeta, Remote, StoreError};
 
 /// Where a job's outputs came from.
@@ -41,11 +41,18 @@ pub(super) struct RemoteRun<'a> {
     off: AtomicBool,
     problem: Mutex<Option<String>>,
     cost: Mutex<CostModel>,
+    heads: Mutex<HeadPolicy>,
 }
 
 impl<'a> RemoteRun<'a> {
     pub(super) fn new(remote: Option<&'a Remote>) -> Self {
-        Self { remote, off: AtomicBool::new(false), problem: Mutex::new(None), cost: Mutex::new(CostModel::default()) }
+        Self {
+            remote,
+            off: AtomicBool::new(false),
+            problem: Mutex::new(None),
+            cost: Mutex::new(CostModel::default()),
+            heads: Mutex::new(HeadPolicy::default()),
+        }
     }
 
     fn with_cost<T>(&self, use_model: impl FnOnce(&mut CostModel) -> T) -> Option<T> {
@@ -93,7 +100,7 @@ impl<'a> RemoteRun<'a> {
         if remote.upload
             && self.wants_keys()
             && let Ok(executed) = &executed
-            && let Err(problem) = upload(project, node, remote, &action, executed)
+            && let Err(problem) = upload(project, node, remote, &action, executed, &self.heads)
         {
             self.turn_off(remote, &problem);
         }
@@ -196,6 +203,7 @@ fn upload(
     remote: &Remote,
     action: &str,
     executed: &Executed,
+    heads: &Mutex<HeadPolicy>,
 ) -> Result<(), StoreError> {
     let mut contents = Vec::with_capacity(node.outputs.len());
     for (path, (_, hash)) in node.outputs.iter().zip(&executed.outputs) {
@@ -216,5 +224,5 @@ fn upload(
             .map(|(path, _, hash)| (path.as_str().to_owned(), files::hash_text(hash)))
             .collect(),
     };
-    remote::store(remote.store.as_ref(), action, &outputs, &meta, executed.duration)
+    remote::store(remote.store.as_ref(), action, &outputs, &meta, executed.duration, heads)
 }

@@ -4,15 +4,18 @@
 //!
 //! Per stage, the cost of converting is a rate per input byte: measured on this machine when the
 //! build converted nodes of that stage, else as the entries report it (the uploader's measured
-//! duration, in the `ActionResult`'s execution metadata). A download's cost is the mean of what
-//! this build's downloads took (lookup, verification and write): a mean, because one stalled
-//! request must not send costly nodes to local conversion. Until both are known the
+//! duration, in the `ActionResult`'s execution metadata). A download's cost is the fastest of this
+//! build's downloads (lookup, verification and write). The errors are not alike: converting a
+//! costly node by mistake can cost seconds, downloading a cheap one costs a millisecond, so the
+//! estimate leans towards the cache: a first download that also paid for the connection, or one
+//! that met a stalled server, must not send costly nodes to local conversion (a mean did, at load
+//! 12: 993 of 1,000 fields of 256 px converted locally, x0.57). Until both are known the
 //! build asks. Of the nodes it would convert, the [`FIRST_PROBE`]th asks anyway, then the one
 //! twice as many after it, and so on, so that the download estimate follows the server (a first
 //! download also pays for the connection) for a number of requests that grows with the log of the
 //! nodes.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::time::Duration;
 
 /// Of the nodes the model would convert, this-many-th asks the cache anyway; each probe doubles
@@ -59,9 +62,8 @@ struct StageCost {
 #[derive(Debug, Default)]
 pub struct CostModel {
     stages: HashMap<String, StageCost>,
-    /// Summed over this build's downloads, and their count.
-    download_nanos: f64,
-    downloads: u32,
+    /// The fastest of this build's downloads.
+    download_nanos: Option<f64>,
     /// Nodes the model would convert since the last probe, and the gap before the next (0: not
     /// probed yet).
     would_convert: u32,
@@ -71,10 +73,7 @@ pub struct CostModel {
 impl CostModel {
     /// The choice for a node of `stage` whose inputs hold `input_bytes`.
     pub fn choose(&mut self, stage: &str, input_bytes: u64) -> Choice {
-        if self.downloads == 0 {
-            return Choice::Ask;
-        }
-        let download = self.download_nanos / f64::from(self.downloads);
+        let Some(download) = self.download_nanos else { return Choice::Ask };
         let Some(rate) = self.stages.get(stage).and_then(|cost| cost.here.or(cost.reported)) else {
             return Choice::Ask;
         };
@@ -103,8 +102,8 @@ impl CostModel {
 
     /// This build downloaded a node in `took`.
     pub fn downloaded(&mut self, took: Duration) {
-        self.download_nanos += took.as_nanos() as f64;
-        self.downloads = self.downloads.saturating_add(1);
+        let nanos = took.as_nanos() as f64;
+        self.download_nanos = Some(self.download_nanos.map_or(nanos, |fastest| fastest.min(nanos)));
     }
 
     fn stage(&mut self, stage: &str) -> &mut StageCost {
@@ -112,9 +111,81 @@ impl CostModel {
     }
 }
 
+/// `HEAD`s that find nothing before a build sends blobs without asking.
+pub const HEAD_TRIAL: u32 = 8;
+
+/// Whether an upload asks before sending a blob. A `HEAD` saves the `PUT` of a blob the server
+/// has, and is a request more for one it lacks. A build asks while at least a quarter of the
+/// answers find the blob; past the first [`HEAD_TRIAL`] answers with fewer (a cold fill, where
+/// every blob is new) it sends without asking, and asks again at doubling gaps in case the server
+/// starts having them. A blob this build already sent or found is neither asked for nor sent again
+/// (outputs repeat across nodes).
+#[derive(Debug, Default)]
+pub struct HeadPolicy {
+    asked: u32,
+    found: u32,
+    sent_unasked: u32,
+    gap: u32,
+    known: HashSet<String>,
+}
+
+impl HeadPolicy {
+    /// The server has this blob: this build sent it, or a `HEAD` found it.
+    pub fn knows(&self, hash: &str) -> bool {
+        self.known.contains(hash)
+    }
+
+    pub fn remember(&mut self, hash: &str) {
+        self.known.insert(hash.to_owned());
+    }
+
+    pub fn should_ask(&mut self) -> bool {
+        if self.asked < HEAD_TRIAL || self.found.saturating_mul(4) >= self.asked {
+            return true;
+        }
+        self.sent_unasked += 1;
+        let gap = self.gap.max(HEAD_TRIAL);
+        if self.sent_unasked < gap {
+            return false;
+        }
+        self.sent_unasked = 0;
+        self.gap = gap.saturating_mul(2);
+        true
+    }
+
+    /// A `HEAD` found the blob (`true`) or not.
+    pub fn answered(&mut self, found: bool) {
+        self.asked = self.asked.saturating_add(1);
+        self.found = self.found.saturating_add(u32::from(found));
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_cold_fill_stops_asking_and_a_warm_server_keeps_being_asked() {
+        let mut cold = HeadPolicy::default();
+        let mut asked = Vec::new();
+        for blob in 1..=100 {
+            if cold.should_ask() {
+                asked.push(blob);
+                cold.answered(false);
+            }
+        }
+        // The 8 trial answers, then the 8th, 16th and 32nd blobs sent after them.
+        assert_eq!(asked, [1, 2, 3, 4, 5, 6, 7, 8, 16, 32, 64]);
+        let mut warm = HeadPolicy::default();
+        for blob in 0..100 {
+            assert!(warm.should_ask());
+            // A quarter found is enough to keep asking.
+            warm.answered(blob % 4 == 0);
+        }
+        assert!(!warm.knows("ab"));
+        warm.remember("ab");
+        assert!(warm.knows("ab"));
+    }
 
     const MS: Duration = Duration::from_millis(1);
 
@@ -155,12 +226,13 @@ mod tests {
     }
 
     #[test]
-    fn the_download_estimate_is_the_mean() {
+    fn the_download_estimate_is_the_fastest_download() {
         let mut model = CostModel::default();
-        model.downloaded(8 * MS);
-        model.downloaded(4 * MS);
+        model.downloaded(80 * MS);
         model.downloaded(6 * MS);
-        // 6 ms: a 5.9 ms conversion is cheaper, a 6.1 ms one is not.
+        model.downloaded(9 * MS);
+        // 6 ms, however slow the first (connecting) one was: a 5.9 ms conversion is cheaper, a
+        // 6.1 ms one is not.
         model.converted_here("a", 1000, Duration::from_micros(5900));
         model.converted_here("b", 1000, Duration::from_micros(6100));
         assert_eq!(model.choose("a", 1000), Choice::Convert);

@@ -177,24 +177,37 @@ pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<L
 }
 
 /// Uploads a node's outputs (`(path, bytes)` in declared order), each only if the server does not
-/// have it yet (a `HEAD` first: outputs repeat across nodes and builds, and a `PUT` sends the
-/// bytes), and then its entry, which records that the conversion took `conversion`.
+/// have it yet (a `HEAD` first, as `heads` decides: outputs repeat across nodes and builds, and a
+/// `PUT` sends the bytes), and then its entry, which records that the conversion took
+/// `conversion`.
 pub fn store(
     store: &dyn BlobStore,
     action: &str,
     outputs: &[(&str, &[u8])],
     meta: &NodeMeta,
     conversion: Duration,
+    heads: &std::sync::Mutex<cost::HeadPolicy>,
 ) -> Result<(), StoreError> {
     let mut output_files = Vec::with_capacity(outputs.len());
-    let mut sent: Vec<String> = Vec::new();
     for (path, bytes) in outputs {
         let digest = Digest::of(bytes);
-        if !sent.contains(&digest.hash) {
-            if !store.contains(Space::Cas, &digest.hash)? {
+        // `None`: already sent or found by this build. The lock is not held over a request.
+        let ask = match heads.lock() {
+            Ok(policy) if policy.knows(&digest.hash) => None,
+            Ok(mut policy) => Some(policy.should_ask()),
+            Err(_) => Some(true),
+        };
+        if let Some(ask) = ask {
+            let there = ask && store.contains(Space::Cas, &digest.hash)?;
+            if !there {
                 store.put(Space::Cas, &digest.hash, bytes)?;
             }
-            sent.push(digest.hash.clone());
+            if let Ok(mut policy) = heads.lock() {
+                if ask {
+                    policy.answered(there);
+                }
+                policy.remember(&digest.hash);
+            }
         }
         output_files.push(OutputFile { path: (*path).to_owned(), digest: Some(digest), is_executable: false });
     }
@@ -247,7 +260,7 @@ mod tests {
         let action = action_hash(&[7; 32]);
         let meta = NodeMeta { warnings: vec!["w".into()], extra_inputs: vec![("assets-src/a".into(), "00".into())] };
         let outputs: [(&str, &[u8]); 3] = [("build-out/a", b"one"), ("build-out/b", b"one"), ("build-out/c", b"")];
-        store(&memory, &action, &outputs, &meta, Duration::from_micros(1500)).expect("store");
+        store(&memory, &action, &outputs, &meta, Duration::from_micros(1500), &Default::default()).expect("store");
         (memory, action)
     }
 
@@ -274,7 +287,7 @@ mod tests {
         // Another node with one known output and one new one: only the new one is sent.
         let second = action_hash(&[9; 32]);
         let outputs: [(&str, &[u8]); 2] = [("build-out/a", b"one"), ("build-out/d", b"two")];
-        store(&memory, &second, &outputs, &NodeMeta::default(), Duration::ZERO).expect("store");
+        store(&memory, &second, &outputs, &NodeMeta::default(), Duration::ZERO, &Default::default()).expect("store");
         let puts = memory.puts.lock().expect("lock").clone();
         assert_eq!(cas_puts(&memory), 3);
         assert_eq!(puts.last(), Some(&(Space::Ac, second)));
