@@ -4,7 +4,7 @@
 //! would (the next run is a no-op).
 
 use super::*;
-use crate::graph::remote::{MemoryStore, Remote};
+use crate::graph::remote::{BlobStore, MemoryStore, Remote, Space, StoreError};
 
 const INCLUDING: &str = r#"
 [echo.a]
@@ -53,4 +53,65 @@ fn what_one_project_uploads_another_downloads_unless_a_discovered_input_differs(
     let summary = run_remote(&other, &store, false);
     assert_eq!((summary.built, summary.downloaded), (2, 0));
     assert_eq!(other.output("echo/a.txt"), "alpha\nother\n");
+}
+
+/// A store whose every read takes 50 ms (a server far slower than an echo node converts), counting
+/// the action entries asked for.
+#[derive(Debug, Default)]
+struct SlowStore {
+    memory: MemoryStore,
+    entries_asked: AtomicUsize,
+}
+
+impl BlobStore for SlowStore {
+    fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError> {
+        if space == Space::Ac {
+            self.entries_asked.fetch_add(1, Ordering::SeqCst);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+        self.memory.get(space, hash, limit)
+    }
+
+    fn contains(&self, space: Space, hash: &str) -> Result<bool, StoreError> {
+        self.memory.contains(space, hash)
+    }
+
+    fn put(&self, space: Space, hash: &str, bytes: &[u8]) -> Result<(), StoreError> {
+        self.memory.put(space, hash, bytes)
+    }
+}
+
+#[test]
+fn a_store_slower_than_converting_is_asked_only_for_the_first_nodes_and_a_probe() {
+    const NODES: usize = 40;
+    let manifest: String = (0..NODES).map(|index| format!("[echo.n{index}]\nsources = [\"n{index}.txt\"]\n")).collect();
+    let make = || {
+        let project = TestProject::new(&manifest);
+        for index in 0..NODES {
+            project.write(&format!("n{index}.txt"), &format!("node {index}\n"));
+        }
+        project
+    };
+    let store = Arc::new(SlowStore::default());
+    let build = |project: &TestProject, upload: bool| {
+        let remote = Remote { store: store.clone(), upload, display: "slow".into(), cost_model: true };
+        let options = BuildOptions { remote: Some(remote), ..options(Mode::Build, 2, 2, None) };
+        exec::run(&project.open().expect("open"), kinds_v1(), &options, &mut Reporter::silent()).expect("build")
+    };
+    let ci = make();
+    // An uploading build asks for every node, whatever the cost.
+    assert_eq!((build(&ci, true).built, store.entries_asked.load(Ordering::SeqCst)), (NODES, NODES));
+    store.entries_asked.store(0, Ordering::SeqCst);
+
+    let desk = make();
+    let summary = build(&desk, false);
+    assert_eq!(summary.downloaded + summary.built, NODES);
+    // The first node of each of the two jobs asks (nothing is known yet), then the 16th node the
+    // model would convert (the first probe); the 48th would be next, past the 40 nodes.
+    assert_eq!(summary.downloaded, 3);
+    assert_eq!(store.entries_asked.load(Ordering::SeqCst), 3, "a node converted here asked nothing");
+    for index in 0..NODES {
+        let path = format!("echo/n{index}.txt");
+        assert_eq!(desk.output(&path), ci.output(&path));
+    }
 }
