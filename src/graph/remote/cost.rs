@@ -1,0 +1,241 @@
+//! Whether asking the cache is worth it for a node: a read-only build converts locally when a
+//! conversion is predicted to cost less than a download, so a project of tiny assets is never
+//! slower with the cache than without it (docs/remote-cache.md, "Cheap nodes").
+//!
+//! Per stage, the cost of converting is a rate per input byte: measured on this machine when the
+//! build converted nodes of that stage, else as the entries report it (the uploader's measured
+//! duration, in the `ActionResult`'s execution metadata). A download's cost is the fastest of this
+//! build's downloads (lookup, verification and write). The errors are not alike: converting a
+//! costly node by mistake can cost seconds, downloading a cheap one costs a millisecond, so the
+//! estimate leans towards the cache: a first download that also paid for the connection, or one
+//! that met a stalled server, must not send costly nodes to local conversion (a mean did, at load
+//! 12: 993 of 1,000 fields of 256 px converted locally, x0.57). Until both are known the
+//! build asks. Of the nodes it would convert, the [`FIRST_PROBE`]th asks anyway, then the one
+//! twice as many after it, and so on, so that the download estimate follows the server (a first
+//! download also pays for the connection) for a number of requests that grows with the log of the
+//! nodes.
+
+use std::collections::{HashMap, HashSet};
+use std::time::Duration;
+
+/// Of the nodes the model would convert, this-many-th asks the cache anyway; each probe doubles
+/// the gap to the next.
+pub const FIRST_PROBE: u32 = 16;
+
+/// What to do with a node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Choice {
+    /// Look the node up in the cache (and download it on a hit).
+    Ask,
+    /// Convert it here without asking: predicted to be cheaper than a download.
+    Convert,
+}
+
+/// Nanoseconds and input bytes, summed over a stage's observed nodes.
+#[derive(Debug, Default, Clone, Copy)]
+struct Rate {
+    nanos: f64,
+    bytes: f64,
+}
+
+impl Rate {
+    fn add(&mut self, took: Duration, input_bytes: u64) {
+        self.nanos += took.as_nanos() as f64;
+        self.bytes += input_bytes.max(1) as f64;
+    }
+
+    fn predict(&self, input_bytes: u64) -> f64 {
+        self.nanos / self.bytes * input_bytes.max(1) as f64
+    }
+}
+
+#[derive(Debug, Default)]
+struct StageCost {
+    /// Measured by this build's own conversions: preferred, since this machine is what the choice
+    /// is about.
+    here: Option<Rate>,
+    /// From the durations the cache's entries report.
+    reported: Option<Rate>,
+}
+
+/// The running estimates of one build.
+#[derive(Debug, Default)]
+pub struct CostModel {
+    stages: HashMap<String, StageCost>,
+    /// The fastest of this build's downloads.
+    download_nanos: Option<f64>,
+    /// Nodes the model would convert since the last probe, and the gap before the next (0: not
+    /// probed yet).
+    would_convert: u32,
+    probe_gap: u32,
+}
+
+impl CostModel {
+    /// The choice for a node of `stage` whose inputs hold `input_bytes`.
+    pub fn choose(&mut self, stage: &str, input_bytes: u64) -> Choice {
+        let Some(download) = self.download_nanos else { return Choice::Ask };
+        let Some(rate) = self.stages.get(stage).and_then(|cost| cost.here.or(cost.reported)) else {
+            return Choice::Ask;
+        };
+        if rate.predict(input_bytes) >= download {
+            return Choice::Ask;
+        }
+        self.would_convert += 1;
+        let gap = self.probe_gap.max(FIRST_PROBE);
+        if self.would_convert < gap {
+            return Choice::Convert;
+        }
+        self.would_convert = 0;
+        self.probe_gap = gap.saturating_mul(2);
+        Choice::Ask
+    }
+
+    /// This build converted a node of `stage` in `took`.
+    pub fn converted_here(&mut self, stage: &str, input_bytes: u64, took: Duration) {
+        self.stage(stage).here.get_or_insert_with(Rate::default).add(took, input_bytes);
+    }
+
+    /// An entry says its node of `stage` took this long to convert where it was made.
+    pub fn reported(&mut self, stage: &str, input_bytes: u64, took: Duration) {
+        self.stage(stage).reported.get_or_insert_with(Rate::default).add(took, input_bytes);
+    }
+
+    /// This build downloaded a node in `took`.
+    pub fn downloaded(&mut self, took: Duration) {
+        let nanos = took.as_nanos() as f64;
+        self.download_nanos = Some(self.download_nanos.map_or(nanos, |fastest| fastest.min(nanos)));
+    }
+
+    fn stage(&mut self, stage: &str) -> &mut StageCost {
+        self.stages.entry(stage.to_owned()).or_default()
+    }
+}
+
+/// `HEAD`s that find nothing before a build sends blobs without asking.
+pub const HEAD_TRIAL: u32 = 8;
+
+/// Whether an upload asks before sending a blob. A `HEAD` saves the `PUT` of a blob the server
+/// has, and is a request more for one it lacks. A build asks while at least a quarter of the
+/// answers find the blob; past the first [`HEAD_TRIAL`] answers with fewer (a cold fill, where
+/// every blob is new) it sends without asking, and asks again at doubling gaps in case the server
+/// starts having them. A blob this build already sent or found is neither asked for nor sent again
+/// (outputs repeat across nodes).
+#[derive(Debug, Default)]
+pub struct HeadPolicy {
+    asked: u32,
+    found: u32,
+    sent_unasked: u32,
+    gap: u32,
+    known: HashSet<String>,
+}
+
+impl HeadPolicy {
+    /// The server has this blob: this build sent it, or a `HEAD` found it.
+    pub fn knows(&self, hash: &str) -> bool {
+        self.known.contains(hash)
+    }
+
+    pub fn remember(&mut self, hash: &str) {
+        self.known.insert(hash.to_owned());
+    }
+
+    pub fn should_ask(&mut self) -> bool {
+        if self.asked < HEAD_TRIAL || self.found.saturating_mul(4) >= self.asked {
+            return true;
+        }
+        self.sent_unasked += 1;
+        let gap = self.gap.max(HEAD_TRIAL);
+        if self.sent_unasked < gap {
+            return false;
+        }
+        self.sent_unasked = 0;
+        self.gap = gap.saturating_mul(2);
+        true
+    }
+
+    /// A `HEAD` found the blob (`true`) or not.
+    pub fn answered(&mut self, found: bool) {
+        self.asked = self.asked.saturating_add(1);
+        self.found = self.found.saturating_add(u32::from(found));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cold_fill_stops_asking_and_a_warm_server_keeps_being_asked() {
+        let mut cold = HeadPolicy::default();
+        let mut asked = Vec::new();
+        for blob in 1..=100 {
+            if cold.should_ask() {
+                asked.push(blob);
+                cold.answered(false);
+            }
+        }
+        // The 8 trial answers, then the 8th, 16th and 32nd blobs sent after them.
+        assert_eq!(asked, [1, 2, 3, 4, 5, 6, 7, 8, 16, 32, 64]);
+        let mut warm = HeadPolicy::default();
+        for blob in 0..100 {
+            assert!(warm.should_ask());
+            // A quarter found is enough to keep asking.
+            warm.answered(blob % 4 == 0);
+        }
+        assert!(!warm.knows("ab"));
+        warm.remember("ab");
+        assert!(warm.knows("ab"));
+    }
+
+    const MS: Duration = Duration::from_millis(1);
+
+    #[test]
+    fn asks_until_both_costs_are_known() {
+        let mut model = CostModel::default();
+        assert_eq!(model.choose("sdf", 4096), Choice::Ask);
+        model.reported("sdf", 4096, MS / 10);
+        assert_eq!(model.choose("sdf", 4096), Choice::Ask, "no download measured yet");
+        let mut other = CostModel::default();
+        other.downloaded(2 * MS);
+        assert_eq!(other.choose("sdf", 4096), Choice::Ask, "no conversion cost known");
+    }
+
+    #[test]
+    fn converts_what_is_cheaper_than_a_download_and_asks_for_the_rest() {
+        let mut model = CostModel::default();
+        model.downloaded(2 * MS);
+        // 1 ms per 4 KiB: a 4 KiB node (1 ms) is cheaper than the 2 ms download, a 64 KiB one
+        // (16 ms) is not, nor is a node of a stage never seen.
+        model.reported("sdf", 4096, MS);
+        assert_eq!(model.choose("sdf", 4096), Choice::Convert);
+        assert_eq!(model.choose("sdf", 65536), Choice::Ask);
+        assert_eq!(model.choose("plant", 10), Choice::Ask);
+        // This machine's own measurement wins over the reported one: here it is 10 ms per 4 KiB.
+        model.converted_here("sdf", 4096, 10 * MS);
+        assert_eq!(model.choose("sdf", 4096), Choice::Ask);
+    }
+
+    #[test]
+    fn cheap_nodes_still_ask_at_doubling_gaps() {
+        let mut model = CostModel::default();
+        model.downloaded(2 * MS);
+        model.converted_here("sdf", 100, MS / 10);
+        let asked: Vec<u32> = (1..=1000).filter(|_| model.choose("sdf", 100) == Choice::Ask).collect();
+        // The 16th, then 32 and 64 and 128 and 256 nodes later.
+        assert_eq!(asked, [16, 48, 112, 240, 496]);
+    }
+
+    #[test]
+    fn the_download_estimate_is_the_fastest_download() {
+        let mut model = CostModel::default();
+        model.downloaded(80 * MS);
+        model.downloaded(6 * MS);
+        model.downloaded(9 * MS);
+        // 6 ms, however slow the first (connecting) one was: a 5.9 ms conversion is cheaper, a
+        // 6.1 ms one is not.
+        model.converted_here("a", 1000, Duration::from_micros(5900));
+        model.converted_here("b", 1000, Duration::from_micros(6100));
+        assert_eq!(model.choose("a", 1000), Choice::Convert);
+        assert_eq!(model.choose("b", 1000), Choice::Ask);
+    }
+}
