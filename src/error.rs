@@ -26,6 +26,13 @@ pub fn input_error(message: impl Into<String>) -> anyhow::Error {
     anyhow::Error::new(InputError(message.into()))
 }
 
+/// Turns any error into an input error (exit code 2), keeping its whole chain in the message: for
+/// failures that can only come from what the user gave (a manifest that cannot be read, whatever
+/// the reason).
+pub fn as_input_error(error: anyhow::Error) -> anyhow::Error {
+    input_error(format!("{error:#}"))
+}
+
 /// The error of a file the user named that cannot be read (bad input): "PATH: cannot read:
 /// ERROR". Made for `map_err`: `std::fs::read(path).map_err(cannot_read(path))`.
 pub fn cannot_read(path: &Path) -> impl FnOnce(std::io::Error) -> anyhow::Error {

@@ -13,7 +13,7 @@ use sprig_runtime::format::scene::scene_file;
 use sprig_runtime::load::{self, LoadOptions};
 
 use crate::cli::{CheckArgs, MessageFormat};
-use crate::error::{EXIT_BAD_INPUT, EXIT_FAILED, input_error};
+use crate::error::{EXIT_BAD_INPUT, EXIT_FAILED, as_input_error, input_error};
 
 /// What one scene came to.
 enum Outcome {
@@ -120,7 +120,7 @@ fn scene_paths(args: &CheckArgs) -> Result<Vec<(String, PathBuf)>> {
         let folder = args.build_out.join("scenes");
         let entries = std::fs::read_dir(&folder)
             .with_context(|| format!("{}: cannot list the built scenes (run `make assets`?)", folder.display()))
-            .map_err(|error| input_error(format!("{error:#}")))?;
+            .map_err(as_input_error)?;
         let mut found: Vec<(String, PathBuf)> = entries
             .filter_map(|entry| entry.ok().map(|e| e.path()))
             .filter_map(|path| {

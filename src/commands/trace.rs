@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 
 use crate::cli::{MessageFormat, TraceArgs};
-use crate::error::{EXIT_FAILED, input_error};
+use crate::error::{EXIT_FAILED, as_input_error, input_error};
 use crate::fsio::StagedOutputs;
 use crate::trace::{self, PartInput, Source, TraceSettings};
 
@@ -92,7 +92,5 @@ pub fn run(args: &TraceArgs) -> Result<u8> {
 }
 
 fn read_input(path: &Path) -> Result<Vec<u8>> {
-    std::fs::read(path)
-        .with_context(|| format!("{}: cannot read", path.display()))
-        .map_err(|error| input_error(format!("{error:#}")))
+    std::fs::read(path).with_context(|| format!("{}: cannot read", path.display())).map_err(as_input_error)
 }

@@ -17,8 +17,10 @@ use std::time::SystemTime;
 use anyhow::{Context, Result};
 
 use super::disk::{Disk, FileKind, FileSig, cannot};
-use super::manifest::MANIFEST_FILE_NAME;
 use super::paths::Project;
+
+/// The name of a manifest file; every folder of `assets-src/` may have one.
+pub const MANIFEST_FILE_NAME: &str = "sprig.toml";
 
 const FILE_NAME: &str = "manifest-walk";
 const MAGIC: &[u8] = b"sprig-manifest-walk\n";
@@ -68,7 +70,7 @@ fn walk(
 ) -> Result<()> {
     let stamp = disk.stat(folder).ok().filter(|stat| stat.kind == FileKind::Folder).map(|stat| stat.sig);
     folders.push((relative.to_owned(), stamp));
-    let entries = disk.list(folder).with_context(cannot("list", folder)).map_err(super::manifest::as_input_error)?;
+    let entries = disk.list(folder).with_context(cannot("list", folder)).map_err(crate::error::as_input_error)?;
     for entry in entries {
         let Some(name) = entry.name.to_str() else { continue };
         if name.starts_with('.') {

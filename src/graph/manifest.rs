@@ -15,8 +15,7 @@ use super::diagnostic::{AssetLabel, Diagnostic};
 use super::kind::{DynKind, LoadUnit, LoadedAsset};
 use super::paths::{Project, ProjectPath, Root};
 
-/// The name of a manifest file; every folder of `assets-src/` may have one.
-pub const MANIFEST_FILE_NAME: &str = "sprig.toml";
+pub use super::discovery::MANIFEST_FILE_NAME;
 /// The table of folder defaults.
 pub const DEFAULTS_TABLE: &str = "defaults";
 
@@ -62,7 +61,7 @@ impl ManifestSources {
                 .disk()
                 .read_to_string(&project.path(&path))
                 .with_context(|| format!("{path}: cannot read"))
-                .map_err(as_input_error)?;
+                .map_err(crate::error::as_input_error)?;
             let folder = path.relative_folder().to_owned();
             sources.add(path.as_str().to_owned(), folder, text);
         }
@@ -124,11 +123,6 @@ impl ManifestSources {
         }
         crate::error::input_error(lines.join("\n"))
     }
-}
-
-/// A manifest that cannot be read is bad input (exit code 2), whatever the reason.
-pub(super) fn as_input_error(error: anyhow::Error) -> anyhow::Error {
-    crate::error::input_error(format!("{error:#}"))
 }
 
 /// An asset as declared, defaults merged and its kind's types checked.
