@@ -140,7 +140,7 @@ fn a_heavy_limp_fern_winds_past_two_turns_in_its_converged_motion_too() {
             for n in 0..120 * substeps {
                 plant.step(h as f32, f64::from(n) * h, &environment, None);
                 let rest = plant.model.segments.iter().map(|segment| segment.rest_angle);
-                deflection = plant.state.angle.iter().zip(rest).fold(deflection, |m, (a, r)| m.max((a - r).abs()));
+                deflection = plant.state().angle.iter().zip(rest).fold(deflection, |m, (a, r)| m.max((a - r).abs()));
                 assert!(plant.is_finite());
             }
             assert!(deflection > 4.0 * std::f32::consts::PI, "{g}, {substeps} substeps: {deflection} rad");

@@ -130,15 +130,15 @@ fn run_both(
     let h = 1.0 / 60.0;
     let mut run = PlantRun::default();
     for n in 0..steps {
-        let before = sprig.state.angle.clone();
+        let before = sprig.state().angle.clone();
         let time = f64::from(n) * f64::from(h);
         if one_step {
-            plain.set_state(&sprig.state);
+            plain.set_state(sprig.state());
         }
         sprig.step(h, time, environment, terrain);
         plain.step(h, time, environment, terrain);
         for (i, before) in before.iter().enumerate() {
-            let turn = (sprig.state.angle[i] - before).abs();
+            let turn = (sprig.state().angle[i] - before).abs();
             run.substepped |= turn > 0.25;
             run.limited |= turn > 0.999;
             if let Some(terrain) = terrain {

@@ -55,7 +55,7 @@ fn plants_grow_sway_and_stay_out_of_the_terrain() {
     }
     let plants = world.plants.as_ref().expect("plants");
     for plant in &plants.plants {
-        for (length, segment) in plant.state.length.iter().zip(&plant.model.segments) {
+        for (length, segment) in plant.state().length.iter().zip(&plant.model.segments) {
             assert_eq!(*length, f64::from(segment.length), "growth completes");
         }
     }

@@ -231,7 +231,7 @@ fn run_scene(world: &mut World, seconds: f64, watch: &mut effects::EffectsWatch)
     let mut previous: Vec<Vec<f64>> = world
         .plants
         .as_ref()
-        .map(|p| p.plants.iter().map(|plant| plant.state.length.clone()).collect())
+        .map(|p| p.plants.iter().map(|plant| plant.state().length.clone()).collect())
         .unwrap_or_default();
     for _ in 0..steps {
         if budget::expired() {
@@ -251,7 +251,7 @@ fn run_scene(world: &mut World, seconds: f64, watch: &mut effects::EffectsWatch)
                 root_depth = root_depth.max(roots);
             }
             for (i, segment) in plant.model.segments.iter().enumerate() {
-                let now = plant.state.length[i];
+                let now = plant.state().length[i];
                 let full = f64::from(segment.length);
                 shrinks += u64::from(now < previous[k][i]);
                 overshoots += u64::from(now > full);
@@ -287,7 +287,7 @@ fn run_scene(world: &mut World, seconds: f64, watch: &mut effects::EffectsWatch)
 fn joint_depths(plant: &Plant, terrain: &Terrain) -> (f64, f64) {
     let (mut joints, mut roots) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
     for (i, segment) in plant.model.segments.iter().enumerate() {
-        if plant.state.length[i] > 0.0 {
+        if plant.state().length[i] > 0.0 {
             joints = joints.max(f64::from(terrain.depth(plant.world_end(i)) / terrain.texel_size));
         }
         if segment.parent == NO_PARENT {
@@ -311,7 +311,7 @@ fn rest_pose_error(loaded: &crate::load::LoadedPlant, model: &PlantModel, instan
     let origin = Vec2::from(list.branches[0].segments[0].start);
     let traced = list.branches.iter().flat_map(|branch| &branch.segments);
     let worst = traced
-        .zip(&plant.state.base)
+        .zip(&plant.state().base)
         .map(|(segment, &rebuilt)| (rebuilt / scale - (Vec2::from(segment.start) - origin)).length())
         .fold(0f32, f32::max);
     Metric::at_most("rest_pose_error", f64::from(worst), 1.0, "px")

@@ -360,7 +360,7 @@ impl Picking {
         if let Some(plants) = plants {
             for plant in &plants.plants {
                 for (index, segment) in plant.model.segments.iter().enumerate() {
-                    if plant.state.length[index] > 0.0 {
+                    if plant.state().length[index] > 0.0 {
                         let radius = 0.25 * (segment.thickness[0] + segment.thickness[1]);
                         shapes.push(PickShape::Capsule {
                             a: plant.world_base(index),

@@ -200,7 +200,7 @@ pub fn skin_plant(plant: &Plant, mesh: &mut SkinMesh) {
     if !mesh.model.as_ref().is_some_and(|built| Arc::ptr_eq(built, model)) {
         mesh.lay_out(model);
     }
-    let state = &plant.state;
+    let state = plant.state();
     let root = model.root;
     let mut joint_first = 0;
     for (branch, strip) in model.branches.iter().zip(&mesh.strips) {
@@ -287,7 +287,7 @@ mod tests {
         }
         // The left vertex is on the left looking base to tip (y down: direction (1, 0) has its
         // left at -y).
-        let direction = plant.state.direction[0];
+        let direction = plant.state().direction[0];
         assert!((mesh.positions[0] - mesh.positions[1]).dot(left_of(direction)) > 0.0);
         assert!(mesh.worst_fold() < 0.0);
     }
@@ -369,7 +369,7 @@ mod tests {
     /// The skin computed the direct way, as it was first written: unit bisectors, full mitres
     /// `half_width / cos(half bend)`, then every segment's limit, then the vertices.
     fn skin_reference(plant: &Plant) -> Vec<Vec2> {
-        let (model, state) = (&*plant.model, &plant.state);
+        let (model, state) = (&*plant.model, plant.state());
         let mut positions = Vec::new();
         for branch in &model.branches {
             let (first, count) = (branch.first_segment as usize, branch.segment_count as usize);

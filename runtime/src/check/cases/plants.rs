@@ -72,7 +72,7 @@ pub fn weight_torque(model: &PlantModel, gravity: Vec2) -> f32 {
 /// Largest relative error of the joint distances against the current lengths: every segment's
 /// base must sit at `attach * length` along its parent.
 pub fn length_error(plant: &Plant) -> f64 {
-    let state = &plant.state;
+    let state = plant.state();
     let mut worst = 0f64;
     for (i, segment) in plant.model.segments.iter().enumerate() {
         if segment.parent == NO_PARENT {
@@ -89,7 +89,7 @@ pub fn length_error(plant: &Plant) -> f64 {
 
 /// Largest deflection of any joint from its rest angle.
 fn max_deflection(plant: &Plant) -> f32 {
-    plant.state.angle.iter().zip(&plant.model.segments).fold(0f32, |m, (a, s)| m.max((a - s.rest_angle).abs()))
+    plant.state().angle.iter().zip(&plant.model.segments).fold(0f32, |m, (a, s)| m.max((a - s.rest_angle).abs()))
 }
 
 /// Largest change from `previous` to `now`, entry by entry; `previous` becomes `now`.
@@ -136,7 +136,7 @@ pub fn stiffness_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<M
             let mut failed = false;
             run(&mut plant, &environment, rate, seconds, |plant| {
                 let h = (1.0 / rate) as f32;
-                let turn = plant.state.omega.iter().fold(0f32, |m, w| m.max(w.abs() * h));
+                let turn = plant.state().omega.iter().fold(0f32, |m, w| m.max(w.abs() * h));
                 let deflection = max_deflection(plant);
                 worst_step_turn = worst_step_turn.max(turn);
                 worst_deflection = worst_deflection.max(deflection);
@@ -192,11 +192,11 @@ pub fn preset_sweep(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metr
             for wind in &winds {
                 let environment = Environment { gravity, wind: Some(wind.clone()) };
                 let mut plant = Plant::new(scaled.clone(), 0.0);
-                let mut previous = plant.state.absolute.clone();
+                let mut previous = plant.state().absolute.clone();
                 let (mut step_failed, mut wound_round) = (false, false);
                 run(&mut plant, &environment, 60.0, seconds, |plant| {
-                    let turn = plant.state.omega.iter().fold(0f32, |m, w| m.max(w.abs() / 60.0));
-                    let jump = largest_jump(&mut previous, &plant.state.absolute);
+                    let turn = plant.state().omega.iter().fold(0f32, |m, w| m.max(w.abs() / 60.0));
+                    let jump = largest_jump(&mut previous, &plant.state().absolute);
                     let deflection = max_deflection(plant);
                     worst_turn = worst_turn.max(turn);
                     worst_jump = worst_jump.max(jump);
@@ -262,7 +262,7 @@ pub fn ground_gale(
         plant.step(h as f32, n as f64 * h, &environment, Some(terrain));
         finite &= plant.is_finite();
         for i in 0..plant.model.segments.len() {
-            if plant.state.length[i] <= 0.0 {
+            if plant.state().length[i] <= 0.0 {
                 continue;
             }
             let depth = terrain.depth(plant.world_end(i)) / terrain.texel_size;
@@ -305,11 +305,11 @@ pub fn static_equilibrium(model: &PlantModel, gravity: Vec2) -> Vec<Metric> {
     let (half, m, g) = (0.5 * f64::from(one.segments[0].length), f64::from(one.segments[0].mass), gravity.as_dvec2());
     let mut plant = Plant::new(Arc::new(one), 0.0);
     let environment = Environment::still(gravity);
-    let mut settled = f64::from(plant.state.angle[0]);
+    let mut settled = f64::from(plant.state().angle[0]);
     for _ in 0..200 {
         run(&mut plant, &environment, 60.0, 1.0, |_| {});
-        let now = f64::from(plant.state.angle[0]);
-        let done = (now - settled).abs() < 1e-9 && plant.state.omega[0].abs() < 1e-9;
+        let now = f64::from(plant.state().angle[0]);
+        let done = (now - settled).abs() < 1e-9 && plant.state().omega[0].abs() < 1e-9;
         settled = now;
         if done {
             break;
@@ -426,11 +426,11 @@ pub fn strong_wind(model: &PlantModel, gravity: Vec2, seconds: f64) -> Vec<Metri
     };
     let mut plant = Plant::new(Arc::new(grown(model)), 0.0);
     let (mut finite, mut length_error, mut jump) = (true, 0f64, 0f32);
-    let mut previous = plant.state.absolute.clone();
+    let mut previous = plant.state().absolute.clone();
     run(&mut plant, &environment, 60.0, seconds, |plant| {
         finite &= plant.is_finite();
         length_error = length_error.max(self::length_error(plant));
-        jump = jump.max(largest_jump(&mut previous, &plant.state.absolute));
+        jump = jump.max(largest_jump(&mut previous, &plant.state().absolute));
     });
     vec![
         Metric::at_most("wind_50g.non_finite", f64::from(u8::from(!finite)), 0.0, ""),
@@ -457,7 +457,7 @@ pub fn growth_from_zero(model: &PlantModel, gravity: Vec2) -> Vec<Metric> {
     let frames = (end * 30.0).ceil() as u64;
     for frame in 0..frames {
         let t = frame as f64 / 30.0;
-        let before = coarse.state.length.clone();
+        let before = coarse.state().length.clone();
         coarse.step(1.0 / 30.0, t, &environment, None);
         for sub in 0..8 {
             fine.step(1.0 / 240.0, t + f64::from(sub) / 240.0, &environment, None);
@@ -465,13 +465,13 @@ pub fn growth_from_zero(model: &PlantModel, gravity: Vec2) -> Vec<Metric> {
         finite &= coarse.is_finite() && fine.is_finite();
         for (i, segment) in model.segments.iter().enumerate() {
             let full = f64::from(segment.length).max(f64::MIN_POSITIVE);
-            disagreement = disagreement.max((coarse.state.length[i] - fine.state.length[i]).abs() / full);
-            overshoot = overshoot.max((coarse.state.length[i] - f64::from(segment.length)) / full);
-            decreases += u32::from(coarse.state.length[i] < before[i]);
+            disagreement = disagreement.max((coarse.state().length[i] - fine.state().length[i]).abs() / full);
+            overshoot = overshoot.max((coarse.state().length[i] - f64::from(segment.length)) / full);
+            decreases += u32::from(coarse.state().length[i] < before[i]);
         }
     }
     let incomplete =
-        coarse.state.length.iter().zip(&model.segments).filter(|(l, s)| **l != f64::from(s.length)).count();
+        coarse.state().length.iter().zip(&model.segments).filter(|(l, s)| **l != f64::from(s.length)).count();
     vec![
         Metric::at_most("growth_from_zero.non_finite", f64::from(u8::from(!finite)), 0.0, ""),
         Metric::at_most("growth_from_zero.dt_disagreement", disagreement, 1e-6, "L"),
@@ -545,11 +545,10 @@ pub fn bad_parameters(list: &SegmentList, path: &Path) -> Vec<Metric> {
 /// rest angle and moving: it must never grow (backward Euler is a contraction of it).
 pub fn unforced_energy(model: &PlantModel, seconds: f64) -> Vec<Metric> {
     let mut plant = Plant::new(Arc::new(grown(model)), 0.0);
-    for (i, (angle, omega)) in plant.state.angle.iter_mut().zip(plant.state.omega.iter_mut()).enumerate() {
+    plant.set_motion(|i, angle, omega| {
         *angle += if i % 2 == 0 { 0.2 } else { -0.15 };
         *omega = if i % 3 == 0 { 1.0 } else { -0.5 };
-    }
-    plant.update_pose();
+    });
     let environment = Environment::still(Vec2::ZERO);
     let mut previous = plant.energy();
     let mut worst = 0f64;

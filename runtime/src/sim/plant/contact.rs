@@ -281,7 +281,7 @@ mod tests {
                 skipping.step(1.0 / 60.0, time, &environment, Some(&terrain));
                 let every_joint = Ground { terrain: &terrain, slope: 0.0, margin: f32::INFINITY };
                 sampling.step_on(Integrator::BackwardEuler, 1.0 / 60.0, time, &environment, Some(every_joint));
-                assert_eq!(skipping.state, sampling.state, "step {n}");
+                assert_eq!(skipping.state(), sampling.state(), "step {n}");
                 sampled += u64::from(skipping.terrain_samples());
                 total += u64::from(sampling.terrain_samples());
                 pushed |= (0..skipping.model.segments.len()).any(|i| terrain.depth(skipping.world_end(i)) > -0.05);

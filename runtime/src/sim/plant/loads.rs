@@ -180,7 +180,7 @@ mod tests {
     /// centre: torque and `r . F` of the forces, and the second moment of the masses, about the
     /// joint.
     fn loads_reference(plant: &Plant, time: f64, environment: &Environment) -> Vec<[f64; 3]> {
-        let (model, state) = (&*plant.model, &plant.state);
+        let (model, state) = (&*plant.model, plant.state());
         let wind = environment.wind.as_ref().map_or(Vec2::ZERO, |w| w.velocity_at(time, model.root));
         let drag = environment.wind.as_ref().map_or(0.0, |w| w.drag);
         let beyond = |i: usize, mut j: usize| loop {
@@ -239,7 +239,7 @@ mod tests {
         let mut plant = Plant::new(model.clone(), 0.0);
         for n in 0..120 {
             plant.step(1.0 / 60.0, f64::from(n) / 60.0, &gusty(), None);
-            let reference = rest_inertia(&model, &model.rest_directions(), &plant.state.length);
+            let reference = rest_inertia(&model, &model.rest_directions(), &plant.state().length);
             for (i, &expected) in reference.iter().enumerate() {
                 let got = plant.inertia(i);
                 assert!(

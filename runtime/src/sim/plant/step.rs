@@ -77,7 +77,9 @@ pub(super) enum Integrator {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plant {
     pub model: Arc<PlantModel>,
-    pub state: PlantState,
+    /// Read through [`Plant::state`]: the step keeps copies of it in `joints`, so it is written only
+    /// here.
+    state: PlantState,
     /// Each segment's constants, rest-pose inertia, load and scratch (see [`Joint`]).
     pub(super) joints: Vec<Joint>,
     /// The rest pose at the current lengths; recomputed only while growing.
@@ -137,9 +139,18 @@ impl Plant {
         plant
     }
 
+    /// Sets each joint's relative angle and rate (`set(i, angle, rate)`), then the pose that
+    /// follows from them: the way to start a plant off its rest pose.
+    pub fn set_motion(&mut self, mut set: impl FnMut(usize, &mut f32, &mut f32)) {
+        for (i, (angle, omega)) in self.state.angle.iter_mut().zip(&mut self.state.omega).enumerate() {
+            set(i, angle, omega);
+        }
+        self.update_pose();
+    }
+
     /// Recomputes absolute angles, directions, bases and their velocities from the relative
     /// angles, rates and lengths.
-    pub fn update_pose(&mut self) {
+    fn update_pose(&mut self) {
         let (model, topology) = (&*self.model, &self.topology);
         self.terrain_samples = pose(model, topology, &mut self.joints, &mut self.state, None, |_, _, _, _| {});
     }
@@ -205,6 +216,11 @@ impl Plant {
                 })
             }
         };
+    }
+
+    /// Every segment's length, angle, rate and pose after the last step.
+    pub fn state(&self) -> &PlantState {
+        &self.state
     }
 
     /// How many joints the last step sampled the terrain at; the slope bound ruled out the others.

@@ -67,7 +67,7 @@ impl SymplecticStepper {
             environment.wind.as_ref().map_or((0.0, 0.0), |w| (w.velocity.length() * (1.0 + w.gust), w.drag));
         let acceleration = environment.gravity.length() + drag * wind;
         for (i, segment) in model.segments.iter().enumerate() {
-            if plant.state.length[i] != f64::from(segment.length) {
+            if plant.state().length[i] != f64::from(segment.length) {
                 return Err(ExplicitRefusal::StillGrowing { segment: i });
             }
             if segment.length == 0.0 {
@@ -141,7 +141,7 @@ mod tests {
         let mut blew_up = false;
         for n in 0..600 {
             SymplecticStepper::step_unchecked(&mut symplectic, h, f64::from(n) * f64::from(h), &environment);
-            if !symplectic.is_finite() || symplectic.state.omega.iter().any(|w| w.abs() > 1e6) {
+            if !symplectic.is_finite() || symplectic.state().omega.iter().any(|w| w.abs() > 1e6) {
                 blew_up = true;
                 break;
             }
@@ -150,7 +150,7 @@ mod tests {
         let mut implicit = Plant::new(model, 0.0);
         run(&mut implicit, &environment, h, 10.0, |plant| {
             assert!(plant.is_finite());
-            assert!(plant.state.omega.iter().all(|w| w.abs() * h < std::f32::consts::PI));
+            assert!(plant.state().omega.iter().all(|w| w.abs() * h < std::f32::consts::PI));
         });
     }
 
@@ -160,7 +160,10 @@ mod tests {
         for omega_h in [1.9f32, 10.0, 100.0, 1000.0] {
             let mut implicit = Plant::new(chain(stiffness_for(omega_h)), 0.0);
             run(&mut implicit, &environment, h, 10.0, |plant| {
-                assert!(plant.is_finite() && plant.state.omega.iter().all(|w| w.abs() * h < 1.0), "omega h {omega_h}");
+                assert!(
+                    plant.is_finite() && plant.state().omega.iter().all(|w| w.abs() * h < 1.0),
+                    "omega h {omega_h}"
+                );
             });
         }
         // Whatever the explicit stepper accepts stays bounded; it must accept something.
@@ -172,7 +175,7 @@ mod tests {
             for n in 0..600 {
                 stepper.step(&mut symplectic, f64::from(n) * f64::from(h), &environment, None);
                 assert!(
-                    symplectic.is_finite() && symplectic.state.omega.iter().all(|w| w.abs() * h < 1.0),
+                    symplectic.is_finite() && symplectic.state().omega.iter().all(|w| w.abs() * h < 1.0),
                     "k {root_stiffness}"
                 );
             }
