@@ -123,7 +123,7 @@ fn hand_edited_and_deleted_outputs_are_detected_and_rebuilt() {
     );
     assert!(check.stdout().contains("stale: copy:notes: output build-out/files/notes missing"), "{}", check.all());
     assert_eq!(project.built(&["build", "--all"]), ["copy:notes", "sdf:hills"]);
-    assert_eq!(differences(&clean, &project.snapshot()), Vec::<String>::new());
+    project.assert_build_out_is(&clean, "against a clean build");
 }
 
 #[test]
@@ -381,7 +381,7 @@ fn a_project_moved_to_another_folder_and_environment_rebuilds_nothing() {
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(!stdout.contains("\"event\":\"started\""), "{stdout}");
     assert!(stdout.contains("\"up_to_date\":7"), "{stdout}");
-    assert_eq!(differences(&before, &moved.snapshot()), Vec::<String>::new());
+    moved.assert_build_out_is(&before, "the moved copy");
     // And the moved copy still notices a real change.
     moved.write("notes.txt", b"moved notes\n");
     assert_eq!(moved.built(&["build", "--all"]), ["copy:notes", "copy:notes-raw"]);
@@ -538,7 +538,7 @@ fn a_generated_build_ninja_builds_the_same_bytes_and_restat_prunes() {
     ninja(&[]);
     let mut expected = by_sprig.snapshot();
     expected.remove("manifest.json");
-    assert_eq!(differences(&expected, &by_ninja.snapshot()), Vec::<String>::new());
+    by_ninja.assert_build_out_is(&expected, "built by ninja");
     assert!(ninja(&[]).contains("no work to do"));
     // Same bytes, newer mtime: the sdf edge runs, writes nothing new, and restat skips the scene.
     let later = SystemTime::now() + Duration::from_secs(60);

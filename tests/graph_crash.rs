@@ -10,7 +10,7 @@ use std::process::{Child, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use graph_support::{Project, differences, disc_tga};
+use graph_support::{Project, disc_tga};
 
 /// The sample project after a change that rebuilds most of it: new mask bytes, a new setting,
 /// a new copy source.
@@ -51,17 +51,12 @@ fn every_step(
         let (code, name) = abort_at(&project, step, env);
         if code == 0 {
             // Past the last step: the build finished.
-            assert_eq!(differences(expected, &project.snapshot()), Vec::<String>::new(), "uninterrupted");
+            project.assert_build_out_is(expected, "uninterrupted");
             return steps;
         }
         assert_eq!(code, -1, "step {step}: the build should have been killed (exit by signal)");
         let rebuilt = project.ok(&["build", "--all"]);
-        assert_eq!(
-            differences(expected, &project.snapshot()),
-            Vec::<String>::new(),
-            "killed at step {name}\n{}",
-            rebuilt.all()
-        );
+        project.assert_build_out_is(expected, &format!("killed at step {name}\n{}", rebuilt.all()));
         assert!(
             project.built(&["build", "--all"]).is_empty(),
             "killed at step {name}: the build after the rebuild ran something"
@@ -73,21 +68,18 @@ fn every_step(
 
 #[test]
 fn a_first_build_killed_at_any_step_then_rebuilt_equals_a_clean_build() {
-    let clean = Project::sample();
-    clean.ok(&["build", "--all"]);
-    let steps = every_step(&Project::sample(), &|_| {}, &clean.snapshot(), &[]).len();
+    let clean = Project::clean_sample_build(|_| {});
+    let steps = every_step(&Project::sample(), &|_| {}, &clean, &[]).len();
     assert!(steps > 40, "only {steps} steps: the fault injection does not reach the outputs");
 }
 
 #[test]
 fn an_incremental_build_killed_at_any_step_then_rebuilt_equals_a_clean_build() {
-    let clean = Project::sample();
-    change(&clean);
-    clean.ok(&["build", "--all"]);
+    let clean = Project::clean_sample_build(change);
     let before = Project::sample();
     before.ok(&["build", "--all"]);
     change(&before);
-    let steps = every_step(&before, &|_| {}, &clean.snapshot(), &[]).len();
+    let steps = every_step(&before, &|_| {}, &clean, &[]).len();
     assert!(steps > 20, "only {steps} steps");
 }
 
@@ -97,12 +89,10 @@ fn an_incremental_build_killed_at_any_step_then_rebuilt_equals_a_clean_build() {
 /// the state log and never saving the stat cache.
 fn one_mask_changed() -> (Project, Vec<u8>, std::collections::BTreeMap<String, Vec<u8>>) {
     let mask = disc_tga(48, 32, (30.0, 10.0), 11.0);
-    let clean = Project::sample();
-    clean.write("masks/hills.tga", &mask);
-    clean.ok(&["build", "--all"]);
+    let clean = Project::clean_sample_build(|clean| clean.write("masks/hills.tga", &mask));
     let before = Project::sample();
     before.ok(&["build", "--all"]);
-    (before, mask, clean.snapshot())
+    (before, mask, clean)
 }
 
 /// Before each killed build: a no-op in the copy (writing its fast path), then the mask change.
@@ -189,12 +179,7 @@ fn a_build_killed_by_sigkill_at_many_moments_then_rebuilt_equals_a_clean_build()
         let _ = child.kill();
         let _ = child.wait();
         let rebuilt = project.ok(&["build", "--all"]);
-        assert_eq!(
-            differences(&expected, &project.snapshot()),
-            Vec::<String>::new(),
-            "killed at {tenth}/10\n{}",
-            rebuilt.all()
-        );
+        project.assert_build_out_is(&expected, &format!("killed at {tenth}/10\n{}", rebuilt.all()));
         assert!(project.built(&["build", "--all"]).is_empty(), "killed at {tenth}/10: the next build ran something");
     }
 }
@@ -293,9 +278,7 @@ fn a_second_build_waits_for_the_first_or_fails_at_once_with_no_wait() {
         serde_json::from_str::<serde_json::Value>(&line).unwrap_or_else(|_| panic!("not JSON: {line}"));
     }
 
-    let clean = Project::sample();
-    clean.ok(&["build", "--all"]);
-    assert_eq!(differences(&clean.snapshot(), &project.snapshot()), Vec::<String>::new());
+    project.assert_build_out_is(&Project::clean_sample_build(|_| {}), "against a clean build");
 }
 
 /// A multi-output node's commit killed at each of its steps (every file staged, its journal,
@@ -344,7 +327,7 @@ fn a_multi_output_commit_killed_between_its_renames_is_rolled_back_whole_by_the_
             "killed at {name}: sdf:rocks has a mixed set after recovery\n{stderr}"
         );
         project.ok(&["build", "--all"]);
-        assert_eq!(differences(&new_set, &project.snapshot()), Vec::<String>::new(), "killed at {name}");
+        project.assert_build_out_is(&new_set, &format!("killed at {name}"));
         let journals = project.out(".sprig/commits");
         assert!(!journals.exists() || std::fs::read_dir(&journals).expect("list").count() == 0, "killed at {name}");
         steps.push(name);

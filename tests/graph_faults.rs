@@ -7,7 +7,7 @@ mod graph_support;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use graph_support::{MANIFEST, Project, differences};
+use graph_support::{MANIFEST, Project};
 
 /// The outputs of `sdf.rocks`, in the order the node declares them.
 const ROCKS: [&str; 3] = ["sdf/rocks.tga", "sdf/rocks.dds", "sdf/rocks.r32f.dds"];
@@ -83,10 +83,7 @@ fn an_output_that_cannot_be_replaced_midway_leaves_every_output_of_its_node_as_i
     // the result equals a clean build of the new manifest.
     std::fs::remove_dir_all(&blocked).expect("free the place");
     assert!(project.built(&["build", "--all"]).contains(&"sdf:rocks".to_owned()));
-    let clean = Project::sample();
-    rocks_spread_5(&clean);
-    clean.ok(&["build", "--all"]);
-    assert_eq!(differences(&clean.snapshot(), &project.snapshot()), Vec::<String>::new());
+    project.assert_build_out_is(&Project::clean_sample_build(rocks_spread_5), "against a clean build");
 }
 
 /// A build whose bookkeeping file `blocked` (under `build-out/`) cannot be written, because a
@@ -111,10 +108,7 @@ fn a_manifest_that_cannot_be_written_still_gets_the_summary_and_keeps_the_state(
     std::fs::remove_dir_all(project.out("manifest.json")).expect("free the place");
     // The records were saved: nothing rebuilds, and the manifest is written again.
     assert_eq!(project.built(&["build", "--all"]), Vec::<String>::new());
-    let clean = Project::sample();
-    rocks_spread_5(&clean);
-    clean.ok(&["build", "--all"]);
-    assert_eq!(differences(&clean.snapshot(), &project.snapshot()), Vec::<String>::new());
+    project.assert_build_out_is(&Project::clean_sample_build(rocks_spread_5), "against a clean build");
 }
 
 /// The same after one edited source (the change path, which patches `manifest.json` in place):
@@ -135,10 +129,8 @@ fn a_manifest_that_cannot_be_patched_on_the_change_path_still_gets_the_summary()
     assert!(stderr.contains("manifest.json: cannot"), "{stderr}");
     std::fs::remove_dir_all(&manifest).expect("free the place");
     assert_eq!(project.built(&["build", "--all"]), Vec::<String>::new());
-    let clean = Project::sample();
-    clean.write("notes.txt", b"other notes\n");
-    clean.ok(&["build", "--all"]);
-    assert_eq!(differences(&clean.snapshot(), &project.snapshot()), Vec::<String>::new());
+    let expected = Project::clean_sample_build(|clean| clean.write("notes.txt", b"other notes\n"));
+    project.assert_build_out_is(&expected, "against a clean build");
 }
 
 #[test]
@@ -151,14 +143,8 @@ fn a_state_or_stat_cache_that_cannot_be_saved_is_an_error_naming_it_after_the_su
         assert!(run.stdout().contains(" built, "), "{blocked}: no summary line:\n{}", run.all());
         assert!(run.stderr().contains(&format!("{blocked}: {says}")), "{blocked}: {}", run.all());
         // The manifest was still written, from the records in memory.
-        let clean = Project::sample();
-        rocks_spread_5(&clean);
-        clean.ok(&["build", "--all"]);
-        assert_eq!(
-            project.snapshot().get("manifest.json"),
-            clean.snapshot().get("manifest.json"),
-            "{blocked}: manifest.json"
-        );
+        let clean = Project::clean_sample_build(rocks_spread_5);
+        assert_eq!(project.snapshot().get("manifest.json"), clean.get("manifest.json"), "{blocked}: manifest.json");
     }
 }
 
@@ -168,9 +154,7 @@ fn a_graph_snapshot_that_cannot_be_written_is_only_a_warning() {
     std::fs::create_dir_all(project.out(".sprig/graph/inside")).expect("folder");
     let run = project.ok(&["build", "--all"]);
     assert!(run.stderr().contains("warning: cannot save the planned graph"), "{}", run.all());
-    let clean = Project::sample();
-    clean.ok(&["build", "--all"]);
-    assert_eq!(differences(&clean.snapshot(), &project.snapshot()), Vec::<String>::new());
+    project.assert_build_out_is(&Project::clean_sample_build(|_| {}), "against a clean build");
 }
 
 /// Thirteen quick nodes and a long one (its commit stalls, by fault injection, for two minutes):

@@ -130,6 +130,19 @@ impl Project {
         snapshot(&self.root().join("build-out"))
     }
 
+    /// `build-out/` of the sample project edited by `edit`, then built from nothing.
+    pub fn clean_sample_build(edit: impl FnOnce(&Project)) -> BTreeMap<String, Vec<u8>> {
+        let clean = Self::sample();
+        edit(&clean);
+        clean.ok(&["build", "--all"]);
+        clean.snapshot()
+    }
+
+    /// Fails, naming every file that differs, unless `build-out/` holds exactly `expected`.
+    pub fn assert_build_out_is(&self, expected: &BTreeMap<String, Vec<u8>>, context: &str) {
+        assert_eq!(differences(expected, &self.snapshot()), Vec::<String>::new(), "{context}");
+    }
+
     /// A copy of the whole project (sources and build-out) in a new folder.
     pub fn duplicate(&self) -> Self {
         let copy = Self::empty();
