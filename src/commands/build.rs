@@ -86,6 +86,12 @@ fn remote_cache(args: &BuildArgs, project: &Project) -> Result<Option<Remote>> {
         _ => input_error(format!("--remote-cache: {problem}")),
     })?;
     remote.cost_model = from_env("SPRIG_REMOTE_COST_MODEL").is_none_or(|value| value != "0");
+    if let Some(value) = from_env("SPRIG_REMOTE_INLINE_BYTES") {
+        remote.inline_bytes = value
+            .trim()
+            .parse()
+            .map_err(|_| input_error(format!("SPRIG_REMOTE_INLINE_BYTES={value:?}: not a number of bytes")))?;
+    }
     Ok(Some(remote))
 }
 

@@ -224,5 +224,6 @@ fn upload(
             .map(|(path, _, hash)| (path.as_str().to_owned(), files::hash_text(hash)))
             .collect(),
     };
-    remote::store(remote.store.as_ref(), action, &outputs, &meta, executed.duration, heads)
+    let entry = remote::EntryOptions { meta: &meta, conversion: executed.duration, inline_bytes: remote.inline_bytes };
+    remote::store(remote.store.as_ref(), action, &outputs, entry, heads)
 }

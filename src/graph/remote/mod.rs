@@ -72,6 +72,9 @@ pub struct Remote {
     /// A read-only build converts the nodes predicted to be cheaper than a download without
     /// asking ([`cost`]); off, it asks for every node. Uploading builds always ask.
     pub cost_model: bool,
+    /// An uploading build inlines outputs of at most this many bytes in their entries
+    /// ([`INLINE_FILE_LIMIT`]; 0: none).
+    pub inline_bytes: usize,
 }
 
 impl Remote {
@@ -84,12 +87,29 @@ impl Remote {
         roots: Option<&[u8]>,
     ) -> Result<Self, String> {
         let store = http::HttpStore::new(url, auth, timeouts, roots)?;
-        Ok(Self { store: Arc::new(store), upload, display: url.trim_end_matches('/').to_owned(), cost_model: true })
+        Ok(Self {
+            store: Arc::new(store),
+            upload,
+            display: url.trim_end_matches('/').to_owned(),
+            cost_model: true,
+            inline_bytes: INLINE_FILE_LIMIT,
+        })
     }
 }
 
-/// The largest action-cache entry sprig reads (an entry lists a node's few outputs).
+/// The largest action-cache entry sprig reads (an entry lists a node's few outputs, and inlines
+/// at most [`INLINE_ENTRY_BUDGET`] of their bytes).
 const ACTION_LIMIT: u64 = 1 << 20;
+
+/// An uploaded output of at most this many bytes is inlined in its action entry (REAPI
+/// `OutputFile.contents`) as well as stored in the CAS, so that a reader downloads the node with
+/// one request instead of one plus one per output. Chosen by measurement
+/// (docs/perf/remote-cache.md, 2026-12-20 afternoon); `SPRIG_REMOTE_INLINE_BYTES` overrides it.
+pub const INLINE_FILE_LIMIT: usize = 64 << 10;
+
+/// At most this many bytes are inlined in one entry, whatever the per-file limit: well under the
+/// [`ACTION_LIMIT`] every reader accepts.
+pub const INLINE_ENTRY_BUDGET: usize = 256 << 10;
 
 /// Domain separation: no Bazel action digest (the SHA-256 of an `Action` message) can equal it.
 const ACTION_CONTEXT: &[u8] = b"sprig asset graph node, remote cache version 1\0";
@@ -127,7 +147,7 @@ pub enum Lookup {
 /// paths: an entry that lists others is refused, as is a blob that does not match its digest.
 pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<Lookup, StoreError> {
     let Some(entry) = store.get(Space::Ac, action, ACTION_LIMIT)? else { return Ok(Lookup::Miss) };
-    let result = ActionResult::decode(entry.as_slice())
+    let mut result = ActionResult::decode(entry.as_slice())
         .map_err(|_| StoreError(format!("the action-cache entry {action} is not an ActionResult")))?;
     if result.exit_code != 0 {
         return Ok(Lookup::Miss);
@@ -149,7 +169,7 @@ pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<L
     for path in outputs {
         let file = result
             .output_files
-            .iter()
+            .iter_mut()
             .find(|file| file.path == *path)
             .ok_or_else(|| StoreError(format!("the action-cache entry {action} has no {path}")))?;
         let digest = file
@@ -157,12 +177,21 @@ pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<L
             .as_ref()
             .filter(|digest| digest.is_well_formed() && digest.size_bytes >= 0)
             .ok_or_else(|| StoreError(format!("the action-cache entry {action} has no valid digest for {path}")))?;
-        let Some(bytes) = store.get(Space::Cas, &digest.hash, digest.size_bytes as u64)? else {
-            return Ok(Lookup::Miss);
+        // Inlined bytes (or an empty file, which needs none) save the blob's request; they are
+        // verified against the digest exactly as a blob is.
+        let inlined = !file.contents.is_empty() || digest.size_bytes == 0;
+        let bytes = if inlined {
+            std::mem::take(&mut file.contents)
+        } else {
+            let Some(bytes) = store.get(Space::Cas, &digest.hash, digest.size_bytes as u64)? else {
+                return Ok(Lookup::Miss);
+            };
+            bytes
         };
         if !digest.matches(&bytes) {
             return Err(StoreError(format!(
-                "the blob of {path} does not match its digest ({} bytes received, {} expected); nothing of it was written",
+                "the {} of {path} does not match its digest ({} bytes received, {} expected); nothing of it was written",
+                if inlined { "bytes inlined in the entry" } else { "blob" },
                 bytes.len(),
                 digest.size_bytes
             )));
@@ -176,18 +205,30 @@ pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<L
     Ok(Lookup::Hit { files, meta, conversion })
 }
 
+/// What [`store`] writes for one node besides its outputs.
+#[derive(Debug, Clone, Copy)]
+pub struct EntryOptions<'a> {
+    pub meta: &'a NodeMeta,
+    /// How long the conversion took (recorded in the entry).
+    pub conversion: Duration,
+    /// Outputs of at most this many bytes are inlined in the entry too (within
+    /// [`INLINE_ENTRY_BUDGET`], in declared order).
+    pub inline_bytes: usize,
+}
+
 /// Uploads a node's outputs (`(path, bytes)` in declared order), each only if the server does not
 /// have it yet (a `HEAD` first, as `heads` decides: outputs repeat across nodes and builds, and a
-/// `PUT` sends the bytes), and then its entry, which records that the conversion took
-/// `conversion`.
+/// `PUT` sends the bytes), and then its entry. Every output goes into the CAS, inlined or not, so
+/// the entry stays valid for a server that drops inlined bytes or checks that its blobs exist.
 pub fn store(
     store: &dyn BlobStore,
     action: &str,
     outputs: &[(&str, &[u8])],
-    meta: &NodeMeta,
-    conversion: Duration,
+    entry: EntryOptions<'_>,
     heads: &std::sync::Mutex<cost::HeadPolicy>,
 ) -> Result<(), StoreError> {
+    let EntryOptions { meta, conversion, inline_bytes } = entry;
+    let mut inline_left = INLINE_ENTRY_BUDGET;
     let mut output_files = Vec::with_capacity(outputs.len());
     for (path, bytes) in outputs {
         let digest = Digest::of(bytes);
@@ -209,7 +250,18 @@ pub fn store(
                 policy.remember(&digest.hash);
             }
         }
-        output_files.push(OutputFile { path: (*path).to_owned(), digest: Some(digest), is_executable: false });
+        let contents = if bytes.len() <= inline_bytes.min(inline_left) {
+            inline_left -= bytes.len();
+            bytes.to_vec()
+        } else {
+            Vec::new()
+        };
+        output_files.push(OutputFile {
+            path: (*path).to_owned(),
+            digest: Some(digest),
+            is_executable: false,
+            contents,
+        });
     }
     let stdout_raw =
         serde_json::to_vec(meta).map_err(|error| StoreError(format!("cannot encode metadata: {error}")))?;
@@ -256,12 +308,98 @@ mod tests {
     use super::*;
 
     fn entry_round_trip() -> (MemoryStore, String) {
+        entry_round_trip_inlining(0)
+    }
+
+    fn entry_round_trip_inlining(inline_bytes: usize) -> (MemoryStore, String) {
         let memory = MemoryStore::default();
         let action = action_hash(&[7; 32]);
         let meta = NodeMeta { warnings: vec!["w".into()], extra_inputs: vec![("assets-src/a".into(), "00".into())] };
         let outputs: [(&str, &[u8]); 3] = [("build-out/a", b"one"), ("build-out/b", b"one"), ("build-out/c", b"")];
-        store(&memory, &action, &outputs, &meta, Duration::from_micros(1500), &Default::default()).expect("store");
+        let entry = EntryOptions { meta: &meta, conversion: Duration::from_micros(1500), inline_bytes };
+        store(&memory, &action, &outputs, entry, &Default::default()).expect("store");
         (memory, action)
+    }
+
+    /// A store that counts its `GET`s per space.
+    #[derive(Debug, Default)]
+    struct Counting {
+        inner: MemoryStore,
+        gets: std::sync::Mutex<Vec<Space>>,
+    }
+
+    impl BlobStore for Counting {
+        fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError> {
+            self.gets.lock().expect("lock").push(space);
+            self.inner.get(space, hash, limit)
+        }
+        fn contains(&self, space: Space, hash: &str) -> Result<bool, StoreError> {
+            self.inner.contains(space, hash)
+        }
+        fn put(&self, space: Space, hash: &str, bytes: &[u8]) -> Result<(), StoreError> {
+            self.inner.put(space, hash, bytes)
+        }
+    }
+
+    fn entry_of(memory: &MemoryStore, action: &str) -> ActionResult {
+        let blobs = memory.blobs.lock().expect("lock");
+        ActionResult::decode(blobs[&(Space::Ac, action.to_owned())].as_slice()).expect("decode")
+    }
+
+    #[test]
+    fn inlined_outputs_are_read_from_the_entry_alone_and_still_stored_in_the_cas() {
+        let (memory, action) = entry_round_trip_inlining(INLINE_FILE_LIMIT);
+        // Every blob is in the CAS as well ("one" and ""), plus the entry.
+        assert_eq!(memory.blobs.lock().expect("lock").len(), 3);
+        let contents: Vec<Vec<u8>> = entry_of(&memory, &action).output_files.into_iter().map(|f| f.contents).collect();
+        assert_eq!(contents, vec![b"one".to_vec(), b"one".to_vec(), Vec::new()]);
+        let counting = Counting { inner: memory, gets: Default::default() };
+        let found = lookup(&counting, &action, &["build-out/a", "build-out/b", "build-out/c"]).expect("lookup");
+        let Lookup::Hit { files, .. } = found else { panic!("a miss") };
+        assert_eq!(files, vec![b"one".to_vec(), b"one".to_vec(), Vec::new()]);
+        assert_eq!(*counting.gets.lock().expect("lock"), vec![Space::Ac], "one request for the node");
+        // Without inlining: the entry, then one GET per non-empty output (the empty one needs none).
+        let (memory, action) = entry_round_trip();
+        let counting = Counting { inner: memory, gets: Default::default() };
+        lookup(&counting, &action, &["build-out/a", "build-out/b", "build-out/c"]).expect("lookup");
+        assert_eq!(*counting.gets.lock().expect("lock"), vec![Space::Ac, Space::Cas, Space::Cas]);
+    }
+
+    #[test]
+    fn outputs_over_the_limits_are_not_inlined() {
+        let inlined_sizes = |outputs: &[(&str, &[u8])], inline_bytes: usize| {
+            let memory = MemoryStore::default();
+            let action = action_hash(&[3; 32]);
+            let meta = NodeMeta::default();
+            let entry = EntryOptions { meta: &meta, conversion: Duration::ZERO, inline_bytes };
+            store(&memory, &action, outputs, entry, &Default::default()).expect("store");
+            let sizes: Vec<usize> = entry_of(&memory, &action).output_files.iter().map(|f| f.contents.len()).collect();
+            sizes
+        };
+        let ten = [1u8; 10];
+        let eleven = [2u8; 11];
+        assert_eq!(inlined_sizes(&[("build-out/s", &ten), ("build-out/l", &eleven)], 10), vec![10, 0]);
+        // The entry's budget: the first two fill it exactly, the third no longer fits.
+        let filler = vec![3u8; INLINE_ENTRY_BUDGET - 10];
+        let outputs: [(&str, &[u8]); 3] = [("build-out/s", &ten), ("build-out/f", &filler), ("build-out/t", &ten)];
+        assert_eq!(inlined_sizes(&outputs, usize::MAX), vec![10, INLINE_ENTRY_BUDGET - 10, 0]);
+        assert_eq!(inlined_sizes(&outputs[..1], 0), vec![0]);
+    }
+
+    #[test]
+    fn a_tampered_inlined_output_is_refused() {
+        let (memory, action) = entry_round_trip_inlining(INLINE_FILE_LIMIT);
+        let mut result = entry_of(&memory, &action);
+        result.output_files[1].contents = b"onf".to_vec();
+        memory.blobs.lock().expect("lock").insert((Space::Ac, action.clone()), result.encode_to_vec());
+        let outputs = ["build-out/a", "build-out/b", "build-out/c"];
+        let refused = lookup(&memory, &action, &outputs).expect_err("tampered");
+        assert!(refused.0.contains("bytes inlined in the entry of build-out/b does not match"), "{refused}");
+        // Contents given to an empty file's digest are refused too.
+        result.output_files[1].contents = b"one".to_vec();
+        result.output_files[2].contents = b"x".to_vec();
+        memory.blobs.lock().expect("lock").insert((Space::Ac, action.clone()), result.encode_to_vec());
+        assert!(lookup(&memory, &action, &outputs).is_err());
     }
 
     #[test]
@@ -287,7 +425,9 @@ mod tests {
         // Another node with one known output and one new one: only the new one is sent.
         let second = action_hash(&[9; 32]);
         let outputs: [(&str, &[u8]); 2] = [("build-out/a", b"one"), ("build-out/d", b"two")];
-        store(&memory, &second, &outputs, &NodeMeta::default(), Duration::ZERO, &Default::default()).expect("store");
+        let meta = NodeMeta::default();
+        let entry = EntryOptions { meta: &meta, conversion: Duration::ZERO, inline_bytes: 0 };
+        store(&memory, &second, &outputs, entry, &Default::default()).expect("store");
         let puts = memory.puts.lock().expect("lock").clone();
         assert_eq!(cas_puts(&memory), 3);
         assert_eq!(puts.last(), Some(&(Space::Ac, second)));

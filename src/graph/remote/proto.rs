@@ -41,6 +41,10 @@ pub struct OutputFile {
     pub digest: Option<Digest>,
     #[prost(bool, tag = "4")]
     pub is_executable: bool,
+    /// The file's bytes inlined in the entry (empty: not inlined, fetch `/cas/<digest>`). sprig
+    /// inlines small outputs so that a download is one request; the blob is in the CAS as well.
+    #[prost(bytes = "vec", tag = "5")]
+    pub contents: Vec<u8>,
 }
 
 /// `build.bazel.remote.execution.v2.ActionResult`: the action cache's value.
@@ -115,6 +119,7 @@ mod tests {
                 path: "a".into(),
                 digest: Some(Digest { hash: "ab".into(), size_bytes: 300 }),
                 is_executable: false,
+                contents: Vec::new(),
             }],
             exit_code: 0,
             stdout_raw: b"x".to_vec(),

@@ -23,7 +23,7 @@ fn including(included: &str) -> TestProject {
 
 fn run_remote(project: &TestProject, store: &Arc<MemoryStore>, upload: bool) -> Summary {
     // The cost model off: every node asks, so the counts below do not depend on timing.
-    let remote = Remote { store: store.clone(), upload, display: "memory".into(), cost_model: false };
+    let remote = Remote { store: store.clone(), upload, display: "memory".into(), cost_model: false, inline_bytes: 0 };
     let options = BuildOptions { remote: Some(remote), ..options(Mode::Build, 2, 2, None) };
     exec::run(&project.open().expect("open"), kinds_v1(), &options, &mut Reporter::silent()).expect("build")
 }
@@ -94,7 +94,7 @@ fn a_store_slower_than_converting_is_asked_only_for_the_first_nodes_and_a_probe(
     };
     let store = Arc::new(SlowStore::default());
     let build = |project: &TestProject, upload: bool| {
-        let remote = Remote { store: store.clone(), upload, display: "slow".into(), cost_model: true };
+        let remote = Remote { store: store.clone(), upload, display: "slow".into(), cost_model: true, inline_bytes: 0 };
         let options = BuildOptions { remote: Some(remote), ..options(Mode::Build, 2, 2, None) };
         exec::run(&project.open().expect("open"), kinds_v1(), &options, &mut Reporter::silent()).expect("build")
     };
