@@ -3,6 +3,7 @@
 
   benches/remote_cache.py DIR [--sprig target/debug/sprig] [--assets 1000] [--rounds 3]
                               [--size 64] [--no-samples] [--nginx /usr/sbin/nginx] [--json OUT]
+                              [--compare-plain] [--no-cost-model]
 
 Two projects: the repository's sample assets (assets-src/), and a generated one of N distance
 fields (disc masks of --size pixels square, 64 by default, with a spread of 4 and the tga and dds formats). nginx with WebDAV runs
@@ -88,12 +89,12 @@ def child_cpu():
     return usage.ru_utime + usage.ru_stime
 
 
-def timed(cmd, cwd, cpu=None):
+def timed(cmd, cwd, cpu=None, env=None):
     """Wall seconds and the summary line; appends sprig's own CPU seconds (user + system, not the
-    server's) to `cpu` when given."""
+    server's) to `cpu` when given. `env`: variables added to the environment."""
     cpu_before = child_cpu()
     started = time.perf_counter()
-    out = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    out = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env={**os.environ, **(env or {})})
     elapsed = time.perf_counter() - started
     if out.returncode != 0:
         sys.exit(f"{' '.join(cmd)} failed:\n{out.stdout}\n{out.stderr}")
@@ -115,34 +116,52 @@ def access_lines(folder):
         return 0
 
 
-def measure(name, sources, work, sprig, url, server, rounds):
+def measure(name, sources, work, sprig, url, server, rounds, desk_env=None, compare_plain=False):
+    """`compare_plain`: also fill a second instance of the cache with entries that inline nothing
+    (SPRIG_REMOTE_INLINE_BYTES=0, the format before inlining) and time a desk from it in each
+    round, right after the desk from the inlining cache."""
     ci = os.path.join(work, name + "-ci")
-    checkout(sources, ci)
-    fill, line = timed([sprig, "build", "--all", "-C", ci, "--remote-cache", url, "--remote-upload"], ci)
-    print(f"{name}: CI build with upload {fill:.2f} s ({line})", flush=True)
-    local, remote, no_op_requests, cpu_local, cpu_remote = [], [], [], [], []
+    caches = [("cache", url, {})]
+    if compare_plain:
+        caches.append(("plain", url + "-plain", {"SPRIG_REMOTE_INLINE_BYTES": "0"}))
+    fills = {}
+    for label, cache_url, ci_env in caches:
+        checkout(sources, ci)
+        fill, line = timed([sprig, "build", "--all", "-C", ci, "--remote-cache", cache_url, "--remote-upload"], ci,
+                           env=ci_env)
+        fills[label] = fill
+        print(f"{name}: CI build with upload ({label}) {fill:.2f} s ({line})", flush=True)
+    local, cpu_local, no_op_requests = [], [], []
+    remote = {label: [] for label, _, _ in caches}
+    cpu_remote = {label: [] for label, _, _ in caches}
     for round_ in range(rounds):
         desk = os.path.join(work, name + "-desk")
         checkout(sources, desk)
         t_local, line_local = timed([sprig, "build", "--all", "-C", desk], desk, cpu_local)
-        checkout(sources, desk)
-        t_remote, line_remote = timed([sprig, "build", "--all", "-C", desk, "--remote-cache", url], desk, cpu_remote)
-        before = access_lines(server)
-        _, line_no_op = timed([sprig, "build", "--all", "-C", desk, "--remote-cache", url], desk)
-        no_op_requests.append(access_lines(server) - before)
         local.append(t_local)
-        remote.append(t_remote)
-        print(f"  round {round_}: local {t_local:.3f} s, cpu {cpu_local[-1]:.3f} s ({line_local}); from cache "
-              f"{t_remote:.3f} s, cpu {cpu_remote[-1]:.3f} s ({line_remote}); no-op: {line_no_op}, "
-              f"{no_op_requests[-1]} requests", flush=True)
-    ratios = [a / b for a, b in zip(local, remote)]
-    result = {"local_median_s": statistics.median(local), "cache_median_s": statistics.median(remote),
-              "ratio_median": statistics.median(ratios), "no_op_requests": no_op_requests,
-              "ci_fill_s": fill, "cpu_local_median_s": statistics.median(cpu_local),
-              "cpu_cache_median_s": statistics.median(cpu_remote)}
-    print(f"{name}: local {result['local_median_s']:.3f} s, from cache {result['cache_median_s']:.3f} s, "
-          f"x{result['ratio_median']:.2f} (by round: {', '.join(f'{r:.2f}' for r in ratios)}); sprig's CPU: "
-          f"local {result['cpu_local_median_s']:.3f} s, from cache {result['cpu_cache_median_s']:.3f} s", flush=True)
+        text = f"  round {round_}: local {t_local:.3f} s, cpu {cpu_local[-1]:.3f} s ({line_local})"
+        for label, cache_url, _ in caches:
+            checkout(sources, desk)
+            t_remote, line_remote = timed([sprig, "build", "--all", "-C", desk, "--remote-cache", cache_url], desk,
+                                          cpu_remote[label], env=desk_env)
+            remote[label].append(t_remote)
+            text += f"; {label} {t_remote:.3f} s, cpu {cpu_remote[label][-1]:.3f} s ({line_remote})"
+            if label == "cache":
+                before = access_lines(server)
+                _, line_no_op = timed([sprig, "build", "--all", "-C", desk, "--remote-cache", cache_url], desk)
+                no_op_requests.append(access_lines(server) - before)
+                text += f"; no-op: {line_no_op}, {no_op_requests[-1]} requests"
+        print(text, flush=True)
+    result = {"local_median_s": statistics.median(local), "cpu_local_median_s": statistics.median(cpu_local),
+              "no_op_requests": no_op_requests, "ci_fill_s": fills}
+    for label, _, _ in caches:
+        ratios = [a / b for a, b in zip(local, remote[label])]
+        result[label] = {"median_s": statistics.median(remote[label]), "ratio_median": statistics.median(ratios),
+                         "cpu_median_s": statistics.median(cpu_remote[label])}
+        print(f"{name}: local {result['local_median_s']:.3f} s, from {label} {result[label]['median_s']:.3f} s, "
+              f"x{result[label]['ratio_median']:.2f} (by round: {', '.join(f'{r:.2f}' for r in ratios)}); sprig's "
+              f"CPU: local {result['cpu_local_median_s']:.3f} s, from {label} {result[label]['cpu_median_s']:.3f} s",
+              flush=True)
     return result
 
 
@@ -156,6 +175,9 @@ def main():
     parser.add_argument("--no-samples", action="store_true")
     parser.add_argument("--nginx", default=shutil.which("nginx") or "/usr/sbin/nginx")
     parser.add_argument("--json")
+    parser.add_argument("--compare-plain", action="store_true",
+                        help="also time desks from entries that inline nothing (the format before inlining)")
+    parser.add_argument("--no-cost-model", action="store_true", help="desks ask the cache for every node")
     args = parser.parse_args()
     work = os.path.abspath(args.dir)
     os.makedirs(work, exist_ok=True)
@@ -166,14 +188,16 @@ def main():
     port = start_nginx(args.nginx, server)
     url = f"http://127.0.0.1:{port}/bench"
     results = {"load_before": os.getloadavg()}
+    desk_env = {"SPRIG_REMOTE_COST_MODEL": "0"} if args.no_cost_model else {}
     try:
         if not args.no_samples:
-            results["samples"] = measure("samples", REPO, work, sprig, url, server, args.rounds)
+            results["samples"] = measure("samples", REPO, work, sprig, url, server, args.rounds, desk_env,
+                                         args.compare_plain)
         generated = os.path.join(work, "generated-src")
         shutil.rmtree(generated, ignore_errors=True)
         generate(generated, args.assets, args.size)
         name = f"generated-{args.assets}x{args.size}px"
-        results[name] = measure(name, generated, work, sprig, url, server, args.rounds)
+        results[name] = measure(name, generated, work, sprig, url, server, args.rounds, desk_env, args.compare_plain)
     finally:
         stop_nginx(server)
     results["load_after"] = os.getloadavg()

@@ -6,7 +6,8 @@
 //! two builds can share one cache at once; the token never appears in any output. A downloaded
 //! node repeats the warnings its conversion gave; an uploading build sends no blob the server has;
 //! HTTPS works with a team's own CA and falls back on a certificate it does not trust; the cost
-//! model's local conversions ask nothing.
+//! model's local conversions ask nothing. Small outputs inlined in their entries download in one
+//! request per node, and a tampered inlined output is refused like a tampered blob.
 
 mod graph_support;
 
@@ -358,11 +359,15 @@ fn a_stalling_server_falls_back_after_the_timeout() {
     assert!(started.elapsed() < Duration::from_secs(60));
 }
 
+/// The environment of a CI build that inlines no output in its entries: every blob is fetched
+/// from the CAS (the format of entries written before inlining, which must still be read).
+const NOT_INLINING: [(&str, &str); 2] = [("SPRIG_REMOTE_COST_MODEL", "0"), ("SPRIG_REMOTE_INLINE_BYTES", "0")];
+
 /// Damages one CAS blob in the store, then a desk build must refuse it.
 fn damaged_blob(damage: impl Fn(&Path)) {
     let Some(server) = nginx(false) else { return };
     let ci = Project::sample();
-    build(&ci, &server.url(), &["--remote-upload"]);
+    build_with(&ci, &server.url(), &["--remote-upload"], &NOT_INLINING);
     let blobs = server.entries("cas");
     let largest = blobs.iter().max_by_key(|path| std::fs::metadata(path).expect("stat").len()).expect("a blob");
     damage(largest);
@@ -385,6 +390,63 @@ fn a_tampered_blob_falls_back_to_local_conversion() {
         bytes[middle] ^= 0x40;
         std::fs::write(path, &bytes).expect("tamper");
     });
+}
+
+#[test]
+fn inlined_entries_download_in_one_request_per_node_and_old_entries_are_still_read() {
+    let Some(server) = nginx(false) else { return };
+    let reference = local_reference();
+    let largest = reference.snapshot().values().map(Vec::len).max().expect("outputs");
+    assert!(largest <= 64 << 10, "every sample output is under the default inlining limit ({largest} bytes)");
+    build(&clean_checkout(&reference), &server.url(), &["--remote-upload"]);
+    // Every blob is in the CAS as well, for servers that drop inlined bytes or check blobs.
+    let distinct: std::collections::BTreeSet<Vec<u8>> = reference.snapshot().into_values().collect();
+    assert_eq!(server.entries("cas").len(), distinct.len() - 1, "all but build-out/manifest.json");
+    let before = requests(&server.access_log()).len();
+    let desk = clean_checkout(&reference);
+    let warm = build(&desk, &server.url(), &[]);
+    assert!(warm.stdout().contains(&format!("{EVERYTHING} downloaded, 0 built")), "{}", warm.all());
+    assert_same_outputs(&desk, &reference);
+    let asked: Vec<(String, String)> = requests(&server.access_log())[before..].to_vec();
+    assert_eq!(asked.len(), EVERYTHING, "one request per node: {asked:?}");
+    assert!(asked.iter().all(|(method, uri)| method == "GET" && uri.contains("/ac/")), "{asked:?}");
+
+    // Entries without inlined bytes (as written before, or by a server that drops them): the
+    // blobs are fetched from the CAS, with the same bytes.
+    std::fs::remove_dir_all(server.store("ac")).expect("evict the entries");
+    build_with(&clean_checkout(&reference), &server.url(), &["--remote-upload"], &NOT_INLINING);
+    let before = requests(&server.access_log()).len();
+    let desk = clean_checkout(&reference);
+    let warm = build(&desk, &server.url(), &[]);
+    assert!(warm.stdout().contains(&format!("{EVERYTHING} downloaded, 0 built")), "{}", warm.all());
+    assert_same_outputs(&desk, &reference);
+    let cas_gets = requests(&server.access_log())[before..].iter().filter(|(_, uri)| uri.contains("/cas/")).count();
+    assert!(cas_gets >= EVERYTHING, "{cas_gets} blob requests");
+}
+
+#[test]
+fn a_tampered_inlined_output_falls_back_to_local_conversion() {
+    let Some(server) = nginx(false) else { return };
+    let reference = local_reference();
+    build(&clean_checkout(&reference), &server.url(), &["--remote-upload"]);
+    // The largest output found inlined in an entry: one byte of it is flipped there, its length
+    // kept, so the entry still decodes and only the digest check can tell.
+    let mut outputs: Vec<Vec<u8>> = reference.snapshot().into_values().filter(|bytes| bytes.len() >= 16).collect();
+    outputs.sort_by_key(|bytes| std::cmp::Reverse(bytes.len()));
+    let entries: Vec<(PathBuf, Vec<u8>)> =
+        server.entries("ac").into_iter().map(|path| (path.clone(), std::fs::read(&path).expect("read"))).collect();
+    let (entry, mut bytes, at) = outputs
+        .iter()
+        .find_map(|output| {
+            entries.iter().find_map(|(path, bytes)| {
+                let at = bytes.windows(output.len()).position(|window| window == output.as_slice())?;
+                Some((path.clone(), bytes.clone(), at + output.len() / 2))
+            })
+        })
+        .expect("an inlined output");
+    bytes[at] ^= 0x40;
+    std::fs::write(&entry, &bytes).expect("tamper");
+    falls_back(&server.url(), EVERYTHING - 1);
 }
 
 #[test]

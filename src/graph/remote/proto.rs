@@ -159,6 +159,48 @@ mod tests {
         assert_eq!(ProtoDuration { seconds: 0, nanos: 1_000_000_000 }.to_duration(), None);
     }
 
+    /// An entry with an inlined output: bytes written out by hand (`OutputFile.contents` is field
+    /// 5, length-delimited: 0x2a), and the same bytes read by an independent reader, protoc's
+    /// schema-less `--decode_raw` (Debian's protobuf-compiler; skipped when it is not installed
+    /// unless SPRIG_REQUIRE_PEER_TOOLS is set).
+    #[test]
+    fn inlined_contents_have_the_wire_bytes_the_proto_defines() {
+        let result = ActionResult {
+            output_files: vec![OutputFile {
+                path: "a".into(),
+                digest: Some(Digest { hash: "ab".into(), size_bytes: 3 }),
+                is_executable: false,
+                contents: b"one".to_vec(),
+            }],
+            ..ActionResult::default()
+        };
+        let expected = [
+            0x12, 16, 0x0a, 1, b'a', 0x12, 6, 0x0a, 2, b'a', b'b', 0x10, 3, 0x2a, 3, b'o', b'n', b'e',
+        ];
+        let bytes = result.encode_to_vec();
+        assert_eq!(bytes, expected);
+        assert_eq!(ActionResult::decode(bytes.as_slice()).expect("decode"), result);
+
+        let protoc = std::process::Command::new("protoc")
+            .arg("--decode_raw")
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .spawn();
+        let Ok(mut protoc) = protoc else {
+            assert!(
+                std::env::var_os("SPRIG_REQUIRE_PEER_TOOLS").is_none(),
+                "protoc is not installed but SPRIG_REQUIRE_PEER_TOOLS is set (apt-get install protobuf-compiler)"
+            );
+            eprintln!("SKIPPED: protoc is not installed (apt-get install protobuf-compiler)");
+            return;
+        };
+        std::io::Write::write_all(&mut protoc.stdin.take().expect("stdin"), &bytes).expect("write");
+        let out = protoc.wait_with_output().expect("protoc");
+        assert!(out.status.success());
+        let text = String::from_utf8(out.stdout).expect("utf-8");
+        assert_eq!(text, "2 {\n  1: \"a\"\n  2 {\n    1: \"ab\"\n    2: 3\n  }\n  5: \"one\"\n}\n");
+    }
+
     #[test]
     fn unknown_fields_of_other_clients_are_skipped() {
         // exit_code 3 (field 4), an execution_metadata (9) holding only a worker_start_timestamp
