@@ -397,7 +397,7 @@ fn inlined_entries_download_in_one_request_per_node_and_old_entries_are_still_re
     let Some(server) = nginx(false) else { return };
     let reference = local_reference();
     let largest = reference.snapshot().values().map(Vec::len).max().expect("outputs");
-    assert!(largest <= 64 << 10, "every sample output is under the default inlining limit ({largest} bytes)");
+    assert!(largest <= 128 << 10, "every sample output is under the default inlining limit ({largest} bytes)");
     build(&clean_checkout(&reference), &server.url(), &["--remote-upload"]);
     // Every blob is in the CAS as well, for servers that drop inlined bytes or check blobs.
     let distinct: std::collections::BTreeSet<Vec<u8>> = reference.snapshot().into_values().collect();

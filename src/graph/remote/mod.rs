@@ -105,7 +105,7 @@ const ACTION_LIMIT: u64 = 1 << 20;
 /// `OutputFile.contents`) as well as stored in the CAS, so that a reader downloads the node with
 /// one request instead of one plus one per output. Chosen by measurement
 /// (docs/perf/remote-cache.md, 2026-12-20 afternoon); `SPRIG_REMOTE_INLINE_BYTES` overrides it.
-pub const INLINE_FILE_LIMIT: usize = 64 << 10;
+pub const INLINE_FILE_LIMIT: usize = 128 << 10;
 
 /// At most this many bytes are inlined in one entry, whatever the per-file limit: well under the
 /// [`ACTION_LIMIT`] every reader accepts.
