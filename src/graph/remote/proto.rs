@@ -174,9 +174,7 @@ mod tests {
             }],
             ..ActionResult::default()
         };
-        let expected = [
-            0x12, 16, 0x0a, 1, b'a', 0x12, 6, 0x0a, 2, b'a', b'b', 0x10, 3, 0x2a, 3, b'o', b'n', b'e',
-        ];
+        let expected = [0x12, 16, 0x0a, 1, b'a', 0x12, 6, 0x0a, 2, b'a', b'b', 0x10, 3, 0x2a, 3, b'o', b'n', b'e'];
         let bytes = result.encode_to_vec();
         assert_eq!(bytes, expected);
         assert_eq!(ActionResult::decode(bytes.as_slice()).expect("decode"), result);
