@@ -108,7 +108,7 @@ const ACTION_LIMIT: u64 = 1 << 20;
 pub const INLINE_FILE_LIMIT: usize = 128 << 10;
 
 /// At most this many bytes are inlined in one entry, whatever the per-file limit: well under the
-/// [`ACTION_LIMIT`] every reader accepts.
+/// 1 MiB every reader accepts (`ACTION_LIMIT`).
 pub const INLINE_ENTRY_BUDGET: usize = 256 << 10;
 
 /// Domain separation: no Bazel action digest (the SHA-256 of an `Action` message) can equal it.
