@@ -41,6 +41,10 @@ pub struct OutputFile {
     pub digest: Option<Digest>,
     #[prost(bool, tag = "4")]
     pub is_executable: bool,
+    /// The file's bytes inlined in the entry (empty: not inlined, fetch `/cas/<digest>`). sprig
+    /// inlines small outputs so that a download is one request; the blob is in the CAS as well.
+    #[prost(bytes = "vec", tag = "5")]
+    pub contents: Vec<u8>,
 }
 
 /// `build.bazel.remote.execution.v2.ActionResult`: the action cache's value.
@@ -90,12 +94,14 @@ impl ProtoDuration {
     }
 }
 
-/// Lowercase hex SHA-256.
+/// Lowercase hex SHA-256, by table (a `format!` per byte cost about as much as hashing a small blob).
 pub fn sha256_hex(bytes: &[u8]) -> String {
+    const DIGITS: &[u8; 16] = b"0123456789abcdef";
     let digest = Sha256::digest(bytes);
     let mut text = String::with_capacity(64);
     for byte in digest {
-        text.push_str(&format!("{byte:02x}"));
+        text.push(char::from(DIGITS[usize::from(byte >> 4)]));
+        text.push(char::from(DIGITS[usize::from(byte & 0x0f)]));
     }
     text
 }
@@ -115,6 +121,7 @@ mod tests {
                 path: "a".into(),
                 digest: Some(Digest { hash: "ab".into(), size_bytes: 300 }),
                 is_executable: false,
+                contents: Vec::new(),
             }],
             exit_code: 0,
             stdout_raw: b"x".to_vec(),
@@ -152,6 +159,46 @@ mod tests {
         assert_eq!(duration.and_then(ProtoDuration::to_duration), Some(std::time::Duration::new(1, 5)));
         assert_eq!(ProtoDuration { seconds: -1, nanos: 0 }.to_duration(), None);
         assert_eq!(ProtoDuration { seconds: 0, nanos: 1_000_000_000 }.to_duration(), None);
+    }
+
+    /// An entry with an inlined output: bytes written out by hand (`OutputFile.contents` is field
+    /// 5, length-delimited: 0x2a), and the same bytes read by an independent reader, protoc's
+    /// schema-less `--decode_raw` (Debian's protobuf-compiler; skipped when it is not installed
+    /// unless SPRIG_REQUIRE_PEER_TOOLS is set).
+    #[test]
+    fn inlined_contents_have_the_wire_bytes_the_proto_defines() {
+        let result = ActionResult {
+            output_files: vec![OutputFile {
+                path: "a".into(),
+                digest: Some(Digest { hash: "ab".into(), size_bytes: 3 }),
+                is_executable: false,
+                contents: b"one".to_vec(),
+            }],
+            ..ActionResult::default()
+        };
+        let expected = [0x12, 16, 0x0a, 1, b'a', 0x12, 6, 0x0a, 2, b'a', b'b', 0x10, 3, 0x2a, 3, b'o', b'n', b'e'];
+        let bytes = result.encode_to_vec();
+        assert_eq!(bytes, expected);
+        assert_eq!(ActionResult::decode(bytes.as_slice()).expect("decode"), result);
+
+        let protoc = std::process::Command::new("protoc")
+            .arg("--decode_raw")
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .spawn();
+        let Ok(mut protoc) = protoc else {
+            assert!(
+                std::env::var_os("SPRIG_REQUIRE_PEER_TOOLS").is_none(),
+                "protoc is not installed but SPRIG_REQUIRE_PEER_TOOLS is set (apt-get install protobuf-compiler)"
+            );
+            eprintln!("SKIPPED: protoc is not installed (apt-get install protobuf-compiler)");
+            return;
+        };
+        std::io::Write::write_all(&mut protoc.stdin.take().expect("stdin"), &bytes).expect("write");
+        let out = protoc.wait_with_output().expect("protoc");
+        assert!(out.status.success());
+        let text = String::from_utf8(out.stdout).expect("utf-8");
+        assert_eq!(text, "2 {\n  1: \"a\"\n  2 {\n    1: \"ab\"\n    2: 3\n  }\n  5: \"one\"\n}\n");
     }
 
     #[test]
