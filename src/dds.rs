@@ -56,9 +56,32 @@ pub enum A8Header {
 /// level (at most a full chain down to 1x1). Pass one level for no mips.
 pub fn encode_a8<L: AsRef<[u8]>>(width: u32, height: u32, levels: &[L], header: A8Header) -> Result<Vec<u8>, DdsError> {
     check_byte_levels(width, height, levels, 1)?;
+    finish(a8_container(width, height, levels.len(), header)?, width, 1, levels)
+}
+
+/// [`encode_a8`] of one level whose texels `fill` writes straight into the file's buffer (given
+/// zeroed, `width x height` bytes, top row first): no separate texel buffer and no copy.
+pub fn encode_a8_in_place(
+    width: u32,
+    height: u32,
+    header: A8Header,
+    fill: impl FnOnce(&mut [u8]),
+) -> Result<Vec<u8>, DdsError> {
+    let texels = (width as usize).checked_mul(height as usize).ok_or(DdsError::TooLarge)?;
+    check_levels(width, height, &[texels], 1)?;
+    let head = header_bytes(a8_container(width, height, 1, header)?, width, 1, 0)?;
+    // Fresh zeroed pages from the allocator: no zeroing pass before `fill` writes every texel.
+    let mut out = vec![0u8; head.len() + texels];
+    out[..head.len()].copy_from_slice(&head);
+    fill(&mut out[head.len()..]);
+    Ok(out)
+}
+
+/// The container of an A8 texture of `levels` levels, every pixel-format field set.
+fn a8_container(width: u32, height: u32, levels: usize, header: A8Header) -> Result<Dds, DdsError> {
     let mut dds = match header {
-        A8Header::Legacy => legacy(width, height, levels.len(), D3DFormat::A8)?,
-        A8Header::Dx10 => dx10(width, height, levels.len(), DxgiFormat::A8_UNorm)?,
+        A8Header::Legacy => legacy(width, height, levels, D3DFormat::A8)?,
+        A8Header::Dx10 => dx10(width, height, levels, DxgiFormat::A8_UNorm)?,
     };
     if header == A8Header::Legacy {
         let format = &mut dds.header.spf;
@@ -68,7 +91,7 @@ pub fn encode_a8<L: AsRef<[u8]>>(width: u32, height: u32, levels: &[L], header: 
         (format.r_bit_mask, format.g_bit_mask, format.b_bit_mask) = (None, None, None);
         format.a_bit_mask = Some(0xFF);
     }
-    finish(dds, width, 1, levels)
+    Ok(dds)
 }
 
 /// Encodes a one-channel 32-bit float texture with a DX10 header (`DXGI_FORMAT_R32_FLOAT`, 41).
@@ -211,4 +234,27 @@ fn header_bytes(mut dds: Dds, width: u32, bytes_per_texel: u32, texel_bytes: usi
     let mut out = Vec::with_capacity(148 + texel_bytes);
     dds.write(&mut out).map_err(|error| DdsError::Container(error.to_string()))?;
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn texels_filled_in_place_give_the_bytes_of_the_copied_level() {
+        for (width, height) in [(1, 1), (3, 5), (17, 1), (1, 9), (64, 33)] {
+            let level: Vec<u8> = (0..width * height).map(|index| (index * 131 % 251) as u8).collect();
+            for header in [A8Header::Legacy, A8Header::Dx10] {
+                let copied = encode_a8(width, height, &[&level], header).expect("encode");
+                let in_place = encode_a8_in_place(width, height, header, |texels| {
+                    assert!(texels.iter().all(|&texel| texel == 0), "given zeroed");
+                    texels.copy_from_slice(&level);
+                })
+                .expect("encode in place");
+                assert!(in_place == copied, "{width}x{height} {header:?}");
+                assert_eq!(in_place.len(), header_len(header) + level.len());
+            }
+        }
+        assert_eq!(encode_a8_in_place(0, 4, A8Header::Legacy, |_| ()), Err(DdsError::Empty { width: 0, height: 4 }));
+    }
 }

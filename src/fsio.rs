@@ -2,10 +2,12 @@
 //! folder and is renamed into place, so a reader (or a later build) never sees a half-written file.
 
 use std::fs;
-use std::io::Write;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+
+use crate::huge_pages::HugeBuffer;
 
 /// Temporary files are named `.NAME.RANDOM.tmp~`: hidden, and never a name sprig gives an output.
 const TEMPORARY_SUFFIX: &str = ".tmp~";
@@ -71,6 +73,22 @@ impl StagedOutputs {
     }
 }
 
+/// The whole of the file at `path`, in one read into a buffer of its size, on huge pages when it
+/// is large ([`HugeBuffer`]: a 16 MiB source costs 8 page faults instead of 4,096). A file that
+/// changes size while it is read is read again as `fs::read` does.
+pub fn read_whole(path: &Path) -> std::io::Result<HugeBuffer<u8>> {
+    let mut file = fs::File::open(path)?;
+    let size = usize::try_from(file.metadata()?.len()).unwrap_or(usize::MAX);
+    let mut buffer = HugeBuffer::zeroed(size);
+    if file.read_exact(&mut buffer).is_ok() && file.read(&mut [0; 1])? == 0 {
+        return Ok(buffer);
+    }
+    let bytes = fs::read(path)?;
+    let mut buffer = HugeBuffer::zeroed(bytes.len());
+    buffer.copy_from_slice(&bytes);
+    Ok(buffer)
+}
+
 /// Outputs are ordinary files (tempfile would make them owner-only).
 #[cfg(unix)]
 fn output_permissions() -> fs::Permissions {
@@ -98,6 +116,18 @@ mod tests {
             staged.stage(&destination, b"half").expect("stage");
         }
         assert_eq!(fs::read_dir(folder.path()).expect("list").count(), 0);
+    }
+
+    #[test]
+    fn a_whole_file_reads_back_as_written_at_every_size() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let path = folder.path().join("source.bin");
+        for size in [0, 1, 4095, 4096, 5 << 20] {
+            let bytes: Vec<u8> = (0..size).map(|index| (index * 7 % 253) as u8).collect();
+            fs::write(&path, &bytes).expect("write");
+            assert!(*read_whole(&path).expect("read") == *bytes, "{size} bytes");
+        }
+        assert!(read_whole(&folder.path().join("missing")).is_err());
     }
 
     #[test]

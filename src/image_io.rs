@@ -196,9 +196,16 @@ pub fn mask(image: &DynamicImage, channel: Channel, threshold: f32, path: &Path)
 }
 
 /// The mask of an uncompressed 8-bit grayscale TGA (the kind most mask tools write) read
-/// straight from the file's bytes, or `None` for any other file (decode those with [`decode`]
-/// and [`mask`], which also give the errors). The same pixels as that route gives.
-pub fn raw_gray_tga_mask(bytes: &[u8], path: &Path, threshold: f32, max_pixels: u64, max_side: u32) -> Option<Mask> {
+/// straight from the file's bytes, with its number of inside pixels counted on the way, or `None`
+/// for any other file (decode those with [`decode`] and [`mask`], which also give the errors).
+/// The same pixels as that route gives.
+pub fn raw_gray_tga_mask(
+    bytes: &[u8],
+    path: &Path,
+    threshold: f32,
+    max_pixels: u64,
+    max_side: u32,
+) -> Option<(Mask, usize)> {
     if ImageFormat::from_path(path).ok()? != ImageFormat::Tga {
         return None;
     }
@@ -212,15 +219,31 @@ pub fn raw_gray_tga_mask(bytes: &[u8], path: &Path, threshold: f32, max_pixels: 
     let (width, height) = (width as usize, height as usize);
     let stored = bytes.get(start..)?.get(..width * height)?;
     let cut = inside_cut(threshold);
-    let mut inside = Vec::with_capacity(width * height);
+    // Zeroed by the allocator (fresh pages), then every value written once.
+    let mut inside = vec![false; width * height];
+    let mut count = 0;
+    let mut decode_row = |(out, row): (&mut [bool], &[u8])| count += threshold_row(out, row, cut);
+    let rows = inside.chunks_exact_mut(width);
     // Rows are stored bottom first unless the descriptor says otherwise.
-    let mut push_row = |row: &[u8]| inside.extend(row.iter().map(|&value| u16::from(value) >= cut));
     if header.top_to_bottom() {
-        stored.chunks_exact(width).for_each(&mut push_row);
+        rows.zip(stored.chunks_exact(width)).for_each(&mut decode_row);
     } else {
-        stored.chunks_exact(width).rev().for_each(&mut push_row);
+        rows.zip(stored.chunks_exact(width).rev()).for_each(&mut decode_row);
     }
-    Some(Mask::new(width, height, inside))
+    Some((Mask::new(width, height, inside), count))
+}
+
+/// Writes `sample >= cut` of every sample of `row` into `out` and returns how many are inside.
+/// A function of its own so that `cut` is a value the loop vectorises over (as a closure's
+/// capture, every store through `out` might change it).
+fn threshold_row(out: &mut [bool], row: &[u8], cut: u16) -> usize {
+    // A cut of 256 leaves every pixel outside, as `out` already is.
+    let Ok(cut) = u8::try_from(cut) else { return 0 };
+    for (out, &value) in out.iter_mut().zip(row) {
+        *out = value >= cut;
+    }
+    // The row is still in cache.
+    crate::mask::count_true(out)
 }
 
 /// The smallest 8-bit sample whose coverage (`sample / 255`) is at least `threshold`; 256 when
@@ -388,8 +411,11 @@ mod tests {
                 let coverage = coverage(&image, Channel::Luma, path).expect("coverage");
                 let want = coverage.threshold(threshold);
                 assert_eq!(mask(&image, Channel::Luma, threshold, path).expect("mask"), want, "{threshold}");
-                let straight = raw_gray_tga_mask(&bytes, path, threshold, DEFAULT_MAX_PIXELS, 16384);
-                assert_eq!(straight.as_ref(), Some(&want), "top first {top_first}, threshold {threshold}");
+                let (straight, count) =
+                    raw_gray_tga_mask(&bytes, path, threshold, DEFAULT_MAX_PIXELS, 16384).expect("raw gray");
+                assert_eq!(straight, want, "top first {top_first}, threshold {threshold}");
+                let brute = want.inside.iter().filter(|&&inside| inside).count();
+                assert_eq!(count, brute, "inside count, top first {top_first}, threshold {threshold}");
             }
             // Cut short, over a limit or not a TGA name: left to the decoder and its errors.
             assert_eq!(raw_gray_tga_mask(&bytes[..bytes.len() - 1], path, 0.5, DEFAULT_MAX_PIXELS, 16384), None);

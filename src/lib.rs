@@ -9,6 +9,7 @@ pub mod dds;
 pub mod error;
 pub mod fsio;
 pub mod graph;
+pub mod huge_pages;
 pub mod image_io;
 pub mod mask;
 pub mod pfm;

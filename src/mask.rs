@@ -53,6 +53,34 @@ impl Mask {
     }
 
     pub fn inside_count(&self) -> usize {
-        self.inside.iter().filter(|&&inside| inside).count()
+        count_true(&self.inside)
+    }
+}
+
+/// How many of `values` are `true`. Summed in bytes over blocks of 255, which the compiler
+/// vectorises (`filter().count()` ran at 2.3 instructions a value).
+pub fn count_true(values: &[bool]) -> usize {
+    values.chunks(255).map(|block| usize::from(block.iter().fold(0u8, |sum, &value| sum + u8::from(value)))).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_inside_count_is_the_number_of_inside_pixels() {
+        let mut random = sprig_runtime::sim::rng::SplitMix64::new(0x5eed_c0de);
+        for (width, height) in [(0, 0), (1, 1), (255, 1), (256, 1), (17, 31), (509, 3), (1024, 70)] {
+            for density in [0, 1, 50, 99, 100] {
+                let mask = Mask::from_fn(width, height, |_, _| random.next_u64() % 100 < density);
+                let mut brute = 0;
+                for y in 0..height {
+                    for x in 0..width {
+                        brute += usize::from(mask.at(x, y));
+                    }
+                }
+                assert_eq!(mask.inside_count(), brute, "{width}x{height} at {density} %");
+            }
+        }
     }
 }

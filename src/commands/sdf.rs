@@ -20,7 +20,7 @@ pub fn run(args: &SdfArgs) -> Result<u8> {
             return Err(input_error(format!("{}: given twice as an output", path.display())));
         }
     }
-    let bytes = std::fs::read(&args.input).map_err(cannot_read(&args.input))?;
+    let bytes = crate::fsio::read_whole(&args.input).map_err(cannot_read(&args.input))?;
     let conversion = crate::sdf::convert(&bytes, &args.input, &settings, &requests)?;
 
     let mut staged = StagedOutputs::new();

@@ -14,6 +14,7 @@ use super::settings::{MAX_SIDE, SdfSettings};
 use super::{Field, quantize};
 use crate::dds::{self, A8Header};
 use crate::error::input_error;
+use crate::huge_pages::HugeBuffer;
 use crate::image_io::{self, Channel};
 use crate::mask::{Coverage, Mask};
 use crate::pfm;
@@ -140,6 +141,8 @@ pub struct FidelityReport {
 pub struct Source {
     pub coverage: Option<Coverage>,
     pub mask: Mask,
+    /// How many pixels of `mask` are inside.
+    pub inside_pixels: usize,
     pub channel: Channel,
     /// Notes from decoding the source ([`image_io::DecodedImage::notes`]).
     pub notes: Vec<String>,
@@ -152,12 +155,12 @@ pub fn decode_source(source: &[u8], source_name: &Path, settings: &SdfSettings) 
     let gray = matches!(settings.channel, None | Some(Channel::Luma | Channel::Luma601));
     if !settings.subpixel
         && gray
-        && let Some(mask) =
+        && let Some((mask, inside_pixels)) =
             image_io::raw_gray_tga_mask(source, source_name, settings.threshold, settings.max_pixels, MAX_SIDE)
     {
         // Gray pixels read as L under either luma weighting.
         let channel = settings.channel.unwrap_or(Channel::Luma);
-        return Ok(Source { coverage: None, mask, channel, notes: Vec::new() });
+        return Ok(Source { coverage: None, mask, inside_pixels, channel, notes: Vec::new() });
     }
     let image_io::DecodedImage { image, notes } =
         image_io::decode_with_notes(source, source_name, settings.max_pixels)?;
@@ -177,7 +180,8 @@ pub fn decode_source(source: &[u8], source_name: &Path, settings: &SdfSettings) 
     } else {
         (None, image_io::mask(&image, channel, settings.threshold, source_name)?)
     };
-    Ok(Source { coverage, mask, channel, notes })
+    let inside_pixels = mask.inside_count();
+    Ok(Source { coverage, mask, inside_pixels, channel, notes })
 }
 
 /// The field at source resolution, before any resampling: what the tests compare.
@@ -226,69 +230,59 @@ pub fn convert(
         .output_size(source_width, source_height)
         .map_err(|error| input_error(format!("{}: {error}", source_name.display())))?;
 
-    // The source hash needs only the bytes: on another thread while the transform runs.
-    let ((source_resolution, transform_ms), source_hash) = rayon::join(
-        || {
-            let started = Instant::now();
-            let field = transform(&decoded, settings);
-            (field, started.elapsed().as_secs_f64() * 1e3)
-        },
-        || ContentHash::from_bytes(blake3::hash(source).as_bytes()),
-    );
-
     let resized = (width, height) != (source_width, source_height);
+    let (encoded, transform_ms, source_hash) = if let [request] = outputs
+        && request.kind == OutputKind::Dds
+        && !resized
+        && !settings.mips
+        && !settings.subpixel
+        && settings.method == super::Method::DeadReckoning
+        // Dead reckoning sweeps one band below three threads, as this path does.
+        && rayon::current_num_threads() < 3
+    {
+        let header = if settings.dx10 { A8Header::Dx10 } else { A8Header::Legacy };
+        // The source hash needs only the bytes: on another thread while the transform runs.
+        let ((payload, transform_ms), source_hash) = rayon::join(
+            || {
+                let started = Instant::now();
+                let payload = a8_dds_in_one_pass(&decoded.mask, width, height, settings.spread, header);
+                (payload, started.elapsed().as_secs_f64() * 1e3)
+            },
+            || ContentHash::from_bytes(blake3::hash(source).as_bytes()),
+        );
+        (Encoded::A8Dds(payload.context("encoding the A8 DDS")?), transform_ms, source_hash)
+    } else {
+        let ((field, transform_ms), source_hash) = rayon::join(
+            || {
+                let started = Instant::now();
+                let field = transform(&decoded, settings);
+                (field, started.elapsed().as_secs_f64() * 1e3)
+            },
+            || ContentHash::from_bytes(blake3::hash(source).as_bytes()),
+        );
+        (
+            Encoded::Fields(Box::new(levels(field, &decoded.mask, width, height, settings, outputs))),
+            transform_ms,
+            source_hash,
+        )
+    };
     let scale =
-        resample::distance_scale(source_resolution.width, source_resolution.height, width as usize, height as usize);
+        resample::distance_scale(source_width as usize, source_height as usize, width as usize, height as usize);
     let wants_dds = outputs.iter().any(|request| matches!(request.kind, OutputKind::Dds | OutputKind::DdsR32f));
     let mip_count = if settings.mips { format::full_mip_count(width, height) } else { 1 };
-    let lower_levels = if settings.mips && wants_dds {
-        resample::mip_levels(&source_resolution, width as usize, height as usize, mip_count as usize)
-    } else {
-        Vec::new()
+    let fidelity = match &encoded {
+        Encoded::Fields(levels) => levels.fidelity,
+        Encoded::A8Dds(_) => None,
     };
-    let level0 = if resized {
-        resample::resample(&source_resolution, width as usize, height as usize, scale)
-    } else {
-        source_resolution
-    };
-    let level0_bytes = quantize::encode_field(&level0, settings.spread);
-    let fidelity = resized.then(|| FidelityReport {
-        float: resample::magnification_fidelity(&decoded.mask, &level0),
-        a8: resample::magnification_fidelity(
-            &decoded.mask,
-            &quantize::decode_field(level0.width, level0.height, &level0_bytes, settings.spread),
-        ),
-    });
-    let lower_level_bytes: Vec<Vec<u8>> = if outputs.iter().any(|request| request.kind == OutputKind::Dds) {
-        lower_levels
-            .iter()
-            .enumerate()
-            .map(|(index, level)| {
-                quantize::encode_field(level, format::level_spread(settings.spread, index as u32 + 1))
-            })
-            .collect()
-    } else {
-        Vec::new()
-    };
+    let mut encoded = encoded;
 
     let empty_mask_value = super::empty_mask_value(source_width as usize, source_height as usize) * scale;
     let mut files = Vec::with_capacity(outputs.len());
     for request in outputs {
         let payload_kind = request.kind.payload(settings);
-        let (payload, file_mip_count) = match request.kind {
-            OutputKind::Pfm => (pfm::encode(level0.width, level0.height, &level0.values), 1),
-            OutputKind::Tga => (image_io::encode_tga_gray(level0.width, level0.height, &level0_bytes)?, 1),
-            OutputKind::Dds => {
-                let mut levels = vec![level0_bytes.as_slice()];
-                levels.extend(lower_level_bytes.iter().map(Vec::as_slice));
-                let header = if settings.dx10 { A8Header::Dx10 } else { A8Header::Legacy };
-                (dds::encode_a8(width, height, &levels, header).context("encoding the A8 DDS")?, levels.len())
-            }
-            OutputKind::DdsR32f => {
-                let mut levels = vec![level0.values.as_slice()];
-                levels.extend(lower_levels.iter().map(|level| level.values.as_slice()));
-                (dds::encode_r32f(width, height, &levels).context("encoding the R32F DDS")?, levels.len())
-            }
+        let (payload, file_mip_count) = match &mut encoded {
+            Encoded::A8Dds(payload) => (std::mem::take(payload), 1),
+            Encoded::Fields(levels) => levels.payload(request.kind, width, height, settings)?,
         };
         let sidecar = SdfSidecar {
             format: format::SDF_SIDECAR_FORMAT.into(),
@@ -336,13 +330,112 @@ pub fn convert(
         method: settings.method.name(),
         subpixel: settings.subpixel,
         channel: decoded.channel,
-        inside_pixels: decoded.mask.inside_count() as u64,
+        inside_pixels: decoded.inside_pixels as u64,
         mip_count: if wants_dds { mip_count } else { 1 },
         fidelity,
         transform_ms,
         notes: decoded.notes.clone(),
     };
     Ok(Conversion { files, summary })
+}
+
+/// What the outputs are encoded from.
+enum Encoded {
+    /// The one output, an A8 DDS without mips at source size, encoded during the transform.
+    A8Dds(Vec<u8>),
+    /// The field and what is derived from it.
+    Fields(Box<Levels>),
+}
+
+/// The float field at output size, its mip levels and their 8-bit encodings.
+struct Levels {
+    level0: Field,
+    level0_bytes: Vec<u8>,
+    lower_levels: Vec<Field>,
+    lower_level_bytes: Vec<Vec<u8>>,
+    fidelity: Option<FidelityReport>,
+}
+
+/// Resamples `field` (at source size) to the output size and derives what `outputs` need.
+fn levels(
+    field: Field,
+    mask: &Mask,
+    width: u32,
+    height: u32,
+    settings: &SdfSettings,
+    outputs: &[OutputRequest],
+) -> Levels {
+    let resized = (width as usize, height as usize) != (field.width, field.height);
+    let scale = resample::distance_scale(field.width, field.height, width as usize, height as usize);
+    let wants_dds = outputs.iter().any(|request| matches!(request.kind, OutputKind::Dds | OutputKind::DdsR32f));
+    let mip_count = if settings.mips { format::full_mip_count(width, height) } else { 1 };
+    let lower_levels = if settings.mips && wants_dds {
+        resample::mip_levels(&field, width as usize, height as usize, mip_count as usize)
+    } else {
+        Vec::new()
+    };
+    let level0 = if resized { resample::resample(&field, width as usize, height as usize, scale) } else { field };
+    let level0_bytes = quantize::encode_field(&level0, settings.spread);
+    let fidelity = resized.then(|| FidelityReport {
+        float: resample::magnification_fidelity(mask, &level0),
+        a8: resample::magnification_fidelity(
+            mask,
+            &quantize::decode_field(level0.width, level0.height, &level0_bytes, settings.spread),
+        ),
+    });
+    let lower_level_bytes: Vec<Vec<u8>> = if outputs.iter().any(|request| request.kind == OutputKind::Dds) {
+        lower_levels
+            .iter()
+            .enumerate()
+            .map(|(index, level)| {
+                quantize::encode_field(level, format::level_spread(settings.spread, index as u32 + 1))
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    Levels { level0, level0_bytes, lower_levels, lower_level_bytes, fidelity }
+}
+
+impl Levels {
+    /// The payload of an output of `kind` and its number of levels.
+    fn payload(&self, kind: OutputKind, width: u32, height: u32, settings: &SdfSettings) -> Result<(Vec<u8>, usize)> {
+        let level0 = &self.level0;
+        Ok(match kind {
+            OutputKind::Pfm => (pfm::encode(level0.width, level0.height, &level0.values), 1),
+            OutputKind::Tga => (image_io::encode_tga_gray(level0.width, level0.height, &self.level0_bytes)?, 1),
+            OutputKind::Dds => {
+                let mut levels = vec![self.level0_bytes.as_slice()];
+                levels.extend(self.lower_level_bytes.iter().map(Vec::as_slice));
+                let header = if settings.dx10 { A8Header::Dx10 } else { A8Header::Legacy };
+                (dds::encode_a8(width, height, &levels, header).context("encoding the A8 DDS")?, levels.len())
+            }
+            OutputKind::DdsR32f => {
+                let mut levels = vec![level0.values.as_slice()];
+                levels.extend(self.lower_levels.iter().map(|level| level.values.as_slice()));
+                (dds::encode_r32f(width, height, &levels).context("encoding the R32F DDS")?, levels.len())
+            }
+        })
+    }
+}
+
+/// The A8 DDS of `mask`'s dead-reckoning field with `spread`, each row encoded straight into the
+/// file's buffer as the backward pass finishes it: no float field, no separate texel buffer.
+/// The forward offsets go to huge pages (the largest buffer of the run; [`HugeBuffer`]).
+fn a8_dds_in_one_pass(
+    mask: &Mask,
+    width: u32,
+    height: u32,
+    spread: f32,
+    header: A8Header,
+) -> Result<Vec<u8>, dds::DdsError> {
+    let row_len = width as usize;
+    dds::encode_a8_in_place(width, height, header, |texels| {
+        let mut offsets = HugeBuffer::<i32>::zeroed(texels.len());
+        super::dead_reckoning::for_each_field_row(mask, &mut offsets, |y, row| {
+            quantize::encode_into(&mut texels[y * row_len..][..row_len], row, spread);
+        });
+    })
 }
 
 fn sidecar_channel(channel: Channel) -> SdfChannel {
@@ -353,5 +446,118 @@ fn sidecar_channel(channel: Channel) -> SdfChannel {
         Channel::Red => SdfChannel::Red,
         Channel::Green => SdfChannel::Green,
         Channel::Blue => SdfChannel::Blue,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sdf::dead_reckoning;
+    use sprig_runtime::sim::rng::SplitMix64;
+
+    /// Noise at `density` %, or (density over 100) a few random discs.
+    fn random_mask(width: usize, height: usize, density: u64, random: &mut SplitMix64) -> Mask {
+        if density <= 100 {
+            return Mask::from_fn(width, height, |_, _| random.next_u64() % 100 < density);
+        }
+        let discs: Vec<(f64, f64, f64)> = (0..3)
+            .map(|_| {
+                let mut draw = |below: usize| (random.next_u64() % below as u64) as f64;
+                (draw(width + 1), draw(height + 1), draw(20) + 0.5)
+            })
+            .collect();
+        Mask::from_fn(width, height, |x, y| {
+            discs.iter().any(|&(cx, cy, r)| (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2) <= r * r)
+        })
+    }
+
+    const SIZES: [(usize, usize); 9] =
+        [(1, 1), (1, 7), (7, 1), (13, 9), (33, 17), (64, 64), (129, 3), (3, 129), (250, 131)];
+
+    #[test]
+    fn the_rows_handed_on_are_the_bits_of_the_field() {
+        let mut random = SplitMix64::new(0x5eed_f00d);
+        for (width, height) in SIZES {
+            for density in [0, 3, 50, 97, 100, 101] {
+                let mask = random_mask(width, height, density, &mut random);
+                let want = dead_reckoning::signed_field_in_bands(&mask, 1);
+                // Offsets left over from another mask must not matter.
+                let mut offsets: Vec<i32> = (0..width * height).map(|_| random.next_u64() as i32).collect();
+                let mut got = vec![f32::NAN; width * height];
+                let mut order = Vec::new();
+                dead_reckoning::for_each_field_row(&mask, &mut offsets, |y, row| {
+                    got[y * width..][..width].copy_from_slice(row);
+                    order.push(y);
+                });
+                assert!((0..height).rev().eq(order), "every row once, bottom first");
+                let bits = |values: &[f32]| values.iter().map(|value| value.to_bits()).collect::<Vec<_>>();
+                assert!(bits(&got) == bits(&want.values), "{width}x{height} at {density}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_one_pass_a8_dds_is_the_quantised_field_byte_for_byte() {
+        let mut random = SplitMix64::new(0x5eed_0a8d);
+        for (width, height) in SIZES {
+            for density in [0, 3, 50, 100, 101] {
+                let mask = random_mask(width, height, density, &mut random);
+                let field = dead_reckoning::signed_field(&mask);
+                for (spread, header) in [(8.0, A8Header::Legacy), (2.5, A8Header::Dx10), (0.25, A8Header::Legacy)] {
+                    let want =
+                        dds::encode_a8(width as u32, height as u32, &[quantize::encode_field(&field, spread)], header)
+                            .expect("encode");
+                    let got = a8_dds_in_one_pass(&mask, width as u32, height as u32, spread, header).expect("one pass");
+                    assert!(got == want, "{width}x{height} at {density}, spread {spread}, {header:?}");
+                }
+            }
+        }
+    }
+
+    /// `convert` of `mask` as an 8-bit gray file named `name` to `outputs`.
+    fn convert_mask(mask: &Mask, name: &str, settings: &SdfSettings, outputs: &[&str]) -> Conversion {
+        let pixels: Vec<u8> = mask.inside.iter().map(|&inside| if inside { 255 } else { 0 }).collect();
+        let source = if name.ends_with(".tga") {
+            image_io::encode_tga_gray(mask.width, mask.height, &pixels).expect("tga")
+        } else {
+            let mut png = Vec::new();
+            image::GrayImage::from_raw(mask.width as u32, mask.height as u32, pixels)
+                .expect("gray")
+                .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+                .expect("png");
+            png
+        };
+        let requests: Vec<OutputRequest> =
+            outputs.iter().map(|output| OutputRequest::for_path(Path::new(output)).expect("request")).collect();
+        convert(&source, Path::new(name), settings, &requests).expect("convert")
+    }
+
+    #[test]
+    fn a_lone_dds_output_gets_the_bytes_and_summary_of_the_field_route() {
+        let mut random = SplitMix64::new(0x5eed_d05e);
+        let one_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+        for (width, height) in [(1, 1), (31, 17), (200, 3)] {
+            for density in [0, 40, 100, 101] {
+                let mask = random_mask(width, height, density, &mut random);
+                let brute = mask.inside.iter().filter(|&&inside| inside).count() as u64;
+                for name in ["m.tga", "m.png"] {
+                    for dx10 in [false, true] {
+                        let settings = SdfSettings { dx10, ..SdfSettings::default() };
+                        // Alone (the one-pass route on one thread), and beside a PFM (the field route).
+                        let alone = one_thread.install(|| convert_mask(&mask, name, &settings, &["f.dds"]));
+                        let beside = convert_mask(&mask, name, &settings, &["f.dds", "f.pfm"]);
+                        let (alone_file, beside_file) = (&alone.files[0], &beside.files[0]);
+                        assert!(alone_file.payload == beside_file.payload, "{width}x{height} {density} {name} {dx10}");
+                        assert_eq!(alone_file.sidecar_json, beside_file.sidecar_json);
+                        assert_eq!(alone.summary.inside_pixels, brute, "inside count");
+                        assert_eq!(beside.summary.inside_pixels, brute, "inside count");
+                        assert_eq!(
+                            ConversionSummary { transform_ms: 0.0, ..alone.summary },
+                            ConversionSummary { transform_ms: 0.0, ..beside.summary }
+                        );
+                    }
+                }
+            }
+        }
     }
 }

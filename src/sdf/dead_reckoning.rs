@@ -711,3 +711,33 @@ impl<'a, V: Lanes> Current<'a, V> {
         self.slope[at] = (V::splat(1) - offset_x(packed).shift_left(1)).to_array();
     }
 }
+
+/// The field of [`signed_field`] handed on row by row instead of kept: `finished(y, row)` gets
+/// each row's values (the same bits), bottom row first, as the backward pass finishes it. So a
+/// caller that only encodes the field needs no image-sized float array; `offsets` (at least
+/// `width * height` values, any contents) holds the forward pass's offsets, in memory the caller
+/// chooses. One band, on this thread: what [`signed_field`] runs below three threads.
+pub fn for_each_field_row(mask: &Mask, offsets: &mut [i32], mut finished: impl FnMut(usize, &[f32])) {
+    let (width, height) = (mask.width, mask.height);
+    assert!(width <= super::settings::MAX_SIDE as usize && height <= super::settings::MAX_SIDE as usize);
+    let mut row_field = vec![empty_mask_value(width, height); width];
+    if !mask.inside.contains(&true) {
+        (0..height).rev().for_each(|y| finished(y, &row_field));
+        return;
+    }
+    let offsets = &mut offsets[..width * height];
+    let mut rows = Rows::new(width, Vectors::best());
+    rows.start(mask, 0, 1);
+    for (y, forward_row) in offsets.chunks_exact_mut(width).enumerate() {
+        rows.forward_row();
+        forward_row.copy_from_slice(rows.row_offsets());
+        rows.finish_row(mask, y);
+    }
+    rows.start(mask, height as isize - 1, -1);
+    for (y, forward_row) in offsets.chunks_exact(width).enumerate().rev() {
+        rows.backward_row(forward_row);
+        rows.write_field(&mut row_field);
+        finished(y, &row_field);
+        rows.finish_row(mask, y);
+    }
+}

@@ -18,6 +18,13 @@ pub fn encode_field(field: &Field, spread: f32) -> Vec<u8> {
     bytes
 }
 
+/// Encodes `values` into `bytes` (of the same length) on this thread: for callers that hand
+/// over a field row by row.
+pub fn encode_into(bytes: &mut [u8], values: &[f32], spread: f32) {
+    assert_eq!(bytes.len(), values.len(), "one byte per value");
+    encode_chunk(bytes, values, spread, Vectors::best());
+}
+
 #[allow(unsafe_code)]
 fn encode_chunk(bytes: &mut [u8], values: &[f32], spread: f32, vectors: Vectors) {
     #[cfg(target_arch = "x86_64")]
