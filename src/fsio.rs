@@ -78,10 +78,11 @@ impl StagedOutputs {
 /// changes size while it is read is read again as `fs::read` does.
 pub fn read_whole(path: &Path) -> std::io::Result<HugeBuffer<u8>> {
     let mut file = fs::File::open(path)?;
-    let size = usize::try_from(file.metadata()?.len()).unwrap_or(usize::MAX);
-    let mut buffer = HugeBuffer::zeroed(size);
-    if file.read_exact(&mut buffer).is_ok() && file.read(&mut [0; 1])? == 0 {
-        return Ok(buffer);
+    if let Ok(size) = usize::try_from(file.metadata()?.len()) {
+        let mut buffer = HugeBuffer::zeroed(size);
+        if file.read_exact(&mut buffer).is_ok() && file.read(&mut [0; 1])? == 0 {
+            return Ok(buffer);
+        }
     }
     let bytes = fs::read(path)?;
     let mut buffer = HugeBuffer::zeroed(bytes.len());
