@@ -3,6 +3,7 @@
 
   benches/remote_cache.py DIR [--sprig target/debug/sprig] [--assets 1000] [--rounds 3]
                               [--size 64] [--no-samples] [--nginx /usr/sbin/nginx] [--json OUT]
+                              [--rtt 1,5,20 [--remote-jobs 16,2] [--proxy BINARY]]
 
 Two projects: the repository's sample assets (assets-src/), and a generated one of N distance
 fields (disc masks of --size pixels square, 64 by default, with a spread of 4 and the tga and dds formats). nginx with WebDAV runs
@@ -11,6 +12,11 @@ the cache; then each round times, in turn: a clean checkout converted locally (n
 clean checkout downloaded from the cache, and the warm no-op after the download, whose nginx
 access-log lines are counted (it must make none). Reports medians, the per-round ratio, sprig's own
 CPU time (user + system; the server's is not in it), and the load. Everything stays under DIR.
+
+With --rtt, the downloads go through the tests' latency proxy (examples/latency_proxy.rs, built
+with `cargo build --profile test --example latency_proxy`) in front of nginx, one per download, at
+each round trip given (milliseconds; each direction is delayed by half), once per --remote-jobs
+value; the proxy reports the most connections open at once (the requests in flight).
 """
 import argparse
 import json
@@ -146,6 +152,69 @@ def measure(name, sources, work, sprig, url, server, rounds):
     return result
 
 
+def start_proxy(binary, upstream, rtt_ms, log):
+    proxy = subprocess.Popen([binary, str(upstream), str(rtt_ms / 2)], stdout=subprocess.PIPE,
+                             stderr=open(log, "w"), text=True)
+    port = int(proxy.stdout.readline())
+    return proxy, port
+
+
+def stop_proxy(proxy, log):
+    time.sleep(0.25)
+    proxy.terminate()
+    proxy.wait()
+    with open(log) as f:
+        lines = f.read().strip().splitlines()
+    # "latency_proxy: N connections, at most P at once"
+    words = lines[-1].split() if lines else ["", "0", "", "", "", "0"]
+    return int(words[1]), int(words[5])
+
+
+def measure_rtt(name, sources, work, sprig, port, server, rounds, rtts, remote_jobs, proxy_binary):
+    """Per round: a local conversion, then a download through the proxy at each RTT and jobs."""
+    ci = os.path.join(work, name + "-ci")
+    checkout(sources, ci)
+    url = f"http://127.0.0.1:{port}/bench"
+    fill, line = timed([sprig, "build", "--all", "-C", ci, "--remote-cache", url, "--remote-upload"], ci)
+    print(f"{name}: CI build with upload (no proxy) {fill:.2f} s ({line})", flush=True)
+    local, cpu_local = [], []
+    cache = {(rtt, jobs): [] for rtt in rtts for jobs in remote_jobs}
+    peaks = {key: [] for key in cache}
+    lines = {key: [] for key in cache}
+    log = os.path.join(work, "proxy.log")
+    for round_ in range(rounds):
+        desk = os.path.join(work, name + "-desk")
+        checkout(sources, desk)
+        t_local, line_local = timed([sprig, "build", "--all", "-C", desk], desk, cpu_local)
+        local.append(t_local)
+        print(f"  round {round_}: local {t_local:.3f} s ({line_local})", flush=True)
+        for rtt in rtts:
+            for jobs in remote_jobs:
+                proxy, proxy_port = start_proxy(proxy_binary, port, rtt, log)
+                checkout(sources, desk)
+                t, line_cache = timed([sprig, "build", "--all", "-C", desk, "--remote-jobs", str(jobs),
+                                       "--remote-cache", f"http://127.0.0.1:{proxy_port}/bench"], desk)
+                connections, peak = stop_proxy(proxy, log)
+                cache[(rtt, jobs)].append(t)
+                peaks[(rtt, jobs)].append(peak)
+                lines[(rtt, jobs)].append(line_cache)
+                print(f"    rtt {rtt} ms, --remote-jobs {jobs}: {t:.3f} s ({line_cache}); {connections} connections, "
+                      f"at most {peak} at once", flush=True)
+    result = {"local_median_s": statistics.median(local), "cpu_local_median_s": statistics.median(cpu_local),
+              "ci_fill_s": fill, "cache": {}}
+    for (rtt, jobs), times in cache.items():
+        ratios = [a / b for a, b in zip(local, times)]
+        entry = {"rtt_ms": rtt, "remote_jobs": jobs, "cache_median_s": statistics.median(times),
+                 "ratio_median": statistics.median(ratios), "peak_connections": max(peaks[(rtt, jobs)]),
+                 "summaries": lines[(rtt, jobs)]}
+        result["cache"][f"{rtt}ms-j{jobs}"] = entry
+        print(f"{name}: rtt {rtt} ms, --remote-jobs {jobs}: local {result['local_median_s']:.3f} s, from cache "
+              f"{entry['cache_median_s']:.3f} s, x{entry['ratio_median']:.2f} (by round: "
+              f"{', '.join(f'{r:.2f}' for r in ratios)}); at most {entry['peak_connections']} connections",
+              flush=True)
+    return result
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("dir")
@@ -156,6 +225,9 @@ def main():
     parser.add_argument("--no-samples", action="store_true")
     parser.add_argument("--nginx", default=shutil.which("nginx") or "/usr/sbin/nginx")
     parser.add_argument("--json")
+    parser.add_argument("--rtt", help="round trips in ms, comma-separated: downloads through the latency proxy")
+    parser.add_argument("--remote-jobs", default="16", help="comma-separated --remote-jobs values (with --rtt)")
+    parser.add_argument("--proxy", default=os.path.join(REPO, "target", "debug", "examples", "latency_proxy"))
     args = parser.parse_args()
     work = os.path.abspath(args.dir)
     os.makedirs(work, exist_ok=True)
@@ -166,14 +238,22 @@ def main():
     port = start_nginx(args.nginx, server)
     url = f"http://127.0.0.1:{port}/bench"
     results = {"load_before": os.getloadavg()}
+    def run(name, sources):
+        if args.rtt:
+            rtts = [float(value) for value in args.rtt.split(",")]
+            jobs = [int(value) for value in args.remote_jobs.split(",")]
+            return measure_rtt(name, sources, work, sprig, port, server, args.rounds, rtts, jobs,
+                               os.path.abspath(args.proxy))
+        return measure(name, sources, work, sprig, url, server, args.rounds)
+
     try:
         if not args.no_samples:
-            results["samples"] = measure("samples", REPO, work, sprig, url, server, args.rounds)
+            results["samples"] = run("samples", REPO)
         generated = os.path.join(work, "generated-src")
         shutil.rmtree(generated, ignore_errors=True)
         generate(generated, args.assets, args.size)
         name = f"generated-{args.assets}x{args.size}px"
-        results[name] = measure(name, generated, work, sprig, url, server, args.rounds)
+        results[name] = run(name, generated)
     finally:
         stop_nginx(server)
     results["load_after"] = os.getloadavg()

@@ -131,6 +131,10 @@ pub struct BuildArgs {
     /// Also upload what this build converts (for CI; also SPRIG_REMOTE_UPLOAD=1).
     #[arg(long)]
     pub remote_upload: bool,
+    /// Requests to the remote cache in flight at once, beside the -j local jobs [default:
+    /// $SPRIG_REMOTE_JOBS, else `jobs` of `[remote-cache]`, else 16].
+    #[arg(long, value_name = "N")]
+    pub remote_jobs: Option<usize>,
 }
 
 #[derive(Debug, Args)]

@@ -6,9 +6,13 @@
 //! two builds can share one cache at once; the token never appears in any output. A downloaded
 //! node repeats the warnings its conversion gave; an uploading build sends no blob the server has;
 //! HTTPS works with a team's own CA and falls back on a certificate it does not trust; the cost
-//! model's local conversions ask nothing.
+//! model's local conversions ask nothing. Behind a proxy that delays each direction
+//! ([`latency_proxy`]): the round trip works, lookups fill `--remote-jobs` whatever `-j` is, and
+//! over 20 ms the cheap nodes convert locally and say why; a stalled server with many requests in
+//! flight costs one timeout.
 
 mod graph_support;
+mod latency_proxy;
 
 use std::io::Read;
 use std::net::TcpListener;
@@ -19,6 +23,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use graph_support::{Project, Run, differences};
+use latency_proxy::LatencyProxy;
 
 const EVERYTHING: usize = 7;
 const TOKEN: &str = "s3cret-token-for-the-remote-cache-test";
@@ -596,18 +601,24 @@ fn https_with_the_teams_own_ca_and_a_fallback_on_a_certificate_not_trusted() {
     assert!(run.stderr().contains("SPRIG_REMOTE_CA"), "{}", run.all());
 }
 
+/// A project of `count` tiny distance fields (8x8 masks): the cheapest conversions sprig has.
+fn tiny_fields(count: usize) -> Project {
+    let project = Project::empty();
+    let mut manifest = String::from("[defaults.sdf]\nformats = [\"tga\", \"dds\"]\nspread = 2\n");
+    for index in 0..count {
+        let mask = graph_support::disc_tga(8, 8, (4.0, 4.0), 1.0 + index as f32 / 16.0);
+        project.write(&format!("masks/m{index}.tga"), &mask);
+        manifest.push_str(&format!("[sdf.m{index}]\nsource = \"masks/m{index}.tga\"\n"));
+    }
+    project.write("sprig.toml", manifest.as_bytes());
+    project
+}
+
 #[test]
 fn nodes_the_cost_model_converts_ask_nothing() {
     let Some(server) = nginx(false) else { return };
-    // Many tiny fields: the cheapest conversions sprig has.
-    let ci = Project::empty();
-    let mut manifest = String::from("[defaults.sdf]\nformats = [\"tga\", \"dds\"]\nspread = 2\n");
     let count = 40;
-    for index in 0..count {
-        ci.write(&format!("masks/m{index}.tga"), &graph_support::disc_tga(8, 8, (4.0, 4.0), 1.0 + index as f32 / 16.0));
-        manifest.push_str(&format!("[sdf.m{index}]\nsource = \"masks/m{index}.tga\"\n"));
-    }
-    ci.write("sprig.toml", manifest.as_bytes());
+    let ci = tiny_fields(count);
     build(&ci, &server.url(), &["--remote-upload"]);
     let before = requests(&server.access_log()).len();
     let desk = clean_checkout(&ci);
@@ -625,4 +636,112 @@ fn nodes_the_cost_model_converts_ask_nothing() {
     assert_eq!(asked, downloaded, "{}", run.all());
     let (got, want) = (desk.snapshot(), ci.snapshot());
     assert_eq!(got, want, "outputs differ: {:?}", differences(&got, &want));
+}
+
+#[test]
+fn over_a_5_ms_round_trip_a_cold_build_uploads_and_a_clean_checkout_downloads_everything() {
+    let Some(server) = nginx(false) else { return };
+    let proxy = LatencyProxy::start(server.port, Duration::from_micros(2500));
+    let reference = local_reference();
+    let ci = Project::sample();
+    let cold = build(&ci, &proxy.url(), &["--remote-upload"]);
+    assert!(cold.stdout().contains(&format!("{EVERYTHING} built")), "{}", cold.all());
+    assert_eq!(warnings(&cold), 0, "{}", cold.all());
+    assert_eq!(server.entries("ac").len(), EVERYTHING);
+    let desk = clean_checkout(&ci);
+    let run = build(&desk, &proxy.url(), &["--message-format", "json"]);
+    assert_eq!(run.events("downloaded").len(), EVERYTHING, "{}", run.all());
+    assert!(run.events("finished").is_empty(), "{}", run.all());
+    assert_same_outputs(&desk, &reference);
+}
+
+#[test]
+fn lookups_fill_the_remote_jobs_bound_whatever_j_is() {
+    let Some(server) = nginx(false) else { return };
+    let count = 40;
+    let ci = tiny_fields(count);
+    build(&ci, &server.url(), &["--remote-upload"]);
+    // 2 ms round trips: 40 nodes of two round trips each overlap only if several are in flight.
+    let proxy = LatencyProxy::start(server.port, Duration::from_millis(1));
+    let bound = 6;
+    let desk = clean_checkout(&ci);
+    let jobs = bound.to_string();
+    let run = build(&desk, &proxy.url(), &["-j", "1", "--remote-jobs", &jobs]);
+    assert!(run.stdout().contains(&format!("{count} downloaded, 0 built")), "{}", run.all());
+    assert_eq!(desk.snapshot(), ci.snapshot());
+    // One connection per request in flight: the bound is reached, never passed, and the
+    // connections are kept and reused rather than opened per request.
+    assert_eq!(proxy.peak(), bound, "accepted {}", proxy.accepted());
+    assert_eq!(proxy.accepted(), bound);
+    // The environment and the manifest set it too (the flag wins over both).
+    let from_env = LatencyProxy::start(server.port, Duration::from_millis(1));
+    build_with(
+        &clean_checkout(&ci),
+        &from_env.url(),
+        &[],
+        &[("SPRIG_REMOTE_COST_MODEL", "0"), ("SPRIG_REMOTE_JOBS", "3")],
+    );
+    assert_eq!(from_env.peak(), 3);
+    let from_manifest = LatencyProxy::start(server.port, Duration::from_millis(1));
+    let desk = clean_checkout(&ci);
+    let mut manifest = std::fs::read_to_string(desk.root().join("assets-src/sprig.toml")).expect("manifest");
+    manifest.push_str(&format!("[remote-cache]\nurl = \"{}\"\njobs = 2\n", from_manifest.url()));
+    desk.write("sprig.toml", manifest.as_bytes());
+    let run = Run(desk.command(&["build", "--all"]).env("SPRIG_REMOTE_COST_MODEL", "0").output().expect("run sprig"));
+    assert!(run.stdout().contains(&format!("{count} downloaded, 0 built")), "{}", run.all());
+    assert_eq!(from_manifest.peak(), 2);
+}
+
+#[test]
+fn a_stalling_server_costs_one_timeout_with_many_requests_in_flight() {
+    let listener = silent_server();
+    let count = 40;
+    let reference = tiny_fields(count);
+    reference.ok(&["build", "--all"]);
+    let desk = clean_checkout(&reference);
+    let started = Instant::now();
+    let url = format!("http://127.0.0.1:{}", listener.port);
+    let run = build(&desk, &url, &["--remote-jobs", "16"]);
+    let took = started.elapsed();
+    assert_eq!(warnings(&run), 1, "{}", run.all());
+    assert!(run.stdout().contains(&format!("{count} built")), "{}", run.all());
+    assert_eq!(desk.snapshot(), reference.snapshot());
+    // 16 lookups stalled at once, each given up on after SPRIG_REMOTE_TIMEOUT=1 s: one timeout in
+    // all, not one per request (16 s) nor per node (40 s).
+    assert!((1..=16).contains(&listener.accepted.load(Ordering::SeqCst)));
+    assert!(took < Duration::from_secs(8), "{took:?}");
+}
+
+#[test]
+fn over_a_20_ms_round_trip_cheap_nodes_convert_locally_and_explain_why() {
+    let Some(server) = nginx(false) else { return };
+    let count = 40;
+    let ci = tiny_fields(count);
+    build(&ci, &server.url(), &["--remote-upload"]);
+    let proxy = LatencyProxy::start(server.port, Duration::from_millis(10));
+    let desk = clean_checkout(&ci);
+    let run = build_with(&desk, &proxy.url(), &["--message-format", "json", "--remote-jobs", "2"], &[]);
+    let finished = run.events("finished");
+    assert!(!finished.is_empty(), "{}", run.all());
+    assert_eq!(run.events("downloaded").len() + finished.len(), count);
+    // Every entry is there: each node converted here was passed over by the cost model, and says
+    // so with both estimates, the cache's the larger.
+    for event in &finished {
+        let reason = event["converted_locally"].as_str().expect("a reason");
+        let estimates: Vec<f64> =
+            reason.split(|c: char| !(c.is_ascii_digit() || c == '.')).filter_map(|word| word.parse().ok()).collect();
+        assert!(reason.starts_with("the cache is slower than converting this stage (est. "), "{reason}");
+        assert!(estimates.len() == 2 && estimates[0] > estimates[1], "{reason}");
+    }
+    assert_eq!(desk.snapshot(), ci.snapshot());
+    // The same reason in --explain's words, once per node converted.
+    let human = build_with(&clean_checkout(&ci), &proxy.url(), &["--explain", "--remote-jobs", "2"], &[]);
+    let said = human.stdout().matches(": converted locally: the cache is slower than converting").count();
+    let built: usize = human
+        .stdout()
+        .lines()
+        .find(|line| line.ends_with(" up to date"))
+        .and_then(|summary| summary.split(" built").next()?.rsplit(' ').next()?.parse().ok())
+        .expect("a summary");
+    assert!(said > 0 && said == built, "{}", human.all());
 }

@@ -49,13 +49,27 @@ pub fn run(args: &BuildArgs) -> Result<u8> {
 /// credentials from the environment only (never a file in the repository, never printed).
 fn remote_cache(args: &BuildArgs, project: &Project) -> Result<Option<Remote>> {
     let from_env = |name: &str| std::env::var(name).ok().filter(|value| !value.is_empty());
-    let url = match args.remote_cache.clone().or_else(|| from_env("SPRIG_REMOTE_CACHE")) {
-        Some(url) => url,
+    // The manifest is read only when neither the flag nor the environment names the server (a
+    // no-op must not parse a studio's root manifest); its `jobs` goes with its `url`.
+    let (url, manifest_jobs) = match args.remote_cache.clone().or_else(|| from_env("SPRIG_REMOTE_CACHE")) {
+        Some(url) => (url, None),
         None => match manifest_remote_cache(project)? {
-            Some(url) => url,
+            Some(section) => (section.url, section.jobs),
             None => return Ok(None),
         },
     };
+    let jobs = match (args.remote_jobs, from_env("SPRIG_REMOTE_JOBS")) {
+        (Some(jobs), _) => Some(jobs),
+        (None, Some(text)) => Some(
+            text.parse()
+                .map_err(|_| input_error(format!("SPRIG_REMOTE_JOBS={text:?}: expected a number of requests")))?,
+        ),
+        (None, None) => manifest_jobs,
+    }
+    .unwrap_or(crate::graph::remote::DEFAULT_JOBS);
+    if jobs == 0 {
+        return Err(input_error("--remote-jobs takes a number of requests of at least 1"));
+    }
     let upload = args.remote_upload || from_env("SPRIG_REMOTE_UPLOAD").is_some_and(|value| value != "0");
     let auth = match (from_env("SPRIG_REMOTE_TOKEN"), from_env("SPRIG_REMOTE_USER")) {
         (Some(token), _) => Auth::Bearer(token),
@@ -81,17 +95,25 @@ fn remote_cache(args: &BuildArgs, project: &Project) -> Result<Option<Remote>> {
         ),
         None => None,
     };
-    let mut remote = Remote::http(&url, upload, &auth, timeouts, roots.as_deref()).map_err(|problem| match &ca {
-        Some(path) if problem.contains("CA file") => input_error(format!("SPRIG_REMOTE_CA={path:?}: {problem}")),
-        _ => input_error(format!("--remote-cache: {problem}")),
-    })?;
+    let mut remote =
+        Remote::http(&url, upload, &auth, timeouts, roots.as_deref(), jobs).map_err(|problem| match &ca {
+            Some(path) if problem.contains("CA file") => input_error(format!("SPRIG_REMOTE_CA={path:?}: {problem}")),
+            _ => input_error(format!("--remote-cache: {problem}")),
+        })?;
     remote.cost_model = from_env("SPRIG_REMOTE_COST_MODEL").is_none_or(|value| value != "0");
     Ok(Some(remote))
 }
 
-/// `url` of the root manifest's `[remote-cache]` table, if it has one. A manifest that does not
-/// parse is left for the graph to report.
-fn manifest_remote_cache(project: &Project) -> Result<Option<String>> {
+/// The root manifest's `[remote-cache]` table.
+struct ManifestRemote {
+    url: String,
+    /// `jobs`: requests in flight at once.
+    jobs: Option<usize>,
+}
+
+/// The root manifest's `[remote-cache]` table, if it has one. A manifest that does not parse is
+/// left for the graph to report.
+fn manifest_remote_cache(project: &Project) -> Result<Option<ManifestRemote>> {
     let path = project.path(&ProjectPath::new(Root::Source, MANIFEST_FILE_NAME));
     let Ok(text) = std::fs::read_to_string(&path) else { return Ok(None) };
     if !may_name_key(&text, REMOTE_CACHE_TABLE) {
@@ -101,8 +123,18 @@ fn manifest_remote_cache(project: &Project) -> Result<Option<String>> {
     }
     let Ok(table) = text.parse::<toml::Table>() else { return Ok(None) };
     let Some(section) = table.get(REMOTE_CACHE_TABLE) else { return Ok(None) };
+    let jobs = match section.get("jobs") {
+        None => None,
+        Some(toml::Value::Integer(jobs)) if *jobs >= 1 => Some(usize::try_from(*jobs).unwrap_or(usize::MAX)),
+        Some(_) => {
+            return Err(input_error(format!(
+                "{}: [{REMOTE_CACHE_TABLE}] jobs must be a number of requests of at least 1",
+                path.display()
+            )));
+        }
+    };
     match section.get("url") {
-        Some(toml::Value::String(url)) => Ok(Some(url.clone())),
+        Some(toml::Value::String(url)) => Ok(Some(ManifestRemote { url: url.clone(), jobs })),
         _ => Err(input_error(format!(
             "{}: [{REMOTE_CACHE_TABLE}] needs url = \"http://...\" or \"https://...\"",
             path.display()

@@ -45,6 +45,10 @@ pub struct Summary {
     /// on the change path, none on a no-op (for tests and measurements; not in JSON events).
     #[serde(skip)]
     pub decided: usize,
+    /// The most requests to the remote cache in flight at once (for tests and measurements; not
+    /// in JSON events).
+    #[serde(skip)]
+    pub peak_remote_requests: usize,
 }
 
 /// Something that happened, in the order it happened.
@@ -71,6 +75,9 @@ pub enum Event<'a> {
         duration_ms: f64,
         outputs: Vec<OutputHash>,
         warnings: &'a [String],
+        /// With a remote cache: why this node was converted without asking it (the cost model).
+        #[serde(skip_serializing_if = "Option::is_none")]
+        converted_locally: Option<&'a str>,
     },
     /// A node's outputs came from the remote cache, verified, instead of converting; with the
     /// warnings its conversion gave where the entry was made, repeated here.
@@ -187,7 +194,12 @@ impl Reporter {
                 let line = if *certain { format!("{node}: {reason}") } else { format!("{node}: may run: {reason}") };
                 self.println(&line);
             }
-            Event::Finished { node, warnings, .. } => {
+            Event::Finished { node, warnings, converted_locally, .. } => {
+                if self.explain
+                    && let Some(reason) = converted_locally
+                {
+                    self.println(&format!("{node}: converted locally: {reason}"));
+                }
                 for warning in *warnings {
                     self.eprintln(&format!("sprig: warning: {node}: {warning}"));
                 }

@@ -1,23 +1,25 @@
-//! The remote cache in a node's run (docs/remote-cache.md): once the local state says a node must
-//! run, its entry is looked up; a hit is verified and written through the same staged renames as a
-//! local build, a miss converts locally and, with `--remote-upload`, uploads. Any problem with the
-//! server is reported once, turns the remote off for the rest of the build, and the node converts
-//! locally: the cache can make a build faster, never fail it. A read-only build converts without
-//! asking the nodes its cost model predicts cheaper than a download ([`remote::cost`]).
+//! The remote cache in a build (docs/remote-cache.md): once the local state says a node must run,
+//! its entry is looked up on one of [`Remote::jobs`] request threads, beside the `-j` local jobs;
+//! a hit is verified and written through the same staged renames as a local build, a miss goes
+//! back to the local queue and, with `--remote-upload`, its outputs are uploaded on a request
+//! thread after it converts. Any problem with the server is reported once, turns the remote off
+//! for the rest of the build (requests waiting behind it fail at once, see [`Gate`]), and the node
+//! converts locally: the cache can make a build faster, never fail it. A read-only build converts
+//! without asking the nodes its cost model predicts cheaper than a download ([`remote::cost`]).
 
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::collections::VecDeque;
+use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
 
-use super::node::{self, Executed, WriteMode};
+use super::node::Executed;
 use super::session::{Session, key_files, key_parts};
 use crate::graph::files::{self, FileState, Hash};
 use crate::graph::paths::{Project, ProjectPath, Root};
 use crate::graph::plan::Node;
 use crate::graph::remote::cost::{Choice, CostModel, HeadPolicy};
-use crate::graph::remote::{self, Lookup, NodeMeta, Remote, StoreError};
+use crate::graph::remote::{self, BlobStore, Gate, Lookup, NodeMeta, Remote, StoreError};
 
 /// Where a job's outputs came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,23 +37,62 @@ pub(super) struct Ask {
     input_bytes: u64,
 }
 
+/// Work for a request thread.
+enum Task {
+    /// Look node `index` up and, on a hit, write its outputs.
+    Lookup { index: usize, action: String },
+    /// Upload what node `index` converted (its outputs' hashes as written, and its metadata).
+    Upload { index: usize, action: String, hashes: Vec<Hash>, meta: NodeMeta, took: Duration },
+}
+
+/// What a request thread hands back for a node.
+pub(super) enum Answer {
+    /// Written and verified: the bytes downloaded, and how long converting took where the entry
+    /// was made, if it says.
+    Hit(Executed, u64, Option<Duration>),
+    /// No entry (or the remote is off): convert locally.
+    Miss,
+    Uploaded,
+}
+
+#[derive(Default)]
+struct Tasks {
+    queue: VecDeque<Task>,
+    closed: bool,
+}
+
+/// When the build had requests in flight (for the cost of a lookup with many overlapping).
+#[derive(Default)]
+struct Busy {
+    in_flight: usize,
+    since: Option<Instant>,
+    total: Duration,
+    lookups: u64,
+}
+
 /// The remote cache for one build: off after its first problem, which is kept to be reported once.
 pub(super) struct RemoteRun<'a> {
     remote: Option<&'a Remote>,
-    off: AtomicBool,
+    gate: Option<Gate<'a>>,
     problem: Mutex<Option<String>>,
     cost: Mutex<CostModel>,
     heads: Mutex<HeadPolicy>,
+    tasks: Mutex<Tasks>,
+    posted: Condvar,
+    busy: Mutex<Busy>,
 }
 
 impl<'a> RemoteRun<'a> {
-    pub(super) fn new(remote: Option<&'a Remote>) -> Self {
+    pub(super) fn new(remote: Option<&'a Remote>, local_jobs: usize) -> Self {
         Self {
             remote,
-            off: AtomicBool::new(false),
+            gate: remote.map(|remote| Gate::new(remote.store.as_ref(), remote.jobs)),
             problem: Mutex::new(None),
-            cost: Mutex::new(CostModel::default()),
+            cost: Mutex::new(CostModel::new(local_jobs)),
             heads: Mutex::new(HeadPolicy::default()),
+            tasks: Mutex::new(Tasks::default()),
+            posted: Condvar::new(),
+            busy: Mutex::new(Busy::default()),
         }
     }
 
@@ -61,54 +102,147 @@ impl<'a> RemoteRun<'a> {
 
     /// Whether jobs should be handed their node's key (the remote is configured and still on).
     pub(super) fn wants_keys(&self) -> bool {
-        self.remote.is_some() && !self.off.load(Ordering::Relaxed)
+        self.gate.as_ref().is_some_and(|gate| !gate.is_off())
     }
 
-    /// Runs one node: from the cache when `ask`'s key has an entry there, else locally (then
-    /// uploads); locally without asking when the cost model predicts that cheaper.
-    pub(super) fn run(&self, project: &Project, node: &Node, ask: Option<Ask>) -> (Result<Executed>, Origin) {
-        let (Some(remote), Some(ask)) = (self.remote, ask) else {
-            return (node::execute(project, node, WriteMode::Always), Origin::Built);
+    /// Request threads to start: [`Remote::jobs`], or none without a remote.
+    pub(super) fn threads(&self) -> usize {
+        self.remote.map_or(0, |remote| remote.jobs)
+    }
+
+    /// Whether the cost model would ask for the node, or convert it (an uploading build asks for
+    /// every node: what it skipped would stay missing for everyone).
+    pub(super) fn choose(&self, node: &Node, ask: &Ask) -> Choice {
+        match self.remote {
+            Some(remote) if !remote.upload && remote.cost_model => {
+                self.with_cost(|model| model.choose(node.stage.name, ask.input_bytes)).unwrap_or(Choice::Ask)
+            }
+            _ => Choice::Ask,
+        }
+    }
+
+    /// Queues the lookup of node `index` for a request thread.
+    pub(super) fn look_up(&self, index: usize, ask: &Ask) {
+        self.post(Task::Lookup { index, action: remote::action_hash(&ask.key) });
+    }
+
+    /// After node `index` converted here: teaches the cost model, and queues its upload if this
+    /// build uploads; returns whether it did.
+    pub(super) fn converted(&self, index: usize, node: &Node, ask: &Ask, executed: &Executed) -> bool {
+        self.with_cost(|model| model.converted_here(node.stage.name, ask.input_bytes, executed.duration));
+        if !self.remote.is_some_and(|remote| remote.upload) || !self.wants_keys() {
+            return false;
+        }
+        let meta = NodeMeta {
+            warnings: executed.warnings.clone(),
+            extra_inputs: executed
+                .extra_inputs
+                .iter()
+                .map(|(path, _, hash)| (path.as_str().to_owned(), files::hash_text(hash)))
+                .collect(),
         };
-        let stage = node.stage.name;
-        let action = remote::action_hash(&ask.key);
-        // An uploading build asks for every node: what it skipped would stay missing for everyone.
-        let choice = if remote.upload || !remote.cost_model {
-            Choice::Ask
-        } else {
-            self.with_cost(|model| model.choose(stage, ask.input_bytes)).unwrap_or(Choice::Ask)
-        };
-        if choice == Choice::Ask && self.wants_keys() {
-            match download(project, node, remote, &action) {
-                Ok(Some((executed, bytes, conversion))) => {
-                    self.with_cost(|model| {
-                        model.downloaded(executed.duration);
-                        if let Some(conversion) = conversion {
-                            model.reported(stage, ask.input_bytes, conversion);
-                        }
-                    });
-                    return (Ok(executed), Origin::Downloaded(bytes));
+        let hashes = executed.outputs.iter().map(|(_, hash)| *hash).collect();
+        self.post(Task::Upload { index, action: remote::action_hash(&ask.key), hashes, meta, took: executed.duration });
+        true
+    }
+
+    fn post(&self, task: Task) {
+        if let Ok(mut busy) = self.busy.lock() {
+            if busy.in_flight == 0 {
+                busy.since = Some(Instant::now());
+            }
+            busy.in_flight += 1;
+        }
+        if let Ok(mut tasks) = self.tasks.lock() {
+            tasks.queue.push_back(task);
+        }
+        self.posted.notify_one();
+    }
+
+    /// The main loop heard back about a task; a lookup's answer (`Hit` or `Miss`) teaches the cost
+    /// model what a lookup costs with the others in flight.
+    pub(super) fn answered(&self, node: &Node, ask: Option<&Ask>, answer: &Answer) {
+        let Ok(mut busy) = self.busy.lock() else { return };
+        busy.in_flight = busy.in_flight.saturating_sub(1);
+        let now = Instant::now();
+        let current = busy.since.map_or(Duration::ZERO, |since| now - since);
+        if busy.in_flight == 0 {
+            busy.total += current;
+            busy.since = None;
+        }
+        if matches!(answer, Answer::Uploaded) {
+            return;
+        }
+        busy.lookups += 1;
+        let (spent, lookups) = (if busy.in_flight == 0 { busy.total } else { busy.total + current }, busy.lookups);
+        drop(busy);
+        self.with_cost(|model| {
+            model.overlapped(spent, lookups);
+            if let Answer::Hit(executed, _, conversion) = answer {
+                model.downloaded(executed.duration);
+                if let (Some(conversion), Some(ask)) = (conversion, ask) {
+                    model.reported(node.stage.name, ask.input_bytes, *conversion);
                 }
-                Ok(None) => {}
-                Err(problem) => self.turn_off(remote, &problem),
+            }
+        });
+    }
+
+    /// A request thread: runs tasks until [`RemoteRun::close`], handing each answer to `answer`.
+    pub(super) fn work(&self, project: &Project, nodes: &[Node], answer: impl Fn(usize, Answer)) {
+        let Some(gate) = &self.gate else { return };
+        let Some(remote) = self.remote else { return };
+        loop {
+            let task = {
+                let Ok(mut tasks) = self.tasks.lock() else { return };
+                loop {
+                    if let Some(task) = tasks.queue.pop_front() {
+                        break task;
+                    }
+                    if tasks.closed {
+                        return;
+                    }
+                    let Ok(next) = self.posted.wait(tasks) else { return };
+                    tasks = next;
+                }
+            };
+            match task {
+                Task::Lookup { index, action } => {
+                    let node = &nodes[index];
+                    let found = if gate.is_off() { Ok(None) } else { download(project, node, gate, &action) };
+                    match found {
+                        Ok(Some((executed, bytes, conversion))) => {
+                            answer(index, Answer::Hit(executed, bytes, conversion))
+                        }
+                        Ok(None) => answer(index, Answer::Miss),
+                        Err(problem) => {
+                            self.turn_off(remote, &problem);
+                            answer(index, Answer::Miss);
+                        }
+                    }
+                }
+                Task::Upload { index, action, hashes, meta, took } => {
+                    if !gate.is_off()
+                        && let Err(problem) =
+                            upload(project, &nodes[index], gate, &action, &hashes, &meta, took, &self.heads)
+                    {
+                        self.turn_off(remote, &problem);
+                    }
+                    answer(index, Answer::Uploaded);
+                }
             }
         }
-        let executed = node::execute(project, node, WriteMode::Always);
-        if let Ok(executed) = &executed {
-            self.with_cost(|model| model.converted_here(stage, ask.input_bytes, executed.duration));
+    }
+
+    /// No more tasks: request threads finish what is queued and return.
+    pub(super) fn close(&self) {
+        if let Ok(mut tasks) = self.tasks.lock() {
+            tasks.closed = true;
         }
-        if remote.upload
-            && self.wants_keys()
-            && let Ok(executed) = &executed
-            && let Err(problem) = upload(project, node, remote, &action, executed, &self.heads)
-        {
-            self.turn_off(remote, &problem);
-        }
-        (executed, Origin::Built)
+        self.posted.notify_all();
     }
 
     fn turn_off(&self, remote: &Remote, problem: &StoreError) {
-        if !self.off.swap(true, Ordering::Relaxed)
+        if self.gate.as_ref().is_some_and(Gate::give_up)
             && let Ok(mut slot) = self.problem.lock()
         {
             *slot = Some(format!(
@@ -121,6 +255,11 @@ impl<'a> RemoteRun<'a> {
     /// The first problem, once (the main loop reports it).
     pub(super) fn take_problem(&self) -> Option<String> {
         self.problem.lock().ok().and_then(|mut slot| slot.take())
+    }
+
+    /// The most requests that were in flight at once in this build.
+    pub(super) fn peak_requests(&self) -> usize {
+        self.gate.as_ref().map_or(0, Gate::peak)
     }
 }
 
@@ -148,12 +287,12 @@ impl Session<'_> {
 fn download(
     project: &Project,
     node: &Node,
-    remote: &Remote,
+    store: &dyn BlobStore,
     action: &str,
 ) -> Result<Option<(Executed, u64, Option<Duration>)>, StoreError> {
     let started = Instant::now();
     let paths: Vec<&str> = node.outputs.iter().map(ProjectPath::as_str).collect();
-    let Lookup::Hit { files: blobs, meta, conversion } = remote::lookup(remote.store.as_ref(), action, &paths)? else {
+    let Lookup::Hit { files: blobs, meta, conversion } = remote::lookup(store, action, &paths)? else {
         return Ok(None);
     };
     let disk = project.disk();
@@ -197,16 +336,19 @@ fn download(
 }
 
 /// Uploads what a local build wrote, read back and checked against what it wrote.
+#[allow(clippy::too_many_arguments)]
 fn upload(
     project: &Project,
     node: &Node,
-    remote: &Remote,
+    store: &dyn BlobStore,
     action: &str,
-    executed: &Executed,
+    hashes: &[Hash],
+    meta: &NodeMeta,
+    took: Duration,
     heads: &Mutex<HeadPolicy>,
 ) -> Result<(), StoreError> {
     let mut contents = Vec::with_capacity(node.outputs.len());
-    for (path, (_, hash)) in node.outputs.iter().zip(&executed.outputs) {
+    for (path, hash) in node.outputs.iter().zip(hashes) {
         let bytes = project.disk().read(&project.path(path)).map_err(|error| StoreError(format!("{path}: {error}")))?;
         if files::hash_bytes(&bytes) != *hash {
             // Changed since the build wrote it: not this build's output to share.
@@ -216,13 +358,5 @@ fn upload(
     }
     let outputs: Vec<(&str, &[u8])> =
         node.outputs.iter().zip(&contents).map(|(path, bytes)| (path.as_str(), bytes.as_slice())).collect();
-    let meta = NodeMeta {
-        warnings: executed.warnings.clone(),
-        extra_inputs: executed
-            .extra_inputs
-            .iter()
-            .map(|(path, _, hash)| (path.as_str().to_owned(), files::hash_text(hash)))
-            .collect(),
-    };
-    remote::store(remote.store.as_ref(), action, &outputs, &meta, executed.duration, heads)
+    remote::store(store, action, &outputs, meta, took, heads)
 }

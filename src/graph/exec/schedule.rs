@@ -1,7 +1,9 @@
 //! Running stale nodes on the pool: at most `-j` at a time, at most `--heavy-jobs` of the
 //! memory-heavy ones and only while their estimated memory fits the budget, a jobserver token for every job beyond the first; then recording what each
 //! job did, and saving the state every second while jobs run (a wake-up of its own, not only when
-//! a job finishes), so a kill loses at most a second of finished work.
+//! a job finishes), so a kill loses at most a second of finished work. With a remote cache, a
+//! stale node is first looked up on the remote's request threads (up to `--remote-jobs` in flight,
+//! not counted in `-j`: they wait on the network); a miss joins the local queue.
 
 use std::collections::VecDeque;
 use std::sync::mpsc;
@@ -9,13 +11,14 @@ use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::{Context, Result, anyhow};
 
-use super::node::Executed;
-use super::remote_job::{Origin, RemoteRun};
+use super::node::{self, Executed, WriteMode};
+use super::remote_job::{Answer, Ask, Origin, RemoteRun};
 use super::session::{Session, Status, key_files, key_parts};
 use crate::graph::files::{self, FileState, Hash};
 use crate::graph::jobs;
 use crate::graph::paths::Project;
 use crate::graph::plan::Node;
+use crate::graph::remote::cost::Choice;
 use crate::graph::report::{Event, OutputHash, Reporter, millis};
 
 /// How often a long build saves its state, so a kill loses at most this much finished work.
@@ -35,8 +38,19 @@ fn heavy_estimate(project: &Project, node: &Node) -> u64 {
 
 /// What the main loop hears.
 enum Message {
-    Finished(usize, Result<Executed>, Origin),
+    Finished(usize, Result<Executed>),
     Token(std::io::Result<jobserver::Acquired>),
+    /// A request thread's answer for a node.
+    Remote(usize, Answer),
+}
+
+/// Closes the request threads' queue when dropped.
+struct CloseOnDrop<'a, 'b>(&'a RemoteRun<'b>);
+
+impl Drop for CloseOnDrop<'_, '_> {
+    fn drop(&mut self) {
+        self.0.close();
+    }
 }
 
 impl Session<'_> {
@@ -73,106 +87,208 @@ impl Session<'_> {
         // Records completed since the last save.
         let mut unsaved = false;
         let mut failure: Option<anyhow::Error> = None;
-        let remote = RemoteRun::new(self.options.remote.as_ref());
+        let remote = RemoteRun::new(self.options.remote.as_ref(), jobs);
         let remote = &remote;
+        // Per node: its key once asked for (the upload needs it), whether the cache was asked or
+        // passed over, whether its start was announced, and why it converts without asking.
+        let mut asks: Vec<Option<Ask>> = vec![None; graph.nodes.len()];
+        let mut asked = vec![false; graph.nodes.len()];
+        let mut announced = vec![false; graph.nodes.len()];
+        let mut reasons: Vec<Option<String>> = vec![None; graph.nodes.len()];
+        // Tasks on the request threads not answered yet (lookups and uploads).
+        let mut remote_pending = 0usize;
 
-        pool.in_place_scope(|scope| {
-            loop {
-                while let Some(index) = ready.pop_front() {
-                    self.decide(index, reporter, &mut ready, &mut queued);
-                }
-                // Start what fits: -j, the heavy pool, and a jobserver token per extra job.
-                while running < jobs && failure.is_none() {
-                    let Some(position) = queued.iter().position(|&index| {
-                        !graph.nodes[index].stage.heavy
-                            || jobs::heavy_fits(
-                                heavy_running,
-                                heavy_reserved,
-                                *heavy_estimates[index]
-                                    .get_or_insert_with(|| heavy_estimate(project, &graph.nodes[index])),
-                                heavy_jobs,
-                                heavy_memory,
-                            )
-                    }) else {
-                        break;
-                    };
-                    if let Some(helper) = &helper
-                        && running > tokens.len()
-                    {
-                        if tokens_requested == 0 {
-                            helper.request_token();
-                            tokens_requested += 1;
-                        }
-                        break;
-                    }
-                    let Some(index) = queued.remove(position) else { break };
-                    if !self.running_marker
-                        && let Err(error) = self.mark_running()
-                    {
-                        failure = Some(error);
-                        break;
-                    }
-                    let node = &graph.nodes[index];
-                    self.status[index] = Status::Running;
-                    running += 1;
-                    if node.stage.heavy {
-                        heavy_running += 1;
-                        heavy_reserved = heavy_reserved.saturating_add(heavy_estimates[index].unwrap_or(0));
-                    }
-                    reporter.event(&Event::Started { node: &node.id });
+        // Request threads start with the first lookup (a build with nothing to ask starts none).
+        let mut threads_started = false;
+        std::thread::scope(|threads| {
+            let start_threads = || {
+                for _ in 0..remote.threads() {
                     let sender = sender.clone();
-                    let key = if remote.wants_keys() { self.current_key(node) } else { None };
-                    scope.spawn(move |_| {
-                        let (result, origin) = remote.run(project, node, key);
-                        drop(sender.send(Message::Finished(index, result, origin)));
+                    threads.spawn(move || {
+                        remote.work(project, &graph.nodes, |index, answer| {
+                            drop(sender.send(Message::Remote(index, answer)));
+                        });
                     });
                 }
-                if running == 0 && ready.is_empty() && (queued.is_empty() || failure.is_some()) {
-                    break;
-                }
-                // While jobs run, records of finished ones are saved every second: a long node
-                // must not hold back what the quick ones around it finished.
-                let message = if unsaved && running > 0 {
-                    match receiver.recv_timeout(SNAPSHOT_EVERY.saturating_sub(last_snapshot.elapsed())) {
-                        Ok(message) => message,
-                        Err(mpsc::RecvTimeoutError::Timeout) => {
-                            if let Err(error) = self.save() {
-                                failure.get_or_insert(error);
-                            }
-                            unsaved = false;
-                            last_snapshot = Instant::now();
+            };
+            // Request threads stop when the loop is done, also if it unwinds.
+            let _close = CloseOnDrop(remote);
+            pool.in_place_scope(|scope| {
+                loop {
+                    while let Some(index) = ready.pop_front() {
+                        self.decide(index, reporter, &mut ready, &mut queued);
+                    }
+                    // Ask the cache for queued nodes while lookups are below --remote-jobs; the nodes
+                    // the cost model passes over stay queued to convert here.
+                    let remote_jobs = remote.threads();
+                    let mut position = 0;
+                    while remote.wants_keys()
+                        && failure.is_none()
+                        && remote_pending < remote_jobs
+                        && position < queued.len()
+                    {
+                        let index = queued[position];
+                        if asked[index] {
+                            position += 1;
                             continue;
                         }
-                        Err(mpsc::RecvTimeoutError::Disconnected) => break,
+                        asked[index] = true;
+                        let node = &graph.nodes[index];
+                        let Some(ask) = self.current_key(node) else {
+                            position += 1;
+                            continue;
+                        };
+                        asks[index] = Some(ask);
+                        let choice = remote.choose(node, &ask);
+                        if choice != Choice::Ask {
+                            reasons[index] = choice.reason();
+                            position += 1;
+                            continue;
+                        }
+                        if !self.running_marker
+                            && let Err(error) = self.mark_running()
+                        {
+                            failure = Some(error);
+                            break;
+                        }
+                        queued.remove(position);
+                        self.status[index] = Status::Running;
+                        announced[index] = true;
+                        reporter.event(&Event::Started { node: &node.id });
+                        if !threads_started {
+                            threads_started = true;
+                            start_threads();
+                        }
+                        remote.look_up(index, &ask);
+                        remote_pending += 1;
                     }
-                } else {
-                    let Ok(message) = receiver.recv() else { break };
-                    message
-                };
-                match message {
-                    Message::Token(token) => {
-                        tokens_requested = tokens_requested.saturating_sub(1);
-                        match token {
-                            // Keep it only while there is something to start with it.
-                            Ok(token) if !queued.is_empty() => tokens.push(token),
-                            Ok(_) => {}
-                            Err(error) => failure = Some(anyhow!("make's jobserver failed: {error}")),
+                    // Start what fits: -j, the heavy pool, and a jobserver token per extra job. While
+                    // the cache is on, a node starts here once the cache was asked or passed over.
+                    let remote_on = remote.wants_keys();
+                    while running < jobs && failure.is_none() {
+                        let Some(position) = queued.iter().position(|&index| {
+                            (asked[index] || !remote_on)
+                                && (!graph.nodes[index].stage.heavy
+                                    || jobs::heavy_fits(
+                                        heavy_running,
+                                        heavy_reserved,
+                                        *heavy_estimates[index]
+                                            .get_or_insert_with(|| heavy_estimate(project, &graph.nodes[index])),
+                                        heavy_jobs,
+                                        heavy_memory,
+                                    ))
+                        }) else {
+                            break;
+                        };
+                        if let Some(helper) = &helper
+                            && running > tokens.len()
+                        {
+                            if tokens_requested == 0 {
+                                helper.request_token();
+                                tokens_requested += 1;
+                            }
+                            break;
                         }
+                        let Some(index) = queued.remove(position) else { break };
+                        if !self.running_marker
+                            && let Err(error) = self.mark_running()
+                        {
+                            failure = Some(error);
+                            break;
+                        }
+                        let node = &graph.nodes[index];
+                        self.status[index] = Status::Running;
+                        running += 1;
+                        if node.stage.heavy {
+                            heavy_running += 1;
+                            heavy_reserved = heavy_reserved.saturating_add(heavy_estimates[index].unwrap_or(0));
+                        }
+                        if !announced[index] {
+                            announced[index] = true;
+                            reporter.event(&Event::Started { node: &node.id });
+                        }
+                        let sender = sender.clone();
+                        scope.spawn(move |_| {
+                            let result = node::execute(project, node, WriteMode::Always);
+                            drop(sender.send(Message::Finished(index, result)));
+                        });
                     }
-                    Message::Finished(index, result, origin) => {
-                        if let Some(problem) = remote.take_problem() {
-                            reporter.event(&Event::Note { message: &problem });
+                    if running == 0
+                        && remote_pending == 0
+                        && ready.is_empty()
+                        && (queued.is_empty() || failure.is_some())
+                    {
+                        break;
+                    }
+                    // While jobs run, records of finished ones are saved every second: a long node
+                    // must not hold back what the quick ones around it finished.
+                    let message = if unsaved && (running > 0 || remote_pending > 0) {
+                        match receiver.recv_timeout(SNAPSHOT_EVERY.saturating_sub(last_snapshot.elapsed())) {
+                            Ok(message) => message,
+                            Err(mpsc::RecvTimeoutError::Timeout) => {
+                                if let Err(error) = self.save() {
+                                    failure.get_or_insert(error);
+                                }
+                                unsaved = false;
+                                last_snapshot = Instant::now();
+                                continue;
+                            }
+                            Err(mpsc::RecvTimeoutError::Disconnected) => break,
                         }
-                        running -= 1;
-                        if graph.nodes[index].stage.heavy {
-                            heavy_running -= 1;
-                            heavy_reserved = heavy_reserved.saturating_sub(heavy_estimates[index].unwrap_or(0));
+                    } else {
+                        let Ok(message) = receiver.recv() else { break };
+                        message
+                    };
+                    if let Some(problem) = remote.take_problem() {
+                        reporter.event(&Event::Note { message: &problem });
+                    }
+                    let finished = match message {
+                        Message::Token(token) => {
+                            tokens_requested = tokens_requested.saturating_sub(1);
+                            match token {
+                                // Keep it only while there is something to start with it.
+                                Ok(token) if !queued.is_empty() => tokens.push(token),
+                                Ok(_) => {}
+                                Err(error) => failure = Some(anyhow!("make's jobserver failed: {error}")),
+                            }
+                            None
                         }
-                        // Give back tokens beyond what the jobs still running hold, once nothing waits.
-                        if queued.is_empty() {
-                            tokens.truncate(running.saturating_sub(1));
+                        Message::Remote(index, answer) => {
+                            remote_pending -= 1;
+                            remote.answered(&graph.nodes[index], asks[index].as_ref(), &answer);
+                            match answer {
+                                Answer::Hit(executed, bytes, _) => {
+                                    Some((index, Ok(executed), Origin::Downloaded(bytes)))
+                                }
+                                Answer::Miss => {
+                                    // To the front: it was ready before the nodes queued behind it.
+                                    self.status[index] = Status::Queued;
+                                    queued.push_front(index);
+                                    None
+                                }
+                                Answer::Uploaded => None,
+                            }
                         }
-                        self.complete(index, result, origin, reporter, &mut ready);
+                        Message::Finished(index, result) => {
+                            running -= 1;
+                            if graph.nodes[index].stage.heavy {
+                                heavy_running -= 1;
+                                heavy_reserved = heavy_reserved.saturating_sub(heavy_estimates[index].unwrap_or(0));
+                            }
+                            // Give back tokens beyond what the jobs still running hold, once nothing waits.
+                            if queued.is_empty() {
+                                tokens.truncate(running.saturating_sub(1));
+                            }
+                            if let (Ok(executed), Some(ask)) = (&result, &asks[index])
+                                && remote.converted(index, &graph.nodes[index], ask, executed)
+                            {
+                                remote_pending += 1;
+                            }
+                            Some((index, result, Origin::Built))
+                        }
+                    };
+                    if let Some((index, result, origin)) = finished {
+                        self.complete(index, result, origin, reasons[index].take(), reporter, &mut ready);
                         unsaved = true;
                         if last_snapshot.elapsed() >= SNAPSHOT_EVERY {
                             if let Err(error) = self.save() {
@@ -183,8 +299,12 @@ impl Session<'_> {
                         }
                     }
                 }
-            }
+            });
         });
+        if let Some(problem) = remote.take_problem() {
+            reporter.event(&Event::Note { message: &problem });
+        }
+        self.summary.peak_remote_requests = remote.peak_requests();
         drop(tokens);
         drop(helper);
         match failure {
@@ -200,6 +320,7 @@ impl Session<'_> {
         index: usize,
         result: Result<Executed>,
         origin: Origin,
+        converted_locally: Option<String>,
         reporter: &Reporter,
         ready: &mut VecDeque<usize>,
     ) {
@@ -267,6 +388,7 @@ impl Session<'_> {
                         duration_ms: millis(executed.duration),
                         outputs,
                         warnings: &executed.warnings,
+                        converted_locally: converted_locally.as_deref(),
                     }),
                     Origin::Downloaded(bytes) => reporter.event(&Event::Downloaded {
                         node: &node.id,

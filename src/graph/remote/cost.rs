@@ -4,8 +4,11 @@
 //!
 //! Per stage, the cost of converting is a rate per input byte: measured on this machine when the
 //! build converted nodes of that stage, else as the entries report it (the uploader's measured
-//! duration, in the `ActionResult`'s execution metadata). A download's cost is the fastest of this
-//! build's downloads (lookup, verification and write). The errors are not alike: converting a
+//! duration, in the `ActionResult`'s execution metadata), shared by the `-j` jobs that convert at
+//! once. A download's cost is what it costs the build with many in flight: the time the build had
+//! requests in flight divided by the lookups answered in it, or the fastest single download (lookup,
+//! verification and write) if that is less. Over a network a lookup mostly waits, so many overlap:
+//! 40 ms of round trips with 16 in flight cost a node 2.5 ms. The errors are not alike: converting a
 //! costly node by mistake can cost seconds, downloading a cheap one costs a millisecond, so the
 //! estimate leans towards the cache: a first download that also paid for the connection, or one
 //! that met a stalled server, must not send costly nodes to local conversion (a mean did, at load
@@ -27,8 +30,22 @@ pub const FIRST_PROBE: u32 = 16;
 pub enum Choice {
     /// Look the node up in the cache (and download it on a hit).
     Ask,
-    /// Convert it here without asking: predicted to be cheaper than a download.
-    Convert,
+    /// Convert it here without asking: predicted to be cheaper than a download. The two estimates,
+    /// per node with the build's jobs and requests in flight.
+    Convert { download: Duration, convert: Duration },
+}
+
+impl Choice {
+    /// Why a node was converted without asking, in words (for `--explain` and the JSON events).
+    pub fn reason(&self) -> Option<String> {
+        let Choice::Convert { download, convert } = self else { return None };
+        let ms = |duration: &Duration| duration.as_secs_f64() * 1e3;
+        Some(format!(
+            "the cache is slower than converting this stage (est. {:.3} ms vs {:.3} ms a node)",
+            ms(download),
+            ms(convert)
+        ))
+    }
 }
 
 /// Nanoseconds and input bytes, summed over a stage's observed nodes.
@@ -64,6 +81,10 @@ pub struct CostModel {
     stages: HashMap<String, StageCost>,
     /// The fastest of this build's downloads.
     download_nanos: Option<f64>,
+    /// What a lookup costs with many in flight: time with requests in flight per lookup answered.
+    overlapped_nanos: Option<f64>,
+    /// Conversions that run at once (`-j`); 0 is taken as 1.
+    local_jobs: u32,
     /// Nodes the model would convert since the last probe, and the gap before the next (0: not
     /// probed yet).
     would_convert: u32,
@@ -71,19 +92,27 @@ pub struct CostModel {
 }
 
 impl CostModel {
+    /// A model for a build converting `local_jobs` nodes at once.
+    pub fn new(local_jobs: usize) -> Self {
+        Self { local_jobs: u32::try_from(local_jobs).unwrap_or(u32::MAX), ..Self::default() }
+    }
+
     /// The choice for a node of `stage` whose inputs hold `input_bytes`.
     pub fn choose(&mut self, stage: &str, input_bytes: u64) -> Choice {
-        let Some(download) = self.download_nanos else { return Choice::Ask };
+        let Some(fastest) = self.download_nanos else { return Choice::Ask };
+        let download = self.overlapped_nanos.map_or(fastest, |overlapped| overlapped.min(fastest));
         let Some(rate) = self.stages.get(stage).and_then(|cost| cost.here.or(cost.reported)) else {
             return Choice::Ask;
         };
-        if rate.predict(input_bytes) >= download {
+        let convert = rate.predict(input_bytes) / f64::from(self.local_jobs.max(1));
+        if convert >= download {
             return Choice::Ask;
         }
         self.would_convert += 1;
         let gap = self.probe_gap.max(FIRST_PROBE);
         if self.would_convert < gap {
-            return Choice::Convert;
+            let nanos = |value: f64| Duration::from_nanos(value as u64);
+            return Choice::Convert { download: nanos(download), convert: nanos(convert) };
         }
         self.would_convert = 0;
         self.probe_gap = gap.saturating_mul(2);
@@ -104,6 +133,13 @@ impl CostModel {
     pub fn downloaded(&mut self, took: Duration) {
         let nanos = took.as_nanos() as f64;
         self.download_nanos = Some(self.download_nanos.map_or(nanos, |fastest| fastest.min(nanos)));
+    }
+
+    /// The build has had requests in flight for `busy` in all, in which `lookups` were answered.
+    pub fn overlapped(&mut self, busy: Duration, lookups: u64) {
+        if lookups > 0 {
+            self.overlapped_nanos = Some(busy.as_nanos() as f64 / lookups as f64);
+        }
     }
 
     fn stage(&mut self, stage: &str) -> &mut StageCost {
@@ -207,7 +243,7 @@ mod tests {
         // 1 ms per 4 KiB: a 4 KiB node (1 ms) is cheaper than the 2 ms download, a 64 KiB one
         // (16 ms) is not, nor is a node of a stage never seen.
         model.reported("sdf", 4096, MS);
-        assert_eq!(model.choose("sdf", 4096), Choice::Convert);
+        assert_eq!(model.choose("sdf", 4096), Choice::Convert { download: 2 * MS, convert: MS });
         assert_eq!(model.choose("sdf", 65536), Choice::Ask);
         assert_eq!(model.choose("plant", 10), Choice::Ask);
         // This machine's own measurement wins over the reported one: here it is 10 ms per 4 KiB.
@@ -235,7 +271,29 @@ mod tests {
         // 6.1 ms one is not.
         model.converted_here("a", 1000, Duration::from_micros(5900));
         model.converted_here("b", 1000, Duration::from_micros(6100));
-        assert_eq!(model.choose("a", 1000), Choice::Convert);
+        assert!(matches!(model.choose("a", 1000), Choice::Convert { .. }));
         assert_eq!(model.choose("b", 1000), Choice::Ask);
+    }
+
+    #[test]
+    fn overlapped_downloads_cost_their_share_and_jobs_share_conversions() {
+        // 40 ms a lookup (two 20 ms round trips), but 16 in flight: 2.5 ms each.
+        let mut model = CostModel::new(2);
+        model.downloaded(40 * MS);
+        model.overlapped(100 * MS, 40);
+        // 4 ms on one core, 2 ms a node with 2 jobs: cheaper than 2.5 ms; 6 ms (3 a node) is not.
+        model.converted_here("small", 1000, 4 * MS);
+        model.converted_here("large", 1000, 6 * MS);
+        let choice = model.choose("small", 1000);
+        assert_eq!(choice, Choice::Convert { download: MS * 5 / 2, convert: 2 * MS });
+        assert_eq!(
+            choice.reason().as_deref(),
+            Some("the cache is slower than converting this stage (est. 2.500 ms vs 2.000 ms a node)")
+        );
+        assert_eq!(model.choose("large", 1000), Choice::Ask);
+        // A single download faster than the overlapped share (loopback, little in flight) wins.
+        model.downloaded(MS);
+        assert_eq!(model.choose("small", 1000), Choice::Ask);
+        assert_eq!(Choice::Ask.reason(), None);
     }
 }

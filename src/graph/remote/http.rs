@@ -1,8 +1,8 @@
 //! The HTTP flavour of Bazel's remote cache, as bazel-remote and nginx's WebDAV serve it:
 //! `GET`/`HEAD`/`PUT` of `{url}/ac/{hash}` and `{url}/cas/{hash}`, HTTPS through rustls (ring),
 //! with the timeouts of [`Timeouts`] and the credentials of [`Auth`]. The agent keeps idle
-//! connections open and reuses them (HTTP/1.1 keep-alive), so a build opens a few, not one per
-//! request.
+//! connections open and reuses them (HTTP/1.1 keep-alive), as many as the build has requests in
+//! flight ([`super::Remote::jobs`]), so a build opens that many, not one per request.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -78,8 +78,15 @@ impl std::fmt::Debug for HttpStore {
 impl HttpStore {
     /// A client for `base` (`http://` or `https://`, with an optional instance path). HTTPS
     /// trusts the Mozilla roots, or only the certificates of `roots` (PEM) when given: a team's
-    /// own CA. Opens no connection: the first request does.
-    pub fn new(base: &str, auth: &Auth, timeouts: Timeouts, roots: Option<&[u8]>) -> Result<Self, String> {
+    /// own CA. Keeps up to `connections` idle connections for reuse. Opens no connection: the first
+    /// request does.
+    pub fn new(
+        base: &str,
+        auth: &Auth,
+        timeouts: Timeouts,
+        roots: Option<&[u8]>,
+        connections: usize,
+    ) -> Result<Self, String> {
         let base = base.trim_end_matches('/');
         if !(base.starts_with("http://") || base.starts_with("https://")) {
             return Err(format!("{base:?} is not an http:// or https:// URL"));
@@ -122,6 +129,10 @@ impl HttpStore {
             .timeout_recv_response(Some(timeouts.request))
             .timeout_recv_body(Some(timeouts.request))
             .tls_config(tls)
+            // ureq keeps 3 idle connections per host by default: with more requests in flight the
+            // others would be closed after each answer and opened again (a handshake each).
+            .max_idle_connections(connections.max(1))
+            .max_idle_connections_per_host(connections.max(1))
             .user_agent(concat!("sprig/", env!("CARGO_PKG_VERSION")))
             .build();
         Ok(Self { agent: config.into(), base: base.to_owned(), authorization: auth.header() })
@@ -157,6 +168,13 @@ fn error_kind(error: &ureq::Error) -> String {
     format!("{error:?}").split(['(', ' ', '{']).next().unwrap_or("error").to_owned()
 }
 
+/// Reads a short answer's body to its end, so that ureq keeps the connection for the next request
+/// instead of closing it (a new one costs a round trip more, and over TLS two).
+fn drain(body: &mut ureq::Body) {
+    const SHORT_ANSWER: u64 = 64 * 1024;
+    let _ = body.with_config().limit(SHORT_ANSWER).read_to_vec();
+}
+
 impl BlobStore for HttpStore {
     fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError> {
         let mut request = self.agent.get(&self.url(space, hash));
@@ -172,7 +190,10 @@ impl BlobStore for HttpStore {
                 .read_to_vec()
                 .map(Some)
                 .map_err(|error| transport(&error)),
-            404 => Ok(None),
+            404 => {
+                drain(response.body_mut());
+                Ok(None)
+            }
             status => Err(StoreError(format!("GET /{}/ answered HTTP {status}", space.name()))),
         }
     }
@@ -193,7 +214,8 @@ impl BlobStore for HttpStore {
         if let Some(value) = &self.authorization {
             request = request.header("Authorization", value);
         }
-        let response = request.send(bytes).map_err(|error| transport(&error))?;
+        let mut response = request.send(bytes).map_err(|error| transport(&error))?;
+        drain(response.body_mut());
         match response.status().as_u16() {
             200..=299 => Ok(()),
             status => Err(StoreError(format!("PUT /{}/ answered HTTP {status}", space.name()))),

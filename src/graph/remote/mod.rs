@@ -11,12 +11,15 @@
 //! - [`lookup`] and [`store`]: one node's entry, read and verified, or written (blobs first,
 //!   the action entry last, so a reader never meets an entry whose blobs are not there yet).
 //! - [`cost`]: whether a node is worth asking for, or cheaper to convert than to download.
+//! - [`Gate`]: at most [`Remote::jobs`] requests in flight for a build, whatever `-j` is (a request
+//!   waits on the network, not on a core), and none once the build has given up on the server.
 
 pub mod cost;
 pub mod http;
 pub mod proto;
 
-use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
 use prost::Message as _;
@@ -72,7 +75,14 @@ pub struct Remote {
     /// A read-only build converts the nodes predicted to be cheaper than a download without
     /// asking ([`cost`]); off, it asks for every node. Uploading builds always ask.
     pub cost_model: bool,
+    /// Requests in flight at once (`--remote-jobs`): lookups, downloads and uploads run on this
+    /// many connections beside the `-j` local jobs.
+    pub jobs: usize,
 }
+
+/// Requests in flight at once unless `--remote-jobs` says otherwise: enough to hide a 20 ms round
+/// trip behind a conversion of a few milliseconds, few enough for one nginx worker's defaults.
+pub const DEFAULT_JOBS: usize = 16;
 
 impl Remote {
     /// A remote cache over HTTP(S); `roots`: PEM certificates to trust instead of the Mozilla roots.
@@ -82,9 +92,17 @@ impl Remote {
         auth: &http::Auth,
         timeouts: http::Timeouts,
         roots: Option<&[u8]>,
+        jobs: usize,
     ) -> Result<Self, String> {
-        let store = http::HttpStore::new(url, auth, timeouts, roots)?;
-        Ok(Self { store: Arc::new(store), upload, display: url.trim_end_matches('/').to_owned(), cost_model: true })
+        let jobs = jobs.max(1);
+        let store = http::HttpStore::new(url, auth, timeouts, roots, jobs)?;
+        Ok(Self {
+            store: Arc::new(store),
+            upload,
+            display: url.trim_end_matches('/').to_owned(),
+            cost_model: true,
+            jobs,
+        })
     }
 }
 
@@ -145,7 +163,7 @@ pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<L
         serde_json::from_slice(&result.stdout_raw)
             .map_err(|_| StoreError(format!("the action-cache entry {action} holds no sprig metadata")))?
     };
-    let mut files = Vec::with_capacity(outputs.len());
+    let mut digests = Vec::with_capacity(outputs.len());
     for path in outputs {
         let file = result
             .output_files
@@ -157,9 +175,14 @@ pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<L
             .as_ref()
             .filter(|digest| digest.is_well_formed() && digest.size_bytes >= 0)
             .ok_or_else(|| StoreError(format!("the action-cache entry {action} has no valid digest for {path}")))?;
-        let Some(bytes) = store.get(Space::Cas, &digest.hash, digest.size_bytes as u64)? else {
-            return Ok(Lookup::Miss);
-        };
+        digests.push((*path, digest));
+    }
+    // A node's blobs are asked for together: over a network a node then costs two round trips,
+    // not one per output. The answers are judged in declared order, as one after another would be.
+    let answers = fetch_together(store, &digests);
+    let mut files = Vec::with_capacity(outputs.len());
+    for ((path, digest), answer) in digests.iter().zip(answers) {
+        let Some(bytes) = answer? else { return Ok(Lookup::Miss) };
         if !digest.matches(&bytes) {
             return Err(StoreError(format!(
                 "the blob of {path} does not match its digest ({} bytes received, {} expected); nothing of it was written",
@@ -174,6 +197,24 @@ pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<L
         .and_then(|metadata| metadata.virtual_execution_duration)
         .and_then(ProtoDuration::to_duration);
     Ok(Lookup::Hit { files, meta, conversion })
+}
+
+type Answer = Result<Option<Vec<u8>>, StoreError>;
+
+/// `GET /cas/` of every digest at once (the first on this thread), answers in the given order.
+fn fetch_together(store: &dyn BlobStore, digests: &[(&str, &Digest)]) -> Vec<Answer> {
+    let get = |digest: &Digest| store.get(Space::Cas, &digest.hash, digest.size_bytes as u64);
+    let Some(((_, first), rest)) = digests.split_first() else { return Vec::new() };
+    std::thread::scope(|scope| {
+        let others: Vec<_> = rest.iter().map(|(_, digest)| scope.spawn(move || get(digest))).collect();
+        let mut answers = vec![get(first)];
+        answers.extend(
+            others
+                .into_iter()
+                .map(|other| other.join().unwrap_or_else(|_| Err(StoreError("a download thread panicked".into())))),
+        );
+        answers
+    })
 }
 
 /// Uploads a node's outputs (`(path, bytes)` in declared order), each only if the server does not
@@ -219,6 +260,83 @@ pub fn store(
     };
     let result = ActionResult { output_files, exit_code: 0, stdout_raw, execution_metadata: Some(execution_metadata) };
     store.put(Space::Ac, action, &result.encode_to_vec())
+}
+
+/// The store as one build uses it: at most `jobs` requests in flight (the others wait their turn),
+/// and once [`Gate::give_up`] is called every request fails at once, so that a stalled server costs
+/// the build one timeout, not one per request waiting behind it.
+#[derive(Debug)]
+pub struct Gate<'a> {
+    store: &'a dyn BlobStore,
+    jobs: usize,
+    in_flight: Mutex<usize>,
+    freed: Condvar,
+    off: AtomicBool,
+    /// The most requests that were in flight at once.
+    peak: AtomicUsize,
+}
+
+impl<'a> Gate<'a> {
+    pub fn new(store: &'a dyn BlobStore, jobs: usize) -> Self {
+        Self {
+            store,
+            jobs: jobs.max(1),
+            in_flight: Mutex::new(0),
+            freed: Condvar::new(),
+            off: AtomicBool::new(false),
+            peak: AtomicUsize::new(0),
+        }
+    }
+
+    /// No more requests; returns whether this call turned the gate off.
+    pub fn give_up(&self) -> bool {
+        let first = !self.off.swap(true, Ordering::SeqCst);
+        self.freed.notify_all();
+        first
+    }
+
+    pub fn is_off(&self) -> bool {
+        self.off.load(Ordering::SeqCst)
+    }
+
+    pub fn peak(&self) -> usize {
+        self.peak.load(Ordering::SeqCst)
+    }
+
+    fn through<T>(&self, request: impl FnOnce(&dyn BlobStore) -> Result<T, StoreError>) -> Result<T, StoreError> {
+        let given_up = || StoreError("the build gave up on the server".into());
+        {
+            let mut in_flight = self.in_flight.lock().map_err(|_| given_up())?;
+            while *in_flight >= self.jobs && !self.is_off() {
+                in_flight = self.freed.wait(in_flight).map_err(|_| given_up())?;
+            }
+            if self.is_off() {
+                return Err(given_up());
+            }
+            *in_flight += 1;
+            self.peak.fetch_max(*in_flight, Ordering::SeqCst);
+        }
+        let answer = request(self.store);
+        if let Ok(mut in_flight) = self.in_flight.lock() {
+            *in_flight -= 1;
+        }
+        self.freed.notify_one();
+        answer
+    }
+}
+
+impl BlobStore for Gate<'_> {
+    fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError> {
+        self.through(|store| store.get(space, hash, limit))
+    }
+
+    fn contains(&self, space: Space, hash: &str) -> Result<bool, StoreError> {
+        self.through(|store| store.contains(space, hash))
+    }
+
+    fn put(&self, space: Space, hash: &str, bytes: &[u8]) -> Result<(), StoreError> {
+        self.through(|store| store.put(space, hash, bytes))
+    }
 }
 
 /// A store in memory, for tests: a map per space, with hooks to damage what it serves, and the
@@ -309,6 +427,66 @@ mod tests {
         assert_eq!(lookup(&memory, &action, &outputs), Ok(Lookup::Miss), "evicted");
         memory.blobs.lock().expect("lock").insert((Space::Ac, action.clone()), b"\xff\xff".to_vec());
         assert!(lookup(&memory, &action, &outputs).is_err(), "garbage entry");
+    }
+
+    /// A store whose reads take `delay`, counting those in flight at once.
+    #[derive(Debug, Default)]
+    struct Sleepy {
+        delay: Duration,
+        in_flight: AtomicUsize,
+        peak: AtomicUsize,
+        finished: AtomicUsize,
+    }
+
+    impl BlobStore for Sleepy {
+        fn get(&self, _: Space, _: &str, _: u64) -> Result<Option<Vec<u8>>, StoreError> {
+            let now = self.in_flight.fetch_add(1, Ordering::SeqCst) + 1;
+            self.peak.fetch_max(now, Ordering::SeqCst);
+            std::thread::sleep(self.delay);
+            self.in_flight.fetch_sub(1, Ordering::SeqCst);
+            self.finished.fetch_add(1, Ordering::SeqCst);
+            Ok(None)
+        }
+
+        fn contains(&self, _: Space, _: &str) -> Result<bool, StoreError> {
+            Ok(false)
+        }
+
+        fn put(&self, _: Space, _: &str, _: &[u8]) -> Result<(), StoreError> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn the_gate_lets_through_its_bound_and_nothing_once_given_up() {
+        let store = Sleepy { delay: Duration::from_millis(20), ..Sleepy::default() };
+        let gate = Gate::new(&store, 3);
+        std::thread::scope(|scope| {
+            for _ in 0..12 {
+                scope.spawn(|| gate.get(Space::Cas, "a", 1).expect("get"));
+            }
+        });
+        assert_eq!((store.peak.load(Ordering::SeqCst), gate.peak()), (3, 3));
+        assert_eq!(store.finished.load(Ordering::SeqCst), 12);
+
+        // One request stalls; the build gives up: the ones waiting behind it fail at once, before
+        // the stalled one is answered, and no request goes out after.
+        let stalled = Sleepy { delay: Duration::from_millis(400), ..Sleepy::default() };
+        let gate = Gate::new(&stalled, 1);
+        std::thread::scope(|scope| {
+            scope.spawn(|| gate.get(Space::Ac, "a", 1));
+            while stalled.in_flight.load(Ordering::SeqCst) == 0 {
+                std::thread::yield_now();
+            }
+            let waiting = scope.spawn(|| gate.get(Space::Ac, "b", 1));
+            std::thread::sleep(Duration::from_millis(20));
+            assert!(gate.give_up());
+            assert!(!gate.give_up(), "only the first call turns it off");
+            assert!(waiting.join().expect("join").is_err());
+            assert_eq!(stalled.finished.load(Ordering::SeqCst), 0, "failed only once the stalled one ended");
+        });
+        assert!(gate.get(Space::Ac, "c", 1).is_err());
+        assert_eq!(stalled.finished.load(Ordering::SeqCst), 1);
     }
 
     #[test]

@@ -23,7 +23,7 @@ fn including(included: &str) -> TestProject {
 
 fn run_remote(project: &TestProject, store: &Arc<MemoryStore>, upload: bool) -> Summary {
     // The cost model off: every node asks, so the counts below do not depend on timing.
-    let remote = Remote { store: store.clone(), upload, display: "memory".into(), cost_model: false };
+    let remote = Remote { store: store.clone(), upload, display: "memory".into(), cost_model: false, jobs: 4 };
     let options = BuildOptions { remote: Some(remote), ..options(Mode::Build, 2, 2, None) };
     exec::run(&project.open().expect("open"), kinds_v1(), &options, &mut Reporter::silent()).expect("build")
 }
@@ -94,7 +94,7 @@ fn a_store_slower_than_converting_is_asked_only_for_the_first_nodes_and_a_probe(
     };
     let store = Arc::new(SlowStore::default());
     let build = |project: &TestProject, upload: bool| {
-        let remote = Remote { store: store.clone(), upload, display: "slow".into(), cost_model: true };
+        let remote = Remote { store: store.clone(), upload, display: "slow".into(), cost_model: true, jobs: 2 };
         let options = BuildOptions { remote: Some(remote), ..options(Mode::Build, 2, 2, None) };
         exec::run(&project.open().expect("open"), kinds_v1(), &options, &mut Reporter::silent()).expect("build")
     };
@@ -106,10 +106,42 @@ fn a_store_slower_than_converting_is_asked_only_for_the_first_nodes_and_a_probe(
     let desk = make();
     let summary = build(&desk, false);
     assert_eq!(summary.downloaded + summary.built, NODES);
-    // The first node of each of the two jobs asks (nothing is known yet), then the 16th node the
+    // The first two lookups (--remote-jobs 2) ask, nothing being known yet, then the 16th node the
     // model would convert (the first probe); the 48th would be next, past the 40 nodes.
     assert_eq!(summary.downloaded, 3);
     assert_eq!(store.entries_asked.load(Ordering::SeqCst), 3, "a node converted here asked nothing");
+    for index in 0..NODES {
+        let path = format!("echo/n{index}.txt");
+        assert_eq!(desk.output(&path), ci.output(&path));
+    }
+}
+
+#[test]
+fn lookups_run_remote_jobs_at_a_time_beside_a_single_local_job() {
+    const NODES: usize = 24;
+    let manifest: String = (0..NODES).map(|index| format!("[echo.n{index}]\nsources = [\"n{index}.txt\"]\n")).collect();
+    let make = || {
+        let project = TestProject::new(&manifest);
+        for index in 0..NODES {
+            project.write(&format!("n{index}.txt"), &format!("node {index}\n"));
+        }
+        project
+    };
+    let store = Arc::new(SlowStore::default());
+    let build = |project: &TestProject, upload: bool, jobs: usize, remote_jobs: usize| {
+        let remote =
+            Remote { store: store.clone(), upload, display: "slow".into(), cost_model: false, jobs: remote_jobs };
+        let options = BuildOptions { remote: Some(remote), ..options(Mode::Build, jobs, jobs, None) };
+        exec::run(&project.open().expect("open"), kinds_v1(), &options, &mut Reporter::silent()).expect("build")
+    };
+    let ci = make();
+    let filled = build(&ci, true, 2, 4);
+    assert_eq!((filled.built, filled.peak_remote_requests), (NODES, 4));
+    let desk = make();
+    let summary = build(&desk, false, 1, 6);
+    assert_eq!((summary.downloaded, summary.built), (NODES, 0));
+    // Every read takes 50 ms: with 24 nodes ready, 6 are always waiting on the store, whatever -j.
+    assert_eq!(summary.peak_remote_requests, 6);
     for index in 0..NODES {
         let path = format!("echo/n{index}.txt");
         assert_eq!(desk.output(&path), ci.output(&path));
