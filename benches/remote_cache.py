@@ -3,7 +3,7 @@
 
   benches/remote_cache.py DIR [--sprig target/debug/sprig] [--assets 1000] [--rounds 3]
                               [--size 64] [--no-samples] [--nginx /usr/sbin/nginx] [--json OUT]
-                              [--rtt 1,5,20 [--remote-jobs 16,2] [--proxy BINARY]]
+                              [--rtt 1,5,20 [--remote-jobs 16,2] [--proxy BINARY] [--vs OTHER_SPRIG]]
 
 Two projects: the repository's sample assets (assets-src/), and a generated one of N distance
 fields (disc masks of --size pixels square, 64 by default, with a spread of 4 and the tga and dds formats). nginx with WebDAV runs
@@ -16,7 +16,8 @@ CPU time (user + system; the server's is not in it), and the load. Everything st
 With --rtt, the downloads go through the tests' latency proxy (examples/latency_proxy.rs, built
 with `cargo build --profile test --example latency_proxy`) in front of nginx, one per download, at
 each round trip given (milliseconds; each direction is delayed by half), once per --remote-jobs
-value; the proxy reports the most connections open at once (the requests in flight).
+value; the proxy reports the most connections open at once (the requests in flight). --vs times
+another sprig binary's download (without --remote-jobs, e.g. main before it) in the same rounds.
 """
 import argparse
 import json
@@ -164,13 +165,13 @@ def stop_proxy(proxy, log):
     proxy.terminate()
     proxy.wait()
     with open(log) as f:
-        lines = f.read().strip().splitlines()
+        lines = [line for line in f.read().splitlines() if "connections" in line]
     # "latency_proxy: N connections, at most P at once"
     words = lines[-1].split() if lines else ["", "0", "", "", "", "0"]
     return int(words[1]), int(words[5])
 
 
-def measure_rtt(name, sources, work, sprig, port, server, rounds, rtts, remote_jobs, proxy_binary):
+def measure_rtt(name, sources, work, sprig, port, server, rounds, rtts, remote_jobs, proxy_binary, vs):
     """Per round: a local conversion, then a download through the proxy at each RTT and jobs."""
     ci = os.path.join(work, name + "-ci")
     checkout(sources, ci)
@@ -178,7 +179,7 @@ def measure_rtt(name, sources, work, sprig, port, server, rounds, rtts, remote_j
     fill, line = timed([sprig, "build", "--all", "-C", ci, "--remote-cache", url, "--remote-upload"], ci)
     print(f"{name}: CI build with upload (no proxy) {fill:.2f} s ({line})", flush=True)
     local, cpu_local = [], []
-    cache = {(rtt, jobs): [] for rtt in rtts for jobs in remote_jobs}
+    cache = {(rtt, jobs): [] for rtt in rtts for jobs in remote_jobs + (["vs"] if vs else [])}
     peaks = {key: [] for key in cache}
     lines = {key: [] for key in cache}
     log = os.path.join(work, "proxy.log")
@@ -189,10 +190,11 @@ def measure_rtt(name, sources, work, sprig, port, server, rounds, rtts, remote_j
         local.append(t_local)
         print(f"  round {round_}: local {t_local:.3f} s ({line_local})", flush=True)
         for rtt in rtts:
-            for jobs in remote_jobs:
+            for jobs in remote_jobs + (["vs"] if vs else []):
                 proxy, proxy_port = start_proxy(proxy_binary, port, rtt, log)
                 checkout(sources, desk)
-                t, line_cache = timed([sprig, "build", "--all", "-C", desk, "--remote-jobs", str(jobs),
+                binary, extra = (vs, []) if jobs == "vs" else (sprig, ["--remote-jobs", str(jobs)])
+                t, line_cache = timed([binary, "build", "--all", "-C", desk, *extra,
                                        "--remote-cache", f"http://127.0.0.1:{proxy_port}/bench"], desk)
                 connections, peak = stop_proxy(proxy, log)
                 cache[(rtt, jobs)].append(t)
@@ -227,6 +229,7 @@ def main():
     parser.add_argument("--json")
     parser.add_argument("--rtt", help="round trips in ms, comma-separated: downloads through the latency proxy")
     parser.add_argument("--remote-jobs", default="16", help="comma-separated --remote-jobs values (with --rtt)")
+    parser.add_argument("--vs", help="another sprig binary whose download is timed in the same rounds (with --rtt)")
     parser.add_argument("--proxy", default=os.path.join(REPO, "target", "debug", "examples", "latency_proxy"))
     args = parser.parse_args()
     work = os.path.abspath(args.dir)
@@ -243,7 +246,7 @@ def main():
             rtts = [float(value) for value in args.rtt.split(",")]
             jobs = [int(value) for value in args.remote_jobs.split(",")]
             return measure_rtt(name, sources, work, sprig, port, server, args.rounds, rtts, jobs,
-                               os.path.abspath(args.proxy))
+                               os.path.abspath(args.proxy), args.vs and os.path.abspath(args.vs))
         return measure(name, sources, work, sprig, url, server, args.rounds)
 
     try:

@@ -26,6 +26,7 @@ fn main() {
     let proxy = latency_proxy::LatencyProxy::start(upstream, Duration::from_secs_f64(millis / 1e3));
     println!("{}", proxy.port);
     let _ = std::io::stdout().flush();
+    eprintln!("latency_proxy: {} (as the tests name it) delays each direction by {millis} ms", proxy.url());
     let mut said = (0, 0);
     loop {
         std::thread::sleep(Duration::from_millis(100));

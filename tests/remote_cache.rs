@@ -687,7 +687,12 @@ fn lookups_fill_the_remote_jobs_bound_whatever_j_is() {
     let mut manifest = std::fs::read_to_string(desk.root().join("assets-src/sprig.toml")).expect("manifest");
     manifest.push_str(&format!("[remote-cache]\nurl = \"{}\"\njobs = 2\n", from_manifest.url()));
     desk.write("sprig.toml", manifest.as_bytes());
-    let run = Run(desk.command(&["build", "--all"]).env("SPRIG_REMOTE_COST_MODEL", "0").output().expect("run sprig"));
+    let mut command = desk.command(&["build", "--all"]);
+    command.env("SPRIG_REMOTE_COST_MODEL", "0");
+    for proxy in ["http_proxy", "HTTP_PROXY", "all_proxy", "ALL_PROXY"] {
+        command.env_remove(proxy);
+    }
+    let run = Run(command.output().expect("run sprig"));
     assert!(run.stdout().contains(&format!("{count} downloaded, 0 built")), "{}", run.all());
     assert_eq!(from_manifest.peak(), 2);
 }

@@ -18,8 +18,8 @@ use super::session::{Session, key_files, key_parts};
 use crate::graph::files::{self, FileState, Hash};
 use crate::graph::paths::{Project, ProjectPath, Root};
 use crate::graph::plan::Node;
-use crate::graph::remote::cost::{Choice, CostModel, HeadPolicy};
-use crate::graph::remote::{self, BlobStore, Gate, Lookup, NodeMeta, Remote, StoreError};
+use crate::graph::remote::cost::{Choice, CostModel};
+use crate::graph::remote::{self, BlobStore, Gate, Lookup, NodeMeta, Remote, StoreError, Uploads};
 
 /// Where a job's outputs came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,7 +76,7 @@ pub(super) struct RemoteRun<'a> {
     gate: Option<Gate<'a>>,
     problem: Mutex<Option<String>>,
     cost: Mutex<CostModel>,
-    heads: Mutex<HeadPolicy>,
+    uploads: Uploads,
     tasks: Mutex<Tasks>,
     posted: Condvar,
     busy: Mutex<Busy>,
@@ -89,7 +89,7 @@ impl<'a> RemoteRun<'a> {
             gate: remote.map(|remote| Gate::new(remote.store.as_ref(), remote.jobs)),
             problem: Mutex::new(None),
             cost: Mutex::new(CostModel::new(local_jobs)),
-            heads: Mutex::new(HeadPolicy::default()),
+            uploads: Uploads::default(),
             tasks: Mutex::new(Tasks::default()),
             posted: Condvar::new(),
             busy: Mutex::new(Busy::default()),
@@ -223,7 +223,7 @@ impl<'a> RemoteRun<'a> {
                 Task::Upload { index, action, hashes, meta, took } => {
                     if !gate.is_off()
                         && let Err(problem) =
-                            upload(project, &nodes[index], gate, &action, &hashes, &meta, took, &self.heads)
+                            upload(project, &nodes[index], gate, &action, &hashes, &meta, took, &self.uploads)
                     {
                         self.turn_off(remote, &problem);
                     }
@@ -345,7 +345,7 @@ fn upload(
     hashes: &[Hash],
     meta: &NodeMeta,
     took: Duration,
-    heads: &Mutex<HeadPolicy>,
+    uploads: &Uploads,
 ) -> Result<(), StoreError> {
     let mut contents = Vec::with_capacity(node.outputs.len());
     for (path, hash) in node.outputs.iter().zip(hashes) {
@@ -358,5 +358,5 @@ fn upload(
     }
     let outputs: Vec<(&str, &[u8])> =
         node.outputs.iter().zip(&contents).map(|(path, bytes)| (path.as_str(), bytes.as_slice())).collect();
-    remote::store(store, action, &outputs, meta, took, heads)
+    remote::store(store, action, &outputs, meta, took, uploads)
 }

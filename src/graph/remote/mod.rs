@@ -217,9 +217,58 @@ fn fetch_together(store: &dyn BlobStore, digests: &[(&str, &Digest)]) -> Vec<Ans
     })
 }
 
+/// A build's uploads of blobs: which the server has, whether to ask before sending
+/// ([`cost::HeadPolicy`]), and which another upload is sending right now (a node waits for it
+/// rather than sending the same bytes again, and its entry still comes after its blobs).
+#[derive(Debug, Default)]
+pub struct Uploads {
+    policy: Mutex<cost::HeadPolicy>,
+    sending: Mutex<std::collections::HashSet<String>>,
+    sent: Condvar,
+}
+
+impl Uploads {
+    /// `None`: the server has the blob (sent or found by this build, or by an upload just waited
+    /// for); else whether to ask before sending it, which this caller now does.
+    fn claim(&self, hash: &str) -> Option<bool> {
+        let Ok(mut sending) = self.sending.lock() else { return Some(true) };
+        loop {
+            let Ok(mut policy) = self.policy.lock() else { return Some(true) };
+            if policy.knows(hash) {
+                return None;
+            }
+            if sending.insert(hash.to_owned()) {
+                return Some(policy.should_ask());
+            }
+            drop(policy);
+            sending = match self.sent.wait(sending) {
+                Ok(sending) => sending,
+                Err(_) => return Some(true),
+            };
+        }
+    }
+
+    /// The claimed upload of `hash` ended: `Some(found)` when it succeeded (`found`: a `HEAD`
+    /// found it, `None` inside: not asked).
+    fn release(&self, hash: &str, outcome: Option<Option<bool>>) {
+        if let Some(found) = outcome
+            && let Ok(mut policy) = self.policy.lock()
+        {
+            if let Some(found) = found {
+                policy.answered(found);
+            }
+            policy.remember(hash);
+        }
+        if let Ok(mut sending) = self.sending.lock() {
+            sending.remove(hash);
+        }
+        self.sent.notify_all();
+    }
+}
+
 /// Uploads a node's outputs (`(path, bytes)` in declared order), each only if the server does not
-/// have it yet (a `HEAD` first, as `heads` decides: outputs repeat across nodes and builds, and a
-/// `PUT` sends the bytes), and then its entry, which records that the conversion took
+/// have it yet (a `HEAD` first, as `uploads` decides: outputs repeat across nodes and builds, and
+/// a `PUT` sends the bytes), and then its entry, which records that the conversion took
 /// `conversion`.
 pub fn store(
     store: &dyn BlobStore,
@@ -227,28 +276,22 @@ pub fn store(
     outputs: &[(&str, &[u8])],
     meta: &NodeMeta,
     conversion: Duration,
-    heads: &std::sync::Mutex<cost::HeadPolicy>,
+    uploads: &Uploads,
 ) -> Result<(), StoreError> {
     let mut output_files = Vec::with_capacity(outputs.len());
     for (path, bytes) in outputs {
         let digest = Digest::of(bytes);
-        // `None`: already sent or found by this build. The lock is not held over a request.
-        let ask = match heads.lock() {
-            Ok(policy) if policy.knows(&digest.hash) => None,
-            Ok(mut policy) => Some(policy.should_ask()),
-            Err(_) => Some(true),
-        };
-        if let Some(ask) = ask {
-            let there = ask && store.contains(Space::Cas, &digest.hash)?;
-            if !there {
-                store.put(Space::Cas, &digest.hash, bytes)?;
-            }
-            if let Ok(mut policy) = heads.lock() {
-                if ask {
-                    policy.answered(there);
+        // No lock is held over a request.
+        if let Some(ask) = uploads.claim(&digest.hash) {
+            let sent = (|| {
+                let there = ask && store.contains(Space::Cas, &digest.hash)?;
+                if !there {
+                    store.put(Space::Cas, &digest.hash, bytes)?;
                 }
-                policy.remember(&digest.hash);
-            }
+                Ok(ask.then_some(there))
+            })();
+            uploads.release(&digest.hash, sent.as_ref().ok().copied());
+            sent?;
         }
         output_files.push(OutputFile { path: (*path).to_owned(), digest: Some(digest), is_executable: false });
     }
