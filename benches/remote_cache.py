@@ -181,6 +181,7 @@ def measure_rtt(name, sources, work, sprig, port, server, rounds, rtts, remote_j
     local, cpu_local = [], []
     cache = {(rtt, jobs): [] for rtt in rtts for jobs in remote_jobs + (["vs"] if vs else [])}
     peaks = {key: [] for key in cache}
+    cpus = {key: [] for key in cache}
     lines = {key: [] for key in cache}
     log = os.path.join(work, "proxy.log")
     for round_ in range(rounds):
@@ -195,12 +196,14 @@ def measure_rtt(name, sources, work, sprig, port, server, rounds, rtts, remote_j
                 checkout(sources, desk)
                 binary, extra = (vs, []) if jobs == "vs" else (sprig, ["--remote-jobs", str(jobs)])
                 t, line_cache = timed([binary, "build", "--all", "-C", desk, *extra,
-                                       "--remote-cache", f"http://127.0.0.1:{proxy_port}/bench"], desk)
+                                       "--remote-cache", f"http://127.0.0.1:{proxy_port}/bench"], desk,
+                                      cpus[(rtt, jobs)])
                 connections, peak = stop_proxy(proxy, log)
                 cache[(rtt, jobs)].append(t)
                 peaks[(rtt, jobs)].append(peak)
                 lines[(rtt, jobs)].append(line_cache)
-                print(f"    rtt {rtt} ms, --remote-jobs {jobs}: {t:.3f} s ({line_cache}); {connections} connections, "
+                print(f"    rtt {rtt} ms, --remote-jobs {jobs}: {t:.3f} s, cpu {cpus[(rtt, jobs)][-1]:.3f} s "
+                      f"({line_cache}); {connections} connections, "
                       f"at most {peak} at once", flush=True)
     result = {"local_median_s": statistics.median(local), "cpu_local_median_s": statistics.median(cpu_local),
               "ci_fill_s": fill, "cache": {}}
@@ -208,11 +211,12 @@ def measure_rtt(name, sources, work, sprig, port, server, rounds, rtts, remote_j
         ratios = [a / b for a, b in zip(local, times)]
         entry = {"rtt_ms": rtt, "remote_jobs": jobs, "cache_median_s": statistics.median(times),
                  "ratio_median": statistics.median(ratios), "peak_connections": max(peaks[(rtt, jobs)]),
-                 "summaries": lines[(rtt, jobs)]}
+                 "summaries": lines[(rtt, jobs)], "cpu_median_s": statistics.median(cpus[(rtt, jobs)])}
         result["cache"][f"{rtt}ms-j{jobs}"] = entry
         print(f"{name}: rtt {rtt} ms, --remote-jobs {jobs}: local {result['local_median_s']:.3f} s, from cache "
               f"{entry['cache_median_s']:.3f} s, x{entry['ratio_median']:.2f} (by round: "
-              f"{', '.join(f'{r:.2f}' for r in ratios)}); at most {entry['peak_connections']} connections",
+              f"{', '.join(f'{r:.2f}' for r in ratios)}); at most {entry['peak_connections']} connections; sprig's CPU "
+              f"local {result['cpu_local_median_s']:.3f} s, from cache {entry['cpu_median_s']:.3f} s",
               flush=True)
     return result
 

@@ -61,13 +61,28 @@ struct Tasks {
     closed: bool,
 }
 
-/// When the build had requests in flight (for the cost of a lookup with many overlapping).
+/// When the build had lookups overlapping (for the cost of a lookup with many in flight). Only time
+/// with two or more tasks in flight counts, and only the lookups answered in it: a probe asked
+/// alone costs its whole latency, which says nothing of what many overlapping cost.
 #[derive(Default)]
 struct Busy {
     in_flight: usize,
-    since: Option<Instant>,
-    total: Duration,
+    last: Option<Instant>,
+    overlapped: Duration,
     lookups: u64,
+}
+
+impl Busy {
+    /// The count of tasks in flight changes now; returns whether the time since the last change
+    /// had others overlapping.
+    fn change(&mut self, now: Instant) -> bool {
+        let overlapping = self.in_flight >= 2;
+        if overlapping && let Some(last) = self.last {
+            self.overlapped += now - last;
+        }
+        self.last = Some(now);
+        overlapping
+    }
 }
 
 /// The remote cache for one build: off after its first problem, which is kept to be reported once.
@@ -148,9 +163,7 @@ impl<'a> RemoteRun<'a> {
 
     fn post(&self, task: Task) {
         if let Ok(mut busy) = self.busy.lock() {
-            if busy.in_flight == 0 {
-                busy.since = Some(Instant::now());
-            }
+            busy.change(Instant::now());
             busy.in_flight += 1;
         }
         if let Ok(mut tasks) = self.tasks.lock() {
@@ -163,18 +176,15 @@ impl<'a> RemoteRun<'a> {
     /// model what a lookup costs with the others in flight.
     pub(super) fn answered(&self, node: &Node, ask: Option<&Ask>, answer: &Answer) {
         let Ok(mut busy) = self.busy.lock() else { return };
+        let overlapping = busy.change(Instant::now());
         busy.in_flight = busy.in_flight.saturating_sub(1);
-        let now = Instant::now();
-        let current = busy.since.map_or(Duration::ZERO, |since| now - since);
-        if busy.in_flight == 0 {
-            busy.total += current;
-            busy.since = None;
-        }
         if matches!(answer, Answer::Uploaded) {
             return;
         }
-        busy.lookups += 1;
-        let (spent, lookups) = (if busy.in_flight == 0 { busy.total } else { busy.total + current }, busy.lookups);
+        if overlapping {
+            busy.lookups += 1;
+        }
+        let (spent, lookups) = (busy.overlapped, busy.lookups);
         drop(busy);
         self.with_cost(|model| {
             model.overlapped(spent, lookups);
