@@ -119,13 +119,15 @@ impl Session<'_> {
                         self.decide(index, reporter, &mut ready, &mut queued);
                     }
                     // Ask the cache for queued nodes while lookups are below --remote-jobs; the nodes
-                    // the cost model passes over stay queued to convert here.
+                    // the cost model passes over stay queued to convert here. Nodes are decided
+                    // only while fewer than 2 x -j wait here ahead of them: a later choice knows
+                    // more of what a lookup costs with many in flight.
                     let remote_jobs = remote.threads();
                     let mut position = 0;
                     while remote.wants_keys()
                         && failure.is_none()
                         && remote_pending < remote_jobs
-                        && position < queued.len()
+                        && position < queued.len().min(2 * jobs)
                     {
                         let index = queued[position];
                         if asked[index] {
