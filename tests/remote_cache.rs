@@ -614,12 +614,18 @@ fn tiny_fields(count: usize) -> Project {
     project
 }
 
-#[test]
-fn nodes_the_cost_model_converts_ask_nothing() {
-    let Some(server) = nginx(false) else { return };
-    let count = 40;
+/// nginx, and a project of `count` tiny fields whose CI build filled it.
+fn filled_tiny_fields(count: usize) -> Option<(Nginx, Project)> {
+    let server = nginx(false)?;
     let ci = tiny_fields(count);
     build(&ci, &server.url(), &["--remote-upload"]);
+    Some((server, ci))
+}
+
+#[test]
+fn nodes_the_cost_model_converts_ask_nothing() {
+    let count = 40;
+    let Some((server, ci)) = filled_tiny_fields(count) else { return };
     let before = requests(&server.access_log()).len();
     let desk = clean_checkout(&ci);
     let run = build_with(&desk, &server.url(), &["--message-format", "json"], &[]);
@@ -657,10 +663,8 @@ fn over_a_5_ms_round_trip_a_cold_build_uploads_and_a_clean_checkout_downloads_ev
 
 #[test]
 fn lookups_fill_the_remote_jobs_bound_whatever_j_is() {
-    let Some(server) = nginx(false) else { return };
     let count = 40;
-    let ci = tiny_fields(count);
-    build(&ci, &server.url(), &["--remote-upload"]);
+    let Some((server, ci)) = filled_tiny_fields(count) else { return };
     // 2 ms round trips: 40 nodes of two round trips each overlap only if several are in flight.
     let proxy = LatencyProxy::start(server.port, Duration::from_millis(1));
     let bound = 6;
@@ -719,10 +723,8 @@ fn a_stalling_server_costs_one_timeout_with_many_requests_in_flight() {
 
 #[test]
 fn over_a_20_ms_round_trip_cheap_nodes_convert_locally_and_explain_why() {
-    let Some(server) = nginx(false) else { return };
     let count = 40;
-    let ci = tiny_fields(count);
-    build(&ci, &server.url(), &["--remote-upload"]);
+    let Some((server, ci)) = filled_tiny_fields(count) else { return };
     let proxy = LatencyProxy::start(server.port, Duration::from_millis(10));
     let desk = clean_checkout(&ci);
     let run = build_with(&desk, &proxy.url(), &["--message-format", "json", "--remote-jobs", "2"], &[]);

@@ -81,17 +81,20 @@ impl BlobStore for SlowStore {
     }
 }
 
+/// `count` independent echo nodes, `n0` to `n{count - 1}`.
+fn echo_nodes(count: usize) -> TestProject {
+    let manifest: String = (0..count).map(|index| format!("[echo.n{index}]\nsources = [\"n{index}.txt\"]\n")).collect();
+    let project = TestProject::new(&manifest);
+    for index in 0..count {
+        project.write(&format!("n{index}.txt"), &format!("node {index}\n"));
+    }
+    project
+}
+
 #[test]
 fn a_store_slower_than_converting_is_asked_only_for_the_first_nodes_and_a_probe() {
     const NODES: usize = 40;
-    let manifest: String = (0..NODES).map(|index| format!("[echo.n{index}]\nsources = [\"n{index}.txt\"]\n")).collect();
-    let make = || {
-        let project = TestProject::new(&manifest);
-        for index in 0..NODES {
-            project.write(&format!("n{index}.txt"), &format!("node {index}\n"));
-        }
-        project
-    };
+    let make = || echo_nodes(NODES);
     let store = Arc::new(SlowStore::default());
     let build = |project: &TestProject, upload: bool| {
         let remote = Remote { store: store.clone(), upload, display: "slow".into(), cost_model: true, jobs: 2 };
@@ -119,14 +122,7 @@ fn a_store_slower_than_converting_is_asked_only_for_the_first_nodes_and_a_probe(
 #[test]
 fn lookups_run_remote_jobs_at_a_time_beside_a_single_local_job() {
     const NODES: usize = 24;
-    let manifest: String = (0..NODES).map(|index| format!("[echo.n{index}]\nsources = [\"n{index}.txt\"]\n")).collect();
-    let make = || {
-        let project = TestProject::new(&manifest);
-        for index in 0..NODES {
-            project.write(&format!("n{index}.txt"), &format!("node {index}\n"));
-        }
-        project
-    };
+    let make = || echo_nodes(NODES);
     let store = Arc::new(SlowStore::default());
     let build = |project: &TestProject, upload: bool, jobs: usize, remote_jobs: usize| {
         let remote =
