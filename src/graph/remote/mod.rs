@@ -11,12 +11,15 @@
 //! - [`lookup`] and [`store`]: one node's entry, read and verified, or written (blobs first,
 //!   the action entry last, so a reader never meets an entry whose blobs are not there yet).
 //! - [`cost`]: whether a node is worth asking for, or cheaper to convert than to download.
+//! - [`Gate`]: at most [`Remote::jobs`] requests in flight for a build, whatever `-j` is (a request
+//!   waits on the network, not on a core), and none once the build has given up on the server.
 
 pub mod cost;
 pub mod http;
 pub mod proto;
 
-use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
 use prost::Message as _;
@@ -75,7 +78,14 @@ pub struct Remote {
     /// An uploading build inlines outputs of at most this many bytes in their entries
     /// ([`INLINE_FILE_LIMIT`]; 0: none).
     pub inline_bytes: usize,
+    /// Requests in flight at once (`--remote-jobs`): lookups, downloads and uploads run on this
+    /// many connections beside the `-j` local jobs.
+    pub jobs: usize,
 }
+
+/// Requests in flight at once unless `--remote-jobs` says otherwise: enough to hide a 20 ms round
+/// trip behind a conversion of a few milliseconds, few enough for one nginx worker's defaults.
+pub const DEFAULT_JOBS: usize = 16;
 
 impl Remote {
     /// A remote cache over HTTP(S); `roots`: PEM certificates to trust instead of the Mozilla roots.
@@ -85,14 +95,17 @@ impl Remote {
         auth: &http::Auth,
         timeouts: http::Timeouts,
         roots: Option<&[u8]>,
+        jobs: usize,
     ) -> Result<Self, String> {
-        let store = http::HttpStore::new(url, auth, timeouts, roots)?;
+        let jobs = jobs.max(1);
+        let store = http::HttpStore::new(url, auth, timeouts, roots, jobs)?;
         Ok(Self {
             store: Arc::new(store),
             upload,
             display: url.trim_end_matches('/').to_owned(),
             cost_model: true,
             inline_bytes: INLINE_FILE_LIMIT,
+            jobs,
         })
     }
 }
@@ -165,33 +178,44 @@ pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<L
         serde_json::from_slice(&result.stdout_raw)
             .map_err(|_| StoreError(format!("the action-cache entry {action} holds no sprig metadata")))?
     };
-    let mut files = Vec::with_capacity(outputs.len());
+    // Each output's digest, and its bytes when the entry inlines them (or the file is empty, which
+    // needs none): those save the blob's request and are verified exactly as a blob is.
+    let mut wanted = Vec::with_capacity(outputs.len());
     for path in outputs {
         let file = result
             .output_files
             .iter_mut()
             .find(|file| file.path == *path)
             .ok_or_else(|| StoreError(format!("the action-cache entry {action} has no {path}")))?;
-        let digest = file
-            .digest
-            .as_ref()
-            .filter(|digest| digest.is_well_formed() && digest.size_bytes >= 0)
-            .ok_or_else(|| StoreError(format!("the action-cache entry {action} has no valid digest for {path}")))?;
-        // Inlined bytes (or an empty file, which needs none) save the blob's request; they are
-        // verified against the digest exactly as a blob is.
-        let inlined = !file.contents.is_empty() || digest.size_bytes == 0;
-        let bytes = if inlined {
-            std::mem::take(&mut file.contents)
-        } else {
-            let Some(bytes) = store.get(Space::Cas, &digest.hash, digest.size_bytes as u64)? else {
-                return Ok(Lookup::Miss);
-            };
-            bytes
+        let digest =
+            file.digest
+                .as_ref()
+                .filter(|digest| digest.is_well_formed() && digest.size_bytes >= 0)
+                .cloned()
+                .ok_or_else(|| StoreError(format!("the action-cache entry {action} has no valid digest for {path}")))?;
+        let inlined = (!file.contents.is_empty() || digest.size_bytes == 0).then(|| std::mem::take(&mut file.contents));
+        wanted.push((*path, digest, inlined));
+    }
+    // The other blobs are asked for together: over a network a node then costs two round trips,
+    // not one per output. The answers are judged in declared order, as one after another would be.
+    let asked: Vec<(&str, &Digest)> =
+        wanted.iter().filter(|(_, _, inlined)| inlined.is_none()).map(|(path, digest, _)| (*path, digest)).collect();
+    let mut answers = fetch_together(store, &asked).into_iter();
+    let mut files = Vec::with_capacity(outputs.len());
+    for (path, digest, inlined) in &mut wanted {
+        let is_inlined = inlined.is_some();
+        let bytes = match inlined.take() {
+            Some(bytes) => bytes,
+            None => {
+                let answer = answers.next().unwrap_or_else(|| Err(StoreError("a blob went unanswered".into())));
+                let Some(bytes) = answer? else { return Ok(Lookup::Miss) };
+                bytes
+            }
         };
         if !digest.matches(&bytes) {
             return Err(StoreError(format!(
                 "the {} of {path} does not match its digest ({} bytes received, {} expected); nothing of it was written",
-                if inlined { "bytes inlined in the entry" } else { "blob" },
+                if is_inlined { "bytes inlined in the entry" } else { "blob" },
                 bytes.len(),
                 digest.size_bytes
             )));
@@ -216,39 +240,100 @@ pub struct EntryOptions<'a> {
     pub inline_bytes: usize,
 }
 
+type Answer = Result<Option<Vec<u8>>, StoreError>;
+
+/// `GET /cas/` of every digest at once (the first on this thread), answers in the given order.
+fn fetch_together(store: &dyn BlobStore, digests: &[(&str, &Digest)]) -> Vec<Answer> {
+    let get = |digest: &Digest| store.get(Space::Cas, &digest.hash, digest.size_bytes as u64);
+    let Some(((_, first), rest)) = digests.split_first() else { return Vec::new() };
+    std::thread::scope(|scope| {
+        let others: Vec<_> = rest.iter().map(|(_, digest)| scope.spawn(move || get(digest))).collect();
+        let mut answers = vec![get(first)];
+        answers.extend(
+            others
+                .into_iter()
+                .map(|other| other.join().unwrap_or_else(|_| Err(StoreError("a download thread panicked".into())))),
+        );
+        answers
+    })
+}
+
+/// A build's uploads of blobs: which the server has, whether to ask before sending
+/// ([`cost::HeadPolicy`]), and which another upload is sending right now (a node waits for it
+/// rather than sending the same bytes again, and its entry still comes after its blobs).
+#[derive(Debug, Default)]
+pub struct Uploads {
+    policy: Mutex<cost::HeadPolicy>,
+    sending: Mutex<std::collections::HashSet<String>>,
+    sent: Condvar,
+}
+
+impl Uploads {
+    /// `None`: the server has the blob (sent or found by this build, or by an upload just waited
+    /// for); else whether to ask before sending it, which this caller now does.
+    fn claim(&self, hash: &str) -> Option<bool> {
+        let Ok(mut sending) = self.sending.lock() else { return Some(true) };
+        loop {
+            let Ok(mut policy) = self.policy.lock() else { return Some(true) };
+            if policy.knows(hash) {
+                return None;
+            }
+            if sending.insert(hash.to_owned()) {
+                return Some(policy.should_ask());
+            }
+            drop(policy);
+            sending = match self.sent.wait(sending) {
+                Ok(sending) => sending,
+                Err(_) => return Some(true),
+            };
+        }
+    }
+
+    /// The claimed upload of `hash` ended: `Some(found)` when it succeeded (`found`: a `HEAD`
+    /// found it, `None` inside: not asked).
+    fn release(&self, hash: &str, outcome: Option<Option<bool>>) {
+        if let Some(found) = outcome
+            && let Ok(mut policy) = self.policy.lock()
+        {
+            if let Some(found) = found {
+                policy.answered(found);
+            }
+            policy.remember(hash);
+        }
+        if let Ok(mut sending) = self.sending.lock() {
+            sending.remove(hash);
+        }
+        self.sent.notify_all();
+    }
+}
+
 /// Uploads a node's outputs (`(path, bytes)` in declared order), each only if the server does not
-/// have it yet (a `HEAD` first, as `heads` decides: outputs repeat across nodes and builds, and a
-/// `PUT` sends the bytes), and then its entry. Every output goes into the CAS, inlined or not, so
+/// have it yet (a `HEAD` first, as `uploads` decides: outputs repeat across nodes and builds, and
+/// a `PUT` sends the bytes), and then its entry. Every output goes into the CAS, inlined or not, so
 /// the entry stays valid for a server that drops inlined bytes or checks that its blobs exist.
 pub fn store(
     store: &dyn BlobStore,
     action: &str,
     outputs: &[(&str, &[u8])],
     entry: EntryOptions<'_>,
-    heads: &std::sync::Mutex<cost::HeadPolicy>,
+    uploads: &Uploads,
 ) -> Result<(), StoreError> {
     let EntryOptions { meta, conversion, inline_bytes } = entry;
     let mut inline_left = INLINE_ENTRY_BUDGET;
     let mut output_files = Vec::with_capacity(outputs.len());
     for (path, bytes) in outputs {
         let digest = Digest::of(bytes);
-        // `None`: already sent or found by this build. The lock is not held over a request.
-        let ask = match heads.lock() {
-            Ok(policy) if policy.knows(&digest.hash) => None,
-            Ok(mut policy) => Some(policy.should_ask()),
-            Err(_) => Some(true),
-        };
-        if let Some(ask) = ask {
-            let there = ask && store.contains(Space::Cas, &digest.hash)?;
-            if !there {
-                store.put(Space::Cas, &digest.hash, bytes)?;
-            }
-            if let Ok(mut policy) = heads.lock() {
-                if ask {
-                    policy.answered(there);
+        // No lock is held over a request.
+        if let Some(ask) = uploads.claim(&digest.hash) {
+            let sent = (|| {
+                let there = ask && store.contains(Space::Cas, &digest.hash)?;
+                if !there {
+                    store.put(Space::Cas, &digest.hash, bytes)?;
                 }
-                policy.remember(&digest.hash);
-            }
+                Ok(ask.then_some(there))
+            })();
+            uploads.release(&digest.hash, sent.as_ref().ok().copied());
+            sent?;
         }
         let contents = if bytes.len() <= inline_bytes.min(inline_left) {
             inline_left -= bytes.len();
@@ -271,6 +356,83 @@ pub fn store(
     };
     let result = ActionResult { output_files, exit_code: 0, stdout_raw, execution_metadata: Some(execution_metadata) };
     store.put(Space::Ac, action, &result.encode_to_vec())
+}
+
+/// The store as one build uses it: at most `jobs` requests in flight (the others wait their turn),
+/// and once [`Gate::give_up`] is called every request fails at once, so that a stalled server costs
+/// the build one timeout, not one per request waiting behind it.
+#[derive(Debug)]
+pub struct Gate<'a> {
+    store: &'a dyn BlobStore,
+    jobs: usize,
+    in_flight: Mutex<usize>,
+    freed: Condvar,
+    off: AtomicBool,
+    /// The most requests that were in flight at once.
+    peak: AtomicUsize,
+}
+
+impl<'a> Gate<'a> {
+    pub fn new(store: &'a dyn BlobStore, jobs: usize) -> Self {
+        Self {
+            store,
+            jobs: jobs.max(1),
+            in_flight: Mutex::new(0),
+            freed: Condvar::new(),
+            off: AtomicBool::new(false),
+            peak: AtomicUsize::new(0),
+        }
+    }
+
+    /// No more requests; returns whether this call turned the gate off.
+    pub fn give_up(&self) -> bool {
+        let first = !self.off.swap(true, Ordering::SeqCst);
+        self.freed.notify_all();
+        first
+    }
+
+    pub fn is_off(&self) -> bool {
+        self.off.load(Ordering::SeqCst)
+    }
+
+    pub fn peak(&self) -> usize {
+        self.peak.load(Ordering::SeqCst)
+    }
+
+    fn through<T>(&self, request: impl FnOnce(&dyn BlobStore) -> Result<T, StoreError>) -> Result<T, StoreError> {
+        let given_up = || StoreError("the build gave up on the server".into());
+        {
+            let mut in_flight = self.in_flight.lock().map_err(|_| given_up())?;
+            while *in_flight >= self.jobs && !self.is_off() {
+                in_flight = self.freed.wait(in_flight).map_err(|_| given_up())?;
+            }
+            if self.is_off() {
+                return Err(given_up());
+            }
+            *in_flight += 1;
+            self.peak.fetch_max(*in_flight, Ordering::SeqCst);
+        }
+        let answer = request(self.store);
+        if let Ok(mut in_flight) = self.in_flight.lock() {
+            *in_flight -= 1;
+        }
+        self.freed.notify_one();
+        answer
+    }
+}
+
+impl BlobStore for Gate<'_> {
+    fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError> {
+        self.through(|store| store.get(space, hash, limit))
+    }
+
+    fn contains(&self, space: Space, hash: &str) -> Result<bool, StoreError> {
+        self.through(|store| store.contains(space, hash))
+    }
+
+    fn put(&self, space: Space, hash: &str, bytes: &[u8]) -> Result<(), StoreError> {
+        self.through(|store| store.put(space, hash, bytes))
+    }
 }
 
 /// A store in memory, for tests: a map per space, with hooks to damage what it serves, and the
@@ -449,6 +611,66 @@ mod tests {
         assert_eq!(lookup(&memory, &action, &outputs), Ok(Lookup::Miss), "evicted");
         memory.blobs.lock().expect("lock").insert((Space::Ac, action.clone()), b"\xff\xff".to_vec());
         assert!(lookup(&memory, &action, &outputs).is_err(), "garbage entry");
+    }
+
+    /// A store whose reads take `delay`, counting those in flight at once.
+    #[derive(Debug, Default)]
+    struct Sleepy {
+        delay: Duration,
+        in_flight: AtomicUsize,
+        peak: AtomicUsize,
+        finished: AtomicUsize,
+    }
+
+    impl BlobStore for Sleepy {
+        fn get(&self, _: Space, _: &str, _: u64) -> Result<Option<Vec<u8>>, StoreError> {
+            let now = self.in_flight.fetch_add(1, Ordering::SeqCst) + 1;
+            self.peak.fetch_max(now, Ordering::SeqCst);
+            std::thread::sleep(self.delay);
+            self.in_flight.fetch_sub(1, Ordering::SeqCst);
+            self.finished.fetch_add(1, Ordering::SeqCst);
+            Ok(None)
+        }
+
+        fn contains(&self, _: Space, _: &str) -> Result<bool, StoreError> {
+            Ok(false)
+        }
+
+        fn put(&self, _: Space, _: &str, _: &[u8]) -> Result<(), StoreError> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn the_gate_lets_through_its_bound_and_nothing_once_given_up() {
+        let store = Sleepy { delay: Duration::from_millis(20), ..Sleepy::default() };
+        let gate = Gate::new(&store, 3);
+        std::thread::scope(|scope| {
+            for _ in 0..12 {
+                scope.spawn(|| gate.get(Space::Cas, "a", 1).expect("get"));
+            }
+        });
+        assert_eq!((store.peak.load(Ordering::SeqCst), gate.peak()), (3, 3));
+        assert_eq!(store.finished.load(Ordering::SeqCst), 12);
+
+        // One request stalls; the build gives up: the ones waiting behind it fail at once, before
+        // the stalled one is answered, and no request goes out after.
+        let stalled = Sleepy { delay: Duration::from_millis(400), ..Sleepy::default() };
+        let gate = Gate::new(&stalled, 1);
+        std::thread::scope(|scope| {
+            scope.spawn(|| gate.get(Space::Ac, "a", 1));
+            while stalled.in_flight.load(Ordering::SeqCst) == 0 {
+                std::thread::yield_now();
+            }
+            let waiting = scope.spawn(|| gate.get(Space::Ac, "b", 1));
+            std::thread::sleep(Duration::from_millis(20));
+            assert!(gate.give_up());
+            assert!(!gate.give_up(), "only the first call turns it off");
+            assert!(waiting.join().expect("join").is_err());
+            assert_eq!(stalled.finished.load(Ordering::SeqCst), 0, "failed only once the stalled one ended");
+        });
+        assert!(gate.get(Space::Ac, "c", 1).is_err());
+        assert_eq!(stalled.finished.load(Ordering::SeqCst), 1);
     }
 
     #[test]
