@@ -217,6 +217,46 @@ fn dead_reckoning_in_bands_gives_the_bits_of_one_band() {
     }
 }
 
+/// Bands taller than the rows a backward band keeps for its stitch (64), with targets that reach
+/// across whole bands, so that the stitch has to recompute a band's forward rows and redo it.
+#[test]
+fn dead_reckoning_bands_past_the_kept_rows_give_the_bits_of_one_band() {
+    let mut random = SplitMix64::new(0x5eed_0009);
+    let mut masks = vec![
+        Mask::from_fn(37, 600, |x, y| (x, y) == (30, 599)),
+        Mask::from_fn(37, 600, |x, y| (x, y) == (2, 0)),
+        Mask::from_fn(41, 600, |x, y| (x, y) == (20, 300) || (x, y) == (0, 599)),
+        Mask::from_fn(300, 400, |x, y| (x as i64 * 5 - y as i64 * 11 - 100).abs() <= 6),
+        Mask::from_fn(9, 700, |x, y| x == 8 && y > 650),
+    ];
+    masks.extend([(1, 500), (7, 450), (33, 333)].map(|(width, height)| random_mask(&mut random, width, height)));
+    for mask in &masks {
+        let one = bits(&dead_reckoning::signed_field_in_bands(mask, 1));
+        for bands in 2..=5 {
+            let banded = bits(&dead_reckoning::signed_field_in_bands(mask, bands));
+            assert!(banded == one, "{}x{} mask in {bands} bands differs from one band", mask.width, mask.height);
+        }
+    }
+}
+
+/// Odd widths (1, a few pixels, not a multiple of the 8-lane step) on masks tall enough for one
+/// band per thread: 1, 2 and 3 threads give the same bits.
+#[test]
+fn dead_reckoning_gives_the_same_bits_on_one_two_and_three_threads_at_odd_widths() {
+    let mut random = SplitMix64::new(0x5eed_000a);
+    let masks: Vec<Mask> = [1, 3, 9, 17, 63, 129].iter().map(|&width| random_mask(&mut random, width, 400)).collect();
+    for mask in &masks {
+        let on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+            bits(&pool.install(|| signed_field(mask, Method::DeadReckoning)))
+        };
+        let one = on(1);
+        for threads in [2, 3] {
+            assert!(on(threads) == one, "{} wide mask on {threads} threads differs from one thread", mask.width);
+        }
+    }
+}
+
 #[test]
 fn both_transforms_give_the_same_bits_on_one_and_several_threads() {
     let mut random = SplitMix64::new(0x5eed_0007);

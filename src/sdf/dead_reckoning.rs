@@ -39,6 +39,7 @@ use std::num::Wrapping;
 use wide::i32x8;
 
 use super::lanes::{LANES, Lanes};
+use super::pages::advise_huge_pages;
 use super::{Field, empty_mask_value, signed_distance};
 use crate::mask::Mask;
 
@@ -54,19 +55,13 @@ const ROW: i32 = 1 << 16;
 
 /// Bands of fewer rows than this are not worth a thread of their own.
 const MIN_BAND_ROWS: usize = 128;
-/// Bands need a second image-sized array (the forward offsets) and a stitching pass; on two
-/// threads these cost more than the second thread saves (docs/perf/sdf-memory-wall.md,
-/// 2026-12-20: 16k more page faults at 4096^2), so two threads sweep one band.
-const MIN_THREADS_FOR_BANDS: usize = 3;
 
 /// The signed field of `mask` (conventions in [`super`]). Sides must be at most
 /// [`super::settings::MAX_SIDE`] so that offsets fit 16 bits; the conversion API checks this.
-/// Runs in as many bands as the current rayon pool has threads when it has at least three (see
-/// [`signed_field_in_bands`]); the bits do not depend on it.
+/// Runs in as many bands as the current rayon pool has threads (see [`signed_field_in_bands`]);
+/// the bits do not depend on it.
 pub fn signed_field(mask: &Mask) -> Field {
-    let threads = rayon::current_num_threads();
-    let threads = if threads >= MIN_THREADS_FOR_BANDS { threads } else { 1 };
-    let bands = threads.min(mask.height / MIN_BAND_ROWS).max(1);
+    let bands = rayon::current_num_threads().min(mask.height / MIN_BAND_ROWS).max(1);
     signed_field_in_bands(mask, bands)
 }
 
@@ -75,8 +70,8 @@ pub fn signed_field(mask: &Mask) -> Field {
 /// recomputed row by row from the true state of the row before it, until a recomputed row equals
 /// the row the band found. From there on the band is right, because each row of a pass depends
 /// only on the offsets of the row before it and on the mask. So the bits are those of the single
-/// band for any `bands`; only the time differs. One band is the sequential transform, and needs
-/// the mask and the field only; more bands keep the forward offsets in a second image-sized array.
+/// band for any `bands`; only the time differs. Any number of bands needs the mask and the field
+/// only, plus a few rows per band (see `stitch_backward`).
 pub fn signed_field_in_bands(mask: &Mask, bands: usize) -> Field {
     signed_field_with(mask, bands, Vectors::best())
 }
@@ -104,6 +99,7 @@ fn sequential(mask: &Mask, vectors: Vectors) -> Field {
     // in the buffer that will hold the field (same size, and each row is read before it is
     // overwritten), so no second image-sized array is allocated.
     let mut values = vec![0.0f32; width * height];
+    advise_huge_pages(&mut values);
     let mut rows = Rows::new(width, vectors);
     rows.start(mask, 0, 1);
     for (y, forward_row) in bytemuck::cast_slice_mut::<f32, i32>(&mut values).chunks_exact_mut(width).enumerate() {
@@ -142,9 +138,13 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
     use rayon::prelude::*;
     let (width, height) = (mask.width, mask.height);
     let starts = band_starts(height, bands);
-    // Forward: each band from "nothing above", then stitched top to bottom.
-    let mut forward = vec![0i32; width * height];
-    let mut forward_bands = split_bands(&mut forward, &starts, width);
+    // Forward: each band from "nothing above", as offsets in the field's buffer (as in
+    // `sequential`, no second image-sized array), then stitched top to bottom. The true state
+    // before each band is kept: a backward stitch that runs past its kept rows starts from it.
+    let mut values = vec![0.0f32; width * height];
+    advise_huge_pages(&mut values);
+    let offsets = bytemuck::cast_slice_mut::<f32, i32>(&mut values);
+    let mut forward_bands = split_bands(offsets, &starts, width);
     let mut ends: Vec<Rows> = forward_bands
         .par_iter_mut()
         .enumerate()
@@ -160,7 +160,12 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
         })
         .collect();
     let mut carry = ends.remove(0);
+    let mut before_band = Vec::with_capacity(bands);
+    let mut before_first = Rows::new(width, vectors);
+    before_first.start(mask, 0, 1);
+    before_band.push(before_first);
     for (band, own_end) in (1..bands).zip(ends) {
+        before_band.push(carry.clone());
         carry = stitch(carry, own_end, forward_bands[band].chunks_exact_mut(width).enumerate(), |rows, row, out| {
             rows.forward_row();
             rows.keep_or_replace(out, mask, starts[band] + row)
@@ -168,44 +173,96 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
     }
     drop(forward_bands);
 
-    // Backward: each band from "nothing below", into the field's buffer as offsets, then
-    // stitched bottom to top, then turned into distances.
-    let mut values = vec![0.0f32; width * height];
-    let mut backward_bands = split_bands(bytemuck::cast_slice_mut::<f32, i32>(&mut values), &starts, width);
-    let forward_rows = |band: usize| forward[starts[band] * width..starts[band + 1] * width].chunks_exact(width);
-    let mut ends: Vec<Rows> = backward_bands
+    // Backward: each band from "nothing below", writing its field over the forward offsets it
+    // has read, as in `sequential`. The last band is right from the start; every other one keeps
+    // the forward offsets and its own of its first rows, the ones its stitch compares.
+    let mut backward_bands = split_bands(offsets, &starts, width);
+    let mut ends: Vec<(Rows, KeptRows)> = backward_bands
         .par_iter_mut()
         .enumerate()
-        .map(|(band, offsets)| {
+        .map(|(band, rows_of_band)| {
             let mut rows = Rows::new(width, vectors);
             rows.start(mask, starts[band + 1] as isize - 1, -1);
-            for (row, (out, forward)) in offsets.chunks_exact_mut(width).zip(forward_rows(band)).enumerate().rev() {
-                rows.backward_row(forward);
-                out.copy_from_slice(rows.row_offsets());
+            let keep = if band + 1 == bands { 0 } else { KEPT_ROWS.min(starts[band + 1] - starts[band]) };
+            let mut kept =
+                KeptRows { forward: Vec::with_capacity(keep * width), own: Vec::with_capacity(keep * width) };
+            for (row, out) in rows_of_band.chunks_exact_mut(width).enumerate().rev() {
+                let keeping = kept.forward.len() < keep * width;
+                if keeping {
+                    kept.forward.extend_from_slice(out);
+                }
+                rows.backward_row(out);
+                if keeping {
+                    kept.own.extend_from_slice(rows.row_offsets());
+                }
+                rows.write_field(bytemuck::cast_slice_mut(out));
                 rows.finish_row(mask, starts[band] + row);
             }
-            rows
+            (rows, kept)
         })
         .collect();
-    let mut carry = ends.pop().expect("bands");
-    for band in (0..bands - 1).rev() {
-        let own_end = ends.pop().expect("one per band");
-        let rows_in_order = backward_bands[band].chunks_exact_mut(width).zip(forward_rows(band)).enumerate().rev();
-        carry = stitch(carry, own_end, rows_in_order, |rows, row, (out, forward)| {
-            rows.backward_row(forward);
-            rows.keep_or_replace(out, mask, starts[band] + row)
-        });
-    }
     drop(backward_bands);
-    values.par_chunks_mut(width * MIN_BAND_ROWS).enumerate().for_each(|(chunk, block)| {
-        let mut rows = Rows::new(width, vectors);
-        for (row, out) in block.chunks_exact_mut(width).enumerate() {
-            let y = chunk * MIN_BAND_ROWS + row;
-            Rows::load_class(&mut rows.class, mask, y as isize);
-            rows.offsets_to_field(out);
-        }
-    });
+    let (mut carry, _) = ends.pop().expect("bands");
+    for band in (0..bands - 1).rev() {
+        let (own_end, kept) = ends.pop().expect("one per band");
+        let band_rows = starts[band]..starts[band + 1];
+        carry = stitch_backward(carry, own_end, &kept, &mut values, mask, band_rows, &before_band[band]);
+    }
     Field { width, height, values }
+}
+
+/// Rows a backward band keeps for its stitch, from its last row up: their forward offsets (which
+/// its field overwrote) and the offsets the band found.
+#[derive(Debug)]
+struct KeptRows {
+    forward: Vec<i32>,
+    own: Vec<i32>,
+}
+
+/// Backward rows kept per band for the stitch. Most stitches end within a few rows; one that
+/// does not recomputes the band's forward rows (from `before_band`) and then its backward rows.
+const KEPT_ROWS: usize = 64;
+
+/// [`stitch`] for a backward band whose field is already written: recomputes the band's rows
+/// (`band_rows`, bottom to top) from `carry` and rewrites their field until a recomputed row equals
+/// the one the band found. Past the kept rows, the band's forward offsets are recomputed from
+/// `before_band`, the true forward state before its first row, and the rest of the band redone.
+fn stitch_backward(
+    mut carry: Rows,
+    own_end: Rows,
+    kept: &KeptRows,
+    values: &mut [f32],
+    mask: &Mask,
+    band_rows: std::ops::Range<usize>,
+    before_band: &Rows,
+) -> Rows {
+    let width = mask.width;
+    let kept_rows = kept.forward.len() / width;
+    for (index, y) in band_rows.clone().rev().take(kept_rows).enumerate() {
+        carry.backward_row(&kept.forward[index * width..][..width]);
+        if carry.row_offsets() == &kept.own[index * width..][..width] {
+            return own_end;
+        }
+        carry.write_field(&mut values[y * width..][..width]);
+        carry.finish_row(mask, y);
+    }
+    let rest = band_rows.start..band_rows.end - kept_rows;
+    if rest.is_empty() {
+        return carry;
+    }
+    let offsets = bytemuck::cast_slice_mut::<f32, i32>(&mut values[rest.start * width..rest.end * width]);
+    let mut forward = before_band.clone();
+    for (row, out) in offsets.chunks_exact_mut(width).enumerate() {
+        forward.forward_row();
+        out.copy_from_slice(forward.row_offsets());
+        forward.finish_row(mask, rest.start + row);
+    }
+    for (row, out) in values[rest.start * width..rest.end * width].chunks_exact_mut(width).enumerate().rev() {
+        carry.backward_row(bytemuck::cast_slice::<f32, i32>(out));
+        carry.write_field(out);
+        carry.finish_row(mask, rest.start + row);
+    }
+    carry
 }
 
 /// Recomputes a band's rows (`row`, in the pass's order) from `carry`, the true state after the
@@ -293,7 +350,7 @@ fn fill_row<V: Lanes>(row: &mut [i32], mut value: impl FnMut(usize, V) -> V) {
 /// steps plus one on the right (index x + 1 is pixel x), structure of arrays. Lanes past the
 /// row's end compute garbage that nothing reads; the frame entries are restored after each row.
 /// Every image-sized array lives outside.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 struct Rows {
     /// Which copy of the row kernels runs; AVX2 only where the CPU has it.
     vectors: Vectors,
@@ -415,20 +472,6 @@ impl Rows {
     fn finish_row_lanes<V: Lanes>(&mut self, mask: &Mask, y: usize) {
         self.offer::<V>();
         self.advance(mask, y as isize + 2 * self.step);
-    }
-
-    dispatched! {
-        /// The field of a row from its final packed offsets (the class row loaded): the bits
-        /// [`Self::write_field`] gives.
-        fn offsets_to_field, offsets_to_field_avx2 => offsets_to_field_lanes(&mut self, offsets: &mut [f32]);
-    }
-
-    #[inline(always)]
-    fn offsets_to_field_lanes<V: Lanes>(&mut self, offsets: &mut [f32]) {
-        let class = steps::<V>(&self.class, 1, self.width.div_ceil(V::WIDTH));
-        fill_row::<V>(bytemuck::cast_slice_mut(offsets), |at, packed| {
-            field_bits(own_distance(packed), V::from_array(class[at]))
-        });
     }
 
     #[inline(always)]
