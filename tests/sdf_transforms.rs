@@ -239,33 +239,17 @@ fn dead_reckoning_bands_past_the_kept_rows_give_the_bits_of_one_band() {
     }
 }
 
-/// Odd widths (1, a few pixels, not a multiple of the 8-lane step) on masks tall enough for one
-/// band per thread: 1, 2 and 3 threads give the same bits.
-#[test]
-fn dead_reckoning_gives_the_same_bits_on_one_two_and_three_threads_at_odd_widths() {
-    let mut random = SplitMix64::new(0x5eed_000a);
-    let masks: Vec<Mask> = [1, 3, 9, 17, 63, 129].iter().map(|&width| random_mask(&mut random, width, 400)).collect();
-    for mask in &masks {
-        let on = |threads: usize| {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
-            bits(&pool.install(|| signed_field(mask, Method::DeadReckoning)))
-        };
-        let one = on(1);
-        for threads in [2, 3] {
-            assert!(on(threads) == one, "{} wide mask on {threads} threads differs from one thread", mask.width);
-        }
-    }
-}
-
 #[test]
 fn both_transforms_give_the_same_bits_on_one_and_several_threads() {
     let mut random = SplitMix64::new(0x5eed_0007);
-    // Tall enough for dead reckoning to cut it into one band per thread.
-    let masks = [
+    // Tall enough for dead reckoning to cut it into one band per thread; odd widths (1, a few
+    // pixels, not a multiple of the 8-lane step) too.
+    let mut masks = vec![
         random_mask(&mut random, 301, 700),
         Mask::from_fn(257, 600, |x, y| (x, y) == (200, 3)),
         Mask::from_fn(200, 520, |x, y| (x as f64 - 90.3).hypot(y as f64 - 260.2) < 70.0),
     ];
+    masks.extend([1, 3, 9, 17, 63, 129].map(|width| random_mask(&mut random, width, 400)));
     for mask in &masks {
         for method in [Method::DeadReckoning, Method::Exact] {
             let on = |threads: usize| {
