@@ -218,11 +218,14 @@ fn dead_reckoning_in_bands_gives_the_bits_of_one_band() {
 }
 
 /// Bands taller than the rows a backward band keeps for its stitch (64), with targets that reach
-/// across whole bands, so that the stitch has to recompute a band's forward rows and redo it.
+/// across whole bands. At 2 bands the first mask's forward stitch ends within 11 rows (every pixel
+/// from row 310 on is a seed), but its backward stitch runs about 150 rows, so the band's forward
+/// rows must be recomputed before it is redone; the others run one band's backward pass instead.
 #[test]
 fn dead_reckoning_bands_past_the_kept_rows_give_the_bits_of_one_band() {
     let mut random = SplitMix64::new(0x5eed_0009);
     let mut masks = vec![
+        Mask::from_fn(37, 600, |x, y| (x, y) == (5, 0) || (y >= 310 && (x + y) % 2 == 0)),
         Mask::from_fn(37, 600, |x, y| (x, y) == (30, 599)),
         Mask::from_fn(37, 600, |x, y| (x, y) == (2, 0)),
         Mask::from_fn(41, 600, |x, y| (x, y) == (20, 300) || (x, y) == (0, 599)),

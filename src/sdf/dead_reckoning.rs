@@ -164,14 +164,31 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
     let mut before_first = Rows::new(width, vectors);
     before_first.start(mask, 0, 1);
     before_band.push(before_first);
+    let mut longest_stitch = 0;
     for (band, own_end) in (1..bands).zip(ends) {
         before_band.push(carry.clone());
+        let mut recomputed = 0;
         carry = stitch(carry, own_end, forward_bands[band].chunks_exact_mut(width).enumerate(), |rows, row, out| {
+            recomputed += 1;
             rows.forward_row();
             rows.keep_or_replace(out, mask, starts[band] + row)
         });
+        longest_stitch = longest_stitch.max(recomputed);
     }
     drop(forward_bands);
+    // Targets that reach far across a cut (a long slanted line) make every stitch run through
+    // its band; then bands in the backward pass would cost more than they save, and one band
+    // sweeps it, as in `sequential`.
+    if longest_stitch > KEPT_ROWS {
+        let mut rows = Rows::new(width, vectors);
+        rows.start(mask, height as isize - 1, -1);
+        for (y, row) in values.chunks_exact_mut(width).enumerate().rev() {
+            rows.backward_row(bytemuck::cast_slice::<f32, i32>(row));
+            rows.write_field(row);
+            rows.finish_row(mask, y);
+        }
+        return Field { width, height, values };
+    }
 
     // Backward: each band from "nothing below", writing its field over the forward offsets it
     // has read, as in `sequential`. The last band is right from the start; every other one keeps
