@@ -217,15 +217,42 @@ fn dead_reckoning_in_bands_gives_the_bits_of_one_band() {
     }
 }
 
+/// Bands taller than the rows a backward band keeps for its stitch (64), with targets that reach
+/// across whole bands. At 2 bands the first mask's forward stitch ends within 11 rows (every pixel
+/// from row 310 on is a seed), but its backward stitch runs about 150 rows, so the band's forward
+/// rows must be recomputed before it is redone; the others run one band's backward pass instead.
+#[test]
+fn dead_reckoning_bands_past_the_kept_rows_give_the_bits_of_one_band() {
+    let mut random = SplitMix64::new(0x5eed_0009);
+    let mut masks = vec![
+        Mask::from_fn(37, 600, |x, y| (x, y) == (5, 0) || (y >= 310 && (x + y) % 2 == 0)),
+        Mask::from_fn(37, 600, |x, y| (x, y) == (30, 599)),
+        Mask::from_fn(37, 600, |x, y| (x, y) == (2, 0)),
+        Mask::from_fn(41, 600, |x, y| (x, y) == (20, 300) || (x, y) == (0, 599)),
+        Mask::from_fn(300, 400, |x, y| (x as i64 * 5 - y as i64 * 11 - 100).abs() <= 6),
+        Mask::from_fn(9, 700, |x, y| x == 8 && y > 650),
+    ];
+    masks.extend([(1, 500), (7, 450), (33, 333)].map(|(width, height)| random_mask(&mut random, width, height)));
+    for mask in &masks {
+        let one = bits(&dead_reckoning::signed_field_in_bands(mask, 1));
+        for bands in 2..=5 {
+            let banded = bits(&dead_reckoning::signed_field_in_bands(mask, bands));
+            assert!(banded == one, "{}x{} mask in {bands} bands differs from one band", mask.width, mask.height);
+        }
+    }
+}
+
 #[test]
 fn both_transforms_give_the_same_bits_on_one_and_several_threads() {
     let mut random = SplitMix64::new(0x5eed_0007);
-    // Tall enough for dead reckoning to cut it into one band per thread.
-    let masks = [
+    // Tall enough for dead reckoning to cut it into one band per thread; odd widths (1, a few
+    // pixels, not a multiple of the 8-lane step) too.
+    let mut masks = vec![
         random_mask(&mut random, 301, 700),
         Mask::from_fn(257, 600, |x, y| (x, y) == (200, 3)),
         Mask::from_fn(200, 520, |x, y| (x as f64 - 90.3).hypot(y as f64 - 260.2) < 70.0),
     ];
+    masks.extend([1, 3, 9, 17, 63, 129].map(|width| random_mask(&mut random, width, 400)));
     for mask in &masks {
         for method in [Method::DeadReckoning, Method::Exact] {
             let on = |threads: usize| {
