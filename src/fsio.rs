@@ -7,7 +7,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use crate::huge_pages::HugeBuffer;
 
 /// Temporary files are named `.NAME.RANDOM.tmp~`: hidden, and never a name sprig gives an output.
 const TEMPORARY_SUFFIX: &str = ".tmp~";
@@ -74,20 +73,17 @@ impl StagedOutputs {
 }
 
 /// The whole of the file at `path`, in one read into a buffer of its size, on huge pages when it
-/// is large ([`HugeBuffer`]: a 16 MiB source costs 8 page faults instead of 4,096). A file that
-/// changes size while it is read is read again as `fs::read` does.
-pub fn read_whole(path: &Path) -> std::io::Result<HugeBuffer<u8>> {
+/// is large ([`crate::huge_pages`]: a 16 MiB source costs 8 page faults instead of 4,096). A file
+/// that changes size while it is read is read again as `fs::read` does.
+pub fn read_whole(path: &Path) -> std::io::Result<Vec<u8>> {
     let mut file = fs::File::open(path)?;
     if let Ok(size) = usize::try_from(file.metadata()?.len()) {
-        let mut buffer = HugeBuffer::zeroed(size);
+        let mut buffer = crate::huge_pages::zeroed(size);
         if file.read_exact(&mut buffer).is_ok() && file.read(&mut [0; 1])? == 0 {
             return Ok(buffer);
         }
     }
-    let bytes = fs::read(path)?;
-    let mut buffer = HugeBuffer::zeroed(bytes.len());
-    buffer.copy_from_slice(&bytes);
-    Ok(buffer)
+    fs::read(path)
 }
 
 /// Outputs are ordinary files (tempfile would make them owner-only).

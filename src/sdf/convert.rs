@@ -14,7 +14,6 @@ use super::settings::{MAX_SIDE, SdfSettings};
 use super::{Field, quantize};
 use crate::dds::{self, A8Header};
 use crate::error::input_error;
-use crate::huge_pages::HugeBuffer;
 use crate::image_io::{self, Channel};
 use crate::mask::{Coverage, Mask};
 use crate::pfm;
@@ -421,7 +420,7 @@ impl Levels {
 
 /// The A8 DDS of `mask`'s dead-reckoning field with `spread`, each row encoded straight into the
 /// file's buffer as the backward pass finishes it: no float field, no separate texel buffer.
-/// The forward offsets go to huge pages (the largest buffer of the run; [`HugeBuffer`]).
+/// The forward offsets go to huge pages (the largest buffer of the run; [`crate::huge_pages`]).
 fn a8_dds_in_one_pass(
     mask: &Mask,
     width: u32,
@@ -431,7 +430,7 @@ fn a8_dds_in_one_pass(
 ) -> Result<Vec<u8>, dds::DdsError> {
     let row_len = width as usize;
     dds::encode_a8_in_place(width, height, header, |texels| {
-        let mut offsets = HugeBuffer::<i32>::zeroed(texels.len());
+        let mut offsets = crate::huge_pages::zeroed::<i32>(texels.len());
         super::dead_reckoning::for_each_field_row(mask, &mut offsets, |y, row| {
             quantize::encode_into(&mut texels[y * row_len..][..row_len], row, spread);
         });

@@ -39,7 +39,7 @@ use std::num::Wrapping;
 use wide::i32x8;
 
 use super::lanes::{LANES, Lanes};
-use super::pages::advise_huge_pages;
+use crate::huge_pages::advise_huge_pages;
 use super::{Field, empty_mask_value, signed_distance};
 use crate::mask::Mask;
 

@@ -12,7 +12,6 @@ pub mod convert;
 pub mod dead_reckoning;
 pub mod exact;
 pub mod lanes;
-mod pages;
 pub mod quantize;
 pub mod reference;
 pub mod resample;
