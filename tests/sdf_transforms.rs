@@ -197,6 +197,40 @@ fn bits(field: &Field) -> Vec<u32> {
 }
 
 #[test]
+fn the_exact_transform_gives_the_brute_force_bits_in_any_band_count_and_on_any_thread_count() {
+    let pools: Vec<_> =
+        [1, 2, 3].map(|threads| rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool")).into();
+    let mut random = SplitMix64::new(0x5eed_0016);
+    let sizes = ODD_SIZES.iter().copied().chain([(61, 45), (3, 97), (97, 3), (101, 67)]);
+    let mut checked = 0;
+    for (width, height) in sizes {
+        for round in 0..12 {
+            // Every fourth mask is a few scattered pixels: most columns then have no pixel of the
+            // other class, the far-column case.
+            let mask = if round % 4 == 3 {
+                Mask::from_fn(width, height, |_, _| below(&mut random, 1000) < 8)
+            } else {
+                random_mask(&mut random, width, height)
+            };
+            let want = bits(&signed_field_reference(&mask));
+            for bands in [1, 2, 3, 5, height] {
+                assert_eq!(
+                    bits(&exact::signed_field_in_bands(&mask, bands)),
+                    want,
+                    "{width}x{height} in {bands} bands"
+                );
+            }
+            for pool in &pools {
+                let threads = pool.current_num_threads();
+                assert_eq!(bits(&pool.install(|| exact::signed_field(&mask))), want, "{width}x{height} on {threads}");
+            }
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 18 * 12);
+}
+
+#[test]
 fn dead_reckoning_in_bands_gives_the_bits_of_one_band() {
     let mut random = SplitMix64::new(0x5eed_0006);
     let mut masks: Vec<Mask> = Vec::new();

@@ -1,20 +1,21 @@
-//! Exact Euclidean signed distance transform, separable: a column pass (Meijster, Roerdink and
-//! Hesselink, "A general algorithm for computing distance transforms in linear time", 2000) then a
-//! row pass taking the lower envelope of parabolas (Felzenszwalb and Huttenlocher, "Distance
-//! Transforms of Sampled Functions", Theory of Computing 8(19), 2012).
+//! Exact Euclidean signed distance transform, separable: 1-D distances along columns, then the
+//! lower envelope of parabolas along rows (Felzenszwalb and Huttenlocher, "Distance Transforms of
+//! Sampled Functions", Theory of Computing 8(19), 2012), all in integers.
 //!
-//! Signed in one transform: the column pass stores, per pixel, the vertical distance to the
+//! Signed in one transform: per pixel, the column distance is the vertical distance to the
 //! nearest pixel of the other class in its column (the frame rows above and below count as
 //! outside). The row pass then works run by run: for a pixel in a run of pixels of one class,
 //! the pixels of the other class just beyond the run's ends (or the frame, which is outside) are
 //! at row distance 0 from the other class, so nothing farther along the row can be nearer. Each
-//! run therefore needs only the envelope over itself and those two end pixels, and every pixel of
-//! the row is in one envelope, not two. The column distances are stored in the output buffer and
-//! replaced by the field in place: the mask plus 4 bytes a pixel.
+//! run therefore needs only the envelope over itself and those two end pixels.
 //!
-//! Parallel with rayon over column stripes, then over rows. Every column and every row is computed
-//! the same way whatever the split, so the result does not depend on the thread count. Squared
-//! distances are exact integers in f64.
+//! The image is cut into bands of rows, one per thread, and each band is done start to finish by
+//! one task. A band first sweeps up, storing each pixel's distance to the other class below it
+//! (as integer bits in the output buffer), then sweeps down, keeping the distance above in a row
+//! buffer, and turns each row into the field in place while it is still in cache. The distances
+//! from beyond a band's ends are found by scanning the mask outwards from them. Every value is an
+//! exact integer until the final square root, so the result does not depend on the band count:
+//! the output is the mask plus 4 bytes a pixel, written twice and read once.
 
 use rayon::prelude::*;
 
@@ -22,176 +23,234 @@ use super::{Field, empty_mask_value, signed_distance};
 use crate::mask::Mask;
 
 /// A column distance meaning "no pixel of the other class in this column": farther than any real
-/// one (sides are at most 16384), small enough that its square stays an exact f64 integer.
-const FAR_COLUMN: f32 = (1u32 << 24) as f32;
+/// distance (sides are at most 16384, so below 16384 * sqrt(2)), so a parabola standing on it is
+/// never the lowest, and its square plus a squared row offset still fits an `i32`. Column
+/// distances are `i16`, which saturate there (and vectorise 8 to a 16-byte register).
+const FAR_COLUMN: i16 = i16::MAX;
 
-/// Columns per parallel task of the column pass: wide enough for whole cache lines per row.
-const STRIPE_WIDTH: usize = 256;
-
-/// The signed field of `mask` (conventions in [`super`]).
+/// The signed field of `mask` (conventions in [`super`]), in one band per rayon thread.
 pub fn signed_field(mask: &Mask) -> Field {
+    signed_field_in_bands(mask, rayon::current_num_threads())
+}
+
+/// The signed field of `mask` computed in `bands` bands of rows (at least one), in parallel. The
+/// result is the same for every band count.
+pub fn signed_field_in_bands(mask: &Mask, bands: usize) -> Field {
     let (width, height) = (mask.width, mask.height);
     if mask.inside_count() == 0 {
         return Field { width, height, values: vec![empty_mask_value(width, height); width * height] };
     }
+    let band_rows = height.div_ceil(bands.clamp(1, height));
     let mut values = vec![0.0f32; width * height];
-    column_pass(mask, &mut values);
     values
-        .par_chunks_mut(width)
-        .zip(mask.inside.par_chunks(width))
-        .for_each_init(|| RowScratch::new(width), |scratch, (row, inside)| scratch.signed_row(row, inside));
+        .par_chunks_mut(band_rows * width)
+        .enumerate()
+        .for_each(|(index, band)| Band::new(mask, index * band_rows, band.len() / width).transform(band));
     Field { width, height, values }
 }
 
-/// Vertical distance from every pixel to the nearest pixel of the other class in its column.
-fn column_pass(mask: &Mask, values: &mut [f32]) {
-    let (width, height) = (mask.width, mask.height);
-    // Hand each task the same columns of every row.
-    let stripe_count = width.div_ceil(STRIPE_WIDTH);
-    let mut stripes: Vec<Vec<&mut [f32]>> = (0..stripe_count).map(|_| Vec::with_capacity(height)).collect();
-    for row in values.chunks_mut(width) {
-        let mut rest = row;
-        for stripe in &mut stripes {
-            let (head, tail) = rest.split_at_mut(STRIPE_WIDTH.min(rest.len()));
-            stripe.push(head);
-            rest = tail;
-        }
-    }
-    let frame = vec![false; STRIPE_WIDTH.min(width)];
-    stripes.into_par_iter().enumerate().for_each(|(index, mut rows)| {
-        let first = index * STRIPE_WIDTH;
-        let columns = rows[0].len();
-        let inside_at = |y: usize| &mask.inside[y * width + first..][..columns];
-        // Distance to the nearest pixel of the other class on one side, run by run: one more than
-        // the neighbour's where the class goes on, 1 where it changes. The frame rows are outside
-        // and have no inside pixel beyond them (FAR_COLUMN, which + 1 rounds back to in f32).
-        // Branch-free over a row's columns, so the loops vectorise.
-        let step = |run: &mut [f32], here: &[bool], beside: &[bool]| {
-            for ((run, &here), &beside) in run.iter_mut().zip(here).zip(beside) {
-                *run = if here == beside { (*run + 1.0).min(FAR_COLUMN) } else { 1.0 };
-            }
-        };
-        let mut run = vec![FAR_COLUMN; columns];
-        let mut beside = &frame[..columns];
-        for (y, row) in rows.iter_mut().enumerate() {
-            let here = inside_at(y);
-            step(&mut run, here, beside);
-            row.copy_from_slice(&run);
-            beside = here;
-        }
-        run.fill(FAR_COLUMN);
-        let mut beside = &frame[..columns];
-        for (y, row) in rows.iter_mut().enumerate().rev() {
-            let here = inside_at(y);
-            step(&mut run, here, beside);
-            for (out, &up) in row.iter_mut().zip(&run) {
-                *out = out.min(up);
-            }
-            beside = here;
-        }
-    });
+/// One band of rows and the row buffers of its sweeps.
+struct Band<'a> {
+    mask: &'a Mask,
+    first: usize,
+    rows: usize,
+    /// Column distances to the other class on the side the sweep came from.
+    run: Vec<i16>,
+    /// Squared column distances of the current row, then its squared distances.
+    squared: Vec<i32>,
+    envelope: Vec<Vertex>,
 }
 
-/// Buffers of the row pass, one set per worker.
-struct RowScratch {
-    /// Squared column distances of one run, with a 0 for each end pixel of the other class.
-    squared: Vec<f64>,
-    envelope: Envelope,
-    result: Vec<f64>,
-}
-
-impl RowScratch {
-    fn new(width: usize) -> Self {
-        Self { squared: vec![0.0; width + 2], envelope: Envelope::new(width + 2), result: vec![0.0; width + 2] }
-    }
-
-    /// Turns one row of column distances into the signed field, run by run.
-    fn signed_row(&mut self, row: &mut [f32], inside: &[bool]) {
-        let width = row.len();
-        let mut start = 0;
-        while start < width {
-            let class = inside[start];
-            let end = start + inside[start..].iter().position(|&other| other != class).unwrap_or(width - start);
-            // The pixel before and after the run are of the other class; beyond the image is
-            // outside, which is the other class only for an inside run.
-            let before = start > 0 || class;
-            let after = end < width || class;
-            let first = usize::from(before);
-            let count = first + (end - start) + usize::from(after);
-            let squared = &mut self.squared[..count];
-            if before {
-                squared[0] = 0.0;
-            }
-            if after {
-                squared[count - 1] = 0.0;
-            }
-            for (out, &column) in squared[first..].iter_mut().zip(&row[start..end]) {
-                *out = f64::from(column) * f64::from(column);
-            }
-            let result = &mut self.result[..count];
-            self.envelope.lower_envelope(squared, result);
-            for (value, &squared) in row[start..end].iter_mut().zip(&result[first..]) {
-                *value = signed_distance(class, squared as f32);
-            }
-            start = end;
-        }
-    }
-}
-
-/// The 1-D pass of Felzenszwalb and Huttenlocher: D(p) = min_q (p - q)^2 + f(q), in O(n).
-/// Positions are kept as f64 (exact integers) so that no integer conversion sits in the loops.
-struct Envelope {
-    /// Per vertex of the envelope: its position q, f(q) and its key f(q) + q^2.
-    positions: Vec<f64>,
-    values: Vec<f64>,
-    keys: Vec<f64>,
-    /// Where each vertex's parabola starts to be the lowest.
-    boundaries: Vec<f64>,
-}
-
-impl Envelope {
-    fn new(capacity: usize) -> Self {
+impl<'a> Band<'a> {
+    fn new(mask: &'a Mask, first: usize, rows: usize) -> Self {
+        let width = mask.width;
         Self {
-            positions: vec![0.0; capacity],
-            values: vec![0.0; capacity],
-            keys: vec![0.0; capacity],
-            boundaries: vec![0.0; capacity + 1],
+            mask,
+            first,
+            rows,
+            run: vec![0; width],
+            squared: vec![0; width],
+            // A run of the whole row, its two end pixels and the sentinel past the last vertex.
+            envelope: vec![Vertex::default(); width + 3],
         }
     }
 
-    fn lower_envelope(&mut self, f: &[f64], out: &mut [f64]) {
-        let n = f.len();
-        let (positions, values, keys) = (&mut self.positions[..n], &mut self.values[..n], &mut self.keys[..n]);
-        let boundaries = &mut self.boundaries[..n + 1];
-        let mut k = 0;
-        (positions[0], values[0], keys[0]) = (0.0, f[0], f[0]);
-        boundaries[0] = f64::NEG_INFINITY;
-        boundaries[1] = f64::INFINITY;
-        let mut q = 0.0;
-        for &f_q in &f[1..] {
-            q += 1.0;
-            let key_q = f_q + q * q;
-            // Numerator and denominator are exact integers, so the quotient is correctly rounded.
-            let mut s = (key_q - keys[k]) / (2.0 * (q - positions[k]));
-            // boundaries[0] is -inf, so this stops at k = 0 at the latest.
-            while s <= boundaries[k] {
-                k -= 1;
-                s = (key_q - keys[k]) / (2.0 * (q - positions[k]));
+    fn row(&self, y: usize) -> &'a [bool] {
+        let width = self.mask.width;
+        &self.mask.inside[y * width..][..width]
+    }
+
+    fn transform(mut self, values: &mut [f32]) {
+        let (width, height) = (self.mask.width, self.mask.height);
+        let last = self.first + self.rows - 1;
+        let frame = vec![false; width];
+
+        // Up: the distance to the other class below each pixel, stored as bits.
+        let mut beside = if last + 1 < height {
+            nearest_other_beyond(self.mask, last + 1, Toward::Bottom, &mut self.run);
+            self.row(last + 1)
+        } else {
+            self.run.fill(FAR_COLUMN);
+            &frame
+        };
+        for y in (self.first..=last).rev() {
+            let here = self.row(y);
+            step(&mut self.run, here, beside);
+            let out = &mut values[(y - self.first) * width..][..width];
+            for (out, &below) in out.iter_mut().zip(&self.run) {
+                *out = f32::from_bits(below as u32);
             }
-            k += 1;
-            (positions[k], values[k], keys[k]) = (q, f_q, key_q);
-            boundaries[k] = s;
-            boundaries[k + 1] = f64::INFINITY;
+            beside = here;
         }
+
+        // Down: the distance above, the nearer of the two, then the row pass.
+        let mut beside = if self.first > 0 {
+            nearest_other_beyond(self.mask, self.first - 1, Toward::Top, &mut self.run);
+            self.row(self.first - 1)
+        } else {
+            self.run.fill(FAR_COLUMN);
+            &frame
+        };
+        for y in self.first..=last {
+            let here = self.row(y);
+            step(&mut self.run, here, beside);
+            let out = &mut values[(y - self.first) * width..][..width];
+            for ((squared, &above), below) in self.squared.iter_mut().zip(&self.run).zip(out.iter()) {
+                let column = i32::from(above.min(below.to_bits() as i16));
+                *squared = column * column;
+            }
+            row_envelopes(here, &mut self.squared, &mut self.envelope);
+            for ((out, &squared), &inside) in out.iter_mut().zip(&self.squared).zip(here) {
+                *out = signed_distance(inside, squared as f32);
+            }
+            beside = here;
+        }
+    }
+}
+
+/// Carries the column distances of the row `beside` (the row before in the sweep) to `here`: one
+/// more where the class goes on, 1 where it changes. Branch-free, so it vectorises.
+fn step(run: &mut [i16], here: &[bool], beside: &[bool]) {
+    for ((run, &here), &beside) in run.iter_mut().zip(here).zip(beside) {
+        *run = if here == beside { run.saturating_add(1) } else { 1 };
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Toward {
+    Top,
+    Bottom,
+}
+
+/// For each pixel of row `y`, the distance to the nearest pixel of the other class strictly
+/// beyond it toward `toward` in its column (the frame there is outside), by scanning the mask.
+fn nearest_other_beyond(mask: &Mask, y: usize, toward: Toward, distances: &mut [i16]) {
+    let width = mask.width;
+    let row = |y: usize| &mask.inside[y * width..][..width];
+    let here = row(y);
+    let beyond = if toward == Toward::Top { y } else { mask.height - 1 - y };
+    // 0 marks a column not yet resolved.
+    distances.fill(0);
+    for distance in 1..=beyond {
+        let other = row(if toward == Toward::Top { y - distance } else { y + distance });
+        let distance = distance as i16;
+        for ((found, &other), &here) in distances.iter_mut().zip(other).zip(here) {
+            if *found == 0 && other != here {
+                *found = distance;
+            }
+        }
+        if distance % 16 == 0 && !distances.contains(&0) {
+            return;
+        }
+    }
+    let frame = beyond as i16 + 1;
+    for (found, &here) in distances.iter_mut().zip(here) {
+        if *found == 0 {
+            *found = if here { frame } else { FAR_COLUMN };
+        }
+    }
+}
+
+/// One parabola of a lower envelope: its vertex at `position` with height `value`, and the
+/// boundary `numerator / denominator` (denominator > 0) past which it is the lowest. Integers, so
+/// boundaries compare exactly by cross-multiplication (in i64: the products reach 2^47).
+#[derive(Clone, Copy, Default)]
+struct Vertex {
+    position: i32,
+    value: i32,
+    numerator: i32,
+    denominator: i32,
+}
+
+impl Vertex {
+    /// The first vertex: lowest from minus infinity, so never removed (0 <= -denominator fails).
+    fn first(position: i32, value: i32) -> Self {
+        Self { position, value, numerator: -1, denominator: 0 }
+    }
+
+    /// After the last vertex: its boundary is plus infinity (1 < p * 0 fails).
+    const LAST: Vertex = Vertex { position: 0, value: 0, numerator: 1, denominator: 0 };
+
+    /// value + position^2, below 2^31 (values are at most 2^30, positions at most 16385).
+    fn key(self) -> i32 {
+        self.value + self.position * self.position
+    }
+}
+
+/// Replaces one row's squared column distances by its squared distances, run by run: D(p) =
+/// min_q (p - q)^2 + f(q) over the run and its end pixels of the other class (f = 0 there).
+fn row_envelopes(inside: &[bool], squared: &mut [i32], envelope: &mut [Vertex]) {
+    let width = inside.len();
+    let mut start = 0;
+    while start < width {
+        let class = inside[start];
+        // The pixel before and after the run are of the other class; beyond the image is
+        // outside, which is the other class only for an inside run.
+        let mut top = 0;
+        let mut end = start;
+        envelope[0] = if start > 0 || class {
+            Vertex::first(start as i32 - 1, 0)
+        } else {
+            end += 1;
+            Vertex::first(start as i32, squared[start])
+        };
+        while end < width && inside[end] == class {
+            push(envelope, &mut top, end as i32, squared[end]);
+            end += 1;
+        }
+        if end < width || class {
+            push(envelope, &mut top, end as i32, 0);
+        }
+        envelope[top + 1] = Vertex::LAST;
         let mut k = 0;
-        let mut p = 0.0;
-        for out in &mut out[..n] {
-            while boundaries[k + 1] < p {
+        for (p, out) in (start as i32..).zip(&mut squared[start..end]) {
+            let next = |k: usize| envelope[k + 1];
+            // p * denominator < 2^14 * 2^15.1: an i32.
+            while next(k).numerator < p * next(k).denominator {
                 k += 1;
             }
-            let delta = p - positions[k];
-            *out = delta * delta + values[k];
-            p += 1.0;
+            let delta = p - envelope[k].position;
+            *out = delta * delta + envelope[k].value;
+        }
+        start = end;
+    }
+}
+
+/// Adds the parabola with vertex (q, f_q) to the envelope, removing those it hides.
+#[inline(always)]
+fn push(envelope: &mut [Vertex], top: &mut usize, q: i32, f_q: i32) {
+    let key = f_q + q * q;
+    loop {
+        let last = envelope[*top];
+        // Where the new parabola goes below the last one: (key - last.key) / (2 (q - last.position)).
+        let numerator = key - last.key();
+        let denominator = 2 * (q - last.position);
+        if i64::from(numerator) * i64::from(last.denominator) <= i64::from(last.numerator) * i64::from(denominator) {
+            *top -= 1;
+        } else {
+            *top += 1;
+            envelope[*top] = Vertex { position: q, value: f_q, numerator, denominator };
+            return;
         }
     }
 }
