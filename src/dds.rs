@@ -71,7 +71,7 @@ pub fn encode_a8_in_place(
     check_levels(width, height, &[texels], 1)?;
     let head = header_bytes(a8_container(width, height, 1, header)?, width, 1, 0)?;
     // Fresh zeroed pages from the allocator: no zeroing pass before `fill` writes every texel.
-    let mut out = vec![0u8; head.len() + texels];
+    let mut out = crate::huge_pages::zeroed(head.len() + texels);
     out[..head.len()].copy_from_slice(&head);
     fill(&mut out[head.len()..]);
     Ok(out)

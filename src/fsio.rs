@@ -7,7 +7,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-
 /// Temporary files are named `.NAME.RANDOM.tmp~`: hidden, and never a name sprig gives an output.
 const TEMPORARY_SUFFIX: &str = ".tmp~";
 

@@ -236,8 +236,6 @@ pub fn convert(
         && !settings.mips
         && !settings.subpixel
         && settings.method == super::Method::DeadReckoning
-        // Dead reckoning sweeps one band below three threads, as this path does.
-        && rayon::current_num_threads() < 3
     {
         let header = if settings.dx10 { A8Header::Dx10 } else { A8Header::Legacy };
         // The source hash needs only the bytes: on another thread while the transform runs.
@@ -418,9 +416,11 @@ impl Levels {
     }
 }
 
-/// The A8 DDS of `mask`'s dead-reckoning field with `spread`, each row encoded straight into the
-/// file's buffer as the backward pass finishes it: no float field, no separate texel buffer.
-/// The forward offsets go to huge pages (the largest buffer of the run; [`crate::huge_pages`]).
+/// The A8 DDS of `mask`'s dead-reckoning field with `spread`, encoded straight into the file's
+/// buffer: no separate texel buffer and no copy. On one thread each row is encoded as the backward
+/// pass finishes it, so there is no float field either (the forward offsets go to huge pages, the
+/// largest buffer of the run: [`crate::huge_pages`]). On more, the bands' field is encoded rows
+/// in parallel, which is faster than one band with no field.
 fn a8_dds_in_one_pass(
     mask: &Mask,
     width: u32,
@@ -430,10 +430,18 @@ fn a8_dds_in_one_pass(
 ) -> Result<Vec<u8>, dds::DdsError> {
     let row_len = width as usize;
     dds::encode_a8_in_place(width, height, header, |texels| {
-        let mut offsets = crate::huge_pages::zeroed::<i32>(texels.len());
-        super::dead_reckoning::for_each_field_row(mask, &mut offsets, |y, row| {
-            quantize::encode_into(&mut texels[y * row_len..][..row_len], row, spread);
-        });
+        if rayon::current_num_threads() < 2 {
+            let mut offsets = crate::huge_pages::zeroed::<i32>(texels.len());
+            super::dead_reckoning::for_each_field_row(mask, &mut offsets, |y, row| {
+                quantize::encode_into(&mut texels[y * row_len..][..row_len], row, spread);
+            });
+        } else {
+            use rayon::prelude::*;
+            let field = super::dead_reckoning::signed_field(mask);
+            texels.par_chunks_mut(row_len).zip(field.values.par_chunks(row_len)).for_each(|(bytes, row)| {
+                quantize::encode_into(bytes, row, spread);
+            });
+        }
     })
 }
 
@@ -495,9 +503,15 @@ mod tests {
         }
     }
 
+    /// Rayon pools of one thread (the route without a float field) and of three (the banded one).
+    fn pools() -> [rayon::ThreadPool; 2] {
+        [1, 3].map(|threads| rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool"))
+    }
+
     #[test]
     fn the_one_pass_a8_dds_is_the_quantised_field_byte_for_byte() {
         let mut random = SplitMix64::new(0x5eed_0a8d);
+        let pools = pools();
         for (width, height) in SIZES {
             for density in [0, 3, 50, 100, 101] {
                 let mask = random_mask(width, height, density, &mut random);
@@ -506,8 +520,16 @@ mod tests {
                     let want =
                         dds::encode_a8(width as u32, height as u32, &[quantize::encode_field(&field, spread)], header)
                             .expect("encode");
-                    let got = a8_dds_in_one_pass(&mask, width as u32, height as u32, spread, header).expect("one pass");
-                    assert!(got == want, "{width}x{height} at {density}, spread {spread}, {header:?}");
+                    for pool in &pools {
+                        let got = pool
+                            .install(|| a8_dds_in_one_pass(&mask, width as u32, height as u32, spread, header))
+                            .expect("one pass");
+                        let threads = pool.current_num_threads();
+                        assert!(
+                            got == want,
+                            "{width}x{height} at {density}, spread {spread}, {header:?}, {threads} threads"
+                        );
+                    }
                 }
             }
         }
@@ -534,7 +556,7 @@ mod tests {
     #[test]
     fn a_lone_dds_output_gets_the_bytes_and_summary_of_the_field_route() {
         let mut random = SplitMix64::new(0x5eed_d05e);
-        let one_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+        let pools = pools();
         for (width, height) in [(1, 1), (31, 17), (200, 3)] {
             for density in [0, 40, 100, 101] {
                 let mask = random_mask(width, height, density, &mut random);
@@ -542,18 +564,26 @@ mod tests {
                 for name in ["m.tga", "m.png"] {
                     for dx10 in [false, true] {
                         let settings = SdfSettings { dx10, ..SdfSettings::default() };
-                        // Alone (the one-pass route on one thread), and beside a PFM (the field route).
-                        let alone = one_thread.install(|| convert_mask(&mask, name, &settings, &["f.dds"]));
+                        // Alone (the one-pass route, on one thread and on three), and beside a PFM
+                        // (the field route).
                         let beside = convert_mask(&mask, name, &settings, &["f.dds", "f.pfm"]);
-                        let (alone_file, beside_file) = (&alone.files[0], &beside.files[0]);
-                        assert!(alone_file.payload == beside_file.payload, "{width}x{height} {density} {name} {dx10}");
-                        assert_eq!(alone_file.sidecar_json, beside_file.sidecar_json);
-                        assert_eq!(alone.summary.inside_pixels, brute, "inside count");
                         assert_eq!(beside.summary.inside_pixels, brute, "inside count");
-                        assert_eq!(
-                            ConversionSummary { transform_ms: 0.0, ..alone.summary },
-                            ConversionSummary { transform_ms: 0.0, ..beside.summary }
-                        );
+                        for pool in &pools {
+                            let alone = pool.install(|| convert_mask(&mask, name, &settings, &["f.dds"]));
+                            let (alone_file, beside_file) = (&alone.files[0], &beside.files[0]);
+                            let case = format!(
+                                "{width}x{height} {density} {name} {dx10}, {} threads",
+                                pool.current_num_threads()
+                            );
+                            assert!(alone_file.payload == beside_file.payload, "{case}");
+                            assert_eq!(alone_file.sidecar_json, beside_file.sidecar_json, "{case}");
+                            assert_eq!(alone.summary.inside_pixels, brute, "inside count, {case}");
+                            assert_eq!(
+                                ConversionSummary { transform_ms: 0.0, ..alone.summary.clone() },
+                                ConversionSummary { transform_ms: 0.0, ..beside.summary.clone() },
+                                "{case}"
+                            );
+                        }
                     }
                 }
             }

@@ -39,8 +39,8 @@ use std::num::Wrapping;
 use wide::i32x8;
 
 use super::lanes::{LANES, Lanes};
-use crate::huge_pages::advise_huge_pages;
 use super::{Field, empty_mask_value, signed_distance};
+use crate::huge_pages::advise_huge_pages;
 use crate::mask::Mask;
 
 /// Squared distances are stored as `d2 - 1 + BIAS` (wrapping): see the module comment.
