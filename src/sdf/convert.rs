@@ -230,39 +230,32 @@ pub fn convert(
         .map_err(|error| input_error(format!("{}: {error}", source_name.display())))?;
 
     let resized = (width, height) != (source_width, source_height);
-    let (encoded, transform_ms, source_hash) = if let [request] = outputs
-        && request.kind == OutputKind::Dds
+    let one_a8_dds = matches!(outputs, [request] if request.kind == OutputKind::Dds)
         && !resized
         && !settings.mips
         && !settings.subpixel
-        && settings.method == super::Method::DeadReckoning
-    {
-        let header = if settings.dx10 { A8Header::Dx10 } else { A8Header::Legacy };
-        // The source hash needs only the bytes: on another thread while the transform runs.
-        let ((payload, transform_ms), source_hash) = rayon::join(
-            || {
-                let started = Instant::now();
+        && settings.method == super::Method::DeadReckoning;
+    let header = a8_header(settings);
+    let milliseconds_since = |started: Instant| started.elapsed().as_secs_f64() * 1e3;
+    // The source hash needs only the bytes: on another thread while the transform runs.
+    let ((encoded, transform_ms), source_hash) = rayon::join(
+        || {
+            let started = Instant::now();
+            if one_a8_dds {
                 let payload = a8_dds_in_one_pass(&decoded.mask, width, height, settings.spread, header);
-                (payload, started.elapsed().as_secs_f64() * 1e3)
-            },
-            || ContentHash::from_bytes(blake3::hash(source).as_bytes()),
-        );
-        (Encoded::A8Dds(payload.context("encoding the A8 DDS")?), transform_ms, source_hash)
-    } else {
-        let ((field, transform_ms), source_hash) = rayon::join(
-            || {
-                let started = Instant::now();
+                (payload.map(Encoded::A8Dds), milliseconds_since(started))
+            } else {
                 let field = transform(&decoded, settings);
-                (field, started.elapsed().as_secs_f64() * 1e3)
-            },
-            || ContentHash::from_bytes(blake3::hash(source).as_bytes()),
-        );
-        (
-            Encoded::Fields(Box::new(levels(field, &decoded.mask, width, height, settings, outputs))),
-            transform_ms,
-            source_hash,
-        )
-    };
+                let transform_ms = milliseconds_since(started);
+                (
+                    Ok(Encoded::Fields(Box::new(levels(field, &decoded.mask, width, height, settings, outputs)))),
+                    transform_ms,
+                )
+            }
+        },
+        || ContentHash::from_bytes(blake3::hash(source).as_bytes()),
+    );
+    let mut encoded = encoded.context("encoding the A8 DDS")?;
     let scale =
         resample::distance_scale(source_width as usize, source_height as usize, width as usize, height as usize);
     let wants_dds = outputs.iter().any(|request| matches!(request.kind, OutputKind::Dds | OutputKind::DdsR32f));
@@ -271,7 +264,6 @@ pub fn convert(
         Encoded::Fields(levels) => levels.fidelity,
         Encoded::A8Dds(_) => None,
     };
-    let mut encoded = encoded;
 
     let empty_mask_value = super::empty_mask_value(source_width as usize, source_height as usize) * scale;
     let mut files = Vec::with_capacity(outputs.len());
@@ -404,7 +396,7 @@ impl Levels {
             OutputKind::Dds => {
                 let mut levels = vec![self.level0_bytes.as_slice()];
                 levels.extend(self.lower_level_bytes.iter().map(Vec::as_slice));
-                let header = if settings.dx10 { A8Header::Dx10 } else { A8Header::Legacy };
+                let header = a8_header(settings);
                 (dds::encode_a8(width, height, &levels, header).context("encoding the A8 DDS")?, levels.len())
             }
             OutputKind::DdsR32f => {
@@ -443,6 +435,11 @@ fn a8_dds_in_one_pass(
             });
         }
     })
+}
+
+/// The DDS header `--dx10` asks for.
+fn a8_header(settings: &SdfSettings) -> A8Header {
+    if settings.dx10 { A8Header::Dx10 } else { A8Header::Legacy }
 }
 
 fn sidecar_channel(channel: Channel) -> SdfChannel {

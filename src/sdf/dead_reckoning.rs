@@ -101,12 +101,7 @@ fn sequential(mask: &Mask, vectors: Vectors) -> Field {
     let mut values = vec![0.0f32; width * height];
     advise_huge_pages(&mut values);
     let mut rows = Rows::new(width, vectors);
-    rows.start(mask, 0, 1);
-    for (y, forward_row) in bytemuck::cast_slice_mut::<f32, i32>(&mut values).chunks_exact_mut(width).enumerate() {
-        rows.forward_row();
-        forward_row.copy_from_slice(rows.row_offsets());
-        rows.finish_row(mask, y);
-    }
+    forward_pass(&mut rows, mask, bytemuck::cast_slice_mut::<f32, i32>(&mut values));
     // Backward pass, bottom to top, from the forward state; writes the field over it.
     rows.start(mask, height as isize - 1, -1);
     for (y, row) in values.chunks_exact_mut(width).enumerate().rev() {
@@ -115,6 +110,17 @@ fn sequential(mask: &Mask, vectors: Vectors) -> Field {
         rows.finish_row(mask, y);
     }
     Field { width, height, values }
+}
+
+/// The forward pass of one band covering the whole mask, top to bottom: the packed offset of
+/// every pixel into `offsets` (exactly the mask's size).
+fn forward_pass(rows: &mut Rows, mask: &Mask, offsets: &mut [i32]) {
+    rows.start(mask, 0, 1);
+    for (y, forward_row) in offsets.chunks_exact_mut(mask.width).enumerate() {
+        rows.forward_row();
+        forward_row.copy_from_slice(rows.row_offsets());
+        rows.finish_row(mask, y);
+    }
 }
 
 /// The first row of each of `bands` bands of `height` rows, and `height`.
@@ -787,12 +793,7 @@ pub fn for_each_field_row(mask: &Mask, offsets: &mut [i32], mut finished: impl F
     }
     let offsets = &mut offsets[..width * height];
     let mut rows = Rows::new(width, Vectors::best());
-    rows.start(mask, 0, 1);
-    for (y, forward_row) in offsets.chunks_exact_mut(width).enumerate() {
-        rows.forward_row();
-        forward_row.copy_from_slice(rows.row_offsets());
-        rows.finish_row(mask, y);
-    }
+    forward_pass(&mut rows, mask, offsets);
     rows.start(mask, height as isize - 1, -1);
     for (y, forward_row) in offsets.chunks_exact(width).enumerate().rev() {
         rows.backward_row(forward_row);
