@@ -58,13 +58,14 @@ fn remote_cache(args: &BuildArgs, project: &Project) -> Result<Option<Remote>> {
             None => return Ok(None),
         },
     };
-    let jobs = match (args.remote_jobs, from_env("SPRIG_REMOTE_JOBS")) {
-        (Some(jobs), _) => Some(jobs),
-        (None, Some(text)) => Some(
-            text.parse()
-                .map_err(|_| input_error(format!("SPRIG_REMOTE_JOBS={text:?}: expected a number of requests")))?,
-        ),
-        (None, None) => manifest_jobs,
+    let number_from_env = |name: &str, problem: &str| -> Result<Option<usize>> {
+        from_env(name)
+            .map(|text| text.trim().parse().map_err(|_| input_error(format!("{name}={text:?}: {problem}"))))
+            .transpose()
+    };
+    let jobs = match args.remote_jobs {
+        Some(jobs) => Some(jobs),
+        None => number_from_env("SPRIG_REMOTE_JOBS", "expected a number of requests")?.or(manifest_jobs),
     }
     .unwrap_or(crate::graph::remote::DEFAULT_JOBS);
     if jobs == 0 {
@@ -101,11 +102,8 @@ fn remote_cache(args: &BuildArgs, project: &Project) -> Result<Option<Remote>> {
             _ => input_error(format!("--remote-cache: {problem}")),
         })?;
     remote.cost_model = from_env("SPRIG_REMOTE_COST_MODEL").is_none_or(|value| value != "0");
-    if let Some(value) = from_env("SPRIG_REMOTE_INLINE_BYTES") {
-        remote.inline_bytes = value
-            .trim()
-            .parse()
-            .map_err(|_| input_error(format!("SPRIG_REMOTE_INLINE_BYTES={value:?}: not a number of bytes")))?;
+    if let Some(bytes) = number_from_env("SPRIG_REMOTE_INLINE_BYTES", "not a number of bytes")? {
+        remote.inline_bytes = bytes;
     }
     Ok(Some(remote))
 }
