@@ -12,9 +12,9 @@
 //! pass nothing on (their targets are pixels of this pixel's own class). Seeds are pixels with a
 //! 4-neighbour of the other class, the frame beyond the border counting as outside.
 //!
-//! How it is made fast (the loops are lane loops, [`super::lanes`], that the compiler vectorises
-//! for baseline SSE2 and, in a second copy of the row kernels chosen at run time, for AVX2; both
-//! give the same bits):
+//! How it is made fast (the loops are lane loops over [`super::lanes`]: `wide`'s vectors for the
+//! baseline SSE2 build and, in a second copy of the row kernels chosen at run time, AVX2
+//! registers; both give the same bits):
 //! - No multiplication in the propagation: a neighbour's candidate is its own squared distance
 //!   plus an increment (`(dx ± 1)^2 = dx^2 ± 2 dx + 1`), and each finished row is turned once into
 //!   the three candidates it offers the row after it (up-left, up, up-right), so the
@@ -34,8 +34,6 @@
 use wide::bytemuck;
 
 pub use super::lanes::Vectors;
-use std::num::Wrapping;
-
 use wide::i32x8;
 
 use super::lanes::{LANES, Lanes};
@@ -318,11 +316,10 @@ fn steps_mut<V: Lanes>(row: &mut [i32], start: usize, count: usize) -> &mut [V::
     &mut V::view_mut(&mut row[start..])[..count]
 }
 
-/// Eight entries of a padded row from index `at`.
+/// One vector step of a padded row from index `at`.
 #[inline(always)]
-fn load(row: &[i32], at: usize) -> i32x8 {
-    let lanes: [i32; LANES] = row[at..][..LANES].try_into().expect("eight lanes");
-    i32x8::new(lanes)
+fn load<V: Lanes>(row: &[i32], at: usize) -> V {
+    V::from_array(V::view(&row[at..])[0])
 }
 
 /// The x components of packed offsets `dy * ROW + dx`.
@@ -349,24 +346,6 @@ fn own_distance<V: Lanes>(packed: V) -> V {
 #[inline(always)]
 fn field_bits<V: Lanes>(stored: V, class: V) -> V {
     V::field_bits(stored - V::splat(BIAS.wrapping_sub(1)), class)
-}
-
-/// Writes `value(at)` for every value of `row` (exactly a row of pixels), the last, partial one
-/// (there is one only when a value spans several pixels) through a full-width copy.
-#[inline(always)]
-fn fill_row<V: Lanes>(row: &mut [i32], mut value: impl FnMut(usize, V) -> V) {
-    let whole = V::view_mut(row);
-    let full = whole.len();
-    for (at, lanes) in whole.iter_mut().enumerate() {
-        *lanes = value(at, V::from_array(*lanes)).to_array();
-    }
-    let rest = &mut row[full * V::WIDTH..];
-    if !rest.is_empty() {
-        let mut lanes = V::Array::default();
-        lanes.as_mut()[..rest.len()].copy_from_slice(rest);
-        let computed = value(full, V::from_array(lanes)).to_array();
-        rest.copy_from_slice(&computed.as_ref()[..rest.len()]);
-    }
 }
 
 /// Per-row working state, padded by one frame pixel on the left and to a whole number of vector
@@ -416,11 +395,11 @@ macro_rules! dispatched {
             self.$lanes::<i32x8>($($arg),*)
         }
 
-        /// Single pixels, which the loop vectoriser turns into 256-bit steps.
+        /// On AVX2 registers, whose operations need this function's AVX2 code.
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
         fn $avx2(&mut self $(, $arg: $ty)*) {
-            self.$lanes::<Wrapping<i32>>($($arg),*)
+            self.$lanes::<super::lanes::Avx2>($($arg),*)
         }
     };
 }
@@ -456,7 +435,7 @@ impl Rows {
     #[inline(always)]
     fn forward_row_lanes<V: Lanes>(&mut self) {
         self.seed_and_take_vertical::<V>();
-        self.sweep();
+        self.sweep::<V>();
     }
 
     dispatched! {
@@ -468,7 +447,7 @@ impl Rows {
     fn backward_row_lanes<V: Lanes>(&mut self, forward: &[i32]) {
         self.offset[1..][..self.width].copy_from_slice(forward);
         self.load_and_take_vertical::<V>();
-        self.sweep();
+        self.sweep::<V>();
     }
 
     /// The finished row's packed offsets.
@@ -581,12 +560,12 @@ impl Rows {
     /// would inherit. Skipping is exact: the neighbour outside the step is already final, and if
     /// no pixel of the step inherits from its current neighbour, none of them changes.
     #[inline(always)]
-    fn sweep(&mut self) {
+    fn sweep<V: Lanes>(&mut self) {
         let (width, n) = (self.width, self.chunks);
         // The target of pixel x - 1 seen from x: d2 - 2 dx + 1, i.e. plus the slope.
         for chunk in 0..n {
             let at = chunk * LANES;
-            let (left, left_slope) = (load(&self.distance, at), load(&self.slope, at));
+            let (left, left_slope) = (load::<V>(&self.distance, at), load::<V>(&self.slope, at));
             if !(left + left_slope).simd_lt(load(&self.distance, at + 1)).any() {
                 continue;
             }
@@ -615,8 +594,8 @@ impl Rows {
         // The target of pixel x + 1 seen from x: d2 + 2 dx + 1 = d2 + 2 - slope.
         for chunk in (0..n).rev() {
             let at = chunk * LANES;
-            let (right, right_slope) = (load(&self.distance, at + 2), load(&self.slope, at + 2));
-            let rise = i32x8::splat(2) - right_slope;
+            let (right, right_slope) = (load::<V>(&self.distance, at + 2), load::<V>(&self.slope, at + 2));
+            let rise = V::splat(2) - right_slope;
             if !(right + rise).simd_lt(load(&self.distance, at + 1)).any() {
                 continue;
             }
@@ -688,9 +667,19 @@ impl Rows {
     fn write_field_lanes<V: Lanes>(&mut self, out: &mut [f32]) {
         let n = self.width.div_ceil(V::WIDTH);
         let (distance, class) = (steps::<V>(&self.distance, 1, n), steps::<V>(&self.class, 1, n));
-        fill_row::<V>(bytemuck::cast_slice_mut(&mut out[..self.width]), |at, _| {
-            field_bits(V::from_array(distance[at]), V::from_array(class[at]))
-        });
+        let row = bytemuck::cast_slice_mut::<f32, i32>(&mut out[..self.width]);
+        // Whole vector steps, then the last, partial one (only when a value spans several
+        // pixels) through a full-width copy; no closure, whose body would miss the AVX2 code.
+        let whole = V::view_mut(row);
+        let full = whole.len();
+        for ((lanes, &distance), &class) in whole.iter_mut().zip(distance).zip(class) {
+            *lanes = field_bits(V::from_array(distance), V::from_array(class)).to_array();
+        }
+        let rest = &mut row[full * V::WIDTH..];
+        if !rest.is_empty() {
+            let computed = field_bits(V::from_array(distance[full]), V::from_array(class[full])).to_array();
+            rest.copy_from_slice(&computed.as_ref()[..rest.len()]);
+        }
         debug_assert!(out.iter().zip(&self.distance[1..]).zip(&self.class[1..]).all(|((&value, &stored), &class)| {
             value.to_bits() == signed_distance(class != 0, (stored.wrapping_sub(BIAS) + 1) as f32).to_bits()
         }));
