@@ -148,18 +148,25 @@ impl Lanes for Wrapping<i32> {
     }
 }
 
+/// `view` and `view_mut` of a [`Lanes`] whose values are eight lanes.
+macro_rules! eight_lane_views {
+    () => {
+        #[inline(always)]
+        fn view(row: &[i32]) -> &[[i32; LANES]] {
+            row.as_chunks().0
+        }
+        #[inline(always)]
+        fn view_mut(row: &mut [i32]) -> &mut [[i32; LANES]] {
+            row.as_chunks_mut().0
+        }
+    };
+}
+
 impl Lanes for i32x8 {
     const WIDTH: usize = LANES;
     type Array = [i32; LANES];
 
-    #[inline(always)]
-    fn view(row: &[i32]) -> &[[i32; LANES]] {
-        row.as_chunks().0
-    }
-    #[inline(always)]
-    fn view_mut(row: &mut [i32]) -> &mut [[i32; LANES]] {
-        row.as_chunks_mut().0
-    }
+    eight_lane_views!();
     #[inline(always)]
     fn from_array(lanes: [i32; LANES]) -> Self {
         i32x8::new(lanes)
@@ -263,14 +270,7 @@ mod avx2 {
         const WIDTH: usize = LANES;
         type Array = [i32; LANES];
 
-        #[inline(always)]
-        fn view(row: &[i32]) -> &[[i32; LANES]] {
-            row.as_chunks().0
-        }
-        #[inline(always)]
-        fn view_mut(row: &mut [i32]) -> &mut [[i32; LANES]] {
-            row.as_chunks_mut().0
-        }
+        eight_lane_views!();
         #[inline(always)]
         fn from_array(lanes: [i32; LANES]) -> Self {
             Avx2(unsafe { _mm256_loadu_si256(lanes.as_ptr().cast()) })
