@@ -69,6 +69,48 @@ impl StagedOutputs {
         }
         Ok(())
     }
+
+    /// [`Self::commit`], except that a destination that is already a regular file is swapped
+    /// with its replacement in one step (Linux `renameat2(RENAME_EXCHANGE)`) and the old file,
+    /// now at the temporary name, is then deleted. A reader still sees the old file or the new
+    /// one, never neither. Why: ext4 (`auto_da_alloc`) starts writing a file back when a plain
+    /// rename replaces another, and deleting the replaced file waits for its writeback; a 16 MiB
+    /// output replaced run after run cost 36 ms a rename against 1.7 ms
+    /// (docs/perf/sdf-memory-wall.md, 2026-12-20). The new data then reaches the disk as a new
+    /// file's does, with the kernel's ordinary writeback. Elsewhere, or when the swap is refused,
+    /// a plain rename.
+    pub fn commit_swapping(self) -> Result<Vec<PathBuf>> {
+        let mut written = Vec::with_capacity(self.staged.len());
+        for (temporary, destination) in self.staged {
+            if !swap_into_place(&temporary, &destination) {
+                temporary
+                    .persist(&destination)
+                    .with_context(|| format!("{}: cannot move the finished file into place", destination.display()))?;
+            }
+            // Else dropping `temporary` deletes the old file, which now has its name.
+            written.push(destination);
+        }
+        Ok(written)
+    }
+}
+
+/// Whether `temporary` and the regular file `destination` were swapped (see
+/// [`StagedOutputs::commit_swapping`]).
+fn swap_into_place(temporary: &Path, destination: &Path) -> bool {
+    // A folder or a link at the destination takes the plain rename and its errors.
+    if !fs::symlink_metadata(destination).is_ok_and(|metadata| metadata.is_file()) {
+        return false;
+    }
+    #[cfg(target_os = "linux")]
+    {
+        use rustix::fs::{CWD, RenameFlags, renameat_with};
+        renameat_with(CWD, temporary, CWD, destination, RenameFlags::EXCHANGE).is_ok()
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = temporary;
+        false
+    }
 }
 
 /// The whole of the file at `path`, in one read into a buffer of its size, on huge pages when it
@@ -83,6 +125,86 @@ pub fn read_whole(path: &Path) -> std::io::Result<Vec<u8>> {
         }
     }
     fs::read(path)
+}
+
+/// The bytes of a whole file: mapped from the page cache where possible ([`map_whole`]), else
+/// read into memory.
+#[derive(Debug)]
+pub enum WholeFile {
+    #[cfg(target_os = "linux")]
+    Mapped(Mapping),
+    Read(Vec<u8>),
+}
+
+impl std::ops::Deref for WholeFile {
+    type Target = [u8];
+
+    fn deref(&self) -> &[u8] {
+        match self {
+            #[cfg(target_os = "linux")]
+            Self::Mapped(mapping) => mapping.bytes(),
+            Self::Read(bytes) => bytes,
+        }
+    }
+}
+
+/// A read-only private mapping of a whole file, unmapped when dropped.
+#[cfg(target_os = "linux")]
+#[derive(Debug)]
+pub struct Mapping {
+    start: std::ptr::NonNull<u8>,
+    len: usize,
+}
+
+#[cfg(target_os = "linux")]
+#[allow(unsafe_code)]
+impl Mapping {
+    fn bytes(&self) -> &[u8] {
+        // SAFETY: `start` is a readable mapping of `len` bytes that lives as long as `self`.
+        unsafe { std::slice::from_raw_parts(self.start.as_ptr(), self.len) }
+    }
+}
+
+#[cfg(target_os = "linux")]
+#[allow(unsafe_code)]
+impl Drop for Mapping {
+    fn drop(&mut self) {
+        // SAFETY: the mapping was made by `map_whole` with this length and nothing borrows it.
+        let _ = unsafe { rustix::mm::munmap(self.start.as_ptr().cast(), self.len) };
+    }
+}
+
+/// The whole of the file at `path` for a one-shot reader (`sprig sdf`): a private read-only
+/// mapping of the page cache, populated at once (`MAP_POPULATE`: no page faults while reading),
+/// so there is no copy and no fresh buffer for the kernel to zero. [`read_whole`] of a 16 MiB
+/// mask was 9-11 % of a whole run's CPU samples, nearly all of it the kernel zeroing the fresh
+/// buffer (docs/perf/sdf-memory-wall.md, 2026-12-20). As with any mapped file, another process
+/// truncating the file while it is read ends this one (`SIGBUS`). Empty files, pipes and other
+/// systems are read with [`read_whole`].
+#[allow(unsafe_code)]
+pub fn map_whole(path: &Path) -> std::io::Result<WholeFile> {
+    #[cfg(target_os = "linux")]
+    {
+        use rustix::mm::{MapFlags, ProtFlags, mmap};
+        let file = fs::File::open(path)?;
+        let metadata = file.metadata()?;
+        if let Ok(len) = usize::try_from(metadata.len())
+            && metadata.is_file()
+            && len > 0
+        {
+            // SAFETY: a fresh private read-only mapping of `len` bytes of `file`; nothing else
+            // refers to the range, and `Mapping` unmaps it once.
+            let mapped = unsafe {
+                mmap(std::ptr::null_mut(), len, ProtFlags::READ, MapFlags::PRIVATE | MapFlags::POPULATE, &file, 0)
+            };
+            if let Ok(start) = mapped
+                && let Some(start) = std::ptr::NonNull::new(start.cast::<u8>())
+            {
+                return Ok(WholeFile::Mapped(Mapping { start, len }));
+            }
+        }
+    }
+    read_whole(path).map(WholeFile::Read)
 }
 
 /// Outputs are ordinary files (tempfile would make them owner-only).
@@ -124,6 +246,49 @@ mod tests {
             assert!(*read_whole(&path).expect("read") == *bytes, "{size} bytes");
         }
         assert!(read_whole(&folder.path().join("missing")).is_err());
+    }
+
+    #[test]
+    fn swapped_outputs_replace_old_files_and_leave_only_the_new_ones() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let (old, fresh) = (folder.path().join("old.bin"), folder.path().join("fresh.bin"));
+        fs::write(&old, b"old contents").expect("write");
+        let mut staged = StagedOutputs::new();
+        staged.stage(&old, b"new").expect("stage");
+        staged.stage(&fresh, b"fresh").expect("stage");
+        assert_eq!(staged.commit_swapping().expect("commit"), [old.clone(), fresh.clone()]);
+        assert_eq!(fs::read(&old).expect("read"), b"new");
+        assert_eq!(fs::read(&fresh).expect("read"), b"fresh");
+        assert_eq!(fs::read_dir(folder.path()).expect("list").count(), 2, "no temporary file is left");
+    }
+
+    #[test]
+    fn a_folder_in_the_way_of_a_swapped_output_is_an_error_and_stays_a_folder() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let destination = folder.path().join("field.dds");
+        fs::create_dir(&destination).expect("folder");
+        fs::write(destination.join("inside"), b"kept").expect("write");
+        let mut staged = StagedOutputs::new();
+        staged.stage(&destination, b"new").expect("stage");
+        assert!(staged.commit_swapping().is_err());
+        assert_eq!(fs::read(destination.join("inside")).expect("read"), b"kept");
+        assert_eq!(fs::read_dir(folder.path()).expect("list").count(), 1, "no temporary file is left");
+    }
+
+    #[test]
+    fn a_mapped_file_reads_back_as_written_at_every_size() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let path = folder.path().join("source.bin");
+        for size in [0, 1, 4095, 4096, 5 << 20] {
+            let bytes: Vec<u8> = (0..size).map(|index| (index * 11 % 251) as u8).collect();
+            fs::write(&path, &bytes).expect("write");
+            let whole = map_whole(&path).expect("map");
+            assert!(*whole == *bytes, "{size} bytes");
+            #[cfg(target_os = "linux")]
+            assert_eq!(matches!(whole, WholeFile::Mapped(_)), size > 0, "{size} bytes mapped");
+        }
+        assert!(map_whole(&folder.path().join("missing")).is_err());
+        assert!(map_whole(folder.path()).is_err(), "a folder is an error, as for a read");
     }
 
     #[test]

@@ -219,8 +219,9 @@ pub fn raw_gray_tga_mask(
     let (width, height) = (width as usize, height as usize);
     let stored = bytes.get(start..)?.get(..width * height)?;
     let cut = inside_cut(threshold);
-    // Zeroed by the allocator (fresh pages), then every value written once.
-    let mut inside = vec![false; width * height];
+    // Zeroed by the allocator (fresh pages), then every value written once; on huge pages, as a
+    // 16 MiB mask on small ones costs 4,096 page faults.
+    let mut inside = crate::huge_pages::zeroed::<bool>(width * height);
     let mut count = 0;
     let mut decode_row = |(out, row): (&mut [bool], &[u8])| count += threshold_row(out, row, cut);
     let rows = inside.chunks_exact_mut(width);
@@ -339,6 +340,26 @@ pub fn encode_tga_gray(width: usize, height: usize, pixels: &[u8]) -> Result<Vec
     Ok(out)
 }
 
+/// [`encode_tga_gray`] of pixels that `fill` writes straight into the file's buffer (given
+/// zeroed, `width x height` bytes, top row first): the same bytes, with no separate pixel buffer
+/// and no copy.
+pub fn encode_tga_gray_in_place(width: usize, height: usize, fill: impl FnOnce(&mut [u8])) -> Result<Vec<u8>> {
+    let (Ok(stored_width), Ok(stored_height)) = (u16::try_from(width), u16::try_from(height)) else {
+        anyhow::bail!("a {width}x{height} image does not fit a TGA file (sides up to 65535)");
+    };
+    let [width_low, width_high] = stored_width.to_le_bytes();
+    let [height_low, height_high] = stored_height.to_le_bytes();
+    // What `image`'s encoder writes for raw L8: no id or colour map, image type 3 (raw gray),
+    // origin 0,0, 8 bits a pixel, rows from the top (descriptor bit 5).
+    #[rustfmt::skip]
+    let head = [0, 0, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0, width_low, width_high, height_low, height_high, 8, 0x20];
+    // Fresh zeroed pages from the allocator: no zeroing pass before `fill` writes every pixel.
+    let mut out = crate::huge_pages::zeroed(head.len() + width * height);
+    out[..head.len()].copy_from_slice(&head);
+    fill(&mut out[head.len()..]);
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -423,6 +444,16 @@ mod tests {
             assert_eq!(raw_gray_tga_mask(&bytes, path, 0.5, DEFAULT_MAX_PIXELS, 12), None);
             assert_eq!(raw_gray_tga_mask(&bytes, Path::new("m.png"), 0.5, DEFAULT_MAX_PIXELS, 16384), None);
         }
+    }
+
+    #[test]
+    fn a_tga_filled_in_place_is_the_image_encoders_file_byte_for_byte() {
+        for (width, height) in [(1, 1), (3, 1), (1, 5), (37, 53), (300, 2), (256, 257)] {
+            let pixels: Vec<u8> = (0..width * height).map(|index| (index * 37 % 251) as u8).collect();
+            let got = encode_tga_gray_in_place(width, height, |out| out.copy_from_slice(&pixels)).expect("in place");
+            assert!(got == encode_tga_gray(width, height, &pixels).expect("encoder"), "{width}x{height}");
+        }
+        assert!(encode_tga_gray_in_place(65536, 1, |_| unreachable!("too wide")).is_err());
     }
 
     #[test]

@@ -142,6 +142,25 @@ fn a_failed_run_leaves_an_existing_output_untouched() {
 }
 
 #[test]
+fn a_rerun_replaces_old_outputs_and_leaves_only_them() {
+    let folder = tempfile::tempdir().expect("temp");
+    write_disc(folder.path(), "disc.tga");
+    let mut first = Vec::new();
+    for name in ["f.dds", "f.tga"] {
+        assert!(sprig(&["sdf", "disc.tga", "-o", name], folder.path()).status.success());
+        first.push(std::fs::read(folder.path().join(name)).expect("read"));
+        // Old outputs of another size are swapped out whole (the rerun's replace path).
+        std::fs::write(folder.path().join(name), b"old").expect("write");
+        std::fs::write(folder.path().join(format!("{name}.json")), b"old and longer than it").expect("write");
+        assert!(sprig(&["sdf", "disc.tga", "-o", name], folder.path()).status.success());
+        assert!(std::fs::read(folder.path().join(name)).expect("read") == *first.last().expect("first"), "{name}");
+        let sidecar = std::fs::read_to_string(folder.path().join(format!("{name}.json"))).expect("sidecar");
+        assert!(sidecar.contains(&format!("\"file\": \"{name}\"")), "{name}: {sidecar}");
+    }
+    assert_eq!(files_in(folder.path()), ["disc.tga", "f.dds", "f.dds.json", "f.tga", "f.tga.json"]);
+}
+
+#[test]
 fn downsampling_reports_fidelity_and_rescales_distances_to_output_pixels() {
     let folder = tempfile::tempdir().expect("temp");
     let image = image::GrayImage::from_fn(256, 256, |x, y| {

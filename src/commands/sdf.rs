@@ -20,7 +20,7 @@ pub fn run(args: &SdfArgs) -> Result<u8> {
             return Err(input_error(format!("{}: given twice as an output", path.display())));
         }
     }
-    let bytes = crate::fsio::read_whole(&args.input).map_err(cannot_read(&args.input))?;
+    let bytes = crate::fsio::map_whole(&args.input).map_err(cannot_read(&args.input))?;
     let conversion = crate::sdf::convert(&bytes, &args.input, &settings, &requests)?;
 
     let mut staged = StagedOutputs::new();
@@ -28,7 +28,7 @@ pub fn run(args: &SdfArgs) -> Result<u8> {
         staged.stage(path, &file.payload)?;
         staged.stage(&sidecar_path(path), &file.sidecar_json)?;
     }
-    staged.commit().context("writing the outputs")?;
+    staged.commit_swapping().context("writing the outputs")?;
     for note in &conversion.summary.notes {
         eprintln!("sprig: note: {note}");
     }

@@ -223,46 +223,48 @@ pub fn convert(
             return Err(input_error(format!("output {} is requested twice", request.file_name)));
         }
     }
-    let decoded = decode_source(source, source_name, settings)?;
+    // The source hash needs only the bytes: on another thread while the mask is decoded, which
+    // is serial, rather than beside the transform, whose bands want every thread.
+    let (decoded, source_hash) = rayon::join(
+        || decode_source(source, source_name, settings),
+        || ContentHash::from_bytes(blake3::hash(source).as_bytes()),
+    );
+    let decoded = decoded?;
     let (source_width, source_height) = (decoded.mask.width as u32, decoded.mask.height as u32);
     let (width, height) = settings
         .output_size(source_width, source_height)
         .map_err(|error| input_error(format!("{}: {error}", source_name.display())))?;
 
     let resized = (width, height) != (source_width, source_height);
-    let one_a8_dds = matches!(outputs, [request] if request.kind == OutputKind::Dds)
-        && !resized
-        && !settings.mips
-        && !settings.subpixel
-        && settings.method == super::Method::DeadReckoning;
-    let header = a8_header(settings);
-    let milliseconds_since = |started: Instant| started.elapsed().as_secs_f64() * 1e3;
-    // The source hash needs only the bytes: on another thread while the transform runs.
-    let ((encoded, transform_ms), source_hash) = rayon::join(
-        || {
-            let started = Instant::now();
-            if one_a8_dds {
-                let payload = a8_dds_in_one_pass(&decoded.mask, width, height, settings.spread, header);
-                (payload.map(Encoded::A8Dds), milliseconds_since(started))
-            } else {
-                let field = transform(&decoded, settings);
-                let transform_ms = milliseconds_since(started);
-                (
-                    Ok(Encoded::Fields(Box::new(levels(field, &decoded.mask, width, height, settings, outputs)))),
-                    transform_ms,
-                )
+    // A lone 8-bit output at source size is quantised straight into its file's buffer.
+    let one_pass = match outputs {
+        [request] if !resized && !settings.subpixel && settings.method == super::Method::DeadReckoning => {
+            match request.kind {
+                OutputKind::Dds if !settings.mips => Some(OnePass::A8Dds(a8_header(settings))),
+                OutputKind::Tga => Some(OnePass::Tga),
+                _ => None,
             }
-        },
-        || ContentHash::from_bytes(blake3::hash(source).as_bytes()),
-    );
-    let mut encoded = encoded.context("encoding the A8 DDS")?;
+        }
+        _ => None,
+    };
+    let milliseconds_since = |started: Instant| started.elapsed().as_secs_f64() * 1e3;
+    let started = Instant::now();
+    let (encoded, transform_ms) = if let Some(one_pass) = one_pass {
+        let payload = quantised_in_one_pass(&decoded.mask, settings.spread, one_pass);
+        (payload.map(Encoded::Quantised), milliseconds_since(started))
+    } else {
+        let field = transform(&decoded, settings);
+        let transform_ms = milliseconds_since(started);
+        (Ok(Encoded::Fields(Box::new(levels(field, &decoded.mask, width, height, settings, outputs)))), transform_ms)
+    };
+    let mut encoded = encoded?;
     let scale =
         resample::distance_scale(source_width as usize, source_height as usize, width as usize, height as usize);
     let wants_dds = outputs.iter().any(|request| matches!(request.kind, OutputKind::Dds | OutputKind::DdsR32f));
     let mip_count = if settings.mips { format::full_mip_count(width, height) } else { 1 };
     let fidelity = match &encoded {
         Encoded::Fields(levels) => levels.fidelity,
-        Encoded::A8Dds(_) => None,
+        Encoded::Quantised(_) => None,
     };
 
     let empty_mask_value = super::empty_mask_value(source_width as usize, source_height as usize) * scale;
@@ -270,7 +272,7 @@ pub fn convert(
     for request in outputs {
         let payload_kind = request.kind.payload(settings);
         let (payload, file_mip_count) = match &mut encoded {
-            Encoded::A8Dds(payload) => (std::mem::take(payload), 1),
+            Encoded::Quantised(payload) => (std::mem::take(payload), 1),
             Encoded::Fields(levels) => levels.payload(request.kind, width, height, settings)?,
         };
         let sidecar = SdfSidecar {
@@ -330,8 +332,9 @@ pub fn convert(
 
 /// What the outputs are encoded from.
 enum Encoded {
-    /// The one output, an A8 DDS without mips at source size, encoded during the transform.
-    A8Dds(Vec<u8>),
+    /// The one output, an A8 DDS without mips or a TGA at source size, encoded during the
+    /// transform ([`quantised_in_one_pass`]).
+    Quantised(Vec<u8>),
     /// The field and what is derived from it.
     Fields(Box<Levels>),
 }
@@ -408,20 +411,21 @@ impl Levels {
     }
 }
 
-/// The A8 DDS of `mask`'s dead-reckoning field with `spread`, encoded straight into the file's
-/// buffer: no separate texel buffer and no copy. On one thread each row is encoded as the backward
-/// pass finishes it, so there is no float field either (the forward offsets go to huge pages, the
-/// largest buffer of the run: [`crate::huge_pages`]). On more, the bands' field is encoded rows
-/// in parallel, which is faster than one band with no field.
-fn a8_dds_in_one_pass(
-    mask: &Mask,
-    width: u32,
-    height: u32,
-    spread: f32,
-    header: A8Header,
-) -> Result<Vec<u8>, dds::DdsError> {
-    let row_len = width as usize;
-    dds::encode_a8_in_place(width, height, header, |texels| {
+/// A lone 8-bit output that [`quantised_in_one_pass`] writes.
+#[derive(Debug, Clone, Copy)]
+enum OnePass {
+    A8Dds(A8Header),
+    Tga,
+}
+
+/// The file (A8 DDS or gray TGA) of `mask`'s dead-reckoning field with `spread`, quantised
+/// straight into the file's buffer: no separate texel buffer and no copy. On one thread each row
+/// is encoded as the backward pass finishes it, so there is no float field either (the forward
+/// offsets go to huge pages, the largest buffer of the run: [`crate::huge_pages`]). On more, the
+/// bands' field is encoded rows in parallel, which is faster than one band with no field.
+fn quantised_in_one_pass(mask: &Mask, spread: f32, file: OnePass) -> Result<Vec<u8>> {
+    let row_len = mask.width;
+    let fill = |texels: &mut [u8]| {
         if rayon::current_num_threads() < 2 {
             let mut offsets = crate::huge_pages::zeroed::<i32>(texels.len());
             super::dead_reckoning::for_each_field_row(mask, &mut offsets, |y, row| {
@@ -434,7 +438,13 @@ fn a8_dds_in_one_pass(
                 quantize::encode_into(bytes, row, spread);
             });
         }
-    })
+    };
+    match file {
+        OnePass::A8Dds(header) => {
+            dds::encode_a8_in_place(mask.width as u32, mask.height as u32, header, fill).context("encoding the A8 DDS")
+        }
+        OnePass::Tga => image_io::encode_tga_gray_in_place(mask.width, mask.height, fill),
+    }
 }
 
 /// The DDS header `--dx10` asks for.
@@ -506,7 +516,7 @@ mod tests {
     }
 
     #[test]
-    fn the_one_pass_a8_dds_is_the_quantised_field_byte_for_byte() {
+    fn the_one_pass_a8_dds_and_tga_are_the_quantised_field_byte_for_byte() {
         let mut random = SplitMix64::new(0x5eed_0a8d);
         let pools = pools();
         for (width, height) in SIZES {
@@ -517,15 +527,15 @@ mod tests {
                     let want =
                         dds::encode_a8(width as u32, height as u32, &[quantize::encode_field(&field, spread)], header)
                             .expect("encode");
+                    let want_tga =
+                        image_io::encode_tga_gray(width, height, &quantize::encode_field(&field, spread)).expect("tga");
                     for pool in &pools {
-                        let got = pool
-                            .install(|| a8_dds_in_one_pass(&mask, width as u32, height as u32, spread, header))
-                            .expect("one pass");
                         let threads = pool.current_num_threads();
-                        assert!(
-                            got == want,
-                            "{width}x{height} at {density}, spread {spread}, {header:?}, {threads} threads"
-                        );
+                        let case = format!("{width}x{height} at {density}, spread {spread}, {threads} threads");
+                        let one_pass =
+                            |file| pool.install(|| quantised_in_one_pass(&mask, spread, file)).expect("one pass");
+                        assert!(one_pass(OnePass::A8Dds(header)) == want, "{case}, {header:?}");
+                        assert!(one_pass(OnePass::Tga) == want_tga, "{case}, TGA");
                     }
                 }
             }
@@ -551,7 +561,7 @@ mod tests {
     }
 
     #[test]
-    fn a_lone_dds_output_gets_the_bytes_and_summary_of_the_field_route() {
+    fn a_lone_dds_or_tga_output_gets_the_bytes_and_summary_of_the_field_route() {
         let mut random = SplitMix64::new(0x5eed_d05e);
         let pools = pools();
         for (width, height) in [(1, 1), (31, 17), (200, 3)] {
@@ -561,25 +571,27 @@ mod tests {
                 for name in ["m.tga", "m.png"] {
                     for dx10 in [false, true] {
                         let settings = SdfSettings { dx10, ..SdfSettings::default() };
-                        // Alone (the one-pass route, on one thread and on three), and beside a PFM
-                        // (the field route).
-                        let beside = convert_mask(&mask, name, &settings, &["f.dds", "f.pfm"]);
-                        assert_eq!(beside.summary.inside_pixels, brute, "inside count");
-                        for pool in &pools {
-                            let alone = pool.install(|| convert_mask(&mask, name, &settings, &["f.dds"]));
-                            let (alone_file, beside_file) = (&alone.files[0], &beside.files[0]);
-                            let case = format!(
-                                "{width}x{height} {density} {name} {dx10}, {} threads",
-                                pool.current_num_threads()
-                            );
-                            assert!(alone_file.payload == beside_file.payload, "{case}");
-                            assert_eq!(alone_file.sidecar_json, beside_file.sidecar_json, "{case}");
-                            assert_eq!(alone.summary.inside_pixels, brute, "inside count, {case}");
-                            assert_eq!(
-                                ConversionSummary { transform_ms: 0.0, ..alone.summary.clone() },
-                                ConversionSummary { transform_ms: 0.0, ..beside.summary.clone() },
-                                "{case}"
-                            );
+                        for output in ["f.dds", "f.tga"] {
+                            // Alone (the one-pass route, on one thread and on three), and beside a PFM
+                            // (the field route).
+                            let beside = convert_mask(&mask, name, &settings, &[output, "f.pfm"]);
+                            assert_eq!(beside.summary.inside_pixels, brute, "inside count");
+                            for pool in &pools {
+                                let alone = pool.install(|| convert_mask(&mask, name, &settings, &[output]));
+                                let (alone_file, beside_file) = (&alone.files[0], &beside.files[0]);
+                                let case = format!(
+                                    "{width}x{height} {density} {name} {dx10} {output}, {} threads",
+                                    pool.current_num_threads()
+                                );
+                                assert!(alone_file.payload == beside_file.payload, "{case}");
+                                assert_eq!(alone_file.sidecar_json, beside_file.sidecar_json, "{case}");
+                                assert_eq!(alone.summary.inside_pixels, brute, "inside count, {case}");
+                                assert_eq!(
+                                    ConversionSummary { transform_ms: 0.0, ..alone.summary.clone() },
+                                    ConversionSummary { transform_ms: 0.0, ..beside.summary.clone() },
+                                    "{case}"
+                                );
+                            }
                         }
                     }
                 }
