@@ -231,6 +231,71 @@ fn the_exact_transform_gives_the_brute_force_bits_in_any_band_count_and_on_any_t
 }
 
 #[test]
+fn the_exact_transform_gives_the_brute_force_bits_on_baseline_and_avx2_instructions() {
+    use sprig::sdf::lanes::Vectors;
+    let mut vectors = vec![Vectors::Baseline];
+    if Vectors::avx2_available() {
+        vectors.push(Vectors::Avx2);
+    } else {
+        eprintln!("this CPU has no AVX2: only the baseline build runs here");
+    }
+    let mut random = SplitMix64::new(0x5eed_0017);
+    // Every width from 1 to 41 (most not a multiple of a vector's lanes), then odd sizes; every
+    // third mask is a few scattered pixels, so most columns hold no pixel of the other class.
+    let mut sizes: Vec<(usize, usize)> = (1..=41).map(|width| (width, 1 + width % 13 * 3)).collect();
+    sizes.extend(ODD_SIZES.iter().chain(&[(64, 64), (97, 41), (129, 7)]));
+    let mut checked = 0;
+    for (index, &(width, height)) in sizes.iter().enumerate() {
+        for round in 0..3 {
+            let mask = if (index + round) % 3 == 2 {
+                Mask::from_fn(width, height, |_, _| below(&mut random, 1000) < 6)
+            } else {
+                random_mask(&mut random, width, height)
+            };
+            let want = bits(&signed_field_reference(&mask));
+            for &vectors in &vectors {
+                for bands in [1, 2, 3] {
+                    assert!(
+                        bits(&exact::signed_field_with(&mask, bands, vectors)) == want,
+                        "{width}x{height} in {bands} bands on {vectors:?}"
+                    );
+                }
+            }
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, (41 + ODD_SIZES.len() + 3) * 3);
+}
+
+/// Wide masks whose columns mostly hold no pixel of the other class (never-lowest parabolas that
+/// are left out), one pixel in a corner or on an edge: the banded, vectorised transform against
+/// one band of the baseline build, whose bits the brute-force tests pin on small masks.
+#[test]
+fn the_exact_transform_on_wide_sparse_masks_gives_the_bits_of_one_baseline_band() {
+    use sprig::sdf::lanes::Vectors;
+    let masks = [
+        Mask::from_fn(517, 263, |x, y| (x, y) == (516, 262)),
+        Mask::from_fn(517, 263, |x, y| (x, y) == (0, 131)),
+        Mask::from_fn(333, 200, |x, y| x == 100 && y > 150),
+        Mask::from_fn(600, 90, |x, y| (x as f64 - 300.0).hypot(y as f64 - 45.0) < 30.0),
+    ];
+    for mask in &masks {
+        let want = bits(&exact::signed_field_with(mask, 1, Vectors::Baseline));
+        for bands in [2, 3, 7] {
+            assert!(
+                bits(&exact::signed_field_in_bands(mask, bands)) == want,
+                "{}x{} in {bands}",
+                mask.width,
+                mask.height
+            );
+        }
+    }
+    // A spot check of the far case against the definition: the pixel farthest from the lone one.
+    let field = exact::signed_field_in_bands(&masks[0], 3);
+    assert_eq!(field.at(0, 0), -((516.0f32 * 516.0 + 262.0 * 262.0).sqrt() - 0.5));
+}
+
+#[test]
 fn dead_reckoning_in_bands_gives_the_bits_of_one_band() {
     let mut random = SplitMix64::new(0x5eed_0006);
     let mut masks: Vec<Mask> = Vec::new();
