@@ -94,9 +94,178 @@ fn output_permissions() -> fs::Permissions {
 
 /// Writes one file atomically.
 pub fn write_atomic(destination: &Path, bytes: &[u8]) -> Result<()> {
-    let mut staged = StagedOutputs::new();
-    staged.stage(destination, bytes)?;
-    staged.commit().map(drop)
+    PendingFile::write(destination, bytes, false)?.place().map(drop)
+}
+
+/// One file written in full before it appears at its destination. On Linux it is written to a
+/// file with no name in the destination's folder (`O_TMPFILE`) and linked into place: the name
+/// appears with every byte behind it, a kill before that leaves nothing to sweep, and the folder
+/// gets one entry instead of a temporary one added and removed (a third of the kernel's time for
+/// small outputs). Elsewhere, or when asked to, the file has a temporary name (as
+/// [`StagedOutputs`] writes) and is renamed into place. Dropping it unplaced deletes it.
+#[derive(Debug)]
+pub struct PendingFile {
+    file: fs::File,
+    destination: PathBuf,
+    named: Option<tempfile::TempPath>,
+}
+
+impl PendingFile {
+    /// Writes `bytes` to a new file in `destination`'s folder, which is created only when it is
+    /// missing. `named`: under a temporary name in any case (cheaper when a file is to be
+    /// replaced, since linking cannot replace one).
+    pub fn write(destination: &Path, bytes: &[u8], named: bool) -> Result<Self> {
+        let folder = folder_of(destination);
+        let unnamed = if named { None } else { unnamed_file_in(folder)? };
+        let (mut file, named) = match unnamed {
+            Some(file) => (file, None),
+            None => {
+                let (file, path) = named_file_in(folder, destination)?.into_parts();
+                (file, Some(path))
+            }
+        };
+        file.write_all(bytes).with_context(|| format!("{}: cannot write", destination.display()))?;
+        Ok(Self { file, destination: destination.to_path_buf(), named })
+    }
+
+    /// The temporary name, when the file has one.
+    pub fn temporary_path(&self) -> Option<&Path> {
+        self.named.as_deref()
+    }
+
+    pub fn destination(&self) -> &Path {
+        &self.destination
+    }
+
+    /// Puts the file at its destination, replacing what is there, and hands back the open file
+    /// (its metadata is the placed file's: a rename or a link changes its ctime, so read it after).
+    pub fn place(self) -> Result<fs::File> {
+        let Self { file, destination, named } = self;
+        let moved = || format!("{}: cannot move the finished file into place", destination.display());
+        match named {
+            Some(temporary) => temporary.persist(&destination).map_err(|error| error.error).with_context(moved)?,
+            None => place_unnamed(&file, &destination).with_context(moved)?,
+        }
+        Ok(file)
+    }
+}
+
+fn folder_of(destination: &Path) -> &Path {
+    destination.parent().filter(|parent| !parent.as_os_str().is_empty()).unwrap_or(Path::new("."))
+}
+
+/// A file under a temporary name beside `destination` (its folder created if missing).
+fn named_file_in(folder: &Path, destination: &Path) -> Result<tempfile::NamedTempFile> {
+    let file_name = destination.file_name().map(|name| name.to_string_lossy().into_owned()).unwrap_or_default();
+    let prefix = format!(".{file_name}.");
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(&prefix).suffix(TEMPORARY_SUFFIX);
+    #[cfg(unix)]
+    builder.permissions(output_permissions());
+    let cannot_create = || format!("{}: cannot create a temporary file", folder.display());
+    match builder.tempfile_in(folder) {
+        Err(error) if error.kind() == std::io::ErrorKind::NotFound => {
+            fs::create_dir_all(folder).with_context(|| format!("{}: cannot create the folder", folder.display()))?;
+            builder.tempfile_in(folder).with_context(cannot_create)
+        }
+        other => other.with_context(cannot_create),
+    }
+}
+
+#[cfg(target_os = "linux")]
+mod unnamed {
+    use std::fs;
+    use std::path::Path;
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    use rustix::fs::{AtFlags, CWD, Mode, OFlags};
+    use rustix::io::Errno;
+
+    /// The file system refused an unnamed file once: this process names its files from then on.
+    static UNSUPPORTED: AtomicBool = AtomicBool::new(false);
+    /// `linkat(AT_EMPTY_PATH)` was refused (before Linux 6.10 it needs a capability): link
+    /// through `/proc/self/fd` instead.
+    static EMPTY_PATH_REFUSED: AtomicBool = AtomicBool::new(false);
+
+    /// A new file with no name in `folder`; `None` when the file system has none to give (the
+    /// named route then reports any real problem).
+    pub(super) fn file_in(folder: &Path) -> anyhow::Result<Option<fs::File>> {
+        if UNSUPPORTED.load(Ordering::Relaxed) {
+            return Ok(None);
+        }
+        let open =
+            || rustix::fs::open(folder, OFlags::RDWR | OFlags::TMPFILE | OFlags::CLOEXEC, Mode::from_raw_mode(0o644));
+        let opened = match open() {
+            Err(Errno::NOENT) => {
+                fs::create_dir_all(folder)
+                    .map_err(|error| anyhow::anyhow!("{}: cannot create the folder: {error}", folder.display()))?;
+                open()
+            }
+            other => other,
+        };
+        match opened {
+            Ok(fd) => Ok(Some(fs::File::from(fd))),
+            Err(Errno::OPNOTSUPP | Errno::ISDIR | Errno::INVAL) => {
+                UNSUPPORTED.store(true, Ordering::Relaxed);
+                Ok(None)
+            }
+            Err(_) => Ok(None),
+        }
+    }
+
+    /// Gives the unnamed `file` the name `path`; fails with `AlreadyExists` if something is there.
+    pub(super) fn link(file: &fs::File, path: &Path) -> std::io::Result<()> {
+        if !EMPTY_PATH_REFUSED.load(Ordering::Relaxed) {
+            match rustix::fs::linkat(file, "", CWD, path, AtFlags::EMPTY_PATH) {
+                Err(Errno::NOENT | Errno::PERM | Errno::ACCESS) => EMPTY_PATH_REFUSED.store(true, Ordering::Relaxed),
+                other => return other.map_err(Into::into),
+            }
+        }
+        use std::os::fd::AsRawFd;
+        let by_proc = format!("/proc/self/fd/{}", file.as_raw_fd());
+        Ok(rustix::fs::linkat(CWD, by_proc.as_str(), CWD, path, AtFlags::SYMLINK_FOLLOW)?)
+    }
+}
+
+#[cfg(target_os = "linux")]
+fn unnamed_file_in(folder: &Path) -> Result<Option<fs::File>> {
+    unnamed::file_in(folder)
+}
+
+#[cfg(not(target_os = "linux"))]
+fn unnamed_file_in(_folder: &Path) -> Result<Option<fs::File>> {
+    Ok(None)
+}
+
+/// Links an unnamed file into place; over an existing file, under a temporary name first and
+/// renamed over it. If it cannot be linked at all, its bytes are copied to a named file.
+#[cfg(target_os = "linux")]
+fn place_unnamed(file: &fs::File, destination: &Path) -> Result<()> {
+    let error = match unnamed::link(file, destination) {
+        Ok(()) => return Ok(()),
+        Err(error) => error,
+    };
+    let folder = folder_of(destination);
+    let file_name = destination.file_name().map(|name| name.to_string_lossy().into_owned()).unwrap_or_default();
+    let prefix = format!(".{file_name}.");
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(&prefix).suffix(TEMPORARY_SUFFIX);
+    let temporary = if error.kind() == std::io::ErrorKind::AlreadyExists {
+        builder.make_in(folder, |path| unnamed::link(file, path))?.into_temp_path()
+    } else {
+        let mut copy = named_file_in(folder, destination)?;
+        let mut reader = file;
+        std::io::Seek::rewind(&mut reader)?;
+        std::io::copy(&mut reader, &mut copy)?;
+        copy.into_temp_path()
+    };
+    temporary.persist(destination).map_err(|error| error.error)?;
+    Ok(())
+}
+
+#[cfg(not(target_os = "linux"))]
+fn place_unnamed(_file: &fs::File, _destination: &Path) -> Result<()> {
+    unreachable!("unnamed files exist only on Linux")
 }
 
 #[cfg(test)]
@@ -124,6 +293,47 @@ mod tests {
             assert!(*read_whole(&path).expect("read") == *bytes, "{size} bytes");
         }
         assert!(read_whole(&folder.path().join("missing")).is_err());
+    }
+
+    /// Written without a name: dropped unplaced, nothing is left; placed, only the file is there,
+    /// also over an old file; a folder removed since the last write is created again.
+    #[cfg(unix)]
+    #[test]
+    fn pending_files_appear_whole_or_not_at_all() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let destination = folder.path().join("sdf/field.tga");
+        drop(PendingFile::write(&destination, b"dropped", false).expect("write"));
+        assert_eq!(fs::read_dir(folder.path().join("sdf")).expect("list").count(), 0, "nothing left unplaced");
+        for (round, bytes) in [b"first".as_slice(), b"second"].into_iter().enumerate() {
+            let placed = PendingFile::write(&destination, bytes, false).expect("write").place().expect("place");
+            assert_eq!(fs::read(&destination).expect("read"), bytes, "round {round}");
+            let names: Vec<_> = fs::read_dir(folder.path().join("sdf"))
+                .expect("list")
+                .map(|entry| entry.expect("entry").file_name())
+                .collect();
+            assert_eq!(names, ["field.tga"], "round {round}");
+            let (held, at_path) =
+                (placed.metadata().expect("fstat"), fs::symlink_metadata(&destination).expect("lstat"));
+            use std::os::unix::fs::MetadataExt;
+            assert_eq!(
+                (held.ino(), held.ctime_nsec(), held.ctime()),
+                (at_path.ino(), at_path.ctime_nsec(), at_path.ctime())
+            );
+            assert_eq!(at_path.mode() & 0o777, 0o644 & !umask());
+        }
+        fs::remove_dir_all(folder.path().join("sdf")).expect("remove the folder");
+        write_atomic(&destination, b"third").expect("the folder is created again");
+        assert_eq!(fs::read(&destination).expect("read"), b"third");
+    }
+
+    /// The process's umask, read back from a file created with mode 0o777.
+    #[cfg(unix)]
+    fn umask() -> u32 {
+        use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+        let folder = tempfile::tempdir().expect("temp dir");
+        let path = folder.path().join("probe");
+        fs::OpenOptions::new().write(true).create_new(true).mode(0o777).open(&path).expect("create");
+        0o777 & !fs::metadata(&path).expect("stat").permissions().mode()
     }
 
     #[test]

@@ -4,12 +4,17 @@
 //! POSIX renames one file atomically, never several, so a commit of more than one file keeps the
 //! old ones aside until every new one is in place:
 //!
-//! 1. every file is staged to a temporary file beside its destination;
+//! 1. every file is staged beside its destination (under a temporary name when it replaces one);
 //! 2. a journal naming each destination and its backup is written whole into the journal folder;
 //! 3. for each file in turn, the old file is hard-linked to its backup (a temporary name beside
 //!    it, so the destination never goes missing) and the staged file renamed over it;
 //! 4. the journal is removed: the commit point;
 //! 5. the backups are removed.
+//!
+//! A commit where no destination had an old file has nothing to restore, so it writes no journal:
+//! its files are linked into place in turn (see [`crate::fsio::PendingFile`]), and a failure
+//! midway removes those already placed. A kill midway leaves some of them with no record vouching
+//! for them, which the next build replaces.
 //!
 //! A failure in step 3 renames every backup back and removes new files that had no old one, so
 //! the old set stands. A kill before step 4 leaves the journal, and the next build (see
@@ -24,8 +29,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, anyhow};
 use serde::{Deserialize, Serialize};
 
+use super::FileSig;
 use super::fault;
-use crate::fsio::StagedOutputs;
+use crate::fsio::PendingFile;
 
 /// Bumped when the journal's layout changes; a journal of another version is not trusted.
 const VERSION: u32 = 1;
@@ -47,44 +53,70 @@ struct Entry {
     backup: Option<PathBuf>,
 }
 
-/// Replaces every file of `files` or none of them (see the module's comment).
-pub(super) fn write_together(files: &[(PathBuf, &[u8])], journal_folder: &Path) -> Result<()> {
-    let mut staged = StagedOutputs::new();
+/// Replaces every file of `files` or none of them (see the module's comment), and returns the
+/// signature each has in place, in order (read from the open files: no path is looked up again).
+pub(super) fn write_together(files: &[(PathBuf, &[u8])], journal_folder: &Path) -> Result<Vec<FileSig>> {
+    let mut staged = Vec::with_capacity(files.len());
+    let mut has_old = Vec::with_capacity(files.len());
     for (path, bytes) in files {
-        staged.stage(path, bytes)?;
+        // An old file is replaced from a temporary name (renaming over it; a backup is named
+        // after it); a new one is linked into place.
+        let old = std::fs::symlink_metadata(path).is_ok();
+        staged.push(PendingFile::write(path, bytes, old)?);
+        has_old.push(old);
         fault::step(format_args!("staged {}", path.display()));
     }
-    let staged = staged.into_parts();
-    if staged.len() <= 1 {
-        // One rename is atomic by itself.
-        for (temporary, destination) in staged {
-            persist(temporary, &destination)?;
+    if staged.len() <= 1 || !has_old.contains(&true) {
+        // One rename is atomic by itself. Files that had no old version need no journal: a
+        // node's outputs are trusted only once its record is saved, after the last is in place,
+        // so a kill midway leaves new files that nothing vouches for and the next build replaces.
+        let count = staged.len();
+        let mut placed = Vec::with_capacity(count);
+        for pending in staged {
+            let destination = pending.destination().to_path_buf();
+            match place(pending) {
+                Ok(file) => placed.push((destination, file)),
+                Err(error) if count > 1 => {
+                    // The staged files not yet placed are deleted as they drop.
+                    for (destination, _) in &placed {
+                        let _ = std::fs::remove_file(destination);
+                    }
+                    return Err(error.context("the node's other outputs were left as they were"));
+                }
+                Err(error) => return Err(error),
+            }
         }
-        return Ok(());
+        return signatures(&placed);
     }
     let entries: Vec<Entry> = staged
         .iter()
-        .map(|(temporary, destination)| Entry {
-            destination: destination.clone(),
-            backup: std::fs::symlink_metadata(destination).is_ok().then(|| backup_name(temporary)),
+        .zip(&has_old)
+        .map(|(pending, &old)| Entry {
+            destination: pending.destination().to_path_buf(),
+            backup: pending.temporary_path().filter(|_| old).map(backup_name),
         })
         .collect();
     let journal = write_journal(journal_folder, &entries)?;
-    for (index, (temporary, destination)) in staged.into_iter().enumerate() {
-        let replaced = set_aside(&entries[index]).and_then(|()| persist(temporary, &destination));
-        if let Err(error) = replaced {
-            // The staged files not yet renamed are deleted as `staged` drops.
-            return Err(match roll_back(&entries[..=index]) {
-                Ok(()) => {
-                    remove_journal(&journal);
-                    error.context("the node's other outputs were left as they were")
-                }
-                Err(restore) => error.context(format!(
-                    "restoring the node's previous outputs failed too ({restore:#}); the next build \
-                     restores them from {}",
-                    journal.display()
-                )),
-            });
+    let mut placed = Vec::with_capacity(staged.len());
+    for (index, pending) in staged.into_iter().enumerate() {
+        let destination = pending.destination().to_path_buf();
+        let replaced = set_aside(&entries[index]).and_then(|()| place(pending));
+        match replaced {
+            Ok(file) => placed.push((destination, file)),
+            Err(error) => {
+                // The staged files not yet placed are deleted as they drop.
+                return Err(match roll_back(&entries[..=index]) {
+                    Ok(()) => {
+                        remove_journal(&journal);
+                        error.context("the node's other outputs were left as they were")
+                    }
+                    Err(restore) => error.context(format!(
+                        "restoring the node's previous outputs failed too ({restore:#}); the next build \
+                         restores them from {}",
+                        journal.display()
+                    )),
+                });
+            }
         }
     }
     std::fs::remove_file(&journal)
@@ -96,7 +128,18 @@ pub(super) fn write_together(files: &[(PathBuf, &[u8])], journal_folder: &Path) 
             let _ = std::fs::remove_file(backup);
         }
     }
-    Ok(())
+    signatures(&placed)
+}
+
+/// The signature of each placed file, from its open handle.
+fn signatures(placed: &[(PathBuf, std::fs::File)]) -> Result<Vec<FileSig>> {
+    placed
+        .iter()
+        .map(|(destination, file)| {
+            let metadata = file.metadata().with_context(|| format!("{}: cannot read back", destination.display()))?;
+            Ok(super::real::signature(&metadata))
+        })
+        .collect()
 }
 
 /// Rolls back every commit whose journal is in `journal_folder` (a run that died in the middle
@@ -168,13 +211,11 @@ fn set_aside(entry: &Entry) -> Result<()> {
     Ok(())
 }
 
-fn persist(temporary: tempfile::TempPath, destination: &Path) -> Result<()> {
-    temporary
-        .persist(destination)
-        .map_err(|error| error.error)
-        .with_context(|| format!("{}: cannot move the finished file into place", destination.display()))?;
+fn place(pending: PendingFile) -> Result<std::fs::File> {
+    let destination = pending.destination().to_path_buf();
+    let file = pending.place()?;
     fault::step(format_args!("renamed {}", destination.display()));
-    Ok(())
+    Ok(file)
 }
 
 /// Puts back every old file that was set aside and removes new files that had none; a
@@ -249,6 +290,27 @@ mod tests {
         assert_eq!(std::fs::read(&second).expect("read"), b"new b");
         assert_eq!(std::fs::read_dir(folder.path()).expect("list").count(), 3);
         assert_eq!(std::fs::read_dir(&journal).expect("list").count(), 0);
+    }
+
+    /// New files (no old versions): no journal is written, each signature is the placed file's,
+    /// and a failure placing the second removes the first.
+    #[test]
+    fn a_commit_of_new_files_needs_no_journal_and_fails_whole() {
+        use crate::graph::disk::Disk;
+        let folder = tempfile::tempdir().expect("temp dir");
+        let (first, second) = (folder.path().join("out/a"), folder.path().join("out/b"));
+        let journal = folder.path().join("journal");
+        let sigs = write_together(&[(first.clone(), b"new a"), (second.clone(), b"new b")], &journal).expect("commit");
+        let disk = crate::graph::disk::real::RealDisk;
+        assert_eq!(sigs, [disk.lstat(&first).expect("a").sig, disk.lstat(&second).expect("b").sig]);
+        assert_eq!(std::fs::read(&second).expect("read"), b"new b");
+        assert!(!journal.exists(), "no journal for files that had no old version");
+
+        let (third, too_long) = (folder.path().join("more/c"), folder.path().join("more").join("x".repeat(300)));
+        let error = write_together(&[(third.clone(), b"c"), (too_long, b"d")], &journal).expect_err("name too long");
+        assert!(format!("{error:#}").contains("the node's other outputs were left as they were"), "{error:#}");
+        assert_eq!(std::fs::read_dir(folder.path().join("more")).expect("list").count(), 0, "the first is removed");
+        assert!(!journal.exists());
     }
 
     /// What a kill after the first rename leaves (the journal, one backup, one new file in place,

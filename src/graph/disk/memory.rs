@@ -245,7 +245,7 @@ impl Disk for MemoryDisk {
         self.read(path)
     }
 
-    fn write_together(&self, files: &[(PathBuf, &[u8])], _journal: &Path) -> Result<()> {
+    fn write_together(&self, files: &[(PathBuf, &[u8])], _journal: &Path) -> Result<Vec<FileSig>> {
         // The tree is locked for the whole commit, so checking every destination first makes it
         // all-or-nothing; nothing is ever left to recover.
         let mut tree = self.tree();
@@ -261,7 +261,8 @@ impl Disk for MemoryDisk {
         for (path, bytes) in files {
             tree.replace(path, bytes)?;
         }
-        Ok(())
+        drop(tree);
+        files.iter().map(|(path, _)| Ok(self.stat(path)?.sig)).collect()
     }
 
     fn recover_commits(&self, _journal: &Path) -> Result<usize> {

@@ -68,9 +68,11 @@ pub trait Disk: Send + Sync + fmt::Debug {
     /// Replaces every file or none: each is staged to a temporary file beside it, then all are
     /// renamed into place with the old files kept aside until the last rename succeeded; a
     /// failure midway puts the old files back. `journal` is the folder where a commit of several
-    /// files records what a killed run must roll back ([`Disk::recover_commits`]). A durable step
-    /// per file staged, the journal, per old file set aside, per file renamed, and the commit.
-    fn write_together(&self, files: &[(PathBuf, &[u8])], journal: &Path) -> anyhow::Result<()>;
+    /// files records what a killed run must roll back ([`Disk::recover_commits`]); files that had
+    /// no old version need none (nothing vouches for a node's outputs before its record is saved).
+    /// Returns the signature of each file as placed, in order. A durable step per file staged,
+    /// the journal, per old file set aside, per file renamed, and the commit.
+    fn write_together(&self, files: &[(PathBuf, &[u8])], journal: &Path) -> anyhow::Result<Vec<FileSig>>;
 
     /// Rolls back the commits of [`Disk::write_together`] that a killed run left unfinished, from
     /// their journals in `journal`: every destination gets its old file back. Returns how many

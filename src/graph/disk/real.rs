@@ -123,7 +123,7 @@ impl Disk for RealDisk {
         Ok(())
     }
 
-    fn write_together(&self, files: &[(PathBuf, &[u8])], journal: &Path) -> Result<()> {
+    fn write_together(&self, files: &[(PathBuf, &[u8])], journal: &Path) -> Result<Vec<FileSig>> {
         commit::write_together(files, journal)
     }
 
@@ -261,7 +261,7 @@ fn kind(file_type: &std::fs::FileType) -> FileKind {
 }
 
 #[cfg(unix)]
-fn signature(metadata: &Metadata) -> FileSig {
+pub(super) fn signature(metadata: &Metadata) -> FileSig {
     use std::os::unix::fs::MetadataExt;
     FileSig {
         size: metadata.size(),
@@ -272,7 +272,7 @@ fn signature(metadata: &Metadata) -> FileSig {
 }
 
 #[cfg(not(unix))]
-fn signature(metadata: &Metadata) -> FileSig {
+pub(super) fn signature(metadata: &Metadata) -> FileSig {
     use std::time::SystemTime;
     let nanos = |time: io::Result<SystemTime>| {
         time.ok().and_then(|time| time.duration_since(SystemTime::UNIX_EPOCH).ok()).map_or(0, |d| d.as_nanos() as i64)

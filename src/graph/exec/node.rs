@@ -1,7 +1,7 @@
 //! One node's run: read its inputs, run its stage (a panic is a failure of that node), write every
 //! output through the disk all-or-nothing (all staged, then all renamed with the old files kept
-//! aside until the last rename, so a failure or a kill leaves the old set or the new one), and read
-//! back the signatures of what it wrote.
+//! aside until the last rename, so a failure or a kill leaves the old set or the new one), and keep
+//! the signatures of what it wrote.
 
 use std::panic::AssertUnwindSafe;
 use std::path::PathBuf;
@@ -67,20 +67,27 @@ pub(super) fn execute(project: &Project, node: &Node, write: WriteMode) -> Resul
     }
     let mut writes: Vec<(PathBuf, &[u8])> = Vec::with_capacity(node.outputs.len());
     let mut hashes = Vec::with_capacity(node.outputs.len());
+    // Per output: its place among the writes, or `None` when its bytes were already right.
+    let mut written: Vec<Option<usize>> = Vec::with_capacity(node.outputs.len());
     for (path, bytes) in node.outputs.iter().zip(&output.files) {
         let hash = files::hash_bytes(bytes);
         hashes.push(hash);
         let on_disk = project.path(path);
         if write == WriteMode::OnlyChanged && files::hash_file(disk, &on_disk).ok() == Some(hash) {
+            written.push(None);
             continue;
         }
+        written.push(Some(writes.len()));
         writes.push((on_disk, bytes));
     }
-    disk.write_together(&writes, &project.commit_journals())?;
+    let sigs = disk.write_together(&writes, &project.commit_journals())?;
     let mut outputs = Vec::with_capacity(node.outputs.len());
-    for (path, hash) in node.outputs.iter().zip(hashes) {
-        let stat = disk.stat(&project.path(path)).with_context(|| format!("{path}: cannot read back"))?;
-        outputs.push((stat.sig, hash));
+    for ((path, hash), written) in node.outputs.iter().zip(hashes).zip(written) {
+        let sig = match written {
+            Some(index) => sigs[index],
+            None => disk.stat(&project.path(path)).with_context(|| format!("{path}: cannot read back"))?.sig,
+        };
+        outputs.push((sig, hash));
     }
     Ok(Executed {
         read_hashes,

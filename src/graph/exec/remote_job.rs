@@ -328,12 +328,8 @@ fn download(
     let writes: Vec<(std::path::PathBuf, &[u8])> =
         node.outputs.iter().zip(&blobs).map(|(path, bytes)| (project.path(path), bytes.as_slice())).collect();
     // A local problem writing turns the node to a local build, which reports it as its own.
-    let written = disk.write_together(&writes, &project.commit_journals()).and_then(|()| {
-        node.outputs
-            .iter()
-            .zip(&blobs)
-            .map(|(path, bytes)| Ok((disk.stat(&project.path(path))?.sig, files::hash_bytes(bytes))))
-            .collect::<Result<Vec<_>>>()
+    let written = disk.write_together(&writes, &project.commit_journals()).map(|sigs| {
+        sigs.into_iter().zip(&blobs).map(|(sig, bytes)| (sig, files::hash_bytes(bytes))).collect::<Vec<_>>()
     });
     let outputs = written.map_err(|error| StoreError(format!("cannot write {}: {error:#}", node.id)))?;
     let bytes = blobs.iter().map(|blob| blob.len() as u64).sum();
