@@ -107,6 +107,32 @@ fn changing_one_setting_rebuilds_exactly_that_chain_and_explain_says_so() {
     assert!(project.built(&["build", "--all"]).is_empty());
 }
 
+/// Output folders are created only when writing into them finds them missing: folders removed
+/// between builds (one with six outputs of a node, one of a copy) come back, with nothing else
+/// left in them, and the build equals a clean one.
+#[test]
+fn output_folders_deleted_between_builds_are_created_again() {
+    let project = Project::sample();
+    project.ok(&["build", "--all"]);
+    let clean = project.snapshot();
+    std::fs::remove_dir_all(project.out("sdf")).expect("remove");
+    std::fs::remove_dir_all(project.out("files")).expect("remove");
+    let rebuilt = project.built(&["build", "--all"]);
+    assert!(rebuilt.contains(&"sdf:rocks".to_owned()) && rebuilt.contains(&"copy:notes".to_owned()), "{rebuilt:?}");
+    project.assert_build_out_is(&clean, "after the folders were removed");
+    let names = |folder: &str| -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(project.out(folder))
+            .expect("list")
+            .map(|entry| entry.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    };
+    let expected: Vec<String> = clean.keys().filter_map(|path| path.strip_prefix("sdf/")).map(str::to_owned).collect();
+    assert_eq!(names("sdf"), expected, "no temporary file is left beside the outputs");
+    assert!(project.built(&["build", "--all"]).is_empty());
+}
+
 #[test]
 fn hand_edited_and_deleted_outputs_are_detected_and_rebuilt() {
     let project = Project::sample();
