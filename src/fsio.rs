@@ -30,17 +30,7 @@ impl StagedOutputs {
 
     /// Writes `bytes` to a temporary file beside `destination`.
     pub fn stage(&mut self, destination: &Path, bytes: &[u8]) -> Result<()> {
-        let folder = destination.parent().filter(|parent| !parent.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        fs::create_dir_all(folder).with_context(|| format!("{}: cannot create the folder", folder.display()))?;
-        let file_name = destination.file_name().map(|name| name.to_string_lossy().into_owned()).unwrap_or_default();
-        let prefix = format!(".{file_name}.");
-        let mut builder = tempfile::Builder::new();
-        builder.prefix(&prefix).suffix(TEMPORARY_SUFFIX);
-        #[cfg(unix)]
-        builder.permissions(output_permissions());
-        let mut file = builder
-            .tempfile_in(folder)
-            .with_context(|| format!("{}: cannot create a temporary file", folder.display()))?;
+        let mut file = named_file_in(folder_of(destination), destination)?;
         file.write_all(bytes).with_context(|| format!("{}: cannot write", destination.display()))?;
         self.staged.push((file.into_temp_path(), destination.to_path_buf()));
         Ok(())
