@@ -19,6 +19,9 @@ pub const TARGET_PLATFORM: &str = "pc";
 /// Domain separation for keys; changing it (with [`super::state::VERSION`]) changes every key.
 const KEY_CONTEXT: &str = "sprig asset graph node key, version 1";
 
+/// Domain separation for chain keys ([`KeyParts::chain_key`]), which never equal a node key.
+const CHAIN_CONTEXT: &str = "sprig asset graph chain key, version 1";
+
 /// Everything a key is made of, borrowed from the node and the hashes of its inputs.
 #[derive(Debug, Clone, Copy)]
 pub struct KeyParts<'a> {
@@ -32,7 +35,20 @@ pub struct KeyParts<'a> {
 
 impl KeyParts<'_> {
     pub fn key(&self) -> Hash {
-        let mut hasher = blake3::Hasher::new_derive_key(KEY_CONTEXT);
+        self.hash_in(KEY_CONTEXT)
+    }
+
+    /// The key of a conversion named by its sources alone: the same parts, but each input another
+    /// node makes enters by that node's chain key instead of its output's hash, so it is known
+    /// before anything upstream is built. The remote cache finds a whole chain with it at once;
+    /// an entry found so is used only once the node's real [`Self::key`] is known and equals the
+    /// key the entry was made for (docs/remote-cache.md, "Chains").
+    pub fn chain_key(&self) -> Hash {
+        self.hash_in(CHAIN_CONTEXT)
+    }
+
+    fn hash_in(&self, context: &str) -> Hash {
+        let mut hasher = blake3::Hasher::new_derive_key(context);
         let mut text = |text: &str| {
             hasher.update(&(text.len() as u64).to_le_bytes());
             hasher.update(text.as_bytes());
@@ -247,6 +263,16 @@ mod tests {
         for variant in &variants {
             assert_ne!(variant.key(), base.key(), "{variant:?}");
         }
+    }
+
+    #[test]
+    fn chain_keys_are_apart_from_node_keys() {
+        let inputs = [("assets-src/a.tga", [1u8; 32])];
+        let outputs = ["build-out/sdf/a.tga"];
+        let base = parts("{}", &inputs, &outputs);
+        assert_ne!(base.chain_key(), base.key());
+        assert_eq!(base.chain_key(), parts("{}", &inputs, &outputs).chain_key());
+        assert_ne!(base.chain_key(), KeyParts { params_json: "{ }", ..base }.chain_key());
     }
 
     #[test]

@@ -6,9 +6,19 @@
 //! for the rest of the build (requests waiting behind it fail at once, see [`Gate`]), and the node
 //! converts locally: the cache can make a build faster, never fail it. A read-only build converts
 //! without asking the nodes its cost model predicts cheaper than a download ([`remote::cost`]).
+//!
+//! Chains: a node whose inputs another node makes cannot know its key before those are built, so
+//! asking for it then would cost a round trip per level. Instead, once a node is asked for, every
+//! node below it is looked up at once by its chain key ([`KeyParts::chain_key`], from sources
+//! alone), kept in memory verified but unwritten ([`Prefetched`]), and written only once its real
+//! key is known and equals the key the entry was made for; else it is asked for by its real key as
+//! before.
+//!
+//! [`KeyParts::chain_key`]: crate::graph::key::KeyParts::chain_key
 
 use std::collections::VecDeque;
-use std::sync::{Condvar, Mutex};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
@@ -37,12 +47,72 @@ pub(super) struct Ask {
     input_bytes: u64,
 }
 
+impl Ask {
+    pub(super) fn key(&self) -> &Hash {
+        &self.key
+    }
+}
+
+/// Bytes of prefetched outputs a build keeps in memory at once, waiting for their inputs; a chain
+/// entry beyond it is not kept (its node is asked for by its real key once its inputs are done).
+pub const PREFETCH_BUDGET: u64 = 256 << 20;
+
+/// A chain entry found before its node's inputs were built: verified against its digests, held
+/// in memory, not written.
+pub(super) struct Prefetched {
+    files: Vec<Vec<u8>>,
+    meta: NodeMeta,
+    conversion: Option<Duration>,
+    /// How long finding it took (part of the node's download time).
+    took: Duration,
+    _share: Share,
+}
+
+impl Prefetched {
+    /// Whether the entry was made for this node key: only then may it be written.
+    pub(super) fn made_for(&self, key: &Hash) -> bool {
+        self.meta.key.as_deref() == Some(files::hash_text(key).as_str())
+    }
+}
+
+/// A share of [`PREFETCH_BUDGET`], given back when dropped.
+struct Share {
+    held: Arc<AtomicU64>,
+    bytes: u64,
+}
+
+impl Share {
+    /// `None` when `bytes` more would pass the budget.
+    fn reserve(held: &Arc<AtomicU64>, bytes: u64) -> Option<Self> {
+        let before = held.fetch_add(bytes, Ordering::SeqCst);
+        let share = Self { held: Arc::clone(held), bytes };
+        (before + bytes <= PREFETCH_BUDGET).then_some(share)
+    }
+}
+
+impl Drop for Share {
+    fn drop(&mut self) {
+        self.held.fetch_sub(self.bytes, Ordering::SeqCst);
+    }
+}
+
 /// Work for a request thread.
 enum Task {
-    /// Look node `index` up and, on a hit, write its outputs.
-    Lookup { index: usize, action: String },
+    /// Look node `index` up by its key and, on a hit, write its outputs.
+    Lookup { index: usize, action: String, key: Hash },
+    /// Look node `index` up by its chain key before its inputs are built, and keep what it finds.
+    Prefetch { index: usize, action: String },
+    /// Write what was prefetched for node `index`, its key now known to match.
+    Commit { index: usize, found: Box<Prefetched> },
     /// Upload what node `index` converted (its outputs' hashes as written, and its metadata).
-    Upload { index: usize, action: String, hashes: Vec<Hash>, meta: NodeMeta, took: Duration },
+    Upload {
+        index: usize,
+        action: String,
+        chain_action: Option<String>,
+        hashes: Vec<Hash>,
+        meta: NodeMeta,
+        took: Duration,
+    },
 }
 
 /// What a request thread hands back for a node.
@@ -53,6 +123,8 @@ pub(super) enum Answer {
     /// No entry (or the remote is off): convert locally.
     Miss,
     Uploaded,
+    /// A prefetch's answer: the chain entry, verified, if there is one that names its key.
+    Prefetched(Option<Box<Prefetched>>),
 }
 
 #[derive(Default)]
@@ -89,6 +161,10 @@ impl Busy {
 pub(super) struct RemoteRun<'a> {
     remote: Option<&'a Remote>,
     gate: Option<Gate<'a>>,
+    /// Per node with an input another node makes: its [`remote::chain_action_hash`].
+    chain_actions: Vec<Option<String>>,
+    /// Bytes held by [`Prefetched`] entries.
+    held: Arc<AtomicU64>,
     problem: Mutex<Option<String>>,
     cost: Mutex<CostModel>,
     uploads: Uploads,
@@ -98,10 +174,13 @@ pub(super) struct RemoteRun<'a> {
 }
 
 impl<'a> RemoteRun<'a> {
-    pub(super) fn new(remote: Option<&'a Remote>, local_jobs: usize) -> Self {
+    /// `chain_actions`: per node, where its entry is found by its chain key, if it can be.
+    pub(super) fn new(remote: Option<&'a Remote>, local_jobs: usize, chain_actions: Vec<Option<String>>) -> Self {
         Self {
             remote,
             gate: remote.map(|remote| Gate::new(remote.store.as_ref(), remote.jobs)),
+            chain_actions,
+            held: Arc::default(),
             problem: Mutex::new(None),
             cost: Mutex::new(CostModel::new(local_jobs)),
             uploads: Uploads::default(),
@@ -138,7 +217,23 @@ impl<'a> RemoteRun<'a> {
 
     /// Queues the lookup of node `index` for a request thread.
     pub(super) fn look_up(&self, index: usize, ask: &Ask) {
-        self.post(Task::Lookup { index, action: remote::action_hash(&ask.key) });
+        self.post(Task::Lookup { index, action: remote::action_hash(&ask.key), key: ask.key });
+    }
+
+    /// Queues the lookup of node `index` by its chain key, if it has one; returns whether it did.
+    pub(super) fn prefetch(&self, index: usize) -> bool {
+        let Some(action) = self.chain_actions.get(index).cloned().flatten() else { return false };
+        if !self.wants_keys() {
+            return false;
+        }
+        self.post(Task::Prefetch { index, action });
+        true
+    }
+
+    /// Queues the write of what was prefetched for node `index` (whose key it was made for), ahead
+    /// of the lookups waiting: it needs no request unless its blobs were left on the server.
+    pub(super) fn commit(&self, index: usize, found: Box<Prefetched>) {
+        self.post_front(Task::Commit { index, found });
     }
 
     /// After node `index` converted here: teaches the cost model, and queues its upload if this
@@ -155,33 +250,49 @@ impl<'a> RemoteRun<'a> {
                 .iter()
                 .map(|(path, _, hash)| (path.as_str().to_owned(), files::hash_text(hash)))
                 .collect(),
+            key: Some(files::hash_text(&ask.key)),
         };
         let hashes = executed.outputs.iter().map(|(_, hash)| *hash).collect();
-        self.post(Task::Upload { index, action: remote::action_hash(&ask.key), hashes, meta, took: executed.duration });
+        let chain_action = self.chain_actions.get(index).cloned().flatten();
+        let action = remote::action_hash(&ask.key);
+        self.post(Task::Upload { index, action, chain_action, hashes, meta, took: executed.duration });
         true
     }
 
     fn post(&self, task: Task) {
+        self.enqueue(task, false);
+    }
+
+    fn post_front(&self, task: Task) {
+        self.enqueue(task, true);
+    }
+
+    fn enqueue(&self, task: Task, front: bool) {
         if let Ok(mut busy) = self.busy.lock() {
             busy.change(Instant::now());
             busy.in_flight += 1;
         }
         if let Ok(mut tasks) = self.tasks.lock() {
-            tasks.queue.push_back(task);
+            if front {
+                tasks.queue.push_front(task);
+            } else {
+                tasks.queue.push_back(task);
+            }
         }
         self.posted.notify_one();
     }
 
-    /// The main loop heard back about a task; a lookup's answer (`Hit` or `Miss`) teaches the cost
-    /// model what a lookup costs with the others in flight.
-    pub(super) fn answered(&self, node: &Node, ask: Option<&Ask>, answer: &Answer) {
+    /// The main loop heard back about a task; a lookup's answer (`Hit`, `Miss` or `Prefetched`)
+    /// teaches the cost model what a lookup costs with the others in flight. `committed`: the
+    /// answer is the write of a prefetched entry, which was no lookup of its own.
+    pub(super) fn answered(&self, node: &Node, ask: Option<&Ask>, answer: &Answer, committed: bool) {
         let Ok(mut busy) = self.busy.lock() else { return };
         let overlapping = busy.change(Instant::now());
         busy.in_flight = busy.in_flight.saturating_sub(1);
         if matches!(answer, Answer::Uploaded) {
             return;
         }
-        if overlapping {
+        if overlapping && !committed {
             busy.lookups += 1;
         }
         let (spent, lookups) = (busy.overlapped, busy.lookups);
@@ -189,7 +300,9 @@ impl<'a> RemoteRun<'a> {
         self.with_cost(|model| {
             model.overlapped(spent, lookups);
             if let Answer::Hit(executed, _, conversion) = answer {
-                model.downloaded(executed.duration);
+                if !committed {
+                    model.downloaded(executed.duration);
+                }
                 if let (Some(conversion), Some(ask)) = (conversion, ask) {
                     model.reported(node.stage.name, ask.input_bytes, *conversion);
                 }
@@ -216,23 +329,37 @@ impl<'a> RemoteRun<'a> {
                 }
             };
             match task {
-                Task::Lookup { index, action } => {
+                Task::Lookup { index, action, key } => {
                     let node = &nodes[index];
-                    let found = if gate.is_off() { Ok(None) } else { download(project, node, gate, &action) };
+                    let found = if gate.is_off() { Ok(None) } else { download(project, node, gate, &action, &key) };
+                    self.hand_back(remote, index, found, &answer);
+                }
+                Task::Prefetch { index, action } => {
+                    let found =
+                        if gate.is_off() { Ok(None) } else { self.find_chain_entry(&nodes[index], gate, &action) };
                     match found {
-                        Ok(Some((executed, bytes, conversion))) => {
-                            answer(index, Answer::Hit(executed, bytes, conversion))
-                        }
-                        Ok(None) => answer(index, Answer::Miss),
+                        Ok(found) => answer(index, Answer::Prefetched(found.map(Box::new))),
                         Err(problem) => {
                             self.turn_off(remote, &problem);
-                            answer(index, Answer::Miss);
+                            answer(index, Answer::Prefetched(None));
                         }
                     }
                 }
-                Task::Upload { index, action, hashes, meta, took } => {
-                    let entry =
-                        remote::EntryOptions { meta: &meta, conversion: took, inline_bytes: remote.inline_bytes };
+                Task::Commit { index, found } => {
+                    let started = Instant::now();
+                    let Prefetched { files, meta, conversion, took, .. } = &*found;
+                    let written = write_hit(project, &nodes[index], files, meta.clone(), *took + started.elapsed())
+                        .map(|hit| hit.map(|(executed, bytes)| (executed, bytes, *conversion)));
+                    drop(found);
+                    self.hand_back(remote, index, written, &answer);
+                }
+                Task::Upload { index, action, chain_action, hashes, meta, took } => {
+                    let entry = remote::EntryOptions {
+                        meta: &meta,
+                        conversion: took,
+                        inline_bytes: remote.inline_bytes,
+                        chain_action: chain_action.as_deref(),
+                    };
                     if !gate.is_off()
                         && let Err(problem) =
                             upload(project, &nodes[index], gate, &action, &hashes, entry, &self.uploads)
@@ -243,6 +370,44 @@ impl<'a> RemoteRun<'a> {
                 }
             }
         }
+    }
+
+    /// A lookup's or commit's outcome to the main loop: a problem turns the remote off.
+    fn hand_back(
+        &self,
+        remote: &Remote,
+        index: usize,
+        found: Result<Option<(Executed, u64, Option<Duration>)>, StoreError>,
+        answer: &impl Fn(usize, Answer),
+    ) {
+        match found {
+            Ok(Some((executed, bytes, conversion))) => answer(index, Answer::Hit(executed, bytes, conversion)),
+            Ok(None) => answer(index, Answer::Miss),
+            Err(problem) => {
+                self.turn_off(remote, &problem);
+                answer(index, Answer::Miss);
+            }
+        }
+    }
+
+    /// The entry of a node by its chain key, its blobs fetched and everything verified; `None`
+    /// when there is none, when it names no node key to check it against, or when keeping it
+    /// would pass [`PREFETCH_BUDGET`].
+    fn find_chain_entry(
+        &self,
+        node: &Node,
+        store: &dyn BlobStore,
+        action: &str,
+    ) -> Result<Option<Prefetched>, StoreError> {
+        let started = Instant::now();
+        let paths: Vec<&str> = node.outputs.iter().map(ProjectPath::as_str).collect();
+        let Some(entry) = remote::read_entry(store, action, &paths)? else { return Ok(None) };
+        if entry.meta.key.is_none() {
+            return Ok(None);
+        }
+        let Some(share) = Share::reserve(&self.held, entry.size()) else { return Ok(None) };
+        let Lookup::Hit { files, meta, conversion } = entry.complete(store)? else { return Ok(None) };
+        Ok(Some(Prefetched { files, meta, conversion, took: started.elapsed(), _share: share }))
     }
 
     /// No more tasks: request threads finish what is queued and return.
@@ -276,6 +441,36 @@ impl<'a> RemoteRun<'a> {
 }
 
 impl Session<'_> {
+    /// Per node with an input another node makes, the action under which its entry is found by
+    /// its chain key; `None` for the others, and where a source below it has no hash.
+    pub(super) fn chain_actions(&self) -> Vec<Option<String>> {
+        let nodes = &self.graph.nodes;
+        let mut chain_keys: Vec<Option<Hash>> = vec![None; nodes.len()];
+        for &index in &self.graph.order {
+            let node = &nodes[index];
+            let hashes: Option<Vec<Hash>> = node
+                .inputs
+                .iter()
+                .map(|input| match input.producer {
+                    Some(producer) => chain_keys[producer],
+                    None => self.files.get(&input.path).and_then(FileState::hash).copied(),
+                })
+                .collect();
+            if let Some(hashes) = hashes {
+                let (inputs, outputs) = key_files(node, &hashes);
+                chain_keys[index] = Some(key_parts(node, &inputs, &outputs).chain_key());
+            }
+        }
+        nodes
+            .iter()
+            .zip(chain_keys)
+            .map(|(node, chain_key)| {
+                let made_by_others = node.inputs.iter().any(|input| input.producer.is_some());
+                chain_key.filter(|_| made_by_others).map(|chain_key| remote::chain_action_hash(&chain_key))
+            })
+            .collect()
+    }
+
     /// The node's key from its inputs' hashes now (what deciding it compared with its record),
     /// and their size.
     pub(super) fn current_key(&self, node: &Node) -> Option<Ask> {
@@ -301,12 +496,35 @@ fn download(
     node: &Node,
     store: &dyn BlobStore,
     action: &str,
+    key: &Hash,
 ) -> Result<Option<(Executed, u64, Option<Duration>)>, StoreError> {
     let started = Instant::now();
     let paths: Vec<&str> = node.outputs.iter().map(ProjectPath::as_str).collect();
     let Lookup::Hit { files: blobs, meta, conversion } = remote::lookup(store, action, &paths)? else {
         return Ok(None);
     };
+    // Entries since chain keys name the key they were made for: another one is the server's mix-up.
+    if meta.key.as_ref().is_some_and(|made_for| *made_for != files::hash_text(key)) {
+        return Err(StoreError(format!("the entry of {} was made for another node key", node.id)));
+    }
+    let written = write_hit(project, node, &blobs, meta, Duration::ZERO)?;
+    Ok(written.map(|(mut executed, bytes)| {
+        executed.duration = started.elapsed();
+        (executed, bytes, conversion)
+    }))
+}
+
+/// Writes a hit's verified outputs through the same staged renames as a local build, with its
+/// size; `None` when a source the node read beyond its inputs now has other bytes than when the
+/// entry was made. `took`: the download's time so far.
+fn write_hit(
+    project: &Project,
+    node: &Node,
+    blobs: &[Vec<u8>],
+    meta: NodeMeta,
+    took: Duration,
+) -> Result<Option<(Executed, u64)>, StoreError> {
+    let started = Instant::now();
     let disk = project.disk();
     let mut extra_inputs = Vec::with_capacity(meta.extra_inputs.len());
     for (stored, hash_hex) in &meta.extra_inputs {
@@ -326,12 +544,12 @@ fn download(
         extra_inputs.push((path, Some(stat.sig), hash));
     }
     let writes: Vec<(std::path::PathBuf, &[u8])> =
-        node.outputs.iter().zip(&blobs).map(|(path, bytes)| (project.path(path), bytes.as_slice())).collect();
+        node.outputs.iter().zip(blobs).map(|(path, bytes)| (project.path(path), bytes.as_slice())).collect();
     // A local problem writing turns the node to a local build, which reports it as its own.
     let written = disk.write_together(&writes, &project.commit_journals()).and_then(|()| {
         node.outputs
             .iter()
-            .zip(&blobs)
+            .zip(blobs)
             .map(|(path, bytes)| Ok((disk.stat(&project.path(path))?.sig, files::hash_bytes(bytes))))
             .collect::<Result<Vec<_>>>()
     });
@@ -342,9 +560,9 @@ fn download(
         extra_inputs,
         outputs,
         warnings: meta.warnings,
-        duration: started.elapsed(),
+        duration: took + started.elapsed(),
     };
-    Ok(Some((executed, bytes, conversion)))
+    Ok(Some((executed, bytes)))
 }
 
 /// Uploads what a local build wrote, read back and checked against what it wrote.

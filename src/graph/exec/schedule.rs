@@ -12,12 +12,12 @@ use std::time::{Duration, Instant, SystemTime};
 use anyhow::{Context, Result, anyhow};
 
 use super::node::{self, Executed, WriteMode};
-use super::remote_job::{Answer, Ask, Origin, RemoteRun};
+use super::remote_job::{Answer, Ask, Origin, Prefetched, RemoteRun};
 use super::session::{Session, Status, key_files, key_parts};
 use crate::graph::files::{self, FileState, Hash};
 use crate::graph::jobs;
 use crate::graph::paths::Project;
-use crate::graph::plan::Node;
+use crate::graph::plan::{Graph, Node};
 use crate::graph::remote::cost::Choice;
 use crate::graph::report::{Event, OutputHash, Reporter, millis};
 
@@ -42,6 +42,20 @@ enum Message {
     Token(std::io::Result<jobserver::Acquired>),
     /// A request thread's answer for a node.
     Remote(usize, Answer),
+}
+
+/// A node's lookup by its chain key ([`RemoteRun::prefetch`]).
+enum Chain {
+    /// Not asked for by its chain key (yet).
+    Unasked,
+    /// In flight; `awaited`: the node is decided stale and waits for the answer.
+    InFlight { awaited: bool },
+    /// Found, verified, not written: waits for the node's key.
+    Found(Box<Prefetched>),
+    /// Being written.
+    Committing,
+    /// Missed, not made for the node's key, or used.
+    Done,
 }
 
 /// Closes the request threads' queue when dropped.
@@ -87,8 +101,10 @@ impl Session<'_> {
         // Records completed since the last save.
         let mut unsaved = false;
         let mut failure: Option<anyhow::Error> = None;
-        let remote = RemoteRun::new(self.options.remote.as_ref(), jobs);
+        let chain_actions = if self.options.remote.is_some() { self.chain_actions() } else { Vec::new() };
+        let remote = RemoteRun::new(self.options.remote.as_ref(), jobs, chain_actions);
         let remote = &remote;
+        let mut chains: Vec<Chain> = graph.nodes.iter().map(|_| Chain::Unasked).collect();
         // Per node: its key once asked for (the upload needs it), whether the cache was asked or
         // passed over, whether its start was announced, and why it converts without asking.
         let mut asks: Vec<Option<Ask>> = vec![None; graph.nodes.len()];
@@ -141,6 +157,28 @@ impl Session<'_> {
                             continue;
                         };
                         asks[index] = Some(ask);
+                        // A node found by its chain key is paid for already: written if the entry
+                        // was made for its key, else asked for by that key as any other.
+                        let prefetched = match std::mem::replace(&mut chains[index], Chain::Done) {
+                            Chain::InFlight { .. } => {
+                                chains[index] = Chain::InFlight { awaited: true };
+                                true
+                            }
+                            Chain::Found(found) if found.made_for(ask.key()) => {
+                                chains[index] = Chain::Committing;
+                                remote.commit(index, found);
+                                remote_pending += 1;
+                                true
+                            }
+                            _ => false,
+                        };
+                        if prefetched {
+                            queued.remove(position);
+                            self.status[index] = Status::Running;
+                            announced[index] = true;
+                            reporter.event(&Event::Started { node: &node.id });
+                            continue;
+                        }
                         let choice = remote.choose(node, &ask);
                         if choice != Choice::Ask {
                             reasons[index] = choice.reason();
@@ -163,6 +201,7 @@ impl Session<'_> {
                         }
                         remote.look_up(index, &ask);
                         remote_pending += 1;
+                        remote_pending += prefetch_below(index, graph, &self.status, &mut chains, remote);
                     }
                     // Start what fits: -j, the heavy pool, and a jobserver token per extra job. While
                     // the cache is on, a node starts here once the cache was asked or passed over.
@@ -257,10 +296,34 @@ impl Session<'_> {
                         }
                         Message::Remote(index, answer) => {
                             remote_pending -= 1;
-                            remote.answered(&graph.nodes[index], asks[index].as_ref(), &answer);
+                            let committed = matches!(chains[index], Chain::Committing);
+                            remote.answered(&graph.nodes[index], asks[index].as_ref(), &answer, committed);
+                            if committed {
+                                chains[index] = Chain::Done;
+                            }
                             match answer {
                                 Answer::Hit(executed, bytes, _) => {
                                     Some((index, Ok(executed), Origin::Downloaded(bytes)))
+                                }
+                                Answer::Prefetched(found) => {
+                                    let awaited = matches!(chains[index], Chain::InFlight { awaited: true });
+                                    chains[index] = Chain::Done;
+                                    match (found, asks[index].as_ref()) {
+                                        (Some(found), Some(ask)) if awaited && found.made_for(ask.key()) => {
+                                            chains[index] = Chain::Committing;
+                                            remote.commit(index, found);
+                                            remote_pending += 1;
+                                        }
+                                        (Some(found), _) if !awaited => chains[index] = Chain::Found(found),
+                                        _ if awaited => {
+                                            // Asked for by its own key next, as any node.
+                                            self.status[index] = Status::Queued;
+                                            asked[index] = false;
+                                            queued.push_front(index);
+                                        }
+                                        _ => {}
+                                    }
+                                    None
                                 }
                                 Answer::Miss => {
                                     // To the front: it was ready before the nodes queued behind it.
@@ -418,4 +481,31 @@ impl Session<'_> {
             }
         }
     }
+}
+
+/// Once node `index` is asked for, every node below it still waiting for its inputs is looked up
+/// by its chain key at once, so that a chain costs one round trip rather than one per level;
+/// returns how many lookups that queued.
+fn prefetch_below(
+    index: usize,
+    graph: &Graph,
+    status: &[Status],
+    chains: &mut [Chain],
+    remote: &RemoteRun<'_>,
+) -> usize {
+    let mut queued = 0;
+    let mut below: Vec<usize> = graph.nodes[index].dependents.clone();
+    while let Some(node) = below.pop() {
+        if !matches!(status[node], Status::Waiting(_)) || !matches!(chains[node], Chain::Unasked) {
+            continue;
+        }
+        chains[node] = if remote.prefetch(node) {
+            queued += 1;
+            Chain::InFlight { awaited: false }
+        } else {
+            Chain::Done
+        };
+        below.extend_from_slice(&graph.nodes[node].dependents);
+    }
+    queued
 }

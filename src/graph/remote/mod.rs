@@ -135,15 +135,31 @@ pub fn action_hash(node_key: &Hash) -> String {
     proto::sha256_hex(&bytes)
 }
 
+/// Domain separation of chain entries ([`chain_action_hash`]) from node entries.
+const CHAIN_CONTEXT: &[u8] = b"sprig asset graph chain, remote cache version 1\0";
+
+/// The action-cache key under which an uploader also stores a node's entry by its chain key
+/// ([`crate::graph::key::KeyParts::chain_key`]), so that a reader finds a whole chain at once.
+pub fn chain_action_hash(chain_key: &Hash) -> String {
+    let mut bytes = Vec::with_capacity(CHAIN_CONTEXT.len() + chain_key.len());
+    bytes.extend_from_slice(CHAIN_CONTEXT);
+    bytes.extend_from_slice(chain_key);
+    proto::sha256_hex(&bytes)
+}
+
 /// What sprig keeps beside the outputs (JSON in the entry's `stdout_raw`): what the stage warned,
-/// and the sources it read beyond its declared inputs (stored path, blake3 hex), which a reader
-/// must have with the same bytes for the entry to apply.
+/// the sources it read beyond its declared inputs (stored path, blake3 hex), which a reader must
+/// have with the same bytes for the entry to apply, and the node key the entry was made for
+/// (blake3 hex), which an entry found by its chain key must match.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct NodeMeta {
     #[serde(default)]
     pub warnings: Vec<String>,
     #[serde(default)]
     pub extra_inputs: Vec<(String, String)>,
+    /// Absent in entries written before chain keys.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub key: Option<String>,
 }
 
 /// A node's entry, read back and verified.
@@ -156,14 +172,75 @@ pub enum Lookup {
     Hit { files: Vec<Vec<u8>>, meta: NodeMeta, conversion: Option<Duration> },
 }
 
+/// A node's action entry, read and checked against the node's declared outputs, with the bytes it
+/// inlines verified; the other blobs are fetched by [`Entry::complete`].
+#[derive(Debug, PartialEq, Eq)]
+pub struct Entry {
+    /// Per declared output, in declared order: its path, digest, and its verified bytes when the
+    /// entry inlines them (or the file is empty, which needs none).
+    outputs: Vec<(String, Digest, Option<Vec<u8>>)>,
+    pub meta: NodeMeta,
+    pub conversion: Option<Duration>,
+}
+
+impl Entry {
+    /// The bytes of all its outputs.
+    pub fn size(&self) -> u64 {
+        self.outputs.iter().map(|(_, digest, _)| digest.size_bytes as u64).sum()
+    }
+
+    /// Fetches the blobs the entry does not inline, all at once (over a network a node then costs
+    /// two round trips, not one per output), and verifies each against its digest. The answers are
+    /// judged in declared order, as one after another would be.
+    pub fn complete(self, store: &dyn BlobStore) -> Result<Lookup, StoreError> {
+        let asked: Vec<&Digest> =
+            self.outputs.iter().filter(|(_, _, bytes)| bytes.is_none()).map(|(_, digest, _)| digest).collect();
+        let mut answers = fetch_together(store, &asked).into_iter();
+        let mut files = Vec::with_capacity(self.outputs.len());
+        for (path, digest, inlined) in self.outputs {
+            let bytes = match inlined {
+                Some(bytes) => bytes,
+                None => {
+                    let answer = answers.next().unwrap_or_else(|| Err(StoreError("a blob went unanswered".into())));
+                    let Some(bytes) = answer? else { return Ok(Lookup::Miss) };
+                    verified(&path, &digest, bytes, "blob")?
+                }
+            };
+            files.push(bytes);
+        }
+        Ok(Lookup::Hit { files, meta: self.meta, conversion: self.conversion })
+    }
+}
+
+/// `bytes` if they match `digest`; `what` names where they came from.
+fn verified(path: &str, digest: &Digest, bytes: Vec<u8>, what: &str) -> Result<Vec<u8>, StoreError> {
+    if digest.matches(&bytes) {
+        return Ok(bytes);
+    }
+    Err(StoreError(format!(
+        "the {what} of {path} does not match its digest ({} bytes received, {} expected); nothing of it was written",
+        bytes.len(),
+        digest.size_bytes
+    )))
+}
+
 /// Reads the entry of `action` and every blob it names. `outputs` are the node's declared output
 /// paths: an entry that lists others is refused, as is a blob that does not match its digest.
 pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<Lookup, StoreError> {
-    let Some(entry) = store.get(Space::Ac, action, ACTION_LIMIT)? else { return Ok(Lookup::Miss) };
+    match read_entry(store, action, outputs)? {
+        Some(entry) => entry.complete(store),
+        None => Ok(Lookup::Miss),
+    }
+}
+
+/// Reads the entry of `action` alone (one request), refusing one that lists other outputs than
+/// `outputs`, or whose inlined bytes do not match their digests; `None` when there is none.
+pub fn read_entry(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<Option<Entry>, StoreError> {
+    let Some(entry) = store.get(Space::Ac, action, ACTION_LIMIT)? else { return Ok(None) };
     let mut result = ActionResult::decode(entry.as_slice())
         .map_err(|_| StoreError(format!("the action-cache entry {action} is not an ActionResult")))?;
     if result.exit_code != 0 {
-        return Ok(Lookup::Miss);
+        return Ok(None);
     }
     let listed: Vec<&str> = result.output_files.iter().map(|file| file.path.as_str()).collect();
     if listed.len() != outputs.len() || outputs.iter().any(|path| !listed.contains(path)) {
@@ -178,8 +255,7 @@ pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<L
         serde_json::from_slice(&result.stdout_raw)
             .map_err(|_| StoreError(format!("the action-cache entry {action} holds no sprig metadata")))?
     };
-    // Each output's digest, and its bytes when the entry inlines them (or the file is empty, which
-    // needs none): those save the blob's request and are verified exactly as a blob is.
+    // Inlined bytes (and empty files) save the blob's request, and are verified exactly as a blob is.
     let mut wanted = Vec::with_capacity(outputs.len());
     for path in outputs {
         let file = result
@@ -193,40 +269,16 @@ pub fn lookup(store: &dyn BlobStore, action: &str, outputs: &[&str]) -> Result<L
                 .filter(|digest| digest.is_well_formed() && digest.size_bytes >= 0)
                 .cloned()
                 .ok_or_else(|| StoreError(format!("the action-cache entry {action} has no valid digest for {path}")))?;
-        let inlined = (!file.contents.is_empty() || digest.size_bytes == 0).then(|| std::mem::take(&mut file.contents));
-        wanted.push((*path, digest, inlined));
-    }
-    // The other blobs are asked for together: over a network a node then costs two round trips,
-    // not one per output. The answers are judged in declared order, as one after another would be.
-    let asked: Vec<(&str, &Digest)> =
-        wanted.iter().filter(|(_, _, inlined)| inlined.is_none()).map(|(path, digest, _)| (*path, digest)).collect();
-    let mut answers = fetch_together(store, &asked).into_iter();
-    let mut files = Vec::with_capacity(outputs.len());
-    for (path, digest, inlined) in &mut wanted {
-        let is_inlined = inlined.is_some();
-        let bytes = match inlined.take() {
-            Some(bytes) => bytes,
-            None => {
-                let answer = answers.next().unwrap_or_else(|| Err(StoreError("a blob went unanswered".into())));
-                let Some(bytes) = answer? else { return Ok(Lookup::Miss) };
-                bytes
-            }
-        };
-        if !digest.matches(&bytes) {
-            return Err(StoreError(format!(
-                "the {} of {path} does not match its digest ({} bytes received, {} expected); nothing of it was written",
-                if is_inlined { "bytes inlined in the entry" } else { "blob" },
-                bytes.len(),
-                digest.size_bytes
-            )));
-        }
-        files.push(bytes);
+        let inlined = (!file.contents.is_empty() || digest.size_bytes == 0)
+            .then(|| verified(path, &digest, std::mem::take(&mut file.contents), "bytes inlined in the entry"))
+            .transpose()?;
+        wanted.push(((*path).to_owned(), digest, inlined));
     }
     let conversion = result
         .execution_metadata
         .and_then(|metadata| metadata.virtual_execution_duration)
         .and_then(ProtoDuration::to_duration);
-    Ok(Lookup::Hit { files, meta, conversion })
+    Ok(Some(Entry { outputs: wanted, meta, conversion }))
 }
 
 /// What [`store`] writes for one node besides its outputs.
@@ -238,16 +290,19 @@ pub struct EntryOptions<'a> {
     /// Outputs of at most this many bytes are inlined in the entry too (within
     /// [`INLINE_ENTRY_BUDGET`], in declared order).
     pub inline_bytes: usize,
+    /// The node's [`chain_action_hash`], under which the same entry is stored too (nodes with an
+    /// input another node makes).
+    pub chain_action: Option<&'a str>,
 }
 
 type Answer = Result<Option<Vec<u8>>, StoreError>;
 
 /// `GET /cas/` of every digest at once (the first on this thread), answers in the given order.
-fn fetch_together(store: &dyn BlobStore, digests: &[(&str, &Digest)]) -> Vec<Answer> {
+fn fetch_together(store: &dyn BlobStore, digests: &[&Digest]) -> Vec<Answer> {
     let get = |digest: &Digest| store.get(Space::Cas, &digest.hash, digest.size_bytes as u64);
-    let Some(((_, first), rest)) = digests.split_first() else { return Vec::new() };
+    let Some((first, rest)) = digests.split_first() else { return Vec::new() };
     std::thread::scope(|scope| {
-        let others: Vec<_> = rest.iter().map(|(_, digest)| scope.spawn(move || get(digest))).collect();
+        let others: Vec<_> = rest.iter().map(|digest| scope.spawn(move || get(digest))).collect();
         let mut answers = vec![get(first)];
         answers.extend(
             others
@@ -309,7 +364,7 @@ impl Uploads {
 
 /// Uploads a node's outputs (`(path, bytes)` in declared order), each only if the server does not
 /// have it yet (a `HEAD` first, as `uploads` decides: outputs repeat across nodes and builds, and
-/// a `PUT` sends the bytes), and then its entry. Every output goes into the CAS, inlined or not, so
+/// a `PUT` sends the bytes), and then its entry (also under its chain action, if given). Every output goes into the CAS, inlined or not, so
 /// the entry stays valid for a server that drops inlined bytes or checks that its blobs exist.
 pub fn store(
     store: &dyn BlobStore,
@@ -318,7 +373,7 @@ pub fn store(
     entry: EntryOptions<'_>,
     uploads: &Uploads,
 ) -> Result<(), StoreError> {
-    let EntryOptions { meta, conversion, inline_bytes } = entry;
+    let EntryOptions { meta, conversion, inline_bytes, chain_action } = entry;
     let mut inline_left = INLINE_ENTRY_BUDGET;
     let mut output_files = Vec::with_capacity(outputs.len());
     for (path, bytes) in outputs {
@@ -355,7 +410,12 @@ pub fn store(
         virtual_execution_duration: Some(ProtoDuration::of(conversion)),
     };
     let result = ActionResult { output_files, exit_code: 0, stdout_raw, execution_metadata: Some(execution_metadata) };
-    store.put(Space::Ac, action, &result.encode_to_vec())
+    let encoded = result.encode_to_vec();
+    store.put(Space::Ac, action, &encoded)?;
+    match chain_action {
+        Some(chain_action) => store.put(Space::Ac, chain_action, &encoded),
+        None => Ok(()),
+    }
 }
 
 /// The store as one build uses it: at most `jobs` requests in flight (the others wait their turn),
@@ -476,9 +536,14 @@ mod tests {
     fn entry_round_trip_inlining(inline_bytes: usize) -> (MemoryStore, String) {
         let memory = MemoryStore::default();
         let action = action_hash(&[7; 32]);
-        let meta = NodeMeta { warnings: vec!["w".into()], extra_inputs: vec![("assets-src/a".into(), "00".into())] };
+        let meta = NodeMeta {
+            warnings: vec!["w".into()],
+            extra_inputs: vec![("assets-src/a".into(), "00".into())],
+            key: Some("blake3:07".into()),
+        };
         let outputs: [(&str, &[u8]); 3] = [("build-out/a", b"one"), ("build-out/b", b"one"), ("build-out/c", b"")];
-        let entry = EntryOptions { meta: &meta, conversion: Duration::from_micros(1500), inline_bytes };
+        let entry =
+            EntryOptions { meta: &meta, conversion: Duration::from_micros(1500), inline_bytes, chain_action: None };
         store(&memory, &action, &outputs, entry, &Default::default()).expect("store");
         (memory, action)
     }
@@ -533,7 +598,7 @@ mod tests {
             let memory = MemoryStore::default();
             let action = action_hash(&[3; 32]);
             let meta = NodeMeta::default();
-            let entry = EntryOptions { meta: &meta, conversion: Duration::ZERO, inline_bytes };
+            let entry = EntryOptions { meta: &meta, conversion: Duration::ZERO, inline_bytes, chain_action: None };
             store(&memory, &action, outputs, entry, &Default::default()).expect("store");
             let sizes: Vec<usize> = entry_of(&memory, &action).output_files.iter().map(|f| f.contents.len()).collect();
             sizes
@@ -588,7 +653,7 @@ mod tests {
         let second = action_hash(&[9; 32]);
         let outputs: [(&str, &[u8]); 2] = [("build-out/a", b"one"), ("build-out/d", b"two")];
         let meta = NodeMeta::default();
-        let entry = EntryOptions { meta: &meta, conversion: Duration::ZERO, inline_bytes: 0 };
+        let entry = EntryOptions { meta: &meta, conversion: Duration::ZERO, inline_bytes: 0, chain_action: None };
         store(&memory, &second, &outputs, entry, &Default::default()).expect("store");
         let puts = memory.puts.lock().expect("lock").clone();
         assert_eq!(cas_puts(&memory), 3);

@@ -1,7 +1,8 @@
 //! The remote cache in the engine, on the in-memory disk with an in-memory store: what one project
 //! uploads another downloads instead of running, a node whose discovered dependency has other
-//! bytes on the reader's disk runs instead, and the download leaves the reader's state as a build
-//! would (the next run is a no-op).
+//! bytes on the reader's disk runs instead (and so does the node below it, whose entry found by
+//! its chain key was made for another key), and the download leaves the reader's state as a build
+//! would (the next run is a no-op). A chain is looked up all at once, by its chain keys.
 
 use super::*;
 use crate::graph::remote::{BlobStore, MemoryStore, Remote, Space, StoreError};
@@ -49,11 +50,131 @@ fn what_one_project_uploads_another_downloads_unless_a_discovered_input_differs(
     assert_eq!(built(&summary), ["echo:a", "echo:b"]);
 
     // The entry of a says it read inc.txt with other bytes than this desk has: a runs, and so
-    // b (whose input changed) does too.
+    // b (whose input changed) does too. b's chain key is the same (it names a's sources, and
+    // inc.txt is none of them), but the entry found by it was made for another key of b: it is
+    // never written.
     let other = including("other\n");
     let summary = run_remote(&other, &store, false);
     assert_eq!((summary.built, summary.downloaded), (2, 0));
     assert_eq!(other.output("echo/a.txt"), "alpha\nother\n");
+    assert_eq!(other.output("echo/b.txt"), "b:alpha\nother\n");
+}
+
+/// `[echo.n0]` from a source, then `n1` uses `n0`, and so on: a chain `depth` nodes deep.
+fn echo_chain(depth: usize) -> TestProject {
+    let mut manifest = String::from("[echo.n0]\nsources = [\"n0.txt\"]\n");
+    for index in 1..depth {
+        manifest.push_str(&format!("[echo.n{index}]\nuses = [\"n{}\"]\nprefix = \"{index}:\"\n", index - 1));
+    }
+    let project = TestProject::new(&manifest);
+    project.write("n0.txt", "source\n");
+    project
+}
+
+/// A store whose reads take 30 ms, counting the action entries asked for and the most of them in
+/// flight at once.
+#[derive(Debug, Default)]
+struct FarStore {
+    memory: MemoryStore,
+    entries_asked: AtomicUsize,
+    in_flight: AtomicUsize,
+    peak: AtomicUsize,
+}
+
+impl BlobStore for FarStore {
+    fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError> {
+        if space == Space::Ac {
+            self.entries_asked.fetch_add(1, Ordering::SeqCst);
+            let now = self.in_flight.fetch_add(1, Ordering::SeqCst) + 1;
+            self.peak.fetch_max(now, Ordering::SeqCst);
+        }
+        std::thread::sleep(Duration::from_millis(30));
+        if space == Space::Ac {
+            self.in_flight.fetch_sub(1, Ordering::SeqCst);
+        }
+        self.memory.get(space, hash, limit)
+    }
+
+    fn contains(&self, space: Space, hash: &str) -> Result<bool, StoreError> {
+        self.memory.contains(space, hash)
+    }
+
+    fn put(&self, space: Space, hash: &str, bytes: &[u8]) -> Result<(), StoreError> {
+        self.memory.put(space, hash, bytes)
+    }
+}
+
+fn run_far(project: &TestProject, store: &Arc<FarStore>, upload: bool, inline_bytes: usize) -> Summary {
+    let remote =
+        Remote { store: store.clone(), upload, display: "far".into(), cost_model: false, jobs: 8, inline_bytes };
+    let options = BuildOptions { remote: Some(remote), ..options(Mode::Build, 1, 1, None) };
+    exec::run(&project.open().expect("open"), kinds_v1(), &options, &mut Reporter::silent()).expect("build")
+}
+
+#[test]
+fn a_chain_is_looked_up_at_once_by_its_chain_keys() {
+    const DEPTH: usize = 4;
+    let store = Arc::new(FarStore::default());
+    let ci = echo_chain(DEPTH);
+    assert_eq!(run_far(&ci, &store, true, 1 << 10).built, DEPTH);
+    // A node entry per node, and a chain entry per node with an input another node makes.
+    let entries = store.memory.blobs.lock().expect("lock").keys().filter(|(space, _)| *space == Space::Ac).count();
+    assert_eq!(entries, 2 * DEPTH - 1);
+    for inline_bytes in [1 << 10, 0] {
+        let store = Arc::new(FarStore::default());
+        run_far(&echo_chain(DEPTH), &store, true, inline_bytes);
+        store.entries_asked.store(0, Ordering::SeqCst);
+        store.peak.store(0, Ordering::SeqCst);
+        let desk = echo_chain(DEPTH);
+        let summary = run_far(&desk, &store, false, 0);
+        assert_eq!((summary.built, summary.downloaded), (0, DEPTH));
+        // One lookup per node, all in flight at once: the chain waits one round trip for its
+        // entries (two where the blobs are not inlined), not one per level.
+        assert_eq!(store.entries_asked.load(Ordering::SeqCst), DEPTH);
+        assert_eq!(store.peak.load(Ordering::SeqCst), DEPTH);
+        for index in 0..DEPTH {
+            let path = format!("echo/n{index}.txt");
+            assert_eq!(desk.output(&path), ci.output(&path));
+        }
+        let summary = run_far(&desk, &store, false, 0);
+        assert_eq!((summary.built, summary.downloaded, summary.up_to_date), (0, 0, DEPTH));
+    }
+}
+
+#[test]
+fn a_chain_below_a_changed_source_is_converted_and_entries_without_chain_keys_still_serve() {
+    const DEPTH: usize = 3;
+    let store = Arc::new(FarStore::default());
+    run_far(&echo_chain(DEPTH), &store, true, 1 << 10);
+    // The desk's source differs: nothing of the chain is in the cache, and nothing is written from
+    // it (the chain keys differ too).
+    let desk = echo_chain(DEPTH);
+    desk.write("n0.txt", "changed\n");
+    let summary = run_far(&desk, &store, false, 0);
+    assert_eq!((summary.built, summary.downloaded), (DEPTH, 0));
+    assert_eq!(desk.output("echo/n2.txt"), "2:1:changed\n");
+    // A cache without chain entries (as written before them): each node is found by its node key
+    // once its inputs are done, after its chain lookup missed.
+    let chain_entries: Vec<(Space, String)> = {
+        let puts = store.memory.puts.lock().expect("lock");
+        let blobs = store.memory.blobs.lock().expect("lock");
+        let entries: Vec<&(Space, String)> = puts.iter().filter(|(space, _)| *space == Space::Ac).collect();
+        // A chain entry is put after its node's entry, with the same bytes.
+        entries
+            .iter()
+            .enumerate()
+            .filter(|(at, entry)| entries[..*at].iter().any(|earlier| blobs[*earlier] == blobs[**entry]))
+            .map(|(_, entry)| (*entry).clone())
+            .collect()
+    };
+    assert_eq!(chain_entries.len(), DEPTH - 1);
+    store.memory.blobs.lock().expect("lock").retain(|key, _| !chain_entries.contains(key));
+    store.entries_asked.store(0, Ordering::SeqCst);
+    let desk = echo_chain(DEPTH);
+    let summary = run_far(&desk, &store, false, 0);
+    assert_eq!((summary.built, summary.downloaded), (0, DEPTH));
+    assert_eq!(store.entries_asked.load(Ordering::SeqCst), 2 * DEPTH - 1);
+    assert_eq!(desk.output("echo/n2.txt"), "2:1:source\n");
 }
 
 /// A store whose every read takes 50 ms (a server far slower than an echo node converts), counting
