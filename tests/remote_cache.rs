@@ -10,7 +10,8 @@
 //! request per node, and a tampered inlined output is refused like a tampered blob. Behind a proxy
 //! that delays each direction ([`latency_proxy`]): the round trip works, lookups fill
 //! `--remote-jobs` whatever `-j` is, and over 20 ms the cheap nodes convert locally and say why; a
-//! stalled server with many requests in flight costs one timeout.
+//! stalled server with many requests in flight costs one timeout, and a chain three deep is looked
+//! up all at once.
 
 mod graph_support;
 mod latency_proxy;
@@ -27,6 +28,9 @@ use graph_support::{Project, Run, differences};
 use latency_proxy::LatencyProxy;
 
 const EVERYTHING: usize = 7;
+/// The sample's nodes with an input another node makes (the two scenes and the copy of a copy):
+/// their entries are stored under their chain keys too.
+const CHAINED: usize = 3;
 const TOKEN: &str = "s3cret-token-for-the-remote-cache-test";
 
 /// nginx as a WebDAV store (or, with `answer_500`, a server that fails every request), stopped
@@ -253,8 +257,9 @@ fn a_cold_build_uploads_and_a_clean_checkout_downloads_everything() {
     let cold = build(&ci, &server.url(), &["--remote-upload"]);
     assert!(cold.stdout().contains(&format!("{EVERYTHING} built")), "{}", cold.all());
     assert_eq!(warnings(&cold), 0, "{}", cold.all());
-    // One action entry per node; the CAS holds each distinct output once.
-    assert_eq!(server.entries("ac").len(), EVERYTHING);
+    // One action entry per node, and one per chained node under its chain key; the CAS holds each
+    // distinct output once.
+    assert_eq!(server.entries("ac").len(), EVERYTHING + CHAINED);
     let distinct: std::collections::BTreeSet<Vec<u8>> = ci.snapshot().into_values().collect();
     let manifest_only = 1; // build-out/manifest.json is sprig's own, not a node's output
     assert_eq!(server.entries("cas").len(), distinct.len() - manifest_only);
@@ -413,6 +418,7 @@ fn inlined_entries_download_in_one_request_per_node_and_old_entries_are_still_re
     assert!(warm.stdout().contains(&format!("{EVERYTHING} downloaded, 0 built")), "{}", warm.all());
     assert_same_outputs(&desk, &reference);
     let asked: Vec<(String, String)> = requests(&server.access_log())[before..].to_vec();
+    // The chained nodes are found by their chain keys, so that is one request per node too.
     assert_eq!(asked.len(), EVERYTHING, "one request per node: {asked:?}");
     assert!(asked.iter().all(|(method, uri)| method == "GET" && uri.contains("/ac/")), "{asked:?}");
 
@@ -549,7 +555,7 @@ fn an_uploading_build_sends_no_blob_the_server_has() {
             .collect::<Vec<_>>()
     };
     assert_eq!(puts_in(second, "/cas/"), Vec::<String>::new(), "a blob was sent again");
-    assert_eq!(puts_in(second, "/ac/").len(), EVERYTHING);
+    assert_eq!(puts_in(second, "/ac/").len(), EVERYTHING + CHAINED);
     assert!(second.iter().any(|(method, uri)| method == "HEAD" && uri.contains("/cas/")));
     // Over both builds, every blob was sent exactly once.
     let mut cas_puts = puts_in(&all, "/cas/");
@@ -632,7 +638,7 @@ fn https_with_the_teams_own_ca_and_a_fallback_on_a_certificate_not_trusted() {
     let ci = clean_checkout(&reference);
     let cold = build_with(&ci, &server.url(), &["--remote-upload"], &trusted);
     assert_eq!(warnings(&cold), 0, "{}", cold.all());
-    assert_eq!(server.entries("ac").len(), EVERYTHING);
+    assert_eq!(server.entries("ac").len(), EVERYTHING + CHAINED);
     let desk = clean_checkout(&reference);
     let warm = build_with(&desk, &server.url(), &[], &trusted);
     assert!(warm.stdout().contains(&format!("{EVERYTHING} downloaded, 0 built")), "{}", warm.all());
@@ -661,6 +667,35 @@ fn https_with_the_teams_own_ca_and_a_fallback_on_a_certificate_not_trusted() {
         .expect("run sprig"));
     assert_ne!(run.code(), 0);
     assert!(run.stderr().contains("SPRIG_REMOTE_CA"), "{}", run.all());
+}
+
+/// Copies of copies: `c` from `b` from `a` from a source, a chain three levels deep.
+fn copy_chain() -> Project {
+    let project = Project::empty();
+    project.write("notes.txt", b"notes\n");
+    project.write("sprig.toml", b"[copy.a]\nsource = \"notes.txt\"\n[copy.b]\nfrom = \"a\"\n[copy.c]\nfrom = \"b\"\n");
+    project
+}
+
+#[test]
+fn over_a_20_ms_round_trip_a_chain_three_deep_is_looked_up_at_once() {
+    let Some(server) = nginx(false) else { return };
+    let ci = copy_chain();
+    build(&ci, &server.url(), &["--remote-upload"]);
+    assert_eq!(server.entries("ac").len(), 3 + 2, "b and c under their chain keys too");
+    let before = requests(&server.access_log()).len();
+    let proxy = LatencyProxy::start(server.port, Duration::from_millis(10));
+    let desk = clean_checkout(&ci);
+    let run = build(&desk, &proxy.url(), &["--message-format", "json"]);
+    assert_eq!(run.events("downloaded").len(), 3, "{}", run.all());
+    assert!(run.events("finished").is_empty(), "{}", run.all());
+    assert_eq!(desk.snapshot(), ci.snapshot());
+    // One lookup per node, the three in flight at once: the chain waits one round trip, not one
+    // per level (which would need one connection at a time, reused).
+    let asked = requests(&server.access_log())[before..].to_vec();
+    assert_eq!(asked.len(), 3, "{asked:?}");
+    assert!(asked.iter().all(|(method, uri)| method == "GET" && uri.contains("/ac/")), "{asked:?}");
+    assert_eq!((proxy.peak(), proxy.accepted()), (3, 3));
 }
 
 /// A project of `count` tiny distance fields (8x8 masks): the cheapest conversions sprig has.
@@ -715,7 +750,7 @@ fn over_a_5_ms_round_trip_a_cold_build_uploads_and_a_clean_checkout_downloads_ev
     let cold = build(&ci, &proxy.url(), &["--remote-upload"]);
     assert!(cold.stdout().contains(&format!("{EVERYTHING} built")), "{}", cold.all());
     assert_eq!(warnings(&cold), 0, "{}", cold.all());
-    assert_eq!(server.entries("ac").len(), EVERYTHING);
+    assert_eq!(server.entries("ac").len(), EVERYTHING + CHAINED);
     let desk = clean_checkout(&ci);
     let run = build(&desk, &proxy.url(), &["--message-format", "json"]);
     assert_eq!(run.events("downloaded").len(), EVERYTHING, "{}", run.all());

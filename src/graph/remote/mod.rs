@@ -129,9 +129,14 @@ const ACTION_CONTEXT: &[u8] = b"sprig asset graph node, remote cache version 1\0
 
 /// The action-cache key of a node key: lowercase hex SHA-256 of the prefix and the key.
 pub fn action_hash(node_key: &Hash) -> String {
-    let mut bytes = Vec::with_capacity(ACTION_CONTEXT.len() + node_key.len());
-    bytes.extend_from_slice(ACTION_CONTEXT);
-    bytes.extend_from_slice(node_key);
+    prefixed_sha256(ACTION_CONTEXT, node_key)
+}
+
+/// Lowercase hex SHA-256 of `context` followed by `key`.
+fn prefixed_sha256(context: &[u8], key: &Hash) -> String {
+    let mut bytes = Vec::with_capacity(context.len() + key.len());
+    bytes.extend_from_slice(context);
+    bytes.extend_from_slice(key);
     proto::sha256_hex(&bytes)
 }
 
@@ -141,10 +146,7 @@ const CHAIN_CONTEXT: &[u8] = b"sprig asset graph chain, remote cache version 1\0
 /// The action-cache key under which an uploader also stores a node's entry by its chain key
 /// ([`crate::graph::key::KeyParts::chain_key`]), so that a reader finds a whole chain at once.
 pub fn chain_action_hash(chain_key: &Hash) -> String {
-    let mut bytes = Vec::with_capacity(CHAIN_CONTEXT.len() + chain_key.len());
-    bytes.extend_from_slice(CHAIN_CONTEXT);
-    bytes.extend_from_slice(chain_key);
-    proto::sha256_hex(&bytes)
+    prefixed_sha256(CHAIN_CONTEXT, chain_key)
 }
 
 /// What sprig keeps beside the outputs (JSON in the entry's `stdout_raw`): what the stage warned,
@@ -744,5 +746,25 @@ mod tests {
         assert_eq!(a.len(), 64);
         assert_ne!(a, action_hash(&[1; 32]));
         assert_eq!(a, proto::sha256_hex(&[ACTION_CONTEXT, &[0u8; 32][..]].concat()));
+        // A chain key never meets a node key's entry, even with the same bytes.
+        assert_ne!(chain_action_hash(&[0; 32]), a);
+        assert_eq!(chain_action_hash(&[0; 32]), proto::sha256_hex(&[CHAIN_CONTEXT, &[0u8; 32][..]].concat()));
+    }
+
+    #[test]
+    fn an_entry_is_stored_under_its_chain_action_too_naming_its_key() {
+        let memory = MemoryStore::default();
+        let action = action_hash(&[4; 32]);
+        let chain = chain_action_hash(&[5; 32]);
+        let meta = NodeMeta { key: Some("blake3:04".into()), ..NodeMeta::default() };
+        let entry =
+            EntryOptions { meta: &meta, conversion: Duration::ZERO, inline_bytes: 0, chain_action: Some(&chain) };
+        store(&memory, &action, &[("build-out/a", b"one")], entry, &Default::default()).expect("store");
+        let puts = memory.puts.lock().expect("lock").clone();
+        assert_eq!(puts[puts.len() - 2..], [(Space::Ac, action.clone()), (Space::Ac, chain.clone())]);
+        let by_chain = read_entry(&memory, &chain, &["build-out/a"]).expect("read").expect("an entry");
+        assert_eq!(by_chain.meta.key.as_deref(), Some("blake3:04"));
+        assert_eq!(by_chain.size(), 3);
+        assert_eq!(lookup(&memory, &chain, &["build-out/a"]), lookup(&memory, &action, &["build-out/a"]));
     }
 }
