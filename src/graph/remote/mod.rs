@@ -10,6 +10,9 @@
 //! - [`BlobStore`]: the two key spaces, over HTTP ([`http::HttpStore`]) or, in tests, in memory.
 //! - [`lookup`] and [`store`]: one node's entry, read and verified, or written (blobs first,
 //!   the action entry last, so a reader never meets an entry whose blobs are not there yet).
+//!   [`read_entry`] reads the entry alone, [`Entry::complete`] fetches the blobs it does not inline.
+//! - [`chain_action_hash`]: where the same entry is stored by the node's chain key, so that a
+//!   reader finds a whole chain at once (its [`NodeMeta::key`] says which node key it was made for).
 //! - [`cost`]: whether a node is worth asking for, or cheaper to convert than to download.
 //! - [`Gate`]: at most [`Remote::jobs`] requests in flight for a build, whatever `-j` is (a request
 //!   waits on the network, not on a core), and none once the build has given up on the server.
