@@ -71,40 +71,7 @@ fn echo_chain(depth: usize) -> TestProject {
     project
 }
 
-/// A store whose reads take 30 ms, counting the action entries asked for and the most of them in
-/// flight at once.
-#[derive(Debug, Default)]
-struct FarStore {
-    memory: MemoryStore,
-    entries_asked: AtomicUsize,
-    in_flight: AtomicUsize,
-    peak: AtomicUsize,
-}
-
-impl BlobStore for FarStore {
-    fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError> {
-        if space == Space::Ac {
-            self.entries_asked.fetch_add(1, Ordering::SeqCst);
-            let now = self.in_flight.fetch_add(1, Ordering::SeqCst) + 1;
-            self.peak.fetch_max(now, Ordering::SeqCst);
-        }
-        std::thread::sleep(Duration::from_millis(30));
-        if space == Space::Ac {
-            self.in_flight.fetch_sub(1, Ordering::SeqCst);
-        }
-        self.memory.get(space, hash, limit)
-    }
-
-    fn contains(&self, space: Space, hash: &str) -> Result<bool, StoreError> {
-        self.memory.contains(space, hash)
-    }
-
-    fn put(&self, space: Space, hash: &str, bytes: &[u8]) -> Result<(), StoreError> {
-        self.memory.put(space, hash, bytes)
-    }
-}
-
-fn run_far(project: &TestProject, store: &Arc<FarStore>, upload: bool, inline_bytes: usize) -> Summary {
+fn run_far(project: &TestProject, store: &Arc<SlowStore>, upload: bool, inline_bytes: usize) -> Summary {
     let remote =
         Remote { store: store.clone(), upload, display: "far".into(), cost_model: false, jobs: 8, inline_bytes };
     let options = BuildOptions { remote: Some(remote), ..options(Mode::Build, 1, 1, None) };
@@ -114,14 +81,14 @@ fn run_far(project: &TestProject, store: &Arc<FarStore>, upload: bool, inline_by
 #[test]
 fn a_chain_is_looked_up_at_once_by_its_chain_keys() {
     const DEPTH: usize = 4;
-    let store = Arc::new(FarStore::default());
+    let store = Arc::new(SlowStore::default());
     let ci = echo_chain(DEPTH);
     assert_eq!(run_far(&ci, &store, true, 1 << 10).built, DEPTH);
     // A node entry per node, and a chain entry per node with an input another node makes.
     let entries = store.memory.blobs.lock().expect("lock").keys().filter(|(space, _)| *space == Space::Ac).count();
     assert_eq!(entries, 2 * DEPTH - 1);
     for inline_bytes in [1 << 10, 0] {
-        let store = Arc::new(FarStore::default());
+        let store = Arc::new(SlowStore::default());
         run_far(&echo_chain(DEPTH), &store, true, inline_bytes);
         store.entries_asked.store(0, Ordering::SeqCst);
         store.peak.store(0, Ordering::SeqCst);
@@ -144,7 +111,7 @@ fn a_chain_is_looked_up_at_once_by_its_chain_keys() {
 #[test]
 fn a_chain_below_a_changed_source_is_converted_and_entries_without_chain_keys_still_serve() {
     const DEPTH: usize = 3;
-    let store = Arc::new(FarStore::default());
+    let store = Arc::new(SlowStore::default());
     run_far(&echo_chain(DEPTH), &store, true, 1 << 10);
     // The desk's source differs: nothing of the chain is in the cache, and nothing is written from
     // it (the chain keys differ too).
@@ -178,19 +145,26 @@ fn a_chain_below_a_changed_source_is_converted_and_entries_without_chain_keys_st
 }
 
 /// A store whose every read takes 50 ms (a server far slower than an echo node converts), counting
-/// the action entries asked for.
+/// the action entries asked for and the most of them in flight at once.
 #[derive(Debug, Default)]
 struct SlowStore {
     memory: MemoryStore,
     entries_asked: AtomicUsize,
+    in_flight: AtomicUsize,
+    peak: AtomicUsize,
 }
 
 impl BlobStore for SlowStore {
     fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError> {
         if space == Space::Ac {
             self.entries_asked.fetch_add(1, Ordering::SeqCst);
+            let now = self.in_flight.fetch_add(1, Ordering::SeqCst) + 1;
+            self.peak.fetch_max(now, Ordering::SeqCst);
         }
         std::thread::sleep(Duration::from_millis(50));
+        if space == Space::Ac {
+            self.in_flight.fetch_sub(1, Ordering::SeqCst);
+        }
         self.memory.get(space, hash, limit)
     }
 
