@@ -238,19 +238,17 @@ pub fn convert(
     let resized = (width, height) != (source_width, source_height);
     // A lone 8-bit output at source size is quantised straight into its file's buffer.
     let one_pass = match outputs {
-        [request] if !resized && !settings.subpixel && settings.method == super::Method::DeadReckoning => {
-            match request.kind {
-                OutputKind::Dds if !settings.mips => Some(OnePass::A8Dds(a8_header(settings))),
-                OutputKind::Tga => Some(OnePass::Tga),
-                _ => None,
-            }
-        }
+        [request] if !resized && !settings.subpixel => match request.kind {
+            OutputKind::Dds if !settings.mips => Some(OnePass::A8Dds(a8_header(settings))),
+            OutputKind::Tga => Some(OnePass::Tga),
+            _ => None,
+        },
         _ => None,
     };
     let milliseconds_since = |started: Instant| started.elapsed().as_secs_f64() * 1e3;
     let started = Instant::now();
     let (encoded, transform_ms) = if let Some(one_pass) = one_pass {
-        let payload = quantised_in_one_pass(&decoded.mask, settings.spread, one_pass);
+        let payload = quantised_in_one_pass(&decoded.mask, settings.method, settings.spread, one_pass);
         (payload.map(Encoded::Quantised), milliseconds_since(started))
     } else {
         let field = transform(&decoded, settings);
@@ -418,22 +416,23 @@ enum OnePass {
     Tga,
 }
 
-/// The file (A8 DDS or gray TGA) of `mask`'s dead-reckoning field with `spread`, quantised
-/// straight into the file's buffer: no separate texel buffer and no copy. On one thread each row
-/// is encoded as the backward pass finishes it, so there is no float field either (the forward
-/// offsets go to huge pages, the largest buffer of the run: [`crate::huge_pages`]). On more, the
-/// bands' field is encoded rows in parallel, which is faster than one band with no field.
-fn quantised_in_one_pass(mask: &Mask, spread: f32, file: OnePass) -> Result<Vec<u8>> {
+/// The file (A8 DDS or gray TGA) of `mask`'s field by `method` with `spread`, quantised
+/// straight into the file's buffer: no separate texel buffer and no copy. Dead reckoning on one
+/// thread encodes each row as the backward pass finishes it, so there is no float field either
+/// (the forward offsets go to huge pages, the largest buffer of the run: [`crate::huge_pages`]).
+/// Otherwise the field's rows are encoded in parallel, which on two threads is faster than one
+/// band with no field.
+fn quantised_in_one_pass(mask: &Mask, method: super::Method, spread: f32, file: OnePass) -> Result<Vec<u8>> {
     let row_len = mask.width;
     let fill = |texels: &mut [u8]| {
-        if rayon::current_num_threads() < 2 {
+        if method == super::Method::DeadReckoning && rayon::current_num_threads() < 2 {
             let mut offsets = crate::huge_pages::zeroed::<i32>(texels.len());
             super::dead_reckoning::for_each_field_row(mask, &mut offsets, |y, row| {
                 quantize::encode_into(&mut texels[y * row_len..][..row_len], row, spread);
             });
         } else {
             use rayon::prelude::*;
-            let field = super::dead_reckoning::signed_field(mask);
+            let field = super::signed_field(mask, method);
             texels.par_chunks_mut(row_len).zip(field.values.par_chunks(row_len)).for_each(|(bytes, row)| {
                 quantize::encode_into(bytes, row, spread);
             });
@@ -466,7 +465,7 @@ fn sidecar_channel(channel: Channel) -> SdfChannel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sdf::dead_reckoning;
+    use crate::sdf::{Method, dead_reckoning};
     use sprig_runtime::sim::rng::SplitMix64;
 
     /// Noise at `density` %, or (density over 100) a few random discs.
@@ -522,8 +521,13 @@ mod tests {
         for (width, height) in SIZES {
             for density in [0, 3, 50, 100, 101] {
                 let mask = random_mask(width, height, density, &mut random);
-                let field = dead_reckoning::signed_field(&mask);
-                for (spread, header) in [(8.0, A8Header::Legacy), (2.5, A8Header::Dx10), (0.25, A8Header::Legacy)] {
+                for (method, spread, header) in [
+                    (Method::DeadReckoning, 8.0, A8Header::Legacy),
+                    (Method::DeadReckoning, 2.5, A8Header::Dx10),
+                    (Method::DeadReckoning, 0.25, A8Header::Legacy),
+                    (Method::Exact, 2.5, A8Header::Legacy),
+                ] {
+                    let field = crate::sdf::signed_field(&mask, method);
                     let want =
                         dds::encode_a8(width as u32, height as u32, &[quantize::encode_field(&field, spread)], header)
                             .expect("encode");
@@ -531,9 +535,11 @@ mod tests {
                         image_io::encode_tga_gray(width, height, &quantize::encode_field(&field, spread)).expect("tga");
                     for pool in &pools {
                         let threads = pool.current_num_threads();
-                        let case = format!("{width}x{height} at {density}, spread {spread}, {threads} threads");
-                        let one_pass =
-                            |file| pool.install(|| quantised_in_one_pass(&mask, spread, file)).expect("one pass");
+                        let case =
+                            format!("{width}x{height} at {density}, {method:?}, spread {spread}, {threads} threads");
+                        let one_pass = |file| {
+                            pool.install(|| quantised_in_one_pass(&mask, method, spread, file)).expect("one pass")
+                        };
                         assert!(one_pass(OnePass::A8Dds(header)) == want, "{case}, {header:?}");
                         assert!(one_pass(OnePass::Tga) == want_tga, "{case}, TGA");
                     }
@@ -569,8 +575,10 @@ mod tests {
                 let mask = random_mask(width, height, density, &mut random);
                 let brute = mask.inside.iter().filter(|&&inside| inside).count() as u64;
                 for name in ["m.tga", "m.png"] {
-                    for dx10 in [false, true] {
-                        let settings = SdfSettings { dx10, ..SdfSettings::default() };
+                    for (dx10, method) in
+                        [(false, Method::DeadReckoning), (true, Method::DeadReckoning), (false, Method::Exact)]
+                    {
+                        let settings = SdfSettings { dx10, method, ..SdfSettings::default() };
                         for output in ["f.dds", "f.tga"] {
                             // Alone (the one-pass route, on one thread and on three), and beside a PFM
                             // (the field route).
@@ -580,7 +588,7 @@ mod tests {
                                 let alone = pool.install(|| convert_mask(&mask, name, &settings, &[output]));
                                 let (alone_file, beside_file) = (&alone.files[0], &beside.files[0]);
                                 let case = format!(
-                                    "{width}x{height} {density} {name} {dx10} {output}, {} threads",
+                                    "{width}x{height} {density} {name} {dx10} {method:?} {output}, {} threads",
                                     pool.current_num_threads()
                                 );
                                 assert!(alone_file.payload == beside_file.payload, "{case}");
