@@ -23,13 +23,13 @@
 //! while being written, before any old file was touched, and is removed. Rolling back is
 //! idempotent, so a kill during recovery is recovered by the next one.
 
+use std::fs::Metadata;
 use std::io;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow};
 use serde::{Deserialize, Serialize};
 
-use super::FileSig;
 use super::fault;
 use crate::fsio::PendingFile;
 
@@ -54,8 +54,8 @@ struct Entry {
 }
 
 /// Replaces every file of `files` or none of them (see the module's comment), and returns the
-/// signature each has in place, in order (read from the open files: no path is looked up again).
-pub(super) fn write_together(files: &[(PathBuf, &[u8])], journal_folder: &Path) -> Result<Vec<FileSig>> {
+/// metadata each has in place, in order (read from the open files: no path is looked up again).
+pub(super) fn write_together(files: &[(PathBuf, &[u8])], journal_folder: &Path) -> Result<Vec<Metadata>> {
     let mut staged = Vec::with_capacity(files.len());
     let mut has_old = Vec::with_capacity(files.len());
     for (path, bytes) in files {
@@ -86,7 +86,7 @@ pub(super) fn write_together(files: &[(PathBuf, &[u8])], journal_folder: &Path) 
                 Err(error) => return Err(error),
             }
         }
-        return signatures(&placed);
+        return metadata_of(&placed);
     }
     let entries: Vec<Entry> = staged
         .iter()
@@ -128,16 +128,15 @@ pub(super) fn write_together(files: &[(PathBuf, &[u8])], journal_folder: &Path) 
             let _ = std::fs::remove_file(backup);
         }
     }
-    signatures(&placed)
+    metadata_of(&placed)
 }
 
-/// The signature of each placed file, from its open handle.
-fn signatures(placed: &[(PathBuf, std::fs::File)]) -> Result<Vec<FileSig>> {
+/// The metadata of each placed file, from its open handle.
+fn metadata_of(placed: &[(PathBuf, std::fs::File)]) -> Result<Vec<Metadata>> {
     placed
         .iter()
         .map(|(destination, file)| {
-            let metadata = file.metadata().with_context(|| format!("{}: cannot read back", destination.display()))?;
-            Ok(super::real::signature(&metadata))
+            file.metadata().with_context(|| format!("{}: cannot read back", destination.display()))
         })
         .collect()
 }
@@ -292,17 +291,20 @@ mod tests {
         assert_eq!(std::fs::read_dir(&journal).expect("list").count(), 0);
     }
 
-    /// New files (no old versions): no journal is written, each signature is the placed file's,
+    /// New files (no old versions): no journal is written, each metadata is the placed file's,
     /// and a failure placing the second removes the first.
+    #[cfg(unix)]
     #[test]
     fn a_commit_of_new_files_needs_no_journal_and_fails_whole() {
-        use crate::graph::disk::Disk;
+        use std::os::unix::fs::MetadataExt;
         let folder = tempfile::tempdir().expect("temp dir");
         let (first, second) = (folder.path().join("out/a"), folder.path().join("out/b"));
         let journal = folder.path().join("journal");
-        let sigs = write_together(&[(first.clone(), b"new a"), (second.clone(), b"new b")], &journal).expect("commit");
-        let disk = crate::graph::disk::real::RealDisk;
-        assert_eq!(sigs, [disk.lstat(&first).expect("a").sig, disk.lstat(&second).expect("b").sig]);
+        let placed =
+            write_together(&[(first.clone(), b"new a"), (second.clone(), b"new b")], &journal).expect("commit");
+        let identity = |metadata: &Metadata| (metadata.ino(), metadata.len(), metadata.ctime(), metadata.ctime_nsec());
+        let fresh = [&first, &second].map(|path| identity(&std::fs::symlink_metadata(path).expect("lstat")));
+        assert_eq!(placed.iter().map(identity).collect::<Vec<_>>(), fresh);
         assert_eq!(std::fs::read(&second).expect("read"), b"new b");
         assert!(!journal.exists(), "no journal for files that had no old version");
 

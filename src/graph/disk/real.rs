@@ -124,7 +124,7 @@ impl Disk for RealDisk {
     }
 
     fn write_together(&self, files: &[(PathBuf, &[u8])], journal: &Path) -> Result<Vec<FileSig>> {
-        commit::write_together(files, journal)
+        Ok(commit::write_together(files, journal)?.iter().map(signature).collect())
     }
 
     fn recover_commits(&self, journal: &Path) -> Result<usize> {
