@@ -266,22 +266,31 @@ fn folder_of(destination: &Path) -> &Path {
     destination.parent().filter(|parent| !parent.as_os_str().is_empty()).unwrap_or(Path::new("."))
 }
 
-/// A file under a temporary name beside `destination` (its folder created if missing).
-fn named_file_in(folder: &Path, destination: &Path) -> Result<tempfile::NamedTempFile> {
+/// Calls `make` with a builder of temporary names beside `destination`: hidden, after it, and
+/// ending as [`is_temporary`] expects, so an interrupted run's leftovers are swept.
+fn with_temporary_names<R>(destination: &Path, make: impl FnOnce(&mut tempfile::Builder<'_, '_>) -> R) -> R {
     let file_name = destination.file_name().map(|name| name.to_string_lossy().into_owned()).unwrap_or_default();
     let prefix = format!(".{file_name}.");
     let mut builder = tempfile::Builder::new();
     builder.prefix(&prefix).suffix(TEMPORARY_SUFFIX);
-    #[cfg(unix)]
-    builder.permissions(output_permissions());
-    let cannot_create = || format!("{}: cannot create a temporary file", folder.display());
-    match builder.tempfile_in(folder) {
-        Err(error) if error.kind() == std::io::ErrorKind::NotFound => {
-            fs::create_dir_all(folder).with_context(|| format!("{}: cannot create the folder", folder.display()))?;
-            builder.tempfile_in(folder).with_context(cannot_create)
+    make(&mut builder)
+}
+
+/// A file under a temporary name beside `destination` (its folder created if missing).
+fn named_file_in(folder: &Path, destination: &Path) -> Result<tempfile::NamedTempFile> {
+    with_temporary_names(destination, |builder| {
+        #[cfg(unix)]
+        builder.permissions(output_permissions());
+        let cannot_create = || format!("{}: cannot create a temporary file", folder.display());
+        match builder.tempfile_in(folder) {
+            Err(error) if error.kind() == std::io::ErrorKind::NotFound => {
+                fs::create_dir_all(folder)
+                    .with_context(|| format!("{}: cannot create the folder", folder.display()))?;
+                builder.tempfile_in(folder).with_context(cannot_create)
+            }
+            other => other.with_context(cannot_create),
         }
-        other => other.with_context(cannot_create),
-    }
+    })
 }
 
 #[cfg(target_os = "linux")]
@@ -358,12 +367,9 @@ fn place_unnamed(file: &fs::File, destination: &Path) -> Result<()> {
         Err(error) => error,
     };
     let folder = folder_of(destination);
-    let file_name = destination.file_name().map(|name| name.to_string_lossy().into_owned()).unwrap_or_default();
-    let prefix = format!(".{file_name}.");
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(&prefix).suffix(TEMPORARY_SUFFIX);
     let temporary = if error.kind() == std::io::ErrorKind::AlreadyExists {
-        builder.make_in(folder, |path| unnamed::link(file, path))?.into_temp_path()
+        with_temporary_names(destination, |builder| builder.make_in(folder, |path| unnamed::link(file, path)))?
+            .into_temp_path()
     } else {
         let mut copy = named_file_in(folder, destination)?;
         let mut reader = file;
