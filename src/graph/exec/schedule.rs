@@ -58,6 +58,16 @@ enum Chain {
     Done,
 }
 
+/// What a node's chain lookup leaves for the node once its own key is known.
+enum ByChain {
+    /// Still in flight: the node waits for it.
+    InFlight,
+    /// Found and made for the node's key: written without asking again.
+    Found(Box<Prefetched>),
+    /// Nothing: the node goes to the cost model and the cache as any other.
+    No,
+}
+
 /// Closes the request threads' queue when dropped.
 struct CloseOnDrop<'a, 'b>(&'a RemoteRun<'b>);
 
@@ -157,33 +167,20 @@ impl Session<'_> {
                             continue;
                         };
                         asks[index] = Some(ask);
-                        // A node found by its chain key is paid for already: written if the entry
-                        // was made for its key, else asked for by that key as any other.
-                        let prefetched = match std::mem::replace(&mut chains[index], Chain::Done) {
-                            Chain::InFlight { .. } => {
-                                chains[index] = Chain::InFlight { awaited: true };
-                                true
-                            }
-                            Chain::Found(found) if found.made_for(ask.key()) => {
-                                chains[index] = Chain::Committing;
-                                remote.commit(index, found);
-                                remote_pending += 1;
-                                true
-                            }
-                            _ => false,
+                        // A node looked up by its chain key is paid for already: written if the
+                        // entry was made for its key, else asked for by that key as any other.
+                        let by_chain = match std::mem::replace(&mut chains[index], Chain::Done) {
+                            Chain::InFlight { .. } => ByChain::InFlight,
+                            Chain::Found(found) if found.made_for(ask.key()) => ByChain::Found(found),
+                            _ => ByChain::No,
                         };
-                        if prefetched {
-                            queued.remove(position);
-                            self.status[index] = Status::Running;
-                            announced[index] = true;
-                            reporter.event(&Event::Started { node: &node.id });
-                            continue;
-                        }
-                        let choice = remote.choose(node, &ask);
-                        if choice != Choice::Ask {
-                            reasons[index] = choice.reason();
-                            position += 1;
-                            continue;
+                        if matches!(by_chain, ByChain::No) {
+                            let choice = remote.choose(node, &ask);
+                            if choice != Choice::Ask {
+                                reasons[index] = choice.reason();
+                                position += 1;
+                                continue;
+                            }
                         }
                         if !self.running_marker
                             && let Err(error) = self.mark_running()
@@ -199,9 +196,19 @@ impl Session<'_> {
                             threads_started = true;
                             start_threads();
                         }
-                        remote.look_up(index, &ask);
-                        remote_pending += 1;
-                        remote_pending += prefetch_below(index, graph, &self.status, &mut chains, remote);
+                        match by_chain {
+                            ByChain::InFlight => chains[index] = Chain::InFlight { awaited: true },
+                            ByChain::Found(found) => {
+                                chains[index] = Chain::Committing;
+                                remote.commit(index, found);
+                                remote_pending += 1;
+                            }
+                            ByChain::No => {
+                                remote.look_up(index, &ask);
+                                remote_pending += 1;
+                                remote_pending += prefetch_below(index, graph, &self.status, &mut chains, remote);
+                            }
+                        }
                     }
                     // Start what fits: -j, the heavy pool, and a jobserver token per extra job. While
                     // the cache is on, a node starts here once the cache was asked or passed over.
