@@ -227,17 +227,29 @@ impl PendingFile {
     /// missing. `named`: under a temporary name in any case (cheaper when a file is to be
     /// replaced, since linking cannot replace one).
     pub fn write(destination: &Path, bytes: &[u8], named: bool) -> Result<Self> {
-        let folder = folder_of(destination);
-        let unnamed = if named { None } else { unnamed_file_in(folder)? };
-        let (mut file, named) = match unnamed {
-            Some(file) => (file, None),
+        let unnamed = if named { None } else { Self::unnamed(destination)? };
+        let mut pending = match unnamed {
+            Some(pending) => pending,
             None => {
-                let (file, path) = named_file_in(folder, destination)?.into_parts();
-                (file, Some(path))
+                let (file, path) = named_file_in(folder_of(destination), destination)?.into_parts();
+                Self { file, destination: destination.to_path_buf(), named: Some(path) }
             }
         };
-        file.write_all(bytes).with_context(|| format!("{}: cannot write", destination.display()))?;
-        Ok(Self { file, destination: destination.to_path_buf(), named })
+        pending.file.write_all(bytes).with_context(|| format!("{}: cannot write", destination.display()))?;
+        Ok(pending)
+    }
+
+    /// An empty file with no name in `destination`'s folder (created if missing), for the caller
+    /// to fill through [`PendingFile::file`] before placing it: bytes that turn out wrong never
+    /// had a name. `None` where the file system gives no unnamed files.
+    pub fn unnamed(destination: &Path) -> Result<Option<Self>> {
+        let file = unnamed_file_in(folder_of(destination))?;
+        Ok(file.map(|file| Self { file, destination: destination.to_path_buf(), named: None }))
+    }
+
+    /// The file being written.
+    pub fn file(&mut self) -> &mut fs::File {
+        &mut self.file
     }
 
     /// The temporary name, when the file has one.

@@ -66,6 +66,49 @@ pub(super) fn write_together(files: &[(PathBuf, &[u8])], journal_folder: &Path) 
         has_old.push(old);
         fault::step(format_args!("staged {}", path.display()));
     }
+    commit_staged(staged, &has_old, journal_folder)
+}
+
+/// [`write_together`] of files whose bytes `fill` writes, each on a thread of its own (the first
+/// on this one). A new file is filled while it has no name; one that replaces an old file, or
+/// where the file system gives no unnamed files, is filled in memory and then staged as
+/// [`write_together`] stages it. So bytes `fill` did not finish never have a name, and when it
+/// fails on any file none is placed: the first failure, in order, is returned.
+pub(super) fn write_together_from(paths: &[PathBuf], fill: &super::Fill<'_>, journal_folder: &Path) -> Result<Vec<Metadata>> {
+    let has_old: Vec<bool> = paths.iter().map(|path| std::fs::symlink_metadata(path).is_ok()).collect();
+    let stage = |index: usize| -> Result<PendingFile> {
+        let path = &paths[index];
+        if !has_old[index]
+            && let Some(mut pending) = PendingFile::unnamed(path)?
+        {
+            fill(index, pending.file())?;
+            return Ok(pending);
+        }
+        let mut bytes = Vec::new();
+        fill(index, &mut bytes)?;
+        PendingFile::write(path, &bytes, has_old[index])
+    };
+    let stage = &stage;
+    let staged: Vec<Result<PendingFile>> = std::thread::scope(|scope| {
+        let others: Vec<_> = (1..paths.len()).map(|index| scope.spawn(move || stage(index))).collect();
+        let mut staged = Vec::with_capacity(paths.len());
+        if !paths.is_empty() {
+            staged.push(stage(0));
+        }
+        staged.extend(others.into_iter().map(|other| other.join().unwrap_or_else(|_| Err(anyhow!("a writing thread panicked")))));
+        staged
+    });
+    // A failure drops every staged file, which deletes it.
+    let staged = staged.into_iter().collect::<Result<Vec<_>>>()?;
+    for path in paths {
+        fault::step(format_args!("staged {}", path.display()));
+    }
+    commit_staged(staged, &has_old, journal_folder)
+}
+
+/// Places staged files (`has_old`: whether each replaces one) all or none, as the module's comment
+/// says.
+fn commit_staged(staged: Vec<PendingFile>, has_old: &[bool], journal_folder: &Path) -> Result<Vec<Metadata>> {
     if staged.len() <= 1 || !has_old.contains(&true) {
         // One rename is atomic by itself. Files that had no old version need no journal: a
         // node's outputs are trusted only once its record is saved, after the last is in place,
@@ -90,7 +133,7 @@ pub(super) fn write_together(files: &[(PathBuf, &[u8])], journal_folder: &Path) 
     }
     let entries: Vec<Entry> = staged
         .iter()
-        .zip(&has_old)
+        .zip(has_old)
         .map(|(pending, &old)| Entry {
             destination: pending.destination().to_path_buf(),
             backup: pending.temporary_path().filter(|_| old).map(backup_name),

@@ -74,6 +74,24 @@ pub trait Disk: Send + Sync + fmt::Debug {
     /// the journal, per old file set aside, per file renamed, and the commit.
     fn write_together(&self, files: &[(PathBuf, &[u8])], journal: &Path) -> anyhow::Result<Vec<FileSig>>;
 
+    /// [`Disk::write_together`] of files whose bytes `fill` writes (`fill(index, writer)` for
+    /// file `index` of `paths`, possibly on threads of their own), so that a download goes to its
+    /// file as it arrives rather than through memory. When `fill` fails on any file, none is
+    /// placed and the first failure (in order) is returned; bytes it did not finish are never
+    /// under a name (the real disk fills a new file before it has one, and a replacing one in
+    /// memory first).
+    fn write_together_from(&self, paths: &[PathBuf], fill: &Fill<'_>, journal: &Path) -> anyhow::Result<Vec<FileSig>> {
+        let mut contents = Vec::with_capacity(paths.len());
+        for index in 0..paths.len() {
+            let mut bytes = Vec::new();
+            fill(index, &mut bytes)?;
+            contents.push(bytes);
+        }
+        let files: Vec<(PathBuf, &[u8])> =
+            paths.iter().cloned().zip(contents.iter().map(Vec::as_slice)).collect();
+        self.write_together(&files, journal)
+    }
+
     /// Rolls back the commits of [`Disk::write_together`] that a killed run left unfinished, from
     /// their journals in `journal`: every destination gets its old file back. Returns how many
     /// destinations were rolled back. Run before temporary files are swept (the backups are
@@ -132,6 +150,9 @@ pub trait Disk: Send + Sync + fmt::Debug {
             .map_err(|_| io::Error::new(io::ErrorKind::InvalidData, "stream did not contain valid UTF-8"))
     }
 }
+
+/// Writes the bytes of file `index` of a [`Disk::write_together_from`] to the writer given.
+pub type Fill<'a> = dyn Fn(usize, &mut dyn io::Write) -> anyhow::Result<()> + Sync + 'a;
 
 /// The context of a failed operation on `path`: `cannot("list", folder)` says
 /// `build-out/x: cannot list`.

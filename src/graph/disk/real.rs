@@ -127,6 +127,10 @@ impl Disk for RealDisk {
         Ok(commit::write_together(files, journal)?.iter().map(signature).collect())
     }
 
+    fn write_together_from(&self, paths: &[PathBuf], fill: &super::Fill<'_>, journal: &Path) -> Result<Vec<FileSig>> {
+        Ok(commit::write_together_from(paths, fill, journal)?.iter().map(signature).collect())
+    }
+
     fn recover_commits(&self, journal: &Path) -> Result<usize> {
         commit::recover(journal)
     }

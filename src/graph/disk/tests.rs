@@ -104,6 +104,65 @@ fn the_real_disk_behaves_like_a_disk() {
     behaves_like_a_disk(&RealDisk, folder.path());
 }
 
+/// Files filled through a writer: placed together with the bytes written; when one fill fails,
+/// none is placed, old files keep their bytes and nothing else is left in the folder (on the real
+/// disk the new files had no name while filled, the replaced one was filled in memory).
+fn fills_files_together(disk: &dyn Disk, root: &Path) {
+    let folder = root.join("filled");
+    let journal = root.join("journal");
+    let old = folder.join("old.bin");
+    disk.write_atomic(&old, b"before").expect("write");
+    let new = folder.join("new.bin");
+    let big: Vec<u8> = (0..300_000u32).map(|index| (index * 7 % 251) as u8).collect();
+    let contents = [b"after".to_vec(), big];
+    let paths = [old.clone(), new.clone()];
+    let failing = |index: usize, out: &mut dyn std::io::Write| -> anyhow::Result<()> {
+        // Half of each file is written, then the second one fails.
+        let bytes = &contents[index];
+        out.write_all(&bytes[..bytes.len() / 2])?;
+        anyhow::ensure!(index == 0, "the blob did not match");
+        out.write_all(&bytes[bytes.len() / 2..])?;
+        Ok(())
+    };
+    let error = disk.write_together_from(&paths, &failing, &journal).expect_err("the second fails");
+    assert!(format!("{error:#}").contains("the blob did not match"), "{error:#}");
+    assert_eq!(disk.read(&old).expect("read"), b"before");
+    assert!(!disk.exists(&new));
+    let listed: Vec<_> = disk.list(&folder).expect("list").into_iter().map(|entry| entry.name).collect();
+    assert_eq!(listed, ["old.bin"], "nothing half written is left");
+
+    // What the folder shows once each file is filled, before any is placed.
+    let seen_while_filling = std::sync::Mutex::new(Vec::new());
+    let whole = |index: usize, out: &mut dyn std::io::Write| -> anyhow::Result<()> {
+        for piece in contents[index].chunks(4096) {
+            out.write_all(piece)?;
+        }
+        let names: Vec<_> = disk.list(&folder)?.into_iter().map(|entry| entry.name).collect();
+        seen_while_filling.lock().expect("lock").push(names);
+        Ok(())
+    };
+    let sigs = disk.write_together_from(&paths, &whole, &journal).expect("both");
+    assert_eq!(seen_while_filling.into_inner().expect("lock"), [["old.bin"], ["old.bin"]]);
+    for ((path, bytes), sig) in paths.iter().zip(&contents).zip(&sigs) {
+        assert_eq!(disk.read(path).expect("read"), *bytes);
+        assert_eq!(*sig, disk.lstat(path).expect("lstat").sig);
+    }
+    let mut listed: Vec<_> = disk.list(&folder).expect("list").into_iter().map(|entry| entry.name).collect();
+    listed.sort();
+    assert_eq!(listed, ["new.bin", "old.bin"]);
+}
+
+#[test]
+fn the_real_disk_fills_files_together() {
+    let folder = tempfile::tempdir().expect("tempdir");
+    fills_files_together(&RealDisk, folder.path());
+}
+
+#[test]
+fn the_memory_disk_fills_files_together() {
+    fills_files_together(&MemoryDisk::new(), Path::new("/project"));
+}
+
 #[test]
 fn the_memory_disk_behaves_like_a_disk() {
     behaves_like_a_disk(&MemoryDisk::new(), Path::new("/project"));

@@ -25,6 +25,7 @@ use anyhow::Result;
 
 use super::node::Executed;
 use super::session::{Session, key_files, key_parts};
+use crate::graph::disk::FileSig;
 use crate::graph::files::{self, FileState, Hash};
 use crate::graph::paths::{Project, ProjectPath, Root};
 use crate::graph::plan::Node;
@@ -331,7 +332,14 @@ impl<'a> RemoteRun<'a> {
             match task {
                 Task::Lookup { index, action, key } => {
                     let node = &nodes[index];
-                    let found = if gate.is_off() { Ok(None) } else { download(project, node, gate, &action, &key) };
+                    // An uploading build found by node key what its chain key did not find (an
+                    // older cache's entry): it stores the entry under the chain key too.
+                    let backfill = self.chain_actions.get(index).cloned().flatten().filter(|_| remote.upload);
+                    let found = if gate.is_off() {
+                        Ok(None)
+                    } else {
+                        download(project, node, gate, &action, &key, backfill.as_deref())
+                    };
                     self.hand_back(remote, index, found, &answer);
                 }
                 Task::Prefetch { index, action } => {
@@ -490,41 +498,142 @@ impl Session<'_> {
 
 /// A hit, verified and written, with its size and the conversion time its entry reports; `None`
 /// on a miss (also when a source the node read beyond its inputs now has other bytes than when the
-/// entry was made).
+/// entry was made). Blobs the entry does not inline go from the network straight into their
+/// unnamed files, verified and hashed on the way ([`remote::Verifying`]), and are placed only
+/// once every one matched its digest. `backfill`: a chain action to store the entry under too,
+/// once it is written.
 fn download(
     project: &Project,
     node: &Node,
     store: &dyn BlobStore,
     action: &str,
     key: &Hash,
+    backfill: Option<&str>,
 ) -> Result<Option<(Executed, u64, Option<Duration>)>, StoreError> {
     let started = Instant::now();
     let paths: Vec<&str> = node.outputs.iter().map(ProjectPath::as_str).collect();
-    let Lookup::Hit { files: blobs, meta, conversion } = remote::lookup(store, action, &paths)? else {
-        return Ok(None);
-    };
+    let Some(entry) = remote::read_entry(store, action, &paths)? else { return Ok(None) };
     // Entries since chain keys name the key they were made for: another one is the server's mix-up.
-    if meta.key.as_ref().is_some_and(|made_for| *made_for != files::hash_text(key)) {
+    if entry.meta.key.as_ref().is_some_and(|made_for| *made_for != files::hash_text(key)) {
         return Err(StoreError(format!("the entry of {} was made for another node key", node.id)));
     }
-    let written = write_hit(project, node, &blobs, meta, Duration::ZERO)?;
-    Ok(written.map(|(mut executed, bytes)| {
-        executed.duration = started.elapsed();
-        (executed, bytes, conversion)
-    }))
+    let Some(extra_inputs) = extra_inputs_of(project, node, &entry.meta)? else { return Ok(None) };
+    let Some(outputs) = write_streamed(project, node, store, &entry)? else { return Ok(None) };
+    if let Some(chain_action) = backfill {
+        store.put(remote::Space::Ac, chain_action, &entry.encode_for(&files::hash_text(key))?)?;
+    }
+    let bytes = entry.size();
+    let conversion = entry.conversion;
+    let executed = Executed {
+        read_hashes: vec![None; node.inputs.len()],
+        extra_inputs,
+        outputs,
+        warnings: entry.meta.warnings,
+        duration: started.elapsed(),
+    };
+    Ok(Some((executed, bytes, conversion)))
 }
 
-/// Writes a hit's verified outputs through the same staged renames as a local build, with its
-/// size; `None` when a source the node read beyond its inputs now has other bytes than when the
-/// entry was made. `took`: the download's time so far.
-fn write_hit(
+/// How one output of a streamed download ended.
+enum Filled {
+    /// Verified and written: its blake3.
+    Hash(Hash),
+    /// The server no longer has the blob (evicted): the node is a miss.
+    Miss,
+    /// The server's problem (or its bytes' mismatch).
+    Failed(StoreError),
+    /// Writing here failed.
+    Unwritten(String),
+}
+
+/// Writes a node's outputs from its entry: inlined bytes as they are, the others fetched into
+/// their files as they arrive, each checked against its digest. `None` when a blob is gone.
+#[allow(clippy::type_complexity)]
+fn write_streamed(
     project: &Project,
     node: &Node,
-    blobs: &[Vec<u8>],
-    meta: NodeMeta,
-    took: Duration,
-) -> Result<Option<(Executed, u64)>, StoreError> {
-    let started = Instant::now();
+    store: &dyn BlobStore,
+    entry: &remote::Entry,
+) -> Result<Option<Vec<(FileSig, Hash)>>, StoreError> {
+    let outputs: Vec<_> = entry.outputs().collect();
+    let filled: Vec<Mutex<Option<Filled>>> = outputs.iter().map(|_| Mutex::new(None)).collect();
+    let fill = |index: usize, out: &mut dyn std::io::Write| -> anyhow::Result<()> {
+        let (digest, inlined) = outputs[index];
+        let outcome = fill_output(store, node.outputs[index].as_str(), digest, inlined, out);
+        let done = matches!(outcome, Filled::Hash(_));
+        if let Ok(mut slot) = filled[index].lock() {
+            *slot = Some(outcome);
+        }
+        anyhow::ensure!(done, "not downloaded");
+        Ok(())
+    };
+    let destinations: Vec<std::path::PathBuf> = node.outputs.iter().map(|path| project.path(path)).collect();
+    let written = project.disk().write_together_from(&destinations, &fill, &project.commit_journals());
+    let filled: Vec<Option<Filled>> =
+        filled.into_iter().map(|slot| slot.into_inner().ok().flatten()).collect();
+    let sigs = match written {
+        Ok(sigs) => sigs,
+        Err(error) => {
+            // The first output that did not arrive whole, in declared order, says why.
+            for outcome in filled.into_iter().flatten() {
+                match outcome {
+                    Filled::Hash(_) => {}
+                    Filled::Miss => return Ok(None),
+                    Filled::Failed(problem) => return Err(problem),
+                    Filled::Unwritten(problem) => {
+                        return Err(StoreError(format!("cannot write {}: {problem}", node.id)));
+                    }
+                }
+            }
+            // A local problem writing turns the node to a local build, which reports it as its own.
+            return Err(StoreError(format!("cannot write {}: {error:#}", node.id)));
+        }
+    };
+    let hashes = filled.into_iter().map(|outcome| match outcome {
+        Some(Filled::Hash(hash)) => Ok(hash),
+        _ => Err(StoreError(format!("cannot write {}: an output was not filled", node.id))),
+    });
+    sigs.into_iter().zip(hashes).map(|(sig, hash)| hash.map(|hash| (sig, hash))).collect::<Result<_, _>>().map(Some)
+}
+
+/// Writes one output to `out`: its inlined bytes (verified already), or its blob as it arrives.
+fn fill_output(
+    store: &dyn BlobStore,
+    path: &str,
+    digest: &remote::proto::Digest,
+    inlined: Option<&[u8]>,
+    out: &mut dyn std::io::Write,
+) -> Filled {
+    if let Some(bytes) = inlined {
+        return match out.write_all(bytes) {
+            Ok(()) => Filled::Hash(files::hash_bytes(bytes)),
+            Err(error) => Filled::Unwritten(error.to_string()),
+        };
+    }
+    let mut verifying = remote::Verifying::new(out, digest, path);
+    let fetched = store.get_to(remote::Space::Cas, &digest.hash, digest.size_bytes as u64, &mut verifying);
+    if let Some(problem) = verifying.unwritten() {
+        return Filled::Unwritten(problem.to_owned());
+    }
+    match fetched {
+        Ok(false) => Filled::Miss,
+        // Bytes beyond the digest's size stopped the request: a mismatch, said as one.
+        Err(problem) if verifying.received() <= digest.size_bytes as u64 => Filled::Failed(problem),
+        _ => match verifying.finish("blob") {
+            Ok(hash) => Filled::Hash(hash),
+            Err(problem) => Filled::Failed(problem),
+        },
+    }
+}
+
+/// The sources an entry says its node read beyond its inputs, as they are here; `None` when one
+/// now has other bytes than when the entry was made (or is outside the sources' folder).
+#[allow(clippy::type_complexity)]
+fn extra_inputs_of(
+    project: &Project,
+    node: &Node,
+    meta: &NodeMeta,
+) -> Result<Option<Vec<(ProjectPath, Option<FileSig>, Hash)>>, StoreError> {
     let disk = project.disk();
     let mut extra_inputs = Vec::with_capacity(meta.extra_inputs.len());
     for (stored, hash_hex) in &meta.extra_inputs {
@@ -543,10 +652,25 @@ fn write_hit(
         }
         extra_inputs.push((path, Some(stat.sig), hash));
     }
+    Ok(Some(extra_inputs))
+}
+
+/// Writes a prefetched hit's verified outputs through the same staged renames as a local build,
+/// with its size; `None` when a source the node read beyond its inputs now has other bytes than
+/// when the entry was made. `took`: the download's time so far.
+fn write_hit(
+    project: &Project,
+    node: &Node,
+    blobs: &[Vec<u8>],
+    meta: NodeMeta,
+    took: Duration,
+) -> Result<Option<(Executed, u64)>, StoreError> {
+    let started = Instant::now();
+    let Some(extra_inputs) = extra_inputs_of(project, node, &meta)? else { return Ok(None) };
     let writes: Vec<(std::path::PathBuf, &[u8])> =
         node.outputs.iter().zip(blobs).map(|(path, bytes)| (project.path(path), bytes.as_slice())).collect();
     // A local problem writing turns the node to a local build, which reports it as its own.
-    let written = disk.write_together(&writes, &project.commit_journals()).map(|sigs| {
+    let written = project.disk().write_together(&writes, &project.commit_journals()).map(|sigs| {
         sigs.into_iter().zip(blobs).map(|(sig, bytes)| (sig, files::hash_bytes(bytes))).collect::<Vec<_>>()
     });
     let outputs = written.map_err(|error| StoreError(format!("cannot write {}: {error:#}", node.id)))?;

@@ -175,27 +175,49 @@ fn drain(body: &mut ureq::Body) {
     let _ = body.with_config().limit(SHORT_ANSWER).read_to_vec();
 }
 
-impl BlobStore for HttpStore {
-    fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError> {
+impl HttpStore {
+    /// `GET` of a key; `None` when absent (its short answer read, keeping the connection).
+    fn answer(&self, space: Space, hash: &str) -> Result<Option<ureq::http::Response<ureq::Body>>, StoreError> {
         let mut request = self.agent.get(&self.url(space, hash));
         if let Some(value) = &self.authorization {
             request = request.header("Authorization", value);
         }
         let mut response = request.call().map_err(|error| transport(&error))?;
         match response.status().as_u16() {
-            200 => response
-                .body_mut()
-                .with_config()
-                .limit(limit)
-                .read_to_vec()
-                .map(Some)
-                .map_err(|error| transport(&error)),
+            200 => Ok(Some(response)),
             404 => {
                 drain(response.body_mut());
                 Ok(None)
             }
             status => Err(StoreError(format!("GET /{}/ answered HTTP {status}", space.name()))),
         }
+    }
+}
+
+/// The piece of a streamed body read at once: ureq's own input buffer is 128 KiB, and a piece
+/// this size stays in the cache while it is hashed twice and written.
+const PIECE: usize = 128 << 10;
+
+impl BlobStore for HttpStore {
+    fn get_to(&self, space: Space, hash: &str, limit: u64, sink: &mut dyn std::io::Write) -> Result<bool, StoreError> {
+        let Some(mut response) = self.answer(space, hash)? else { return Ok(false) };
+        let mut body = response.body_mut().with_config().limit(limit).reader();
+        let mut piece = vec![0u8; PIECE];
+        loop {
+            let read = match std::io::Read::read(&mut body, &mut piece) {
+                Ok(0) => return Ok(true),
+                Ok(read) => read,
+                Err(error) if error.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(error) => return Err(transport(&ureq::Error::from(error))),
+            };
+            sink.write_all(&piece[..read])
+                .map_err(|error| StoreError(format!("the answer could not be kept ({error})")))?;
+        }
+    }
+
+    fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError> {
+        let Some(mut response) = self.answer(space, hash)? else { return Ok(None) };
+        response.body_mut().with_config().limit(limit).read_to_vec().map(Some).map_err(|error| transport(&error))
     }
 
     fn contains(&self, space: Space, hash: &str) -> Result<bool, StoreError> {

@@ -61,6 +61,13 @@ impl std::fmt::Display for StoreError {
 pub trait BlobStore: Send + Sync + std::fmt::Debug {
     /// At most `limit` bytes: a longer answer is an error.
     fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError>;
+    /// [`BlobStore::get`] into `sink` as the bytes arrive (a blob need never be whole in memory);
+    /// `false` when absent. A failure of `sink` ends the request as an error too.
+    fn get_to(&self, space: Space, hash: &str, limit: u64, sink: &mut dyn std::io::Write) -> Result<bool, StoreError> {
+        let Some(bytes) = self.get(space, hash, limit)? else { return Ok(false) };
+        sink.write_all(&bytes).map_err(|error| StoreError(format!("the answer could not be kept ({error})")))?;
+        Ok(true)
+    }
     /// Whether the key is there (a `HEAD`), without its bytes.
     fn contains(&self, space: Space, hash: &str) -> Result<bool, StoreError>;
     fn put(&self, space: Space, hash: &str, bytes: &[u8]) -> Result<(), StoreError>;
@@ -189,6 +196,29 @@ pub struct Entry {
 }
 
 impl Entry {
+    /// Per declared output, in declared order: its digest, and its verified bytes when the entry
+    /// inlines them (or the file is empty); the others are in the CAS under their digest.
+    pub fn outputs(&self) -> impl Iterator<Item = (&Digest, Option<&[u8]>)> {
+        self.outputs.iter().map(|(_, digest, inlined)| (digest, inlined.as_deref()))
+    }
+
+    /// The entry again, naming `key` (blake3 text) as the node key it is for, to store under the
+    /// node's chain action when an older cache lacks it: the same outputs and inlined bytes.
+    pub fn encode_for(&self, key: &str) -> Result<Vec<u8>, StoreError> {
+        let output_files = self
+            .outputs
+            .iter()
+            .map(|(path, digest, inlined)| OutputFile {
+                path: path.clone(),
+                digest: Some(digest.clone()),
+                is_executable: false,
+                contents: inlined.clone().unwrap_or_default(),
+            })
+            .collect();
+        let meta = NodeMeta { key: Some(key.to_owned()), ..self.meta.clone() };
+        encode_entry(output_files, &meta, self.conversion.unwrap_or_default())
+    }
+
     /// The bytes of all its outputs.
     pub fn size(&self) -> u64 {
         self.outputs.iter().map(|(_, digest, _)| digest.size_bytes as u64).sum()
@@ -217,16 +247,102 @@ impl Entry {
     }
 }
 
+/// A writer that passes bytes on to `out` while checking them against a digest, and takes their
+/// blake3 (sprig's own hash) in the same pass, while each piece is still in the cache: a blob
+/// goes from the network to its file with no copy of it whole in memory and no second reading.
+pub struct Verifying<'a, W> {
+    out: W,
+    digest: &'a Digest,
+    path: &'a str,
+    sha256: sha2::Sha256,
+    blake3: blake3::Hasher,
+    received: u64,
+    /// Why `out` refused bytes (a local problem, not the server's).
+    unwritten: Option<String>,
+}
+
+impl<W> std::fmt::Debug for Verifying<'_, W> {
+    fn fmt(&self, formatter: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        formatter
+            .debug_struct("Verifying")
+            .field("digest", self.digest)
+            .field("path", &self.path)
+            .field("received", &self.received)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'a, W: std::io::Write> Verifying<'a, W> {
+    /// `path`: the output the bytes are for (in messages).
+    pub fn new(out: W, digest: &'a Digest, path: &'a str) -> Self {
+        Self {
+            out,
+            digest,
+            path,
+            sha256: sha2::Digest::new(),
+            blake3: blake3::Hasher::new(),
+            received: 0,
+            unwritten: None,
+        }
+    }
+
+    /// The bytes offered so far (more than the digest's size once it refused them).
+    pub fn received(&self) -> u64 {
+        self.received
+    }
+
+    /// Why the writer underneath refused bytes, if it did.
+    pub fn unwritten(&self) -> Option<&str> {
+        self.unwritten.as_deref()
+    }
+
+    /// The bytes' blake3 if they are exactly what the digest names; else the error that they are
+    /// not (`what` names where they came from).
+    pub fn finish(self, what: &str) -> Result<Hash, StoreError> {
+        let hash = proto::hex(&sha2::Digest::finalize(self.sha256));
+        if self.received == self.digest.size_bytes as u64 && hash == self.digest.hash {
+            return Ok(*self.blake3.finalize().as_bytes());
+        }
+        Err(mismatch(self.path, self.digest, self.received, what))
+    }
+}
+
+impl<W: std::io::Write> std::io::Write for Verifying<'_, W> {
+    fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
+        // Beyond its size it cannot match: stop before writing more.
+        if self.received + bytes.len() as u64 > self.digest.size_bytes as u64 {
+            self.received += bytes.len() as u64;
+            return Err(std::io::Error::other("longer than its digest"));
+        }
+        if let Err(error) = self.out.write_all(bytes) {
+            let text = error.to_string();
+            self.unwritten = Some(text.clone());
+            return Err(std::io::Error::other(text));
+        }
+        sha2::Digest::update(&mut self.sha256, bytes);
+        self.blake3.update(bytes);
+        self.received += bytes.len() as u64;
+        Ok(bytes.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.out.flush()
+    }
+}
+
+fn mismatch(path: &str, digest: &Digest, received: u64, what: &str) -> StoreError {
+    StoreError(format!(
+        "the {what} of {path} does not match its digest ({received} bytes received, {} expected); nothing of it was written",
+        digest.size_bytes
+    ))
+}
+
 /// `bytes` if they match `digest`; `what` names where they came from.
 fn verified(path: &str, digest: &Digest, bytes: Vec<u8>, what: &str) -> Result<Vec<u8>, StoreError> {
     if digest.matches(&bytes) {
         return Ok(bytes);
     }
-    Err(StoreError(format!(
-        "the {what} of {path} does not match its digest ({} bytes received, {} expected); nothing of it was written",
-        bytes.len(),
-        digest.size_bytes
-    )))
+    Err(mismatch(path, digest, bytes.len() as u64, what))
 }
 
 /// Reads the entry of `action` and every blob it names. `outputs` are the node's declared output
@@ -408,6 +524,16 @@ pub fn store(
             contents,
         });
     }
+    let encoded = encode_entry(output_files, meta, conversion)?;
+    store.put(Space::Ac, action, &encoded)?;
+    match chain_action {
+        Some(chain_action) => store.put(Space::Ac, chain_action, &encoded),
+        None => Ok(()),
+    }
+}
+
+/// An action entry's bytes: the outputs, sprig's metadata, and how long the conversion took.
+fn encode_entry(output_files: Vec<OutputFile>, meta: &NodeMeta, conversion: Duration) -> Result<Vec<u8>, StoreError> {
     let stdout_raw =
         serde_json::to_vec(meta).map_err(|error| StoreError(format!("cannot encode metadata: {error}")))?;
     let execution_metadata = ExecutedActionMetadata {
@@ -415,12 +541,7 @@ pub fn store(
         virtual_execution_duration: Some(ProtoDuration::of(conversion)),
     };
     let result = ActionResult { output_files, exit_code: 0, stdout_raw, execution_metadata: Some(execution_metadata) };
-    let encoded = result.encode_to_vec();
-    store.put(Space::Ac, action, &encoded)?;
-    match chain_action {
-        Some(chain_action) => store.put(Space::Ac, chain_action, &encoded),
-        None => Ok(()),
-    }
+    Ok(result.encode_to_vec())
 }
 
 /// The store as one build uses it: at most `jobs` requests in flight (the others wait their turn),
@@ -489,6 +610,10 @@ impl<'a> Gate<'a> {
 impl BlobStore for Gate<'_> {
     fn get(&self, space: Space, hash: &str, limit: u64) -> Result<Option<Vec<u8>>, StoreError> {
         self.through(|store| store.get(space, hash, limit))
+    }
+
+    fn get_to(&self, space: Space, hash: &str, limit: u64, sink: &mut dyn std::io::Write) -> Result<bool, StoreError> {
+        self.through(|store| store.get_to(space, hash, limit, sink))
     }
 
     fn contains(&self, space: Space, hash: &str) -> Result<bool, StoreError> {
@@ -665,6 +790,72 @@ mod tests {
         assert_eq!(puts.last(), Some(&(Space::Ac, second)));
         assert_eq!(puts[puts.len() - 2], (Space::Cas, Digest::of(b"two").hash));
         assert!(puts.contains(&(Space::Ac, first)));
+    }
+
+    /// Bytes streamed through in pieces come out unchanged with their blake3 when they match the
+    /// digest; short, long, altered bytes and a refusing writer underneath are each told apart.
+    #[test]
+    fn verifying_passes_matching_bytes_on_with_their_blake3_and_refuses_the_rest() {
+        use std::io::Write as _;
+        let blob: Vec<u8> = (0..200_000u32).map(|index| (index % 253) as u8).collect();
+        let digest = Digest::of(&blob);
+        let stream = |bytes: &[u8]| {
+            let mut out = Vec::new();
+            let mut verifying = Verifying::new(&mut out, &digest, "build-out/x");
+            let written = bytes.chunks(65_536).try_for_each(|piece| verifying.write_all(piece));
+            let received = verifying.received();
+            let finished = verifying.finish("blob");
+            (written.is_ok(), received, finished, out)
+        };
+        let (written, received, finished, out) = stream(&blob);
+        assert!(written);
+        assert_eq!(received, blob.len() as u64);
+        assert_eq!(finished, Ok(crate::graph::files::hash_bytes(&blob)));
+        assert_eq!(out, blob);
+
+        let (written, _, finished, _) = stream(&blob[..blob.len() - 1]);
+        assert!(written, "a short blob is only found short at the end");
+        let refused = finished.expect_err("short");
+        assert!(refused.0.contains("does not match its digest (199999 bytes received, 200000 expected)"), "{refused}");
+
+        let mut longer = blob.clone();
+        longer.push(0);
+        let (written, received, finished, out) = stream(&longer);
+        assert!(!written, "bytes beyond the digest's size are refused");
+        assert!(received > blob.len() as u64);
+        assert!(finished.is_err());
+        assert!(out.len() <= blob.len(), "nothing beyond the size reached the file");
+
+        let mut altered = blob.clone();
+        altered[150_000] ^= 1;
+        assert!(stream(&altered).2.expect_err("altered").0.contains("does not match its digest"));
+
+        /// A file system that is full.
+        struct Full;
+        impl std::io::Write for Full {
+            fn write(&mut self, _: &[u8]) -> std::io::Result<usize> {
+                Err(std::io::Error::other("no space left"))
+            }
+            fn flush(&mut self) -> std::io::Result<()> {
+                Ok(())
+            }
+        }
+        let mut verifying = Verifying::new(Full, &digest, "build-out/x");
+        assert!(verifying.write_all(&blob).is_err());
+        assert_eq!(verifying.unwritten(), Some("no space left"));
+    }
+
+    /// The streamed `GET` a store gives by default (from `get`) and through the gate.
+    #[test]
+    fn get_to_streams_what_get_answers() {
+        let memory = MemoryStore::default();
+        memory.put(Space::Cas, "k", b"bytes").expect("put");
+        let gate = Gate::new(&memory, 2);
+        let mut out = Vec::new();
+        assert_eq!(gate.get_to(Space::Cas, "k", 5, &mut out), Ok(true));
+        assert_eq!(out, b"bytes");
+        assert_eq!(gate.get_to(Space::Cas, "absent", 5, &mut out), Ok(false));
+        assert!(gate.get_to(Space::Cas, "k", 4, &mut Vec::new()).is_err(), "over the limit");
     }
 
     #[test]

@@ -122,11 +122,22 @@ fn a_chain_below_a_changed_source_is_converted_and_entries_without_chain_keys_st
     assert_eq!(desk.output("echo/n2.txt"), "2:1:changed\n");
     // A cache without chain entries (as written before them): each node is found by its node key
     // once its inputs are done, after its chain lookup missed.
+    assert_eq!(remove_chain_entries(&store), DEPTH - 1);
+    store.entries_asked.store(0, Ordering::SeqCst);
+    let desk = echo_chain(DEPTH);
+    let summary = run_far(&desk, &store, false, 0);
+    assert_eq!((summary.built, summary.downloaded), (0, DEPTH));
+    assert_eq!(store.entries_asked.load(Ordering::SeqCst), 2 * DEPTH - 1);
+    assert_eq!(desk.output("echo/n2.txt"), "2:1:source\n");
+}
+
+/// Removes the chain entries an uploading build stored (each is put after its node's entry, with
+/// the same bytes), as a cache filled before chain keys lacks them; returns how many.
+fn remove_chain_entries(store: &SlowStore) -> usize {
     let chain_entries: Vec<(Space, String)> = {
         let puts = store.memory.puts.lock().expect("lock");
         let blobs = store.memory.blobs.lock().expect("lock");
         let entries: Vec<&(Space, String)> = puts.iter().filter(|(space, _)| *space == Space::Ac).collect();
-        // A chain entry is put after its node's entry, with the same bytes.
         entries
             .iter()
             .enumerate()
@@ -134,14 +145,55 @@ fn a_chain_below_a_changed_source_is_converted_and_entries_without_chain_keys_st
             .map(|(_, entry)| (*entry).clone())
             .collect()
     };
-    assert_eq!(chain_entries.len(), DEPTH - 1);
     store.memory.blobs.lock().expect("lock").retain(|key, _| !chain_entries.contains(key));
+    chain_entries.len()
+}
+
+fn action_entries(store: &SlowStore) -> usize {
+    store.memory.blobs.lock().expect("lock").keys().filter(|(space, _)| *space == Space::Ac).count()
+}
+
+/// An older cache: node entries that name no key and no chain entries. An uploading build that
+/// downloads from it stores each entry under its chain key too, naming its key, so that the next
+/// desk finds the chain at once.
+#[test]
+fn an_uploading_build_backfills_the_chain_entries_an_older_cache_lacks() {
+    use prost::Message as _;
+    const DEPTH: usize = 3;
+    let store = Arc::new(SlowStore::default());
+    let ci = echo_chain(DEPTH);
+    run_far(&ci, &store, true, 1 << 10);
+    assert_eq!(remove_chain_entries(&store), DEPTH - 1);
+    for bytes in store.memory.blobs.lock().expect("lock").iter_mut().filter(|(key, _)| key.0 == Space::Ac).map(|(_, bytes)| bytes) {
+        let mut entry = crate::graph::remote::proto::ActionResult::decode(bytes.as_slice()).expect("entry");
+        let mut meta: crate::graph::remote::NodeMeta = serde_json::from_slice(&entry.stdout_raw).expect("meta");
+        meta.key = None;
+        entry.stdout_raw = serde_json::to_vec(&meta).expect("json");
+        *bytes = entry.encode_to_vec();
+    }
+    assert_eq!(action_entries(&store), DEPTH);
+
+    // A read-only desk backfills nothing.
+    let summary = run_far(&echo_chain(DEPTH), &store, false, 0);
+    assert_eq!((summary.built, summary.downloaded), (0, DEPTH));
+    assert_eq!(action_entries(&store), DEPTH);
+
+    let uploader = echo_chain(DEPTH);
+    let summary = run_far(&uploader, &store, true, 0);
+    assert_eq!((summary.built, summary.downloaded), (0, DEPTH));
+    assert_eq!(action_entries(&store), 2 * DEPTH - 1, "a chain entry per node with a produced input");
+
     store.entries_asked.store(0, Ordering::SeqCst);
+    store.peak.store(0, Ordering::SeqCst);
     let desk = echo_chain(DEPTH);
     let summary = run_far(&desk, &store, false, 0);
     assert_eq!((summary.built, summary.downloaded), (0, DEPTH));
-    assert_eq!(store.entries_asked.load(Ordering::SeqCst), 2 * DEPTH - 1);
-    assert_eq!(desk.output("echo/n2.txt"), "2:1:source\n");
+    assert_eq!(store.entries_asked.load(Ordering::SeqCst), DEPTH, "one lookup per node");
+    assert_eq!(store.peak.load(Ordering::SeqCst), DEPTH, "all at once");
+    for index in 0..DEPTH {
+        let path = format!("echo/n{index}.txt");
+        assert_eq!(desk.output(&path), ci.output(&path));
+    }
 }
 
 /// A store whose every read takes 50 ms (a server far slower than an echo node converts), counting
