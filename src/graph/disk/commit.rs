@@ -74,7 +74,11 @@ pub(super) fn write_together(files: &[(PathBuf, &[u8])], journal_folder: &Path) 
 /// where the file system gives no unnamed files, is filled in memory and then staged as
 /// [`write_together`] stages it. So bytes `fill` did not finish never have a name, and when it
 /// fails on any file none is placed: the first failure, in order, is returned.
-pub(super) fn write_together_from(paths: &[PathBuf], fill: &super::Fill<'_>, journal_folder: &Path) -> Result<Vec<Metadata>> {
+pub(super) fn write_together_from(
+    paths: &[PathBuf],
+    fill: &super::Fill<'_>,
+    journal_folder: &Path,
+) -> Result<Vec<Metadata>> {
     let has_old: Vec<bool> = paths.iter().map(|path| std::fs::symlink_metadata(path).is_ok()).collect();
     let stage = |index: usize| -> Result<PendingFile> {
         let path = &paths[index];
@@ -95,7 +99,9 @@ pub(super) fn write_together_from(paths: &[PathBuf], fill: &super::Fill<'_>, jou
         if !paths.is_empty() {
             staged.push(stage(0));
         }
-        staged.extend(others.into_iter().map(|other| other.join().unwrap_or_else(|_| Err(anyhow!("a writing thread panicked")))));
+        staged.extend(
+            others.into_iter().map(|other| other.join().unwrap_or_else(|_| Err(anyhow!("a writing thread panicked")))),
+        );
         staged
     });
     // A failure drops every staged file, which deletes it.

@@ -87,8 +87,7 @@ pub trait Disk: Send + Sync + fmt::Debug {
             fill(index, &mut bytes)?;
             contents.push(bytes);
         }
-        let files: Vec<(PathBuf, &[u8])> =
-            paths.iter().cloned().zip(contents.iter().map(Vec::as_slice)).collect();
+        let files: Vec<(PathBuf, &[u8])> = paths.iter().cloned().zip(contents.iter().map(Vec::as_slice)).collect();
         self.write_together(&files, journal)
     }
 

@@ -131,18 +131,24 @@ fn fills_files_together(disk: &dyn Disk, root: &Path) {
     let listed: Vec<_> = disk.list(&folder).expect("list").into_iter().map(|entry| entry.name).collect();
     assert_eq!(listed, ["old.bin"], "nothing half written is left");
 
-    // What the folder shows once each file is filled, before any is placed.
-    let seen_while_filling = std::sync::Mutex::new(Vec::new());
+    // While a file is filled, nothing in the folder holds its bytes under any name (the other
+    // file, once filled, may already be staged under a temporary one).
+    let named_while_filling = std::sync::Mutex::new(Vec::new());
     let whole = |index: usize, out: &mut dyn std::io::Write| -> anyhow::Result<()> {
         for piece in contents[index].chunks(4096) {
             out.write_all(piece)?;
         }
-        let names: Vec<_> = disk.list(&folder)?.into_iter().map(|entry| entry.name).collect();
-        seen_while_filling.lock().expect("lock").push(names);
+        let own = paths[index].file_name().expect("name").to_string_lossy().into_owned();
+        for entry in disk.list(&folder)? {
+            let name = entry.name.to_string_lossy().into_owned();
+            if name.starts_with(&format!(".{own}.")) || (name == own && index == 1) {
+                named_while_filling.lock().expect("lock").push(name);
+            }
+        }
         Ok(())
     };
     let sigs = disk.write_together_from(&paths, &whole, &journal).expect("both");
-    assert_eq!(seen_while_filling.into_inner().expect("lock"), [["old.bin"], ["old.bin"]]);
+    assert_eq!(named_while_filling.into_inner().expect("lock"), Vec::<String>::new());
     for ((path, bytes), sig) in paths.iter().zip(&contents).zip(&sigs) {
         assert_eq!(disk.read(path).expect("read"), *bytes);
         assert_eq!(*sig, disk.lstat(path).expect("lstat").sig);

@@ -569,8 +569,7 @@ fn write_streamed(
     };
     let destinations: Vec<std::path::PathBuf> = node.outputs.iter().map(|path| project.path(path)).collect();
     let written = project.disk().write_together_from(&destinations, &fill, &project.commit_journals());
-    let filled: Vec<Option<Filled>> =
-        filled.into_iter().map(|slot| slot.into_inner().ok().flatten()).collect();
+    let filled: Vec<Option<Filled>> = filled.into_iter().map(|slot| slot.into_inner().ok().flatten()).collect();
     let sigs = match written {
         Ok(sigs) => sigs,
         Err(error) => {

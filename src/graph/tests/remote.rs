@@ -164,7 +164,15 @@ fn an_uploading_build_backfills_the_chain_entries_an_older_cache_lacks() {
     let ci = echo_chain(DEPTH);
     run_far(&ci, &store, true, 1 << 10);
     assert_eq!(remove_chain_entries(&store), DEPTH - 1);
-    for bytes in store.memory.blobs.lock().expect("lock").iter_mut().filter(|(key, _)| key.0 == Space::Ac).map(|(_, bytes)| bytes) {
+    for bytes in store
+        .memory
+        .blobs
+        .lock()
+        .expect("lock")
+        .iter_mut()
+        .filter(|(key, _)| key.0 == Space::Ac)
+        .map(|(_, bytes)| bytes)
+    {
         let mut entry = crate::graph::remote::proto::ActionResult::decode(bytes.as_slice()).expect("entry");
         let mut meta: crate::graph::remote::NodeMeta = serde_json::from_slice(&entry.stdout_raw).expect("meta");
         meta.key = None;
