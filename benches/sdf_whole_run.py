@@ -3,10 +3,13 @@
 in the same rounds (docs/perf/sdf-memory-wall.md).
 
   benches/sdf_whole_run.py MASK NAME=BINARY [NAME=BINARY ...] [--rounds 9] [--threads 1,2]
+      [--output /dev/shm/field.dds] [--method exact]
 
 Each round runs every build at every thread count (`RAYON_NUM_THREADS`), interleaved. Wall time
 is taken by this script, `transform_ms` from sprig's `--json` summary, user and system time and
-minor page faults from `getrusage`. Prints medians, wall minus transform, and the median and
+minor page faults from `getrusage`. The output goes to a temporary folder, or to `--output` (a
+path on tmpfs, `/dev/shm/...`, keeps disk writeback out of the figures; its extension picks the
+format). Prints medians, wall minus transform, and the median and
 range of the per-run ratio wall / transform, with `uptime` before and after.
 """
 import argparse
@@ -25,13 +28,16 @@ def main():
     parser.add_argument("builds", nargs="+", help="NAME=BINARY")
     parser.add_argument("--rounds", type=int, default=9)
     parser.add_argument("--threads", default="1,2")
+    parser.add_argument("--output", help="the output file (default: field.dds in a temporary folder)")
+    parser.add_argument("--method", help="passed as --method")
     args = parser.parse_args()
     builds = [build.split("=", 1) for build in args.builds]
     threads = args.threads.split(",")
     runs = {}
     print(subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
     with tempfile.TemporaryDirectory() as folder:
-        output = os.path.join(folder, "field.dds")
+        output = args.output or os.path.join(folder, "field.dds")
+        method = ["--method", args.method] if args.method else []
         for _ in range(args.rounds):
             for count in threads:
                 for name, binary in builds:
@@ -39,7 +45,7 @@ def main():
                     before = resource.getrusage(resource.RUSAGE_CHILDREN)
                     started = time.perf_counter()
                     summary = subprocess.run(
-                        [binary, "sdf", args.mask, "-o", output, "--json"], env=env, capture_output=True, check=True
+                        [binary, "sdf", args.mask, "-o", output, "--json", *method], env=env, capture_output=True, check=True
                     ).stdout
                     wall = (time.perf_counter() - started) * 1e3
                     after = resource.getrusage(resource.RUSAGE_CHILDREN)

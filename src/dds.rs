@@ -67,14 +67,21 @@ pub fn encode_a8_in_place(
     header: A8Header,
     fill: impl FnOnce(&mut [u8]),
 ) -> Result<Vec<u8>, DdsError> {
-    let texels = (width as usize).checked_mul(height as usize).ok_or(DdsError::TooLarge)?;
-    check_levels(width, height, &[texels], 1)?;
-    let head = header_bytes(a8_container(width, height, 1, header)?, width, 1, 0)?;
+    let head = a8_head(width, height, header)?;
+    let texels = width as usize * height as usize;
     // Fresh zeroed pages from the allocator: no zeroing pass before `fill` writes every texel.
     let mut out = crate::huge_pages::zeroed(head.len() + texels);
     out[..head.len()].copy_from_slice(&head);
     fill(&mut out[head.len()..]);
     Ok(out)
+}
+
+/// The bytes of a one-level A8 texture before its texels (magic and headers), for a writer that
+/// sends the `width x height` texels after them on its own.
+pub fn a8_head(width: u32, height: u32, header: A8Header) -> Result<Vec<u8>, DdsError> {
+    let texels = (width as usize).checked_mul(height as usize).ok_or(DdsError::TooLarge)?;
+    check_levels(width, height, &[texels], 1)?;
+    header_bytes(a8_container(width, height, 1, header)?, width, 1, 0)
 }
 
 /// The container of an A8 texture of `levels` levels, every pixel-format field set.

@@ -36,6 +36,11 @@ impl StagedOutputs {
         Ok(())
     }
 
+    /// Stages the file a [`PartWriter`] wrote, as [`Self::stage`] stages bytes.
+    pub fn stage_written(&mut self, written: WrittenFile) {
+        self.staged.push((written.temporary, written.destination));
+    }
+
     /// Renames every staged file into place, in the order they were staged.
     pub fn commit(self) -> Result<Vec<PathBuf>> {
         let mut written = Vec::with_capacity(self.staged.len());
@@ -81,6 +86,116 @@ impl StagedOutputs {
             written.push(destination);
         }
         Ok(written)
+    }
+}
+
+/// Writes parts of one file at their offsets on a thread of its own, so that making the next
+/// part overlaps writing the last: `sprig sdf` hands over its output in 1 MiB parts as they are
+/// encoded, instead of one 16 MiB write after them, and needs no file-sized buffer. The file is a
+/// temporary one beside its destination, created with the first part (so a run that fails before
+/// it makes nothing, not even a missing folder) and staged with [`StagedOutputs::stage_written`];
+/// dropped unfinished, it is deleted. Written buffers are kept for [`Self::buffer`] to hand out
+/// again. The first failed write stops the thread; later parts are refused and [`Self::finish`]
+/// gives the error.
+#[derive(Debug)]
+pub struct PartWriter {
+    parts: Option<std::sync::mpsc::Sender<(u64, Vec<u8>)>>,
+    spare: std::sync::Arc<std::sync::Mutex<Vec<Vec<u8>>>>,
+    thread: Option<std::thread::JoinHandle<Result<Option<tempfile::NamedTempFile>>>>,
+    destination: PathBuf,
+}
+
+/// A file [`PartWriter`] finished, to be staged.
+#[derive(Debug)]
+pub struct WrittenFile {
+    temporary: tempfile::TempPath,
+    destination: PathBuf,
+}
+
+/// Written buffers kept for reuse: enough for the parts in flight at once.
+const SPARE_PARTS: usize = 8;
+
+impl PartWriter {
+    /// A writer of the file that will be placed at `destination`.
+    pub fn new(destination: &Path) -> Result<Self> {
+        let (parts, received) = std::sync::mpsc::channel::<(u64, Vec<u8>)>();
+        let spare = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let kept = std::sync::Arc::clone(&spare);
+        let name = destination.to_path_buf();
+        let thread = std::thread::Builder::new()
+            .name("part writer".into())
+            .spawn(move || {
+                let mut file = None;
+                for (offset, part) in received {
+                    let file = match &mut file {
+                        Some(file) => file,
+                        None => file.insert(named_file_in(folder_of(&name), &name)?),
+                    };
+                    write_at(file.as_file(), &part, offset)
+                        .with_context(|| format!("{}: cannot write", name.display()))?;
+                    let mut spare = kept.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                    if spare.len() < SPARE_PARTS {
+                        spare.push(part);
+                    }
+                }
+                Ok(file)
+            })
+            .context("cannot start a thread to write the output")?;
+        Ok(Self { parts: Some(parts), spare, thread: Some(thread), destination: destination.to_path_buf() })
+    }
+
+    /// A buffer of `len` bytes to fill and [`Self::put`] (a written one when there is one).
+    pub fn buffer(&self, len: usize) -> Vec<u8> {
+        let reused = self.spare.lock().unwrap_or_else(std::sync::PoisonError::into_inner).pop();
+        let mut buffer = reused.unwrap_or_default();
+        buffer.resize(len, 0);
+        buffer
+    }
+
+    /// Queues `part`, the file's bytes from `offset` on. Any thread may call it, in any order.
+    pub fn put(&self, offset: u64, part: Vec<u8>) -> Result<()> {
+        let sent = self.parts.as_ref().is_some_and(|parts| parts.send((offset, part)).is_ok());
+        anyhow::ensure!(sent, "{}: cannot write (an earlier write failed)", self.destination.display());
+        Ok(())
+    }
+
+    /// Waits for every queued part to be written; the file, or the first error.
+    pub fn finish(mut self) -> Result<WrittenFile> {
+        self.parts = None;
+        let file = match self.thread.take().map(std::thread::JoinHandle::join) {
+            Some(Ok(file)) => file?,
+            _ => anyhow::bail!("{}: the thread writing it stopped", self.destination.display()),
+        };
+        let file = match file {
+            Some(file) => file,
+            None => named_file_in(folder_of(&self.destination), &self.destination)?,
+        };
+        Ok(WrittenFile { temporary: file.into_temp_path(), destination: std::mem::take(&mut self.destination) })
+    }
+}
+
+impl Drop for PartWriter {
+    fn drop(&mut self) {
+        // Closing the queue ends the thread, which deletes an unfinished file.
+        self.parts = None;
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+fn write_at(file: &fs::File, bytes: &[u8], offset: u64) -> std::io::Result<()> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileExt;
+        file.write_all_at(bytes, offset)
+    }
+    #[cfg(not(unix))]
+    {
+        use std::io::{Seek, SeekFrom};
+        let mut file = file;
+        file.seek(SeekFrom::Start(offset))?;
+        file.write_all(bytes)
     }
 }
 
@@ -399,6 +514,65 @@ mod tests {
             staged.stage(&destination, b"half").expect("stage");
         }
         assert_eq!(fs::read_dir(folder.path()).expect("list").count(), 0);
+    }
+
+    /// Names in `folder`, sorted.
+    fn names_in(folder: &Path) -> Vec<String> {
+        let mut names: Vec<String> = fs::read_dir(folder)
+            .expect("list")
+            .map(|entry| entry.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    }
+
+    #[test]
+    fn a_part_writer_makes_its_file_from_parts_in_any_order_and_nothing_before_the_first() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let out = folder.path().join("out");
+        let destination = out.join("field.dds");
+        drop(PartWriter::new(&destination).expect("writer"));
+        assert!(!out.exists(), "no part, no folder");
+        let writer = PartWriter::new(&destination).expect("writer");
+        writer.put(0, b"unfinished".to_vec()).expect("put");
+        drop(writer);
+        assert_eq!(names_in(&out), Vec::<String>::new(), "dropped unfinished, nothing is left");
+
+        fs::write(&destination, b"old").expect("write");
+        let bytes: Vec<u8> = (0..100_000u32).map(|index| (index * 13 % 251) as u8).collect();
+        let writer = PartWriter::new(&destination).expect("writer");
+        for (index, chunk) in bytes.chunks(7_001).enumerate().rev() {
+            let mut part = writer.buffer(chunk.len());
+            assert_eq!(part.len(), chunk.len());
+            part.copy_from_slice(chunk);
+            writer.put(index as u64 * 7_001, part).expect("put");
+        }
+        let mut staged = StagedOutputs::new();
+        staged.stage_written(writer.finish().expect("finish"));
+        assert_eq!(fs::read(&destination).expect("read"), b"old", "not in place before the commit");
+        staged.commit_swapping().expect("commit");
+        assert!(fs::read(&destination).expect("read") == bytes);
+        assert_eq!(names_in(&out), ["field.dds"]);
+
+        let mut staged = StagedOutputs::new();
+        staged.stage_written(PartWriter::new(&destination).expect("writer").finish().expect("finish"));
+        staged.commit_swapping().expect("commit");
+        assert_eq!(fs::read(&destination).expect("read"), b"", "no part is an empty file");
+    }
+
+    #[test]
+    fn a_part_writer_that_cannot_write_names_its_file_and_leaves_what_is_in_the_way() {
+        let folder = tempfile::tempdir().expect("temp dir");
+        let blocked = folder.path().join("blocked");
+        fs::write(&blocked, b"a file, not a folder").expect("write");
+        let destination = blocked.join("field.dds");
+        let writer = PartWriter::new(&destination).expect("writer");
+        // Queued; the write fails on the writer's thread.
+        writer.put(0, vec![7; 10]).expect("queued");
+        let error = format!("{:#}", writer.finish().expect_err("cannot create the file"));
+        assert!(error.contains(&blocked.display().to_string()), "{error}");
+        assert_eq!(fs::read(&blocked).expect("read"), b"a file, not a folder");
+        assert_eq!(names_in(folder.path()), ["blocked"]);
     }
 
     #[test]

@@ -340,10 +340,9 @@ pub fn encode_tga_gray(width: usize, height: usize, pixels: &[u8]) -> Result<Vec
     Ok(out)
 }
 
-/// [`encode_tga_gray`] of pixels that `fill` writes straight into the file's buffer (given
-/// zeroed, `width x height` bytes, top row first): the same bytes, with no separate pixel buffer
-/// and no copy.
-pub fn encode_tga_gray_in_place(width: usize, height: usize, fill: impl FnOnce(&mut [u8])) -> Result<Vec<u8>> {
+/// The 18 bytes of [`encode_tga_gray`]'s file before its pixels, for a writer that sends the
+/// `width x height` pixels (top row first) after them on its own.
+pub fn tga_gray_head(width: usize, height: usize) -> Result<[u8; 18]> {
     let (Ok(stored_width), Ok(stored_height)) = (u16::try_from(width), u16::try_from(height)) else {
         anyhow::bail!("a {width}x{height} image does not fit a TGA file (sides up to 65535)");
     };
@@ -353,6 +352,14 @@ pub fn encode_tga_gray_in_place(width: usize, height: usize, fill: impl FnOnce(&
     // origin 0,0, 8 bits a pixel, rows from the top (descriptor bit 5).
     #[rustfmt::skip]
     let head = [0, 0, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0, width_low, width_high, height_low, height_high, 8, 0x20];
+    Ok(head)
+}
+
+/// [`encode_tga_gray`] of pixels that `fill` writes straight into the file's buffer (given
+/// zeroed, `width x height` bytes, top row first): the same bytes, with no separate pixel buffer
+/// and no copy.
+pub fn encode_tga_gray_in_place(width: usize, height: usize, fill: impl FnOnce(&mut [u8])) -> Result<Vec<u8>> {
+    let head = tga_gray_head(width, height)?;
     // Fresh zeroed pages from the allocator: no zeroing pass before `fill` writes every pixel.
     let mut out = crate::huge_pages::zeroed(head.len() + width * height);
     out[..head.len()].copy_from_slice(&head);

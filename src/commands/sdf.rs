@@ -1,5 +1,6 @@
 //! `sprig sdf`: one mask to one or more field files, each with its sidecar, through
-//! [`crate::sdf::convert()`]. Every output is staged and renamed into place only when all succeeded.
+//! [`crate::sdf::convert()`]. Every output is staged and renamed into place only when all succeeded;
+//! a lone one is written while it is encoded ([`crate::sdf::convert_streaming`]).
 
 use std::path::{Path, PathBuf};
 
@@ -7,7 +8,7 @@ use anyhow::{Context, Result};
 
 use crate::cli::SdfArgs;
 use crate::error::{cannot_read, input_error};
-use crate::fsio::StagedOutputs;
+use crate::fsio::{PartWriter, StagedOutputs};
 use crate::sdf::{OutputRequest, SdfSettings};
 
 pub fn run(args: &SdfArgs) -> Result<u8> {
@@ -21,13 +22,33 @@ pub fn run(args: &SdfArgs) -> Result<u8> {
         }
     }
     let bytes = crate::fsio::map_whole(&args.input).map_err(cannot_read(&args.input))?;
-    let conversion = crate::sdf::convert(&bytes, &args.input, &settings, &requests)?;
-
     let mut staged = StagedOutputs::new();
-    for (path, file) in args.outputs.iter().zip(&conversion.files) {
-        staged.stage(path, &file.payload)?;
+    let conversion = if let [path] = args.outputs.as_slice() {
+        // A lone output is written on a thread of its own while it is encoded.
+        let writer = PartWriter::new(path)?;
+        let converted = crate::sdf::convert_streaming(&bytes, &args.input, &settings, &requests, Some(&writer));
+        // The source is unmapped while the last parts are written.
+        drop(bytes);
+        let mut conversion = match converted {
+            Ok(conversion) => conversion,
+            // A failed write is the cause of the conversion's error.
+            Err(error) => return Err(writer.finish().err().unwrap_or(error)),
+        };
+        let file = &mut conversion.files[0];
+        if !file.streamed {
+            writer.put(0, std::mem::take(&mut file.payload))?;
+        }
+        staged.stage_written(writer.finish()?);
         staged.stage(&sidecar_path(path), &file.sidecar_json)?;
-    }
+        conversion
+    } else {
+        let conversion = crate::sdf::convert(&bytes, &args.input, &settings, &requests)?;
+        for (path, file) in args.outputs.iter().zip(&conversion.files) {
+            staged.stage(path, &file.payload)?;
+            staged.stage(&sidecar_path(path), &file.sidecar_json)?;
+        }
+        conversion
+    };
     staged.commit_swapping().context("writing the outputs")?;
     for note in &conversion.summary.notes {
         eprintln!("sprig: note: {note}");
@@ -80,4 +101,14 @@ pub fn sidecar_path(output: &Path) -> PathBuf {
     let mut name = output.as_os_str().to_owned();
     name.push(".json");
     name.into()
+}
+
+impl crate::sdf::PartSink for PartWriter {
+    fn buffer(&self, len: usize) -> Vec<u8> {
+        PartWriter::buffer(self, len)
+    }
+
+    fn put(&self, offset: u64, part: Vec<u8>) -> Result<()> {
+        PartWriter::put(self, offset, part)
+    }
 }

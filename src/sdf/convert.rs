@@ -91,7 +91,10 @@ impl OutputRequest {
 pub struct ConvertedFile {
     pub kind: OutputKind,
     pub file_name: String,
+    /// Empty when the bytes went to a [`PartSink`] instead (`streamed`).
     pub payload: Vec<u8>,
+    /// The payload was handed to [`convert_streaming`]'s sink as it was encoded.
+    pub streamed: bool,
     /// `file_name` + `.json`.
     pub sidecar_file_name: String,
     /// The sidecar as pretty JSON with a final newline.
@@ -201,6 +204,29 @@ fn check_settings(settings: &SdfSettings) -> Result<()> {
     settings.validate().map_err(|error| input_error(format!("invalid sdf settings: {error}")))
 }
 
+/// Where [`convert_streaming`] hands a lone 8-bit output's bytes as they are encoded, in parts
+/// (`sprig sdf` writes them to the output file while the rest is still being encoded).
+pub trait PartSink: Sync {
+    /// A buffer of `len` bytes to fill and hand back with [`Self::put`]; its contents do not matter.
+    fn buffer(&self, len: usize) -> Vec<u8> {
+        vec![0; len]
+    }
+
+    /// `part` holds the file's bytes from `offset` on. Called from any thread and in any order;
+    /// the parts of one file cover it exactly once.
+    fn put(&self, offset: u64, part: Vec<u8>) -> Result<()>;
+}
+
+/// [`convert_streaming`] with every payload in memory.
+pub fn convert(
+    source: &[u8],
+    source_name: &Path,
+    settings: &SdfSettings,
+    outputs: &[OutputRequest],
+) -> Result<Conversion> {
+    convert_streaming(source, source_name, settings, outputs, None)
+}
+
 /// Converts one mask into the requested outputs, each with its sidecar. Does no IO.
 ///
 /// `source` holds the bytes of a TGA or PNG file and `source_name` its name (for messages, and for
@@ -211,11 +237,16 @@ fn check_settings(settings: &SdfSettings) -> Result<()> {
 /// (Green 2007), and encoded per request: PFM and R32F hold distances, TGA and A8 DDS the 8-bit
 /// encoding with `spread`. DDS outputs carry the full mip chain with `mips`. Deterministic: the
 /// same bytes for the same input and settings, whatever the thread count.
-pub fn convert(
+///
+/// With a `sink`, a lone A8 DDS (no mips) or TGA at source size goes to it part by part as its
+/// rows are encoded, and its [`ConvertedFile::payload`] is left empty (`streamed`); the sink's
+/// errors end the conversion. Every other payload is in memory as without one.
+pub fn convert_streaming(
     source: &[u8],
     source_name: &Path,
     settings: &SdfSettings,
     outputs: &[OutputRequest],
+    sink: Option<&dyn PartSink>,
 ) -> Result<Conversion> {
     check_settings(settings)?;
     for (index, request) in outputs.iter().enumerate() {
@@ -248,8 +279,17 @@ pub fn convert(
     let milliseconds_since = |started: Instant| started.elapsed().as_secs_f64() * 1e3;
     let started = Instant::now();
     let (encoded, transform_ms) = if let Some(one_pass) = one_pass {
-        let payload = quantised_in_one_pass(&decoded.mask, settings.method, settings.spread, one_pass);
-        (payload.map(Encoded::Quantised), milliseconds_since(started))
+        let payload = match sink {
+            Some(sink) => {
+                let (method, spread) = (settings.method, settings.spread);
+                streamed_in_one_pass(&decoded.mask, method, spread, one_pass, sink, PART_BYTES)
+                    .map(|()| Encoded::Streamed)
+            }
+            None => {
+                quantised_in_one_pass(&decoded.mask, settings.method, settings.spread, one_pass).map(Encoded::Quantised)
+            }
+        };
+        (payload, milliseconds_since(started))
     } else {
         let field = transform(&decoded, settings);
         let transform_ms = milliseconds_since(started);
@@ -262,15 +302,17 @@ pub fn convert(
     let mip_count = if settings.mips { format::full_mip_count(width, height) } else { 1 };
     let fidelity = match &encoded {
         Encoded::Fields(levels) => levels.fidelity,
-        Encoded::Quantised(_) => None,
+        Encoded::Quantised(_) | Encoded::Streamed => None,
     };
 
     let empty_mask_value = super::empty_mask_value(source_width as usize, source_height as usize) * scale;
     let mut files = Vec::with_capacity(outputs.len());
     for request in outputs {
         let payload_kind = request.kind.payload(settings);
+        let streamed = matches!(encoded, Encoded::Streamed);
         let (payload, file_mip_count) = match &mut encoded {
             Encoded::Quantised(payload) => (std::mem::take(payload), 1),
+            Encoded::Streamed => (Vec::new(), 1),
             Encoded::Fields(levels) => levels.payload(request.kind, width, height, settings)?,
         };
         let sidecar = SdfSidecar {
@@ -306,6 +348,7 @@ pub fn convert(
             kind: request.kind,
             file_name: request.file_name.clone(),
             payload,
+            streamed,
             sidecar_file_name: format!("{}.json", request.file_name),
             sidecar_json,
             sidecar,
@@ -333,6 +376,8 @@ enum Encoded {
     /// The one output, an A8 DDS without mips or a TGA at source size, encoded during the
     /// transform ([`quantised_in_one_pass`]).
     Quantised(Vec<u8>),
+    /// That output, handed to the sink instead ([`streamed_in_one_pass`]).
+    Streamed,
     /// The field and what is derived from it.
     Fields(Box<Levels>),
 }
@@ -446,6 +491,61 @@ fn quantised_in_one_pass(mask: &Mask, method: super::Method, spread: f32, file: 
     }
 }
 
+/// Bytes of a file a streamed part holds at most: small enough that the writer starts on the first
+/// rows while the last are encoded, large enough that a write costs little beyond its copy.
+const PART_BYTES: usize = 1 << 20;
+
+/// [`quantised_in_one_pass`] handing the file to `sink` in parts of whole rows (at most
+/// `part_bytes`, at least one row) as they are encoded, so there is no file-sized buffer and
+/// writing overlaps encoding. On one thread the rows come from the backward pass (bottom first);
+/// otherwise the field's parts are encoded in parallel.
+fn streamed_in_one_pass(
+    mask: &Mask,
+    method: super::Method,
+    spread: f32,
+    file: OnePass,
+    sink: &dyn PartSink,
+    part_bytes: usize,
+) -> Result<()> {
+    let (width, height) = (mask.width, mask.height);
+    let head = match file {
+        OnePass::A8Dds(header) => dds::a8_head(width as u32, height as u32, header).context("encoding the A8 DDS")?,
+        OnePass::Tga => image_io::tga_gray_head(width, height)?.to_vec(),
+    };
+    let head_len = head.len();
+    sink.put(0, head)?;
+    let rows_per_part = (part_bytes / width.max(1)).max(1);
+    let offset_of_row = |y: usize| (head_len + y * width) as u64;
+    if method == super::Method::DeadReckoning && rayon::current_num_threads() < 2 {
+        let mut offsets = crate::huge_pages::zeroed::<i32>(width * height);
+        // The part being filled holds rows `low..end`; rows arrive from `end - 1` down.
+        let (mut part, mut end, mut sent) = (Vec::new(), height, Ok(()));
+        super::dead_reckoning::for_each_field_row(mask, &mut offsets, |y, row| {
+            if part.is_empty() {
+                part = sink.buffer((end - end.saturating_sub(rows_per_part)) * width);
+            }
+            let low = end - part.len() / width;
+            quantize::encode_into(&mut part[(y - low) * width..][..width], row, spread);
+            if y == low {
+                if sent.is_ok() {
+                    sent = sink.put(offset_of_row(low), std::mem::take(&mut part));
+                }
+                part.clear();
+                end = low;
+            }
+        });
+        sent
+    } else {
+        use rayon::prelude::*;
+        let field = super::signed_field(mask, method);
+        field.values.par_chunks(rows_per_part * width).enumerate().try_for_each(|(index, values)| {
+            let mut part = sink.buffer(values.len());
+            quantize::encode_into(&mut part, values, spread);
+            sink.put(offset_of_row(index * rows_per_part), part)
+        })
+    }
+}
+
 /// The DDS header `--dx10` asks for.
 fn a8_header(settings: &SdfSettings) -> A8Header {
     if settings.dx10 { A8Header::Dx10 } else { A8Header::Legacy }
@@ -542,7 +642,67 @@ mod tests {
                         };
                         assert!(one_pass(OnePass::A8Dds(header)) == want, "{case}, {header:?}");
                         assert!(one_pass(OnePass::Tga) == want_tga, "{case}, TGA");
+                        // Streamed in parts of one row, of a few rows, and in one part.
+                        for rows in [1, 3, height] {
+                            for (file, want) in [(OnePass::A8Dds(header), &want), (OnePass::Tga, &want_tga)] {
+                                let parts = Parts::default();
+                                pool.install(|| {
+                                    streamed_in_one_pass(&mask, method, spread, file, &parts, rows * width)
+                                })
+                                .expect("streamed");
+                                let (got, count) = parts.file();
+                                assert!(got == *want, "{case}, {file:?} streamed in parts of {rows} rows");
+                                assert_eq!(count, 1 + height.div_ceil(rows), "{case}: the head and each part");
+                            }
+                        }
                     }
+                }
+            }
+        }
+    }
+
+    /// A sink that keeps every part; it refuses parts after `accepted` of them, when set.
+    #[derive(Default)]
+    struct Parts {
+        parts: std::sync::Mutex<Vec<(u64, Vec<u8>)>>,
+        accepted: Option<usize>,
+    }
+
+    impl PartSink for Parts {
+        fn put(&self, offset: u64, part: Vec<u8>) -> Result<()> {
+            let mut parts = self.parts.lock().expect("parts");
+            anyhow::ensure!(self.accepted.is_none_or(|accepted| parts.len() < accepted), "refused");
+            parts.push((offset, part));
+            Ok(())
+        }
+    }
+
+    impl Parts {
+        /// The file the parts make, checked to cover it from 0 without gap or overlap, and how
+        /// many parts there were.
+        fn file(self) -> (Vec<u8>, usize) {
+            let mut parts = self.parts.into_inner().expect("parts");
+            parts.sort_by_key(|&(offset, _)| offset);
+            let mut file = Vec::new();
+            for (offset, part) in &parts {
+                assert_eq!(*offset, file.len() as u64, "parts meet end to end");
+                file.extend_from_slice(part);
+            }
+            (file, parts.len())
+        }
+    }
+
+    #[test]
+    fn a_refused_part_ends_the_streamed_conversion_with_the_sinks_error() {
+        let mask = Mask::from_fn(40, 30, |x, y| (x + y) % 7 == 0);
+        for pool in pools() {
+            for method in [Method::DeadReckoning, Method::Exact] {
+                for accepted in [0, 1, 5] {
+                    let parts = Parts { accepted: Some(accepted), ..Parts::default() };
+                    let streamed =
+                        pool.install(|| streamed_in_one_pass(&mask, method, 2.0, OnePass::Tga, &parts, 40 * 2));
+                    let error = streamed.expect_err("a refused part is an error");
+                    assert_eq!(error.to_string(), "refused", "{method:?}, {accepted} accepted");
                 }
             }
         }
@@ -550,6 +710,27 @@ mod tests {
 
     /// `convert` of `mask` as an 8-bit gray file named `name` to `outputs`.
     fn convert_mask(mask: &Mask, name: &str, settings: &SdfSettings, outputs: &[&str]) -> Conversion {
+        convert_mask_with(mask, name, settings, outputs, None)
+    }
+
+    /// [`convert_mask`] streaming to `sink`.
+    fn convert_mask_streaming(
+        mask: &Mask,
+        name: &str,
+        settings: &SdfSettings,
+        outputs: &[&str],
+        sink: &dyn PartSink,
+    ) -> Conversion {
+        convert_mask_with(mask, name, settings, outputs, Some(sink))
+    }
+
+    fn convert_mask_with(
+        mask: &Mask,
+        name: &str,
+        settings: &SdfSettings,
+        outputs: &[&str],
+        sink: Option<&dyn PartSink>,
+    ) -> Conversion {
         let pixels: Vec<u8> = mask.inside.iter().map(|&inside| if inside { 255 } else { 0 }).collect();
         let source = if name.ends_with(".tga") {
             image_io::encode_tga_gray(mask.width, mask.height, &pixels).expect("tga")
@@ -563,7 +744,7 @@ mod tests {
         };
         let requests: Vec<OutputRequest> =
             outputs.iter().map(|output| OutputRequest::for_path(Path::new(output)).expect("request")).collect();
-        convert(&source, Path::new(name), settings, &requests).expect("convert")
+        convert_streaming(&source, Path::new(name), settings, &requests, sink).expect("convert")
     }
 
     #[test]
@@ -583,6 +764,10 @@ mod tests {
                             // Alone (the one-pass route, on one thread and on three), and beside a PFM
                             // (the field route).
                             let beside = convert_mask(&mask, name, &settings, &[output, "f.pfm"]);
+                            let unused = Parts::default();
+                            let kept = convert_mask_streaming(&mask, name, &settings, &[output, "f.pfm"], &unused);
+                            assert!(kept.files.iter().all(|file| !file.streamed), "two outputs stay in memory");
+                            assert!(kept.files[0].payload == beside.files[0].payload && unused.file().1 == 0);
                             assert_eq!(beside.summary.inside_pixels, brute, "inside count");
                             for pool in &pools {
                                 let alone = pool.install(|| convert_mask(&mask, name, &settings, &[output]));
@@ -593,6 +778,13 @@ mod tests {
                                 );
                                 assert!(alone_file.payload == beside_file.payload, "{case}");
                                 assert_eq!(alone_file.sidecar_json, beside_file.sidecar_json, "{case}");
+                                assert!(!alone_file.streamed && !beside_file.streamed, "{case}");
+                                let parts = Parts::default();
+                                let streamed =
+                                    pool.install(|| convert_mask_streaming(&mask, name, &settings, &[output], &parts));
+                                assert!(streamed.files[0].streamed && streamed.files[0].payload.is_empty(), "{case}");
+                                assert!(parts.file().0 == beside_file.payload, "streamed, {case}");
+                                assert_eq!(streamed.files[0].sidecar_json, beside_file.sidecar_json, "{case}");
                                 assert_eq!(alone.summary.inside_pixels, brute, "inside count, {case}");
                                 assert_eq!(
                                     ConversionSummary { transform_ms: 0.0, ..alone.summary.clone() },

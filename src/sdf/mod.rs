@@ -19,7 +19,10 @@ pub mod settings;
 pub mod shapes;
 pub mod subpixel;
 
-pub use convert::{Conversion, ConvertedFile, OutputKind, OutputRequest, SDF_STAGE_VERSION, convert, source_field};
+pub use convert::{
+    Conversion, ConvertedFile, OutputKind, OutputRequest, PartSink, SDF_STAGE_VERSION, convert, convert_streaming,
+    source_field,
+};
 pub use settings::{MAX_SIDE, Method, SdfSettings, SettingError};
 
 use crate::mask::Mask;
