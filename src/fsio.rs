@@ -36,6 +36,11 @@ impl StagedOutputs {
         Ok(())
     }
 
+    /// Stages `later`'s files after these, in their order.
+    pub fn append(&mut self, mut later: StagedOutputs) {
+        self.staged.append(&mut later.staged);
+    }
+
     /// Stages the file a [`PartWriter`] wrote, as [`Self::stage`] stages bytes.
     pub fn stage_written(&mut self, written: WrittenFile) {
         self.staged.push((written.temporary, written.destination));
@@ -90,7 +95,7 @@ impl StagedOutputs {
 }
 
 /// Writes parts of one file at their offsets on a thread of its own, so that making the next
-/// part overlaps writing the last: `sprig sdf` hands over its output in 1 MiB parts as they are
+/// part overlaps writing the last: `sprig sdf` hands over its output in 256 KiB parts as they are
 /// encoded, instead of one 16 MiB write after them, and needs no file-sized buffer. The file is a
 /// temporary one beside its destination, created with the first part (so a run that fails before
 /// it makes nothing, not even a missing folder) and staged with [`StagedOutputs::stage_written`];
@@ -99,7 +104,7 @@ impl StagedOutputs {
 /// gives the error.
 #[derive(Debug)]
 pub struct PartWriter {
-    parts: Option<std::sync::mpsc::Sender<(u64, Vec<u8>)>>,
+    parts: Option<std::sync::mpsc::SyncSender<(u64, Vec<u8>)>>,
     spare: std::sync::Arc<std::sync::Mutex<Vec<Vec<u8>>>>,
     thread: Option<std::thread::JoinHandle<Result<Option<tempfile::NamedTempFile>>>>,
     destination: PathBuf,
@@ -112,13 +117,16 @@ pub struct WrittenFile {
     destination: PathBuf,
 }
 
-/// Written buffers kept for reuse: enough for the parts in flight at once.
-const SPARE_PARTS: usize = 8;
+/// Parts queued at most: [`PartWriter::put`] waits beyond it, so that a writer slower than its
+/// producers costs waiting rather than fresh memory for the parts in flight.
+const QUEUED_PARTS: usize = 4;
+/// Written buffers kept for reuse: the queue, the part being written and a few being filled.
+const SPARE_PARTS: usize = QUEUED_PARTS + 4;
 
 impl PartWriter {
     /// A writer of the file that will be placed at `destination`.
     pub fn new(destination: &Path) -> Result<Self> {
-        let (parts, received) = std::sync::mpsc::channel::<(u64, Vec<u8>)>();
+        let (parts, received) = std::sync::mpsc::sync_channel::<(u64, Vec<u8>)>(QUEUED_PARTS);
         let spare = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
         let kept = std::sync::Arc::clone(&spare);
         let name = destination.to_path_buf();
@@ -152,7 +160,8 @@ impl PartWriter {
         buffer
     }
 
-    /// Queues `part`, the file's bytes from `offset` on. Any thread may call it, in any order.
+    /// Queues `part`, the file's bytes from `offset` on, waiting while the queue is full. Any
+    /// thread may call it, in any order.
     pub fn put(&self, offset: u64, part: Vec<u8>) -> Result<()> {
         let sent = self.parts.as_ref().is_some_and(|parts| parts.send((offset, part)).is_ok());
         anyhow::ensure!(sent, "{}: cannot write (an earlier write failed)", self.destination.display());
@@ -280,8 +289,10 @@ impl Drop for Mapping {
 }
 
 /// The whole of the file at `path` for a one-shot reader (`sprig sdf`): a private read-only
-/// mapping of the page cache, populated at once (`MAP_POPULATE`: no page faults while reading),
-/// so there is no copy and no fresh buffer for the kernel to zero. [`read_whole`] of a 16 MiB
+/// mapping of the page cache, so there is no copy and no fresh buffer for the kernel to zero. It
+/// is not populated up front (`MAP_POPULATE` took 2-10 ms on the calling thread alone): the pages
+/// are mapped as they are first read, 16 at a time, by the threads that read them (`sprig sdf`
+/// hashes the source on one while it decodes on the others). [`read_whole`] of a 16 MiB
 /// mask was 9-11 % of a whole run's CPU samples, nearly all of it the kernel zeroing the fresh
 /// buffer (docs/perf/sdf-memory-wall.md, 2026-12-20). As with any mapped file, another process
 /// truncating the file while it is read ends this one (`SIGBUS`). Empty files, pipes and other
@@ -299,9 +310,7 @@ pub fn map_whole(path: &Path) -> std::io::Result<WholeFile> {
         {
             // SAFETY: a fresh private read-only mapping of `len` bytes of `file`; nothing else
             // refers to the range, and `Mapping` unmaps it once.
-            let mapped = unsafe {
-                mmap(std::ptr::null_mut(), len, ProtFlags::READ, MapFlags::PRIVATE | MapFlags::POPULATE, &file, 0)
-            };
+            let mapped = unsafe { mmap(std::ptr::null_mut(), len, ProtFlags::READ, MapFlags::PRIVATE, &file, 0) };
             if let Ok(start) = mapped
                 && let Some(start) = std::ptr::NonNull::new(start.cast::<u8>())
             {

@@ -222,17 +222,25 @@ pub fn raw_gray_tga_mask(
     // Zeroed by the allocator (fresh pages), then every value written once; on huge pages, as a
     // 16 MiB mask on small ones costs 4,096 page faults.
     let mut inside = crate::huge_pages::zeroed::<bool>(width * height);
-    let mut count = 0;
-    let mut decode_row = |(out, row): (&mut [bool], &[u8])| count += threshold_row(out, row, cut);
-    let rows = inside.chunks_exact_mut(width);
     // Rows are stored bottom first unless the descriptor says otherwise.
-    if header.top_to_bottom() {
-        rows.zip(stored.chunks_exact(width)).for_each(&mut decode_row);
-    } else {
-        rows.zip(stored.chunks_exact(width).rev()).for_each(&mut decode_row);
-    }
+    let top_to_bottom = header.top_to_bottom();
+    // In parallel: the kernel's zeroing of the mask's fresh pages, and the faults mapping the
+    // source, are most of the decode, and are shared by the threads that touch them.
+    use rayon::prelude::*;
+    let count = inside
+        .par_chunks_mut(width)
+        .enumerate()
+        .with_min_len(DECODE_ROWS.div_ceil(width))
+        .map(|(y, out)| {
+            let stored_row = if top_to_bottom { y } else { height - 1 - y };
+            threshold_row(out, &stored[stored_row * width..][..width], cut)
+        })
+        .sum();
     Some((Mask::new(width, height, inside), count))
 }
+
+/// Pixels a thread decodes at least at a time: one 2 MiB page of the mask.
+const DECODE_ROWS: usize = 2 << 20;
 
 /// Writes `sample >= cut` of every sample of `row` into `out` and returns how many are inside.
 /// A function of its own so that `cut` is a value the loop vectorises over (as a closure's

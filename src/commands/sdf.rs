@@ -38,8 +38,11 @@ pub fn run(args: &SdfArgs) -> Result<u8> {
         if !file.streamed {
             writer.put(0, std::mem::take(&mut file.payload))?;
         }
+        // The sidecar is written while the last parts are.
+        let mut sidecar = StagedOutputs::new();
+        sidecar.stage(&sidecar_path(path), &file.sidecar_json)?;
         staged.stage_written(writer.finish()?);
-        staged.stage(&sidecar_path(path), &file.sidecar_json)?;
+        staged.append(sidecar);
         conversion
     } else {
         let conversion = crate::sdf::convert(&bytes, &args.input, &settings, &requests)?;

@@ -491,9 +491,10 @@ fn quantised_in_one_pass(mask: &Mask, method: super::Method, spread: f32, file: 
     }
 }
 
-/// Bytes of a file a streamed part holds at most: small enough that the writer starts on the first
-/// rows while the last are encoded, large enough that a write costs little beyond its copy.
-const PART_BYTES: usize = 1 << 20;
+/// Bytes of a file a streamed part holds at most: small enough that a part is still in cache when
+/// it is written and the writer starts on the first rows while the last are encoded, large enough
+/// that a write costs little beyond its copy.
+const PART_BYTES: usize = 256 << 10;
 
 /// [`quantised_in_one_pass`] handing the file to `sink` in parts of whole rows (at most
 /// `part_bytes`, at least one row) as they are encoded, so there is no file-sized buffer and
