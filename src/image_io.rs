@@ -461,6 +461,29 @@ mod tests {
         }
     }
 
+    /// Large enough that the rows are decoded in several parallel parts.
+    #[test]
+    fn a_raw_gray_tga_mask_decoded_in_parallel_parts_equals_the_decoded_coverage() {
+        let (width, height) = (1500, 3001);
+        assert!(width * height > 2 * DECODE_ROWS, "at least three parts");
+        let pixels: Vec<u8> = (0..width * height).map(|i| (i * 7919 % 256) as u8).collect();
+        let path = Path::new("m.tga");
+        let pools = [1, 3].map(|threads| rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool"));
+        for top_first in [true, false] {
+            let bytes = gray_tga(width, &pixels, top_first);
+            let image = decode(&bytes, path, DEFAULT_MAX_PIXELS).expect("decodes");
+            let want = coverage(&image, Channel::Luma, path).expect("coverage").threshold(0.5);
+            let brute = want.inside.iter().filter(|&&inside| inside).count();
+            for pool in &pools {
+                let (straight, count) =
+                    pool.install(|| raw_gray_tga_mask(&bytes, path, 0.5, DEFAULT_MAX_PIXELS, 16384)).expect("raw gray");
+                let threads = pool.current_num_threads();
+                assert!(straight == want, "top first {top_first}, {threads} threads");
+                assert_eq!(count, brute, "inside count, top first {top_first}, {threads} threads");
+            }
+        }
+    }
+
     #[test]
     fn a_tga_filled_in_place_is_the_image_encoders_file_byte_for_byte() {
         for (width, height) in [(1, 1), (3, 1), (1, 5), (37, 53), (300, 2), (256, 257)] {
