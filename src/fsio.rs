@@ -170,16 +170,26 @@ impl PartWriter {
 
     /// Waits for every queued part to be written; the file, or the first error.
     pub fn finish(mut self) -> Result<WrittenFile> {
-        self.parts = None;
-        let file = match self.thread.take().map(std::thread::JoinHandle::join) {
-            Some(Ok(file)) => file?,
-            _ => anyhow::bail!("{}: the thread writing it stopped", self.destination.display()),
-        };
-        let file = match file {
+        let file = match self.stop()? {
             Some(file) => file,
             None => named_file_in(folder_of(&self.destination), &self.destination)?,
         };
         Ok(WrittenFile { temporary: file.into_temp_path(), destination: std::mem::take(&mut self.destination) })
+    }
+
+    /// Gives up the file (deleting what was written) and returns the first write's error, if
+    /// one failed: for a caller whose own work failed, to report the cause.
+    pub fn abandon(mut self) -> Option<anyhow::Error> {
+        self.stop().err()
+    }
+
+    /// Closes the queue and waits for the thread: the file, if a part was written.
+    fn stop(&mut self) -> Result<Option<tempfile::NamedTempFile>> {
+        self.parts = None;
+        match self.thread.take().map(std::thread::JoinHandle::join) {
+            Some(Ok(file)) => file,
+            _ => anyhow::bail!("{}: the thread writing it stopped", self.destination.display()),
+        }
     }
 }
 
@@ -541,6 +551,7 @@ mod tests {
         let out = folder.path().join("out");
         let destination = out.join("field.dds");
         drop(PartWriter::new(&destination).expect("writer"));
+        assert!(PartWriter::new(&destination).expect("writer").abandon().is_none(), "nothing failed");
         assert!(!out.exists(), "no part, no folder");
         let writer = PartWriter::new(&destination).expect("writer");
         writer.put(0, b"unfinished".to_vec()).expect("put");
@@ -579,6 +590,10 @@ mod tests {
         // Queued; the write fails on the writer's thread.
         writer.put(0, vec![7; 10]).expect("queued");
         let error = format!("{:#}", writer.finish().expect_err("cannot create the file"));
+        assert!(error.contains(&blocked.display().to_string()), "{error}");
+        let writer = PartWriter::new(&destination).expect("writer");
+        writer.put(0, vec![7; 10]).expect("queued");
+        let error = format!("{:#}", writer.abandon().expect("the write's error"));
         assert!(error.contains(&blocked.display().to_string()), "{error}");
         assert_eq!(fs::read(&blocked).expect("read"), b"a file, not a folder");
         assert_eq!(names_in(folder.path()), ["blocked"]);

@@ -32,7 +32,7 @@ pub fn run(args: &SdfArgs) -> Result<u8> {
         let mut conversion = match converted {
             Ok(conversion) => conversion,
             // A failed write is the cause of the conversion's error.
-            Err(error) => return Err(writer.finish().err().unwrap_or(error)),
+            Err(error) => return Err(writer.abandon().unwrap_or(error)),
         };
         let file = &mut conversion.files[0];
         if !file.streamed {
