@@ -230,7 +230,7 @@ pub fn raw_gray_tga_mask(
     let count = inside
         .par_chunks_mut(width)
         .enumerate()
-        .with_min_len(DECODE_ROWS.div_ceil(width))
+        .with_min_len(DECODE_PART_PIXELS.div_ceil(width))
         .map(|(y, out)| {
             let stored_row = if top_to_bottom { y } else { height - 1 - y };
             threshold_row(out, &stored[stored_row * width..][..width], cut)
@@ -240,7 +240,7 @@ pub fn raw_gray_tga_mask(
 }
 
 /// Pixels a thread decodes at least at a time: one 2 MiB page of the mask.
-const DECODE_ROWS: usize = 2 << 20;
+const DECODE_PART_PIXELS: usize = 2 << 20;
 
 /// Writes `sample >= cut` of every sample of `row` into `out` and returns how many are inside.
 /// A function of its own so that `cut` is a value the loop vectorises over (as a closure's
@@ -465,7 +465,7 @@ mod tests {
     #[test]
     fn a_raw_gray_tga_mask_decoded_in_parallel_parts_equals_the_decoded_coverage() {
         let (width, height) = (1500, 3001);
-        assert!(width * height > 2 * DECODE_ROWS, "at least three parts");
+        assert!(width * height > 2 * DECODE_PART_PIXELS, "at least three parts");
         let pixels: Vec<u8> = (0..width * height).map(|i| (i * 7919 % 256) as u8).collect();
         let path = Path::new("m.tga");
         let pools = [1, 3].map(|threads| rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool"));
