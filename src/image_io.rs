@@ -222,17 +222,25 @@ pub fn raw_gray_tga_mask(
     // Zeroed by the allocator (fresh pages), then every value written once; on huge pages, as a
     // 16 MiB mask on small ones costs 4,096 page faults.
     let mut inside = crate::huge_pages::zeroed::<bool>(width * height);
-    let mut count = 0;
-    let mut decode_row = |(out, row): (&mut [bool], &[u8])| count += threshold_row(out, row, cut);
-    let rows = inside.chunks_exact_mut(width);
     // Rows are stored bottom first unless the descriptor says otherwise.
-    if header.top_to_bottom() {
-        rows.zip(stored.chunks_exact(width)).for_each(&mut decode_row);
-    } else {
-        rows.zip(stored.chunks_exact(width).rev()).for_each(&mut decode_row);
-    }
+    let top_to_bottom = header.top_to_bottom();
+    // In parallel: the kernel's zeroing of the mask's fresh pages, and the faults mapping the
+    // source, are most of the decode, and are shared by the threads that touch them.
+    use rayon::prelude::*;
+    let count = inside
+        .par_chunks_mut(width)
+        .enumerate()
+        .with_min_len(DECODE_PART_PIXELS.div_ceil(width))
+        .map(|(y, out)| {
+            let stored_row = if top_to_bottom { y } else { height - 1 - y };
+            threshold_row(out, &stored[stored_row * width..][..width], cut)
+        })
+        .sum();
     Some((Mask::new(width, height, inside), count))
 }
+
+/// Pixels a thread decodes at least at a time: one 2 MiB page of the mask.
+const DECODE_PART_PIXELS: usize = 2 << 20;
 
 /// Writes `sample >= cut` of every sample of `row` into `out` and returns how many are inside.
 /// A function of its own so that `cut` is a value the loop vectorises over (as a closure's
@@ -340,10 +348,9 @@ pub fn encode_tga_gray(width: usize, height: usize, pixels: &[u8]) -> Result<Vec
     Ok(out)
 }
 
-/// [`encode_tga_gray`] of pixels that `fill` writes straight into the file's buffer (given
-/// zeroed, `width x height` bytes, top row first): the same bytes, with no separate pixel buffer
-/// and no copy.
-pub fn encode_tga_gray_in_place(width: usize, height: usize, fill: impl FnOnce(&mut [u8])) -> Result<Vec<u8>> {
+/// The 18 bytes of [`encode_tga_gray`]'s file before its pixels, for a writer that sends the
+/// `width x height` pixels (top row first) after them on its own.
+pub fn tga_gray_head(width: usize, height: usize) -> Result<[u8; 18]> {
     let (Ok(stored_width), Ok(stored_height)) = (u16::try_from(width), u16::try_from(height)) else {
         anyhow::bail!("a {width}x{height} image does not fit a TGA file (sides up to 65535)");
     };
@@ -353,6 +360,14 @@ pub fn encode_tga_gray_in_place(width: usize, height: usize, fill: impl FnOnce(&
     // origin 0,0, 8 bits a pixel, rows from the top (descriptor bit 5).
     #[rustfmt::skip]
     let head = [0, 0, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0, width_low, width_high, height_low, height_high, 8, 0x20];
+    Ok(head)
+}
+
+/// [`encode_tga_gray`] of pixels that `fill` writes straight into the file's buffer (given
+/// zeroed, `width x height` bytes, top row first): the same bytes, with no separate pixel buffer
+/// and no copy.
+pub fn encode_tga_gray_in_place(width: usize, height: usize, fill: impl FnOnce(&mut [u8])) -> Result<Vec<u8>> {
+    let head = tga_gray_head(width, height)?;
     // Fresh zeroed pages from the allocator: no zeroing pass before `fill` writes every pixel.
     let mut out = crate::huge_pages::zeroed(head.len() + width * height);
     out[..head.len()].copy_from_slice(&head);
@@ -443,6 +458,29 @@ mod tests {
             assert_eq!(raw_gray_tga_mask(&bytes, path, 0.5, 90, 16384), None);
             assert_eq!(raw_gray_tga_mask(&bytes, path, 0.5, DEFAULT_MAX_PIXELS, 12), None);
             assert_eq!(raw_gray_tga_mask(&bytes, Path::new("m.png"), 0.5, DEFAULT_MAX_PIXELS, 16384), None);
+        }
+    }
+
+    /// Large enough that the rows are decoded in several parallel parts.
+    #[test]
+    fn a_raw_gray_tga_mask_decoded_in_parallel_parts_equals_the_decoded_coverage() {
+        let (width, height) = (1500, 3001);
+        assert!(width * height > 2 * DECODE_PART_PIXELS, "at least three parts");
+        let pixels: Vec<u8> = (0..width * height).map(|i| (i * 7919 % 256) as u8).collect();
+        let path = Path::new("m.tga");
+        let pools = [1, 3].map(|threads| rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool"));
+        for top_first in [true, false] {
+            let bytes = gray_tga(width, &pixels, top_first);
+            let image = decode(&bytes, path, DEFAULT_MAX_PIXELS).expect("decodes");
+            let want = coverage(&image, Channel::Luma, path).expect("coverage").threshold(0.5);
+            let brute = want.inside.iter().filter(|&&inside| inside).count();
+            for pool in &pools {
+                let (straight, count) =
+                    pool.install(|| raw_gray_tga_mask(&bytes, path, 0.5, DEFAULT_MAX_PIXELS, 16384)).expect("raw gray");
+                let threads = pool.current_num_threads();
+                assert!(straight == want, "top first {top_first}, {threads} threads");
+                assert_eq!(count, brute, "inside count, top first {top_first}, {threads} threads");
+            }
         }
     }
 
