@@ -71,8 +71,10 @@ struct Band<'a> {
     rows: usize,
     /// Column distances to the other class on the side the sweep came from.
     run: Vec<i16>,
-    /// Squared column distances of the current row, then its squared distances.
+    /// Squared column distances of the current row.
     squared: Vec<i32>,
+    /// The row's squared distances, and a vector's width more (see [`row_envelopes`]).
+    nearest: Vec<i32>,
     envelope: Vec<Vertex>,
 }
 
@@ -85,6 +87,7 @@ impl<'a> Band<'a> {
             rows,
             run: vec![0; width],
             squared: vec![0; width],
+            nearest: vec![0; width + FILL_LANES],
             // A run of the whole row and its two end pixels.
             envelope: vec![Vertex::default(); width + 2],
         }
@@ -153,8 +156,8 @@ impl<'a> Band<'a> {
                 let column = i32::from(above.min(below));
                 *squared = column * column;
             }
-            row_envelopes(here, &mut self.squared, &mut self.envelope);
-            for ((out, &squared), &inside) in out.iter_mut().zip(&self.squared).zip(here) {
+            row_envelopes(here, &self.squared, &mut self.envelope, &mut self.nearest);
+            for ((out, &squared), &inside) in out.iter_mut().zip(&self.nearest).zip(here) {
                 *out = signed_distance(inside, squared as f32);
             }
             beside = here;
@@ -248,10 +251,16 @@ impl Vertex {
     }
 }
 
-/// Replaces one row's squared column distances by its squared distances, run by run: D(p) =
-/// min_q (p - q)^2 + f(q) over the run and its end pixels of the other class (f = 0 there).
+/// Pixels the envelope's regions are filled in at once (one 256-bit vector of `i32`).
+const FILL_LANES: usize = 8;
+
+/// One row's squared distances into `nearest` (its first `squared.len()` values), from its squared
+/// column distances `squared`, run by run: D(p) = min_q (p - q)^2 + f(q) over the run and its end
+/// pixels of the other class (f = 0 there). Each vertex's region is written a whole vector at a
+/// time, so `nearest` holds [`FILL_LANES`] more values, which a region may write past its end;
+/// regions are filled left to right, so the next one overwrites them.
 #[inline(always)]
-fn row_envelopes(inside: &[bool], squared: &mut [i32], envelope: &mut [Vertex]) {
+fn row_envelopes(inside: &[bool], squared: &[i32], envelope: &mut [Vertex], nearest: &mut [i32]) {
     let width = inside.len();
     let mut start = 0;
     while start < width {
@@ -259,32 +268,36 @@ fn row_envelopes(inside: &[bool], squared: &mut [i32], envelope: &mut [Vertex]) 
         let end = start + inside[start..].iter().position(|&other| other != class).unwrap_or(width - start);
         // The pixel before and after the run are of the other class; beyond the image is
         // outside, which is the other class only for an inside run.
-        let mut top = 0;
-        let from = if start > 0 || class {
-            envelope[0] = Vertex::first(start as i32 - 1, 0);
-            start
+        let (mut last, from) = if start > 0 || class {
+            (Vertex::first(start as i32 - 1, 0), start)
         } else {
-            envelope[0] = Vertex::first(start as i32, squared[start]);
-            start + 1
+            (Vertex::first(start as i32, squared[start]), start + 1)
         };
+        // The envelope is `envelope[..below]` and then `last`, which stays in registers.
+        let mut below = 0;
         for (q, &f_q) in (from as i32..).zip(&squared[from..end]) {
             // Never the lowest: a run always holds a nearer parabola (a mask with an inside
             // pixel has one in every row's column set or at a run end).
             if f_q != FAR_SQUARED {
-                push(envelope, &mut top, q, f_q);
+                push(envelope, &mut below, &mut last, q, f_q);
             }
         }
         if end < width || class {
-            push(envelope, &mut top, end as i32, 0);
+            push(envelope, &mut below, &mut last, end as i32, 0);
         }
+        envelope[below] = last;
         // Each vertex is the lowest from its start to the next one's: fill those pixels.
         let (first, last) = (start as i32, end as i32);
         let mut from = first;
-        for k in 0..=top {
-            let to = if k == top { last } else { envelope[k + 1].start().clamp(first, last) };
-            let vertex = envelope[k];
-            for (p, out) in (from..to).zip(&mut squared[from as usize..to as usize]) {
-                *out = p * (p - 2 * vertex.position) + vertex.key;
+        for (k, vertex) in envelope[..=below].iter().enumerate() {
+            let to = if k == below { last } else { envelope[k + 1].start().clamp(first, last) };
+            let (twice_position, key) = (2 * vertex.position, vertex.key);
+            let mut p = from;
+            while p < to {
+                for (lane, out) in (p..).zip(&mut nearest[p as usize..][..FILL_LANES]) {
+                    *out = lane * (lane - twice_position) + key;
+                }
+                p += FILL_LANES as i32;
             }
             from = from.max(to);
         }
@@ -292,21 +305,23 @@ fn row_envelopes(inside: &[bool], squared: &mut [i32], envelope: &mut [Vertex]) 
     }
 }
 
-/// Adds the parabola with vertex (q, f_q) to the envelope, removing those it hides.
+/// Adds the parabola with vertex (q, f_q) to the envelope `envelope[..below]` then `last`,
+/// removing those it hides.
 #[inline(always)]
-fn push(envelope: &mut [Vertex], top: &mut usize, q: i32, f_q: i32) {
+fn push(envelope: &mut [Vertex], below: &mut usize, last: &mut Vertex, q: i32, f_q: i32) {
     let key = f_q + q * q;
     loop {
-        let last = envelope[*top];
         // Where the new parabola goes below the last one: (key - last.key) / (2 (q - last.position)).
         let numerator = key - last.key;
         let denominator = 2 * (q - last.position);
-        if i64::from(numerator) * i64::from(last.denominator) <= i64::from(last.numerator) * i64::from(denominator) {
-            *top -= 1;
-        } else {
-            *top += 1;
-            envelope[*top] = Vertex { position: q, key, numerator, denominator };
+        if i64::from(numerator) * i64::from(last.denominator) > i64::from(last.numerator) * i64::from(denominator) {
+            envelope[*below] = *last;
+            *below += 1;
+            *last = Vertex { position: q, key, numerator, denominator };
             return;
         }
+        // The first vertex is never removed, so one is below the last here.
+        *below -= 1;
+        *last = envelope[*below];
     }
 }
