@@ -268,29 +268,29 @@ fn row_envelopes(inside: &[bool], squared: &[i32], envelope: &mut [Vertex], near
         let end = start + inside[start..].iter().position(|&other| other != class).unwrap_or(width - start);
         // The pixel before and after the run are of the other class; beyond the image is
         // outside, which is the other class only for an inside run.
-        let (mut last, from) = if start > 0 || class {
-            (Vertex::first(start as i32 - 1, 0), start)
+        let mut top = 0;
+        let from = if start > 0 || class {
+            envelope[0] = Vertex::first(start as i32 - 1, 0);
+            start
         } else {
-            (Vertex::first(start as i32, squared[start]), start + 1)
+            envelope[0] = Vertex::first(start as i32, squared[start]);
+            start + 1
         };
-        // The envelope is `envelope[..below]` and then `last`, which stays in registers.
-        let mut below = 0;
         for (q, &f_q) in (from as i32..).zip(&squared[from..end]) {
             // Never the lowest: a run always holds a nearer parabola (a mask with an inside
             // pixel has one in every row's column set or at a run end).
             if f_q != FAR_SQUARED {
-                push(envelope, &mut below, &mut last, q, f_q);
+                push(envelope, &mut top, q, f_q);
             }
         }
         if end < width || class {
-            push(envelope, &mut below, &mut last, end as i32, 0);
+            push(envelope, &mut top, end as i32, 0);
         }
-        envelope[below] = last;
         // Each vertex is the lowest from its start to the next one's: fill those pixels.
         let (first, last) = (start as i32, end as i32);
         let mut from = first;
-        for (k, vertex) in envelope[..=below].iter().enumerate() {
-            let to = if k == below { last } else { envelope[k + 1].start().clamp(first, last) };
+        for (k, vertex) in envelope[..=top].iter().enumerate() {
+            let to = if k == top { last } else { envelope[k + 1].start().clamp(first, last) };
             let (twice_position, key) = (2 * vertex.position, vertex.key);
             let mut p = from;
             while p < to {
@@ -305,23 +305,21 @@ fn row_envelopes(inside: &[bool], squared: &[i32], envelope: &mut [Vertex], near
     }
 }
 
-/// Adds the parabola with vertex (q, f_q) to the envelope `envelope[..below]` then `last`,
-/// removing those it hides.
+/// Adds the parabola with vertex (q, f_q) to the envelope, removing those it hides.
 #[inline(always)]
-fn push(envelope: &mut [Vertex], below: &mut usize, last: &mut Vertex, q: i32, f_q: i32) {
+fn push(envelope: &mut [Vertex], top: &mut usize, q: i32, f_q: i32) {
     let key = f_q + q * q;
     loop {
+        let last = envelope[*top];
         // Where the new parabola goes below the last one: (key - last.key) / (2 (q - last.position)).
         let numerator = key - last.key;
         let denominator = 2 * (q - last.position);
-        if i64::from(numerator) * i64::from(last.denominator) > i64::from(last.numerator) * i64::from(denominator) {
-            envelope[*below] = *last;
-            *below += 1;
-            *last = Vertex { position: q, key, numerator, denominator };
+        if i64::from(numerator) * i64::from(last.denominator) <= i64::from(last.numerator) * i64::from(denominator) {
+            *top -= 1;
+        } else {
+            *top += 1;
+            envelope[*top] = Vertex { position: q, key, numerator, denominator };
             return;
         }
-        // The first vertex is never removed, so one is below the last here.
-        *below -= 1;
-        *last = envelope[*below];
     }
 }
