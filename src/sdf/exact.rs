@@ -71,8 +71,10 @@ struct Band<'a> {
     rows: usize,
     /// Column distances to the other class on the side the sweep came from.
     run: Vec<i16>,
-    /// Squared column distances of the current row, then its squared distances.
+    /// Squared column distances of the current row.
     squared: Vec<i32>,
+    /// The row's squared distances, and a vector's width more (see [`row_envelopes`]).
+    nearest: Vec<i32>,
     envelope: Vec<Vertex>,
 }
 
@@ -85,6 +87,7 @@ impl<'a> Band<'a> {
             rows,
             run: vec![0; width],
             squared: vec![0; width],
+            nearest: vec![0; width + FILL_LANES],
             // A run of the whole row and its two end pixels.
             envelope: vec![Vertex::default(); width + 2],
         }
@@ -153,8 +156,8 @@ impl<'a> Band<'a> {
                 let column = i32::from(above.min(below));
                 *squared = column * column;
             }
-            row_envelopes(here, &mut self.squared, &mut self.envelope);
-            for ((out, &squared), &inside) in out.iter_mut().zip(&self.squared).zip(here) {
+            row_envelopes(here, &self.squared, &mut self.envelope, &mut self.nearest);
+            for ((out, &squared), &inside) in out.iter_mut().zip(&self.nearest).zip(here) {
                 *out = signed_distance(inside, squared as f32);
             }
             beside = here;
@@ -248,10 +251,16 @@ impl Vertex {
     }
 }
 
-/// Replaces one row's squared column distances by its squared distances, run by run: D(p) =
-/// min_q (p - q)^2 + f(q) over the run and its end pixels of the other class (f = 0 there).
+/// Pixels the envelope's regions are filled in at once (one 256-bit vector of `i32`).
+const FILL_LANES: usize = 8;
+
+/// One row's squared distances into `nearest` (its first `squared.len()` values), from its squared
+/// column distances `squared`, run by run: D(p) = min_q (p - q)^2 + f(q) over the run and its end
+/// pixels of the other class (f = 0 there). Each vertex's region is written a whole vector at a
+/// time, so `nearest` holds [`FILL_LANES`] more values, which a region may write past its end;
+/// regions are filled left to right, so the next one overwrites them.
 #[inline(always)]
-fn row_envelopes(inside: &[bool], squared: &mut [i32], envelope: &mut [Vertex]) {
+fn row_envelopes(inside: &[bool], squared: &[i32], envelope: &mut [Vertex], nearest: &mut [i32]) {
     let width = inside.len();
     let mut start = 0;
     while start < width {
@@ -280,11 +289,15 @@ fn row_envelopes(inside: &[bool], squared: &mut [i32], envelope: &mut [Vertex]) 
         // Each vertex is the lowest from its start to the next one's: fill those pixels.
         let (first, last) = (start as i32, end as i32);
         let mut from = first;
-        for k in 0..=top {
+        for (k, vertex) in envelope[..=top].iter().enumerate() {
             let to = if k == top { last } else { envelope[k + 1].start().clamp(first, last) };
-            let vertex = envelope[k];
-            for (p, out) in (from..to).zip(&mut squared[from as usize..to as usize]) {
-                *out = p * (p - 2 * vertex.position) + vertex.key;
+            let (twice_position, key) = (2 * vertex.position, vertex.key);
+            let mut p = from;
+            while p < to {
+                for (lane, out) in (p..).zip(&mut nearest[p as usize..][..FILL_LANES]) {
+                    *out = lane * (lane - twice_position) + key;
+                }
+                p += FILL_LANES as i32;
             }
             from = from.max(to);
         }
