@@ -828,19 +828,27 @@ fn over_a_20_ms_round_trip_cheap_nodes_convert_locally_and_explain_why() {
     let finished = run.events("finished");
     assert!(!finished.is_empty(), "{}", run.all());
     assert_eq!(run.events("downloaded").len() + finished.len(), count);
-    // Every entry is there: each node converted here was passed over by the cost model, and says
-    // so with both estimates, the cache's the larger.
+    // Every entry is there: each node converted here was passed over by the cost model, or taken
+    // by a local job that would have waited, and says so, with both estimates, the cache's the
+    // larger, once there are any.
     for event in &finished {
         let reason = event["converted_locally"].as_str().expect("a reason");
+        if reason == "converted while the cache's first answers were awaited" {
+            continue;
+        }
         let estimates: Vec<f64> =
             reason.split(|c: char| !(c.is_ascii_digit() || c == '.')).filter_map(|word| word.parse().ok()).collect();
-        assert!(reason.starts_with("the cache is slower than converting this stage (est. "), "{reason}");
+        assert!(
+            reason.starts_with("the cache is slower than converting this stage (est. ")
+                || reason.starts_with("converting here is sooner than the cache could answer (est. "),
+            "{reason}"
+        );
         assert!(estimates.len() == 2 && estimates[0] > estimates[1], "{reason}");
     }
     assert_eq!(desk.snapshot(), ci.snapshot());
     // The same reason in --explain's words, once per node converted.
     let human = build_with(&clean_checkout(&ci), &proxy.url(), &["--explain", "--remote-jobs", "2"], &[]);
-    let said = human.stdout().matches(": converted locally: the cache is slower than converting").count();
+    let said = human.stdout().matches(": converted locally: ").count();
     let built: usize = human
         .stdout()
         .lines()

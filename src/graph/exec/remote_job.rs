@@ -28,7 +28,7 @@ use super::session::{Session, key_files, key_parts};
 use crate::graph::files::{self, FileState, Hash};
 use crate::graph::paths::{Project, ProjectPath, Root};
 use crate::graph::plan::Node;
-use crate::graph::remote::cost::{Choice, CostModel};
+use crate::graph::remote::cost::{Backlog, Choice, CostModel};
 use crate::graph::remote::{self, BlobStore, Gate, Lookup, NodeMeta, Remote, StoreError, Uploads};
 
 /// Where a job's outputs came from.
@@ -182,7 +182,7 @@ impl<'a> RemoteRun<'a> {
             chain_actions,
             held: Arc::default(),
             problem: Mutex::new(None),
-            cost: Mutex::new(CostModel::new(local_jobs)),
+            cost: Mutex::new(CostModel::new(local_jobs, remote.map_or(1, |remote| remote.jobs))),
             uploads: Uploads::default(),
             tasks: Mutex::new(Tasks::default()),
             posted: Condvar::new(),
@@ -204,15 +204,38 @@ impl<'a> RemoteRun<'a> {
         self.remote.map_or(0, |remote| remote.jobs)
     }
 
-    /// Whether the cost model would ask for the node, or convert it (an uploading build asks for
-    /// every node: what it skipped would stay missing for everyone).
-    pub(super) fn choose(&self, node: &Node, ask: &Ask) -> Choice {
-        match self.remote {
-            Some(remote) if !remote.upload && remote.cost_model => {
-                self.with_cost(|model| model.choose(node.stage.name, ask.input_bytes)).unwrap_or(Choice::Ask)
-            }
-            _ => Choice::Ask,
+    /// Whether nodes may be converted without asking the cache: a read-only build with the cost
+    /// model on (an uploading build asks for every node: what it skipped would stay missing for
+    /// everyone).
+    pub(super) fn models_cost(&self) -> bool {
+        self.remote.is_some_and(|remote| !remote.upload && remote.cost_model)
+    }
+
+    /// Whether the cost model would ask for the node, or convert it; `left`: the queued nodes not
+    /// yet asked for, this one among them.
+    pub(super) fn choose(&self, node: &Node, ask: &Ask, left: usize) -> Choice {
+        if !self.models_cost() {
+            return Choice::Ask;
         }
+        self.with_cost(|model| model.choose(node.stage.name, ask.input_bytes, left)).unwrap_or(Choice::Ask)
+    }
+
+    /// Whether a local job that would otherwise wait converts this queued node, which the cache
+    /// was not asked for, with `ahead` such nodes before it, `in_flight` tasks on the request
+    /// threads and `running` local jobs ([`CostModel::race`]); `None`: it waits.
+    pub(super) fn race(
+        &self,
+        node: &Node,
+        input_bytes: u64,
+        ahead: usize,
+        in_flight: usize,
+        running: usize,
+    ) -> Option<Choice> {
+        if !self.models_cost() {
+            return None;
+        }
+        let backlog = Backlog { ahead, in_flight, remote_jobs: self.threads(), running };
+        self.with_cost(|model| model.race(node.stage.name, input_bytes, backlog)).flatten()
     }
 
     /// Queues the lookup of node `index` for a request thread.
@@ -237,9 +260,20 @@ impl<'a> RemoteRun<'a> {
     }
 
     /// After node `index` converted here: teaches the cost model, and queues its upload if this
-    /// build uploads; returns whether it did.
-    pub(super) fn converted(&self, index: usize, node: &Node, ask: &Ask, executed: &Executed) -> bool {
-        self.with_cost(|model| model.converted_here(node.stage.name, ask.input_bytes, executed.duration));
+    /// build uploads; returns whether it did. `ask`: what the cache was asked for it, if it was;
+    /// `raced_bytes`: its inputs' size, if it converted without being asked for.
+    pub(super) fn converted(
+        &self,
+        index: usize,
+        node: &Node,
+        ask: Option<&Ask>,
+        raced_bytes: Option<u64>,
+        executed: &Executed,
+    ) -> bool {
+        if let Some(input_bytes) = ask.map(|ask| ask.input_bytes).or(raced_bytes) {
+            self.with_cost(|model| model.converted_here(node.stage.name, input_bytes, executed.duration));
+        }
+        let Some(ask) = ask else { return false };
         if !self.remote.is_some_and(|remote| remote.upload) || !self.wants_keys() {
             return false;
         }
@@ -284,8 +318,16 @@ impl<'a> RemoteRun<'a> {
 
     /// The main loop heard back about a task; a lookup's answer (`Hit`, `Miss` or `Prefetched`)
     /// teaches the cost model what a lookup costs with the others in flight. `committed`: the
-    /// answer is the write of a prefetched entry, which was no lookup of its own.
-    pub(super) fn answered(&self, node: &Node, ask: Option<&Ask>, answer: &Answer, committed: bool) {
+    /// answer is the write of a prefetched entry, which was no lookup of its own. `waited`: how
+    /// long since the lookup was asked for (`None` for what was no lookup).
+    pub(super) fn answered(
+        &self,
+        node: &Node,
+        ask: Option<&Ask>,
+        answer: &Answer,
+        committed: bool,
+        waited: Option<Duration>,
+    ) {
         let Ok(mut busy) = self.busy.lock() else { return };
         let overlapping = busy.change(Instant::now());
         busy.in_flight = busy.in_flight.saturating_sub(1);
@@ -299,6 +341,9 @@ impl<'a> RemoteRun<'a> {
         drop(busy);
         self.with_cost(|model| {
             model.overlapped(spent, lookups);
+            if let Some(waited) = waited {
+                model.answered_in(waited);
+            }
             if let Answer::Hit(executed, _, conversion) = answer {
                 if !committed {
                     model.downloaded(executed.duration);
@@ -331,7 +376,9 @@ impl<'a> RemoteRun<'a> {
             match task {
                 Task::Lookup { index, action, key } => {
                     let node = &nodes[index];
+                    let cpu = thread_cpu();
                     let found = if gate.is_off() { Ok(None) } else { download(project, node, gate, &action, &key) };
+                    self.with_cost(|model| model.lookup_cpu(thread_cpu().saturating_sub(cpu)));
                     self.hand_back(remote, index, found, &answer);
                 }
                 Task::Prefetch { index, action } => {
@@ -476,16 +523,25 @@ impl Session<'_> {
     pub(super) fn current_key(&self, node: &Node) -> Option<Ask> {
         let hashes = self.input_hashes(node)?;
         let (inputs, outputs) = key_files(node, &hashes);
-        let input_bytes = node
-            .inputs
+        Some(Ask { key: key_parts(node, &inputs, &outputs).key(), input_bytes: self.input_bytes(node) })
+    }
+
+    /// The size of the node's inputs as this run knows them (the cost model's measure of its work).
+    pub(super) fn input_bytes(&self, node: &Node) -> u64 {
+        node.inputs
             .iter()
             .filter_map(|input| match self.files.get(&input.path) {
                 Some(FileState::Present { sig, .. }) => Some(sig.size),
                 _ => None,
             })
-            .sum();
-        Some(Ask { key: key_parts(node, &inputs, &outputs).key(), input_bytes })
+            .sum()
     }
+}
+
+/// The processor time this thread has used.
+fn thread_cpu() -> Duration {
+    let time = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
+    Duration::new(u64::try_from(time.tv_sec).unwrap_or(0), u32::try_from(time.tv_nsec).unwrap_or(0))
 }
 
 /// A hit, verified and written, with its size and the conversion time its entry reports; `None`

@@ -121,6 +121,10 @@ impl Session<'_> {
         let mut asked = vec![false; graph.nodes.len()];
         let mut announced = vec![false; graph.nodes.len()];
         let mut reasons: Vec<Option<String>> = vec![None; graph.nodes.len()];
+        // Per node converted here without being asked for: its inputs' size (the cost model learns
+        // from it). Per node asked for: when, until its answer (how long answers take).
+        let mut raced_bytes: Vec<Option<u64>> = vec![None; graph.nodes.len()];
+        let mut asked_at: Vec<Option<Instant>> = vec![None; graph.nodes.len()];
         // Tasks on the request threads not answered yet (lookups and uploads).
         let mut remote_pending = 0usize;
 
@@ -150,6 +154,8 @@ impl Session<'_> {
                     // more of what a lookup costs with many in flight.
                     let remote_jobs = remote.threads();
                     let mut position = 0;
+                    // Queued nodes not asked for yet (the cost model's end game needs how many).
+                    let mut left = if remote.models_cost() { unasked(&queued, &asked) } else { 0 };
                     while remote.wants_keys()
                         && failure.is_none()
                         && remote_pending < remote_jobs
@@ -161,6 +167,7 @@ impl Session<'_> {
                             continue;
                         }
                         asked[index] = true;
+                        left = left.saturating_sub(1);
                         let node = &graph.nodes[index];
                         let Some(ask) = self.current_key(node) else {
                             position += 1;
@@ -175,7 +182,7 @@ impl Session<'_> {
                             _ => ByChain::No,
                         };
                         if matches!(by_chain, ByChain::No) {
-                            let choice = remote.choose(node, &ask);
+                            let choice = remote.choose(node, &ask, left + 1);
                             if choice != Choice::Ask {
                                 reasons[index] = choice.reason();
                                 position += 1;
@@ -205,28 +212,54 @@ impl Session<'_> {
                             }
                             ByChain::No => {
                                 remote.look_up(index, &ask);
+                                asked_at[index] = Some(Instant::now());
                                 remote_pending += 1;
-                                remote_pending += prefetch_below(index, graph, &self.status, &mut chains, remote);
+                                remote_pending +=
+                                    prefetch_below(index, graph, &self.status, &mut chains, &mut asked_at, remote);
                             }
                         }
                     }
                     // Start what fits: -j, the heavy pool, and a jobserver token per extra job. While
-                    // the cache is on, a node starts here once the cache was asked or passed over.
+                    // the cache is on, a node starts here once the cache was asked or passed over,
+                    // or, when nothing else can start, a node from the back of the queue that this
+                    // job would be done with before the cache could answer for it.
                     let remote_on = remote.wants_keys();
                     while running < jobs && failure.is_none() {
-                        let Some(position) = queued.iter().position(|&index| {
-                            (asked[index] || !remote_on)
-                                && (!graph.nodes[index].stage.heavy
-                                    || jobs::heavy_fits(
-                                        heavy_running,
-                                        heavy_reserved,
-                                        *heavy_estimates[index]
-                                            .get_or_insert_with(|| heavy_estimate(project, &graph.nodes[index])),
-                                        heavy_jobs,
-                                        heavy_memory,
-                                    ))
-                        }) else {
-                            break;
+                        let fits = |index: usize, estimates: &mut [Option<u64>]| {
+                            let node = &graph.nodes[index];
+                            !node.stage.heavy
+                                || jobs::heavy_fits(
+                                    heavy_running,
+                                    heavy_reserved,
+                                    *estimates[index].get_or_insert_with(|| heavy_estimate(project, node)),
+                                    heavy_jobs,
+                                    heavy_memory,
+                                )
+                        };
+                        let found = queued
+                            .iter()
+                            .position(|&index| (asked[index] || !remote_on) && fits(index, &mut heavy_estimates));
+                        let position = match found {
+                            Some(position) => position,
+                            None if remote_on && remote.models_cost() => {
+                                let Some((position, ahead)) =
+                                    last_unasked(&queued, &asked, &chains, |index| fits(index, &mut heavy_estimates))
+                                else {
+                                    break;
+                                };
+                                let index = queued[position];
+                                let input_bytes = self.input_bytes(&graph.nodes[index]);
+                                let node = &graph.nodes[index];
+                                let Some(choice) = remote.race(node, input_bytes, ahead, remote_pending, running)
+                                else {
+                                    break;
+                                };
+                                asked[index] = true;
+                                reasons[index] = choice.reason();
+                                raced_bytes[index] = Some(input_bytes);
+                                position
+                            }
+                            None => break,
                         };
                         if let Some(helper) = &helper
                             && running > tokens.len()
@@ -304,7 +337,15 @@ impl Session<'_> {
                         Message::Remote(index, answer) => {
                             remote_pending -= 1;
                             let committed = matches!(chains[index], Chain::Committing);
-                            remote.answered(&graph.nodes[index], asks[index].as_ref(), &answer, committed);
+                            // A lookup's, not an upload's or a commit's.
+                            let waited = asked_at[index].take().filter(|_| !matches!(answer, Answer::Uploaded));
+                            remote.answered(
+                                &graph.nodes[index],
+                                asks[index].as_ref(),
+                                &answer,
+                                committed,
+                                waited.map(|asked| asked.elapsed()),
+                            );
                             if committed {
                                 chains[index] = Chain::Done;
                             }
@@ -351,8 +392,14 @@ impl Session<'_> {
                             if queued.is_empty() {
                                 tokens.truncate(running.saturating_sub(1));
                             }
-                            if let (Ok(executed), Some(ask)) = (&result, &asks[index])
-                                && remote.converted(index, &graph.nodes[index], ask, executed)
+                            if let Ok(executed) = &result
+                                && remote.converted(
+                                    index,
+                                    &graph.nodes[index],
+                                    asks[index].as_ref(),
+                                    raced_bytes[index],
+                                    executed,
+                                )
                             {
                                 remote_pending += 1;
                             }
@@ -498,6 +545,7 @@ fn prefetch_below(
     graph: &Graph,
     status: &[Status],
     chains: &mut [Chain],
+    asked_at: &mut [Option<Instant>],
     remote: &RemoteRun<'_>,
 ) -> usize {
     let mut queued = 0;
@@ -507,6 +555,7 @@ fn prefetch_below(
             continue;
         }
         chains[node] = if remote.prefetch(node) {
+            asked_at[node] = Some(Instant::now());
             queued += 1;
             Chain::InFlight { awaited: false }
         } else {
@@ -515,4 +564,30 @@ fn prefetch_below(
         below.extend_from_slice(&graph.nodes[node].dependents);
     }
     queued
+}
+
+/// How many queued nodes the cache was neither asked for nor passed over for.
+fn unasked(queued: &VecDeque<usize>, asked: &[bool]) -> usize {
+    queued.iter().filter(|&&index| !asked[index]).count()
+}
+
+/// The last queued node the cache was not asked for, that no chain lookup is finding, and that
+/// `fits` a job now: its place in the queue, and how many such nodes are ahead of it.
+fn last_unasked(
+    queued: &VecDeque<usize>,
+    asked: &[bool],
+    chains: &[Chain],
+    mut fits: impl FnMut(usize) -> bool,
+) -> Option<(usize, usize)> {
+    let mut ahead = unasked(queued, asked);
+    for (position, &index) in queued.iter().enumerate().rev() {
+        if asked[index] {
+            continue;
+        }
+        ahead -= 1;
+        if matches!(chains[index], Chain::Unasked | Chain::Done) && fits(index) {
+            return Some((position, ahead));
+        }
+    }
+    None
 }

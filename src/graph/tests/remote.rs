@@ -188,7 +188,7 @@ fn echo_nodes(count: usize) -> TestProject {
 }
 
 #[test]
-fn a_store_slower_than_converting_is_asked_only_for_the_first_nodes_and_a_probe() {
+fn a_store_slower_than_converting_is_asked_only_for_the_first_nodes_while_jobs_convert_the_rest() {
     const NODES: usize = 40;
     let make = || echo_nodes(NODES);
     let store = Arc::new(SlowStore::default());
@@ -206,10 +206,12 @@ fn a_store_slower_than_converting_is_asked_only_for_the_first_nodes_and_a_probe(
     let desk = make();
     let summary = build(&desk, false);
     assert_eq!(summary.downloaded + summary.built, NODES);
-    // The first two lookups (--remote-jobs 2) ask, nothing being known yet, then the 16th node the
-    // model would convert (the first probe); the 48th would be next, past the 40 nodes.
-    assert_eq!(summary.downloaded, 3);
-    assert_eq!(store.entries_asked.load(Ordering::SeqCst), 3, "a node converted here asked nothing");
+    // The first two lookups (--remote-jobs 2) ask, nothing being known yet. The local jobs do not
+    // wait for them: the other 38 nodes are far more than a window of lookups away, so they
+    // convert from the back of the queue; and once answers are timed, what is left converts
+    // sooner than the cache could answer.
+    assert_eq!(summary.downloaded, 2);
+    assert_eq!(store.entries_asked.load(Ordering::SeqCst), 2, "a node converted here asked nothing");
     for index in 0..NODES {
         let path = format!("echo/n{index}.txt");
         assert_eq!(desk.output(&path), ci.output(&path));
