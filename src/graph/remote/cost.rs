@@ -22,8 +22,8 @@
 //! cache is asked for queued nodes from the front, and an idle local job converts one from the back
 //! when it would be done before the cache could answer for it ([`CostModel::race`]: the lookups
 //! ahead of it, `--remote-jobs` at a time, each taking as long as lookups have been answering in).
-//! Before the first answer nothing is measured; an idle job then converts a node only if more than
-//! a whole window of lookups is ahead of it. The last nodes are not asked for once the local jobs
+//! Before the first answer nothing is measured; an idle job then converts a node only if at least
+//! two whole windows of lookups are ahead of it. The last nodes are not asked for once the local jobs
 //! would convert all that is left before an answer came ([`CostModel::choose`]).
 
 use std::collections::{HashMap, HashSet};
@@ -181,14 +181,15 @@ impl CostModel {
     /// Whether a local job that would otherwise wait converts a queued node of `stage` the cache
     /// was not asked for: the cache answers for it once the lookups in flight and those of the
     /// nodes ahead of it are answered, `remote_jobs` at a time, each taking as long as answers have
-    /// been taking. Before both that and the stage's cost are known, it does when more than a
-    /// whole window of lookups is ahead of it. Never when the lookups in flight keep the processors
+    /// been taking. Before both that and the stage's cost are known, it does when at least two
+    /// whole windows of lookups are ahead of it (a conversion costlier than expected then still
+    /// has the time of two rounds of answers). Never when the lookups in flight keep the processors
     /// busy (a cache near by is bound by verifying and writing, not by the network): a job more
     /// would only slow them down.
     pub fn race(&self, stage: &str, input_bytes: u64, backlog: Backlog) -> Option<Choice> {
         let remote_jobs = backlog.remote_jobs.max(1);
         let (Some(answer), Some(rate)) = (self.answer_nanos, self.rate(stage)) else {
-            return (backlog.ahead >= remote_jobs).then_some(Choice::Sooner { answer: None, convert: None });
+            return (backlog.ahead >= 2 * remote_jobs).then_some(Choice::Sooner { answer: None, convert: None });
         };
         if let Some(cpu) = self.lookup_cpu_nanos {
             // Processors the lookups in flight keep busy, and the jobs' with this one.
@@ -418,9 +419,9 @@ mod tests {
     #[test]
     fn an_idle_job_converts_what_the_cache_would_answer_for_later() {
         let mut model = CostModel::new(2, 16);
-        // Nothing measured: only a node more than a window of lookups away (16 at a time).
-        assert_eq!(model.race("sdf", 100, backlog(15)), None);
-        let warm_up = model.race("sdf", 100, backlog(16));
+        // Nothing measured: only a node two windows of lookups away (16 at a time).
+        assert_eq!(model.race("sdf", 100, backlog(31)), None);
+        let warm_up = model.race("sdf", 100, backlog(32));
         assert_eq!(warm_up, Some(Choice::Sooner { answer: None, convert: None }));
         assert_eq!(
             warm_up.and_then(|choice| choice.reason()).as_deref(),

@@ -207,7 +207,7 @@ fn a_store_slower_than_converting_is_asked_only_for_the_first_nodes_while_jobs_c
     let summary = build(&desk, false);
     assert_eq!(summary.downloaded + summary.built, NODES);
     // The first two lookups (--remote-jobs 2) ask, nothing being known yet. The local jobs do not
-    // wait for them: the other 38 nodes are far more than a window of lookups away, so they
+    // wait for them: the other 38 nodes are far more than two windows of lookups away, so they
     // convert from the back of the queue; and once answers are timed, what is left converts
     // sooner than the cache could answer.
     assert_eq!(summary.downloaded, 2);
