@@ -103,8 +103,7 @@ fn sequential(mask: &Mask, vectors: Vectors) -> Field {
     // Backward pass, bottom to top, from the forward state; writes the field over it.
     rows.start(mask, height as isize - 1, -1);
     for (y, row) in values.chunks_exact_mut(width).enumerate().rev() {
-        rows.backward_row(bytemuck::cast_slice::<f32, i32>(row));
-        rows.write_field(row);
+        rows.backward_field_row(bytemuck::cast_slice_mut::<f32, i32>(row));
         rows.finish_row(mask, y);
     }
     Field { width, height, values }
@@ -115,8 +114,7 @@ fn sequential(mask: &Mask, vectors: Vectors) -> Field {
 fn forward_pass(rows: &mut Rows, mask: &Mask, offsets: &mut [i32]) {
     rows.start(mask, 0, 1);
     for (y, forward_row) in offsets.chunks_exact_mut(mask.width).enumerate() {
-        rows.forward_row();
-        forward_row.copy_from_slice(rows.row_offsets());
+        rows.forward_row(Some(forward_row));
         rows.finish_row(mask, y);
     }
 }
@@ -156,8 +154,7 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
             let mut rows = Rows::new(width, vectors);
             rows.start(mask, starts[band] as isize, 1);
             for (row, out) in offsets.chunks_exact_mut(width).enumerate() {
-                rows.forward_row();
-                out.copy_from_slice(rows.row_offsets());
+                rows.forward_row(Some(out));
                 rows.finish_row(mask, starts[band] + row);
             }
             rows
@@ -174,7 +171,7 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
         let mut recomputed = 0;
         carry = stitch(carry, own_end, forward_bands[band].chunks_exact_mut(width).enumerate(), |rows, row, out| {
             recomputed += 1;
-            rows.forward_row();
+            rows.forward_row(None);
             rows.keep_or_replace(out, mask, starts[band] + row)
         });
         longest_stitch = longest_stitch.max(recomputed);
@@ -187,8 +184,7 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
         let mut rows = Rows::new(width, vectors);
         rows.start(mask, height as isize - 1, -1);
         for (y, row) in values.chunks_exact_mut(width).enumerate().rev() {
-            rows.backward_row(bytemuck::cast_slice::<f32, i32>(row));
-            rows.write_field(row);
+            rows.backward_field_row(bytemuck::cast_slice_mut::<f32, i32>(row));
             rows.finish_row(mask, y);
         }
         return Field { width, height, values };
@@ -212,11 +208,10 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
                 if keeping {
                     kept.forward.extend_from_slice(out);
                 }
-                rows.backward_row(out);
+                rows.backward_field_row(out);
                 if keeping {
                     kept.own.extend_from_slice(rows.row_offsets());
                 }
-                rows.write_field(bytemuck::cast_slice_mut(out));
                 rows.finish_row(mask, starts[band] + row);
             }
             (rows, kept)
@@ -274,13 +269,11 @@ fn stitch_backward(
     let offsets = bytemuck::cast_slice_mut::<f32, i32>(&mut values[rest.start * width..rest.end * width]);
     let mut forward = before_band.clone();
     for (row, out) in offsets.chunks_exact_mut(width).enumerate() {
-        forward.forward_row();
-        out.copy_from_slice(forward.row_offsets());
+        forward.forward_row(Some(out));
         forward.finish_row(mask, rest.start + row);
     }
     for (row, out) in values[rest.start * width..rest.end * width].chunks_exact_mut(width).enumerate().rev() {
-        carry.backward_row(bytemuck::cast_slice::<f32, i32>(out));
-        carry.write_field(out);
+        carry.backward_field_row(bytemuck::cast_slice_mut::<f32, i32>(out));
         carry.finish_row(mask, rest.start + row);
     }
     carry
@@ -320,6 +313,30 @@ fn steps_mut<V: Lanes>(row: &mut [i32], start: usize, count: usize) -> &mut [V::
 #[inline(always)]
 fn load<V: Lanes>(row: &[i32], at: usize) -> V {
     V::from_array(V::view(&row[at..])[0])
+}
+
+/// Stores one vector step into a padded row from index `at`.
+#[inline(always)]
+fn store<V: Lanes>(row: &mut [i32], at: usize, value: V) {
+    V::view_mut(&mut row[at..])[0] = value.to_array();
+}
+
+/// Stores one vector step into an unpadded row of `width` from pixel `at`, cut at the row's end.
+#[inline(always)]
+fn put_step<V: Lanes>(out: &mut [i32], at: usize, width: usize, value: V) {
+    if at + V::WIDTH <= width {
+        V::view_mut(&mut out[at..])[0] = value.to_array();
+    } else {
+        out[at..width].copy_from_slice(&value.to_array().as_ref()[..width - at]);
+    }
+}
+
+/// Where a row's final values go besides the working row: nowhere, its packed offsets (a
+/// forward row), or its field bits (a backward row, over the forward offsets it was computed from).
+enum Sink<'a> {
+    Nothing,
+    Offsets(&'a mut [i32]),
+    Field(&'a mut [i32]),
 }
 
 /// The x components of packed offsets `dy * ROW + dx`.
@@ -428,26 +445,40 @@ impl Rows {
     }
 
     dispatched! {
-        /// Seeds and propagates one forward row (left in `offset`).
-        fn forward_row, forward_row_avx2 => forward_row_lanes(&mut self);
+        /// Seeds and propagates one forward row (left in `offset`, and stored into `out` if given)
+        /// and hands it on to the next row.
+        fn forward_row, forward_row_avx2 => forward_row_lanes(&mut self, out: Option<&mut [i32]>);
     }
 
     #[inline(always)]
-    fn forward_row_lanes<V: Lanes>(&mut self) {
+    fn forward_row_lanes<V: Lanes>(&mut self, out: Option<&mut [i32]>) {
         self.seed_and_take_vertical::<V>();
-        self.sweep::<V>();
+        self.sweep_right::<V>();
+        self.sweep_left_and_offer::<V>(out.map_or(Sink::Nothing, Sink::Offsets));
     }
 
     dispatched! {
-        /// Propagates one backward row from its forward offsets.
+        /// Propagates one backward row from its forward offsets and hands it on to the next row.
         fn backward_row, backward_row_avx2 => backward_row_lanes(&mut self, forward: &[i32]);
     }
 
     #[inline(always)]
     fn backward_row_lanes<V: Lanes>(&mut self, forward: &[i32]) {
-        self.offset[1..][..self.width].copy_from_slice(forward);
-        self.load_and_take_vertical::<V>();
-        self.sweep::<V>();
+        self.load_and_take_vertical::<V>(forward);
+        self.sweep_right::<V>();
+        self.sweep_left_and_offer::<V>(Sink::Nothing);
+    }
+
+    dispatched! {
+        /// [`Self::backward_row`] from the forward offsets in `row`, whose field it writes over them.
+        fn backward_field_row, backward_field_row_avx2 => backward_field_row_lanes(&mut self, row: &mut [i32]);
+    }
+
+    #[inline(always)]
+    fn backward_field_row_lanes<V: Lanes>(&mut self, row: &mut [i32]) {
+        self.load_and_take_vertical::<V>(row);
+        self.sweep_right::<V>();
+        self.sweep_left_and_offer::<V>(Sink::Field(row));
     }
 
     /// The finished row's packed offsets.
@@ -455,7 +486,7 @@ impl Rows {
         &self.offset[1..][..self.width]
     }
 
-    /// Whether the finished row `y` equals `stored`, which it replaces if not; then hands it on.
+    /// Whether the finished row `y` equals `stored`, which it replaces if not; then moves on.
     fn keep_or_replace(&mut self, stored: &mut [i32], mask: &Mask, y: usize) -> bool {
         let same = self.row_offsets() == stored;
         if !same {
@@ -465,14 +496,8 @@ impl Rows {
         same
     }
 
-    dispatched! {
-        /// Hands the finished row `y` on to the next one.
-        fn finish_row, finish_row_avx2 => finish_row_lanes(&mut self, mask: &Mask, y: usize);
-    }
-
-    #[inline(always)]
-    fn finish_row_lanes<V: Lanes>(&mut self, mask: &Mask, y: usize) {
-        self.offer::<V>();
+    /// Moves on from the finished row `y` (already handed on) to the next one.
+    fn finish_row(&mut self, mask: &Mask, y: usize) {
         self.advance(mask, y as isize + 2 * self.step);
     }
 
@@ -537,30 +562,38 @@ impl Rows {
         }
     }
 
-    /// Backward rows: the forward state (already in `offset`), then the three neighbours of the
-    /// finished row.
+    /// Backward rows: the forward state (`forward`, read in place but for a last partial vector
+    /// step, copied into `offset`), then the three neighbours of the finished row.
     #[inline(always)]
-    fn load_and_take_vertical<V: Lanes>(&mut self) {
-        let n = self.width.div_ceil(V::WIDTH);
+    fn load_and_take_vertical<V: Lanes>(&mut self, forward: &[i32]) {
+        let (width, n) = (self.width, self.width.div_ceil(V::WIDTH));
+        let whole = V::view(&forward[..width]);
+        let full = whole.len();
+        self.offset[1 + full * V::WIDTH..][..width - full * V::WIDTH].copy_from_slice(&forward[full * V::WIDTH..width]);
         let here = steps::<V>(&self.class, 1, n);
         let finished =
             Finished::<V>::new(&self.class_done, &self.to_right, &self.straight, &self.to_left, &self.moved, n);
         let mut current = Current::<V>::new(&mut self.distance, &mut self.offset, &mut self.slope, n);
-        for (at, &here) in here.iter().enumerate() {
-            let packed = V::from_array(current.offset[at]);
+        for (at, (&packed, &here)) in whole.iter().zip(here).enumerate() {
+            let packed = V::from_array(packed);
             current.set(at, finished.take_vertical(at, V::from_array(here), own_distance(packed), packed));
+        }
+        for at in full..n {
+            let packed = V::from_array(current.offset[at]);
+            current.set(at, finished.take_vertical(at, V::from_array(here[at]), own_distance(packed), packed));
         }
     }
 
-    /// Left to right, then right to left, in place: a pixel inherits its neighbour's target,
-    /// shifted by one pixel, when that is nearer than its own.
+    /// Left to right, in place: a pixel inherits its left neighbour's target, shifted by one
+    /// pixel, when that is nearer than its own. [`Self::sweep_left_and_offer`] then does the same
+    /// right to left.
     ///
     /// Most pixels inherit nothing, so each sweep first tests a whole vector step at once against
     /// its neighbours as they stand and runs the serial loop only over steps where some pixel
     /// would inherit. Skipping is exact: the neighbour outside the step is already final, and if
     /// no pixel of the step inherits from its current neighbour, none of them changes.
     #[inline(always)]
-    fn sweep<V: Lanes>(&mut self) {
+    fn sweep_right<V: Lanes>(&mut self) {
         let (width, n) = (self.width, self.chunks);
         // The target of pixel x - 1 seen from x: d2 - 2 dx + 1, i.e. plus the slope.
         for chunk in 0..n {
@@ -591,64 +624,60 @@ impl Rows {
                 }
             }
         }
+    }
+
+    /// Right to left, as [`Self::sweep_right`]; each vector step, once final, is turned at once
+    /// (still in cache) into what it offers the next row, `step` rows further on, and into `sink`.
+    /// Then restores the frame.
+    #[inline(always)]
+    fn sweep_left_and_offer<V: Lanes>(&mut self, mut sink: Sink<'_>) {
+        debug_assert_eq!(V::WIDTH, LANES);
+        let (width, n) = (self.width, self.chunks);
+        // Seen from a pixel of the next row, the target is `step` rows nearer: dy + s with
+        // s = -step, so d2 grows by 2 s dy + 1.
+        let flip = V::splat(if self.step > 0 { -1 } else { 0 });
+        let moved_by = V::splat(-(self.step as i32) * ROW);
         // The target of pixel x + 1 seen from x: d2 + 2 dx + 1 = d2 + 2 - slope.
         for chunk in (0..n).rev() {
             let at = chunk * LANES;
             let (right, right_slope) = (load::<V>(&self.distance, at + 2), load::<V>(&self.slope, at + 2));
             let rise = V::splat(2) - right_slope;
-            if !(right + rise).simd_lt(load(&self.distance, at + 1)).any() {
-                continue;
-            }
             // Pixels `at..end` of the row and the one after them.
             let end = (at + LANES).min(width - 1);
-            if end <= at {
-                continue;
-            }
-            let span = at + 1..end + 2;
-            let (distance, slope, offset) =
-                (&mut self.distance[span.clone()], &mut self.slope[span.clone()], &mut self.offset[span]);
-            let last = end - at;
-            let (mut best, mut rise, mut packed) = (distance[last], 2 - slope[last], offset[last]);
-            let pixels = distance[..last].iter_mut().zip(&mut slope[..last]).zip(&mut offset[..last]);
-            for ((distance, slope), offset) in pixels.rev() {
-                let candidate = best.wrapping_add(rise);
-                if candidate < *distance {
-                    best = candidate;
-                    rise += 2;
-                    packed += 1;
-                    (*distance, *slope, *offset) = (best, 2 - rise, packed);
-                } else {
-                    (best, rise, packed) = (*distance, 2 - *slope, *offset);
+            if (right + rise).simd_lt(load(&self.distance, at + 1)).any() && end > at {
+                let span = at + 1..end + 2;
+                let (distance, slope, offset) =
+                    (&mut self.distance[span.clone()], &mut self.slope[span.clone()], &mut self.offset[span]);
+                let last = end - at;
+                let (mut best, mut rise, mut packed) = (distance[last], 2 - slope[last], offset[last]);
+                let pixels = distance[..last].iter_mut().zip(&mut slope[..last]).zip(&mut offset[..last]);
+                for ((distance, slope), offset) in pixels.rev() {
+                    let candidate = best.wrapping_add(rise);
+                    if candidate < *distance {
+                        best = candidate;
+                        rise += 2;
+                        packed += 1;
+                        (*distance, *slope, *offset) = (best, 2 - rise, packed);
+                    } else {
+                        (best, rise, packed) = (*distance, 2 - *slope, *offset);
+                    }
                 }
             }
-        }
-    }
-
-    /// Turns the finished row into what it offers the next one, `step` rows further on, and
-    /// restores the frame.
-    #[inline(always)]
-    fn offer<V: Lanes>(&mut self) {
-        let n = self.width.div_ceil(V::WIDTH);
-        // Seen from a pixel of the next row, the target is `step` rows nearer: dy + s with
-        // s = -step, so d2 grows by 2 s dy + 1.
-        let flip = V::splat(if self.step > 0 { -1 } else { 0 });
-        let moved_by = V::splat(-(self.step as i32) * ROW);
-        let (distance, slope, offset) =
-            (steps::<V>(&self.distance, 1, n), steps::<V>(&self.slope, 1, n), steps::<V>(&self.offset, 1, n));
-        let straight = steps_mut::<V>(&mut self.straight, 1, n);
-        let to_right = steps_mut::<V>(&mut self.to_right, 1, n);
-        let to_left = steps_mut::<V>(&mut self.to_left, 1, n);
-        let moved = steps_mut::<V>(&mut self.moved, 1, n);
-        for at in 0..n {
+            // Pixels `at..at + LANES` are final.
             let (distance, slope, packed) =
-                (V::from_array(distance[at]), V::from_array(slope[at]), V::from_array(offset[at]));
+                (load::<V>(&self.distance, at + 1), load::<V>(&self.slope, at + 1), load::<V>(&self.offset, at + 1));
             let twice_dy = offset_y(packed).shift_left(1);
             let vertical = distance + ((twice_dy ^ flip) - flip) + V::splat(1);
-            straight[at] = vertical.to_array();
+            store(&mut self.straight, at + 1, vertical);
             // Seen from the right neighbour the target is one further left: + (1 - 2 dx).
-            to_right[at] = (vertical + slope).to_array();
-            to_left[at] = (vertical + V::splat(2) - slope).to_array();
-            moved[at] = (packed + moved_by).to_array();
+            store(&mut self.to_right, at + 1, vertical + slope);
+            store(&mut self.to_left, at + 1, vertical + V::splat(2) - slope);
+            store(&mut self.moved, at + 1, packed + moved_by);
+            match &mut sink {
+                Sink::Nothing => {}
+                Sink::Offsets(out) => put_step(out, at, width, packed),
+                Sink::Field(out) => put_step(out, at, width, field_bits(distance, load(&self.class, at + 1))),
+            }
         }
         // Whole vector steps ran past the row's end: the frame offers nothing.
         let frame = self.width + 1;
