@@ -102,11 +102,29 @@ fn sequential(mask: &Mask, vectors: Vectors) -> Field {
     forward_pass(&mut rows, mask, bytemuck::cast_slice_mut::<f32, i32>(&mut values));
     // Backward pass, bottom to top, from the forward state; writes the field over it.
     rows.start(mask, height as isize - 1, -1);
-    for (y, row) in values.chunks_exact_mut(width).enumerate().rev() {
-        rows.backward_field_row(bytemuck::cast_slice_mut::<f32, i32>(row));
-        rows.finish_row(mask, y);
-    }
+    backward_pass(&mut rows, mask, &mut values, 0);
     Field { width, height, values }
+}
+
+/// The backward pass over `values`, whole rows of the mask from row `first` on, bottom to top,
+/// from the forward offsets they hold, whose field it writes over them.
+fn backward_pass(rows: &mut Rows, mask: &Mask, values: &mut [f32], first: usize) {
+    let width = mask.width;
+    let rows_above = values.as_ptr();
+    for (row, out) in values.chunks_exact_mut(width).enumerate().rev() {
+        prefetch_row_above(rows_above, row, width);
+        rows.backward_field_row(bytemuck::cast_slice_mut::<f32, i32>(out));
+        rows.finish_row(mask, first + row);
+    }
+}
+
+/// Prefetches the row before `row` of the rows of `width` at `rows`: the next one a backward
+/// pass reads.
+#[inline(always)]
+fn prefetch_row_above<T>(rows: *const T, row: usize, width: usize) {
+    if row > 0 {
+        prefetch(rows.wrapping_add((row - 1) * width), width * std::mem::size_of::<T>());
+    }
 }
 
 /// The forward pass of one band covering the whole mask, top to bottom: the packed offset of
@@ -183,10 +201,7 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
     if longest_stitch > KEPT_ROWS {
         let mut rows = Rows::new(width, vectors);
         rows.start(mask, height as isize - 1, -1);
-        for (y, row) in values.chunks_exact_mut(width).enumerate().rev() {
-            rows.backward_field_row(bytemuck::cast_slice_mut::<f32, i32>(row));
-            rows.finish_row(mask, y);
-        }
+        backward_pass(&mut rows, mask, &mut values, 0);
         return Field { width, height, values };
     }
 
@@ -203,7 +218,9 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
             let keep = if band + 1 == bands { 0 } else { KEPT_ROWS.min(starts[band + 1] - starts[band]) };
             let mut kept =
                 KeptRows { forward: Vec::with_capacity(keep * width), own: Vec::with_capacity(keep * width) };
+            let rows_above = rows_of_band.as_ptr();
             for (row, out) in rows_of_band.chunks_exact_mut(width).enumerate().rev() {
+                prefetch_row_above(rows_above, row, width);
                 let keeping = kept.forward.len() < keep * width;
                 if keeping {
                     kept.forward.extend_from_slice(out);
@@ -272,10 +289,7 @@ fn stitch_backward(
         forward.forward_row(Some(out));
         forward.finish_row(mask, rest.start + row);
     }
-    for (row, out) in values[rest.start * width..rest.end * width].chunks_exact_mut(width).enumerate().rev() {
-        carry.backward_field_row(bytemuck::cast_slice_mut::<f32, i32>(out));
-        carry.finish_row(mask, rest.start + row);
-    }
+    backward_pass(&mut carry, mask, &mut values[rest.start * width..rest.end * width], rest.start);
     carry
 }
 
@@ -313,6 +327,23 @@ fn steps_mut<V: Lanes>(row: &mut [i32], start: usize, count: usize) -> &mut [V::
 #[inline(always)]
 fn load<V: Lanes>(row: &[i32], at: usize) -> V {
     V::from_array(V::view(&row[at..])[0])
+}
+
+/// Asks for the `bytes` from `start` to be brought into the caches: a hint with no effect on
+/// results, for any address.
+#[inline(always)]
+fn prefetch<T>(start: *const T, bytes: usize) {
+    #[cfg(target_arch = "x86_64")]
+    for offset in (0..bytes).step_by(64) {
+        let line = start.cast::<i8>().wrapping_add(offset);
+        // SAFETY: a prefetch never faults and reads nothing the program sees.
+        #[allow(unsafe_code)]
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(line);
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (start, bytes);
 }
 
 /// Stores one vector step into a padded row from index `at`.
@@ -532,6 +563,12 @@ impl Rows {
         std::mem::swap(&mut self.class_done, &mut self.class);
         std::mem::swap(&mut self.class, &mut self.class_next);
         Self::load_class(&mut self.class_next, mask, incoming);
+        // The row after it, so that it is in cache when it comes (the hardware prefetchers stop
+        // at every 4 KiB page, and a row of the mask is one).
+        let after = incoming + self.step;
+        if (0..mask.height as isize).contains(&after) {
+            prefetch(mask.inside[after as usize * mask.width..].as_ptr(), mask.width);
+        }
     }
 
     /// Forward rows: seeds (the first of up, left, right, down of the other class; the frame is
@@ -814,6 +851,7 @@ pub fn for_each_field_row(mask: &Mask, offsets: &mut [i32], mut finished: impl F
     forward_pass(&mut rows, mask, offsets);
     rows.start(mask, height as isize - 1, -1);
     for (y, forward_row) in offsets.chunks_exact(width).enumerate().rev() {
+        prefetch_row_above(offsets.as_ptr(), y, width);
         rows.backward_row(forward_row);
         rows.write_field(&mut row_field);
         finished(y, &row_field);
