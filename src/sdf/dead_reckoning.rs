@@ -326,7 +326,10 @@ fn steps_mut<V: Lanes>(row: &mut [i32], start: usize, count: usize) -> &mut [V::
 /// One vector step of a padded row from index `at`.
 #[inline(always)]
 fn load<V: Lanes>(row: &[i32], at: usize) -> V {
-    V::from_array(V::view(&row[at..])[0])
+    // One bounds check, then a single vector load.
+    let mut lanes = V::Array::default();
+    lanes.as_mut().copy_from_slice(&row[at..at + V::WIDTH]);
+    V::from_array(lanes)
 }
 
 /// Asks for the `bytes` from `start` to be brought into the caches: a hint with no effect on
@@ -344,22 +347,6 @@ fn prefetch<T>(start: *const T, bytes: usize) {
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = (start, bytes);
-}
-
-/// Stores one vector step into a padded row from index `at`.
-#[inline(always)]
-fn store<V: Lanes>(row: &mut [i32], at: usize, value: V) {
-    V::view_mut(&mut row[at..])[0] = value.to_array();
-}
-
-/// Stores one vector step into an unpadded row of `width` from pixel `at`, cut at the row's end.
-#[inline(always)]
-fn put_step<V: Lanes>(out: &mut [i32], at: usize, width: usize, value: V) {
-    if at + V::WIDTH <= width {
-        V::view_mut(&mut out[at..])[0] = value.to_array();
-    } else {
-        out[at..width].copy_from_slice(&value.to_array().as_ref()[..width - at]);
-    }
 }
 
 /// Where a row's final values go besides the working row: nowhere, its packed offsets (a
@@ -527,8 +514,21 @@ impl Rows {
         same
     }
 
-    /// Moves on from the finished row `y` (already handed on) to the next one.
+    /// Moves on from the finished row `y` (already handed on) to the next one. Dispatched as
+    /// the row kernels are, so that the class row is widened with AVX2 where the rows run on it.
+    #[allow(unsafe_code)]
     fn finish_row(&mut self, mask: &Mask, y: usize) {
+        #[cfg(target_arch = "x86_64")]
+        if self.vectors == Vectors::Avx2 {
+            // SAFETY: `Rows::new` makes rows for AVX2 only on a CPU that has it.
+            return unsafe { self.finish_row_avx2(mask, y) };
+        }
+        self.advance(mask, y as isize + 2 * self.step);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn finish_row_avx2(&mut self, mask: &Mask, y: usize) {
         self.advance(mask, y as isize + 2 * self.step);
     }
 
@@ -667,13 +667,30 @@ impl Rows {
     /// (still in cache) into what it offers the next row, `step` rows further on, and into `sink`.
     /// Then restores the frame.
     #[inline(always)]
-    fn sweep_left_and_offer<V: Lanes>(&mut self, mut sink: Sink<'_>) {
+    fn sweep_left_and_offer<V: Lanes>(&mut self, sink: Sink<'_>) {
         debug_assert_eq!(V::WIDTH, LANES);
         let (width, n) = (self.width, self.chunks);
         // Seen from a pixel of the next row, the target is `step` rows nearer: dy + s with
         // s = -step, so d2 grows by 2 s dy + 1.
         let flip = V::splat(if self.step > 0 { -1 } else { 0 });
         let moved_by = V::splat(-(self.step as i32) * ROW);
+        let (straight, to_right, to_left, moved, class) = (
+            steps_mut::<V>(&mut self.straight, 1, n),
+            steps_mut::<V>(&mut self.to_right, 1, n),
+            steps_mut::<V>(&mut self.to_left, 1, n),
+            steps_mut::<V>(&mut self.moved, 1, n),
+            steps::<V>(&self.class, 1, n),
+        );
+        // The sink's whole vector steps, and the rest of the row.
+        let (field, out) = match sink {
+            Sink::Nothing => (false, &mut [][..]),
+            Sink::Offsets(out) => (false, out),
+            Sink::Field(out) => (true, out),
+        };
+        let sinking = !out.is_empty();
+        let out = &mut out[..if sinking { width } else { 0 }];
+        let (whole, rest) = out.split_at_mut(out.len() / V::WIDTH * V::WIDTH);
+        let whole = V::view_mut(whole);
         // The target of pixel x + 1 seen from x: d2 + 2 dx + 1 = d2 + 2 - slope.
         for chunk in (0..n).rev() {
             let at = chunk * LANES;
@@ -705,15 +722,19 @@ impl Rows {
                 (load::<V>(&self.distance, at + 1), load::<V>(&self.slope, at + 1), load::<V>(&self.offset, at + 1));
             let twice_dy = offset_y(packed).shift_left(1);
             let vertical = distance + ((twice_dy ^ flip) - flip) + V::splat(1);
-            store(&mut self.straight, at + 1, vertical);
+            straight[chunk] = vertical.to_array();
             // Seen from the right neighbour the target is one further left: + (1 - 2 dx).
-            store(&mut self.to_right, at + 1, vertical + slope);
-            store(&mut self.to_left, at + 1, vertical + V::splat(2) - slope);
-            store(&mut self.moved, at + 1, packed + moved_by);
-            match &mut sink {
-                Sink::Nothing => {}
-                Sink::Offsets(out) => put_step(out, at, width, packed),
-                Sink::Field(out) => put_step(out, at, width, field_bits(distance, load(&self.class, at + 1))),
+            to_right[chunk] = (vertical + slope).to_array();
+            to_left[chunk] = (vertical + V::splat(2) - slope).to_array();
+            moved[chunk] = (packed + moved_by).to_array();
+            if !sinking {
+                continue;
+            }
+            let value = if field { field_bits(distance, V::from_array(class[chunk])) } else { packed };
+            if let Some(lanes) = whole.get_mut(chunk) {
+                *lanes = value.to_array();
+            } else {
+                rest.copy_from_slice(&value.to_array().as_ref()[..rest.len()]);
             }
         }
         // Whole vector steps ran past the row's end: the frame offers nothing.
