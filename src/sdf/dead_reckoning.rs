@@ -615,9 +615,10 @@ impl Rows {
             let packed = V::from_array(packed);
             current.set(at, finished.take_vertical(at, V::from_array(here), own_distance(packed), packed));
         }
-        for at in full..n {
+        // The last, partial step, from the copy in `offset`.
+        for (at, &here) in here.iter().enumerate().skip(full) {
             let packed = V::from_array(current.offset[at]);
-            current.set(at, finished.take_vertical(at, V::from_array(here[at]), own_distance(packed), packed));
+            current.set(at, finished.take_vertical(at, V::from_array(here), own_distance(packed), packed));
         }
     }
 
