@@ -30,6 +30,10 @@
 //! - Seeding is fused into the forward rows, sign and output into the backward rows; everything
 //!   per row stays in cache. The forward pass keeps the packed offsets in the field's own buffer,
 //!   which the backward pass overwrites row by row: the transform needs the mask and the field.
+//! - Each vector step of a row, once its right-to-left sweep has passed it, is at once (still in
+//!   L1) turned into what it offers the next row and stored into the field buffer (the forward
+//!   offsets, or the field over them); the backward rows read their forward offsets in place. So
+//!   no row is copied, and a row takes three loops instead of five (six backward).
 
 use wide::bytemuck;
 
