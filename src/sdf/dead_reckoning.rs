@@ -30,6 +30,10 @@
 //! - Seeding is fused into the forward rows, sign and output into the backward rows; everything
 //!   per row stays in cache. The forward pass keeps the packed offsets in the field's own buffer,
 //!   which the backward pass overwrites row by row: the transform needs the mask and the field.
+//! - Each vector step of a row, once its right-to-left sweep has passed it, is at once (still in
+//!   L1) turned into what it offers the next row and stored into the field buffer (the forward
+//!   offsets, or the field over them); the backward rows read their forward offsets in place. So
+//!   no row is copied, and a row takes three loops instead of five (six backward).
 
 use wide::bytemuck;
 
@@ -102,12 +106,29 @@ fn sequential(mask: &Mask, vectors: Vectors) -> Field {
     forward_pass(&mut rows, mask, bytemuck::cast_slice_mut::<f32, i32>(&mut values));
     // Backward pass, bottom to top, from the forward state; writes the field over it.
     rows.start(mask, height as isize - 1, -1);
-    for (y, row) in values.chunks_exact_mut(width).enumerate().rev() {
-        rows.backward_row(bytemuck::cast_slice::<f32, i32>(row));
-        rows.write_field(row);
-        rows.finish_row(mask, y);
-    }
+    backward_pass(&mut rows, mask, &mut values, 0);
     Field { width, height, values }
+}
+
+/// The backward pass over `values`, whole rows of the mask from row `first` on, bottom to top,
+/// from the forward offsets they hold, whose field it writes over them.
+fn backward_pass(rows: &mut Rows, mask: &Mask, values: &mut [f32], first: usize) {
+    let width = mask.width;
+    let rows_above = values.as_ptr();
+    for (row, out) in values.chunks_exact_mut(width).enumerate().rev() {
+        prefetch_row_above(rows_above, row, width);
+        rows.backward_field_row(bytemuck::cast_slice_mut::<f32, i32>(out));
+        rows.finish_row(mask, first + row);
+    }
+}
+
+/// Prefetches the row before `row` of the rows of `width` at `rows`: the next one a backward
+/// pass reads.
+#[inline(always)]
+fn prefetch_row_above<T>(rows: *const T, row: usize, width: usize) {
+    if row > 0 {
+        prefetch(rows.wrapping_add((row - 1) * width), width * std::mem::size_of::<T>());
+    }
 }
 
 /// The forward pass of one band covering the whole mask, top to bottom: the packed offset of
@@ -115,8 +136,7 @@ fn sequential(mask: &Mask, vectors: Vectors) -> Field {
 fn forward_pass(rows: &mut Rows, mask: &Mask, offsets: &mut [i32]) {
     rows.start(mask, 0, 1);
     for (y, forward_row) in offsets.chunks_exact_mut(mask.width).enumerate() {
-        rows.forward_row();
-        forward_row.copy_from_slice(rows.row_offsets());
+        rows.forward_row(Some(forward_row));
         rows.finish_row(mask, y);
     }
 }
@@ -156,8 +176,7 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
             let mut rows = Rows::new(width, vectors);
             rows.start(mask, starts[band] as isize, 1);
             for (row, out) in offsets.chunks_exact_mut(width).enumerate() {
-                rows.forward_row();
-                out.copy_from_slice(rows.row_offsets());
+                rows.forward_row(Some(out));
                 rows.finish_row(mask, starts[band] + row);
             }
             rows
@@ -174,7 +193,7 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
         let mut recomputed = 0;
         carry = stitch(carry, own_end, forward_bands[band].chunks_exact_mut(width).enumerate(), |rows, row, out| {
             recomputed += 1;
-            rows.forward_row();
+            rows.forward_row(None);
             rows.keep_or_replace(out, mask, starts[band] + row)
         });
         longest_stitch = longest_stitch.max(recomputed);
@@ -186,11 +205,7 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
     if longest_stitch > KEPT_ROWS {
         let mut rows = Rows::new(width, vectors);
         rows.start(mask, height as isize - 1, -1);
-        for (y, row) in values.chunks_exact_mut(width).enumerate().rev() {
-            rows.backward_row(bytemuck::cast_slice::<f32, i32>(row));
-            rows.write_field(row);
-            rows.finish_row(mask, y);
-        }
+        backward_pass(&mut rows, mask, &mut values, 0);
         return Field { width, height, values };
     }
 
@@ -207,16 +222,17 @@ fn banded(mask: &Mask, bands: usize, vectors: Vectors) -> Field {
             let keep = if band + 1 == bands { 0 } else { KEPT_ROWS.min(starts[band + 1] - starts[band]) };
             let mut kept =
                 KeptRows { forward: Vec::with_capacity(keep * width), own: Vec::with_capacity(keep * width) };
+            let rows_above = rows_of_band.as_ptr();
             for (row, out) in rows_of_band.chunks_exact_mut(width).enumerate().rev() {
+                prefetch_row_above(rows_above, row, width);
                 let keeping = kept.forward.len() < keep * width;
                 if keeping {
                     kept.forward.extend_from_slice(out);
                 }
-                rows.backward_row(out);
+                rows.backward_field_row(out);
                 if keeping {
                     kept.own.extend_from_slice(rows.row_offsets());
                 }
-                rows.write_field(bytemuck::cast_slice_mut(out));
                 rows.finish_row(mask, starts[band] + row);
             }
             (rows, kept)
@@ -274,15 +290,10 @@ fn stitch_backward(
     let offsets = bytemuck::cast_slice_mut::<f32, i32>(&mut values[rest.start * width..rest.end * width]);
     let mut forward = before_band.clone();
     for (row, out) in offsets.chunks_exact_mut(width).enumerate() {
-        forward.forward_row();
-        out.copy_from_slice(forward.row_offsets());
+        forward.forward_row(Some(out));
         forward.finish_row(mask, rest.start + row);
     }
-    for (row, out) in values[rest.start * width..rest.end * width].chunks_exact_mut(width).enumerate().rev() {
-        carry.backward_row(bytemuck::cast_slice::<f32, i32>(out));
-        carry.write_field(out);
-        carry.finish_row(mask, rest.start + row);
-    }
+    backward_pass(&mut carry, mask, &mut values[rest.start * width..rest.end * width], rest.start);
     carry
 }
 
@@ -319,7 +330,35 @@ fn steps_mut<V: Lanes>(row: &mut [i32], start: usize, count: usize) -> &mut [V::
 /// One vector step of a padded row from index `at`.
 #[inline(always)]
 fn load<V: Lanes>(row: &[i32], at: usize) -> V {
-    V::from_array(V::view(&row[at..])[0])
+    // One bounds check, then a single vector load.
+    let mut lanes = V::Array::default();
+    lanes.as_mut().copy_from_slice(&row[at..at + V::WIDTH]);
+    V::from_array(lanes)
+}
+
+/// Asks for the `bytes` from `start` to be brought into the caches: a hint with no effect on
+/// results, for any address.
+#[inline(always)]
+fn prefetch<T>(start: *const T, bytes: usize) {
+    #[cfg(target_arch = "x86_64")]
+    for offset in (0..bytes).step_by(64) {
+        let line = start.cast::<i8>().wrapping_add(offset);
+        // SAFETY: a prefetch never faults and reads nothing the program sees.
+        #[allow(unsafe_code)]
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(line);
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (start, bytes);
+}
+
+/// Where a row's final values go besides the working row: nowhere, its packed offsets (a
+/// forward row), or its field bits (a backward row, over the forward offsets it was computed from).
+enum Sink<'a> {
+    Nothing,
+    Offsets(&'a mut [i32]),
+    Field(&'a mut [i32]),
 }
 
 /// The x components of packed offsets `dy * ROW + dx`.
@@ -428,26 +467,40 @@ impl Rows {
     }
 
     dispatched! {
-        /// Seeds and propagates one forward row (left in `offset`).
-        fn forward_row, forward_row_avx2 => forward_row_lanes(&mut self);
+        /// Seeds and propagates one forward row (left in `offset`, and stored into `out` if given)
+        /// and hands it on to the next row.
+        fn forward_row, forward_row_avx2 => forward_row_lanes(&mut self, out: Option<&mut [i32]>);
     }
 
     #[inline(always)]
-    fn forward_row_lanes<V: Lanes>(&mut self) {
+    fn forward_row_lanes<V: Lanes>(&mut self, out: Option<&mut [i32]>) {
         self.seed_and_take_vertical::<V>();
-        self.sweep::<V>();
+        self.sweep_right::<V>();
+        self.sweep_left_and_offer::<V>(out.map_or(Sink::Nothing, Sink::Offsets));
     }
 
     dispatched! {
-        /// Propagates one backward row from its forward offsets.
+        /// Propagates one backward row from its forward offsets and hands it on to the next row.
         fn backward_row, backward_row_avx2 => backward_row_lanes(&mut self, forward: &[i32]);
     }
 
     #[inline(always)]
     fn backward_row_lanes<V: Lanes>(&mut self, forward: &[i32]) {
-        self.offset[1..][..self.width].copy_from_slice(forward);
-        self.load_and_take_vertical::<V>();
-        self.sweep::<V>();
+        self.load_and_take_vertical::<V>(forward);
+        self.sweep_right::<V>();
+        self.sweep_left_and_offer::<V>(Sink::Nothing);
+    }
+
+    dispatched! {
+        /// [`Self::backward_row`] from the forward offsets in `row`, whose field it writes over them.
+        fn backward_field_row, backward_field_row_avx2 => backward_field_row_lanes(&mut self, row: &mut [i32]);
+    }
+
+    #[inline(always)]
+    fn backward_field_row_lanes<V: Lanes>(&mut self, row: &mut [i32]) {
+        self.load_and_take_vertical::<V>(row);
+        self.sweep_right::<V>();
+        self.sweep_left_and_offer::<V>(Sink::Field(row));
     }
 
     /// The finished row's packed offsets.
@@ -455,7 +508,7 @@ impl Rows {
         &self.offset[1..][..self.width]
     }
 
-    /// Whether the finished row `y` equals `stored`, which it replaces if not; then hands it on.
+    /// Whether the finished row `y` equals `stored`, which it replaces if not; then moves on.
     fn keep_or_replace(&mut self, stored: &mut [i32], mask: &Mask, y: usize) -> bool {
         let same = self.row_offsets() == stored;
         if !same {
@@ -465,14 +518,21 @@ impl Rows {
         same
     }
 
-    dispatched! {
-        /// Hands the finished row `y` on to the next one.
-        fn finish_row, finish_row_avx2 => finish_row_lanes(&mut self, mask: &Mask, y: usize);
+    /// Moves on from the finished row `y` (already handed on) to the next one. Dispatched as
+    /// the row kernels are, so that the class row is widened with AVX2 where the rows run on it.
+    #[allow(unsafe_code)]
+    fn finish_row(&mut self, mask: &Mask, y: usize) {
+        #[cfg(target_arch = "x86_64")]
+        if self.vectors == Vectors::Avx2 {
+            // SAFETY: `Rows::new` makes rows for AVX2 only on a CPU that has it.
+            return unsafe { self.finish_row_avx2(mask, y) };
+        }
+        self.advance(mask, y as isize + 2 * self.step);
     }
 
-    #[inline(always)]
-    fn finish_row_lanes<V: Lanes>(&mut self, mask: &Mask, y: usize) {
-        self.offer::<V>();
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn finish_row_avx2(&mut self, mask: &Mask, y: usize) {
         self.advance(mask, y as isize + 2 * self.step);
     }
 
@@ -507,6 +567,12 @@ impl Rows {
         std::mem::swap(&mut self.class_done, &mut self.class);
         std::mem::swap(&mut self.class, &mut self.class_next);
         Self::load_class(&mut self.class_next, mask, incoming);
+        // The row after it, so that it is in cache when it comes (the hardware prefetchers stop
+        // at every 4 KiB page, and a row of the mask is one).
+        let after = incoming + self.step;
+        if (0..mask.height as isize).contains(&after) {
+            prefetch(mask.inside[after as usize * mask.width..].as_ptr(), mask.width);
+        }
     }
 
     /// Forward rows: seeds (the first of up, left, right, down of the other class; the frame is
@@ -537,30 +603,39 @@ impl Rows {
         }
     }
 
-    /// Backward rows: the forward state (already in `offset`), then the three neighbours of the
-    /// finished row.
+    /// Backward rows: the forward state (`forward`, read in place but for a last partial vector
+    /// step, copied into `offset`), then the three neighbours of the finished row.
     #[inline(always)]
-    fn load_and_take_vertical<V: Lanes>(&mut self) {
-        let n = self.width.div_ceil(V::WIDTH);
+    fn load_and_take_vertical<V: Lanes>(&mut self, forward: &[i32]) {
+        let (width, n) = (self.width, self.width.div_ceil(V::WIDTH));
+        let whole = V::view(&forward[..width]);
+        let full = whole.len();
+        self.offset[1 + full * V::WIDTH..][..width - full * V::WIDTH].copy_from_slice(&forward[full * V::WIDTH..width]);
         let here = steps::<V>(&self.class, 1, n);
         let finished =
             Finished::<V>::new(&self.class_done, &self.to_right, &self.straight, &self.to_left, &self.moved, n);
         let mut current = Current::<V>::new(&mut self.distance, &mut self.offset, &mut self.slope, n);
-        for (at, &here) in here.iter().enumerate() {
+        for (at, (&packed, &here)) in whole.iter().zip(here).enumerate() {
+            let packed = V::from_array(packed);
+            current.set(at, finished.take_vertical(at, V::from_array(here), own_distance(packed), packed));
+        }
+        // The last, partial step, from the copy in `offset`.
+        for (at, &here) in here.iter().enumerate().skip(full) {
             let packed = V::from_array(current.offset[at]);
             current.set(at, finished.take_vertical(at, V::from_array(here), own_distance(packed), packed));
         }
     }
 
-    /// Left to right, then right to left, in place: a pixel inherits its neighbour's target,
-    /// shifted by one pixel, when that is nearer than its own.
+    /// Left to right, in place: a pixel inherits its left neighbour's target, shifted by one
+    /// pixel, when that is nearer than its own. [`Self::sweep_left_and_offer`] then does the same
+    /// right to left.
     ///
     /// Most pixels inherit nothing, so each sweep first tests a whole vector step at once against
     /// its neighbours as they stand and runs the serial loop only over steps where some pixel
     /// would inherit. Skipping is exact: the neighbour outside the step is already final, and if
     /// no pixel of the step inherits from its current neighbour, none of them changes.
     #[inline(always)]
-    fn sweep<V: Lanes>(&mut self) {
+    fn sweep_right<V: Lanes>(&mut self) {
         let (width, n) = (self.width, self.chunks);
         // The target of pixel x - 1 seen from x: d2 - 2 dx + 1, i.e. plus the slope.
         for chunk in 0..n {
@@ -591,64 +666,81 @@ impl Rows {
                 }
             }
         }
+    }
+
+    /// Right to left, as [`Self::sweep_right`]; each vector step, once final, is turned at once
+    /// (still in cache) into what it offers the next row, `step` rows further on, and into `sink`.
+    /// Then restores the frame.
+    #[inline(always)]
+    fn sweep_left_and_offer<V: Lanes>(&mut self, sink: Sink<'_>) {
+        debug_assert_eq!(V::WIDTH, LANES);
+        let (width, n) = (self.width, self.chunks);
+        // Seen from a pixel of the next row, the target is `step` rows nearer: dy + s with
+        // s = -step, so d2 grows by 2 s dy + 1.
+        let flip = V::splat(if self.step > 0 { -1 } else { 0 });
+        let moved_by = V::splat(-(self.step as i32) * ROW);
+        let (straight, to_right, to_left, moved, class) = (
+            steps_mut::<V>(&mut self.straight, 1, n),
+            steps_mut::<V>(&mut self.to_right, 1, n),
+            steps_mut::<V>(&mut self.to_left, 1, n),
+            steps_mut::<V>(&mut self.moved, 1, n),
+            steps::<V>(&self.class, 1, n),
+        );
+        // The sink's whole vector steps, and the rest of the row.
+        let (field, out) = match sink {
+            Sink::Nothing => (false, &mut [][..]),
+            Sink::Offsets(out) => (false, out),
+            Sink::Field(out) => (true, out),
+        };
+        let sinking = !out.is_empty();
+        let out = &mut out[..if sinking { width } else { 0 }];
+        let (whole, rest) = out.split_at_mut(out.len() / V::WIDTH * V::WIDTH);
+        let whole = V::view_mut(whole);
         // The target of pixel x + 1 seen from x: d2 + 2 dx + 1 = d2 + 2 - slope.
         for chunk in (0..n).rev() {
             let at = chunk * LANES;
             let (right, right_slope) = (load::<V>(&self.distance, at + 2), load::<V>(&self.slope, at + 2));
             let rise = V::splat(2) - right_slope;
-            if !(right + rise).simd_lt(load(&self.distance, at + 1)).any() {
-                continue;
-            }
             // Pixels `at..end` of the row and the one after them.
             let end = (at + LANES).min(width - 1);
-            if end <= at {
-                continue;
-            }
-            let span = at + 1..end + 2;
-            let (distance, slope, offset) =
-                (&mut self.distance[span.clone()], &mut self.slope[span.clone()], &mut self.offset[span]);
-            let last = end - at;
-            let (mut best, mut rise, mut packed) = (distance[last], 2 - slope[last], offset[last]);
-            let pixels = distance[..last].iter_mut().zip(&mut slope[..last]).zip(&mut offset[..last]);
-            for ((distance, slope), offset) in pixels.rev() {
-                let candidate = best.wrapping_add(rise);
-                if candidate < *distance {
-                    best = candidate;
-                    rise += 2;
-                    packed += 1;
-                    (*distance, *slope, *offset) = (best, 2 - rise, packed);
-                } else {
-                    (best, rise, packed) = (*distance, 2 - *slope, *offset);
+            if (right + rise).simd_lt(load(&self.distance, at + 1)).any() && end > at {
+                let span = at + 1..end + 2;
+                let (distance, slope, offset) =
+                    (&mut self.distance[span.clone()], &mut self.slope[span.clone()], &mut self.offset[span]);
+                let last = end - at;
+                let (mut best, mut rise, mut packed) = (distance[last], 2 - slope[last], offset[last]);
+                let pixels = distance[..last].iter_mut().zip(&mut slope[..last]).zip(&mut offset[..last]);
+                for ((distance, slope), offset) in pixels.rev() {
+                    let candidate = best.wrapping_add(rise);
+                    if candidate < *distance {
+                        best = candidate;
+                        rise += 2;
+                        packed += 1;
+                        (*distance, *slope, *offset) = (best, 2 - rise, packed);
+                    } else {
+                        (best, rise, packed) = (*distance, 2 - *slope, *offset);
+                    }
                 }
             }
-        }
-    }
-
-    /// Turns the finished row into what it offers the next one, `step` rows further on, and
-    /// restores the frame.
-    #[inline(always)]
-    fn offer<V: Lanes>(&mut self) {
-        let n = self.width.div_ceil(V::WIDTH);
-        // Seen from a pixel of the next row, the target is `step` rows nearer: dy + s with
-        // s = -step, so d2 grows by 2 s dy + 1.
-        let flip = V::splat(if self.step > 0 { -1 } else { 0 });
-        let moved_by = V::splat(-(self.step as i32) * ROW);
-        let (distance, slope, offset) =
-            (steps::<V>(&self.distance, 1, n), steps::<V>(&self.slope, 1, n), steps::<V>(&self.offset, 1, n));
-        let straight = steps_mut::<V>(&mut self.straight, 1, n);
-        let to_right = steps_mut::<V>(&mut self.to_right, 1, n);
-        let to_left = steps_mut::<V>(&mut self.to_left, 1, n);
-        let moved = steps_mut::<V>(&mut self.moved, 1, n);
-        for at in 0..n {
+            // Pixels `at..at + LANES` are final.
             let (distance, slope, packed) =
-                (V::from_array(distance[at]), V::from_array(slope[at]), V::from_array(offset[at]));
+                (load::<V>(&self.distance, at + 1), load::<V>(&self.slope, at + 1), load::<V>(&self.offset, at + 1));
             let twice_dy = offset_y(packed).shift_left(1);
             let vertical = distance + ((twice_dy ^ flip) - flip) + V::splat(1);
-            straight[at] = vertical.to_array();
+            straight[chunk] = vertical.to_array();
             // Seen from the right neighbour the target is one further left: + (1 - 2 dx).
-            to_right[at] = (vertical + slope).to_array();
-            to_left[at] = (vertical + V::splat(2) - slope).to_array();
-            moved[at] = (packed + moved_by).to_array();
+            to_right[chunk] = (vertical + slope).to_array();
+            to_left[chunk] = (vertical + V::splat(2) - slope).to_array();
+            moved[chunk] = (packed + moved_by).to_array();
+            if !sinking {
+                continue;
+            }
+            let value = if field { field_bits(distance, V::from_array(class[chunk])) } else { packed };
+            if let Some(lanes) = whole.get_mut(chunk) {
+                *lanes = value.to_array();
+            } else {
+                rest.copy_from_slice(&value.to_array().as_ref()[..rest.len()]);
+            }
         }
         // Whole vector steps ran past the row's end: the frame offers nothing.
         let frame = self.width + 1;
@@ -785,6 +877,7 @@ pub fn for_each_field_row(mask: &Mask, offsets: &mut [i32], mut finished: impl F
     forward_pass(&mut rows, mask, offsets);
     rows.start(mask, height as isize - 1, -1);
     for (y, forward_row) in offsets.chunks_exact(width).enumerate().rev() {
+        prefetch_row_above(offsets.as_ptr(), y, width);
         rows.backward_row(forward_row);
         rows.write_field(&mut row_field);
         finished(y, &row_field);
