@@ -52,6 +52,10 @@ impl Ask {
     pub(super) fn key(&self) -> &Hash {
         &self.key
     }
+
+    pub(super) fn input_bytes(&self) -> u64 {
+        self.input_bytes
+    }
 }
 
 /// Bytes of prefetched outputs a build keeps in memory at once, waiting for their inputs; a chain
@@ -214,11 +218,11 @@ impl<'a> RemoteRun<'a> {
 
     /// Whether the cost model would ask for the node, or convert it; `left`: the queued nodes not
     /// yet asked for, this one among them.
-    pub(super) fn choose(&self, node: &Node, ask: &Ask, left: usize) -> Choice {
+    pub(super) fn choose(&self, node: &Node, input_bytes: u64, left: usize) -> Choice {
         if !self.models_cost() {
             return Choice::Ask;
         }
-        self.with_cost(|model| model.choose(node.stage.name, ask.input_bytes, left)).unwrap_or(Choice::Ask)
+        self.with_cost(|model| model.choose(node.stage.name, input_bytes, left)).unwrap_or(Choice::Ask)
     }
 
     /// Whether a local job that would otherwise wait converts this queued node, which the cache
@@ -500,8 +504,21 @@ impl Session<'_> {
     /// its chain key; `None` for the others, and where a source below it has no hash.
     pub(super) fn chain_actions(&self) -> Vec<Option<String>> {
         let nodes = &self.graph.nodes;
+        let made_by_others = |node: &Node| node.inputs.iter().any(|input| input.producer.is_some());
+        // Only the nodes with a produced input, and those below which one is, need a chain key
+        // (a project of sources alone needs none: hashing a key per node would be wasted).
+        let mut needed = vec![false; nodes.len()];
+        for &index in self.graph.order.iter().rev() {
+            let node = &nodes[index];
+            if needed[index] || made_by_others(node) {
+                needed[index] = true;
+                for producer in node.inputs.iter().filter_map(|input| input.producer) {
+                    needed[producer] = true;
+                }
+            }
+        }
         let mut chain_keys: Vec<Option<Hash>> = vec![None; nodes.len()];
-        for &index in &self.graph.order {
+        for &index in self.graph.order.iter().filter(|&&index| needed[index]) {
             let node = &nodes[index];
             let hashes: Option<Vec<Hash>> = node
                 .inputs
@@ -520,8 +537,7 @@ impl Session<'_> {
             .iter()
             .zip(chain_keys)
             .map(|(node, chain_key)| {
-                let made_by_others = node.inputs.iter().any(|input| input.producer.is_some());
-                chain_key.filter(|_| made_by_others).map(|chain_key| remote::chain_action_hash(&chain_key))
+                chain_key.filter(|_| made_by_others(node)).map(|chain_key| remote::chain_action_hash(&chain_key))
             })
             .collect()
     }
@@ -612,6 +628,11 @@ fn write_streamed(
     entry: &remote::Entry,
 ) -> Result<Option<Vec<(FileSig, Hash)>>, StoreError> {
     let outputs: Vec<_> = entry.outputs().collect();
+    if let Some(inlined) = outputs.iter().map(|(_, inlined)| *inlined).collect::<Option<Vec<&[u8]>>>() {
+        // Every output is in the entry (verified already): nothing to wait for, so no thread per
+        // output (three thread starts cost more than the download of a small node's entry).
+        return write_bytes(project, node, &inlined).map(Some);
+    }
     let filled: Vec<Mutex<Option<Filled>>> = outputs.iter().map(|_| Mutex::new(None)).collect();
     let fill = |index: usize, out: &mut dyn std::io::Write| -> anyhow::Result<()> {
         let (digest, inlined) = outputs[index];
@@ -722,13 +743,7 @@ fn write_hit(
 ) -> Result<Option<(Executed, u64)>, StoreError> {
     let started = Instant::now();
     let Some(extra_inputs) = extra_inputs_of(project, node, &meta)? else { return Ok(None) };
-    let writes: Vec<(std::path::PathBuf, &[u8])> =
-        node.outputs.iter().zip(blobs).map(|(path, bytes)| (project.path(path), bytes.as_slice())).collect();
-    // A local problem writing turns the node to a local build, which reports it as its own.
-    let written = project.disk().write_together(&writes, &project.commit_journals()).map(|sigs| {
-        sigs.into_iter().zip(blobs).map(|(sig, bytes)| (sig, files::hash_bytes(bytes))).collect::<Vec<_>>()
-    });
-    let outputs = written.map_err(|error| StoreError(format!("cannot write {}: {error:#}", node.id)))?;
+    let outputs = write_bytes(project, node, &blobs.iter().map(Vec::as_slice).collect::<Vec<_>>())?;
     let bytes = blobs.iter().map(|blob| blob.len() as u64).sum();
     let executed = Executed {
         read_hashes: vec![None; node.inputs.len()],
@@ -738,6 +753,19 @@ fn write_hit(
         duration: took + started.elapsed(),
     };
     Ok(Some((executed, bytes)))
+}
+
+/// Writes a node's verified outputs through the same staged renames as a local build: their
+/// signatures and hashes. A local problem writing turns the node to a local build, which reports
+/// it as its own.
+fn write_bytes(project: &Project, node: &Node, blobs: &[&[u8]]) -> Result<Vec<(FileSig, Hash)>, StoreError> {
+    let writes: Vec<(std::path::PathBuf, &[u8])> =
+        node.outputs.iter().zip(blobs).map(|(path, bytes)| (project.path(path), *bytes)).collect();
+    let sigs = project
+        .disk()
+        .write_together(&writes, &project.commit_journals())
+        .map_err(|error| StoreError(format!("cannot write {}: {error:#}", node.id)))?;
+    Ok(sigs.into_iter().zip(blobs).map(|(sig, bytes)| (sig, files::hash_bytes(bytes))).collect())
 }
 
 /// Uploads what a local build wrote, read back and checked against what it wrote.

@@ -169,6 +169,20 @@ impl Session<'_> {
                         asked[index] = true;
                         left = left.saturating_sub(1);
                         let node = &graph.nodes[index];
+                        // The cost model needs only the inputs' size: the key is hashed only for
+                        // the nodes the cache is asked for.
+                        let by_chain_possible = !matches!(chains[index], Chain::Unasked | Chain::Done);
+                        let choose = |input_bytes: u64| remote.choose(node, input_bytes, left + 1);
+                        if !by_chain_possible {
+                            let input_bytes = self.input_bytes(node);
+                            let choice = choose(input_bytes);
+                            if choice != Choice::Ask {
+                                reasons[index] = choice.reason();
+                                raced_bytes[index] = Some(input_bytes);
+                                position += 1;
+                                continue;
+                            }
+                        }
                         let Some(ask) = self.current_key(node) else {
                             position += 1;
                             continue;
@@ -181,8 +195,9 @@ impl Session<'_> {
                             Chain::Found(found) if found.made_for(ask.key()) => ByChain::Found(found),
                             _ => ByChain::No,
                         };
-                        if matches!(by_chain, ByChain::No) {
-                            let choice = remote.choose(node, &ask, left + 1);
+                        // A chain entry made for another key: the node is one like any other.
+                        if by_chain_possible && matches!(by_chain, ByChain::No) {
+                            let choice = choose(ask.input_bytes());
                             if choice != Choice::Ask {
                                 reasons[index] = choice.reason();
                                 position += 1;
